@@ -1,0 +1,115 @@
+cmake_minimum_required(VERSION 3.22)
+project(meso VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Meso-structure surface detail: semi-transparent 3D textures in a tetrahedral shell")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(MESO_BUILD_TESTS "Build the test suite" ON)
+option(MESO_BUILD_BENCH "Build the Google Benchmark binary" ON)
+option(MESO_NATIVE "Optimise for the building machine (-march=native)" OFF)
+option(MESO_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+
+find_program(MESO_CCACHE ccache)
+if(MESO_CCACHE)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${MESO_CCACHE})
+endif()
+
+find_package(TBB CONFIG REQUIRED)
+find_package(glm CONFIG REQUIRED)
+find_package(assimp CONFIG REQUIRED)
+find_package(Imath CONFIG REQUIRED)
+find_package(OpenEXR CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+
+# Warnings live on their own interface target so that consumers of meso::meso do not inherit them.
+add_library(meso_warnings INTERFACE)
+target_compile_options(meso_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+add_library(meso_flags INTERFACE)
+if(MESO_NATIVE)
+  target_compile_options(meso_flags INTERFACE -march=native)
+endif()
+if(MESO_SANITIZE)
+  target_compile_options(meso_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_link_options(meso_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+add_library(meso
+  src/core/error.cpp
+  src/core/params.cpp
+  src/core/atomic_file.cpp
+  src/mesh/mesh.cpp
+  src/mesh/generators.cpp
+  src/mesh/load.cpp
+  src/shell/shell.cpp
+  src/volume/volume.cpp
+  src/volume/generators.cpp
+  src/visibility/sxmpvo.cpp
+  src/visibility/oracle.cpp
+  src/render/camera.cpp
+  src/render/framebuffer.cpp
+  src/render/cpu/cpu_renderer.cpp
+  src/io/image.cpp
+  src/io/vtu.cpp
+)
+add_library(meso::meso ALIAS meso)
+target_include_directories(meso PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(meso
+  PUBLIC glm::glm
+  PRIVATE TBB::tbb assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB
+          $<BUILD_INTERFACE:meso_warnings> $<BUILD_INTERFACE:meso_flags>)
+target_compile_definitions(meso PUBLIC GLM_FORCE_XYZW_ONLY)
+set_target_properties(meso PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_executable(meso_cli apps/meso/main.cpp)
+set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
+target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
+                      meso_warnings meso_flags)
+
+if(MESO_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MESO_BUILD_BENCH)
+  find_package(benchmark CONFIG QUIET)
+  if(benchmark_FOUND)
+    add_subdirectory(bench)
+  endif()
+endif()
+
+# Installable CMake package: find_package(meso) then link meso::meso.
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS meso meso_warnings meso_flags EXPORT mesoTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS meso_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/meso DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT mesoTargets NAMESPACE meso:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/meso)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/mesoConfig.cmake.in [=[
+@PACKAGE_INIT@
+include(CMakeFindDependencyMacro)
+find_dependency(glm CONFIG)
+find_dependency(TBB CONFIG)
+find_dependency(assimp CONFIG)
+find_dependency(Imath CONFIG)
+find_dependency(OpenEXR CONFIG)
+find_dependency(PkgConfig)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+include("${CMAKE_CURRENT_LIST_DIR}/mesoTargets.cmake")
+]=])
+configure_package_config_file(${CMAKE_CURRENT_BINARY_DIR}/mesoConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/mesoConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/meso)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/mesoConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mesoConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/mesoConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/meso)

@@ -1,0 +1,350 @@
+// The `meso` command: render, shell, sort. All errors end here as one line on stderr:
+// "meso: <input>: <problem>", and a non-zero exit.
+#include <CLI/CLI.hpp>
+#include <glm/geometric.hpp>
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <cstdarg>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <optional>
+
+#include "meso/camera.h"
+#include "meso/error.h"
+#include "meso/image.h"
+#include "meso/mesh.h"
+#include "meso/render.h"
+#include "meso/shell.h"
+#include "meso/visibility.h"
+#include "meso/volume.h"
+#include "meso/vtu.h"
+
+namespace {
+
+using namespace meso;
+using Clock = std::chrono::steady_clock;
+
+std::string strf(const char* format, ...) {
+    char buffer[1024];
+    va_list args;
+    va_start(args, format);
+    std::vsnprintf(buffer, sizeof buffer, format, args);
+    va_end(args);
+    return buffer;
+}
+double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+glm::vec3 vec3_arg(const std::string& text, const std::string& what) {
+    auto v = parse_numbers(text, 3, what);
+    return glm::vec3(float(v[0]), float(v[1]), float(v[2]));
+}
+
+// What every subcommand needs to build a scene.
+struct SceneOptions {
+    std::string mesh = "sphere:segments=96";
+    std::string texture = "fur";
+    std::optional<float> thickness, unit_length;
+    std::string tiling = "8,4";
+    std::string uv;
+    int width = 512, height = 512;
+    std::string eye, target, up = "0,1,0";
+    float fov = 40.0f;
+    int threads = 0;
+    bool verbose = false;
+};
+
+struct RenderOptions {
+    std::string sort = "sxmpvo";
+    int samples = 10;
+    bool opaque = false, unlit = false, no_base = false;
+    std::string background = "0.06,0.06,0.08,1";
+    std::string base_color = "0.3,0.22,0.15";
+    std::vector<std::string> lights;
+    int mip_level = -1;
+};
+
+void add_scene_options(CLI::App* app, SceneOptions& o) {
+    app->add_option("--mesh", o.mesh, "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus; e.g. "
+                                      "sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
+        ->capture_default_str();
+    app->add_option("--texture", o.texture, "3D texture generator spec: uniform (color, sigma, size) or fur (res, depth, "
+                                            "density, radius, length, tilt, curl, opacity, color, tip, seed)")
+        ->capture_default_str();
+    app->add_option("--thickness", o.thickness, "Shell height along the vertex normals, in mesh units "
+                                                "(default: 5% of the mesh's bounding radius)");
+    app->add_option("--unit-length", o.unit_length, "L0: object length that level-0 texel alpha refers to "
+                                                    "(default: thickness / texture depth)");
+    app->add_option("--tiling", o.tiling, "Texture repeats across u,v")->capture_default_str();
+    app->add_option("--uv", o.uv, "Generate uv: spherical, cylindrical or planar (default: the file's uv; spherical "
+                                  "when it has none)");
+    app->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
+    app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
+    app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
+    app->add_option("--target", o.target, "Point looked at X,Y,Z (default: the mesh's centre)");
+    app->add_option("--up", o.up, "Up vector X,Y,Z")->capture_default_str();
+    app->add_option("--fov", o.fov, "Vertical field of view, degrees")->capture_default_str();
+    app->add_option("--threads", o.threads, "Worker threads (default: all cores); the image does not depend on it");
+    app->add_flag("-v,--verbose", o.verbose, "Say more");
+}
+
+void add_sort_option(CLI::App* app, RenderOptions& r) {
+    app->add_option("--sort", r.sort, "Visibility order: sxmpvo (exact at pixel centres), mpvonc or centroid "
+                                      "(baselines)")
+        ->capture_default_str();
+}
+
+struct Scene {
+    TriangleMesh mesh;
+    ShellOptions shell_options;
+    Shell shell;
+    Volume volume;
+    Camera camera;
+    float unit_length = 0.0f;
+    double ms_shell = 0.0;
+};
+
+void warn(const std::string& text) { std::fprintf(stderr, "meso: warning: %s\n", text.c_str()); }
+
+Scene build_scene(const SceneOptions& o) {
+    Scene sc;
+    sc.mesh = make_mesh(o.mesh);
+    if (!o.uv.empty()) generate_uv(sc.mesh, parse_uv_mode(o.uv));
+    else if (!sc.mesh.has_uv()) {
+        generate_uv(sc.mesh, UvMode::Spherical);
+        if (o.verbose) std::printf("meso: %s has no uv; generated spherical uv\n", o.mesh.c_str());
+    }
+    const Bounds bounds = compute_bounds(sc.mesh.positions);
+    float h = o.thickness ? *o.thickness : 0.05f * bounds.radius;
+    auto tiling = parse_numbers(o.tiling, 2, "--tiling");
+    for (double t : tiling)
+        if (!(std::abs(t) <= 1e6)) throw Error("--tiling", "out of range");
+    sc.shell_options.thickness = h;
+    sc.shell_options.tiling = glm::vec2(float(tiling[0]), float(tiling[1]));
+    auto t0 = Clock::now();
+    sc.shell = build_shell(sc.mesh, sc.shell_options);
+    sc.ms_shell = ms_since(t0);
+    for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
+    std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
+                o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
+                o.thickness ? "" : " (5% of the bounding radius)", tiling[0], tiling[1], sc.ms_shell);
+
+    TextureContext tc;
+    tc.thickness = h;
+    tc.unit_length = o.unit_length ? *o.unit_length : 0.0f;
+    if (o.unit_length && !(*o.unit_length > 0.0f)) throw Error("--unit-length", "must be positive");
+    sc.volume = make_texture(o.texture, tc);
+    const VolumeLevel& l0 = sc.volume.base();
+    sc.unit_length = o.unit_length ? *o.unit_length : h / float(l0.nz);
+    if (o.verbose)
+        std::printf("meso: texture %s: %dx%dx%d, %d mip levels, L0 %g\n", o.texture.c_str(), l0.nx, l0.ny, l0.nz,
+                    sc.volume.level_count(), double(sc.unit_length));
+
+    const Bounds sb = compute_bounds(sc.shell.vertices);
+    if (o.eye.empty() && o.target.empty()) {
+        sc.camera = frame_sphere(sb.centre, sb.radius, o.fov, o.width, o.height);
+        if (o.up != "0,1,0")
+            sc.camera = Camera::look_at(sc.camera.eye, sc.camera.target, vec3_arg(o.up, "--up"), o.fov, o.width, o.height);
+    } else {
+        glm::vec3 target = o.target.empty() ? sb.centre : vec3_arg(o.target, "--target");
+        glm::vec3 eye = o.eye.empty() ? frame_sphere(sb.centre, sb.radius, o.fov, o.width, o.height).eye
+                                      : vec3_arg(o.eye, "--eye");
+        sc.camera = Camera::look_at(eye, target, vec3_arg(o.up, "--up"), o.fov, o.width, o.height);
+    }
+    return sc;
+}
+
+RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
+    RenderSettings s;
+    if (r.samples < 1 || r.samples > 4096) throw Error("--samples", "must be in [1, 4096]");
+    s.samples = r.samples;
+    s.opaque = r.opaque;
+    s.unlit = r.unlit;
+    s.draw_base = !r.no_base;
+    auto bg = parse_numbers(r.background, 4, "--background");
+    s.background = glm::vec4(float(bg[0]), float(bg[1]), float(bg[2]), float(bg[3]));
+    if (s.background.w < 0.0f || s.background.w > 1.0f) throw Error("--background", "alpha must be in [0, 1]");
+    s.base_colour = vec3_arg(r.base_color, "--base-color");
+    for (const auto& l : r.lights) s.lights.push_back(parse_light(l));
+    if (s.lights.empty()) {
+        // Key light over the viewer's right shoulder, whatever the mesh.
+        Light key;
+        key.vector = glm::normalize(0.55f * sc.camera.r + 0.75f * sc.camera.u - 0.45f * sc.camera.f);
+        key.colour = glm::vec3(1.0f);
+        s.lights.push_back(key);
+    }
+    s.unit_length = sc.unit_length;
+    if (r.mip_level >= 0) s.mip_level = r.mip_level;
+    return s;
+}
+
+std::string sort_summary(const SortStats& st, SortMethod m) {
+    return strf("sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
+                "from %zu fragments, %zu cycles",
+                to_string(m), st.ms_total, st.ms_mpvo, st.ms_abuffer, st.ms_traverse, st.mpvo_edges, st.abuffer_edges,
+                st.abuffer_fragments, st.cycles);
+}
+
+int run_render(const SceneOptions& so, const RenderOptions& ro, const std::string& output) {
+    image_format_for(output);  // refuse an unknown extension before any work
+    Scene sc = build_scene(so);
+    RenderSettings settings = make_settings(ro, sc);
+    VisibilitySorter sorter;
+    std::span<const uint32_t> order;
+    SortMethod method = parse_sort_method(ro.sort);
+    if (!settings.opaque) {
+        const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
+        std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
+        if (vo.stats.cycles)
+            warn(strf("%zu visibility cycles among %zu tets; those pixels may show order errors", vo.stats.cycles,
+                      vo.stats.cycle_tets.size()));
+        order = vo.back_to_front;
+    }
+    auto renderer = make_cpu_renderer();
+    Framebuffer fb;
+    RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+    write_image(fb, output);
+    std::printf("meso: render %s: %.1f ms, %dx%d, %d samples/segment, %.2f M segments, %.1f M samples "
+                "(%.0f M samples/s) -> %s\n",
+                renderer->name(), rs.ms, fb.width, fb.height, settings.samples, double(rs.segments) * 1e-6,
+                double(rs.samples) * 1e-6, double(rs.samples) / (rs.ms * 1e3), output.c_str());
+    return 0;
+}
+
+int run_shell(const SceneOptions& so, const std::string& output) {
+    Scene sc = build_scene(so);
+    ShellCheck c = check_shell(sc.shell);
+    write_vtu(sc.shell, output);
+    std::printf("meso: shell: %zu interior faces, %zu boundary faces, %zu non-manifold, %zu degenerate triangles "
+                "dropped, max map error %.2g -> %s\n",
+                c.interior_faces, c.boundary_faces, sc.shell.stats.nonmanifold_faces, sc.shell.stats.degenerate_dropped,
+                c.max_map_error, output.c_str());
+    return 0;
+}
+
+int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const std::string& output) {
+    Scene sc = build_scene(so);
+    SortMethod method = parse_sort_method(ro.sort);
+    VisibilitySorter sorter;
+    const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
+    std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
+    nlohmann::json j;
+    const Camera& cam = sc.camera;
+    j["camera"] = {{"eye", {cam.eye.x, cam.eye.y, cam.eye.z}},
+                   {"target", {cam.target.x, cam.target.y, cam.target.z}},
+                   {"up", {cam.up.x, cam.up.y, cam.up.z}},
+                   {"fov", cam.fov_degrees}};
+    j["width"] = cam.width;
+    j["height"] = cam.height;
+    j["method"] = to_string(method);
+    j["tets"] = sc.shell.tet_count();
+    j["order"] = vo.back_to_front;
+    j["order_direction"] = "back_to_front";
+    j["stats"] = {{"mpvo_edges", vo.stats.mpvo_edges},
+                  {"abuffer_fragments", vo.stats.abuffer_fragments},
+                  {"abuffer_edges", vo.stats.abuffer_edges},
+                  {"cycles", vo.stats.cycles},
+                  {"cycle_tets", vo.stats.cycle_tets},
+                  {"ms", vo.stats.ms_total}};
+    if (check) {
+        auto t0 = Clock::now();
+        OrderCheck oc = check_order(sc.shell, sc.camera, vo.back_to_front);
+        std::printf("meso: check: %zu covered pixels, %zu violating, %zu with overlapping tets (%.0f ms)\n",
+                    oc.covered_pixels, oc.violating_pixels, oc.overlap_pixels, ms_since(t0));
+        nlohmann::json first = nlohmann::json::array();
+        for (auto& p : oc.first_violations) first.push_back({p.x, p.y});
+        j["check"] = {{"covered_pixels", oc.covered_pixels},
+                      {"violating_pixels", oc.violating_pixels},
+                      {"overlap_pixels", oc.overlap_pixels},
+                      {"first_violations", first}};
+    }
+    const std::string text = j.dump(1);
+    // Same rule as images: a complete new file or none.
+    std::string tmp = output + ".tmp";
+    {
+        std::ofstream out(tmp);
+        out << text << '\n';
+        out.flush();
+        if (!out) {
+            std::remove(tmp.c_str());
+            throw Error(output, "cannot write");
+        }
+    }
+    if (std::rename(tmp.c_str(), output.c_str()) != 0) {
+        std::remove(tmp.c_str());
+        throw Error(output, "cannot write");
+    }
+    std::printf("meso: order of %zu tets -> %s\n", vo.back_to_front.size(), output.c_str());
+    return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"meso: renders volumetric 3D textures tiled in a tetrahedral shell over a triangle mesh "
+                 "(Dufort, Leblanc & Poulin, VMV 2005)."};
+    app.require_subcommand(1, 1);
+    app.set_help_all_flag("--help-all", "Help for every subcommand");
+
+    SceneOptions scene;
+    RenderOptions ro;
+    std::string output;
+    bool check = false;
+
+    CLI::App* render = app.add_subcommand("render", "Render an image (PNG or EXR, by extension); with no options, "
+                                                    "a fur sphere at 512x512");
+    add_scene_options(render, scene);
+    add_sort_option(render, ro);
+    render->add_option("--samples", ro.samples, "Samples per tet segment (N)")->capture_default_str();
+    render->add_flag("--opaque", ro.opaque, "Opaque texture: z-buffer over the samples, no sort");
+    render->add_flag("--unlit", ro.unlit, "Emission-absorption only: colour = albedo, no lighting");
+    render->add_option("--background", ro.background, "Background R,G,B,A (A = 0: transparent)")->capture_default_str();
+    render->add_option("--base-color", ro.base_color, "Colour of the opaque base surface R,G,B")->capture_default_str();
+    render->add_flag("--no-base", ro.no_base, "Do not draw the base surface");
+    render->add_option("--light", ro.lights, "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; "
+                                             "repeatable (default: a key light over the viewer's shoulder)");
+    render->add_option("--mip-level", ro.mip_level, "Force one mip level (default: chosen from the screen footprint)");
+    render->add_option("-o,--output", output, "Output image (.png: 8-bit sRGB; .exr: linear float RGBA)")
+        ->default_str("meso.png");
+
+    CLI::App* shell = app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
+    add_scene_options(shell, scene);
+    shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
+
+    CLI::App* sort = app.add_subcommand("sort", "Compute the visibility order and write it as JSON");
+    add_scene_options(sort, scene);
+    add_sort_option(sort, ro);
+    sort->add_flag("--check", check, "Check the order with the per-ray oracle");
+    sort->add_option("-o,--output", output, "Output .json")->default_str("order.json");
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        if (e.get_exit_code() == 0) return app.exit(e);
+        std::fprintf(stderr, "meso: %s\n", e.what());
+        if (argc <= 1) std::fprintf(stderr, "meso: try 'meso render' or 'meso --help'\n");
+        return 2;
+    }
+    try {
+        std::unique_ptr<tbb::global_control> threads;
+        if (scene.threads < 0 || scene.threads > 1024) throw Error("--threads", "must be in [1, 1024]");
+        if (scene.threads > 0)
+            threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(scene.threads));
+        if (render->parsed()) return run_render(scene, ro, output.empty() ? "meso.png" : output);
+        if (shell->parsed()) return run_shell(scene, output.empty() ? "shell.vtu" : output);
+        if (sort->parsed()) return run_sort(scene, ro, check, output.empty() ? "order.json" : output);
+    } catch (const Error& e) {
+        std::fprintf(stderr, "meso: %s\n", e.what());
+        return 1;
+    } catch (const std::bad_alloc&) {
+        std::fprintf(stderr, "meso: out of memory\n");
+        return 1;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "meso: %s\n", e.what());
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,72 @@
+// Triangle meshes: the base surface the shell is extruded from. Generators, file loading (assimp),
+// angle-weighted normals and uv generation.
+#pragma once
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "meso/params.h"
+
+namespace meso {
+
+// Indexed triangles. Vertices carry position, normal and uv; a vertex duplicated along a uv seam or a
+// normal crease (as real files do) is legal: the shell welds by position (DESIGN section 3).
+struct TriangleMesh {
+    std::vector<glm::vec3> positions;
+    std::vector<glm::vec3> normals;  // per vertex; empty until computed or loaded
+    std::vector<glm::vec2> uvs;      // per vertex; empty when the source has none
+    std::vector<uint32_t> indices;   // 3 per triangle
+
+    size_t vertex_count() const { return positions.size(); }
+    size_t triangle_count() const { return indices.size() / 3; }
+    bool has_uv() const { return !uvs.empty(); }
+};
+
+// Axis-aligned box and bounding sphere (centre of the box, radius to its farthest vertex).
+struct Bounds {
+    glm::vec3 lo{0.0f}, hi{0.0f};
+    glm::vec3 centre{0.0f};
+    float radius = 0.0f;
+};
+Bounds compute_bounds(const std::vector<glm::vec3>& positions);
+
+// Angle-weighted vertex normals over the mesh's own indexing (no welding).
+void compute_normals(TriangleMesh& mesh);
+
+enum class UvMode { Spherical, Cylindrical, Planar };
+UvMode parse_uv_mode(const std::string& text);  // throws Error listing the valid names
+const char* to_string(UvMode mode);
+
+// Replaces the uvs with generated ones. The result has one vertex per triangle corner so that a
+// triangle straddling the wrap-around seam gets u values on one side of it (no smeared strip).
+void generate_uv(TriangleMesh& mesh, UvMode mode);
+
+// Checks the mesh for non-finite values and out-of-range indices; throws Error naming `what`.
+void validate(const TriangleMesh& mesh, const std::string& what);
+
+// Generators, by spec "NAME:key=value...". Names: sphere (uv sphere), icosphere, plane, cylinder
+// (open tube), torus.
+TriangleMesh generate_mesh(const Params& params);
+std::vector<std::string> mesh_generator_names();
+std::vector<ParamInfo> mesh_generator_params(const std::string& name);
+
+TriangleMesh make_uv_sphere(float radius, int segments, int rings);
+TriangleMesh make_icosphere(float radius, int subdivisions);
+TriangleMesh make_plane(float size, int cells);
+TriangleMesh make_cylinder(float radius, float height, int segments, int rings);
+TriangleMesh make_torus(float major_radius, float minor_radius, int segments, int sides);
+
+// Loads every mesh of a file (OBJ, PLY, STL, glTF/GLB, Collada, ... through assimp), node transforms
+// applied, triangulated, merged. Throws Error("path", problem) on a missing, unreadable or malformed
+// file, or one with no triangle.
+TriangleMesh load_mesh(const std::string& path);
+
+// A generator spec or a file path, as given to --mesh.
+TriangleMesh make_mesh(const std::string& spec_or_path);
+
+// Writes a Wavefront OBJ (positions, uvs, normals), through a temporary file and rename.
+void save_obj(const TriangleMesh& mesh, const std::string& path);
+
+}  // namespace meso

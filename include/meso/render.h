@@ -1,0 +1,76 @@
+// What both renderers share: lights, settings, the framebuffer, and the small interface they implement
+// (DESIGN section 2). The shading maths both use lives in render/shading.h.
+#pragma once
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "meso/camera.h"
+#include "meso/shell.h"
+#include "meso/volume.h"
+
+namespace meso {
+
+struct Light {
+    enum class Type { Directional, Point } type = Type::Directional;
+    glm::vec3 vector{0.4f, 0.8f, 0.6f};  // towards the light (directional) or its position (point)
+    glm::vec3 colour{1.0f};              // radiance; a point light's falls off as 1 / distance^2
+};
+// "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error naming --light.
+Light parse_light(const std::string& text);
+
+struct RenderSettings {
+    int samples = 10;             // N samples per tet segment (DESIGN section 6)
+    bool opaque = false;          // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
+    bool unlit = false;           // emission-absorption only: colour = albedo
+    std::vector<Light> lights;    // empty: no direct light (callers add a default key light)
+    glm::vec3 ambient{0.2f};
+    float specular = 0.2f, shininess = 32.0f;
+    bool draw_base = true;        // the base surface, opaque, under the shell
+    glm::vec3 base_colour{0.3f, 0.22f, 0.15f};
+    glm::vec4 background{0.0f, 0.0f, 0.0f, 0.0f};  // straight colour and alpha
+    float unit_length = 0.0f;     // L0 in object units (required > 0)
+    int mip_level = -1;           // -1: chosen per segment from the screen footprint; k: force level k
+    float lod_bias = 0.0f;
+    float termination = 0.999f;   // early ray termination once accumulated opacity exceeds this
+};
+
+// Linear RGBA, premultiplied by alpha; alpha = 1 - transmittance when the background is transparent.
+struct Framebuffer {
+    int width = 0, height = 0;
+    std::vector<glm::vec4> pixels;  // row by row from the top
+    void resize(int w, int h);
+    glm::vec4& at(int x, int y) { return pixels[size_t(y) * size_t(width) + size_t(x)]; }
+    const glm::vec4& at(int x, int y) const { return pixels[size_t(y) * size_t(width) + size_t(x)]; }
+};
+
+struct RenderStats {
+    uint64_t segments = 0, samples = 0;
+    uint64_t covered_pixels = 0;
+    double ms = 0.0;
+};
+
+struct FrameInput {
+    const Shell& shell;
+    const Volume& volume;
+    const Camera& camera;
+    std::span<const uint32_t> back_to_front;  // visibility order; ignored (may be empty) in opaque mode
+    const RenderSettings& settings;
+};
+
+class Renderer {
+public:
+    virtual ~Renderer() = default;
+    virtual const char* name() const = 0;
+    // Throws Error on inconsistent input (order of the wrong size, L0 not positive...).
+    virtual RenderStats render(const FrameInput& input, Framebuffer& out) = 0;
+};
+
+// Tiled, multithreaded (oneTBB) CPU renderer. Same image whatever the thread count.
+std::unique_ptr<Renderer> make_cpu_renderer();
+
+}  // namespace meso

@@ -1,0 +1,73 @@
+// Visibility order of the shell's tets (DESIGN section 4): SXMPVO (exact at the pixel centres), the
+// baselines MPVONC and centroid sort, and the independent per-ray order oracle.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "meso/camera.h"
+#include "meso/shell.h"
+
+namespace meso {
+
+enum class SortMethod { Sxmpvo, Mpvonc, Centroid };
+SortMethod parse_sort_method(const std::string& text);  // throws Error listing the valid names
+const char* to_string(SortMethod method);
+
+struct SortStats {
+    size_t mpvo_edges = 0;         // shared-face relations with the eye off the face's plane
+    size_t abuffer_fragments = 0;  // boundary-face fragments at the pixel centres
+    size_t abuffer_edges = 0;      // distinct exit->entry relations found along pixel rays
+    size_t cycles = 0;             // edges ignored because they closed a cycle
+    std::vector<uint32_t> cycle_tets;  // tets on the reported cycles (at most kMaxCycleTets)
+    double ms_mpvo = 0, ms_abuffer = 0, ms_traverse = 0, ms_total = 0;
+};
+constexpr size_t kMaxCycleTets = 4096;
+
+struct VisibilityOrder {
+    std::vector<uint32_t> back_to_front;  // a permutation of all tets: draw in this order
+    SortStats stats;
+};
+
+// Keeps its scratch between frames (no allocation once sizes settle).
+class VisibilitySorter {
+public:
+    VisibilitySorter();
+    ~VisibilitySorter();
+    // The camera gives the eye and, for SXMPVO, the exact resolution and sample points of the A-buffer.
+    const VisibilityOrder& sort(const Shell& shell, const Camera& camera, SortMethod method);
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+// Depth-first traversal of a "behind" graph in CSR form (an edge u -> v: v is behind u), emitting each
+// node after everything behind it (back to front). `roots` are tried first, in order; every node not
+// reached from them is swept afterwards, so the result is always a permutation. An edge to a node still
+// on the stack closes a cycle: it is counted, its nodes recorded, and ignored.
+struct TraversalResult {
+    std::vector<uint32_t> order;
+    size_t cycles = 0;
+    std::vector<uint32_t> cycle_nodes;
+};
+TraversalResult traverse_back_to_front(size_t node_count, std::span<const uint32_t> offsets,
+                                       std::span<const uint32_t> targets, std::span<const uint32_t> roots);
+
+// The oracle: at every pixel centre, the ray through every tet it meets, sorted by entry depth; the
+// drawing position must strictly decrease from front to back.
+struct OrderCheck {
+    size_t covered_pixels = 0;    // pixels whose ray meets at least one tet
+    size_t violating_pixels = 0;  // pixels with at least one pair of tets drawn in the wrong order
+    size_t overlap_pixels = 0;    // pixels where two tets' segments overlap (a broken mesh, not a sort error)
+    size_t segments = 0;
+    struct Pixel {
+        int x, y;
+    };
+    std::vector<Pixel> first_violations;  // up to 16, for reports
+};
+OrderCheck check_order(const Shell& shell, const Camera& camera, std::span<const uint32_t> back_to_front);
+
+}  // namespace meso

@@ -1,0 +1,102 @@
+// 3D textures (DESIGN sections 6-8): RGBA voxels with alpha-gradient normals, the paper's mip pyramid,
+// trilinear sampling that wraps in u and v and clamps in w.
+#pragma once
+#include <glm/common.hpp>
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "meso/params.h"
+
+namespace meso {
+
+// One level of the pyramid. Colour is straight (not premultiplied). Alpha at this level is the opacity
+// of a path of object length L0 * layer_length, L0 being the scene's unit length (DESIGN section 6).
+struct VolumeLevel {
+    int nx = 0, ny = 0, nz = 0;
+    float layer_length = 1.0f;        // L_k / L0: 2^k while the pyramid halves the depth
+    std::vector<glm::vec4> rgba;      // x fastest, then y, then z (z = w = height in the shell)
+    std::vector<glm::vec3> normals;   // unit, pointing out of dense matter; zero where alpha is flat
+
+    size_t index(int x, int y, int z) const { return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x); }
+    size_t voxel_count() const { return size_t(nx) * size_t(ny) * size_t(nz); }
+};
+
+// Floats, not the paper's 8 bits: a thin medium has per-layer alphas of a few percent, where 8 bits
+// err by several percent in extinction, and mip levels push alpha towards 1 where 8 bits keep nothing
+// (docs/design-notes.md).
+struct Volume {
+    std::vector<VolumeLevel> levels;  // levels[0] is the full-resolution texture
+    bool opaque_hint = false;         // a generator's suggestion: render with --opaque
+
+    const VolumeLevel& base() const { return levels.front(); }
+    int level_count() const { return int(levels.size()); }
+};
+
+// Largest texture meso accepts (voxels at level 0), to refuse absurd sizes before allocating.
+constexpr size_t kMaxVoxels = size_t(1) << 26;
+
+// An empty (transparent) base level; throws Error on absurd or non-positive sizes.
+Volume make_volume(int nx, int ny, int nz, const std::string& what);
+
+// Rebuilds levels 1.. from level 0 (paper section 5.2) and the normals of every level.
+void build_mip_pyramid(Volume& volume);
+// Normals of one level from the gradient of alpha (central differences, in texture coordinates).
+void compute_alpha_normals(VolumeLevel& level);
+
+// Trilinear lookup with u, v wrapping and w clamped; uvw in texture units (one tile = [0,1]^3).
+struct TrilinearCell {
+    size_t i000;               // index of the lower corner
+    ptrdiff_t dx1, dy, dz;     // offsets to the upper neighbours, wrapping already applied
+    float tx, ty, tz;
+};
+inline TrilinearCell trilinear_cell(const VolumeLevel& l, glm::vec3 uvw) {
+    TrilinearCell c;
+    float x = uvw.x * float(l.nx) - 0.5f, y = uvw.y * float(l.ny) - 0.5f;
+    float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
+    float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+    c.tx = x - fx, c.ty = y - fy, c.tz = z - fz;
+    long ix = long(fx) % l.nx, iy = long(fy) % l.ny;
+    if (ix < 0) ix += l.nx;
+    if (iy < 0) iy += l.ny;
+    int iz = int(fz);
+    long ix1 = ix + 1 == l.nx ? 0 : ix + 1, iy1 = iy + 1 == l.ny ? 0 : iy + 1;
+    int iz1 = iz + 1 < l.nz ? iz + 1 : iz;
+    const ptrdiff_t row = l.nx;
+    c.i000 = l.index(int(ix), int(iy), iz);
+    c.dx1 = ptrdiff_t(ix1 - ix);
+    c.dy = ptrdiff_t(iy1 - iy) * row;
+    c.dz = ptrdiff_t(iz1 - iz) * row * l.ny;
+    return c;
+}
+
+template <typename T>
+inline T trilinear(const std::vector<T>& data, const TrilinearCell& c) {
+    const T* p = data.data() + c.i000;
+    T c00 = glm::mix(p[0], p[c.dx1], c.tx);
+    T c10 = glm::mix(p[c.dy], p[c.dy + c.dx1], c.tx);
+    T c01 = glm::mix(p[c.dz], p[c.dz + c.dx1], c.tx);
+    T c11 = glm::mix(p[c.dz + c.dy], p[c.dz + c.dy + c.dx1], c.tx);
+    return glm::mix(glm::mix(c00, c10, c.ty), glm::mix(c01, c11, c.ty), c.tz);
+}
+
+inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) { return trilinear(l.rgba, trilinear_cell(l, uvw)); }
+
+// What a texture generator may need from the scene: L0, the object length that level-0 alpha
+// refers to (DESIGN section 6; by default the shell thickness over the depth resolution).
+struct TextureContext {
+    float thickness = 0.05f;
+    float unit_length = 0.0f;  // 0: thickness / nz of the generated texture
+};
+
+// Generators by spec "NAME:key=value...": uniform, fur. Deterministic for a given spec.
+Volume generate_texture(const Params& params, const TextureContext& context);
+std::vector<std::string> texture_generator_names();
+std::vector<ParamInfo> texture_generator_params(const std::string& name);
+Volume make_texture(const std::string& spec, const TextureContext& context);
+
+}  // namespace meso

@@ -1,0 +1,111 @@
+#include "meso/image.h"
+
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfOutputFile.h>
+#include <stb_image.h>
+#include <stb_image_write.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <filesystem>
+#include <vector>
+
+#include "core/atomic_file.h"
+#include "meso/error.h"
+
+namespace meso {
+
+float linear_to_srgb(float x) {
+    x = std::clamp(x, 0.0f, 1.0f);
+    return x <= 0.0031308f ? 12.92f * x : 1.055f * std::pow(x, 1.0f / 2.4f) - 0.055f;
+}
+float srgb_to_linear(float x) { return x <= 0.04045f ? x / 12.92f : std::pow((x + 0.055f) / 1.055f, 2.4f); }
+
+ImageFormat image_format_for(const std::string& path) {
+    std::string ext = std::filesystem::path(path).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    if (ext == ".png") return ImageFormat::Png;
+    if (ext == ".exr") return ImageFormat::Exr;
+    throw Error(path, "unknown image format '" + ext + "' (valid: .png, .exr)");
+}
+
+void write_image(const Framebuffer& img, const std::string& path) {
+    const ImageFormat format = image_format_for(path);
+    if (img.width <= 0 || img.height <= 0) throw Error(path, "image is empty");
+    write_atomically(path, [&](const std::string& tmp) {
+        if (format == ImageFormat::Png) {
+            std::vector<unsigned char> bytes(size_t(img.width) * size_t(img.height) * 4);
+            for (size_t i = 0; i < img.pixels.size(); ++i) {
+                glm::vec4 p = img.pixels[i];
+                float a = std::clamp(p.w, 0.0f, 1.0f);
+                glm::vec3 straight = a > 0.0f ? glm::vec3(p) / a : glm::vec3(0.0f);
+                for (int c = 0; c < 3; ++c) bytes[4 * i + size_t(c)] = (unsigned char)std::lround(255.0f * linear_to_srgb(straight[c]));
+                bytes[4 * i + 3] = (unsigned char)std::lround(255.0f * a);
+            }
+            if (!stbi_write_png(tmp.c_str(), img.width, img.height, 4, bytes.data(), img.width * 4))
+                throw Error(path, "cannot write PNG");
+            return;
+        }
+        try {
+            Imf::Header header(img.width, img.height);
+            const char* names[4] = {"R", "G", "B", "A"};
+            for (const char* n : names) header.channels().insert(n, Imf::Channel(Imf::FLOAT));
+            Imf::OutputFile file(tmp.c_str(), header);
+            Imf::FrameBuffer fb;
+            const size_t xs = sizeof(glm::vec4), ys = xs * size_t(img.width);
+            char* base = (char*)img.pixels.data();
+            for (int c = 0; c < 4; ++c) fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
+            file.setFrameBuffer(fb);
+            file.writePixels(img.height);
+        } catch (const std::exception& e) {
+            throw Error(path, std::string("cannot write EXR: ") + e.what());
+        }
+    });
+}
+
+Framebuffer read_image(const std::string& path) {
+    const ImageFormat format = image_format_for(path);
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) throw Error(path, "no such file");
+    Framebuffer img;
+    if (format == ImageFormat::Png) {
+        int w = 0, h = 0, n = 0;
+        unsigned char* data = stbi_load(path.c_str(), &w, &h, &n, 4);
+        if (!data) throw Error(path, std::string("cannot read PNG: ") + stbi_failure_reason());
+        img.resize(w, h);
+        for (size_t i = 0; i < img.pixels.size(); ++i) {
+            float a = float(data[4 * i + 3]) / 255.0f;
+            glm::vec3 c(srgb_to_linear(float(data[4 * i]) / 255.0f), srgb_to_linear(float(data[4 * i + 1]) / 255.0f),
+                        srgb_to_linear(float(data[4 * i + 2]) / 255.0f));
+            img.pixels[i] = glm::vec4(c * a, a);
+        }
+        stbi_image_free(data);
+        return img;
+    }
+    try {
+        Imf::InputFile file(path.c_str());
+        Imath::Box2i dw = file.header().dataWindow();
+        const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+        if (w <= 0 || h <= 0 || long(w) * long(h) > kMaxImagePixels) throw Error(path, "image size out of range");
+        img.resize(w, h);
+        Imf::FrameBuffer fb;
+        const size_t xs = sizeof(glm::vec4), ys = xs * size_t(w);
+        char* base = (char*)img.pixels.data() - (size_t(dw.min.x) * xs + size_t(dw.min.y) * ys);
+        const char* names[4] = {"R", "G", "B", "A"};
+        for (int c = 0; c < 4; ++c)
+            fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys, 1, 1, c == 3 ? 1.0 : 0.0));
+        file.setFrameBuffer(fb);
+        file.readPixels(dw.min.y, dw.max.y);
+    } catch (const Error&) {
+        throw;
+    } catch (const std::exception& e) {
+        throw Error(path, std::string("cannot read EXR: ") + e.what());
+    }
+    return img;
+}
+
+}  // namespace meso

@@ -1,0 +1,82 @@
+#include "meso/camera.h"
+
+#include <glm/geometric.hpp>
+#include <glm/gtc/constants.hpp>
+#include <glm/trigonometric.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+#include "meso/error.h"
+
+namespace meso {
+
+namespace {
+bool finite(glm::vec3 v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+}  // namespace
+
+Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width, int height) {
+    if (!finite(eye)) throw Error("--eye", "must be finite");
+    if (!finite(target)) throw Error("--target", "must be finite");
+    if (!finite(up)) throw Error("--up", "must be finite");
+    if (!(fov_degrees > 0.0f && fov_degrees < 180.0f)) throw Error("--fov", "must be in (0, 180) degrees");
+    if (width <= 0 || height <= 0) throw Error("--width/--height", "image size must be positive");
+    if (width > kMaxImageSide || height > kMaxImageSide || long(width) * long(height) > kMaxImagePixels)
+        throw Error("--width/--height", std::to_string(width) + "x" + std::to_string(height) +
+                                            " is too large (at most " + std::to_string(kMaxImageSide) +
+                                            " per side and " + std::to_string(kMaxImagePixels) + " pixels)");
+    Camera c;
+    c.eye = eye, c.target = target, c.up = up, c.fov_degrees = fov_degrees, c.width = width, c.height = height;
+    glm::vec3 fwd = target - eye;
+    if (!(glm::length(fwd) > 0.0f)) throw Error("--eye/--target", "eye and target coincide");
+    c.f = glm::normalize(fwd);
+    glm::vec3 right = glm::cross(c.f, up);
+    if (!(glm::length(right) > 1e-6f * glm::length(up))) throw Error("--up", "is parallel to the view direction");
+    c.r = glm::normalize(right);
+    c.u = glm::cross(c.r, c.f);
+    c.aspect = float(width) / float(height);
+    c.k = std::tan(glm::radians(fov_degrees) * 0.5f);
+    return c;
+}
+
+Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width, int height) {
+    const glm::vec3 diagonal = glm::normalize(glm::vec3(0.55f, 0.45f, 1.0f));
+    float half = glm::radians(fov_degrees) * 0.5f;
+    // Fit in the narrower of the two fields of view.
+    float aspect = float(width) / float(std::max(height, 1));
+    float half_narrow = aspect < 1.0f ? std::atan(std::tan(half) * aspect) : half;
+    float distance = std::max(radius, 1e-6f) / std::sin(half_narrow) * 1.02f;
+    return Camera::look_at(centre + distance * diagonal, centre, glm::vec3(0.0f, 1.0f, 0.0f), fov_degrees, width,
+                           height);
+}
+
+bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& rect) {
+    float zmax = -INFINITY, zmin = INFINITY;
+    float z[8], x[8], y[8];
+    for (int i = 0; i < count; ++i) {
+        glm::vec3 q = points[i] - c.eye;
+        z[i] = glm::dot(q, c.f), x[i] = glm::dot(q, c.r), y[i] = glm::dot(q, c.u);
+        zmax = std::max(zmax, z[i]), zmin = std::min(zmin, z[i]);
+    }
+    if (!(zmax > 0.0f)) return false;  // wholly behind the eye: no ray with t > 0 reaches it
+    if (zmin <= 1e-4f * zmax) {
+        rect = {0, 0, c.width - 1, c.height - 1};
+        return true;
+    }
+    float px0 = INFINITY, px1 = -INFINITY, py0 = INFINITY, py1 = -INFINITY;
+    for (int i = 0; i < count; ++i) {
+        // Inverse of ray_dir: pixel centre i + 0.5 = (x / (z a k) + 1) W / 2, j + 0.5 = (1 - y / (z k)) H / 2.
+        float px = (x[i] / (z[i] * c.aspect * c.k) + 1.0f) * 0.5f * float(c.width) - 0.5f;
+        float py = (1.0f - y[i] / (z[i] * c.k)) * 0.5f * float(c.height) - 0.5f;
+        px0 = std::min(px0, px), px1 = std::max(px1, px), py0 = std::min(py0, py), py1 = std::max(py1, py);
+    }
+    // One pixel of margin absorbs rounding; the exact test happens per pixel.
+    if (px1 < -1.0f || py1 < -1.0f || px0 > float(c.width) || py0 > float(c.height)) return false;
+    rect.x0 = std::max(0, int(std::floor(px0)) - 1);
+    rect.y0 = std::max(0, int(std::floor(py0)) - 1);
+    rect.x1 = std::min(c.width - 1, int(std::ceil(px1)) + 1);
+    rect.y1 = std::min(c.height - 1, int(std::ceil(py1)) + 1);
+    return rect.x0 <= rect.x1 && rect.y0 <= rect.y1;
+}
+
+}  // namespace meso

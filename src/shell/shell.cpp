@@ -1,0 +1,335 @@
+// Shell construction (DESIGN section 3).
+#include "meso/shell.h"
+
+#include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
+#include <glm/matrix.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <unordered_map>
+
+#include "meso/error.h"
+
+namespace meso {
+
+double tet_volume(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, const glm::dvec3& d) {
+    return glm::dot(glm::cross(b - a, c - a), d - a) / 6.0;
+}
+
+namespace {
+
+struct PositionKey {
+    uint32_t x, y, z;
+    bool operator==(const PositionKey& o) const { return x == o.x && y == o.y && z == o.z; }
+};
+struct PositionHash {
+    size_t operator()(const PositionKey& k) const {
+        uint64_t h = k.x * 0x9E3779B97F4A7C15ull;
+        h ^= (k.y + 0x7F4A7C15ull + (h << 6) + (h >> 2)) * 0xC2B2AE3D27D4EB4Full;
+        h ^= (k.z + 0x165667B19E3779F9ull + (h << 6) + (h >> 2)) * 0x94D049BB133111EBull;
+        return size_t(h ^ (h >> 31));
+    }
+};
+uint32_t float_bits(float f) {
+    if (f == 0.0f) f = 0.0f;  // -0 welds with +0
+    uint32_t u;
+    std::memcpy(&u, &f, 4);
+    return u;
+}
+
+// Angle-weighted normals of the welded base vertices over the kept triangles.
+std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos, const std::vector<std::array<uint32_t, 3>>& tris) {
+    std::vector<glm::dvec3> acc(pos.size(), glm::dvec3(0.0));
+    for (const auto& t : tris) {
+        glm::dvec3 p[3] = {pos[t[0]], pos[t[1]], pos[t[2]]};
+        glm::dvec3 n = glm::cross(p[1] - p[0], p[2] - p[0]);
+        double len = glm::length(n);
+        if (!(len > 0.0)) continue;
+        n /= len;
+        for (int c = 0; c < 3; ++c) {
+            glm::dvec3 e1 = glm::normalize(p[(c + 1) % 3] - p[c]), e2 = glm::normalize(p[(c + 2) % 3] - p[c]);
+            acc[t[c]] += std::acos(std::clamp(glm::dot(e1, e2), -1.0, 1.0)) * n;
+        }
+    }
+    std::vector<glm::vec3> out(pos.size());
+    for (size_t v = 0; v < pos.size(); ++v) {
+        double len = glm::length(acc[v]);
+        out[v] = len > 0.0 ? glm::vec3(acc[v] / len) : glm::vec3(0.0f);
+    }
+    return out;
+}
+
+// Adjacency by sorting the 4T faces on their vertex triples: two equal triples are neighbours, one is a
+// boundary face, three or more (a non-manifold edge's side quad) are all boundary faces.
+void finalize_topology(Shell& s) {
+    const size_t T = s.tets.size();
+    struct FaceRec {
+        std::array<uint32_t, 3> key;
+        uint32_t id;  // tet * 4 + face
+    };
+    std::vector<FaceRec> faces(4 * T);
+    for (size_t t = 0; t < T; ++t)
+        for (int f = 0; f < 4; ++f) {
+            std::array<uint32_t, 3> k;
+            int n = 0;
+            for (int c = 0; c < 4; ++c)
+                if (c != f) k[n++] = s.tets[t][c];
+            std::sort(k.begin(), k.end());
+            faces[4 * t + f] = {k, uint32_t(4 * t + f)};
+        }
+    std::sort(faces.begin(), faces.end(), [](const FaceRec& a, const FaceRec& b) {
+        return a.key != b.key ? a.key < b.key : a.id < b.id;
+    });
+    s.neighbours.assign(T, {-1, -1, -1, -1});
+    s.boundary.clear();
+    s.stats.interior_faces = s.stats.nonmanifold_faces = 0;
+    const uint32_t N = s.base_vertex_count;
+    auto kind_of = [&](uint32_t id) {
+        if (N == 0) return FaceKind::Side;
+        int top = 0;
+        for (int c = 0; c < 4; ++c)
+            if (c != int(id % 4) && s.tets[id / 4][c] >= N) ++top;
+        return top == 0 ? FaceKind::Inner : top == 3 ? FaceKind::Outer : FaceKind::Side;
+    };
+    std::vector<uint32_t> boundary_ids;
+    for (size_t i = 0; i < faces.size();) {
+        size_t j = i;
+        while (j < faces.size() && faces[j].key == faces[i].key) ++j;
+        if (j - i == 2) {
+            uint32_t a = faces[i].id, b = faces[i + 1].id;
+            s.neighbours[a / 4][a % 4] = int32_t(b / 4);
+            s.neighbours[b / 4][b % 4] = int32_t(a / 4);
+            ++s.stats.interior_faces;
+        } else {
+            if (j - i > 2) s.stats.nonmanifold_faces += j - i;
+            for (size_t k = i; k < j; ++k) boundary_ids.push_back(faces[k].id);
+        }
+        i = j;
+    }
+    std::sort(boundary_ids.begin(), boundary_ids.end());
+    for (uint32_t id : boundary_ids) s.boundary.push_back({id / 4, uint8_t(id % 4), kind_of(id)});
+    s.stats.boundary_faces = s.boundary.size();
+    s.stats.tets = T;
+}
+
+// Planes and maps from the current vertices; counts tets of non-positive volume.
+size_t compute_planes_and_maps(Shell& s) {
+    const size_t T = s.tets.size();
+    s.planes.resize(T);
+    s.maps.resize(T);
+    size_t bad = 0;
+    for (size_t t = 0; t < T; ++t) {
+        glm::dvec3 p[4];
+        for (int c = 0; c < 4; ++c) p[c] = glm::dvec3(s.vertices[s.tets[t][c]]);
+        if (!(tet_volume(p[0], p[1], p[2], p[3]) > 0.0)) ++bad;
+        for (int f = 0; f < 4; ++f) {
+            const glm::dvec3& a = p[(f + 1) % 4];
+            const glm::dvec3& b = p[(f + 2) % 4];
+            const glm::dvec3& c = p[(f + 3) % 4];
+            glm::dvec3 n = glm::cross(b - a, c - a);
+            double len = glm::length(n);
+            n = len > 0.0 ? n / len : glm::dvec3(0.0);
+            if (glm::dot(n, p[f] - a) > 0.0) n = -n;  // the opposite vertex is inside
+            s.planes[t][f] = {glm::vec3(n), float(glm::dot(n, (a + b + c) / 3.0))};
+        }
+        // M: solve [u1-u0, u2-u0, u3-u0] = A [x1-x0, x2-x0, x3-x0].
+        glm::dmat3 P, U;
+        for (int c = 0; c < 3; ++c) {
+            P[c] = p[c + 1] - p[0];
+            U[c] = glm::dvec3(s.uvw[t][c + 1]) - glm::dvec3(s.uvw[t][0]);
+        }
+        glm::dmat3 A = std::abs(glm::determinant(P)) > 0.0 ? U * glm::inverse(P) : glm::dmat3(0.0);
+        s.maps[t] = {glm::mat3(A), glm::vec3(glm::dvec3(s.uvw[t][0]) - A * p[0])};
+    }
+    return bad;
+}
+
+void place_vertices(Shell& s, const std::vector<glm::vec3>& base, const std::vector<float>& h) {
+    const uint32_t N = s.base_vertex_count;
+    s.normals = welded_normals(base, s.base_triangles);
+    s.vertices.resize(2 * size_t(N));
+    s.normals.resize(2 * size_t(N));
+    for (uint32_t v = 0; v < N; ++v) {
+        s.vertices[v] = base[v];
+        s.vertices[v + N] = base[v] + h[v] * s.normals[v];
+        s.normals[v + N] = s.normals[v];
+    }
+}
+
+void check_thickness(float h) {
+    if (!(h > 0.0f) || !std::isfinite(h))
+        throw Error("--thickness", "must be a positive finite number, got " + std::to_string(h));
+}
+
+// Per welded vertex: base position and thickness (first mesh vertex that welds to it wins).
+void welded_inputs(const Shell& s, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& o,
+                   std::vector<glm::vec3>& base, std::vector<float>& h) {
+    base.assign(s.base_vertex_count, glm::vec3(0.0f));
+    h.assign(s.base_vertex_count, o.thickness);
+    std::vector<bool> seen(s.base_vertex_count, false);
+    for (size_t v = 0; v < s.weld.size(); ++v) {
+        uint32_t w = s.weld[v];
+        if (seen[w]) continue;
+        seen[w] = true;
+        base[w] = mesh_positions[v];
+        if (!o.vertex_thickness.empty()) h[w] = o.vertex_thickness[v];
+    }
+    for (float x : h) check_thickness(x);
+}
+
+void throw_if_folded(size_t bad, const Shell& s, const ShellOptions& o) {
+    if (bad == 0) return;
+    throw Error("shell", "folded: " + std::to_string(bad) + " of " + std::to_string(s.tets.size()) +
+                             " tets have zero or negative volume (thickness " + std::to_string(o.thickness) +
+                             " is too large for the mesh's curvature, or its normals are inconsistent)");
+}
+
+}  // namespace
+
+Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
+    check_thickness(options.thickness);
+    if (!options.vertex_thickness.empty() && options.vertex_thickness.size() != mesh.vertex_count())
+        throw Error("shell", "per-vertex thickness count does not match the mesh's vertex count");
+    Shell s;
+    s.stats.input_triangles = mesh.triangle_count();
+
+    // Weld by exact position: the welded index drives the split rule and the adjacency.
+    std::unordered_map<PositionKey, uint32_t, PositionHash> index;
+    index.reserve(mesh.vertex_count());
+    s.weld.resize(mesh.vertex_count());
+    for (size_t v = 0; v < mesh.vertex_count(); ++v) {
+        const glm::vec3& p = mesh.positions[v];
+        PositionKey k{float_bits(p.x), float_bits(p.y), float_bits(p.z)};
+        auto [it, inserted] = index.emplace(k, uint32_t(index.size()));
+        s.weld[v] = it->second;
+    }
+    s.base_vertex_count = uint32_t(index.size());
+    const uint32_t N = s.base_vertex_count;
+
+    // Keep non-degenerate triangles; remember the corners' uv.
+    std::vector<std::array<uint32_t, 3>> corners;  // mesh vertex of each corner
+    for (size_t t = 0; t < mesh.triangle_count(); ++t) {
+        std::array<uint32_t, 3> c = {mesh.indices[3 * t], mesh.indices[3 * t + 1], mesh.indices[3 * t + 2]};
+        std::array<uint32_t, 3> w = {s.weld[c[0]], s.weld[c[1]], s.weld[c[2]]};
+        glm::dvec3 a = mesh.positions[c[0]], b = mesh.positions[c[1]], d = mesh.positions[c[2]];
+        double area2 = glm::length(glm::cross(b - a, d - a));
+        double scale = glm::dot(b - a, b - a) + glm::dot(d - a, d - a);
+        if (w[0] == w[1] || w[1] == w[2] || w[0] == w[2] || !(area2 > 1e-12 * scale)) {
+            ++s.stats.degenerate_dropped;
+            continue;
+        }
+        corners.push_back(c);
+        s.base_triangles.push_back(w);
+    }
+    if (s.base_triangles.empty())
+        throw Error("shell", "the mesh has no usable triangle (" + std::to_string(s.stats.degenerate_dropped) +
+                                 " degenerate)");
+    s.stats.triangles = s.base_triangles.size();
+    if (s.stats.degenerate_dropped)
+        s.warnings.push_back("dropped " + std::to_string(s.stats.degenerate_dropped) + " degenerate triangles");
+
+    // Conforming split (Dompierre et al. 1999): i < j < k, tets (i,j,k,k'), (i,j,j',k'), (i,i',j',k').
+    const glm::vec2 tile = options.tiling;
+    for (size_t t = 0; t < s.base_triangles.size(); ++t) {
+        std::array<uint32_t, 3> w = s.base_triangles[t];
+        std::array<uint32_t, 3> c = corners[t];
+        bool odd = false;  // parity of the sort: an odd permutation mirrors the mesh's winding
+        for (int pass = 0; pass < 2; ++pass)
+            for (int q = 0; q < 2 - pass; ++q)
+                if (w[q] > w[q + 1]) std::swap(w[q], w[q + 1]), std::swap(c[q], c[q + 1]), odd = !odd;
+        auto tex = [&](int local, float height) {
+            glm::vec2 uv = mesh.has_uv() ? mesh.uvs[c[local]] : glm::vec2(0.0f);
+            return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
+        };
+        const uint32_t i = w[0], j = w[1], k = w[2];
+        const std::array<std::array<uint32_t, 4>, 3> split = {{{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
+        const std::array<std::array<glm::vec3, 4>, 3> coords = {{{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
+                                                               {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
+                                                               {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
+        const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
+        for (int q = 0; q < 3; ++q) {
+            auto tet = split[q];
+            auto uvw = coords[q];
+            if (negative[q]) std::swap(tet[0], tet[1]), std::swap(uvw[0], uvw[1]);
+            s.tets.push_back(tet);
+            s.uvw.push_back(uvw);
+            s.prism.push_back(uint32_t(t));
+        }
+    }
+    finalize_topology(s);
+    if (s.stats.nonmanifold_faces)
+        s.warnings.push_back(std::to_string(s.stats.nonmanifold_faces) +
+                             " shell faces lie on non-manifold edges; they are treated as boundary faces");
+    s.stats.welded_vertices = N;
+    update_shell_geometry(s, mesh.positions, options);
+    return s;
+}
+
+void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& options) {
+    check_thickness(options.thickness);
+    if (mesh_positions.size() != s.weld.size())
+        throw Error("shell", "position count does not match the mesh the shell was built from");
+    std::vector<glm::vec3> base;
+    std::vector<float> h;
+    welded_inputs(s, mesh_positions, options, base, h);
+    place_vertices(s, base, h);
+    throw_if_folded(compute_planes_and_maps(s), s, options);
+}
+
+Shell make_tet_shell(const std::vector<glm::vec3>& vertices, const std::vector<std::array<uint32_t, 4>>& tets,
+                     const std::vector<std::array<glm::vec3, 4>>& uvw) {
+    Shell s;
+    s.vertices = vertices;
+    s.normals.assign(vertices.size(), glm::vec3(0.0f));
+    s.tets = tets;
+    s.uvw = uvw;
+    s.prism.resize(tets.size());
+    for (size_t t = 0; t < tets.size(); ++t) {
+        s.prism[t] = uint32_t(t);
+        for (uint32_t v : tets[t])
+            if (v >= vertices.size()) throw Error("tets", "vertex index out of range");
+        glm::dvec3 p[4];
+        for (int c = 0; c < 4; ++c) p[c] = vertices[tets[t][c]];
+        if (tet_volume(p[0], p[1], p[2], p[3]) < 0.0) std::swap(s.tets[t][0], s.tets[t][1]), std::swap(s.uvw[t][0], s.uvw[t][1]);
+    }
+    finalize_topology(s);
+    size_t bad = compute_planes_and_maps(s);
+    if (bad) throw Error("tets", std::to_string(bad) + " tets have zero volume");
+    return s;
+}
+
+ShellCheck check_shell(const Shell& s) {
+    ShellCheck r;
+    for (size_t t = 0; t < s.tets.size(); ++t) {
+        glm::dvec3 p[4];
+        for (int c = 0; c < 4; ++c) p[c] = s.vertex(uint32_t(t), c);
+        if (!(tet_volume(p[0], p[1], p[2], p[3]) > 0.0)) ++r.non_positive_volumes;
+        for (int c = 0; c < 4; ++c) {
+            glm::dvec3 m = glm::dmat3(s.maps[t].A) * p[c] + glm::dvec3(s.maps[t].b);
+            r.max_map_error = std::max(r.max_map_error, glm::length(m - glm::dvec3(s.uvw[t][c])));
+        }
+        for (int f = 0; f < 4; ++f) {
+            int32_t nb = s.neighbours[t][f];
+            if (nb < 0) {
+                ++r.boundary_faces;
+                continue;
+            }
+            int back = -1;
+            for (int g = 0; g < 4; ++g)
+                if (s.neighbours[nb][g] == int32_t(t)) back = g;
+            if (back < 0) {
+                ++r.asymmetric_neighbours;
+                continue;
+            }
+            if (int32_t(t) < nb) {
+                ++r.interior_faces;
+                if (glm::dot(s.planes[t][f].n, s.planes[nb][back].n) > -0.999f) ++r.same_side_pairs;
+            }
+        }
+    }
+    return r;
+}
+
+}  // namespace meso

@@ -1,0 +1,280 @@
+// SXMPVO (DESIGN section 4): MPVO relations across shared faces, plus exit->entry relations between
+// tets found along the pixel rays by an A-buffer of the boundary faces, then a depth-first traversal.
+#include <glm/geometric.hpp>
+#include <tbb/enumerable_thread_specific.h>
+
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <cmath>
+
+#include "core/parallel.h"
+#include "meso/error.h"
+#include "meso/visibility.h"
+#include "render/binning.h"
+
+namespace meso {
+
+SortMethod parse_sort_method(const std::string& text) {
+    if (text == "sxmpvo") return SortMethod::Sxmpvo;
+    if (text == "mpvonc") return SortMethod::Mpvonc;
+    if (text == "centroid") return SortMethod::Centroid;
+    throw Error("--sort", "unknown method '" + text + "' (valid: sxmpvo, mpvonc, centroid)");
+}
+
+const char* to_string(SortMethod m) {
+    switch (m) {
+        case SortMethod::Sxmpvo: return "sxmpvo";
+        case SortMethod::Mpvonc: return "mpvonc";
+        case SortMethod::Centroid: return "centroid";
+    }
+    return "?";
+}
+
+TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offsets, std::span<const uint32_t> targets,
+                                       std::span<const uint32_t> roots) {
+    TraversalResult r;
+    r.order.reserve(n);
+    enum : uint8_t { White, Grey, Black };
+    std::vector<uint8_t> state(n, White);
+    struct Frame {
+        uint32_t node, next;
+    };
+    std::vector<Frame> stack;
+    auto visit = [&](uint32_t root) {
+        if (state[root] != White) return;
+        state[root] = Grey;
+        stack.push_back({root, offsets[root]});
+        while (!stack.empty()) {
+            Frame& top = stack.back();
+            if (top.next < offsets[top.node + 1]) {
+                uint32_t v = targets[top.next++];
+                if (state[v] == White) {
+                    state[v] = Grey;
+                    stack.push_back({v, offsets[v]});
+                } else if (state[v] == Grey) {
+                    ++r.cycles;  // v is on the stack: the edge closes a cycle; ignore it
+                    for (size_t s = stack.size(); s-- > 0 && r.cycle_nodes.size() < kMaxCycleTets;) {
+                        r.cycle_nodes.push_back(stack[s].node);
+                        if (stack[s].node == v) break;
+                    }
+                }
+            } else {
+                state[top.node] = Black;
+                r.order.push_back(top.node);  // everything behind it is already out
+                stack.pop_back();
+            }
+        }
+    };
+    for (uint32_t root : roots) visit(root);
+    for (uint32_t v = 0; v < n; ++v) visit(v);
+    std::sort(r.cycle_nodes.begin(), r.cycle_nodes.end());
+    r.cycle_nodes.erase(std::unique(r.cycle_nodes.begin(), r.cycle_nodes.end()), r.cycle_nodes.end());
+    return r;
+}
+
+struct VisibilitySorter::Impl {
+    VisibilityOrder result;
+    std::vector<uint8_t> mpvo_mask;  // bit f: the neighbour across face f is behind this tet
+    std::vector<uint32_t> offsets, targets, indegree, roots;
+    std::vector<float> depth;
+    // A-buffer
+    struct FaceSetup {
+        glm::vec3 c0, c1, c2;  // edge normals through the eye
+        glm::vec3 n;
+        float num;             // d - n . eye
+        uint32_t tet;
+    };
+    std::vector<FaceSetup> faces;
+    TileBins bins;
+    struct Fragment {
+        uint32_t pixel;
+        float t;
+        uint32_t tet;
+        uint32_t exit;
+        bool operator<(const Fragment& o) const {
+            if (pixel != o.pixel) return pixel < o.pixel;
+            if (t != o.t) return t < o.t;
+            if (exit != o.exit) return exit > o.exit;
+            return tet < o.tet;
+        }
+    };
+    struct Scratch {
+        std::vector<Fragment> fragments;
+    };
+    tbb::enumerable_thread_specific<Scratch> scratch;
+    std::vector<std::vector<uint64_t>> tile_edges;
+    std::vector<size_t> tile_fragments;
+    std::vector<uint64_t> edges;
+
+    void compute_mpvo(const Shell& s, glm::dvec3 eye) {
+        const size_t T = s.tet_count();
+        mpvo_mask.assign(T, 0);
+        parallel_for(
+            T,
+            [&](size_t t) {
+                uint8_t mask = 0;
+                for (int f = 0; f < 4; ++f) {
+                    if (s.neighbours[t][f] < 0) continue;
+                    const Plane& p = s.planes[t][f];
+                    double ne = glm::dot(glm::dvec3(p.n), eye);
+                    double side = ne - double(p.d);
+                    double eps = 1e-6 * (std::abs(ne) + std::abs(double(p.d)) + 1e-30);
+                    // The eye inside this tet's half-space: this tet hides its neighbour.
+                    if (side < -eps) mask |= uint8_t(1u << f);
+                }
+                mpvo_mask[t] = mask;
+            },
+            1024);
+    }
+
+    void compute_abuffer(const Shell& s, const Camera& cam) {
+        const glm::vec3 e = cam.eye;
+        const size_t F = s.boundary.size();
+        faces.resize(F);
+        bin_items(bins, cam, F, nullptr, [&](size_t i, PixelRect& rect) {
+            const BoundaryFace& bf = s.boundary[i];
+            glm::vec3 p[3];
+            for (int c = 0; c < 3; ++c) p[c] = s.vertex(bf.tet, (bf.face + 1 + c) % 4);
+            glm::vec3 a = p[0] - e, b = p[1] - e, c = p[2] - e;
+            const Plane& pl = s.planes[bf.tet][bf.face];
+            faces[i] = {glm::cross(a, b), glm::cross(b, c), glm::cross(c, a), pl.n, pl.d - glm::dot(pl.n, e), bf.tet};
+            return pixel_rect(cam, p, 3, rect);
+        });
+        const int tiles = bins.tile_count();
+        tile_edges.resize(size_t(tiles));
+        tile_fragments.assign(size_t(tiles), 0);
+        parallel_for(size_t(tiles), [&](size_t tile) {
+            auto& frags = scratch.local().fragments;
+            frags.clear();
+            auto& out = tile_edges[tile];
+            out.clear();
+            const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
+            for (uint32_t k = bins.offsets[tile]; k < bins.offsets[tile + 1]; ++k) {
+                const uint32_t i = bins.items[k];
+                const FaceSetup& fs = faces[i];
+                const PixelRect& r = bins.rects[i];
+                const int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
+                const int y0 = std::max(r.y0, tr.y0), y1 = std::min(r.y1, tr.y1);
+                for (int y = y0; y <= y1; ++y)
+                    for (int x = x0; x <= x1; ++x) {
+                        const glm::vec3 d = cam.ray_dir(x, y);
+                        const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
+                        const bool inside = (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
+                        if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) continue;
+                        const float den = glm::dot(fs.n, d);
+                        if (den == 0.0f) continue;
+                        const float t = fs.num / den;
+                        if (!(t > 0.0f)) continue;  // clipped at the eye
+                        frags.push_back({uint32_t(y * cam.width + x), t, fs.tet, den > 0.0f ? 1u : 0u});
+                    }
+            }
+            tile_fragments[tile] = frags.size();
+            std::sort(frags.begin(), frags.end());
+            // Exit of A followed, strictly deeper, by entry of B: B is behind A.
+            for (size_t j = 0; j + 1 < frags.size(); ++j) {
+                const Fragment &a = frags[j], &b = frags[j + 1];
+                if (a.pixel == b.pixel && a.exit && !b.exit && b.t > a.t && a.tet != b.tet)
+                    out.push_back((uint64_t(a.tet) << 32) | b.tet);
+            }
+            std::sort(out.begin(), out.end());
+            out.erase(std::unique(out.begin(), out.end()), out.end());
+        });
+        edges.clear();
+        for (auto& te : tile_edges) edges.insert(edges.end(), te.begin(), te.end());
+        std::sort(edges.begin(), edges.end());
+        edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+        result.stats.abuffer_edges = edges.size();
+        result.stats.abuffer_fragments = 0;
+        for (size_t n : tile_fragments) result.stats.abuffer_fragments += n;
+    }
+
+    // CSR of MPVO bits plus the (sorted) A-buffer edges, and the in-degree of every tet.
+    void build_graph(const Shell& s, bool with_abuffer) {
+        const size_t T = s.tet_count();
+        offsets.assign(T + 1, 0);
+        size_t mpvo = 0;
+        for (size_t t = 0; t < T; ++t) {
+            offsets[t + 1] = uint32_t(std::popcount(mpvo_mask[t]));
+            mpvo += offsets[t + 1];
+        }
+        if (with_abuffer)
+            for (uint64_t e : edges) ++offsets[size_t(e >> 32) + 1];
+        for (size_t t = 0; t < T; ++t) offsets[t + 1] += offsets[t];
+        targets.resize(offsets[T]);
+        std::vector<uint32_t>& cursor = indegree;  // reused as a cursor, then as the in-degree
+        cursor.assign(offsets.begin(), offsets.end() - 1);
+        for (size_t t = 0; t < T; ++t)
+            for (int f = 0; f < 4; ++f)
+                if (mpvo_mask[t] & (1u << f)) targets[cursor[t]++] = uint32_t(s.neighbours[t][f]);
+        if (with_abuffer)
+            for (uint64_t e : edges) targets[cursor[size_t(e >> 32)]++] = uint32_t(e & 0xffffffffu);
+        indegree.assign(T, 0);
+        for (uint32_t v : targets) ++indegree[v];
+        result.stats.mpvo_edges = mpvo;
+    }
+
+    void centroid_depths(const Shell& s, glm::vec3 eye) {
+        depth.resize(s.tet_count());
+        parallel_for(
+            s.tet_count(),
+            [&](size_t t) {
+                glm::vec3 c = 0.25f * (s.vertex(uint32_t(t), 0) + s.vertex(uint32_t(t), 1) + s.vertex(uint32_t(t), 2) +
+                                       s.vertex(uint32_t(t), 3));
+                depth[t] = glm::dot(c - eye, c - eye);
+            },
+            1024);
+    }
+    // Indices sorted farthest first (ties by index, so the result is deterministic).
+    void farthest_first(std::vector<uint32_t>& ids) {
+        std::sort(ids.begin(), ids.end(), [&](uint32_t a, uint32_t b) {
+            return depth[a] != depth[b] ? depth[a] > depth[b] : a < b;
+        });
+    }
+};
+
+VisibilitySorter::VisibilitySorter() : impl_(std::make_unique<Impl>()) {}
+VisibilitySorter::~VisibilitySorter() = default;
+
+const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam, SortMethod method) {
+    using clock = std::chrono::steady_clock;
+    auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+    Impl& m = *impl_;
+    SortStats& st = m.result.stats;
+    st = SortStats{};
+    const size_t T = s.tet_count();
+    auto t0 = clock::now();
+    if (method == SortMethod::Centroid) {
+        m.centroid_depths(s, cam.eye);
+        m.result.back_to_front.resize(T);
+        for (size_t t = 0; t < T; ++t) m.result.back_to_front[t] = uint32_t(t);
+        m.farthest_first(m.result.back_to_front);
+        st.ms_total = st.ms_traverse = ms(t0, clock::now());
+        return m.result;
+    }
+    m.compute_mpvo(s, glm::dvec3(cam.eye));
+    auto t1 = clock::now();
+    st.ms_mpvo = ms(t0, t1);
+    const bool sx = method == SortMethod::Sxmpvo;
+    if (sx) m.compute_abuffer(s, cam);
+    auto t2 = clock::now();
+    st.ms_abuffer = ms(t1, t2);
+    m.build_graph(s, sx);
+    m.roots.clear();
+    for (size_t t = 0; t < T; ++t)
+        if (m.indegree[t] == 0) m.roots.push_back(uint32_t(t));
+    if (!sx) {
+        m.centroid_depths(s, cam.eye);
+        m.farthest_first(m.roots);
+    }
+    TraversalResult tr = traverse_back_to_front(T, m.offsets, m.targets, m.roots);
+    m.result.back_to_front = std::move(tr.order);
+    st.cycles = tr.cycles;
+    st.cycle_tets = std::move(tr.cycle_nodes);
+    auto t3 = clock::now();
+    st.ms_traverse = ms(t2, t3);
+    st.ms_total = ms(t0, t3);
+    return m.result;
+}
+
+}  // namespace meso

@@ -1,0 +1,96 @@
+// Volume storage and the mip pyramid (DESIGN section 7, paper section 5.2).
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+
+#include "meso/error.h"
+#include "meso/volume.h"
+
+namespace meso {
+
+Volume make_volume(int nx, int ny, int nz, const std::string& what) {
+    if (nx <= 0 || ny <= 0 || nz <= 0)
+        throw Error(what, "texture size must be positive, got " + std::to_string(nx) + "x" + std::to_string(ny) + "x" +
+                              std::to_string(nz));
+    const double voxels = double(nx) * double(ny) * double(nz);
+    if (voxels > double(kMaxVoxels))
+        throw Error(what, "texture of " + std::to_string(nx) + "x" + std::to_string(ny) + "x" + std::to_string(nz) +
+                              " voxels is too large (at most " + std::to_string(kMaxVoxels) + " voxels)");
+    Volume v;
+    VolumeLevel l;
+    l.nx = nx, l.ny = ny, l.nz = nz;
+    l.rgba.assign(l.voxel_count(), glm::vec4(0.0f));
+    v.levels.push_back(std::move(l));
+    return v;
+}
+
+void compute_alpha_normals(VolumeLevel& l) {
+    l.normals.assign(l.voxel_count(), glm::vec3(0.0f));
+    auto alpha = [&](int x, int y, int z) { return l.rgba[l.index(x, y, z)].w; };
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                int xm = x == 0 ? l.nx - 1 : x - 1, xp = x + 1 == l.nx ? 0 : x + 1;
+                int ym = y == 0 ? l.ny - 1 : y - 1, yp = y + 1 == l.ny ? 0 : y + 1;
+                int zm = std::max(z - 1, 0), zp = std::min(z + 1, l.nz - 1);
+                // d alpha / d(u, v, w): differences over the voxel spacing 1/n.
+                glm::vec3 g((alpha(xp, y, z) - alpha(xm, y, z)) * float(l.nx) * 0.5f,
+                            (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) * 0.5f,
+                            zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
+                float len = glm::length(g);
+                // Flat alpha (uniform media, empty space) has no surface orientation.
+                if (len > 1e-3f * float(std::max({l.nx, l.ny, l.nz}))) l.normals[l.index(x, y, z)] = -g / len;
+            }
+}
+
+namespace {
+
+// Level k+1 from level k: the two layers along w composited top over bottom with the opacity
+// equation, then the four combined columns averaged in u and v, colour weighted by opacity.
+VolumeLevel reduce(const VolumeLevel& s) {
+    VolumeLevel d;
+    d.nx = std::max(1, s.nx / 2), d.ny = std::max(1, s.ny / 2), d.nz = std::max(1, s.nz / 2);
+    const bool halve_w = s.nz > 1;
+    d.layer_length = s.layer_length * (halve_w ? 2.0f : 1.0f);
+    d.rgba.resize(d.voxel_count());
+    for (int z = 0; z < d.nz; ++z)
+        for (int y = 0; y < d.ny; ++y)
+            for (int x = 0; x < d.nx; ++x) {
+                glm::vec3 premul(0.0f), straight(0.0f);
+                float alpha = 0.0f;
+                const int cols_x = s.nx > 1 ? 2 : 1, cols_y = s.ny > 1 ? 2 : 1;
+                for (int dy = 0; dy < cols_y; ++dy)
+                    for (int dx = 0; dx < cols_x; ++dx) {
+                        int sx = 2 * x + dx, sy = 2 * y + dy;
+                        glm::vec4 c;
+                        if (halve_w) {
+                            glm::vec4 bot = s.rgba[s.index(sx, sy, 2 * z)], top = s.rgba[s.index(sx, sy, 2 * z + 1)];
+                            float a = 1.0f - (1.0f - top.w) * (1.0f - bot.w);
+                            glm::vec3 p = glm::vec3(top) * top.w + (1.0f - top.w) * bot.w * glm::vec3(bot);
+                            c = glm::vec4(a > 0.0f ? p / a : 0.5f * (glm::vec3(top) + glm::vec3(bot)), a);
+                        } else {
+                            c = s.rgba[s.index(sx, sy, z)];
+                        }
+                        premul += glm::vec3(c) * c.w;
+                        straight += glm::vec3(c);
+                        alpha += c.w;
+                    }
+                const float n = float(cols_x * cols_y);
+                d.rgba[d.index(x, y, z)] = glm::vec4(alpha > 0.0f ? premul / alpha : straight / n, alpha / n);
+            }
+    return d;
+}
+
+}  // namespace
+
+void build_mip_pyramid(Volume& v) {
+    v.levels.resize(1);
+    v.levels[0].layer_length = 1.0f;
+    compute_alpha_normals(v.levels[0]);
+    while (v.levels.back().nx > 1 || v.levels.back().ny > 1 || v.levels.back().nz > 1) {
+        v.levels.push_back(reduce(v.levels.back()));
+        compute_alpha_normals(v.levels.back());
+    }
+}
+
+}  // namespace meso
