@@ -48,6 +48,7 @@ add_library(meso
   src/mesh/mesh.cpp
   src/mesh/generators.cpp
   src/mesh/load.cpp
+  src/mesh/ply.cpp
   src/shell/shell.cpp
   src/volume/volume.cpp
   src/volume/generators.cpp

@@ -125,7 +125,12 @@ Scene build_scene(const SceneOptions& o) {
     sc.shell_options.thickness = h;
     sc.shell_options.tiling = glm::vec2(float(tiling[0]), float(tiling[1]));
     auto t0 = Clock::now();
-    sc.shell = build_shell(sc.mesh, sc.shell_options);
+    try {
+        sc.shell = build_shell(sc.mesh, sc.shell_options);
+    } catch (const Error& e) {
+        if (e.input() != "shell") throw;
+        throw Error(o.mesh + ": shell", e.problem());  // name the mesh the shell was built from
+    }
     sc.ms_shell = ms_since(t0);
     for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
     std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",

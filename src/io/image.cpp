@@ -11,7 +11,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <vector>
 
 #include "core/atomic_file.h"
@@ -20,7 +22,8 @@
 namespace meso {
 
 float linear_to_srgb(float x) {
-    x = std::clamp(x, 0.0f, 1.0f);
+    if (!(x > 0.0f)) return 0.0f;
+    if (x >= 1.0f) return 1.0f;
     return x <= 0.0031308f ? 12.92f * x : 1.055f * std::pow(x, 1.0f / 2.4f) - 0.055f;
 }
 float srgb_to_linear(float x) { return x <= 0.04045f ? x / 12.92f : std::pow((x + 0.055f) / 1.055f, 2.4f); }
@@ -73,6 +76,14 @@ Framebuffer read_image(const std::string& path) {
     if (!std::filesystem::exists(path, ec)) throw Error(path, "no such file");
     Framebuffer img;
     if (format == ImageFormat::Png) {
+        {
+            // stb_image decodes a truncated PNG without complaint: insist on the closing IEND chunk.
+            std::ifstream in(path, std::ios::binary | std::ios::ate);
+            const std::streamoff size = in.tellg();
+            char tail[8] = {};
+            if (size >= 8) in.seekg(size - 8).read(tail, 8);
+            if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0) throw Error(path, "truncated PNG (no IEND chunk)");
+        }
         int w = 0, h = 0, n = 0;
         unsigned char* data = stbi_load(path.c_str(), &w, &h, &n, 4);
         if (!data) throw Error(path, std::string("cannot read PNG: ") + stbi_failure_reason());

@@ -3,13 +3,19 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <cctype>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
 #include "meso/error.h"
+#include "mesh/ply.h"
 #include "meso/mesh.h"
 
 namespace meso {
+
+// Checks and normalises what a loader produced.
+static TriangleMesh finish_loaded(TriangleMesh out, const std::string& path);
 
 TriangleMesh load_mesh(const std::string& path) {
     namespace fs = std::filesystem;
@@ -20,6 +26,13 @@ TriangleMesh load_mesh(const std::string& path) {
         std::ifstream probe(path, std::ios::binary);
         if (!probe) throw Error(path, "cannot open for reading");
         if (fs::file_size(path, ec) == 0) throw Error(path, "file is empty");
+    }
+    TriangleMesh out;
+    std::string ext = fs::path(path).extension().string();
+    for (auto& ch : ext) ch = char(std::tolower((unsigned char)ch));
+    if (ext == ".ply") {
+        out = read_ply(path);
+        return finish_loaded(std::move(out), path);
     }
     Assimp::Importer importer;
     // Points and lines are dropped; we keep triangles only. Identical vertices are joined so that the
@@ -33,7 +46,6 @@ TriangleMesh load_mesh(const std::string& path) {
         if (why.empty()) why = "unreadable or unsupported mesh file";
         throw Error(path, why);
     }
-    TriangleMesh out;
     bool all_uv = true, all_normals = true;
     for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
         const aiMesh* mesh = scene->mMeshes[m];
@@ -60,6 +72,10 @@ TriangleMesh load_mesh(const std::string& path) {
             }
         }
     }
+    return finish_loaded(std::move(out), path);
+}
+
+static TriangleMesh finish_loaded(TriangleMesh out, const std::string& path) {
     if (out.indices.empty()) throw Error(path, "contains no triangles");
     validate(out, path);
     // Normals from the file may be zero or non-unit; recompute when any is unusable.

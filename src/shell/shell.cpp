@@ -207,6 +207,20 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     }
     s.base_vertex_count = uint32_t(index.size());
     const uint32_t N = s.base_vertex_count;
+    // Number the welded vertices in lexicographic order of position, so that the split diagonals, and
+    // with them the whole shell, do not depend on how a file happens to order its vertices.
+    {
+        std::vector<glm::vec3> pos(N);
+        for (size_t v = 0; v < mesh.vertex_count(); ++v) pos[s.weld[v]] = mesh.positions[v];
+        std::vector<uint32_t> by_position(N), rank(N);
+        for (uint32_t i = 0; i < N; ++i) by_position[i] = i;
+        std::sort(by_position.begin(), by_position.end(), [&](uint32_t a, uint32_t b) {
+            const glm::vec3 &p = pos[a], &q = pos[b];
+            return p.x != q.x ? p.x < q.x : p.y != q.y ? p.y < q.y : p.z < q.z;
+        });
+        for (uint32_t i = 0; i < N; ++i) rank[by_position[i]] = i;
+        for (auto& w : s.weld) w = rank[w];
+    }
 
     // Keep non-degenerate triangles; remember the corners' uv.
     std::vector<std::array<uint32_t, 3>> corners;  // mesh vertex of each corner

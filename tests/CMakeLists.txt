@@ -1,0 +1,19 @@
+find_package(GTest REQUIRED)
+add_executable(meso_tests
+  params_test.cpp
+  mesh_test.cpp
+  shell_test.cpp
+  volume_test.cpp
+  visibility_test.cpp
+  render_test.cpp
+  image_test.cpp
+  cli_test.cpp
+)
+target_include_directories(meso_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(meso_tests PRIVATE meso::meso GTest::gtest_main TBB::tbb meso_warnings meso_flags)
+target_compile_definitions(meso_tests PRIVATE
+  MESO_EXE="$<TARGET_FILE:meso_cli>"
+  MESO_ASSIMP_MODELS="/usr/share/assimp/models")
+add_dependencies(meso_tests meso_cli)
+include(GoogleTest)
+gtest_discover_tests(meso_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -1,0 +1,186 @@
+#include <gtest/gtest.h>
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
+#include <tbb/global_control.h>
+
+#include <cmath>
+
+#include "meso/camera.h"
+#include "meso/mesh.h"
+#include "meso/render.h"
+#include "meso/shell.h"
+#include "meso/visibility.h"
+#include "meso/volume.h"
+
+using namespace meso;
+
+namespace {
+
+struct Slab {
+    float h = 0.25f;
+    double sigma = 2.0;
+    Shell shell;
+    Volume volume;
+    Slab(double sigma_, const char* extra = "") : sigma(sigma_) {
+        ShellOptions o;
+        o.thickness = h;
+        shell = build_shell(make_plane(2.0f, 4), o);
+        TextureContext ctx;
+        ctx.thickness = h;
+        volume = make_texture("uniform:color=1,1,1:size=8:sigma=" + std::to_string(sigma) + extra, ctx);
+    }
+};
+
+Framebuffer render(const Shell& s, const Volume& v, const Camera& cam, RenderSettings st) {
+    VisibilitySorter sorter;
+    const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
+    Framebuffer fb;
+    make_cpu_renderer()->render({s, v, cam, o.back_to_front, st}, fb);
+    return fb;
+}
+
+RenderSettings unlit_settings(float unit_length, int samples) {
+    RenderSettings st;
+    st.unlit = true;
+    st.samples = samples;
+    st.base_colour = glm::vec3(0.0f);
+    st.background = glm::vec4(0, 0, 0, 1);
+    st.unit_length = unit_length;
+    return st;
+}
+
+// Views of the slab at angles from its normal; eye off every symmetry plane.
+std::vector<Camera> slab_views() {
+    std::vector<Camera> cams;
+    for (float deg : {5.0f, 30.0f, 55.0f, 72.0f}) {
+        float a = glm::radians(deg);
+        glm::vec3 eye = 3.0f * glm::vec3(std::sin(a) * 0.8f, std::cos(a), std::sin(a) * 0.6f);
+        cams.push_back(Camera::look_at(eye, {0.05f, 0, -0.03f}, {0, 1, 0}, 35.0f, 96, 96));
+    }
+    return cams;
+}
+
+// Beer-Lambert: the pixel's colour is 1 - exp(-sigma L), L the path between the planes y = h and y = 0.
+size_t expect_beer_lambert(const Framebuffer& fb, const Camera& cam, float h, double sigma) {
+    size_t checked = 0;
+    for (int y = 0; y < fb.height; ++y)
+        for (int x = 0; x < fb.width; ++x) {
+            glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+            double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
+            glm::dvec3 a = e + t_top * d, b = e + t_base * d;
+            const double m = 0.9;
+            if (!(std::abs(a.x) < m && std::abs(a.z) < m && std::abs(b.x) < m && std::abs(b.z) < m)) continue;
+            double expected = 1.0 - std::exp(-sigma * (t_base - t_top));
+            EXPECT_NEAR(fb.at(x, y).x, expected, 1.0 / 255.0) << "pixel " << x << "," << y;
+            ++checked;
+        }
+    return checked;
+}
+
+}  // namespace
+
+TEST(Integration, UniformSlabMatchesBeerLambertAtSeveralAngles) {
+    Slab slab(2.0);
+    for (const Camera& cam : slab_views()) {
+        Framebuffer fb = render(slab.shell, slab.volume, cam, unlit_settings(slab.h / 8, 10));
+        EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u);
+    }
+}
+
+TEST(Integration, UniformMediumIsInvariantToTheSampleCount) {
+    Slab slab(3.0);
+    Camera cam = slab_views()[2];
+    Framebuffer a = render(slab.shell, slab.volume, cam, unlit_settings(slab.h / 8, 4));
+    Framebuffer b = render(slab.shell, slab.volume, cam, unlit_settings(slab.h / 8, 64));
+    expect_beer_lambert(a, cam, slab.h, slab.sigma);
+    float max_diff = 0;
+    for (size_t i = 0; i < a.pixels.size(); ++i) max_diff = std::max(max_diff, std::abs(a.pixels[i].x - b.pixels[i].x));
+    EXPECT_LT(max_diff, 1.0f / 255.0f);
+}
+
+TEST(Integration, EveryMipLevelGivesTheSameTransmittance) {
+    Slab slab(2.5);
+    ASSERT_EQ(slab.volume.level_count(), 4);
+    Camera cam = slab_views()[1];
+    for (int k = 0; k < slab.volume.level_count(); ++k) {
+        RenderSettings st = unlit_settings(slab.h / 8, 7);
+        st.mip_level = k;
+        EXPECT_GT(expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma), 2000u)
+            << "level " << k;
+    }
+}
+
+TEST(Integration, OpaqueModeMatchesTheSortedPipelineOnAnOpaqueMedium) {
+    Slab slab(1e6);  // a_t = 1: the first sample stops every ray
+    Camera cam = slab_views()[1];
+    RenderSettings st = unlit_settings(slab.h / 8, 8);
+    Framebuffer sorted = render(slab.shell, slab.volume, cam, st);
+    st.opaque = true;
+    Framebuffer opaque = render(slab.shell, slab.volume, cam, st);
+    size_t hit = 0;
+    for (size_t i = 0; i < sorted.pixels.size(); ++i) {
+        EXPECT_NEAR(sorted.pixels[i].x, opaque.pixels[i].x, 1e-4f);
+        hit += opaque.pixels[i].x > 0.99f;
+    }
+    EXPECT_GT(hit, 2000u);
+}
+
+TEST(Shading, BaseSurfaceFollowsLambertsCosine) {
+    Slab slab(0.0);  // an empty shell: only the base surface shows
+    Camera cam = Camera::look_at({0.3f, 3, 0.2f}, {0, 0, 0}, {0, 1, 0}, 20.0f, 32, 32);
+    for (float deg : {0.0f, 60.0f}) {
+        RenderSettings st;
+        st.unit_length = slab.h / 8;
+        st.ambient = glm::vec3(0.0f);
+        st.specular = 0.0f;
+        st.base_colour = glm::vec3(0.8f, 0.5f, 0.2f);
+        st.background = glm::vec4(0, 0, 0, 1);
+        Light l;
+        l.vector = glm::vec3(std::sin(glm::radians(deg)), std::cos(glm::radians(deg)), 0.0f);
+        st.lights = {l};
+        Framebuffer fb = render(slab.shell, slab.volume, cam, st);
+        const float c = std::cos(glm::radians(deg));
+        EXPECT_NEAR(fb.at(16, 16).x, 0.8f * c, 1e-4f);
+        EXPECT_NEAR(fb.at(16, 16).z, 0.2f * c, 1e-4f);
+    }
+}
+
+TEST(Render, SameImageWhateverTheThreadCount) {
+    ShellOptions o;
+    o.thickness = 0.15f;
+    o.tiling = {4, 2};
+    Shell s = build_shell(make_uv_sphere(1.0f, 24, 12), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    Volume v = make_texture("fur:res=32:depth=16", ctx);
+    Camera cam = Camera::look_at({0.5f, 0.8f, 3.0f}, {0, 0, 0}, {0, 1, 0}, 40.0f, 100, 90);
+    RenderSettings st;
+    st.unit_length = o.thickness / 16;
+    st.lights = {Light{}};
+    Framebuffer one, two;
+    {
+        tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+        one = render(s, v, cam, st);
+    }
+    {
+        tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+        two = render(s, v, cam, st);
+    }
+    ASSERT_EQ(one.pixels.size(), two.pixels.size());
+    EXPECT_TRUE(one.pixels == two.pixels);
+}
+
+TEST(Render, TransparentBackgroundGivesAlphaOneMinusTransmittance) {
+    Slab slab(2.0);
+    Camera cam = slab_views()[0];
+    RenderSettings st = unlit_settings(slab.h / 8, 10);
+    st.draw_base = false;
+    st.background = glm::vec4(0.0f);
+    Framebuffer fb = render(slab.shell, slab.volume, cam, st);
+    // Through the slab without a base: the path is the slab's full height over the view's cosine.
+    const int x = 48, y = 48;
+    glm::dvec3 d(cam.ray_dir(x, y));
+    double expected = 1.0 - std::exp(-slab.sigma * slab.h / std::abs(d.y));
+    EXPECT_NEAR(fb.at(x, y).w, expected, 1.0 / 255.0);
+    EXPECT_EQ(fb.at(0, 0).w, 0.0f);
+}

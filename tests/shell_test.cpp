@@ -1,0 +1,153 @@
+#include <gtest/gtest.h>
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <map>
+
+#include "meso/error.h"
+#include "meso/mesh.h"
+#include "meso/shell.h"
+#include "test_util.h"
+
+using namespace meso;
+
+namespace {
+
+Shell shell_of(const TriangleMesh& m, float h, glm::vec2 tiling = {1, 1}) {
+    ShellOptions o;
+    o.thickness = h;
+    o.tiling = tiling;
+    return build_shell(m, o);
+}
+
+void expect_conforming(const Shell& s, size_t boundary_expected) {
+    ShellCheck c = check_shell(s);
+    EXPECT_EQ(c.asymmetric_neighbours, 0u);
+    EXPECT_EQ(c.same_side_pairs, 0u);
+    EXPECT_EQ(c.non_positive_volumes, 0u);
+    EXPECT_EQ(c.boundary_faces, boundary_expected);
+    EXPECT_EQ(2 * c.interior_faces + c.boundary_faces, 4 * s.tet_count());
+    EXPECT_LT(c.max_map_error, 1e-4);
+    EXPECT_EQ(s.stats.nonmanifold_faces, 0u);
+}
+
+}  // namespace
+
+TEST(Shell, ClosedMeshesGiveExactlyTwoBoundaryFacesPerTriangle) {
+    for (const TriangleMesh& m : {make_uv_sphere(1.0f, 32, 16), make_icosphere(1.0f, 2), make_torus(1.0f, 0.35f, 24, 12)}) {
+        Shell s = shell_of(m, 0.05f, {8, 4});
+        EXPECT_EQ(s.tet_count(), 3 * s.stats.triangles);
+        expect_conforming(s, 2 * s.stats.triangles);
+        size_t inner = 0, outer = 0;
+        for (auto& b : s.boundary) inner += b.kind == FaceKind::Inner, outer += b.kind == FaceKind::Outer;
+        EXPECT_EQ(inner, s.stats.triangles);
+        EXPECT_EQ(outer, s.stats.triangles);
+    }
+}
+
+TEST(Shell, OpenPlaneHasSideWallsOnItsBorder) {
+    Shell s = shell_of(make_plane(2.0f, 4), 0.1f);
+    // 32 triangles: 32 inner + 32 outer faces, and 16 border edges each closed by a quad of 2 triangles.
+    expect_conforming(s, 32 + 32 + 2 * 16);
+    size_t side = 0;
+    for (auto& b : s.boundary) side += b.kind == FaceKind::Side;
+    EXPECT_EQ(side, 32u);
+}
+
+TEST(Shell, MapSendsEveryTetVertexToItsUvw) {
+    Shell s = shell_of(make_torus(1.0f, 0.3f, 16, 8), 0.1f, {3, 2});
+    EXPECT_LT(check_shell(s).max_map_error, 1e-4);
+    for (size_t t = 0; t < s.tet_count(); ++t)
+        for (int c = 0; c < 4; ++c) EXPECT_EQ(s.uvw[t][c].z, s.tets[t][c] >= s.base_vertex_count ? 1.0f : 0.0f);
+}
+
+TEST(Shell, SeamDuplicatesInAFileGiveTheSameShellAsTheWeldedMesh) {
+    test::TempDir dir;
+    TriangleMesh sphere = make_uv_sphere(1.0f, 24, 12);  // seam and pole vertices duplicated
+    save_obj(sphere, dir / "sphere.obj");
+    TriangleMesh loaded = load_mesh(dir / "sphere.obj");
+    Shell from_file = shell_of(loaded, 0.05f);
+    // The welded mesh: one vertex per position, in order of first appearance, no uv.
+    Shell ref = shell_of(sphere, 0.05f);
+    TriangleMesh welded;
+    welded.positions.resize(ref.base_vertex_count);
+    for (size_t v = 0; v < sphere.vertex_count(); ++v) welded.positions[ref.weld[v]] = sphere.positions[v];
+    for (uint32_t i : sphere.indices) welded.indices.push_back(ref.weld[i]);
+    Shell from_welded = shell_of(welded, 0.05f);
+    EXPECT_GT(loaded.vertex_count(), from_welded.base_vertex_count);
+    ASSERT_EQ(from_file.tet_count(), from_welded.tet_count());
+    expect_conforming(from_file, 2 * from_file.stats.triangles);
+    // The same tets: welded vertices are numbered by position, so the file's own vertex order (and its
+    // seam duplicates) change nothing. Positions agree to the OBJ parser's rounding.
+    EXPECT_EQ(from_file.tets, from_welded.tets);
+    for (size_t v = 0; v < from_file.vertices.size(); ++v)
+        EXPECT_LT(glm::length(from_file.vertices[v] - from_welded.vertices[v]), 1e-6f);
+}
+
+TEST(Shell, CreaseNormalsAreSharedSoTheShellStaysClosed) {
+    // A cube with split normals (24 vertices): welding must give one offset normal per corner.
+    TriangleMesh cube = load_mesh(std::string(test::models()) + "/PLY/cube.ply");
+    Shell s = shell_of(cube, 0.1f);
+    EXPECT_EQ(s.base_vertex_count, 8u);
+    expect_conforming(s, 2 * s.stats.triangles);
+}
+
+TEST(Shell, TooThickShellIsReportedAsFolded) {
+    try {
+        shell_of(make_torus(1.0f, 0.2f, 32, 12), 1.0f);
+        FAIL() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), "shell");
+        EXPECT_NE(e.problem().find("folded"), std::string::npos);
+    }
+}
+
+TEST(Shell, NonManifoldEdgesBecomeBoundaryFacesWithAWarning) {
+    TriangleMesh fin;  // three triangles on one edge
+    fin.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}};
+    fin.indices = {0, 1, 2, 1, 0, 3, 0, 1, 4};
+    Shell s = shell_of(fin, 0.01f);
+    EXPECT_GT(s.stats.nonmanifold_faces, 0u);
+    EXPECT_FALSE(s.warnings.empty());
+    ShellCheck c = check_shell(s);
+    EXPECT_EQ(c.asymmetric_neighbours, 0u);
+    EXPECT_EQ(c.non_positive_volumes, 0u);
+}
+
+TEST(Shell, DegenerateTrianglesAreDroppedAndCounted) {
+    TriangleMesh m = make_plane(1.0f, 1);
+    m.positions.push_back({5, 0, 0});
+    m.positions.push_back({6, 0, 0});
+    m.positions.push_back({7, 0, 0});  // collinear
+    m.indices.insert(m.indices.end(), {4, 5, 6, 0, 0, 1});
+    Shell s = shell_of(m, 0.1f);
+    EXPECT_EQ(s.stats.degenerate_dropped, 2u);
+    EXPECT_EQ(s.stats.triangles, 2u);
+    EXPECT_FALSE(s.warnings.empty());
+}
+
+TEST(Shell, RejectsBadThicknessAndMeshesWithoutTriangles) {
+    EXPECT_THROW(shell_of(make_plane(1.0f, 1), 0.0f), Error);
+    EXPECT_THROW(shell_of(make_plane(1.0f, 1), -1.0f), Error);
+    EXPECT_THROW(shell_of(make_plane(1.0f, 1), NAN), Error);
+    TriangleMesh flat;
+    flat.positions = {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};
+    flat.indices = {0, 1, 2};
+    EXPECT_THROW(shell_of(flat, 0.1f), Error);
+}
+
+TEST(Shell, GeometryUpdateKeepsTopologyAndMatchesARebuild) {
+    TriangleMesh m = make_icosphere(1.0f, 2);
+    ShellOptions o;
+    o.thickness = 0.1f;
+    Shell s = build_shell(m, o);
+    auto tets = s.tets;
+    TriangleMesh moved = m;
+    for (auto& p : moved.positions) p = glm::vec3(2.0f * p.x, p.y, p.z + 0.5f);
+    update_shell_geometry(s, moved.positions, o);
+    Shell rebuilt = build_shell(moved, o);
+    EXPECT_EQ(s.tets, tets);
+    ASSERT_EQ(s.vertices.size(), rebuilt.vertices.size());
+    for (size_t v = 0; v < s.vertices.size(); ++v) EXPECT_LT(glm::length(s.vertices[v] - rebuilt.vertices[v]), 1e-6f);
+    expect_conforming(s, 2 * s.stats.triangles);
+}

@@ -1,0 +1,173 @@
+#include <gtest/gtest.h>
+#include <glm/geometric.hpp>
+#include <glm/gtc/constants.hpp>
+
+#include <algorithm>
+#include <random>
+
+#include "meso/camera.h"
+#include "meso/mesh.h"
+#include "meso/shell.h"
+#include "meso/visibility.h"
+
+using namespace meso;
+
+namespace {
+
+Shell shell_of(const TriangleMesh& m, float h) {
+    ShellOptions o;
+    o.thickness = h;
+    return build_shell(m, o);
+}
+
+glm::vec3 random_unit(std::mt19937& rng) {
+    std::normal_distribution<float> n(0.0f, 1.0f);
+    glm::vec3 v(n(rng), n(rng), n(rng));
+    return glm::normalize(v);
+}
+
+// 50 views of a shell around the unit sphere or the torus: far, close-up, and from inside the shell.
+std::vector<Camera> views(bool torus, float h, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    std::vector<Camera> cams;
+    auto surface_point = [&](glm::vec3& normal) {
+        if (!torus) {
+            normal = random_unit(rng);
+            return normal;
+        }
+        float a = glm::two_pi<float>() * u(rng), b = glm::two_pi<float>() * u(rng);
+        glm::vec3 ring(std::cos(a), 0.0f, std::sin(a));
+        normal = std::cos(b) * ring + glm::vec3(0, std::sin(b), 0);
+        return ring + 0.35f * normal;
+    };
+    for (int i = 0; i < 50; ++i) {
+        glm::vec3 n;
+        glm::vec3 p = surface_point(n);
+        glm::vec3 eye, target;
+        switch (i % 3) {
+            case 0:  // far
+                eye = (2.0f + 3.0f * u(rng)) * random_unit(rng);
+                target = 0.3f * random_unit(rng);
+                break;
+            case 1:  // close-up, just outside the shell, looking along the surface
+                eye = p + (h * (1.2f + 3.0f * u(rng))) * n;
+                target = p + 0.3f * random_unit(rng);
+                break;
+            default:  // inside the shell
+                eye = p + (h * (0.1f + 0.8f * u(rng))) * n;
+                target = eye + random_unit(rng);
+                break;
+        }
+        glm::vec3 up = std::abs(glm::dot(glm::normalize(target - eye), glm::vec3(0, 1, 0))) > 0.95f ? glm::vec3(1, 0, 0)
+                                                                                                 : glm::vec3(0, 1, 0);
+        cams.push_back(Camera::look_at(eye, target, up, 40.0f + 30.0f * u(rng), 96, 80));
+    }
+    return cams;
+}
+
+void expect_exact_on_all_views(const Shell& s, bool torus, float h) {
+    VisibilitySorter sorter;
+    size_t covered = 0, centroid_violations = 0, views_with_centroid_errors = 0;
+    int v = 0;
+    for (const Camera& cam : views(torus, h, torus ? 7u : 3u)) {
+        const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
+        ASSERT_EQ(o.back_to_front.size(), s.tet_count());
+        OrderCheck c = check_order(s, cam, o.back_to_front);
+        EXPECT_EQ(c.violating_pixels, 0u) << "view " << v << " eye " << cam.eye.x << "," << cam.eye.y << "," << cam.eye.z;
+        EXPECT_EQ(c.overlap_pixels, 0u) << "view " << v;
+        EXPECT_EQ(o.stats.cycles, 0u) << "view " << v;
+        covered += c.covered_pixels;
+        OrderCheck cc = check_order(s, cam, sorter.sort(s, cam, SortMethod::Centroid).back_to_front);
+        centroid_violations += cc.violating_pixels;
+        views_with_centroid_errors += cc.violating_pixels > 0;
+        ++v;
+    }
+    EXPECT_GT(covered, 50u * 96u * 80u / 4u);
+    // The oracle can fail: the centroid sort is wrong on thin shells.
+    EXPECT_GT(views_with_centroid_errors, 25u);
+    EXPECT_GT(centroid_violations, covered / 20);
+}
+
+}  // namespace
+
+TEST(Sxmpvo, NoOrderViolationsOnSphereShellFrom50Views) {
+    expect_exact_on_all_views(shell_of(make_uv_sphere(1.0f, 32, 16), 0.08f), false, 0.08f);
+}
+
+TEST(Sxmpvo, NoOrderViolationsOnTorusShellFrom50Views) {
+    expect_exact_on_all_views(shell_of(make_torus(1.0f, 0.35f, 32, 16), 0.06f), true, 0.06f);
+}
+
+TEST(Sxmpvo, MpvoncIsBetterThanCentroidButNotExact) {
+    Shell s = shell_of(make_uv_sphere(1.0f, 48, 24), 0.05f);
+    Camera cam = Camera::look_at({0.4f, 0.9f, 2.6f}, {0, 0, 0}, {0, 1, 0}, 40.0f, 256, 256);
+    VisibilitySorter sorter;
+    size_t sx = check_order(s, cam, sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front).violating_pixels;
+    size_t nc = check_order(s, cam, sorter.sort(s, cam, SortMethod::Mpvonc).back_to_front).violating_pixels;
+    size_t ce = check_order(s, cam, sorter.sort(s, cam, SortMethod::Centroid).back_to_front).violating_pixels;
+    EXPECT_EQ(sx, 0u);
+    EXPECT_LT(nc, ce);
+    EXPECT_GT(ce, 0u);
+}
+
+TEST(Sxmpvo, CyclicConfigurationIsReportedAndEveryTetEmittedOnce) {
+    // Three sticks on the edges of a triangle, each rising from its start to its end, so that each one
+    // lies over the next where they cross: seen from above, 0 over 1 over 2 over 0.
+    std::vector<glm::vec3> v;
+    std::vector<std::array<uint32_t, 4>> tets;
+    std::vector<std::array<glm::vec3, 4>> uvw;
+    glm::vec3 P[3];
+    for (int i = 0; i < 3; ++i) {
+        float a = glm::two_pi<float>() * float(i) / 3.0f;
+        P[i] = glm::vec3(std::cos(a), std::sin(a), 0.0f);
+    }
+    for (int i = 0; i < 3; ++i) {
+        glm::vec3 dir = P[(i + 1) % 3] - P[i];
+        glm::vec3 start = P[i] - 0.35f * dir, end = P[(i + 1) % 3] + 0.35f * dir;
+        glm::vec3 perp = 0.12f * glm::normalize(glm::vec3(-dir.y, dir.x, 0.0f));
+        uint32_t b = uint32_t(v.size());
+        v.push_back(start + perp + glm::vec3(0, 0, 0.0f));
+        v.push_back(start - perp + glm::vec3(0, 0, 0.0f));
+        v.push_back(end + perp + glm::vec3(0, 0, 1.05f));
+        v.push_back(end - perp + glm::vec3(0, 0, 0.95f));
+        tets.push_back({b, b + 1, b + 2, b + 3});
+        uvw.push_back({glm::vec3(0), glm::vec3(0), glm::vec3(0), glm::vec3(0)});
+    }
+    Shell s = make_tet_shell(v, tets, uvw);
+    EXPECT_EQ(s.boundary.size(), 12u);
+    Camera cam = Camera::look_at({0, 0, 8}, {0, 0, 0}, {0, 1, 0}, 30.0f, 128, 128);
+    VisibilitySorter sorter;
+    const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
+    EXPECT_EQ(o.stats.abuffer_edges, 3u);
+    EXPECT_EQ(o.stats.cycles, 1u);
+    EXPECT_EQ(o.stats.cycle_tets, (std::vector<uint32_t>{0, 1, 2}));
+    std::vector<uint32_t> sorted = o.back_to_front;
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_EQ(sorted, (std::vector<uint32_t>{0, 1, 2}));
+    // No order can be right here, and the oracle sees it.
+    EXPECT_GT(check_order(s, cam, o.back_to_front).violating_pixels, 0u);
+}
+
+TEST(Traversal, EmitsEachNodeAfterEverythingBehindIt) {
+    // Edges u -> v (v behind u): 0->1, 0->2, 1->3, 2->3, 4->0.
+    std::vector<uint32_t> offsets = {0, 2, 3, 4, 4, 5}, targets = {1, 2, 3, 3, 0};
+    TraversalResult r = traverse_back_to_front(5, offsets, targets, std::vector<uint32_t>{4});
+    ASSERT_EQ(r.order.size(), 5u);
+    std::vector<size_t> pos(5);
+    for (size_t i = 0; i < 5; ++i) pos[r.order[i]] = i;
+    for (uint32_t u = 0; u < 5; ++u)
+        for (uint32_t e = offsets[u]; e < offsets[u + 1]; ++e) EXPECT_LT(pos[targets[e]], pos[u]);
+    EXPECT_EQ(r.cycles, 0u);
+}
+
+TEST(Traversal, CycleIsCountedAndEveryNodeStillEmittedOnce) {
+    // 0->1->2->0, and 3 unconnected: no node is free of predecessors in the cycle.
+    std::vector<uint32_t> offsets = {0, 1, 2, 3, 3}, targets = {1, 2, 0};
+    TraversalResult r = traverse_back_to_front(4, offsets, targets, {});
+    std::vector<uint32_t> sorted = r.order;
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_EQ(sorted, (std::vector<uint32_t>{0, 1, 2, 3}));
+    EXPECT_EQ(r.cycles, 1u);
+    EXPECT_EQ(r.cycle_nodes, (std::vector<uint32_t>{0, 1, 2}));
+}

@@ -1,0 +1,121 @@
+#include <gtest/gtest.h>
+#include <glm/geometric.hpp>
+
+#include <cmath>
+
+#include "meso/error.h"
+#include "meso/volume.h"
+
+using namespace meso;
+
+namespace {
+// A 2x2x2 block; (x, y) columns, z = 0 bottom, z = 1 top.
+Volume block(glm::vec4 bottom[4], glm::vec4 top[4]) {
+    Volume v = make_volume(2, 2, 2, "block");
+    for (int c = 0; c < 4; ++c) {
+        v.levels[0].rgba[v.levels[0].index(c % 2, c / 2, 0)] = bottom[c];
+        v.levels[0].rgba[v.levels[0].index(c % 2, c / 2, 1)] = top[c];
+    }
+    build_mip_pyramid(v);
+    return v;
+}
+void expect_vec4_near(glm::vec4 a, glm::vec4 b, float eps) {
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(a[i], b[i], eps) << "component " << i;
+}
+}  // namespace
+
+TEST(MipFilter, CombinesLayersTopOverBottomThenAveragesColumns) {
+    glm::vec4 red(1, 0, 0, 0.5f), blue(0, 0, 1, 0.5f);
+    glm::vec4 bottom[4] = {blue, blue, blue, blue}, top[4] = {red, red, red, red};
+    Volume v = block(bottom, top);
+    ASSERT_EQ(v.level_count(), 2);
+    const VolumeLevel& l1 = v.levels[1];
+    EXPECT_EQ(l1.nx * l1.ny * l1.nz, 1);
+    EXPECT_FLOAT_EQ(l1.layer_length, 2.0f);
+    // a = 1 - (1 - 0.5)(1 - 0.5); premultiplied colour 0.5 red + 0.5 * 0.5 blue, over a = 0.75.
+    expect_vec4_near(l1.rgba[0], glm::vec4(0.5f / 0.75f, 0, 0.25f / 0.75f, 0.75f), 1e-6f);
+}
+
+TEST(MipFilter, AveragesOpaqueAndEmptyColumnsIntoSemiTransparency) {
+    glm::vec4 empty(0.3f, 0.3f, 0.3f, 0), green(0, 1, 0, 1);
+    glm::vec4 bottom[4] = {green, empty, empty, empty}, top[4] = {empty, empty, empty, empty};
+    Volume v = block(bottom, top);
+    // One opaque column of four: alpha 1/4, colour weighted by opacity is pure green.
+    expect_vec4_near(v.levels[1].rgba[0], glm::vec4(0, 1, 0, 0.25f), 1e-6f);
+    // A top layer that is opaque hides the bottom's colour.
+    glm::vec4 white(1, 1, 1, 1);
+    glm::vec4 b2[4] = {green, green, green, green}, t2[4] = {white, white, white, white};
+    expect_vec4_near(block(b2, t2).levels[1].rgba[0], glm::vec4(1, 1, 1, 1), 1e-6f);
+    // Nothing at all stays transparent.
+    glm::vec4 b3[4] = {empty, empty, empty, empty};
+    EXPECT_FLOAT_EQ(block(b3, b3).levels[1].rgba[0].w, 0.0f);
+}
+
+TEST(MipFilter, UniformMediumKeepsItsExtinctionAtEveryLevel) {
+    TextureContext ctx;
+    ctx.thickness = 0.4f;
+    Volume v = make_texture("uniform:sigma=2:size=16", ctx);
+    const double a0 = v.levels[0].rgba[0].w;
+    EXPECT_NEAR(a0, 1.0 - std::exp(-2.0 * 0.4 / 16), 1e-7);
+    ASSERT_EQ(v.level_count(), 5);
+    for (int k = 0; k < v.level_count(); ++k) {
+        const VolumeLevel& l = v.levels[size_t(k)];
+        // L_k = 2^k L0: alpha at level k is 1 - (1 - a0)^(2^k).
+        EXPECT_FLOAT_EQ(l.layer_length, float(1 << k));
+        for (const auto& t : l.rgba) EXPECT_NEAR(t.w, 1.0 - std::pow(1.0 - a0, double(1 << k)), 1e-5);
+    }
+}
+
+TEST(VolumeSampling, WrapsInUvAndClampsInW) {
+    Volume v = make_volume(4, 2, 2, "t");
+    VolumeLevel& l = v.levels[0];
+    for (int z = 0; z < 2; ++z)
+        for (int y = 0; y < 2; ++y)
+            for (int x = 0; x < 4; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(float(x), float(y), float(z), 1);
+    // Halfway between the last and first columns (u = 0): the mean of x = 3 and x = 0.
+    EXPECT_NEAR(sample_rgba(l, {0.0f, 0.25f, 0.25f}).x, 1.5f, 1e-6f);
+    EXPECT_NEAR(sample_rgba(l, {1.0f, 0.25f, 0.25f}).x, 1.5f, 1e-6f);
+    EXPECT_NEAR(sample_rgba(l, {-3.0f, 0.25f, 0.25f}).x, 1.5f, 1e-6f);
+    EXPECT_NEAR(sample_rgba(l, {0.375f, 0.25f, 0.25f}).x, 1.0f, 1e-6f);  // a voxel centre
+    // w clamps: below the first centre and above the last there is no blending with the other side.
+    EXPECT_NEAR(sample_rgba(l, {0.375f, 0.25f, 0.0f}).z, 0.0f, 1e-6f);
+    EXPECT_NEAR(sample_rgba(l, {0.375f, 0.25f, 1.0f}).z, 1.0f, 1e-6f);
+    EXPECT_NEAR(sample_rgba(l, {0.375f, 0.25f, 0.5f}).z, 0.5f, 1e-6f);
+}
+
+TEST(VolumeNormals, PointOutOfDenseMatter) {
+    Volume v = make_volume(4, 4, 8, "slab");
+    VolumeLevel& l = v.levels[0];
+    for (int z = 0; z < 4; ++z)  // dense below w = 0.5
+        for (int y = 0; y < 4; ++y)
+            for (int x = 0; x < 4; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(1, 1, 1, 1);
+    compute_alpha_normals(l);
+    EXPECT_NEAR(glm::dot(l.normals[l.index(1, 2, 3)], glm::vec3(0, 0, 1)), 1.0f, 1e-6f);
+    EXPECT_EQ(l.normals[l.index(1, 2, 0)], glm::vec3(0.0f));  // flat inside: no orientation
+}
+
+TEST(TextureGenerators, DeterministicForASpecAndSeedSensitive) {
+    TextureContext ctx;
+    Volume a = make_texture("fur:res=32:depth=16:seed=3", ctx), b = make_texture("fur:res=32:depth=16:seed=3", ctx);
+    Volume c = make_texture("fur:res=32:depth=16:seed=4", ctx);
+    EXPECT_EQ(a.base().nx, 32);
+    EXPECT_EQ(a.base().nz, 16);
+    EXPECT_TRUE(a.base().rgba == b.base().rgba);
+    EXPECT_FALSE(a.base().rgba == c.base().rgba);
+    double covered = 0;
+    for (int y = 0; y < 32; ++y)
+        for (int x = 0; x < 32; ++x) covered += a.base().rgba[a.base().index(x, y, 0)].w > 0;
+    for (const auto& t : a.base().rgba)
+        for (int i = 0; i < 4; ++i) ASSERT_TRUE(t[i] >= 0.0f && t[i] <= 1.0f);
+    // Roots cover roughly `density` (0.3) of the base layer.
+    EXPECT_GT(covered / 1024.0, 0.15);
+    EXPECT_LT(covered / 1024.0, 0.6);
+}
+
+TEST(TextureGenerators, RefuseAbsurdSizesAndUnknownNames) {
+    TextureContext ctx;
+    EXPECT_THROW(make_texture("fur:res=100000:depth=100000", ctx), Error);
+    EXPECT_THROW(make_volume(100000, 100000, 100000, "x"), Error);
+    EXPECT_THROW(make_texture("clouds", ctx), Error);
+    EXPECT_THROW(make_texture("fur:hair=2", ctx), Error);
+}
