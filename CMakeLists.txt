@@ -11,7 +11,7 @@ endif()
 
 option(MESO_BUILD_TESTS "Build the test suite" ON)
 option(MESO_BUILD_BENCH "Build the Google Benchmark binary" ON)
-option(MESO_NATIVE "Optimise for the building machine (-march=native)" OFF)
+option(MESO_NATIVE "Optimise for the building machine (-march=native); turn off for portable binaries" ON)
 option(MESO_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
 
 find_program(MESO_CCACHE ccache)

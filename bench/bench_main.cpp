@@ -40,8 +40,8 @@ void BM_Sort(benchmark::State& state, SortMethod method) {
 void BM_RenderDefaultScene(benchmark::State& state) {
     // The scene `meso render` draws with no arguments.
     ShellOptions o;
-    o.thickness = 0.08f;
-    o.tiling = {8, 4};
+    o.thickness = 0.12f;
+    o.tiling = {12, 6};
     TriangleMesh mesh = make_uv_sphere(1.0f, 96, 48);
     Shell s = build_shell(mesh, o);
     TextureContext ctx;

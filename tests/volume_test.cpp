@@ -96,8 +96,8 @@ TEST(VolumeNormals, PointOutOfDenseMatter) {
 
 TEST(TextureGenerators, DeterministicForASpecAndSeedSensitive) {
     TextureContext ctx;
-    Volume a = make_texture("fur:res=32:depth=16:seed=3", ctx), b = make_texture("fur:res=32:depth=16:seed=3", ctx);
-    Volume c = make_texture("fur:res=32:depth=16:seed=4", ctx);
+    Volume a = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx), b = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx);
+    Volume c = make_texture("fur:res=32:depth=16:density=0.3:seed=4", ctx);
     EXPECT_EQ(a.base().nx, 32);
     EXPECT_EQ(a.base().nz, 16);
     EXPECT_TRUE(a.base().rgba == b.base().rgba);

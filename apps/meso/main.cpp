@@ -48,7 +48,7 @@ struct SceneOptions {
     std::string mesh = "sphere:segments=96";
     std::string texture = "fur";
     std::optional<float> thickness, unit_length;
-    std::string tiling = "8,4";
+    std::string tiling = "12,6";
     std::string uv;
     int width = 512, height = 512;
     std::string eye, target, up = "0,1,0";
@@ -118,7 +118,10 @@ Scene build_scene(const SceneOptions& o) {
         if (o.verbose) std::printf("meso: %s has no uv; generated spherical uv\n", o.mesh.c_str());
     }
     const Bounds bounds = compute_bounds(sc.mesh.positions);
-    float h = o.thickness ? *o.thickness : 0.05f * bounds.radius;
+    // The default scene (no --mesh) is a fur sphere with a shell deep enough for fur to show.
+    const bool default_scene = o.mesh == SceneOptions{}.mesh;
+    const float fraction = default_scene ? 0.12f : 0.05f;
+    float h = o.thickness ? *o.thickness : fraction * bounds.radius;
     auto tiling = parse_numbers(o.tiling, 2, "--tiling");
     for (double t : tiling)
         if (!(std::abs(t) <= 1e6)) throw Error("--tiling", "out of range");
@@ -135,7 +138,8 @@ Scene build_scene(const SceneOptions& o) {
     for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
     std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
                 o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
-                o.thickness ? "" : " (5% of the bounding radius)", tiling[0], tiling[1], sc.ms_shell);
+                o.thickness ? "" : default_scene ? " (default scene: 12% of the radius)" : " (5% of the bounding radius)",
+                tiling[0], tiling[1], sc.ms_shell);
 
     TextureContext tc;
     tc.thickness = h;
@@ -212,6 +216,9 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     Framebuffer fb;
     RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
     write_image(fb, output);
+    if (so.verbose)
+        std::printf("meso: render: %llu pixel-tet tests, %llu covered pixels\n", (unsigned long long)rs.pixel_tests,
+                    (unsigned long long)rs.covered_pixels);
     std::printf("meso: render %s: %.1f ms, %dx%d, %d samples/segment, %.2f M segments, %.1f M samples "
                 "(%.0f M samples/s) -> %s\n",
                 renderer->name(), rs.ms, fb.width, fb.height, settings.samples, double(rs.segments) * 1e-6,

@@ -51,6 +51,7 @@ struct Framebuffer {
 struct RenderStats {
     uint64_t segments = 0, samples = 0;
     uint64_t covered_pixels = 0;
+    uint64_t pixel_tests = 0;  // (pixel, tet) pairs whose ray was intersected with the tet
     double ms = 0.0;
 };
 

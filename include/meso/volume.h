@@ -9,6 +9,9 @@
 #include <cstdint>
 #include <string>
 #include <vector>
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
 
 #include "meso/params.h"
 
@@ -56,13 +59,16 @@ struct TrilinearCell {
 };
 inline TrilinearCell trilinear_cell(const VolumeLevel& l, glm::vec3 uvw) {
     TrilinearCell c;
-    float x = uvw.x * float(l.nx) - 0.5f, y = uvw.y * float(l.ny) - 0.5f;
+    // Wrap u and v into [0, 1) first (no integer division on this hot path).
+    float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f, y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
     float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
     float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
     c.tx = x - fx, c.ty = y - fy, c.tz = z - fz;
-    long ix = long(fx) % l.nx, iy = long(fy) % l.ny;
+    long ix = long(fx), iy = long(fy);
     if (ix < 0) ix += l.nx;
     if (iy < 0) iy += l.ny;
+    if (ix >= l.nx) ix -= l.nx;  // rounding can land exactly on n
+    if (iy >= l.ny) iy -= l.ny;
     int iz = int(fz);
     long ix1 = ix + 1 == l.nx ? 0 : ix + 1, iy1 = iy + 1 == l.ny ? 0 : iy + 1;
     int iz1 = iz + 1 < l.nz ? iz + 1 : iz;
@@ -83,6 +89,23 @@ inline T trilinear(const std::vector<T>& data, const TrilinearCell& c) {
     T c11 = glm::mix(p[c.dz + c.dy], p[c.dz + c.dy + c.dx1], c.tx);
     return glm::mix(glm::mix(c00, c10, c.ty), glm::mix(c01, c11, c.ty), c.tz);
 }
+
+#if defined(__SSE2__)
+// The RGBA fetch is the renderer's innermost operation: one 16-byte register per texel.
+template <>
+inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCell& c) {
+    const float* p = reinterpret_cast<const float*>(data.data() + c.i000);
+    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + 4 * o); };
+    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
+    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
+    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
+    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx), c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
+    __m128 r = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+    glm::vec4 out;
+    _mm_storeu_ps(&out.x, r);
+    return out;
+}
+#endif
 
 inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) { return trilinear(l.rgba, trilinear_cell(l, uvw)); }
 

@@ -42,11 +42,11 @@ Volume uniform(const Params& p, const TextureContext& ctx) {
 }
 
 Volume fur(const Params& p, const TextureContext& ctx) {
-    int res = p.get_int("res", 128, 1, 8192), depth = p.get_int("depth", 32, 1, 8192);
-    float density = float(p.get_double("density", 0.3, 0.0, 1.0));
+    int res = p.get_int("res", 64, 1, 8192), depth = p.get_int("depth", 32, 1, 8192);
+    float density = float(p.get_double("density", 0.5, 0.0, 1.0));
     float radius = float(p.get_double("radius", 1.3, 0.3, 64.0));
     float min_len = float(p.get_double("length", 0.6, 0.0, 1.0));
-    float tilt = float(p.get_double("tilt", 0.25, 0.0, 4.0));
+    float tilt = float(p.get_double("tilt", 0.4, 0.0, 4.0));
     float curl = float(p.get_double("curl", 0.0, 0.0, 4.0));
     float opacity = float(p.get_double("opacity", 0.7, 0.0, 1.0));
     glm::vec3 root = p.get_vec3("color", glm::vec3(0.42f, 0.27f, 0.14f), 0.0f, 1.0f);
@@ -102,12 +102,12 @@ std::vector<ParamInfo> texture_generator_params(const std::string& name) {
                 {"sigma", "10", "extinction per object-space unit: transmittance exp(-sigma * length)"},
                 {"size", "8", "voxels per side"}};
     if (name == "fur")
-        return {{"res", "128", "voxels across u and v"},
+        return {{"res", "64", "voxels across u and v"},
                 {"depth", "32", "voxels across the shell (w)"},
-                {"density", "0.3", "fraction of the base covered by strand roots"},
+                {"density", "0.5", "fraction of the base covered by strand roots"},
                 {"radius", "1.3", "strand radius at the root, in voxels"},
                 {"length", "0.6", "shortest strand, as a fraction of the shell height"},
-                {"tilt", "0.25", "horizontal offset of a tip, as a fraction of the tile"},
+                {"tilt", "0.4", "horizontal offset of a tip, as a fraction of the tile"},
                 {"curl", "0", "waviness of the strands"},
                 {"opacity", "0.7", "alpha of a strand voxel"},
                 {"color", "0.42,0.27,0.14", "colour at the root"},

@@ -79,13 +79,6 @@ struct Marcher {
         return premul * light + a * spec;
     }
 
-    // Samples one level, trilinear; returns straight rgba and the texture-space normal.
-    glm::vec4 fetch(int level, glm::vec3 p, glm::vec3* normal) const {
-        const VolumeLevel& l = vol.levels[size_t(level)];
-        TrilinearCell c = trilinear_cell(l, p);
-        if (normal) *normal = trilinear(l.normals, c);
-        return trilinear(l.rgba, c);
-    }
 };
 
 }  // namespace
@@ -134,7 +127,7 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
 
     const Marcher march{in.volume, s, cam, in.volume.level_count() - 1};
     const int N = s.samples;
-    std::atomic<uint64_t> total_segments{0}, total_samples{0}, total_covered{0};
+    std::atomic<uint64_t> total_segments{0}, total_samples{0}, total_covered{0}, total_tests{0};
     const glm::vec3 bg = glm::vec3(s.background) * s.background.w;
 
     parallel_for(size_t(tet_bins_.tile_count()), [&](size_t tile) {
@@ -150,7 +143,7 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
                 sc.t_limit[i] = INFINITY;
                 sc.base_hit[i] = 0;
             }
-        uint64_t segments = 0, samples = 0, covered = 0;
+        uint64_t segments = 0, samples = 0, covered = 0, tests = 0;
 
         // The base surface first: its depth clips the shell's segments (visual masking).
         for (uint32_t k = base_bins_.offsets[tile]; k < base_bins_.offsets[tile + 1]; ++k) {
@@ -189,6 +182,7 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
                 for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
                     const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
                     if (!s.opaque && sc.alpha[i] > s.termination) continue;
+                    ++tests;
                     const glm::vec3 d = sc.dir[i];
                     float t_in = 0.0f, t_out = sc.t_limit[i];
                     for (int f = 0; f < 4; ++f) {
@@ -211,13 +205,26 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
                     const float e1 = blend ? ds / (s.unit_length * in.volume.levels[size_t(k0 + 1)].layer_length) : 0.0f;
                     shading::Accum acc{sc.colour[i], sc.alpha[i]};
                     float ts_sample = t_in + 0.5f * ds;
+                    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
+                    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+                    const bool lit = !s.unlit;
                     for (int n = 0; n < N; ++n, p += step, ts_sample += ds) {
                         ++samples;
-                        glm::vec3 nt(0.0f), nt1(0.0f);
-                        const bool lit = !s.unlit;
-                        glm::vec4 c = march.fetch(k0, p, lit ? &nt : nullptr);
+                        const TrilinearCell cell0 = trilinear_cell(L0, p);
+                        glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
+                        TrilinearCell cell1{};
+                        if (blend) {
+                            cell1 = trilinear_cell(L1, p);
+                            c1 = trilinear(L1.rgba, cell1);
+                        }
+                        if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
+                        glm::vec3 nt(0.0f);
+                        if (lit) {
+                            nt = trilinear(L0.normals, cell0);
+                            if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
+                        }
                         if (s.opaque) {
-                            if (blend) c = glm::mix(c, march.fetch(k0 + 1, p, lit ? &nt1 : nullptr), frac), nt = glm::mix(nt, nt1, frac);
+                            if (blend) c = glm::mix(c, c1, frac);
                             if (c.w >= 0.5f) {
                                 sc.t_limit[i] = ts_sample;
                                 sc.base_hit[i] = 0;
@@ -230,11 +237,9 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
                         float a = shading::corrected_opacity(c.w, e0);
                         glm::vec3 premul = glm::vec3(c) * a;
                         if (blend) {
-                            glm::vec4 c1 = march.fetch(k0 + 1, p, lit ? &nt1 : nullptr);
                             float a1 = shading::corrected_opacity(c1.w, e1);
                             premul = glm::mix(premul, glm::vec3(c1) * a1, frac);
                             a = glm::mix(a, a1, frac);
-                            nt = glm::mix(nt, nt1, frac);
                         }
                         if (a <= 0.0f) continue;
                         premul = march.shade(ts, premul, a, nt, eye + ts_sample * d, d);
@@ -265,11 +270,13 @@ RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
         total_segments += segments;
         total_samples += samples;
         total_covered += covered;
+        total_tests += tests;
     });
     RenderStats st;
     st.segments = total_segments;
     st.samples = total_samples;
     st.covered_pixels = total_covered;
+    st.pixel_tests = total_tests;
     st.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     return st;
 }
