@@ -151,3 +151,21 @@ TEST(Shell, GeometryUpdateKeepsTopologyAndMatchesARebuild) {
     for (size_t v = 0; v < s.vertices.size(); ++v) EXPECT_LT(glm::length(s.vertices[v] - rebuilt.vertices[v]), 1e-6f);
     expect_conforming(s, 2 * s.stats.triangles);
 }
+
+TEST(Shell, PrismsWhereTheMeshFoldsOntoItselfAreLeftOutWithAWarning) {
+    // A plane with a fin: two triangles folded back onto each other along an edge of the plane, so no
+    // offset direction at the edge's vertices lies above all their triangles.
+    TriangleMesh m = make_plane(2.0f, 2);
+    const uint32_t a = 0, b = 1;  // an edge on the border of the plane
+    m.positions.push_back(0.5f * (m.positions[a] + m.positions[b]) + glm::vec3(0, 0, -0.5f));
+    const uint32_t c = uint32_t(m.positions.size() - 1);
+    m.indices.insert(m.indices.end(), {a, b, c, b, a, c});
+    m.normals.clear();
+    Shell s = shell_of(m, 0.05f);
+    EXPECT_GT(s.stats.unshellable_dropped, 0u);
+    EXPECT_LE(s.stats.unshellable_dropped, 4u);
+    EXPECT_FALSE(s.warnings.empty());
+    ShellCheck check = check_shell(s);
+    EXPECT_EQ(check.non_positive_volumes, 0u);
+    EXPECT_EQ(check.asymmetric_neighbours, 0u);
+}

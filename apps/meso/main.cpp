@@ -128,17 +128,32 @@ Scene build_scene(const SceneOptions& o) {
     sc.shell_options.thickness = h;
     sc.shell_options.tiling = glm::vec2(float(tiling[0]), float(tiling[1]));
     auto t0 = Clock::now();
-    try {
-        sc.shell = build_shell(sc.mesh, sc.shell_options);
-    } catch (const Error& e) {
-        if (e.input() != "shell") throw;
-        throw Error(o.mesh + ": shell", e.problem());  // name the mesh the shell was built from
+    // A default thickness that folds the shell in a tight concavity is halved until it does not (a
+    // thickness the user asked for is never changed: that fold is an error).
+    std::string reduced;
+    for (int attempt = 0;; ++attempt) {
+        try {
+            sc.shell = build_shell(sc.mesh, sc.shell_options);
+            break;
+        } catch (const Error& e) {
+            const bool folded = e.input() == "shell" && e.problem().rfind("folded", 0) == 0;
+            if (!folded || o.thickness || attempt == 6) {
+                if (e.input() != "shell") throw;
+                throw Error(o.mesh + ": shell", e.problem());  // name the mesh the shell was built from
+            }
+            if (reduced.empty()) reduced = strf(" (reduced from %g, where the shell folded)", double(h));
+            h *= 0.5f;
+            sc.shell_options.thickness = h;
+        }
     }
     sc.ms_shell = ms_since(t0);
     for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
     std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
                 o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
-                o.thickness ? "" : default_scene ? " (default scene: 12% of the radius)" : " (5% of the bounding radius)",
+                o.thickness       ? ""
+                : !reduced.empty() ? reduced.c_str()
+                : default_scene    ? " (default scene: 12% of the radius)"
+                                   : " (5% of the bounding radius)",
                 tiling[0], tiling[1], sc.ms_shell);
 
     TextureContext tc;
@@ -296,6 +311,7 @@ int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const 
 }  // namespace
 
 int main(int argc, char** argv) {
+    std::setvbuf(stdout, nullptr, _IOLBF, 0);  // keep reports and warnings in order on a terminal
     CLI::App app{"meso: renders volumetric 3D textures tiled in a tetrahedral shell over a triangle mesh "
                  "(Dufort, Leblanc & Poulin, VMV 2005)."};
     app.require_subcommand(1, 1);

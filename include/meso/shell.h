@@ -41,7 +41,7 @@ struct ShellOptions {
 };
 
 struct ShellStats {
-    size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0;
+    size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0, unshellable_dropped = 0;
     size_t welded_vertices = 0, tets = 0;
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
 };

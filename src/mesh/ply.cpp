@@ -117,9 +117,9 @@ private:
                 }
                 if (p.name.empty()) fail("bad property line '" + line + "'");
                 elements_.back().props.push_back(p);
-            } else {
-                fail("unexpected header line '" + line + "'");
             }
+            // Other lines are not PLY, but exporters write them (Blender 2.4: "Created by ..."); other
+            // readers skip them, and so do we.
         }
         if (!have_format) fail("PLY header has no format line");
         // Fixed-size binary elements must fit in what is left: refuse before allocating.

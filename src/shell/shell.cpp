@@ -53,11 +53,45 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos, const s
             acc[t[c]] += std::acos(std::clamp(glm::dot(e1, e2), -1.0, 1.0)) * n;
         }
     }
-    std::vector<glm::vec3> out(pos.size());
+    std::vector<glm::dvec3> n(pos.size());
     for (size_t v = 0; v < pos.size(); ++v) {
         double len = glm::length(acc[v]);
-        out[v] = len > 0.0 ? glm::vec3(acc[v] / len) : glm::vec3(0.0f);
+        n[v] = len > 0.0 ? acc[v] / len : glm::dvec3(0.0);
     }
+    // A prism's tets have positive volume (for a thin shell) only if the offset direction of each of
+    // its vertices points above the triangle. The angle-weighted normal can fail that where sheets of a
+    // real mesh meet at one welded vertex; nudge it towards the faces it fails, a few times.
+    std::vector<uint32_t> offsets(pos.size() + 1, 0), faces;
+    for (const auto& t : tris)
+        for (uint32_t v : t) ++offsets[v + 1];
+    for (size_t v = 0; v < pos.size(); ++v) offsets[v + 1] += offsets[v];
+    faces.resize(offsets.back());
+    std::vector<uint32_t> cursor(offsets.begin(), offsets.end() - 1);
+    std::vector<glm::dvec3> face_n(tris.size());
+    for (size_t f = 0; f < tris.size(); ++f) {
+        const auto& t = tris[f];
+        glm::dvec3 c = glm::cross(glm::dvec3(pos[t[1]]) - glm::dvec3(pos[t[0]]), glm::dvec3(pos[t[2]]) - glm::dvec3(pos[t[0]]));
+        double len = glm::length(c);
+        face_n[f] = len > 0.0 ? c / len : glm::dvec3(0.0);
+        for (uint32_t v : t) faces[cursor[v]++] = uint32_t(f);
+    }
+    constexpr double kMinCos = 0.05;
+    for (size_t v = 0; v < pos.size(); ++v) {
+        for (int iter = 0; iter < 32; ++iter) {
+            glm::dvec3 push(0.0);
+            for (uint32_t k = offsets[v]; k < offsets[v + 1]; ++k) {
+                double c = glm::dot(n[v], face_n[faces[k]]);
+                if (c < kMinCos) push += (kMinCos - c + 0.05) * face_n[faces[k]];
+            }
+            if (push == glm::dvec3(0.0)) break;
+            glm::dvec3 m = n[v] + push;
+            double len = glm::length(m);
+            if (!(len > 0.0)) break;
+            n[v] = m / len;
+        }
+    }
+    std::vector<glm::vec3> out(pos.size());
+    for (size_t v = 0; v < pos.size(); ++v) out[v] = glm::vec3(n[v]);
     return out;
 }
 
@@ -240,9 +274,37 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     if (s.base_triangles.empty())
         throw Error("shell", "the mesh has no usable triangle (" + std::to_string(s.stats.degenerate_dropped) +
                                  " degenerate)");
-    s.stats.triangles = s.base_triangles.size();
     if (s.stats.degenerate_dropped)
         s.warnings.push_back("dropped " + std::to_string(s.stats.degenerate_dropped) + " degenerate triangles");
+
+    // Where sheets of a mesh fold back onto each other at a vertex (fins, pinched parts), no offset
+    // direction lies above all of the vertex's triangles, and any shell over them folds however thin.
+    // Those prisms are left out (their neighbours' faces become boundary faces), with a warning.
+    {
+        std::vector<glm::vec3> pos(N);
+        for (size_t v = 0; v < mesh.vertex_count(); ++v) pos[s.weld[v]] = mesh.positions[v];
+        for (int pass = 0; pass < 4; ++pass) {
+            std::vector<glm::vec3> n = welded_normals(pos, s.base_triangles);
+            size_t kept = 0;
+            for (size_t t = 0; t < s.base_triangles.size(); ++t) {
+                const auto& w = s.base_triangles[t];
+                glm::vec3 f = glm::cross(pos[w[1]] - pos[w[0]], pos[w[2]] - pos[w[0]]);
+                bool ok = glm::dot(n[w[0]], f) > 0.0f && glm::dot(n[w[1]], f) > 0.0f && glm::dot(n[w[2]], f) > 0.0f;
+                if (!ok) continue;
+                s.base_triangles[kept] = s.base_triangles[t];
+                corners[kept++] = corners[t];
+            }
+            if (kept == s.base_triangles.size()) break;
+            s.stats.unshellable_dropped += s.base_triangles.size() - kept;
+            s.base_triangles.resize(kept);
+            corners.resize(kept);
+        }
+        if (s.stats.unshellable_dropped)
+            s.warnings.push_back("left out " + std::to_string(s.stats.unshellable_dropped) +
+                                 " triangles where the mesh folds onto itself (no offset direction clears them)");
+        if (s.base_triangles.empty()) throw Error("shell", "the mesh has no triangle a shell can be built on");
+    }
+    s.stats.triangles = s.base_triangles.size();
 
     // Conforming split (Dompierre et al. 1999): i < j < k, tets (i,j,k,k'), (i,j,j',k'), (i,i',j',k').
     const glm::vec2 tile = options.tiling;
