@@ -4,6 +4,7 @@
 #include <tbb/enumerable_thread_specific.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -31,16 +32,28 @@ const char* to_string(SortMethod m) {
     return "?";
 }
 
-TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offsets, std::span<const uint32_t> targets,
-                                       std::span<const uint32_t> roots) {
-    TraversalResult r;
-    r.order.reserve(n);
-    enum : uint8_t { White, Grey, Black };
-    std::vector<uint8_t> state(n, White);
-    struct Frame {
-        uint32_t node, next;
-    };
+namespace {
+
+struct Frame {
+    uint32_t node, next;
+};
+struct TraversalScratch {
+    std::vector<uint8_t> state;
     std::vector<Frame> stack;
+};
+
+// The traversal into caller-owned buffers, so that a sorter reuses them frame after frame.
+void traverse_into(size_t n, std::span<const uint32_t> offsets, std::span<const uint32_t> targets,
+                   std::span<const uint32_t> roots, TraversalResult& r, TraversalScratch& scratch) {
+    r.order.clear();
+    r.order.reserve(n);
+    r.cycles = 0;
+    r.cycle_nodes.clear();
+    enum : uint8_t { White, Grey, Black };
+    std::vector<uint8_t>& state = scratch.state;
+    state.assign(n, White);
+    std::vector<Frame>& stack = scratch.stack;
+    stack.clear();
     auto visit = [&](uint32_t root) {
         if (state[root] != White) return;
         state[root] = Grey;
@@ -70,6 +83,15 @@ TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offse
     for (uint32_t v = 0; v < n; ++v) visit(v);
     std::sort(r.cycle_nodes.begin(), r.cycle_nodes.end());
     r.cycle_nodes.erase(std::unique(r.cycle_nodes.begin(), r.cycle_nodes.end()), r.cycle_nodes.end());
+}
+
+}  // namespace
+
+TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offsets, std::span<const uint32_t> targets,
+                                       std::span<const uint32_t> roots) {
+    TraversalResult r;
+    TraversalScratch scratch;
+    traverse_into(n, offsets, targets, roots, r, scratch);
     return r;
 }
 
@@ -78,6 +100,8 @@ struct VisibilitySorter::Impl {
     std::vector<uint8_t> mpvo_mask;  // bit f: the neighbour across face f is behind this tet
     std::vector<uint32_t> offsets, targets, indegree, roots;
     std::vector<float> depth;
+    TraversalResult traversal;
+    TraversalScratch traversal_scratch;
     // A-buffer
     struct FaceSetup {
         glm::vec3 c0, c1, c2;  // edge normals through the eye
@@ -100,7 +124,9 @@ struct VisibilitySorter::Impl {
         }
     };
     struct Scratch {
-        std::vector<Fragment> fragments;
+        std::vector<Fragment> fragments, sorted;
+        std::vector<uint32_t> start, cursor;
+        std::array<glm::vec3, kTileSize * kTileSize> dir;
     };
     tbb::enumerable_thread_specific<Scratch> scratch;
     std::vector<std::vector<uint64_t>> tile_edges;
@@ -145,11 +171,15 @@ struct VisibilitySorter::Impl {
         tile_edges.resize(size_t(tiles));
         tile_fragments.assign(size_t(tiles), 0);
         parallel_for(size_t(tiles), [&](size_t tile) {
-            auto& frags = scratch.local().fragments;
+            Scratch& sc = scratch.local();
+            auto& frags = sc.fragments;
             frags.clear();
             auto& out = tile_edges[tile];
             out.clear();
             const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
+            const int tw = tr.x1 - tr.x0 + 1, th = tr.y1 - tr.y0 + 1;
+            for (int y = 0; y < th; ++y)
+                for (int x = 0; x < tw; ++x) sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
             for (uint32_t k = bins.offsets[tile]; k < bins.offsets[tile + 1]; ++k) {
                 const uint32_t i = bins.items[k];
                 const FaceSetup& fs = faces[i];
@@ -158,7 +188,8 @@ struct VisibilitySorter::Impl {
                 const int y0 = std::max(r.y0, tr.y0), y1 = std::min(r.y1, tr.y1);
                 for (int y = y0; y <= y1; ++y)
                     for (int x = x0; x <= x1; ++x) {
-                        const glm::vec3 d = cam.ray_dir(x, y);
+                        const uint32_t local = uint32_t((y - tr.y0) * tw + (x - tr.x0));
+                        const glm::vec3 d = sc.dir[local];
                         const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
                         const bool inside = (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
                         if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) continue;
@@ -166,16 +197,29 @@ struct VisibilitySorter::Impl {
                         if (den == 0.0f) continue;
                         const float t = fs.num / den;
                         if (!(t > 0.0f)) continue;  // clipped at the eye
-                        frags.push_back({uint32_t(y * cam.width + x), t, fs.tet, den > 0.0f ? 1u : 0u});
+                        frags.push_back({local, t, fs.tet, den > 0.0f ? 1u : 0u});
                     }
             }
             tile_fragments[tile] = frags.size();
-            std::sort(frags.begin(), frags.end());
-            // Exit of A followed, strictly deeper, by entry of B: B is behind A.
-            for (size_t j = 0; j + 1 < frags.size(); ++j) {
-                const Fragment &a = frags[j], &b = frags[j + 1];
-                if (a.pixel == b.pixel && a.exit && !b.exit && b.t > a.t && a.tet != b.tet)
-                    out.push_back((uint64_t(a.tet) << 32) | b.tet);
+            // Counting sort by pixel, then each pixel's short list by depth (insertion sort).
+            const size_t P = size_t(tw * th);
+            sc.start.assign(P + 1, 0);
+            for (const Fragment& f : frags) ++sc.start[f.pixel + 1];
+            for (size_t q = 0; q < P; ++q) sc.start[q + 1] += sc.start[q];
+            sc.sorted.resize(frags.size());
+            sc.cursor.assign(sc.start.begin(), sc.start.end() - 1);
+            for (const Fragment& f : frags) sc.sorted[sc.cursor[f.pixel]++] = f;
+            for (size_t q = 0; q < P; ++q) {
+                Fragment* list = sc.sorted.data() + sc.start[q];
+                const size_t n = sc.start[q + 1] - sc.start[q];
+                for (size_t j = 1; j < n; ++j)
+                    for (size_t m = j; m > 0 && list[m] < list[m - 1]; --m) std::swap(list[m], list[m - 1]);
+                // Exit of A followed, strictly deeper, by entry of B: B is behind A.
+                for (size_t j = 0; j + 1 < n; ++j) {
+                    const Fragment &fa = list[j], &fb = list[j + 1];
+                    if (fa.exit && !fb.exit && fb.t > fa.t && fa.tet != fb.tet)
+                        out.push_back((uint64_t(fa.tet) << 32) | fb.tet);
+                }
             }
             std::sort(out.begin(), out.end());
             out.erase(std::unique(out.begin(), out.end()), out.end());
@@ -267,10 +311,10 @@ const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam,
         m.centroid_depths(s, cam.eye);
         m.farthest_first(m.roots);
     }
-    TraversalResult tr = traverse_back_to_front(T, m.offsets, m.targets, m.roots);
-    m.result.back_to_front = std::move(tr.order);
-    st.cycles = tr.cycles;
-    st.cycle_tets = std::move(tr.cycle_nodes);
+    traverse_into(T, m.offsets, m.targets, m.roots, m.traversal, m.traversal_scratch);
+    m.result.back_to_front.swap(m.traversal.order);  // both buffers survive to the next frame
+    st.cycles = m.traversal.cycles;
+    st.cycle_tets = m.traversal.cycle_nodes;
     auto t3 = clock::now();
     st.ms_traverse = ms(t2, t3);
     st.ms_total = ms(t0, t3);
