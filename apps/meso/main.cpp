@@ -75,7 +75,8 @@ void add_scene_options(CLI::App* app, SceneOptions& o) {
                                             "density, radius, length, tilt, curl, opacity, color, tip, seed)")
         ->capture_default_str();
     app->add_option("--thickness", o.thickness, "Shell height along the vertex normals, in mesh units "
-                                                "(default: 5% of the mesh's bounding radius)");
+                                                "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, halved "
+                                                "while the shell folds)");
     app->add_option("--unit-length", o.unit_length, "L0: object length that level-0 texel alpha refers to "
                                                     "(default: thickness / texture depth)");
     app->add_option("--tiling", o.tiling, "Texture repeats across u,v")->capture_default_str();
