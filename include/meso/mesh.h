@@ -4,6 +4,7 @@
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -32,7 +33,11 @@ struct Bounds {
 };
 Bounds compute_bounds(const std::vector<glm::vec3>& positions);
 
-// Angle-weighted vertex normals over the mesh's own indexing (no welding).
+// Angle-weighted vertex normals of indexed triangles (3 indices each); zero for a vertex no usable
+// triangle touches.
+std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions, std::span<const uint32_t> indices);
+
+// Angle-weighted vertex normals over the mesh's own indexing (no welding); +y where undefined.
 void compute_normals(TriangleMesh& mesh);
 
 enum class UvMode { Spherical, Cylindrical, Planar };

@@ -26,11 +26,11 @@ Bounds compute_bounds(const std::vector<glm::vec3>& positions) {
     return b;
 }
 
-void compute_normals(TriangleMesh& mesh) {
-    std::vector<glm::dvec3> acc(mesh.positions.size(), glm::dvec3(0.0));
-    for (size_t t = 0; t < mesh.triangle_count(); ++t) {
-        const uint32_t* f = &mesh.indices[3 * t];
-        glm::dvec3 p[3] = {mesh.positions[f[0]], mesh.positions[f[1]], mesh.positions[f[2]]};
+std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions, std::span<const uint32_t> indices) {
+    std::vector<glm::dvec3> acc(positions.size(), glm::dvec3(0.0));
+    for (size_t t = 0; t + 2 < indices.size(); t += 3) {
+        const uint32_t* f = &indices[t];
+        glm::dvec3 p[3] = {positions[f[0]], positions[f[1]], positions[f[2]]};
         glm::dvec3 n = glm::cross(p[1] - p[0], p[2] - p[0]);
         double len = glm::length(n);
         if (!(len > 0.0)) continue;
@@ -39,15 +39,21 @@ void compute_normals(TriangleMesh& mesh) {
             glm::dvec3 e1 = p[(c + 1) % 3] - p[c], e2 = p[(c + 2) % 3] - p[c];
             double l1 = glm::length(e1), l2 = glm::length(e2);
             if (!(l1 > 0.0 && l2 > 0.0)) continue;
-            double angle = std::acos(std::clamp(glm::dot(e1, e2) / (l1 * l2), -1.0, 1.0));
-            acc[f[c]] += angle * n;
+            acc[f[c]] += std::acos(std::clamp(glm::dot(e1, e2) / (l1 * l2), -1.0, 1.0)) * n;
         }
     }
-    mesh.normals.resize(mesh.positions.size());
+    std::vector<glm::vec3> out(positions.size(), glm::vec3(0.0f));
     for (size_t v = 0; v < acc.size(); ++v) {
         double len = glm::length(acc[v]);
-        mesh.normals[v] = len > 0.0 ? glm::vec3(acc[v] / len) : glm::vec3(0.0f, 1.0f, 0.0f);
+        if (len > 0.0) out[v] = glm::vec3(acc[v] / len);
     }
+    return out;
+}
+
+void compute_normals(TriangleMesh& mesh) {
+    mesh.normals = angle_weighted_normals(mesh.positions, mesh.indices);
+    for (auto& n : mesh.normals)
+        if (n == glm::vec3(0.0f)) n = glm::vec3(0.0f, 1.0f, 0.0f);
 }
 
 UvMode parse_uv_mode(const std::string& text) {

@@ -41,23 +41,10 @@ uint32_t float_bits(float f) {
 
 // Angle-weighted normals of the welded base vertices over the kept triangles.
 std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos, const std::vector<std::array<uint32_t, 3>>& tris) {
-    std::vector<glm::dvec3> acc(pos.size(), glm::dvec3(0.0));
-    for (const auto& t : tris) {
-        glm::dvec3 p[3] = {pos[t[0]], pos[t[1]], pos[t[2]]};
-        glm::dvec3 n = glm::cross(p[1] - p[0], p[2] - p[0]);
-        double len = glm::length(n);
-        if (!(len > 0.0)) continue;
-        n /= len;
-        for (int c = 0; c < 3; ++c) {
-            glm::dvec3 e1 = glm::normalize(p[(c + 1) % 3] - p[c]), e2 = glm::normalize(p[(c + 2) % 3] - p[c]);
-            acc[t[c]] += std::acos(std::clamp(glm::dot(e1, e2), -1.0, 1.0)) * n;
-        }
-    }
-    std::vector<glm::dvec3> n(pos.size());
-    for (size_t v = 0; v < pos.size(); ++v) {
-        double len = glm::length(acc[v]);
-        n[v] = len > 0.0 ? acc[v] / len : glm::dvec3(0.0);
-    }
+    static_assert(sizeof(std::array<uint32_t, 3>) == 3 * sizeof(uint32_t));
+    const std::vector<glm::vec3> angle = angle_weighted_normals(
+        pos, std::span<const uint32_t>(reinterpret_cast<const uint32_t*>(tris.data()), 3 * tris.size()));
+    std::vector<glm::dvec3> n(angle.begin(), angle.end());
     // A prism's tets have positive volume (for a thin shell) only if the offset direction of each of
     // its vertices points above the triangle. The angle-weighted normal can fail that where sheets of a
     // real mesh meet at one welded vertex; nudge it towards the faces it fails, a few times.
