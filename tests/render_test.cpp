@@ -184,3 +184,76 @@ TEST(Render, TransparentBackgroundGivesAlphaOneMinusTransmittance) {
     EXPECT_NEAR(fb.at(x, y).w, expected, 1.0 / 255.0);
     EXPECT_EQ(fb.at(0, 0).w, 0.0f);
 }
+
+namespace {
+
+double psnr(const Framebuffer& a, const Framebuffer& b) {
+    double sum = 0;
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        for (int c = 0; c < 3; ++c) sum += double(a.pixels[i][c] - b.pixels[i][c]) * double(a.pixels[i][c] - b.pixels[i][c]);
+    return 10.0 * std::log10(1.0 / (sum / (3.0 * double(a.pixels.size()))));
+}
+
+struct FurScene {
+    Shell shell;
+    Volume volume;
+    Camera camera;
+    RenderSettings settings;
+    FurScene(const TriangleMesh& mesh, glm::vec3 eye) {
+        ShellOptions o;
+        o.thickness = 0.12f;
+        o.tiling = {6, 3};
+        shell = build_shell(mesh, o);
+        TextureContext ctx;
+        ctx.thickness = o.thickness;
+        volume = make_texture("fur:res=32:depth=16", ctx);
+        camera = Camera::look_at(eye, {0, 0, 0}, {0, 1, 0}, 40.0f, 80, 80);
+        settings.unit_length = o.thickness / 16;
+        settings.lights = {Light{}};
+    }
+    Framebuffer cpu(int samples, SortMethod method = SortMethod::Sxmpvo) {
+        VisibilitySorter sorter;
+        RenderSettings st = settings;
+        st.samples = samples;
+        Framebuffer fb;
+        make_cpu_renderer()->render({shell, volume, camera, sorter.sort(shell, camera, method).back_to_front, st}, fb);
+        return fb;
+    }
+    Framebuffer reference() {
+        Framebuffer fb;
+        make_reference_renderer(8.0f)->render({shell, volume, camera, {}, settings}, fb);
+        return fb;
+    }
+};
+
+}  // namespace
+
+TEST(Reference, MatchesBeerLambertOnTheSlab) {
+    Slab slab(2.0);
+    for (const Camera& cam : {slab_views()[0], slab_views()[2]}) {
+        Framebuffer fb;
+        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)}, fb);
+        EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u);
+    }
+}
+
+TEST(Reference, CpuRendererConvergesToTheReferenceAsSamplesGrow) {
+    for (FurScene scene : {FurScene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f}),
+                           FurScene(make_torus(1.0f, 0.35f, 24, 12), {0.4f, 2.2f, 2.4f})}) {
+        const Framebuffer ref = scene.reference();
+        const double p4 = psnr(scene.cpu(4), ref), p16 = psnr(scene.cpu(16), ref), p64 = psnr(scene.cpu(64), ref);
+        std::printf("psnr N=4 %.1f N=16 %.1f N=64 %.1f\n", p4, p16, p64);
+        EXPECT_LT(p4, p16);
+        EXPECT_LT(p16, p64);
+        EXPECT_GT(p64, 40.0);
+    }
+}
+
+TEST(Reference, AWrongVisibilityOrderShowsAgainstTheReference) {
+    FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+    const Framebuffer ref = scene.reference();
+    const double exact = psnr(scene.cpu(48, SortMethod::Sxmpvo), ref);
+    const double centroid = psnr(scene.cpu(48, SortMethod::Centroid), ref);
+    std::printf("psnr sxmpvo %.1f centroid %.1f\n", exact, centroid);
+    EXPECT_GT(exact, centroid + 3.0);
+}

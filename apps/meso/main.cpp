@@ -65,6 +65,8 @@ struct RenderOptions {
     std::string base_color = "0.3,0.22,0.15";
     std::vector<std::string> lights;
     int mip_level = -1;
+    bool reference = false;
+    float samples_per_voxel = 8.0f;
 };
 
 void add_scene_options(CLI::App* app, SceneOptions& o) {
@@ -220,7 +222,9 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     VisibilitySorter sorter;
     std::span<const uint32_t> order;
     SortMethod method = parse_sort_method(ro.sort);
-    if (!settings.opaque) {
+    if (ro.reference && !(ro.samples_per_voxel > 0.0f && ro.samples_per_voxel <= 64.0f))
+        throw Error("--samples-per-voxel", "must be in (0, 64]");
+    if (!settings.opaque && !ro.reference) {
         const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
         std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
         if (vo.stats.cycles)
@@ -228,7 +232,7 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
                       vo.stats.cycle_tets.size()));
         order = vo.back_to_front;
     }
-    auto renderer = make_cpu_renderer();
+    auto renderer = ro.reference ? make_reference_renderer(ro.samples_per_voxel) : make_cpu_renderer();
     Framebuffer fb;
     RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
     write_image(fb, output);
@@ -239,6 +243,18 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
                 "(%.0f M samples/s) -> %s\n",
                 renderer->name(), rs.ms, fb.width, fb.height, settings.samples, double(rs.segments) * 1e-6,
                 double(rs.samples) * 1e-6, double(rs.samples) / (rs.ms * 1e3), output.c_str());
+    return 0;
+}
+
+int run_compare(const std::string& a_path, const std::string& b_path, const std::string& diff_path, float scale) {
+    if (!diff_path.empty()) image_format_for(diff_path);
+    Framebuffer a = read_image(a_path), b = read_image(b_path);
+    ImageDifference d = compare_images(a, b);
+    if (d.identical) std::printf("meso: compare: identical (%dx%d)\n", a.width, a.height);
+    else
+        std::printf("meso: compare: PSNR %.2f dB, RMSE %.5f, max error %.4f, %zu of %zu pixels differ by more than 1/255\n",
+                    d.psnr, d.rmse, d.max_error, d.pixels_over_1_255, a.pixels.size());
+    if (!diff_path.empty()) write_image(difference_image(a, b, scale), diff_path);
     return 0;
 }
 
@@ -336,8 +352,20 @@ int main(int argc, char** argv) {
     render->add_option("--light", ro.lights, "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; "
                                              "repeatable (default: a key light over the viewer's shoulder)");
     render->add_option("--mip-level", ro.mip_level, "Force one mip level (default: chosen from the screen footprint)");
+    render->add_flag("--reference", ro.reference, "Exact reference renderer: per-pixel exact depth order, "
+                                                   "--samples-per-voxel samples per voxel (slow)");
+    render->add_option("--samples-per-voxel", ro.samples_per_voxel, "Sample density of --reference")
+        ->capture_default_str();
     render->add_option("-o,--output", output, "Output image (.png: 8-bit sRGB; .exr: linear float RGBA)")
         ->default_str("meso.png");
+
+    std::string compare_a, compare_b, diff_path;
+    float diff_scale = 10.0f;
+    CLI::App* compare = app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
+    compare->add_option("A", compare_a, "First image")->required();
+    compare->add_option("B", compare_b, "Second image")->required();
+    compare->add_option("--diff", diff_path, "Write |A - B| times --diff-scale to this image");
+    compare->add_option("--diff-scale", diff_scale, "Scale of the difference image")->capture_default_str();
 
     CLI::App* shell = app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
     add_scene_options(shell, scene);
@@ -365,6 +393,7 @@ int main(int argc, char** argv) {
         if (render->parsed()) return run_render(scene, ro, output.empty() ? "meso.png" : output);
         if (shell->parsed()) return run_shell(scene, output.empty() ? "shell.vtu" : output);
         if (sort->parsed()) return run_sort(scene, ro, check, output.empty() ? "order.json" : output);
+        if (compare->parsed()) return run_compare(compare_a, compare_b, diff_path, diff_scale);
     } catch (const Error& e) {
         std::fprintf(stderr, "meso: %s\n", e.what());
         return 1;

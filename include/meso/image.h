@@ -15,6 +15,17 @@ ImageFormat image_format_for(const std::string& path);
 void write_image(const Framebuffer& image, const std::string& path);
 Framebuffer read_image(const std::string& path);  // PNG: sRGB decoded to linear, alpha premultiplied
 
+// Difference of two images of the same size over R, G, B (the stored linear premultiplied values):
+// PSNR = 10 log10(1 / MSE) for a peak of 1, RMSE, max |a - b|, and the pixels differing by more than 1/255.
+struct ImageDifference {
+    double psnr = 0, rmse = 0, max_error = 0;
+    size_t pixels_over_1_255 = 0;
+    bool identical = false;
+};
+ImageDifference compare_images(const Framebuffer& a, const Framebuffer& b);  // throws Error on a size mismatch
+// |a - b| * scale per channel, alpha 1: what compare --diff writes.
+Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float scale);
+
 float linear_to_srgb(float x);
 float srgb_to_linear(float x);
 

@@ -74,4 +74,9 @@ public:
 // Tiled, multithreaded (oneTBB) CPU renderer. Same image whatever the thread count.
 std::unique_ptr<Renderer> make_cpu_renderer();
 
+// The exact reference: per pixel, the ray through every tet it meets in exact depth order (no global
+// sort; `back_to_front` is ignored), `samples_per_voxel` samples per level-0 voxel crossed, the same
+// shading. Slow; for measuring how right an image is.
+std::unique_ptr<Renderer> make_reference_renderer(float samples_per_voxel = 8.0f);
+
 }  // namespace meso

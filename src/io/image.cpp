@@ -70,6 +70,38 @@ void write_image(const Framebuffer& img, const std::string& path) {
     });
 }
 
+ImageDifference compare_images(const Framebuffer& a, const Framebuffer& b) {
+    if (a.width != b.width || a.height != b.height)
+        throw Error("compare", "image sizes differ: " + std::to_string(a.width) + "x" + std::to_string(a.height) +
+                                   " and " + std::to_string(b.width) + "x" + std::to_string(b.height));
+    ImageDifference d;
+    double sum = 0;
+    for (size_t i = 0; i < a.pixels.size(); ++i) {
+        double worst = 0;
+        for (int c = 0; c < 3; ++c) {
+            double e = double(a.pixels[i][c]) - double(b.pixels[i][c]);
+            sum += e * e;
+            worst = std::max(worst, std::abs(e));
+        }
+        d.max_error = std::max(d.max_error, worst);
+        d.pixels_over_1_255 += worst > 1.0 / 255.0;
+    }
+    const double mse = a.pixels.empty() ? 0.0 : sum / (3.0 * double(a.pixels.size()));
+    d.rmse = std::sqrt(mse);
+    d.identical = mse == 0.0;
+    d.psnr = d.identical ? INFINITY : 10.0 * std::log10(1.0 / mse);
+    return d;
+}
+
+Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float scale) {
+    compare_images(a, b);  // size check
+    Framebuffer d;
+    d.resize(a.width, a.height);
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        d.pixels[i] = glm::vec4(glm::abs(glm::vec3(a.pixels[i]) - glm::vec3(b.pixels[i])) * scale, 1.0f);
+    return d;
+}
+
 Framebuffer read_image(const std::string& path) {
     const ImageFormat format = image_format_for(path);
     std::error_code ec;

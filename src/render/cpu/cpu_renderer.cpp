@@ -1,285 +1,50 @@
-// The CPU renderer: tets binned to 32x32 tiles in visibility order, each tile owned by one task; per
-// pixel the exact ray segment through each tet (DESIGN section 5), N samples with the opacity
-// correction, front-to-back compositing and early termination (section 6), mip level from the
-// screen footprint (section 7), Blinn-Phong on the alpha-gradient normals (section 8).
-#include <glm/geometric.hpp>
-#include <glm/mat3x3.hpp>
-#include <tbb/enumerable_thread_specific.h>
-
-#include <array>
-#include <atomic>
-#include <chrono>
-#include <cmath>
-
-#include "core/parallel.h"
+// The CPU renderer (the paper's pipeline): tets binned to tiles in visibility order, each pixel visiting
+// them front to back with N samples per segment and early termination.
 #include "meso/error.h"
-#include "meso/render.h"
-#include "render/binning.h"
-#include "render/shading.h"
+#include "render/cpu/tiled.h"
 
 namespace meso {
 
 namespace {
 
-constexpr int kTilePixels = kTileSize * kTileSize;
-
-struct TetSetup {
-    std::array<glm::vec3, 4> n;
-    std::array<float, 4> num;  // d - n . eye: the ray meets plane f at t = num / (n . dir)
-    glm::mat3 A;
-    glm::vec3 eye_tex;         // M applied to the eye
-    float lod_scale;           // level-0 voxels per object unit across the screen
-};
-
-struct BaseSetup {
-    glm::vec3 v0_to_eye, e1, e2;  // Moller-Trumbore terms relative to the eye
-    glm::vec3 n0, n1, n2;         // vertex normals
-};
-
-struct TileScratch {
-    std::array<glm::vec3, kTilePixels> dir, colour, base_normal;
-    std::array<float, kTilePixels> alpha, t_limit;
-    std::array<uint8_t, kTilePixels> base_hit;
-};
-
-class CpuRenderer final : public Renderer {
+class CpuRenderer final : public cpu::TiledRenderer {
 public:
     const char* name() const override { return "cpu"; }
-    RenderStats render(const FrameInput& in, Framebuffer& out) override;
 
-private:
-    std::vector<TetSetup> tets_;
-    std::vector<BaseSetup> base_;
-    std::vector<uint32_t> front_to_back_;
-    TileBins tet_bins_, base_bins_;
-    tbb::enumerable_thread_specific<TileScratch> scratch_;
-};
-
-// A segment's samples: marches [t_in, t_out] along dir, compositing into acc (transparent mode) or
-// returning the first t with a_t >= 0.5 (opaque mode).
-struct Marcher {
-    const Volume& vol;
-    const RenderSettings& s;
-    const Camera& cam;
-    int last_level;
-
-    // Level of detail for a tet segment: log2 of the voxel count one pixel spans at depth t.
-    float lod(const TetSetup& ts, float t) const {
-        if (s.mip_level >= 0) return float(std::min(s.mip_level, last_level));
-        float footprint = t * cam.pixel_angle() * ts.lod_scale;
-        float l = footprint > 0.0f ? std::log2(footprint) + s.lod_bias : 0.0f;
-        return std::clamp(l, 0.0f, float(last_level));
+protected:
+    const uint32_t* tet_sequence(const FrameInput& in) override {
+        if (in.settings.opaque) return nullptr;  // a z-buffer needs no order
+        if (in.back_to_front.size() != in.shell.tet_count())
+            throw Error("order", "has " + std::to_string(in.back_to_front.size()) + " entries for " +
+                                     std::to_string(in.shell.tet_count()) + " tets");
+        front_to_back_.assign(in.back_to_front.rbegin(), in.back_to_front.rend());
+        return front_to_back_.data();
     }
 
-    // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
-    glm::vec3 shade(const TetSetup& ts, glm::vec3 premul, float a, glm::vec3 nt, glm::vec3 pos, glm::vec3 dir) const {
-        if (s.unlit) return premul;
-        glm::vec3 spec(0.0f);
-        glm::vec3 light = shading::lighting(s, pos, shading::object_normal(ts.A, nt), -dir, spec);
-        return premul * light + a * spec;
-    }
-
-};
-
-}  // namespace
-
-RenderStats CpuRenderer::render(const FrameInput& in, Framebuffer& out) {
-    auto start = std::chrono::steady_clock::now();
-    const Shell& shell = in.shell;
-    const Camera& cam = in.camera;
-    const RenderSettings& s = in.settings;
-    const size_t T = shell.tet_count();
-    if (in.volume.levels.empty()) throw Error("texture", "has no levels");
-    if (!s.opaque && in.back_to_front.size() != T)
-        throw Error("order", "has " + std::to_string(in.back_to_front.size()) + " entries for " + std::to_string(T) + " tets");
-    if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length)) throw Error("unit length", "must be positive");
-    if (s.samples < 1 || s.samples > 4096) throw Error("--samples", "must be in [1, 4096]");
-    out.resize(cam.width, cam.height);
-
-    const VolumeLevel& l0 = in.volume.base();
-    const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
-    const glm::vec3 eye = cam.eye;
-    tets_.resize(T);
-    // Front to back for compositing; index order in opaque mode (a z-buffer needs no order).
-    if (!s.opaque) front_to_back_.assign(in.back_to_front.rbegin(), in.back_to_front.rend());
-    bin_items(tet_bins_, cam, T, s.opaque ? nullptr : front_to_back_.data(), [&](size_t t, PixelRect& rect) {
-        TetSetup& ts = tets_[t];
-        glm::vec3 p[4];
-        for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
-        for (int f = 0; f < 4; ++f) {
-            ts.n[size_t(f)] = shell.planes[t][f].n;
-            ts.num[size_t(f)] = shell.planes[t][f].d - glm::dot(shell.planes[t][f].n, eye);
-        }
-        const TexMap& m = shell.maps[t];
-        ts.A = m.A;
-        ts.eye_tex = m.A * eye + m.b;
-        ts.lod_scale = std::max(glm::length(res * (m.A * cam.r)), glm::length(res * (m.A * cam.u)));
-        return pixel_rect(cam, p, 4, rect);
-    });
-    const size_t B = s.draw_base ? shell.base_triangles.size() : 0;
-    base_.resize(B);
-    bin_items(base_bins_, cam, B, nullptr, [&](size_t b, PixelRect& rect) {
-        const auto& tri = shell.base_triangles[b];
-        glm::vec3 p[3] = {shell.vertices[tri[0]], shell.vertices[tri[1]], shell.vertices[tri[2]]};
-        base_[b] = {eye - p[0], p[1] - p[0], p[2] - p[0], shell.normals[tri[0]], shell.normals[tri[1]], shell.normals[tri[2]]};
-        return pixel_rect(cam, p, 3, rect);
-    });
-
-    const Marcher march{in.volume, s, cam, in.volume.level_count() - 1};
-    const int N = s.samples;
-    std::atomic<uint64_t> total_segments{0}, total_samples{0}, total_covered{0}, total_tests{0};
-    const glm::vec3 bg = glm::vec3(s.background) * s.background.w;
-
-    parallel_for(size_t(tet_bins_.tile_count()), [&](size_t tile) {
-        TileScratch& sc = scratch_.local();
-        const PixelRect tr = tet_bins_.tile_rect(int(tile), cam.width, cam.height);
+    void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
+                    cpu::TileCounters& counters) override {
+        const RenderSettings& s = in.settings;
         const int tw = tr.x1 - tr.x0 + 1;
-        for (int y = tr.y0; y <= tr.y1; ++y)
-            for (int x = tr.x0; x <= tr.x1; ++x) {
-                const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                sc.dir[i] = cam.ray_dir(x, y);
-                sc.colour[i] = glm::vec3(0.0f);
-                sc.alpha[i] = 0.0f;
-                sc.t_limit[i] = INFINITY;
-                sc.base_hit[i] = 0;
-            }
-        uint64_t segments = 0, samples = 0, covered = 0, tests = 0;
-
-        // The base surface first: its depth clips the shell's segments (visual masking).
-        for (uint32_t k = base_bins_.offsets[tile]; k < base_bins_.offsets[tile + 1]; ++k) {
-            const uint32_t b = base_bins_.items[k];
-            const BaseSetup& bs = base_[b];
-            const PixelRect& r = base_bins_.rects[b];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
-                    const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                    const glm::vec3 d = sc.dir[i];
-                    const glm::vec3 p = glm::cross(d, bs.e2);
-                    const float det = glm::dot(bs.e1, p);
-                    if (det == 0.0f) continue;
-                    const float inv = 1.0f / det;
-                    const float u = glm::dot(bs.v0_to_eye, p) * inv;
-                    if (u < 0.0f || u > 1.0f) continue;
-                    const glm::vec3 q = glm::cross(bs.v0_to_eye, bs.e1);
-                    const float v = glm::dot(d, q) * inv;
-                    if (v < 0.0f || u + v > 1.0f) continue;
-                    const float t = glm::dot(bs.e2, q) * inv;
-                    if (!(t > 0.0f) || t >= sc.t_limit[i]) continue;
-                    sc.t_limit[i] = t;
-                    sc.base_hit[i] = 1;
-                    glm::vec3 n = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
-                    if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
-                    float l2 = glm::dot(n, n);
-                    sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
-                }
-        }
-
         for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
             const uint32_t t = tet_bins_.items[k];
-            const TetSetup& ts = tets_[t];
             const PixelRect& r = tet_bins_.rects[t];
             for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
                 for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
                     const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
                     if (!s.opaque && sc.alpha[i] > s.termination) continue;
-                    ++tests;
-                    const glm::vec3 d = sc.dir[i];
-                    float t_in = 0.0f, t_out = sc.t_limit[i];
-                    for (int f = 0; f < 4; ++f) {
-                        const float den = glm::dot(ts.n[size_t(f)], d), num = ts.num[size_t(f)];
-                        if (den > 0.0f) t_out = std::min(t_out, num / den);
-                        else if (den < 0.0f) t_in = std::max(t_in, num / den);
-                        else if (num < 0.0f) t_out = -INFINITY;
-                    }
-                    if (!(t_in < t_out)) continue;
-                    ++segments;
-                    const float ds = (t_out - t_in) / float(N);
-                    const glm::vec3 ad = ts.A * d;
-                    const glm::vec3 step = ds * ad;
-                    glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
-                    const float lod = march.lod(ts, 0.5f * (t_in + t_out));
-                    const int k0 = int(lod);
-                    const float frac = lod - float(k0);
-                    const bool blend = frac > 1.0f / 256.0f && k0 < march.last_level;
-                    const float e0 = ds / (s.unit_length * in.volume.levels[size_t(k0)].layer_length);
-                    const float e1 = blend ? ds / (s.unit_length * in.volume.levels[size_t(k0 + 1)].layer_length) : 0.0f;
-                    shading::Accum acc{sc.colour[i], sc.alpha[i]};
-                    float ts_sample = t_in + 0.5f * ds;
-                    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
-                    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
-                    const bool lit = !s.unlit;
-                    for (int n = 0; n < N; ++n, p += step, ts_sample += ds) {
-                        ++samples;
-                        const TrilinearCell cell0 = trilinear_cell(L0, p);
-                        glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
-                        TrilinearCell cell1{};
-                        if (blend) {
-                            cell1 = trilinear_cell(L1, p);
-                            c1 = trilinear(L1.rgba, cell1);
-                        }
-                        if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
-                        glm::vec3 nt(0.0f);
-                        if (lit) {
-                            nt = trilinear(L0.normals, cell0);
-                            if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
-                        }
-                        if (s.opaque) {
-                            if (blend) c = glm::mix(c, c1, frac);
-                            if (c.w >= 0.5f) {
-                                sc.t_limit[i] = ts_sample;
-                                sc.base_hit[i] = 0;
-                                sc.colour[i] = march.shade(ts, glm::vec3(c), 1.0f, nt, eye + ts_sample * d, d);
-                                sc.alpha[i] = 1.0f;
-                                break;
-                            }
-                            continue;
-                        }
-                        float a = shading::corrected_opacity(c.w, e0);
-                        glm::vec3 premul = glm::vec3(c) * a;
-                        if (blend) {
-                            float a1 = shading::corrected_opacity(c1.w, e1);
-                            premul = glm::mix(premul, glm::vec3(c1) * a1, frac);
-                            a = glm::mix(a, a1, frac);
-                        }
-                        if (a <= 0.0f) continue;
-                        premul = march.shade(ts, premul, a, nt, eye + ts_sample * d, d);
-                        acc.add(premul, a);
-                        if (acc.alpha > s.termination) break;
-                    }
-                    if (!s.opaque) sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+                    ++counters.tests;
+                    float t_in, t_out;
+                    if (!cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out)) continue;
+                    march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
                 }
         }
+    }
 
-        for (int y = tr.y0; y <= tr.y1; ++y)
-            for (int x = tr.x0; x <= tr.x1; ++x) {
-                const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                shading::Accum acc{sc.colour[i], sc.alpha[i]};
-                if (acc.alpha > 0.0f) ++covered;
-                if (sc.base_hit[i]) {
-                    const glm::vec3 d = sc.dir[i];
-                    glm::vec3 c = s.base_colour;
-                    if (!s.unlit) {
-                        glm::vec3 spec(0.0f);
-                        c = c * shading::lighting(s, eye + sc.t_limit[i] * d, sc.base_normal[i], -d, spec) + spec;
-                    }
-                    acc.add(c, 1.0f);
-                }
-                acc.add(bg, s.background.w);
-                out.at(x, y) = glm::vec4(acc.colour, acc.alpha);
-            }
-        total_segments += segments;
-        total_samples += samples;
-        total_covered += covered;
-        total_tests += tests;
-    });
-    RenderStats st;
-    st.segments = total_segments;
-    st.samples = total_samples;
-    st.covered_pixels = total_covered;
-    st.pixel_tests = total_tests;
-    st.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-    return st;
-}
+private:
+    std::vector<uint32_t> front_to_back_;
+};
+
+}  // namespace
 
 std::unique_ptr<Renderer> make_cpu_renderer() { return std::make_unique<CpuRenderer>(); }
 

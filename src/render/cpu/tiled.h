@@ -1,0 +1,84 @@
+// What the CPU renderer and the exact reference renderer share: per-frame tet and base-surface set-up,
+// 32x32 tiles each owned by one task, the base surface raster, the ray segment through a tet (DESIGN
+// section 5), the sampling of a segment with opacity correction, shading and front-to-back compositing
+// (sections 6-8), and the final composite over base and background. They differ only in which tets a
+// pixel visits in which order, and how many samples a segment gets.
+#pragma once
+#include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
+#include <tbb/enumerable_thread_specific.h>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "meso/render.h"
+#include "render/binning.h"
+#include "render/shading.h"
+
+namespace meso::cpu {
+
+constexpr int kTilePixels = kTileSize * kTileSize;
+
+struct TetSetup {
+    std::array<glm::vec3, 4> n;
+    std::array<float, 4> num;  // d - n . eye: the ray meets plane f at t = num / (n . dir)
+    glm::mat3 A;
+    glm::vec3 eye_tex;         // M applied to the eye
+    float lod_scale;           // level-0 voxels per object unit across the screen
+};
+
+struct BaseSetup {
+    glm::vec3 v0_to_eye, e1, e2;  // Moller-Trumbore terms relative to the eye
+    glm::vec3 n0, n1, n2;         // vertex normals
+};
+
+struct TileScratch {
+    std::array<glm::vec3, kTilePixels> dir, colour, base_normal;
+    std::array<float, kTilePixels> alpha, t_limit;
+    std::array<uint8_t, kTilePixels> base_hit;
+};
+
+struct TileCounters {
+    uint64_t segments = 0, samples = 0, tests = 0, covered = 0;
+};
+
+// Entry and exit of the ray e + t d through a tet, clipped to [0, t_limit]; false when it misses.
+inline bool tet_segment(const TetSetup& ts, glm::vec3 d, float t_limit, float& t_in, float& t_out) {
+    t_in = 0.0f, t_out = t_limit;
+    for (size_t f = 0; f < 4; ++f) {
+        const float den = glm::dot(ts.n[f], d), num = ts.num[f];
+        if (den > 0.0f) t_out = std::min(t_out, num / den);
+        else if (den < 0.0f) t_in = std::max(t_in, num / den);
+        else if (num < 0.0f) return false;
+    }
+    return t_in < t_out;
+}
+
+class TiledRenderer : public Renderer {
+public:
+    RenderStats render(const FrameInput& in, Framebuffer& out) final;
+
+protected:
+    // The tets in the order each tile should list them (nullptr: index order).
+    virtual const uint32_t* tet_sequence(const FrameInput& in) = 0;
+    // Composites the shell into the tile's pixels (scratch holds rays, base depth and the accumulators).
+    virtual void march_tile(const FrameInput& in, size_t tile, const PixelRect& rect, TileScratch& sc,
+                            TileCounters& counters) = 0;
+
+    // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
+    // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
+    void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N, TileScratch& sc,
+                       TileCounters& counters) const;
+
+    std::vector<TetSetup> tets_;
+    TileBins tet_bins_;
+
+private:
+    std::vector<BaseSetup> base_;
+    TileBins base_bins_;
+    tbb::enumerable_thread_specific<TileScratch> scratch_;
+};
+
+}  // namespace meso::cpu
