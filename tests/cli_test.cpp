@@ -92,6 +92,27 @@ TEST(Cli, AnyRealMeshRendersWithNoOptions) {
     EXPECT_TRUE(std::filesystem::exists(dir / "w.png"));
 }
 
+TEST(Cli, CompareReportsPsnrAgainstTheReference) {
+    meso::test::TempDir dir;
+    const std::string scene = "--width 40 --height 40 --mesh sphere:segments=12 --texture fur:res=16:depth=8";
+    ASSERT_EQ(run_meso("render " + scene + " -o " + (dir / "a.exr")).code, 0);
+    ASSERT_EQ(run_meso("render " + scene + " --reference -o " + (dir / "r.exr")).code, 0);
+    CommandResult r = run_meso("compare " + (dir / "a.exr") + " " + (dir / "a.exr"));
+    EXPECT_EQ(r.code, 0);
+    EXPECT_NE(r.out.find("identical"), std::string::npos) << r.out;
+    r = run_meso("compare " + (dir / "a.exr") + " " + (dir / "r.exr") + " --diff " + (dir / "d.png"));
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("PSNR"), std::string::npos) << r.out;
+    EXPECT_TRUE(std::filesystem::exists(dir / "d.png"));
+    ASSERT_EQ(run_meso("render --width 20 --height 20 -o " + (dir / "small.png")).code, 0);
+    r = run_meso("compare " + (dir / "a.exr") + " " + (dir / "small.png"));
+    EXPECT_NE(r.code, 0);
+    EXPECT_NE(r.out.find("sizes differ"), std::string::npos) << r.out;
+    r = run_meso("compare " + (dir / "a.exr") + " " + (dir / "none.exr"));
+    EXPECT_NE(r.code, 0);
+    EXPECT_NE(r.out.find("none.exr"), std::string::npos) << r.out;
+}
+
 TEST(Cli, HelpDescribesEveryOption) {
     CommandResult r = run_meso("--help");
     EXPECT_EQ(r.code, 0);

@@ -70,12 +70,14 @@ bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& 
         float py = (1.0f - y[i] / (z[i] * c.k)) * 0.5f * float(c.height) - 0.5f;
         px0 = std::min(px0, px), px1 = std::max(px1, px), py0 = std::min(py0, py), py1 = std::max(py1, py);
     }
-    // One pixel of margin absorbs rounding; the exact test happens per pixel.
+    // Pixel centres (integers in these coordinates) inside the projected box, with a margin of 1/64 pixel
+    // for rounding; the exact test happens per pixel.
     if (px1 < -1.0f || py1 < -1.0f || px0 > float(c.width) || py0 > float(c.height)) return false;
-    rect.x0 = std::max(0, int(std::floor(px0)) - 1);
-    rect.y0 = std::max(0, int(std::floor(py0)) - 1);
-    rect.x1 = std::min(c.width - 1, int(std::ceil(px1)) + 1);
-    rect.y1 = std::min(c.height - 1, int(std::ceil(py1)) + 1);
+    const float m = 1.0f / 64.0f;
+    rect.x0 = std::max(0, int(std::ceil(px0 - m)));
+    rect.y0 = std::max(0, int(std::ceil(py0 - m)));
+    rect.x1 = std::min(c.width - 1, int(std::floor(px1 + m)));
+    rect.y1 = std::min(c.height - 1, int(std::floor(py1 + m)));
     return rect.x0 <= rect.x1 && rect.y0 <= rect.y1;
 }
 

@@ -84,8 +84,8 @@ inline glm::vec3 lighting(const RenderSettings& s, glm::vec3 pos, glm::vec3 n, g
         glm::vec3 h = to_light + view;
         float hl = glm::dot(h, h);
         if (hl > 0.0f && s.specular > 0.0f) {
-            float ndh = std::max(0.0f, glm::dot(n, h) / std::sqrt(hl));
-            spec += s.specular * std::pow(ndh, s.shininess) * radiance;
+            float ndh = glm::dot(n, h) / std::sqrt(hl);
+            if (ndh > 0.0f) spec += s.specular * fast_exp2(s.shininess * fast_log2(ndh)) * radiance;
         }
     }
     return diffuse;

@@ -15,7 +15,7 @@ float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
     const int last = in.volume.level_count() - 1;
     if (in.settings.mip_level >= 0) return float(std::min(in.settings.mip_level, last));
     float footprint = t * in.camera.pixel_angle() * ts.lod_scale;
-    float l = footprint > 0.0f ? std::log2(footprint) + in.settings.lod_bias : 0.0f;
+    float l = footprint > 0.0f ? shading::fast_log2(footprint) + in.settings.lod_bias : 0.0f;
     return std::clamp(l, 0.0f, float(last));
 }
 
