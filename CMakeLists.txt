@@ -13,6 +13,7 @@ option(MESO_BUILD_TESTS "Build the test suite" ON)
 option(MESO_BUILD_BENCH "Build the Google Benchmark binary" ON)
 option(MESO_NATIVE "Optimise for the building machine (-march=native); turn off for portable binaries" ON)
 option(MESO_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+option(MESO_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
 find_program(MESO_CCACHE ccache)
 if(MESO_CCACHE)
@@ -78,6 +79,14 @@ add_executable(meso_cli apps/meso/main.cpp)
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
 target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
+
+if(MESO_FUZZ)
+  add_executable(fuzz_ply fuzz/fuzz_ply.cpp)
+  target_include_directories(fuzz_ply PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_compile_options(fuzz_ply PRIVATE -fsanitize=fuzzer,address)
+  target_link_options(fuzz_ply PRIVATE -fsanitize=fuzzer,address)
+  target_link_libraries(fuzz_ply PRIVATE meso::meso)
+endif()
 
 if(MESO_BUILD_TESTS)
   enable_testing()
