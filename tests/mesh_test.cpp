@@ -34,6 +34,7 @@ TEST(MeshGenerators, TriangleCountsOfThePapersMeshes) {
     EXPECT_EQ(make_plane(2.0f, 4).triangle_count(), 32u);         // Table 1 "Plane"
     EXPECT_EQ(make_cylinder(1.0f, 2.0f, 20, 3).triangle_count(), 120u);  // Table 1 "Tube"
     EXPECT_EQ(make_uv_sphere(1.0f, 8, 4).triangle_count(), 8u * 2 + 8u * 2 * 2);
+    EXPECT_EQ(make_vase(2.0f, 72, 60).triangle_count(), 8640u);                  // Table 1 "Vase"
 }
 
 TEST(MeshGenerators, NormalsAreUnitAndOutward) {

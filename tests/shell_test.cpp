@@ -45,6 +45,14 @@ TEST(Shell, ClosedMeshesGiveExactlyTwoBoundaryFacesPerTriangle) {
     }
 }
 
+TEST(Shell, CreaseAndSurfacesOfRevolutionGiveConformingShells) {
+    // Open at both ends: 2 boundary faces per triangle plus 2 per border edge (2 * segments edges).
+    Shell crease = shell_of(make_creased_cylinder(1.0f, 2.0f, 0.4f, 24, 8), 0.05f);
+    expect_conforming(crease, 2 * crease.stats.triangles + 2 * 2 * 24);
+    Shell vase = shell_of(make_vase(2.0f, 36, 20), 0.03f);
+    expect_conforming(vase, 2 * vase.stats.triangles + 2 * 2 * 36);
+}
+
 TEST(Shell, OpenPlaneHasSideWallsOnItsBorder) {
     Shell s = shell_of(make_plane(2.0f, 4), 0.1f);
     // 32 triangles: 32 inner + 32 outer faces, and 16 border edges each closed by a quad of 2 triangles.

@@ -52,7 +52,7 @@ void generate_uv(TriangleMesh& mesh, UvMode mode);
 void validate(const TriangleMesh& mesh, const std::string& what);
 
 // Generators, by spec "NAME:key=value...". Names: sphere (uv sphere), icosphere, plane, cylinder
-// (open tube), torus.
+// (open tube), torus, vase, crease.
 TriangleMesh generate_mesh(const Params& params);
 std::vector<std::string> mesh_generator_names();
 std::vector<ParamInfo> mesh_generator_params(const std::string& name);
@@ -62,6 +62,14 @@ TriangleMesh make_icosphere(float radius, int subdivisions);
 TriangleMesh make_plane(float size, int cells);
 TriangleMesh make_cylinder(float radius, float height, int segments, int rings);
 TriangleMesh make_torus(float major_radius, float minor_radius, int segments, int sides);
+// A surface of revolution about y, open at both ends: radius(y) = profile(s) for s in [0, 1] bottom to top.
+template <typename Profile>
+TriangleMesh make_revolution(float height, int segments, int rings, Profile profile);
+// The paper's vase (Table 1: 8640 triangles at 72 x 60): a bulb, a neck and a flared lip.
+TriangleMesh make_vase(float height, int segments, int rings);
+// Figure 5: an open cylinder with a sharp V-shaped crease around its middle (`depth` of the groove as a
+// fraction of the radius); the crease is a ring of vertices where the surface normal jumps.
+TriangleMesh make_creased_cylinder(float radius, float height, float depth, int segments, int rings);
 
 // Loads every mesh of a file (OBJ, PLY, STL, glTF/GLB, Collada, ... through assimp), node transforms
 // applied, triangulated, merged. Throws Error("path", problem) on a missing, unreadable or malformed

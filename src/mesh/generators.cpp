@@ -61,6 +61,35 @@ TriangleMesh make_cylinder(float radius, float height, int segments, int rings) 
         false);
 }
 
+template <typename Profile>
+TriangleMesh make_revolution(float height, int segments, int rings, Profile profile) {
+    const float pi = glm::pi<float>();
+    return grid_mesh(
+        rings, segments,
+        [&](int r, int c) {
+            float s = 1.0f - float(r) / float(rings);  // rows run top to bottom
+            float phi = 2.0f * pi * float(c % segments) / float(segments);
+            float radius = profile(s);
+            return glm::vec3(radius * std::cos(phi), height * (s - 0.5f), radius * std::sin(phi));
+        },
+        false);
+}
+
+TriangleMesh make_vase(float height, int segments, int rings) {
+    return make_revolution(height, segments, rings, [&](float s) {
+        // A bulb low down, a narrow neck, a lip that flares out again; smooth everywhere.
+        float bulb = std::exp(-((s - 0.32f) / 0.24f) * ((s - 0.32f) / 0.24f));
+        float lip = std::clamp((s - 0.72f) / 0.28f, 0.0f, 1.0f);
+        return height * (0.1f + 0.2f * bulb + 0.09f * lip * lip * (3.0f - 2.0f * lip));
+    });
+}
+
+TriangleMesh make_creased_cylinder(float radius, float height, float depth, int segments, int rings) {
+    if (rings % 2) ++rings;  // a row of vertices exactly on the crease
+    return make_revolution(height, segments, rings,
+                           [&](float s) { return radius * (1.0f - depth * (1.0f - std::abs(2.0f * s - 1.0f))); });
+}
+
 TriangleMesh make_torus(float major_radius, float minor_radius, int segments, int sides) {
     const float pi = glm::pi<float>();
     // Rows run around the tube (v), columns around the main axis (u).
@@ -131,7 +160,9 @@ TriangleMesh make_icosphere(float radius, int subdivisions) {
     return m;
 }
 
-std::vector<std::string> mesh_generator_names() { return {"sphere", "icosphere", "plane", "cylinder", "torus"}; }
+std::vector<std::string> mesh_generator_names() {
+    return {"sphere", "icosphere", "plane", "cylinder", "torus", "vase", "crease"};
+}
 
 std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
     if (name == "sphere")
@@ -150,6 +181,16 @@ std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
                 {"minor", "0.35", "tube radius"},
                 {"segments", "48", "divisions around y"},
                 {"sides", "24", "divisions around the tube"}};
+    if (name == "vase")
+        return {{"height", "2", "height along y"},
+                {"segments", "72", "divisions around y"},
+                {"rings", "60", "divisions along y (72 x 60 x 2 = the paper's 8640 triangles)"}};
+    if (name == "crease")
+        return {{"radius", "1", "cylinder radius"},
+                {"height", "2", "length along y"},
+                {"depth", "0.35", "depth of the V groove at mid-height, as a fraction of the radius"},
+                {"segments", "48", "divisions around y"},
+                {"rings", "16", "divisions along y"}};
     return {};
 }
 
@@ -174,6 +215,13 @@ TriangleMesh generate_mesh(const Params& p) {
     if (n == "cylinder")
         return make_cylinder(float(p.get_double("radius", 1, 1e-6, big)), float(p.get_double("height", 2, 1e-6, big)),
                              p.get_int("segments", 20, 3, 4096), p.get_int("rings", 3, 1, 4096));
+    if (n == "vase")
+        return make_vase(float(p.get_double("height", 2, 1e-6, big)), p.get_int("segments", 72, 3, 4096),
+                         p.get_int("rings", 60, 1, 4096));
+    if (n == "crease")
+        return make_creased_cylinder(float(p.get_double("radius", 1, 1e-6, big)), float(p.get_double("height", 2, 1e-6, big)),
+                                     float(p.get_double("depth", 0.35, 0.0, 0.95)), p.get_int("segments", 48, 3, 4096),
+                                     p.get_int("rings", 16, 2, 4096));
     double major = p.get_double("major", 1, 1e-6, big);
     double minor = p.get_double("minor", 0.35, 1e-6, big);
     if (minor >= major) throw Error(p.spec(), "minor radius must be smaller than the major radius");
