@@ -53,6 +53,7 @@ add_library(meso
   src/shell/shell.cpp
   src/volume/volume.cpp
   src/volume/generators.cpp
+  src/volume/procedural.cpp
   src/visibility/sxmpvo.cpp
   src/visibility/oracle.cpp
   src/render/camera.cpp

@@ -154,7 +154,7 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --texture uniform:size=100000", {"size"}, out);
     expect_clean_failure("render --width 1000000 --height 1000000", {"too large"}, out);
     expect_clean_failure("render --mesh blob", {"blob", "sphere, icosphere"}, out);
-    expect_clean_failure("render --texture clouds", {"clouds", "uniform, fur"}, out);
+    expect_clean_failure("render --texture nebula", {"nebula", "uniform, fur, clouds"}, out);
     expect_clean_failure("render --mesh sphere:bogus=1", {"bogus", "radius, segments, rings"}, out);
     expect_clean_failure("render --frobnicate", {"frobnicate"}, out);
     expect_clean_failure("render --samples 0", {"--samples"}, out);

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <cmath>
 
 #include "meso/error.h"
@@ -116,6 +117,123 @@ TEST(TextureGenerators, RefuseAbsurdSizesAndUnknownNames) {
     TextureContext ctx;
     EXPECT_THROW(make_texture("fur:res=100000:depth=100000", ctx), Error);
     EXPECT_THROW(make_volume(100000, 100000, 100000, "x"), Error);
-    EXPECT_THROW(make_texture("clouds", ctx), Error);
+    EXPECT_THROW(make_texture("nebula", ctx), Error);
     EXPECT_THROW(make_texture("fur:hair=2", ctx), Error);
+}
+
+namespace {
+Volume gen(const std::string& spec) {
+    TextureContext ctx;
+    ctx.thickness = 0.1f;
+    return make_texture(spec, ctx);
+}
+const glm::vec4& texel(const Volume& v, int x, int y, int z) { return v.base().rgba[v.base().index(x, y, z)]; }
+}  // namespace
+
+TEST(TextureGenerators, EveryGeneratorIsDeterministicSizedAndInRange) {
+    for (const std::string& name : texture_generator_names()) {
+        const std::string spec = name == "uniform" ? name : name + ":res=32:depth=16";
+        Volume a = gen(spec), b = gen(spec);
+        EXPECT_TRUE(a.base().rgba == b.base().rgba) << name;
+        if (name != "uniform") {
+            EXPECT_EQ(a.base().nx, 32) << name;
+            EXPECT_EQ(a.base().nz, 16) << name;
+        }
+        size_t empty = 0, solid = 0;
+        for (const auto& t : a.base().rgba) {
+            for (int c = 0; c < 4; ++c) ASSERT_TRUE(t[c] >= 0.0f && t[c] <= 1.0f) << name;
+            empty += t.w < 0.01f, solid += t.w > 0.99f;
+        }
+        const size_t n = a.base().voxel_count();
+        EXPECT_LT(empty, n) << name << " is empty";
+        if (a.opaque_hint) EXPECT_GT(double(empty + solid), 0.8 * double(n)) << name << " is not mostly opaque/empty";
+        EXPECT_GT(a.level_count(), 1) << name;
+        ParamInfo seed{"seed", "", ""};
+        auto params = texture_generator_params(name);
+        if (std::any_of(params.begin(), params.end(), [](const ParamInfo& p) { return p.key == "seed"; }))
+            EXPECT_FALSE(gen(spec + ":seed=9").base().rgba == a.base().rgba) << name << " ignores its seed";
+    }
+}
+
+TEST(TextureGenerators, ChainLinksInterlock) {
+    // Flat link centred at x = 16, standing link at x = 48 (res 64), both on the line y = 32, z = 16.
+    // Walking from either link's centre towards the other, the first metal met is the *other* link,
+    // whose end passes through this link's hole; only then this link's own wire.
+    Volume v = gen("chain");
+    ASSERT_TRUE(v.opaque_hint);
+    auto first_two = [&](int from, int step) {
+        std::vector<float> reds;
+        for (int x = from;; x += step) {
+            int wx = (x + 64) % 64;
+            const glm::vec4& t = texel(v, wx, 32, 16);
+            if (t.w > 0.5f && (reds.empty() || std::abs(reds.back() - t.x) > 1e-3f)) reds.push_back(t.x);
+            if (reds.size() == 2 || std::abs(x - from) > 64) break;
+        }
+        return reds;
+    };
+    const float flat = 0.72f, standing = 0.72f * 0.92f;
+    EXPECT_EQ(texel(v, 16, 32, 16).w, 0.0f);  // the flat link's hole
+    auto from_flat = first_two(16, +1), from_standing = first_two(48, -1);
+    ASSERT_EQ(from_flat.size(), 2u);
+    ASSERT_EQ(from_standing.size(), 2u);
+    EXPECT_NEAR(from_flat[0], standing, 1e-3f);
+    EXPECT_NEAR(from_flat[1], flat, 1e-3f);
+    EXPECT_NEAR(from_standing[0], flat, 1e-3f);
+    EXPECT_NEAR(from_standing[1], standing, 1e-3f);
+}
+
+TEST(TextureGenerators, WeaveGoesOverAndUnder) {
+    Volume v = gen("weave:res=64:depth=32:threads=4");
+    const float spacing = 16.0f;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) {
+            int x = int((float(j) + 0.5f) * spacing), y = int((float(i) + 0.5f) * spacing);
+            int top = 31;
+            while (top > 0 && texel(v, x, y, top).w < 0.5f) --top;
+            // Thread i along u is on top where i + j is even (red), thread j along v otherwise.
+            const bool u_on_top = (i + j) % 2 == 0;
+            EXPECT_NEAR(texel(v, x, y, top).x, u_on_top ? 0.75f : 0.9f, 0.05f) << i << "," << j;
+        }
+}
+
+TEST(TextureGenerators, CloudsAreSemiTransparentAndCoverAboutTheirFraction) {
+    for (double cover : {0.3, 0.7}) {
+        Volume v = gen("clouds:res=64:depth=16:coverage=" + std::to_string(cover));
+        size_t cloudy = 0, partial = 0, total = 0;
+        float max_alpha = 0;
+        for (int y = 0; y < 64; ++y)
+            for (int x = 0; x < 64; ++x) {
+                cloudy += texel(v, x, y, 8).w > 0.0f;  // the middle of the layer
+                for (int z = 0; z < 16; ++z) {
+                    float a = texel(v, x, y, z).w;
+                    max_alpha = std::max(max_alpha, a);
+                    partial += a > 0.0f && a < 0.35f;
+                    total += a > 0.0f;
+                }
+            }
+        EXPECT_LE(max_alpha, 0.35f + 1e-6f);
+        EXPECT_GT(double(partial), 0.5 * double(total));
+        EXPECT_NEAR(double(cloudy) / (64.0 * 64.0), cover, 0.05);
+        // Nothing below the layer's bottom (0.15) or above its top (0.85).
+        for (int y = 0; y < 64; ++y)
+            for (int x = 0; x < 64; ++x) EXPECT_EQ(texel(v, x, y, 0).w + texel(v, x, y, 15).w, 0.0f);
+    }
+}
+
+TEST(TextureGenerators, FogAndTheRedMediumFollowTheirClosedForms) {
+    TextureContext ctx;
+    ctx.thickness = 0.2f;
+    Volume fog = make_texture("fog:res=4:depth=16:sigma=5:falloff=0.25", ctx);
+    for (int z = 0; z < 16; ++z) {
+        double w = (z + 0.5) / 16.0;
+        EXPECT_NEAR(texel(fog, 1, 2, z).w, 1.0 - std::exp(-5.0 * std::exp(-w / 0.25) * 0.2 / 16.0), 1e-6);
+    }
+    Volume red = make_texture("ellipsoids:res=32:depth=16:sigma=3:count=2", ctx);
+    size_t medium = 0, solid = 0;
+    for (const auto& t : red.base().rgba) {
+        medium += std::abs(t.w - (1.0 - std::exp(-3.0 * 0.2 / 16.0))) < 1e-6;
+        solid += t.w > 0.99f;
+    }
+    EXPECT_GT(medium, red.base().voxel_count() / 2);
+    EXPECT_GT(solid, 0u);
 }

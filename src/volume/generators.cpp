@@ -8,23 +8,11 @@
 
 #include "meso/error.h"
 #include "meso/volume.h"
+#include "volume/procedural.h"
 
 namespace meso {
 
-namespace {
-
-struct Rng {  // splitmix64
-    uint64_t state;
-    explicit Rng(uint64_t seed) : state(seed * 0x9E3779B97F4A7C15ull + 0x632BE59BD9B4E019ull) {}
-    uint64_t next() {
-        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        return z ^ (z >> 31);
-    }
-    float uniform() { return float(next() >> 40) * (1.0f / 16777216.0f); }  // [0, 1)
-    float range(float lo, float hi) { return lo + (hi - lo) * uniform(); }
-};
+namespace procedural {
 
 float unit_length(const TextureContext& ctx, int nz) {
     return ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(nz);
@@ -92,42 +80,120 @@ Volume fur(const Params& p, const TextureContext& ctx) {
     return v;
 }
 
+}  // namespace procedural
+
+namespace {
+
+struct Generator {
+    const char* name;
+    Volume (*make)(const Params&, const TextureContext&);
+    std::vector<ParamInfo> params;
+};
+
+const std::vector<Generator>& generators() {
+    static const std::vector<Generator> list = {
+        {"uniform", procedural::uniform,
+         {{"color", "0.2,0.8,0.3", "albedo"},
+          {"sigma", "10", "extinction per object-space unit: transmittance exp(-sigma * length)"},
+          {"size", "8", "voxels per side"}}},
+        {"fur", procedural::fur,
+         {{"res", "64", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell (w)"},
+          {"density", "0.5", "fraction of the base covered by strand roots"},
+          {"radius", "1.3", "strand radius at the root, in voxels"},
+          {"length", "0.6", "shortest strand, as a fraction of the shell height"},
+          {"tilt", "0.4", "horizontal offset of a tip, as a fraction of the tile"},
+          {"curl", "0", "waviness of the strands"},
+          {"opacity", "0.7", "alpha of a strand voxel"},
+          {"color", "0.42,0.27,0.14", "colour at the root"},
+          {"tip", "0.92,0.82,0.62", "colour at the tip"},
+          {"seed", "1", "random seed"}}},
+        {"clouds", procedural::clouds,
+         {{"res", "128", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"scale", "4", "noise cells across the tile (first octave)"},
+          {"octaves", "5", "fractal octaves"},
+          {"coverage", "0.5", "fraction of the sky covered"},
+          {"softness", "0.08", "width of the cloud edges, in noise units"},
+          {"opacity", "0.35", "alpha of a voxel at full density"},
+          {"bottom", "0.15", "bottom of the cloud layer, fraction of the shell"},
+          {"top", "0.85", "top of the cloud layer"},
+          {"color", "1,1,1", "colour of the cloud tops"},
+          {"shade", "0.62,0.65,0.72", "colour of the cloud bottoms"},
+          {"seed", "1", "random seed"}}},
+        {"ellipsoids", procedural::ellipsoids,
+         {{"res", "64", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"count", "5", "ellipsoids per tile"},
+          {"sigma", "3", "extinction of the red medium per object-space unit"},
+          {"color", "0.85,0.1,0.08", "colour of the medium"},
+          {"seed", "1", "random seed"}}},
+        {"chain", procedural::chain,
+         {{"res", "64", "voxels across u and v (one tile holds two links along u)"},
+          {"depth", "32", "voxels across the shell"},
+          {"wire", "depth*3/32", "wire radius, voxels"},
+          {"color", "0.72,0.72,0.76", "metal colour"}}},
+        {"rocks", procedural::rocks,
+         {{"res", "128", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"count", "6", "rocks per tile"},
+          {"size", "0.16", "rock radius as a fraction of the tile"},
+          {"roughness", "0.35", "noise displacement of the surface"},
+          {"color", "0.46,0.42,0.37", "rock colour"},
+          {"seed", "1", "random seed"}}},
+        {"weave", procedural::weave,
+         {{"res", "64", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"threads", "4", "threads per tile in each direction (even)"},
+          {"radius", "0.33", "thread radius as a fraction of the thread spacing"},
+          {"color", "0.75,0.18,0.16", "threads along u"},
+          {"color2", "0.9,0.84,0.68", "threads along v"}}},
+        {"trees", procedural::trees,
+         {{"res", "128", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"count", "3", "trees per tile"},
+          {"crown", "0.14", "crown radius as a fraction of the tile"},
+          {"trunk", "0.025", "trunk radius as a fraction of the tile"},
+          {"leaves", "0.55", "fraction of the crown filled with leaves"},
+          {"color", "0.2,0.45,0.15", "foliage colour"},
+          {"bark", "0.35,0.24,0.15", "trunk colour"},
+          {"seed", "1", "random seed"}}},
+        {"fog", procedural::fog,
+         {{"res", "8", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"sigma", "4", "extinction per object-space unit at the base"},
+          {"falloff", "0.3", "height (fraction of the shell) over which the density falls by e"},
+          {"color", "0.86,0.88,0.92", "fog colour"}}},
+    };
+    return list;
+}
+
 }  // namespace
 
-std::vector<std::string> texture_generator_names() { return {"uniform", "fur"}; }
+std::vector<std::string> texture_generator_names() {
+    std::vector<std::string> names;
+    for (const auto& g : generators()) names.push_back(g.name);
+    return names;
+}
 
 std::vector<ParamInfo> texture_generator_params(const std::string& name) {
-    if (name == "uniform")
-        return {{"color", "0.2,0.8,0.3", "albedo"},
-                {"sigma", "10", "extinction per object-space unit: transmittance exp(-sigma * length)"},
-                {"size", "8", "voxels per side"}};
-    if (name == "fur")
-        return {{"res", "64", "voxels across u and v"},
-                {"depth", "32", "voxels across the shell (w)"},
-                {"density", "0.5", "fraction of the base covered by strand roots"},
-                {"radius", "1.3", "strand radius at the root, in voxels"},
-                {"length", "0.6", "shortest strand, as a fraction of the shell height"},
-                {"tilt", "0.4", "horizontal offset of a tip, as a fraction of the tile"},
-                {"curl", "0", "waviness of the strands"},
-                {"opacity", "0.7", "alpha of a strand voxel"},
-                {"color", "0.42,0.27,0.14", "colour at the root"},
-                {"tip", "0.92,0.82,0.62", "colour at the tip"},
-                {"seed", "1", "random seed"}};
+    for (const auto& g : generators())
+        if (name == g.name) return g.params;
     return {};
 }
 
 Volume generate_texture(const Params& p, const TextureContext& ctx) {
-    auto known = texture_generator_params(p.name());
-    if (known.empty()) {
-        std::string list;
-        for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
-        throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
-                                  "; texture files are not supported yet)");
+    for (const auto& g : generators()) {
+        if (p.name() != g.name) continue;
+        p.check_keys(g.params);
+        Volume v = g.make(p, ctx);
+        build_mip_pyramid(v);
+        return v;
     }
-    p.check_keys(known);
-    Volume v = p.name() == "uniform" ? uniform(p, ctx) : fur(p, ctx);
-    build_mip_pyramid(v);
-    return v;
+    std::string list;
+    for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
+    throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
+                              "; texture files are not supported yet)");
 }
 
 Volume make_texture(const std::string& spec, const TextureContext& ctx) { return generate_texture(Params::parse(spec), ctx); }

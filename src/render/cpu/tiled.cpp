@@ -3,6 +3,8 @@
 #include <atomic>
 #include <chrono>
 
+#include <glm/matrix.hpp>
+
 #include "core/parallel.h"
 #include "meso/error.h"
 
@@ -19,12 +21,32 @@ float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
     return std::clamp(l, 0.0f, float(last));
 }
 
+// The object-space gradients of u, v and (smoothed) w at a point of the tet: a texture-space normal
+// n_t goes to object space as normalize(n_t.x grad_u + n_t.y grad_v + n_t.z grad_w) (DESIGN section 8).
+struct ShadingFrame {
+    glm::vec3 gu, gv, gw;
+    glm::vec3 normal(glm::vec3 nt) const {
+        glm::vec3 n = nt.x * gu + nt.y * gv + nt.z * gw;
+        float l2 = glm::dot(n, n);
+        return l2 > 1e-20f ? n / std::sqrt(l2) : glm::vec3(0.0f);
+    }
+};
+
+ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
+    const glm::vec3 l = ts.B * (pos - ts.x0);
+    glm::vec3 n = (1.0f - l.x - l.y - l.z) * ts.vn[0] + l.x * ts.vn[1] + l.y * ts.vn[2] + l.z * ts.vn[3];
+    const float len = glm::length(n);
+    const glm::vec3 gu(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv(ts.A[0].y, ts.A[1].y, ts.A[2].y);
+    const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
+    return {gu, gv, len > 0.0f ? ts.grad_w / len * n : gw_tet};
+}
+
 // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
-glm::vec3 shade(const RenderSettings& s, const TetSetup& ts, glm::vec3 premul, float a, glm::vec3 nt, glm::vec3 pos,
+glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 premul, float a, glm::vec3 nt, glm::vec3 pos,
                 glm::vec3 dir) {
     if (s.unlit) return premul;
     glm::vec3 spec(0.0f);
-    glm::vec3 light = shading::lighting(s, pos, shading::object_normal(ts.A, nt), -dir, spec);
+    glm::vec3 light = shading::lighting(s, pos, frame.normal(nt), -dir, spec);
     return premul * light + a * spec;
 }
 
@@ -48,6 +70,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
     const bool lit = !s.unlit;
+    const ShadingFrame frame = lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = t_in + 0.5f * ds;
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
@@ -70,7 +93,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             if (c.w >= 0.5f) {
                 sc.t_limit[i] = t_sample;
                 sc.base_hit[i] = 0;
-                sc.colour[i] = shade(s, ts, glm::vec3(c), 1.0f, nt, eye + t_sample * d, d);
+                sc.colour[i] = shade(s, frame, glm::vec3(c), 1.0f, nt, eye + t_sample * d, d);
                 sc.alpha[i] = 1.0f;
                 return;
             }
@@ -84,7 +107,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             a = glm::mix(a, a1, frac);
         }
         if (a <= 0.0f) continue;
-        acc.add(shade(s, ts, premul, a, nt, eye + t_sample * d, d), a);
+        acc.add(shade(s, frame, premul, a, nt, eye + t_sample * d, d), a);
         if (acc.alpha > s.termination) break;
     }
     if (!s.opaque) sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
@@ -116,7 +139,15 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         const TexMap& m = shell.maps[t];
         ts.A = m.A;
         ts.eye_tex = m.A * eye + m.b;
-        ts.lod_scale = std::max(glm::length(res * (m.A * cam.r)), glm::length(res * (m.A * cam.u)));
+        // Footprint across the surface only (u and v): along w the N samples of the ray already
+        // integrate, and counting w would blur u and v wherever the shell is seen obliquely.
+        const glm::vec3 fr = res * (m.A * cam.r), fu = res * (m.A * cam.u);
+        ts.lod_scale = std::max(std::hypot(fr.x, fr.y), std::hypot(fu.x, fu.y));
+        ts.x0 = p[0];
+        const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+        ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
+        for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
+        ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
         return pixel_rect(cam, p, 4, rect);
     });
     const size_t B = s.draw_base ? shell.base_triangles.size() : 0;

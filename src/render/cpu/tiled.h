@@ -26,7 +26,14 @@ struct TetSetup {
     std::array<float, 4> num;  // d - n . eye: the ray meets plane f at t = num / (n . dir)
     glm::mat3 A;
     glm::vec3 eye_tex;         // M applied to the eye
-    float lod_scale;           // level-0 voxels per object unit across the screen
+    float lod_scale;           // level-0 voxels (u, v) per object unit across the screen
+    // Smooth shading frame: barycentric coordinates of a point are B (x - x0) (for corners 1..3), and
+    // the gradient of w, whose direction is faceted per tet, is replaced by |grad w| times the
+    // interpolated vertex normal (the paper's per-vertex frame).
+    glm::mat3 B;
+    glm::vec3 x0;
+    std::array<glm::vec3, 4> vn;
+    float grad_w;
 };
 
 struct BaseSetup {

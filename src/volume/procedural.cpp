@@ -1,0 +1,316 @@
+// The procedural textures of the paper's figures: clouds, ellipsoids in a red medium, an interlocked
+// chain, rocks, woven threads, trees and a fog layer. Geometry is laid out in voxel units of the tile
+// (res x res x depth), so shapes keep their proportions in voxels; their shape on a surface follows the
+// tiling and the shell thickness, as for any 3D texture.
+#include "volume/procedural.h"
+
+#include <glm/geometric.hpp>
+#include <glm/gtc/constants.hpp>
+
+#include <algorithm>
+
+#include "meso/error.h"
+
+namespace meso::procedural {
+
+PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed) : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)) {
+    Rng rng(seed);
+    v_.resize(size_t(px_) * size_t(py_) * size_t(pz_ + 1));
+    for (float& x : v_) x = rng.uniform();
+}
+
+float PeriodicNoise::lattice(int x, int y, int z) const {
+    x %= px_, y %= py_;
+    if (x < 0) x += px_;
+    if (y < 0) y += py_;
+    z = std::clamp(z, 0, pz_);
+    return v_[(size_t(z) * size_t(py_) + size_t(y)) * size_t(px_) + size_t(x)];
+}
+
+float PeriodicNoise::at(float x, float y, float z) const {
+    const float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+    auto fade = [](float t) { return t * t * t * (t * (t * 6.0f - 15.0f) + 10.0f); };
+    const float tx = fade(x - fx), ty = fade(y - fy), tz = fade(z - fz);
+    const int ix = int(fx), iy = int(fy), iz = int(fz);
+    auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
+    float c[2];
+    for (int k = 0; k < 2; ++k) {
+        float a = lerp(lattice(ix, iy, iz + k), lattice(ix + 1, iy, iz + k), tx);
+        float b = lerp(lattice(ix, iy + 1, iz + k), lattice(ix + 1, iy + 1, iz + k), tx);
+        c[k] = lerp(a, b, ty);
+    }
+    return lerp(c[0], c[1], tz);
+}
+
+float PeriodicNoise::fbm(float x, float y, float z, int octaves) const {
+    // Octave o samples at 2^o times the frequency; the periods (px, py) stay whole, so it still tiles
+    // (lattice() wraps every integer coordinate).
+    float sum = 0.0f, amp = 0.5f, norm = 0.0f, f = 1.0f;
+    for (int o = 0; o < octaves; ++o, amp *= 0.5f, f *= 2.0f) {
+        // Offset each octave so their lattices do not line up.
+        sum += amp * at(x * f + 17.3f * float(o), y * f + 5.1f * float(o), z * f + 3.7f * float(o));
+        norm += amp;
+    }
+    return sum / norm;
+}
+
+namespace {
+
+struct Size {
+    int res, depth;
+};
+Size tile_size(const Params& p, int res_default, int depth_default) {
+    return {p.get_int("res", res_default, 1, 8192), p.get_int("depth", depth_default, 1, 8192)};
+}
+glm::vec3 centre(int x, int y, int z) { return glm::vec3(float(x) + 0.5f, float(y) + 0.5f, float(z) + 0.5f); }
+
+// Over every voxel of a box around a shape (wrapped in x, y), calls f(voxel, position relative to the
+// shape's centre with x, y wrapped to the nearest copy).
+template <typename F>
+void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
+    int x0 = int(std::floor(c.x - half.x)), x1 = int(std::ceil(c.x + half.x));
+    int y0 = int(std::floor(c.y - half.y)), y1 = int(std::ceil(c.y + half.y));
+    int z0 = std::max(0, int(std::floor(c.z - half.z))), z1 = std::min(l.nz - 1, int(std::ceil(c.z + half.z)));
+    x1 = std::min(x1, x0 + l.nx - 1), y1 = std::min(y1, y0 + l.ny - 1);
+    for (int z = z0; z <= z1; ++z)
+        for (int y = y0; y <= y1; ++y)
+            for (int x = x0; x <= x1; ++x) {
+                int wx = ((x % l.nx) + l.nx) % l.nx, wy = ((y % l.ny) + l.ny) % l.ny;
+                glm::vec3 q = centre(wx, wy, z) - c;
+                q.x = wrapped(q.x, float(l.nx)), q.y = wrapped(q.y, float(l.ny));
+                f(l.rgba[l.index(wx, wy, z)], q);
+            }
+}
+
+// Composites a solid of the given coverage and colour over a texel (the solid is opaque).
+void paint(glm::vec4& t, float cover, glm::vec3 colour) {
+    if (cover <= 0.0f) return;
+    glm::vec3 premul = glm::vec3(t) * t.w * (1.0f - cover) + colour * cover;
+    float a = cover + t.w * (1.0f - cover);
+    t = glm::vec4(premul / a, a);
+}
+
+// Signed distance (approximate, in voxels) to an ellipsoid of semi-axes r.
+float ellipsoid_sdf(glm::vec3 q, glm::vec3 r) {
+    float k = glm::length(q / r);
+    return (k - 1.0f) * std::min({r.x, r.y, r.z});
+}
+
+}  // namespace
+
+Volume clouds(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 128, 32);
+    const int scale = p.get_int("scale", 4, 1, 256), octaves = p.get_int("octaves", 5, 1, 10);
+    const float cover = float(p.get_double("coverage", 0.5, 0.0, 1.0));
+    const float soft = float(p.get_double("softness", 0.08, 1e-3, 1.0));
+    const float opacity = float(p.get_double("opacity", 0.35, 0.0, 1.0));
+    const float bottom = float(p.get_double("bottom", 0.15, 0.0, 1.0)), top = float(p.get_double("top", 0.85, 0.0, 1.0));
+    if (!(top > bottom)) throw Error(p.spec(), "top must be above bottom");
+    const glm::vec3 white = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
+    const glm::vec3 shade = p.get_vec3("shade", glm::vec3(0.62f, 0.65f, 0.72f), 0.0f, 1.0f);
+    const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
+    const int zcells = std::max(2, int(std::lround(float(scale) * float(s.depth) / float(s.res) * 4.0f)));
+    PeriodicNoise noise(scale, scale, zcells << octaves, seed);
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    std::vector<float> n(l.voxel_count());
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x)
+                n[l.index(x, y, z)] = noise.fbm(float(scale) * (float(x) + 0.5f) / float(l.nx),
+                                                float(scale) * (float(y) + 0.5f) / float(l.ny),
+                                                float(zcells) * (float(z) + 0.5f) / float(l.nz), octaves);
+    // The threshold is the noise's (1 - coverage) quantile in the middle of the layer, so that
+    // `coverage` is the cloudy fraction there, whatever the noise's distribution.
+    const int zmid = std::clamp(int(0.5f * (bottom + top) * float(l.nz)), 0, l.nz - 1);
+    std::vector<float> mid(n.begin() + ptrdiff_t(l.index(0, 0, zmid)), n.begin() + ptrdiff_t(l.index(0, 0, zmid) + size_t(l.nx) * size_t(l.ny)));
+    std::sort(mid.begin(), mid.end());
+    const float threshold = cover >= 1.0f ? -1.0f : mid[std::min(mid.size() - 1, size_t((1.0f - cover) * float(mid.size())))];
+    for (int z = 0; z < l.nz; ++z) {
+        const float w = (float(z) + 0.5f) / float(l.nz);
+        // A bump across the layer: densest in its middle, nothing outside it.
+        const float m = std::clamp((w - bottom) / (top - bottom), 0.0f, 1.0f);
+        const float profile = 4.0f * m * (1.0f - m);
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                const size_t i = l.index(x, y, z);
+                const float d = std::clamp((n[i] - threshold) / soft, 0.0f, 1.0f) * profile;
+                l.rgba[i] = glm::vec4(glm::mix(shade, white, m), opacity * d);
+            }
+    }
+    return v;
+}
+
+Volume ellipsoids(const Params& p, const TextureContext& ctx) {
+    Size s = tile_size(p, 64, 32);
+    const int count = p.get_int("count", 5, 0, 1000);
+    const double sigma = p.get_double("sigma", 3.0, 0.0, 1e9);
+    const glm::vec3 red = p.get_vec3("color", glm::vec3(0.85f, 0.1f, 0.08f), 0.0f, 1.0f);
+    Rng rng(uint64_t(p.get_int("seed", 1, 0, 1 << 30)));
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    const float medium = float(-std::expm1(-sigma * double(unit_length(ctx, s.depth))));
+    std::fill(l.rgba.begin(), l.rgba.end(), glm::vec4(red, medium));
+    const glm::vec3 palette[4] = {{0.95f, 0.85f, 0.3f}, {0.9f, 0.9f, 0.92f}, {0.25f, 0.45f, 0.9f}, {0.3f, 0.75f, 0.35f}};
+    for (int e = 0; e < count; ++e) {
+        glm::vec3 r(rng.range(0.07f, 0.15f) * float(s.res), rng.range(0.07f, 0.15f) * float(s.res),
+                    rng.range(0.12f, 0.28f) * float(s.depth));
+        glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)),
+                    rng.range(r.z + 1.0f, std::max(r.z + 1.0f, float(s.depth) - r.z - 1.0f)));
+        float angle = rng.range(0.0f, glm::pi<float>()), ca = std::cos(angle), sa = std::sin(angle);
+        glm::vec3 colour = palette[rng.next() % 4];
+        float reach = std::max(r.x, r.y) + 1.0f;
+        around(l, c, glm::vec3(reach, reach, r.z + 1.0f), [&](glm::vec4& t, glm::vec3 q) {
+            glm::vec3 local(ca * q.x + sa * q.y, -sa * q.x + ca * q.y, q.z);  // rotated about w
+            paint(t, coverage(ellipsoid_sdf(local, r)), colour);
+        });
+    }
+    return v;
+}
+
+Volume chain(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 64, 32);
+    const float wire = float(p.get_double("wire", 3.0 * s.depth / 32.0, 0.5, 64.0));
+    const glm::vec3 metal = p.get_vec3("color", glm::vec3(0.72f, 0.72f, 0.76f), 0.0f, 1.0f);
+    // Two links a tile along u, half a tile apart: one lying in the (u, v) plane, one standing in the
+    // (u, w) plane. A link is a stadium-shaped torus: ring radius R, straight half-length L. They
+    // interlock when each link's end passes through its neighbours' holes: L + R > (spacing + wire) / 2,
+    // and the standing one fits the depth: R + wire < depth / 2.
+    const float spacing = 0.5f * float(s.res), zc = 0.5f * float(s.depth);
+    const float R = std::min(0.5f * float(s.depth) - wire - 0.5f, 0.3f * spacing);
+    const float L = std::max(0.0f, 0.5f * (spacing + wire) - R + 0.3f * (R - wire));
+    if (!(R > 1.5f * wire)) throw Error(p.spec(), "the depth is too small for links of this wire radius");
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    v.opaque_hint = true;
+    auto link_sdf = [&](float along, float across, float normal) {
+        float a = std::max(std::abs(along) - L, 0.0f);
+        return std::sqrt(std::pow(std::sqrt(a * a + across * across) - R, 2.0f) + normal * normal) - wire;
+    };
+    const glm::vec3 half(L + R + wire + 1.0f, R + wire + 1.0f, R + wire + 1.0f);
+    around(l, glm::vec3(0.25f * float(s.res), 0.5f * float(s.res), zc), half, [&](glm::vec4& t, glm::vec3 q) {
+        paint(t, coverage(link_sdf(q.x, q.y, q.z)), metal);  // flat
+    });
+    around(l, glm::vec3(0.75f * float(s.res), 0.5f * float(s.res), zc), glm::vec3(half.x, half.z, half.y),
+           [&](glm::vec4& t, glm::vec3 q) { paint(t, coverage(link_sdf(q.x, q.z, q.y)), metal * 0.92f); });  // standing
+    return v;
+}
+
+Volume rocks(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 128, 32);
+    const int count = p.get_int("count", 6, 0, 1000);
+    const float size = float(p.get_double("size", 0.16, 0.01, 0.5));
+    const float rough = float(p.get_double("roughness", 0.35, 0.0, 1.0));
+    const glm::vec3 colour = p.get_vec3("color", glm::vec3(0.46f, 0.42f, 0.37f), 0.0f, 1.0f);
+    const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
+    Rng rng(seed);
+    PeriodicNoise noise(8, 8, 8, seed + 101);
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    v.opaque_hint = true;
+    for (int k = 0; k < count; ++k) {
+        glm::vec3 r(rng.range(0.6f, 1.0f) * size * float(s.res), rng.range(0.6f, 1.0f) * size * float(s.res),
+                    rng.range(0.45f, 0.9f) * float(s.depth));
+        // Resting on the base, partly buried.
+        glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)), r.z * rng.range(0.2f, 0.5f));
+        float angle = rng.range(0.0f, glm::two_pi<float>()), ca = std::cos(angle), sa = std::sin(angle);
+        float tint = rng.range(0.8f, 1.15f);
+        float offset = rng.range(0.0f, 8.0f);
+        float reach = std::max(r.x, r.y) * (1.0f + rough) + 1.0f;
+        around(l, c, glm::vec3(reach, reach, r.z * (1.0f + rough) + 1.0f), [&](glm::vec4& t, glm::vec3 q) {
+            glm::vec3 local(ca * q.x + sa * q.y, -sa * q.x + ca * q.y, q.z);
+            glm::vec3 np = local / std::max(r.x, r.y) * 2.0f + offset;
+            float bump = noise.fbm(np.x, np.y, np.z, 3) - 0.5f;
+            float sdf = ellipsoid_sdf(local, r) + rough * 2.0f * bump * std::min(r.x, r.z);
+            float grain = 0.85f + 0.3f * noise.at(np.x * 4.0f, np.y * 4.0f, np.z * 4.0f);
+            paint(t, coverage(sdf), glm::clamp(colour * tint * grain, 0.0f, 1.0f));
+        });
+    }
+    return v;
+}
+
+Volume weave(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 64, 32);
+    int threads = p.get_int("threads", 4, 2, 256);
+    if (threads % 2) throw Error(p.spec(), "threads must be even (the over-under pattern repeats every 2)");
+    const float spacing = float(s.res) / float(threads);
+    const float r = float(p.get_double("radius", 0.33, 0.05, 0.5)) * spacing;
+    const glm::vec3 cu = p.get_vec3("color", glm::vec3(0.75f, 0.18f, 0.16f), 0.0f, 1.0f);
+    const glm::vec3 cv = p.get_vec3("color2", glm::vec3(0.9f, 0.84f, 0.68f), 0.0f, 1.0f);
+    if (4.0f * r > float(s.depth) + 1e-3f)
+        throw Error(p.spec(), "the depth (" + std::to_string(s.depth) + ") is too small for threads of this radius");
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    v.opaque_hint = true;
+    const float zc = 0.5f * float(s.depth), amp = r, pi = glm::pi<float>();
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                glm::vec3 q = centre(x, y, z);
+                // Thread i along u sits at y = (i + 0.5) spacing and goes over crossing j when i + j is even.
+                int i = std::min(threads - 1, int(q.y / spacing)), j = std::min(threads - 1, int(q.x / spacing));
+                float zu = zc + amp * std::cos(pi * (q.x / spacing - 0.5f) + pi * float(i));
+                float zv = zc - amp * std::cos(pi * (q.y / spacing - 0.5f) + pi * float(j));
+                float du = std::hypot(q.y - (float(i) + 0.5f) * spacing, q.z - zu) - r;
+                float dv = std::hypot(q.x - (float(j) + 0.5f) * spacing, q.z - zv) - r;
+                glm::vec4& t = l.rgba[l.index(x, y, z)];
+                paint(t, coverage(du), cu);
+                paint(t, coverage(dv), cv);
+            }
+    return v;
+}
+
+Volume trees(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 128, 32);
+    const int count = p.get_int("count", 3, 0, 100);
+    const float crown = float(p.get_double("crown", 0.14, 0.01, 0.5)) * float(s.res);
+    const float trunk = float(p.get_double("trunk", 0.025, 0.001, 0.2)) * float(s.res);
+    const float leaves = float(p.get_double("leaves", 0.55, 0.0, 1.0));
+    const glm::vec3 green = p.get_vec3("color", glm::vec3(0.2f, 0.45f, 0.15f), 0.0f, 1.0f);
+    const glm::vec3 bark = p.get_vec3("bark", glm::vec3(0.35f, 0.24f, 0.15f), 0.0f, 1.0f);
+    const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
+    Rng rng(seed);
+    PeriodicNoise noise(16, 16, 16, seed + 7);
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    v.opaque_hint = true;
+    for (int k = 0; k < count; ++k) {
+        const float scale = rng.range(0.75f, 1.1f);
+        const glm::vec3 cr(crown * scale, crown * scale, 0.3f * float(s.depth) * scale);
+        const glm::vec3 base(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)), 0.0f);
+        const glm::vec3 top = base + glm::vec3(0, 0, std::min(float(s.depth) - cr.z - 0.5f, 0.62f * float(s.depth)));
+        const float offset = rng.range(0.0f, 16.0f);
+        // Trunk: from the ground into the crown.
+        around(l, glm::vec3(base.x, base.y, 0.5f * top.z), glm::vec3(trunk + 1.0f, trunk + 1.0f, 0.5f * top.z + 1.0f),
+               [&](glm::vec4& t, glm::vec3 q) { paint(t, coverage(std::hypot(q.x, q.y) - trunk * (1.0f - 0.3f * (q.z + 0.5f * top.z) / top.z)), bark); });
+        // Crown: a noisy ellipsoid with gaps between the leaves.
+        around(l, top, cr + 1.0f, [&](glm::vec4& t, glm::vec3 q) {
+            glm::vec3 np = q / crown * 3.0f + offset;
+            float n = noise.fbm(np.x, np.y, np.z, 3);
+            float sdf = ellipsoid_sdf(q, cr) + (n - 0.5f) * 0.5f * crown;
+            if (n < 1.0f - leaves - 0.2f) return;  // a gap
+            float light = 0.75f + 0.5f * std::clamp(q.z / cr.z * 0.5f + 0.5f, 0.0f, 1.0f);
+            paint(t, coverage(sdf), glm::clamp(green * light * (0.85f + 0.3f * n), 0.0f, 1.0f));
+        });
+    }
+    return v;
+}
+
+Volume fog(const Params& p, const TextureContext& ctx) {
+    Size s = tile_size(p, 8, 32);
+    const double sigma = p.get_double("sigma", 4.0, 0.0, 1e9);
+    const double falloff = p.get_double("falloff", 0.3, 1e-3, 100.0);
+    const glm::vec3 colour = p.get_vec3("color", glm::vec3(0.86f, 0.88f, 0.92f), 0.0f, 1.0f);
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    const double L0 = unit_length(ctx, s.depth);
+    for (int z = 0; z < l.nz; ++z) {
+        const double w = (double(z) + 0.5) / double(l.nz);
+        const float a = float(-std::expm1(-sigma * std::exp(-w / falloff) * L0));
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(colour, a);
+    }
+    return v;
+}
+
+}  // namespace meso::procedural
