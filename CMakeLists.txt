@@ -76,9 +76,14 @@ target_link_libraries(meso
 target_compile_definitions(meso PUBLIC GLM_FORCE_XYZW_ONLY)
 set_target_properties(meso PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
+# The command's option and scene-file handling, in a library of its own so that tests link it.
+add_library(meso_app STATIC apps/meso/scene_file.cpp)
+target_include_directories(meso_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/apps/meso)
+target_link_libraries(meso_app PUBLIC meso::meso PRIVATE nlohmann_json::nlohmann_json meso_warnings meso_flags)
+
 add_executable(meso_cli apps/meso/main.cpp)
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
-target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
+target_link_libraries(meso_cli PRIVATE meso::meso meso_app CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
 
 if(MESO_FUZZ)

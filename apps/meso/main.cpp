@@ -22,10 +22,12 @@
 #include "meso/visibility.h"
 #include "meso/volume.h"
 #include "meso/vtu.h"
+#include "options.h"
 
 namespace {
 
 using namespace meso;
+using namespace meso::app;
 using Clock = std::chrono::steady_clock;
 
 std::string strf(const char* format, ...) {
@@ -43,38 +45,18 @@ glm::vec3 vec3_arg(const std::string& text, const std::string& what) {
     return glm::vec3(float(v[0]), float(v[1]), float(v[2]));
 }
 
-// What every subcommand needs to build a scene.
-struct SceneOptions {
-    std::string mesh = "sphere:segments=96";
-    std::string texture = "fur";
-    std::optional<float> thickness, unit_length;
-    std::string tiling = "12,6";
-    std::string uv;
-    int width = 512, height = 512;
-    std::string eye, target, up = "0,1,0";
-    float fov = 40.0f;
-    int threads = 0;
-    bool verbose = false;
-};
-
-struct RenderOptions {
-    std::string sort = "sxmpvo";
-    int samples = 10;
-    bool opaque = false, unlit = false, no_base = false;
-    std::string background = "0.06,0.06,0.08,1";
-    std::string base_color = "0.3,0.22,0.15";
-    std::vector<std::string> lights;
-    int mip_level = -1;
-    bool reference = false;
-    float samples_per_voxel = 8.0f;
-};
+std::string scene_file_arg;  // the scene file, applied before parsing (see main)
 
 void add_scene_options(CLI::App* app, SceneOptions& o) {
-    app->add_option("--mesh", o.mesh, "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus; e.g. "
-                                      "sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
+    app->add_option("scene", scene_file_arg, "Scene file (.json, docs/scene-format.md); options given on the command "
+                                             "line override its values");
+    app->add_option("--mesh", o.mesh, "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus, vase, "
+                                      "crease; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
         ->capture_default_str();
-    app->add_option("--texture", o.texture, "3D texture generator spec: uniform (color, sigma, size) or fur (res, depth, "
-                                            "density, radius, length, tilt, curl, opacity, color, tip, seed)")
+    std::string textures;
+    for (const auto& n : texture_generator_names()) textures += (textures.empty() ? "" : ", ") + n;
+    app->add_option("--texture", o.texture, "3D texture generator spec NAME[:key=value...]; generators: " + textures +
+                                            " (meso textures lists their keys)")
         ->capture_default_str();
     app->add_option("--thickness", o.thickness, "Shell height along the vertex normals, in mesh units "
                                                 "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, halved "
@@ -377,6 +359,21 @@ int main(int argc, char** argv) {
     sort->add_flag("--check", check, "Check the order with the per-ray oracle");
     sort->add_option("-o,--output", output, "Output .json")->default_str("order.json");
 
+    // A scene file sets the options' starting values; the command line, parsed next, overrides them.
+    PaperRow paper;
+    try {
+        for (int i = 2; i < argc; ++i) {
+            std::string a = argv[i], prev = argv[i - 1];
+            if (prev == "-o" || prev == "--output" || prev == "--diff" || a.size() < 5 || a.rfind(".json") != a.size() - 5)
+                continue;
+            if (!a.empty() && a[0] == '-') continue;
+            apply_scene_file(a, scene, ro, paper);
+            break;
+        }
+    } catch (const Error& e) {
+        std::fprintf(stderr, "meso: %s\n", e.what());
+        return 1;
+    }
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
