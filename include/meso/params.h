@@ -25,6 +25,7 @@ public:
     double get_double(const std::string& key, double def, double lo, double hi) const;
     int get_int(const std::string& key, int def, int lo, int hi) const;
     glm::vec3 get_vec3(const std::string& key, glm::vec3 def, float lo, float hi) const;
+    std::string get_string(const std::string& key) const;  // throws when absent
 
 private:
     std::string name_, spec_;

@@ -93,6 +93,12 @@ int Params::get_int(const std::string& key, int def, int lo, int hi) const {
     return static_cast<int>(v);
 }
 
+std::string Params::get_string(const std::string& key) const {
+    auto it = values_.find(key);
+    if (it == values_.end()) throw Error(spec_, "missing key '" + key + "'");
+    return it->second;
+}
+
 glm::vec3 Params::get_vec3(const std::string& key, glm::vec3 def, float lo, float hi) const {
     auto it = values_.find(key);
     if (it == values_.end()) return def;

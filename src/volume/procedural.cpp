@@ -10,6 +10,7 @@
 #include <algorithm>
 
 #include "meso/error.h"
+#include "meso/mesh.h"
 
 namespace meso::procedural {
 
@@ -260,7 +261,7 @@ Volume weave(const Params& p, const TextureContext&) {
     return v;
 }
 
-Volume trees(const Params& p, const TextureContext&) {
+Volume trees(const Params& p, const TextureContext& ctx) {
     Size s = tile_size(p, 128, 32);
     const int count = p.get_int("count", 3, 0, 100);
     const float crown = float(p.get_double("crown", 0.14, 0.01, 0.5)) * float(s.res);
@@ -271,9 +272,20 @@ Volume trees(const Params& p, const TextureContext&) {
     const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
     Rng rng(seed);
     PeriodicNoise noise(16, 16, 16, seed + 7);
+    const double fog_sigma = p.get_double("fog", 0.0, 0.0, 1e9);
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
     VolumeLevel& l = v.levels[0];
-    v.opaque_hint = true;
+    v.opaque_hint = fog_sigma == 0.0;
+    if (fog_sigma > 0.0) {
+        // Ground fog between the trees: extinction falling by e every 0.3 of the shell's height.
+        const double L0 = unit_length(ctx, s.depth);
+        for (int z = 0; z < l.nz; ++z) {
+            const double w = (double(z) + 0.5) / double(l.nz);
+            const float a = float(-std::expm1(-fog_sigma * std::exp(-w / 0.3) * L0));
+            for (int y = 0; y < l.ny; ++y)
+                for (int x = 0; x < l.nx; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(0.86f, 0.88f, 0.92f, a);
+        }
+    }
     for (int k = 0; k < count; ++k) {
         const float scale = rng.range(0.75f, 1.1f);
         const glm::vec3 cr(crown * scale, crown * scale, 0.3f * float(s.depth) * scale);
@@ -310,6 +322,63 @@ Volume fog(const Params& p, const TextureContext& ctx) {
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(colour, a);
     }
+    return v;
+}
+
+}  // namespace meso::procedural
+
+namespace meso::procedural {
+
+Volume statue(const Params& p, const TextureContext&) {
+    Size s = tile_size(p, 128, 32);
+    const std::string mesh_spec = p.has("mesh") ? p.get_string("mesh") : "torus:major=1:minor=0.45";
+    const float fill = float(p.get_double("fill", 0.8, 0.05, 1.0));
+    const glm::vec3 colour = p.get_vec3("color", glm::vec3(0.62f, 0.5f, 0.34f), 0.0f, 1.0f);
+    TriangleMesh m = make_mesh(mesh_spec);
+    // Fit the mesh's box into the tile, keeping its proportions in voxels, standing on the base (its y
+    // becomes the texture's w), centred in u and v.
+    const Bounds b = compute_bounds(m.positions);
+    const glm::vec3 ext = glm::max(b.hi - b.lo, glm::vec3(1e-30f));
+    const float k = fill * std::min({float(s.res) / ext.x, float(s.res) / ext.z, float(s.depth) / ext.y});
+    auto to_voxel = [&](glm::vec3 q) {
+        return glm::vec3((q.x - b.centre.x) * k + 0.5f * float(s.res), (q.z - b.centre.z) * k + 0.5f * float(s.res),
+                         (q.y - b.lo.y) * k);
+    };
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    v.opaque_hint = true;
+    // Inside by the parity of crossings along each voxel column (w), triangles binned to the columns
+    // their footprint covers.
+    std::vector<std::vector<float>> crossings(size_t(s.res) * size_t(s.res));
+    for (size_t t = 0; t < m.triangle_count(); ++t) {
+        glm::vec3 a = to_voxel(m.positions[m.indices[3 * t]]), c1 = to_voxel(m.positions[m.indices[3 * t + 1]]),
+                  c2 = to_voxel(m.positions[m.indices[3 * t + 2]]);
+        int x0 = std::max(0, int(std::floor(std::min({a.x, c1.x, c2.x}) - 0.5f)));
+        int x1 = std::min(s.res - 1, int(std::ceil(std::max({a.x, c1.x, c2.x}))));
+        int y0 = std::max(0, int(std::floor(std::min({a.y, c1.y, c2.y}) - 0.5f)));
+        int y1 = std::min(s.res - 1, int(std::ceil(std::max({a.y, c1.y, c2.y}))));
+        const float det = (c1.x - a.x) * (c2.y - a.y) - (c2.x - a.x) * (c1.y - a.y);
+        if (std::abs(det) < 1e-12f) continue;  // seen edge-on from the column direction
+        for (int y = y0; y <= y1; ++y)
+            for (int x = x0; x <= x1; ++x) {
+                // Barycentrics of the column's centre in the triangle's footprint (half-open edges).
+                const float px = float(x) + 0.5f, py = float(y) + 0.5f;
+                const float l1 = ((px - a.x) * (c2.y - a.y) - (c2.x - a.x) * (py - a.y)) / det;
+                const float l2 = ((c1.x - a.x) * (py - a.y) - (px - a.x) * (c1.y - a.y)) / det;
+                if (l1 < 0.0f || l2 < 0.0f || l1 + l2 >= 1.0f) continue;
+                crossings[size_t(y) * size_t(s.res) + size_t(x)].push_back(a.z + l1 * (c1.z - a.z) + l2 * (c2.z - a.z));
+            }
+    }
+    for (int y = 0; y < s.res; ++y)
+        for (int x = 0; x < s.res; ++x) {
+            auto& c = crossings[size_t(y) * size_t(s.res) + size_t(x)];
+            std::sort(c.begin(), c.end());
+            for (size_t i = 0; i + 1 < c.size(); i += 2)
+                for (int z = std::max(0, int(std::ceil(c[i] - 0.5f))); z < std::min(s.depth, int(std::ceil(c[i + 1] - 0.5f))); ++z) {
+                    const float h = (float(z) + 0.5f) / float(s.depth);
+                    l.rgba[l.index(x, y, z)] = glm::vec4(glm::clamp(colour * (0.8f + 0.4f * h), 0.0f, 1.0f), 1.0f);
+                }
+        }
     return v;
 }
 

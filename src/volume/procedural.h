@@ -54,6 +54,7 @@ Volume rocks(const Params& p, const TextureContext& ctx);
 Volume weave(const Params& p, const TextureContext& ctx);
 Volume trees(const Params& p, const TextureContext& ctx);
 Volume fog(const Params& p, const TextureContext& ctx);
+Volume statue(const Params& p, const TextureContext& ctx);
 
 float unit_length(const TextureContext& ctx, int nz);
 
