@@ -83,6 +83,7 @@ target_link_libraries(meso_app PUBLIC meso::meso PRIVATE nlohmann_json::nlohmann
 
 add_executable(meso_cli apps/meso/main.cpp)
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
+target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
 target_link_libraries(meso_cli PRIVATE meso::meso meso_app CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
 

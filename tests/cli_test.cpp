@@ -113,6 +113,36 @@ TEST(Cli, CompareReportsPsnrAgainstTheReference) {
     EXPECT_NE(r.out.find("none.exr"), std::string::npos) << r.out;
 }
 
+TEST(Cli, RenderTakesASceneFileAndOptionsOverrideIt) {
+    meso::test::TempDir dir;
+    std::ofstream(dir / "s.json") << R"({"mesh": "torus:segments=12:sides=6", "texture": "fur:res=16:depth=8",
+        "width": 30, "height": 20, "samples": 3})";
+    CommandResult r = run_meso("render " + (dir / "s.json") + " --width 40 -o " + (dir / "a.exr"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("mesh torus:segments=12:sides=6"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("40x20, 3 samples"), std::string::npos) << r.out;
+    std::ofstream(dir / "bad.json") << R"({"camera": {"eye": [1, 2]}})";
+    expect_clean_failure("render " + (dir / "bad.json"), {"bad.json", "/camera/eye"}, dir / "b.png");
+}
+
+TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("bench --width 48 --height 48 --repeat 1 --no-reference --json " + (dir / "b.json"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* row : {"Teapot (Beethoven)", "Teapot (weave)", "Vase (trees)", "Vase (dragons)", "Plane (trees)", "Tube (rocks)"})
+        EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
+    EXPECT_NE(slurp(dir / "b.json").find("\"paper_fps\": 30"), std::string::npos);
+}
+
+TEST(Cli, GalleryRendersEverySceneAndAContactSheet) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("gallery --width 24 --height 24 -o " + (dir / "g"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_TRUE(std::filesystem::exists(dir / "g/contact-sheet.png"));
+    EXPECT_TRUE(std::filesystem::exists(dir / "g/fig1-fur.png"));
+    EXPECT_TRUE(std::filesystem::exists(dir / "g/table1-tube-rocks.png"));
+}
+
 TEST(Cli, HelpDescribesEveryOption) {
     CommandResult r = run_meso("--help");
     EXPECT_EQ(r.code, 0);

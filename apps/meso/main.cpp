@@ -4,8 +4,12 @@
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 #include <tbb/global_control.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <filesystem>
 #include <cstdarg>
 #include <cstdio>
 #include <fstream>
@@ -92,9 +96,27 @@ struct Scene {
     double ms_shell = 0.0;
 };
 
+// Same rule as images: a complete new file or none.
+void write_text_atomically(const std::string& path, const std::string& text) {
+    const std::string tmp = path + ".tmp";
+    {
+        std::ofstream out(tmp);
+        out << text;
+        out.flush();
+        if (!out) {
+            std::remove(tmp.c_str());
+            throw Error(path, "cannot write");
+        }
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+        std::remove(tmp.c_str());
+        throw Error(path, "cannot write");
+    }
+}
+
 void warn(const std::string& text) { std::fprintf(stderr, "meso: warning: %s\n", text.c_str()); }
 
-Scene build_scene(const SceneOptions& o) {
+Scene build_scene(const SceneOptions& o, bool report = true) {
     Scene sc;
     sc.mesh = make_mesh(o.mesh);
     if (!o.uv.empty()) generate_uv(sc.mesh, parse_uv_mode(o.uv));
@@ -132,7 +154,9 @@ Scene build_scene(const SceneOptions& o) {
         }
     }
     sc.ms_shell = ms_since(t0);
-    for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
+    if (report)
+        for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
+    if (report)
     std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
                 o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
                 o.thickness       ? ""
@@ -228,6 +252,132 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     return 0;
 }
 
+// The scene files of the project: ./scenes when run from the source tree, else the one built from.
+std::vector<std::string> project_scenes(const std::string& prefix) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    fs::path dir = fs::is_directory("scenes", ec) ? fs::path("scenes") : fs::path(MESO_SCENES_DIR);
+    std::vector<std::string> out;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+        if (e.path().extension() == ".json" && e.path().filename().string().rfind(prefix, 0) == 0) out.push_back(e.path().string());
+    std::sort(out.begin(), out.end());
+    if (out.empty()) throw Error(dir.string(), "no scene files (" + prefix + "*.json)");
+    return out;
+}
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct BenchOptions {
+    std::vector<std::string> scenes;
+    int width = 512, height = 512, repeat = 5;
+    std::string json;
+    bool reference = true;
+};
+
+int run_bench(const BenchOptions& bo) {
+    if (bo.repeat < 1 || bo.repeat > 1000) throw Error("--repeat", "must be in [1, 1000]");
+    if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json") throw Error(bo.json, "expected a .json file");
+    const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
+    nlohmann::json rows = nlohmann::json::array();
+    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s\n", "scene", "triangles", "texture", "N", "shell ms",
+                "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB");
+    for (size_t f = 0; f < files.size(); ++f) {
+        SceneOptions so;
+        RenderOptions ro;
+        PaperRow paper;
+        apply_scene_file(files[f], so, ro, paper);
+        so.width = bo.width, so.height = bo.height;
+        if (paper.name.empty()) paper.name = std::filesystem::path(files[f]).stem().string();
+        const bool tty = ::isatty(::fileno(stderr));
+        if (tty) std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), paper.name.c_str());
+        Scene sc = build_scene(so, false);
+        RenderSettings settings = make_settings(ro, sc);
+        VisibilitySorter sorter;
+        auto renderer = make_cpu_renderer();
+        Framebuffer fb;
+        std::vector<double> shell_ms, sort_ms, render_ms;
+        for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
+            auto t0 = Clock::now();
+            update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);  // nothing precomputed
+            double ms_shell = ms_since(t0);
+            auto t1 = Clock::now();
+            std::span<const uint32_t> order;
+            if (!settings.opaque) order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+            double ms_sort = ms_since(t1);
+            RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+            if (k == 0) continue;
+            shell_ms.push_back(ms_shell), sort_ms.push_back(ms_sort), render_ms.push_back(rs.ms);
+        }
+        double psnr = NAN;
+        if (bo.reference) {
+            Framebuffer ref;
+            make_reference_renderer(ro.samples_per_voxel)->render({sc.shell, sc.volume, sc.camera, {}, settings}, ref);
+            psnr = compare_images(fb, ref).psnr;
+        }
+        const double sh = median(shell_ms), so_ = median(sort_ms), re = median(render_ms);
+        const double fps = 1000.0 / (sh + so_ + re);
+        const VolumeLevel& l0 = sc.volume.base();
+        const std::string tex = std::to_string(l0.nx) + "x" + std::to_string(l0.ny) + "x" + std::to_string(l0.nz);
+        const size_t triangles = 4 * sc.shell.tet_count();  // as the paper counts: tets x 4 faces
+        if (tty) std::fprintf(stderr, "\33[2K\r");
+        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f\n", paper.name.c_str(), triangles,
+                    tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps, paper.fps > 0 ? fps / paper.fps : NAN, psnr);
+        std::fflush(stdout);
+        rows.push_back({{"scene", paper.name},      {"file", files[f]},          {"triangles", triangles},
+                        {"paper_triangles", paper.triangles}, {"texture", tex},  {"samples", settings.samples},
+                        {"shell_ms", sh},           {"sort_ms", so_},            {"render_ms", re},
+                        {"fps", fps},               {"paper_fps", paper.fps},    {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
+                        {"width", bo.width},        {"height", bo.height},       {"repeat", bo.repeat}});
+    }
+    if (!bo.json.empty()) write_text_atomically(bo.json, rows.dump(1) + "\n");
+    return 0;
+}
+
+// Renders every scene of scenes/ and a contact sheet of them all.
+int run_gallery(const std::string& dir, int width, int height, int columns) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (!fs::is_directory(dir, ec)) throw Error(dir, "cannot create the directory");
+    if (columns < 1 || columns > 64) throw Error("--columns", "must be in [1, 64]");
+    const std::vector<std::string> files = project_scenes("");
+    std::vector<Framebuffer> images;
+    for (size_t f = 0; f < files.size(); ++f) {
+        SceneOptions so;
+        RenderOptions ro;
+        PaperRow paper;
+        apply_scene_file(files[f], so, ro, paper);
+        so.width = width, so.height = height;
+        const std::string name = fs::path(files[f]).stem().string();
+        auto t0 = Clock::now();
+        Scene sc = build_scene(so, false);
+        RenderSettings settings = make_settings(ro, sc);
+        VisibilitySorter sorter;
+        std::span<const uint32_t> order;
+        if (!settings.opaque) order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+        Framebuffer fb;
+        make_cpu_renderer()->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+        write_image(fb, (fs::path(dir) / (name + ".png")).string());
+        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(), ms_since(t0));
+        std::fflush(stdout);
+        images.push_back(std::move(fb));
+    }
+    const int cols = std::min(columns, int(images.size())), rows = (int(images.size()) + cols - 1) / cols;
+    Framebuffer sheet;
+    sheet.resize(cols * width, rows * height);
+    for (size_t i = 0; i < images.size(); ++i)
+        for (int y = 0; y < height; ++y)
+            for (int x = 0; x < width; ++x)
+                sheet.at(int(i) % cols * width + x, int(i) / cols * height + y) = images[i].at(x, y);
+    const std::string sheet_path = (fs::path(dir) / "contact-sheet.png").string();
+    write_image(sheet, sheet_path);
+    std::printf("meso: gallery: %zu scenes -> %s\n", images.size(), sheet_path.c_str());
+    return 0;
+}
+
 int run_compare(const std::string& a_path, const std::string& b_path, const std::string& diff_path, float scale) {
     if (!diff_path.empty()) image_format_for(diff_path);
     Framebuffer a = read_image(a_path), b = read_image(b_path);
@@ -287,22 +437,7 @@ int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const 
                       {"overlap_pixels", oc.overlap_pixels},
                       {"first_violations", first}};
     }
-    const std::string text = j.dump(1);
-    // Same rule as images: a complete new file or none.
-    std::string tmp = output + ".tmp";
-    {
-        std::ofstream out(tmp);
-        out << text << '\n';
-        out.flush();
-        if (!out) {
-            std::remove(tmp.c_str());
-            throw Error(output, "cannot write");
-        }
-    }
-    if (std::rename(tmp.c_str(), output.c_str()) != 0) {
-        std::remove(tmp.c_str());
-        throw Error(output, "cannot write");
-    }
+    write_text_atomically(output, j.dump(1) + "\n");
     std::printf("meso: order of %zu tets -> %s\n", vo.back_to_front.size(), output.c_str());
     return 0;
 }
@@ -349,6 +484,26 @@ int main(int argc, char** argv) {
     compare->add_option("--diff", diff_path, "Write |A - B| times --diff-scale to this image");
     compare->add_option("--diff-scale", diff_scale, "Scale of the difference image")->capture_default_str();
 
+    BenchOptions bench_options;
+    CLI::App* bench = app.add_subcommand("bench", "Render each Table 1 scene (scenes/table1-*.json) K times after a "
+                                                  "warm-up; median stage times, fps against the paper's, PSNR against "
+                                                  "the reference");
+    bench->add_option("--scenes", bench_options.scenes, "Scene files (default: scenes/table1-*.json)");
+    bench->add_option("--width", bench_options.width, "Image width")->capture_default_str();
+    bench->add_option("--height", bench_options.height, "Image height")->capture_default_str();
+    bench->add_option("--repeat", bench_options.repeat, "Timed frames per scene")->capture_default_str();
+    bench->add_option("--json", bench_options.json, "Also write the table as JSON");
+    bench->add_flag("!--no-reference", bench_options.reference, "Skip the reference render and the PSNR");
+    bench->add_option("--threads", scene.threads, "Worker threads (default: all cores)");
+
+    std::string gallery_dir;
+    int gallery_width = 256, gallery_height = 256, gallery_columns = 4;
+    CLI::App* gallery = app.add_subcommand("gallery", "Render every scene of scenes/ and a contact sheet");
+    gallery->add_option("-o,--output", gallery_dir, "Output directory")->required();
+    gallery->add_option("--width", gallery_width, "Width of each image")->capture_default_str();
+    gallery->add_option("--height", gallery_height, "Height of each image")->capture_default_str();
+    gallery->add_option("--columns", gallery_columns, "Images per row of the contact sheet")->capture_default_str();
+
     CLI::App* shell = app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
     add_scene_options(shell, scene);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
@@ -362,7 +517,9 @@ int main(int argc, char** argv) {
     // A scene file sets the options' starting values; the command line, parsed next, overrides them.
     PaperRow paper;
     try {
-        for (int i = 2; i < argc; ++i) {
+        const std::string sub = argc > 1 ? argv[1] : "";
+        const bool takes_scene = sub == "render" || sub == "shell" || sub == "sort";
+        for (int i = 2; takes_scene && i < argc; ++i) {
             std::string a = argv[i], prev = argv[i - 1];
             if (prev == "-o" || prev == "--output" || prev == "--diff" || a.size() < 5 || a.rfind(".json") != a.size() - 5)
                 continue;
@@ -391,6 +548,8 @@ int main(int argc, char** argv) {
         if (shell->parsed()) return run_shell(scene, output.empty() ? "shell.vtu" : output);
         if (sort->parsed()) return run_sort(scene, ro, check, output.empty() ? "order.json" : output);
         if (compare->parsed()) return run_compare(compare_a, compare_b, diff_path, diff_scale);
+        if (bench->parsed()) return run_bench(bench_options);
+        if (gallery->parsed()) return run_gallery(gallery_dir, gallery_width, gallery_height, gallery_columns);
     } catch (const Error& e) {
         std::fprintf(stderr, "meso: %s\n", e.what());
         return 1;
