@@ -73,6 +73,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const ShadingFrame frame = lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = t_in + 0.5f * ds;
+    // Opaque mode: alpha of the previous sample of this segment (-1: none). Only within the segment:
+    // opaque mode visits tets in index order, so the pixel's previous segment may lie anywhere.
+    float prev_alpha = -1.0f;
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
         const TrilinearCell cell0 = trilinear_cell(L0, p);
@@ -82,7 +85,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             cell1 = trilinear_cell(L1, p);
             c1 = trilinear(L1.rgba, cell1);
         }
-        if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
+        if (c.w <= 0.0f && c1.w <= 0.0f) {  // empty space: nothing to shade
+            prev_alpha = 0.0f;
+            continue;
+        }
         glm::vec3 nt(0.0f);
         if (lit) {
             nt = trilinear(L0.normals, cell0);
@@ -91,12 +97,30 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         if (s.opaque) {
             if (blend) c = glm::mix(c, c1, frac);
             if (c.w >= 0.5f) {
-                sc.t_limit[i] = t_sample;
+                float t_hit = t_sample;
+                if (prev_alpha >= 0.0f && c.w > prev_alpha) {
+                    // The surface a_t = 0.5 lies between this sample and the previous one: place the hit
+                    // on the linear interpolation of alpha and fetch the texture there, so that the
+                    // silhouette of an opaque texture does not step with the sample spacing.
+                    const float f = (0.5f - prev_alpha) / (c.w - prev_alpha);
+                    t_hit = t_sample - (1.0f - f) * ds;
+                    const glm::vec3 ph = p - (1.0f - f) * step;
+                    const TrilinearCell h0 = trilinear_cell(L0, ph);
+                    c = trilinear(L0.rgba, h0);
+                    if (lit) nt = trilinear(L0.normals, h0);
+                    if (blend) {
+                        const TrilinearCell h1 = trilinear_cell(L1, ph);
+                        c = glm::mix(c, trilinear(L1.rgba, h1), frac);
+                        if (lit) nt = glm::mix(nt, trilinear(L1.normals, h1), frac);
+                    }
+                }
+                sc.t_limit[i] = t_hit;
                 sc.base_hit[i] = 0;
-                sc.colour[i] = shade(s, frame, glm::vec3(c), 1.0f, nt, eye + t_sample * d, d);
+                sc.colour[i] = shade(s, frame, glm::vec3(c), 1.0f, nt, eye + t_hit * d, d);
                 sc.alpha[i] = 1.0f;
                 return;
             }
+            prev_alpha = c.w;
             continue;
         }
         float a = shading::corrected_opacity(c.w, e0);
