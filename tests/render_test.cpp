@@ -257,3 +257,33 @@ TEST(Reference, AWrongVisibilityOrderShowsAgainstTheReference) {
     std::printf("psnr sxmpvo %.1f centroid %.1f\n", exact, centroid);
     EXPECT_GT(exact, centroid + 3.0);
 }
+
+TEST(Opaque, HitLiesOnTheHalfAlphaSurfaceWhateverTheSampleCount) {
+    // Opaque below w = 0.5, empty above; red = w everywhere, so an unlit pixel's red is the w of its hit.
+    ShellOptions o;
+    o.thickness = 0.2f;
+    Shell shell = build_shell(make_plane(2.0f, 4), o);
+    Volume v = make_volume(4, 4, 8, "half");
+    VolumeLevel& l = v.levels[0];
+    for (int z = 0; z < 8; ++z)
+        for (int y = 0; y < 4; ++y)
+            for (int x = 0; x < 4; ++x) l.rgba[l.index(x, y, z)] = glm::vec4((float(z) + 0.5f) / 8.0f, 0, 0, z < 4 ? 1.0f : 0.0f);
+    build_mip_pyramid(v);
+    Camera cam = slab_views()[1];
+    for (int samples : {3, 4, 7}) {
+        RenderSettings st = unlit_settings(o.thickness / 8, samples);
+        st.opaque = true;
+        st.mip_level = 0;
+        Framebuffer fb = render(shell, v, cam, st);
+        size_t checked = 0;
+        for (int y = 0; y < fb.height; ++y)
+            for (int x = 0; x < fb.width; ++x) {
+                glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+                glm::dvec3 a = e + ((0.1 - e.y) / d.y) * d;  // where the ray meets w = 0.5
+                if (!(std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9)) continue;
+                EXPECT_NEAR(fb.at(x, y).x, 0.5f, 0.01f) << "N=" << samples << " pixel " << x << "," << y;
+                ++checked;
+            }
+        EXPECT_GT(checked, 1000u);
+    }
+}

@@ -76,6 +76,40 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     // Opaque mode: alpha of the previous sample of this segment (-1: none). Only within the segment:
     // opaque mode visits tets in index order, so the pixel's previous segment may lie anywhere.
     float prev_alpha = -1.0f;
+    // Opaque mode (DESIGN section 6: the first a_t >= 0.5 is the surface): the surface lies between a
+    // sample below 0.5 (or the segment's entry) and the next one at or above it. It is found by
+    // bisection, then linear interpolation, and shaded there, so that an opaque texture's surface and
+    // silhouette do not step with the sample spacing. A segment that enters inside matter hits at its
+    // entry; the z-buffer keeps the nearest hit over all tets.
+    auto fetch = [&](float t, glm::vec3* normal) {
+        const glm::vec3 q = ts.eye_tex + t * ad;
+        const TrilinearCell h0 = trilinear_cell(L0, q);
+        glm::vec4 r = trilinear(L0.rgba, h0);
+        if (normal) *normal = trilinear(L0.normals, h0);
+        if (blend) {
+            const TrilinearCell h1 = trilinear_cell(L1, q);
+            r = glm::mix(r, trilinear(L1.rgba, h1), frac);
+            if (normal) *normal = glm::mix(*normal, trilinear(L1.normals, h1), frac);
+        }
+        return r;
+    };
+    auto surface_hit = [&](float t0, float a0, float t1, float a1) {
+        float t_hit = t0;
+        if (a0 < 0.5f) {
+            for (int b = 0; b < 4; ++b) {
+                const float tm = 0.5f * (t0 + t1), am = fetch(tm, nullptr).w;
+                if (am >= 0.5f) t1 = tm, a1 = am;
+                else t0 = tm, a0 = am;
+            }
+            t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
+        }
+        glm::vec3 nh(0.0f);
+        const glm::vec4 ch = fetch(t_hit, lit ? &nh : nullptr);
+        sc.t_limit[i] = t_hit;
+        sc.base_hit[i] = 0;
+        sc.colour[i] = shade(s, frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
+        sc.alpha[i] = 1.0f;
+    };
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
         const TrilinearCell cell0 = trilinear_cell(L0, p);
@@ -97,27 +131,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         if (s.opaque) {
             if (blend) c = glm::mix(c, c1, frac);
             if (c.w >= 0.5f) {
-                float t_hit = t_sample;
-                if (prev_alpha >= 0.0f && c.w > prev_alpha) {
-                    // The surface a_t = 0.5 lies between this sample and the previous one: place the hit
-                    // on the linear interpolation of alpha and fetch the texture there, so that the
-                    // silhouette of an opaque texture does not step with the sample spacing.
-                    const float f = (0.5f - prev_alpha) / (c.w - prev_alpha);
-                    t_hit = t_sample - (1.0f - f) * ds;
-                    const glm::vec3 ph = p - (1.0f - f) * step;
-                    const TrilinearCell h0 = trilinear_cell(L0, ph);
-                    c = trilinear(L0.rgba, h0);
-                    if (lit) nt = trilinear(L0.normals, h0);
-                    if (blend) {
-                        const TrilinearCell h1 = trilinear_cell(L1, ph);
-                        c = glm::mix(c, trilinear(L1.rgba, h1), frac);
-                        if (lit) nt = glm::mix(nt, trilinear(L1.normals, h1), frac);
-                    }
-                }
-                sc.t_limit[i] = t_hit;
-                sc.base_hit[i] = 0;
-                sc.colour[i] = shade(s, frame, glm::vec3(c), 1.0f, nt, eye + t_hit * d, d);
-                sc.alpha[i] = 1.0f;
+                const float t0 = prev_alpha >= 0.0f ? t_sample - ds : t_in;
+                surface_hit(t0, prev_alpha >= 0.0f ? prev_alpha : fetch(t0, nullptr).w, t_sample, c.w);
                 return;
             }
             prev_alpha = c.w;
@@ -134,7 +149,13 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         acc.add(shade(s, frame, premul, a, nt, eye + t_sample * d, d), a);
         if (acc.alpha > s.termination) break;
     }
-    if (!s.opaque) sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+    if (!s.opaque) {
+        sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+        return;
+    }
+    // The surface may also lie between the last sample and the segment's exit.
+    const float a_exit = fetch(t_out, nullptr).w;
+    if (a_exit >= 0.5f) surface_hit(t_in + (float(N) - 0.5f) * ds, std::max(prev_alpha, 0.0f), t_out, a_exit);
 }
 
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
