@@ -368,6 +368,7 @@ int run_gallery(const std::string& dir, int width, int height, int columns) {
     const int cols = std::min(columns, int(images.size())), rows = (int(images.size()) + cols - 1) / cols;
     Framebuffer sheet;
     sheet.resize(cols * width, rows * height);
+    std::fill(sheet.pixels.begin(), sheet.pixels.end(), glm::vec4(0.03f, 0.03f, 0.04f, 1.0f));  // empty cells
     for (size_t i = 0; i < images.size(); ++i)
         for (int y = 0; y < height; ++y)
             for (int x = 0; x < width; ++x)
