@@ -287,3 +287,35 @@ TEST(Opaque, HitLiesOnTheHalfAlphaSurfaceWhateverTheSampleCount) {
         EXPECT_GT(checked, 1000u);
     }
 }
+
+TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
+    // No absorption, emission E per object unit: the pixel's colour is E times the path through the slab.
+    const float h = 0.25f;
+    ShellOptions o;
+    o.thickness = h;
+    Shell shell = build_shell(make_plane(2.0f, 4), o);
+    TextureContext ctx;
+    ctx.thickness = h;
+    Volume v = make_texture("uniform:sigma=0:emission=0.8,0.4,0.2:size=8", ctx);
+    ASSERT_TRUE(v.emissive());
+    Camera cam = slab_views()[2];
+    for (int level : {-1, 0, 2}) {
+        for (int samples : {3, 17}) {
+            RenderSettings st = unlit_settings(h / 8, samples);
+            st.mip_level = level;
+            Framebuffer fb = render(shell, v, cam, st);
+            size_t checked = 0;
+            for (int y = 0; y < fb.height; ++y)
+                for (int x = 0; x < fb.width; ++x) {
+                    glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+                    double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
+                    glm::dvec3 a = e + t_top * d, b = e + t_base * d;
+                    if (!(std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9 && std::abs(b.x) < 0.9 && std::abs(b.z) < 0.9)) continue;
+                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * (t_base - t_top), 1e-4) << "level " << level << " N " << samples;
+                    EXPECT_NEAR(fb.at(x, y).z, 0.2 * (t_base - t_top), 1e-4);
+                    ++checked;
+                }
+            EXPECT_GT(checked, 1000u);
+        }
+    }
+}

@@ -37,6 +37,20 @@ TEST(MipFilter, CombinesLayersTopOverBottomThenAveragesColumns) {
     expect_vec4_near(l1.rgba[0], glm::vec4(0.5f / 0.75f, 0, 0.25f / 0.75f, 0.75f), 1e-6f);
 }
 
+TEST(MipFilter, EmissionOfTheBottomLayerIsSeenThroughTheTop) {
+    Volume v = make_volume(2, 2, 2, "glow");
+    VolumeLevel& l = v.levels[0];
+    l.emission.assign(8, glm::vec3(0.0f));
+    for (int c = 0; c < 4; ++c) {
+        l.rgba[l.index(c % 2, c / 2, 1)] = glm::vec4(1, 1, 1, 0.25f);  // top: a quarter opaque, emits 1
+        l.emission[l.index(c % 2, c / 2, 1)] = glm::vec3(1.0f);
+        l.emission[l.index(c % 2, c / 2, 0)] = glm::vec3(c == 0 ? 2.0f : 0.0f);  // one bottom voxel emits 2
+    }
+    build_mip_pyramid(v);
+    // Per column: 1 + (1 - 0.25) * bottom; then the mean of the 4 columns.
+    EXPECT_NEAR(v.levels[1].emission[0].x, (1.0 + 0.75 * 2.0 + 3 * 1.0) / 4.0, 1e-6);
+}
+
 TEST(MipFilter, AveragesOpaqueAndEmptyColumnsIntoSemiTransparency) {
     glm::vec4 empty(0.3f, 0.3f, 0.3f, 0), green(0, 1, 0, 1);
     glm::vec4 bottom[4] = {green, empty, empty, empty}, top[4] = {empty, empty, empty, empty};

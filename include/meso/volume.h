@@ -24,6 +24,9 @@ struct VolumeLevel {
     float layer_length = 1.0f;        // L_k / L0: 2^k while the pyramid halves the depth
     std::vector<glm::vec4> rgba;      // x fastest, then y, then z (z = w = height in the shell)
     std::vector<glm::vec3> normals;   // unit, pointing out of dense matter; zero where alpha is flat
+    // Optional (empty: none): radiance a path of length L_k through the voxel emits (glow); rendered as
+    // (1 - A) e ds / L_k added to the colour, opacity unchanged (DESIGN section 6).
+    std::vector<glm::vec3> emission;
 
     size_t index(int x, int y, int z) const { return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x); }
     size_t voxel_count() const { return size_t(nx) * size_t(ny) * size_t(nz); }
@@ -37,6 +40,7 @@ struct Volume {
     bool opaque_hint = false;         // a generator's suggestion: render with --opaque
 
     const VolumeLevel& base() const { return levels.front(); }
+    bool emissive() const { return !levels.empty() && !levels.front().emission.empty(); }
     int level_count() const { return int(levels.size()); }
 };
 

@@ -22,10 +22,13 @@ Volume uniform(const Params& p, const TextureContext& ctx) {
     int n = p.get_int("size", 8, 1, 1024);
     glm::vec3 colour = p.get_vec3("color", glm::vec3(0.2f, 0.8f, 0.3f), 0.0f, 1.0f);
     double sigma = p.get_double("sigma", 10.0, 0.0, 1e9);
+    glm::vec3 emission = p.get_vec3("emission", glm::vec3(0.0f), 0.0f, 1e6f);
     Volume v = make_volume(n, n, n, p.spec());
     // a_t = 1 - exp(-sigma L0): transmittance exp(-sigma * length) after opacity correction.
     float a = float(-std::expm1(-sigma * double(unit_length(ctx, n))));
     std::fill(v.levels[0].rgba.begin(), v.levels[0].rgba.end(), glm::vec4(colour, a));
+    // Emission per object unit, stored per L0.
+    if (emission != glm::vec3(0.0f)) v.levels[0].emission.assign(v.levels[0].voxel_count(), emission * unit_length(ctx, n));
     return v;
 }
 
@@ -95,6 +98,7 @@ const std::vector<Generator>& generators() {
         {"uniform", procedural::uniform,
          {{"color", "0.2,0.8,0.3", "albedo"},
           {"sigma", "10", "extinction per object-space unit: transmittance exp(-sigma * length)"},
+          {"emission", "0,0,0", "radiance emitted per object-space unit of path (glow)"},
           {"size", "8", "voxels per side"}}},
         {"fur", procedural::fur,
          {{"res", "64", "voxels across u and v"},
@@ -165,6 +169,15 @@ const std::vector<Generator>& generators() {
           {"mesh", "torus:major=1:minor=0.45", "the mesh to voxelise: a generator spec or a file (closed meshes work best)"},
           {"fill", "0.8", "fraction of the tile the shape spans"},
           {"color", "0.62,0.5,0.34", "bronze"}}},
+        {"glow", procedural::glow,
+         {{"res", "64", "voxels across u and v"},
+          {"depth", "32", "voxels across the shell"},
+          {"count", "24", "glowing embers per tile"},
+          {"radius", "2.5", "ember radius, voxels"},
+          {"color", "1,0.55,0.2", "colour of the glow"},
+          {"intensity", "120", "radiance emitted per object-space unit at an ember's centre"},
+          {"opacity", "0.15", "alpha of an ember voxel"},
+          {"seed", "1", "random seed"}}},
         {"fog", procedural::fog,
          {{"res", "8", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},

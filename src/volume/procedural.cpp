@@ -383,3 +383,36 @@ Volume statue(const Params& p, const TextureContext&) {
 }
 
 }  // namespace meso::procedural
+
+namespace meso::procedural {
+
+Volume glow(const Params& p, const TextureContext& ctx) {
+    Size s = tile_size(p, 64, 32);
+    const int count = p.get_int("count", 24, 0, 100000);
+    const float radius = float(p.get_double("radius", 2.5, 0.3, 256.0));
+    const glm::vec3 colour = p.get_vec3("color", glm::vec3(1.0f, 0.55f, 0.2f), 0.0f, 1.0f);
+    const float intensity = float(p.get_double("intensity", 120.0, 0.0, 1e6));
+    const float opacity = float(p.get_double("opacity", 0.15, 0.0, 1.0));
+    Rng rng(uint64_t(p.get_int("seed", 1, 0, 1 << 30)));
+    Volume v = make_volume(s.res, s.res, s.depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    l.emission.assign(l.voxel_count(), glm::vec3(0.0f));
+    const float L0 = unit_length(ctx, s.depth);
+    for (int k = 0; k < count; ++k) {
+        const float r = radius * rng.range(0.6f, 1.2f);
+        const glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)),
+                          rng.range(std::min(r, 0.5f * float(s.depth)), std::max(0.5f * float(s.depth), float(s.depth) - r)));
+        const float bright = rng.range(0.5f, 1.0f);
+        around(l, c, glm::vec3(r + 1.0f), [&](glm::vec4& t, glm::vec3 q) {
+            // A soft ember: emission and opacity fall off smoothly to its rim.
+            const float f = std::max(0.0f, 1.0f - glm::dot(q, q) / (r * r));
+            if (f <= 0.0f) return;
+            const size_t i = size_t(&t - l.rgba.data());
+            l.emission[i] = glm::max(l.emission[i], colour * (intensity * bright * f * f * L0));
+            t = glm::vec4(colour, std::max(t.w, opacity * f));
+        });
+    }
+    return v;
+}
+
+}  // namespace meso::procedural

@@ -55,6 +55,7 @@ Volume weave(const Params& p, const TextureContext& ctx);
 Volume trees(const Params& p, const TextureContext& ctx);
 Volume fog(const Params& p, const TextureContext& ctx);
 Volume statue(const Params& p, const TextureContext& ctx);
+Volume glow(const Params& p, const TextureContext& ctx);
 
 float unit_length(const TextureContext& ctx, int nz);
 

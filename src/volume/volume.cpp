@@ -53,10 +53,12 @@ VolumeLevel reduce(const VolumeLevel& s) {
     const bool halve_w = s.nz > 1;
     d.layer_length = s.layer_length * (halve_w ? 2.0f : 1.0f);
     d.rgba.resize(d.voxel_count());
+    const bool glow = !s.emission.empty();
+    if (glow) d.emission.resize(d.voxel_count());
     for (int z = 0; z < d.nz; ++z)
         for (int y = 0; y < d.ny; ++y)
             for (int x = 0; x < d.nx; ++x) {
-                glm::vec3 premul(0.0f), straight(0.0f);
+                glm::vec3 premul(0.0f), straight(0.0f), emitted(0.0f);
                 float alpha = 0.0f;
                 const int cols_x = s.nx > 1 ? 2 : 1, cols_y = s.ny > 1 ? 2 : 1;
                 for (int dy = 0; dy < cols_y; ++dy)
@@ -65,11 +67,17 @@ VolumeLevel reduce(const VolumeLevel& s) {
                         glm::vec4 c;
                         if (halve_w) {
                             glm::vec4 bot = s.rgba[s.index(sx, sy, 2 * z)], top = s.rgba[s.index(sx, sy, 2 * z + 1)];
+                            // Emission over the doubled length: the top layer's, plus the bottom's seen
+                            // through the top.
+                            if (glow)
+                                emitted += s.emission[s.index(sx, sy, 2 * z + 1)] +
+                                           (1.0f - top.w) * s.emission[s.index(sx, sy, 2 * z)];
                             float a = 1.0f - (1.0f - top.w) * (1.0f - bot.w);
                             glm::vec3 p = glm::vec3(top) * top.w + (1.0f - top.w) * bot.w * glm::vec3(bot);
                             c = glm::vec4(a > 0.0f ? p / a : 0.5f * (glm::vec3(top) + glm::vec3(bot)), a);
                         } else {
                             c = s.rgba[s.index(sx, sy, z)];
+                            if (glow) emitted += s.emission[s.index(sx, sy, z)];
                         }
                         premul += glm::vec3(c) * c.w;
                         straight += glm::vec3(c);
@@ -77,6 +85,7 @@ VolumeLevel reduce(const VolumeLevel& s) {
                     }
                 const float n = float(cols_x * cols_y);
                 d.rgba[d.index(x, y, z)] = glm::vec4(alpha > 0.0f ? premul / alpha : straight / n, alpha / n);
+                if (glow) d.emission[d.index(x, y, z)] = emitted / n;
             }
     return d;
 }
@@ -85,6 +94,8 @@ VolumeLevel reduce(const VolumeLevel& s) {
 
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
+    if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
+        throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
     compute_alpha_normals(v.levels[0]);
     while (v.levels.back().nx > 1 || v.levels.back().ny > 1 || v.levels.back().nz > 1) {

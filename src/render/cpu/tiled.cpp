@@ -69,7 +69,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
-    const bool lit = !s.unlit;
+    const bool lit = !s.unlit, glow = in.volume.emissive();
     const ShadingFrame frame = lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = t_in + 0.5f * ds;
@@ -118,6 +118,12 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         if (blend) {
             cell1 = trilinear_cell(L1, p);
             c1 = trilinear(L1.rgba, cell1);
+        }
+        if (glow && !s.opaque) {
+            // Glow: (1 - A) e ds / L_k, opacity unchanged.
+            glm::vec3 e = trilinear(L0.emission, cell0) * e0;
+            if (blend) e = glm::mix(e, trilinear(L1.emission, cell1) * e1, frac);
+            acc.colour += (1.0f - acc.alpha) * e;
         }
         if (c.w <= 0.0f && c1.w <= 0.0f) {  // empty space: nothing to shade
             prev_alpha = 0.0f;
