@@ -27,6 +27,11 @@ struct VolumeLevel {
     // Optional (empty: none): radiance a path of length L_k through the voxel emits (glow); rendered as
     // (1 - A) e ds / L_k added to the colour, opacity unchanged (DESIGN section 6).
     std::vector<glm::vec3> emission;
+    // Empty-space skipping: one byte per brick of kBrick^3 voxels, non-zero when the brick grown by one
+    // voxel on every side holds any alpha or emission, so a trilinear cell whose lower corner lies in an
+    // empty brick samples exactly zero (see maybe_occupied).
+    std::vector<uint8_t> occupied;
+    int bx = 0, by = 0, bz = 0;
 
     size_t index(int x, int y, int z) const { return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x); }
     size_t voxel_count() const { return size_t(nx) * size_t(ny) * size_t(nz); }
@@ -44,6 +49,8 @@ struct Volume {
     int level_count() const { return int(levels.size()); }
 };
 
+constexpr int kBrickShift = 2;  // bricks of 4^3 voxels
+
 // Largest texture meso accepts (voxels at level 0), to refuse absurd sizes before allocating.
 constexpr size_t kMaxVoxels = size_t(1) << 26;
 
@@ -54,10 +61,13 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what);
 void build_mip_pyramid(Volume& volume);
 // Normals of one level from the gradient of alpha (central differences, in texture coordinates).
 void compute_alpha_normals(VolumeLevel& level);
+// The level's brick occupancy (called by build_mip_pyramid).
+void compute_occupancy(VolumeLevel& level);
 
 // Trilinear lookup with u, v wrapping and w clamped; uvw in texture units (one tile = [0,1]^3).
 struct TrilinearCell {
     size_t i000;               // index of the lower corner
+    int ix, iy, iz;            // its voxel coordinates
     ptrdiff_t dx1, dy, dz;     // offsets to the upper neighbours, wrapping already applied
     float tx, ty, tz;
 };
@@ -78,6 +88,7 @@ inline TrilinearCell trilinear_cell(const VolumeLevel& l, glm::vec3 uvw) {
     int iz1 = iz + 1 < l.nz ? iz + 1 : iz;
     const ptrdiff_t row = l.nx;
     c.i000 = l.index(int(ix), int(iy), iz);
+    c.ix = int(ix), c.iy = int(iy), c.iz = iz;
     c.dx1 = ptrdiff_t(ix1 - ix);
     c.dy = ptrdiff_t(iy1 - iy) * row;
     c.dz = ptrdiff_t(iz1 - iz) * row * l.ny;
@@ -110,6 +121,14 @@ inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCe
     return out;
 }
 #endif
+
+// False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
+inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
+    if (l.occupied.empty()) return true;
+    const size_t b = (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
+                     size_t(c.ix >> kBrickShift);
+    return l.occupied[b] != 0;
+}
 
 inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) { return trilinear(l.rgba, trilinear_cell(l, uvw)); }
 

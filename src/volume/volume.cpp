@@ -43,6 +43,27 @@ void compute_alpha_normals(VolumeLevel& l) {
             }
 }
 
+void compute_occupancy(VolumeLevel& l) {
+    const int B = 1 << kBrickShift;
+    l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
+    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz), 0);
+    const bool glow = !l.emission.empty();
+    for (int bz = 0; bz < l.bz; ++bz)
+        for (int by = 0; by < l.by; ++by)
+            for (int bx = 0; bx < l.bx; ++bx) {
+                bool any = false;
+                // The brick grown by one voxel on every side (a cell reaches one voxel past its corner).
+                for (int z = std::max(0, bz * B - 1); !any && z <= std::min(l.nz - 1, bz * B + B); ++z)
+                    for (int y = by * B - 1; !any && y <= by * B + B; ++y)
+                        for (int x = bx * B - 1; !any && x <= bx * B + B; ++x) {
+                            const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
+                            const size_t i = l.index(wx, wy, z);
+                            any = l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
+                        }
+                l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] = any ? 1 : 0;
+            }
+}
+
 namespace {
 
 // Level k+1 from level k: the two layers along w composited top over bottom with the opacity
@@ -98,9 +119,11 @@ void build_mip_pyramid(Volume& v) {
         throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
     compute_alpha_normals(v.levels[0]);
+    compute_occupancy(v.levels[0]);
     while (v.levels.back().nx > 1 || v.levels.back().ny > 1 || v.levels.back().nz > 1) {
         v.levels.push_back(reduce(v.levels.back()));
         compute_alpha_normals(v.levels.back());
+        compute_occupancy(v.levels.back());
     }
 }
 

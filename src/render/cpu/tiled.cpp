@@ -113,12 +113,14 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
         const TrilinearCell cell0 = trilinear_cell(L0, p);
-        glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
         TrilinearCell cell1{};
-        if (blend) {
-            cell1 = trilinear_cell(L1, p);
-            c1 = trilinear(L1.rgba, cell1);
+        if (blend) cell1 = trilinear_cell(L1, p);
+        if (!maybe_occupied(L0, cell0) && !(blend && maybe_occupied(L1, cell1))) {  // empty brick: zero
+            prev_alpha = 0.0f;
+            continue;
         }
+        glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
+        if (blend) c1 = trilinear(L1.rgba, cell1);
         if (glow && !s.opaque) {
             // Glow: (1 - A) e ds / L_k, opacity unchanged.
             glm::vec3 e = trilinear(L0.emission, cell0) * e0;
@@ -130,7 +132,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             continue;
         }
         glm::vec3 nt(0.0f);
-        if (lit) {
+        if (lit && !s.opaque) {  // opaque mode fetches the normal at the hit only
             nt = trilinear(L0.normals, cell0);
             if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
         }
