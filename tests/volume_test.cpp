@@ -2,6 +2,7 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <random>
 #include <cmath>
 
 #include "meso/error.h"
@@ -250,4 +251,26 @@ TEST(TextureGenerators, FogAndTheRedMediumFollowTheirClosedForms) {
     }
     EXPECT_GT(medium, red.base().voxel_count() / 2);
     EXPECT_GT(solid, 0u);
+}
+
+TEST(VolumeSampling, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
+    // Against brute force: wherever the occupancy says "empty", the trilinear sample must be zero; and it
+    // must say "empty" somewhere, or it skips nothing.
+    for (const char* spec : {"fur:res=32:depth=16", "rocks:res=32:depth=16", "glow:res=32:depth=16"}) {
+        Volume v = gen(spec);
+        for (const VolumeLevel& l : v.levels) {
+            std::mt19937 rng(5);
+            std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(0.0f, 1.0f);
+            size_t skipped = 0;
+            for (int i = 0; i < 20000; ++i) {
+                glm::vec3 p(u(rng), u(rng), w(rng));
+                TrilinearCell c = trilinear_cell(l, p);
+                if (maybe_occupied(l, c)) continue;
+                ++skipped;
+                ASSERT_EQ(trilinear(l.rgba, c).w, 0.0f) << spec << " at " << p.x << "," << p.y << "," << p.z;
+                if (!l.emission.empty()) ASSERT_EQ(trilinear(l.emission, c), glm::vec3(0.0f)) << spec;
+            }
+            if (&l == &v.levels[0]) EXPECT_GT(skipped, 0u) << spec;
+        }
+    }
 }
