@@ -32,9 +32,11 @@ const Camera& bench_camera() {
 void BM_Sort(benchmark::State& state, SortMethod method) {
     Shell s = sphere_shell(int(state.range(0)));
     VisibilitySorter sorter;
-    for (auto _ : state) benchmark::DoNotOptimize(sorter.sort(s, bench_camera(), method).back_to_front.data());
+    for (auto _ : state)
+        benchmark::DoNotOptimize(sorter.sort(s, bench_camera(), method).back_to_front.data());
     state.counters["tets"] = double(s.tet_count());
-    state.counters["tets/s"] = benchmark::Counter(double(s.tet_count()), benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["tets/s"] =
+        benchmark::Counter(double(s.tet_count()), benchmark::Counter::kIsIterationInvariantRate);
 }
 
 void BM_RenderDefaultScene(benchmark::State& state) {
@@ -58,15 +60,27 @@ void BM_RenderDefaultScene(benchmark::State& state) {
     uint64_t samples = 0;
     for (auto _ : state) samples += renderer->render({s, v, cam, order, st}, fb).samples;
     state.counters["samples/s"] = benchmark::Counter(double(samples), benchmark::Counter::kIsRate);
-    state.counters["ms/frame"] = benchmark::Counter(double(state.iterations()) * 1e-3,
-                                                    benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+    state.counters["ms/frame"] = benchmark::Counter(
+        double(state.iterations()) * 1e-3, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
 }  // namespace
 
-BENCHMARK_CAPTURE(BM_Sort, sxmpvo, SortMethod::Sxmpvo)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Sort, mpvonc, SortMethod::Mpvonc)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Sort, centroid, SortMethod::Centroid)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Sort, sxmpvo, SortMethod::Sxmpvo)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Sort, mpvonc, SortMethod::Mpvonc)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Sort, centroid, SortMethod::Centroid)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RenderDefaultScene)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();

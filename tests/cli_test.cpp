@@ -38,12 +38,14 @@ std::string slurp(const std::string& path) {
 
 // A failing command: non-zero exit (not a crash), an error line with every expected fragment, and no
 // file at `output`.
-void expect_clean_failure(const std::string& args, const std::vector<std::string>& fragments, const std::string& output) {
+void expect_clean_failure(const std::string& args, const std::vector<std::string>& fragments,
+                          const std::string& output) {
     CommandResult r = run_meso(args + " -o " + output);
     EXPECT_NE(r.code, 0) << args << "\n" << r.out;
     EXPECT_LT(r.code, 128) << "crashed: " << args << "\n" << r.out;
     EXPECT_NE(r.out.find("meso: "), std::string::npos) << r.out;
-    for (const auto& f : fragments) EXPECT_NE(r.out.find(f), std::string::npos) << args << ": missing '" << f << "' in\n" << r.out;
+    for (const auto& f : fragments)
+        EXPECT_NE(r.out.find(f), std::string::npos) << args << ": missing '" << f << "' in\n" << r.out;
     EXPECT_FALSE(std::filesystem::exists(output)) << args;
 }
 
@@ -127,9 +129,11 @@ TEST(Cli, RenderTakesASceneFileAndOptionsOverrideIt) {
 
 TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
     meso::test::TempDir dir;
-    CommandResult r = run_meso("bench --width 48 --height 48 --repeat 1 --no-reference --json " + (dir / "b.json"));
+    CommandResult r =
+        run_meso("bench --width 48 --height 48 --repeat 1 --no-reference --json " + (dir / "b.json"));
     ASSERT_EQ(r.code, 0) << r.out;
-    for (const char* row : {"Teapot (Beethoven)", "Teapot (weave)", "Vase (trees)", "Vase (dragons)", "Plane (trees)", "Tube (rocks)"})
+    for (const char* row : {"Teapot (Beethoven)", "Teapot (weave)", "Vase (trees)", "Vase (dragons)",
+                            "Plane (trees)", "Tube (rocks)"})
         EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
     EXPECT_NE(slurp(dir / "b.json").find("\"paper_fps\": 30"), std::string::npos);
 }
@@ -149,8 +153,9 @@ TEST(Cli, HelpDescribesEveryOption) {
     EXPECT_NE(r.out.find("render"), std::string::npos);
     r = run_meso("render --help");
     EXPECT_EQ(r.code, 0);
-    for (const char* opt : {"--mesh", "--texture", "--thickness", "--tiling", "--uv", "--samples", "--sort", "--opaque",
-                            "--unlit", "--eye", "--fov", "--background", "--base-color", "--light"})
+    for (const char* opt :
+         {"--mesh", "--texture", "--thickness", "--tiling", "--uv", "--samples", "--sort", "--opaque",
+          "--unlit", "--eye", "--fov", "--background", "--base-color", "--light"})
         EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
 }
 
@@ -161,12 +166,14 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --mesh /no/such/mesh.obj", {"/no/such/mesh.obj", "no such file"}, out);
     expect_clean_failure("render --mesh " + models + "/invalid/malformed.obj", {"malformed.obj"}, out);
     expect_clean_failure("render --mesh " + models + "/invalid/empty.ply", {"empty.ply"}, out);
-    expect_clean_failure("render --mesh " + models + "/glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb",
-                         {"BoxWithInfinites.glb"}, out);
+    expect_clean_failure(
+        "render --mesh " + models + "/glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb",
+        {"BoxWithInfinites.glb"}, out);
     {
         // A binary PLY whose third vertex has a NaN coordinate (bits, so no parser can round it away).
-        std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                          "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+        std::string ply =
+            "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+            "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
         float v[9] = {0, 0, 0, 1, 0, 0, std::numeric_limits<float>::quiet_NaN(), 1, 0};
         int32_t f[3] = {0, 1, 2};
         ply.append(reinterpret_cast<char*>(v), sizeof v);

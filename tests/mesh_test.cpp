@@ -16,7 +16,8 @@ namespace {
 double signed_volume(const TriangleMesh& m) {
     double v = 0;
     for (size_t t = 0; t < m.triangle_count(); ++t) {
-        glm::dvec3 a = m.positions[m.indices[3 * t]], b = m.positions[m.indices[3 * t + 1]], c = m.positions[m.indices[3 * t + 2]];
+        glm::dvec3 a = m.positions[m.indices[3 * t]], b = m.positions[m.indices[3 * t + 1]],
+                   c = m.positions[m.indices[3 * t + 2]];
         v += glm::dot(a, glm::cross(b, c)) / 6.0;
     }
     return v;
@@ -27,14 +28,15 @@ TEST(MeshGenerators, ClosedMeshesAreOutwardWoundWithTheRightVolume) {
     const double pi = glm::pi<double>();
     EXPECT_NEAR(signed_volume(make_uv_sphere(1.0f, 128, 64)), 4.0 / 3.0 * pi, 0.01 * 4.0 / 3.0 * pi);
     EXPECT_NEAR(signed_volume(make_icosphere(2.0f, 4)), 4.0 / 3.0 * pi * 8, 0.01 * 4.0 / 3.0 * pi * 8);
-    EXPECT_NEAR(signed_volume(make_torus(1.0f, 0.3f, 96, 48)), 2 * pi * pi * 1.0 * 0.09, 0.01 * 2 * pi * pi * 0.09);
+    EXPECT_NEAR(signed_volume(make_torus(1.0f, 0.3f, 96, 48)), 2 * pi * pi * 1.0 * 0.09,
+                0.01 * 2 * pi * pi * 0.09);
 }
 
 TEST(MeshGenerators, TriangleCountsOfThePapersMeshes) {
-    EXPECT_EQ(make_plane(2.0f, 4).triangle_count(), 32u);         // Table 1 "Plane"
+    EXPECT_EQ(make_plane(2.0f, 4).triangle_count(), 32u);                // Table 1 "Plane"
     EXPECT_EQ(make_cylinder(1.0f, 2.0f, 20, 3).triangle_count(), 120u);  // Table 1 "Tube"
     EXPECT_EQ(make_uv_sphere(1.0f, 8, 4).triangle_count(), 8u * 2 + 8u * 2 * 2);
-    EXPECT_EQ(make_vase(2.0f, 72, 60).triangle_count(), 8640u);                  // Table 1 "Vase"
+    EXPECT_EQ(make_vase(2.0f, 72, 60).triangle_count(), 8640u);  // Table 1 "Vase"
 }
 
 TEST(MeshGenerators, NormalsAreUnitAndOutward) {
@@ -71,7 +73,9 @@ TEST(UvGeneration, SphericalUvNeverSmearsAcrossTheSeam) {
     ASSERT_EQ(m.uvs.size(), m.positions.size());
     for (size_t t = 0; t < m.triangle_count(); ++t) {
         float lo = 1e9f, hi = -1e9f;
-        for (int c = 0; c < 3; ++c) lo = std::min(lo, m.uvs[m.indices[3 * t + c]].x), hi = std::max(hi, m.uvs[m.indices[3 * t + c]].x);
+        for (int c = 0; c < 3; ++c)
+            lo = std::min(lo, m.uvs[m.indices[3 * t + c]].x),
+            hi = std::max(hi, m.uvs[m.indices[3 * t + c]].x);
         EXPECT_LT(hi - lo, 0.3f) << "triangle " << t;
     }
 }
@@ -85,7 +89,8 @@ TEST(UvGeneration, PlanarUvKeepsAspectAndCylindricalSpansHeight) {
     EXPECT_NEAR(vmax, 1.0f, 1e-6f);
     TriangleMesh c = make_cylinder(1.0f, 3.0f, 12, 3);
     generate_uv(c, UvMode::Cylindrical);
-    for (size_t v = 0; v < c.vertex_count(); ++v) EXPECT_NEAR(c.uvs[v].y, (c.positions[v].y + 1.5f) / 3.0f, 1e-5f);
+    for (size_t v = 0; v < c.vertex_count(); ++v)
+        EXPECT_NEAR(c.uvs[v].y, (c.positions[v].y + 1.5f) / 3.0f, 1e-5f);
 }
 
 TEST(MeshLoading, RealFilesOfSeveralFormatsLoad) {
@@ -101,9 +106,10 @@ TEST(MeshLoading, RealFilesOfSeveralFormatsLoad) {
 
 TEST(MeshLoading, BrokenFilesGiveAnErrorNamingTheFile) {
     const std::string base = test::models();
-    for (const char* f : {"/invalid/empty.obj", "/invalid/empty.ply", "/invalid/malformed.obj", "/OBJ/point_cloud.obj",
-                          "/glTF2/IndexOutOfRange/AllIndicesOutOfRange.gltf", "/glTF2/MissingBin/BoxTextured.gltf",
-                          "/glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb", "/no/such/file.obj"}) {
+    for (const char* f :
+         {"/invalid/empty.obj", "/invalid/empty.ply", "/invalid/malformed.obj", "/OBJ/point_cloud.obj",
+          "/glTF2/IndexOutOfRange/AllIndicesOutOfRange.gltf", "/glTF2/MissingBin/BoxTextured.gltf",
+          "/glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb", "/no/such/file.obj"}) {
         try {
             TriangleMesh m = load_mesh(base + f);
             ADD_FAILURE() << f << " loaded with " << m.triangle_count() << " triangles";

@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 #include <glm/geometric.hpp>
 #include <glm/trigonometric.hpp>
-#include <tbb/global_control.h>
 
 #include <cmath>
 
@@ -94,7 +94,8 @@ TEST(Integration, UniformMediumIsInvariantToTheSampleCount) {
     Framebuffer b = render(slab.shell, slab.volume, cam, unlit_settings(slab.h / 8, 64));
     expect_beer_lambert(a, cam, slab.h, slab.sigma);
     float max_diff = 0;
-    for (size_t i = 0; i < a.pixels.size(); ++i) max_diff = std::max(max_diff, std::abs(a.pixels[i].x - b.pixels[i].x));
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        max_diff = std::max(max_diff, std::abs(a.pixels[i].x - b.pixels[i].x));
     EXPECT_LT(max_diff, 1.0f / 255.0f);
 }
 
@@ -105,7 +106,8 @@ TEST(Integration, EveryMipLevelGivesTheSameTransmittance) {
     for (int k = 0; k < slab.volume.level_count(); ++k) {
         RenderSettings st = unlit_settings(slab.h / 8, 7);
         st.mip_level = k;
-        EXPECT_GT(expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma), 2000u)
+        EXPECT_GT(expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma),
+                  2000u)
             << "level " << k;
     }
 }
@@ -190,7 +192,8 @@ namespace {
 double psnr(const Framebuffer& a, const Framebuffer& b) {
     double sum = 0;
     for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 3; ++c) sum += double(a.pixels[i][c] - b.pixels[i][c]) * double(a.pixels[i][c] - b.pixels[i][c]);
+        for (int c = 0; c < 3; ++c)
+            sum += double(a.pixels[i][c] - b.pixels[i][c]) * double(a.pixels[i][c] - b.pixels[i][c]);
     return 10.0 * std::log10(1.0 / (sum / (3.0 * double(a.pixels.size()))));
 }
 
@@ -216,7 +219,8 @@ struct FurScene {
         RenderSettings st = settings;
         st.samples = samples;
         Framebuffer fb;
-        make_cpu_renderer()->render({shell, volume, camera, sorter.sort(shell, camera, method).back_to_front, st}, fb);
+        make_cpu_renderer()->render(
+            {shell, volume, camera, sorter.sort(shell, camera, method).back_to_front, st}, fb);
         return fb;
     }
     Framebuffer reference() {
@@ -232,7 +236,8 @@ TEST(Reference, MatchesBeerLambertOnTheSlab) {
     Slab slab(2.0);
     for (const Camera& cam : {slab_views()[0], slab_views()[2]}) {
         Framebuffer fb;
-        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)}, fb);
+        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)},
+                                          fb);
         EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u);
     }
 }
@@ -241,7 +246,8 @@ TEST(Reference, CpuRendererConvergesToTheReferenceAsSamplesGrow) {
     for (FurScene scene : {FurScene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f}),
                            FurScene(make_torus(1.0f, 0.35f, 24, 12), {0.4f, 2.2f, 2.4f})}) {
         const Framebuffer ref = scene.reference();
-        const double p4 = psnr(scene.cpu(4), ref), p16 = psnr(scene.cpu(16), ref), p64 = psnr(scene.cpu(64), ref);
+        const double p4 = psnr(scene.cpu(4), ref), p16 = psnr(scene.cpu(16), ref),
+                     p64 = psnr(scene.cpu(64), ref);
         std::printf("psnr N=4 %.1f N=16 %.1f N=64 %.1f\n", p4, p16, p64);
         EXPECT_LT(p4, p16);
         EXPECT_LT(p16, p64);
@@ -267,7 +273,8 @@ TEST(Opaque, HitLiesOnTheHalfAlphaSurfaceWhateverTheSampleCount) {
     VolumeLevel& l = v.levels[0];
     for (int z = 0; z < 8; ++z)
         for (int y = 0; y < 4; ++y)
-            for (int x = 0; x < 4; ++x) l.rgba[l.index(x, y, z)] = glm::vec4((float(z) + 0.5f) / 8.0f, 0, 0, z < 4 ? 1.0f : 0.0f);
+            for (int x = 0; x < 4; ++x)
+                l.rgba[l.index(x, y, z)] = glm::vec4((float(z) + 0.5f) / 8.0f, 0, 0, z < 4 ? 1.0f : 0.0f);
     build_mip_pyramid(v);
     Camera cam = slab_views()[1];
     for (int samples : {3, 4, 7}) {
@@ -310,8 +317,11 @@ TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
                     glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
                     double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
                     glm::dvec3 a = e + t_top * d, b = e + t_base * d;
-                    if (!(std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9 && std::abs(b.x) < 0.9 && std::abs(b.z) < 0.9)) continue;
-                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * (t_base - t_top), 1e-4) << "level " << level << " N " << samples;
+                    if (!(std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9 && std::abs(b.x) < 0.9 &&
+                          std::abs(b.z) < 0.9))
+                        continue;
+                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * (t_base - t_top), 1e-4)
+                        << "level " << level << " N " << samples;
                     EXPECT_NEAR(fb.at(x, y).z, 0.2 * (t_base - t_top), 1e-4);
                     ++checked;
                 }

@@ -33,7 +33,8 @@ std::string error_of(const test::TempDir& dir, const std::string& json) {
 
 TEST(SceneFile, SetsEveryOptionItNames) {
     test::TempDir dir;
-    Parsed p = parse(dir, R"J({"name": "Plane (trees)", "mesh": "plane:cells=4", "texture": "trees", "thickness": 0.4,
+    Parsed p = parse(
+        dir, R"J({"name": "Plane (trees)", "mesh": "plane:cells=4", "texture": "trees", "thickness": 0.4,
         "tiling": [2, 3], "width": 320, "height": 200, "camera": {"eye": [1, 2, 3], "target": [0, 0.5, 0], "fov": 30},
         "lights": [{"type": "dir", "direction": [0, 1, 0], "color": [1, 0.9, 0.8]}, {"type": "point", "position": [1, 1, 1]}],
         "samples": 15, "opaque": true, "background": [0, 0, 0, 0], "draw_base": false,
@@ -60,13 +61,20 @@ TEST(SceneFile, SetsEveryOptionItNames) {
 
 TEST(SceneFile, BadValuesNameTheirJsonPath) {
     test::TempDir dir;
-    EXPECT_NE(error_of(dir, R"J({"camera": {"eye": [1, 2]}})J").find("/camera/eye: expected an array of 3 numbers"), std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"camera": {"eye": [1, "x", 3]}})J").find("/camera/eye/1: expected a number"), std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"samples": 2.5})J").find("/samples: expected an integer"), std::string::npos);
+    EXPECT_NE(
+        error_of(dir, R"J({"camera": {"eye": [1, 2]}})J").find("/camera/eye: expected an array of 3 numbers"),
+        std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"camera": {"eye": [1, "x", 3]}})J").find("/camera/eye/1: expected a number"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"samples": 2.5})J").find("/samples: expected an integer"),
+              std::string::npos);
     EXPECT_NE(error_of(dir, R"J({"lights": [{"type": "spot"}]})J").find("/lights/0/type"), std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"bogus": 1})J").find("/bogus: unknown key (valid: name, mesh"), std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"camera": {"fov": 40, "zoom": 2}})J").find("/camera/zoom: unknown key"), std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"opaque": "yes"})J").find("/opaque: expected true or false"), std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"bogus": 1})J").find("/bogus: unknown key (valid: name, mesh"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"camera": {"fov": 40, "zoom": 2}})J").find("/camera/zoom: unknown key"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"opaque": "yes"})J").find("/opaque: expected true or false"),
+              std::string::npos);
     EXPECT_NE(error_of(dir, "[1, 2]").find("/: expected an object"), std::string::npos);
     // Syntax errors give the line and column.
     EXPECT_NE(error_of(dir, "{\n  \"samples\": 10,\n  \"sort\" \"x\"\n}").find("line 3"), std::string::npos);

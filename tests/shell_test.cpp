@@ -34,7 +34,8 @@ void expect_conforming(const Shell& s, size_t boundary_expected) {
 }  // namespace
 
 TEST(Shell, ClosedMeshesGiveExactlyTwoBoundaryFacesPerTriangle) {
-    for (const TriangleMesh& m : {make_uv_sphere(1.0f, 32, 16), make_icosphere(1.0f, 2), make_torus(1.0f, 0.35f, 24, 12)}) {
+    for (const TriangleMesh& m :
+         {make_uv_sphere(1.0f, 32, 16), make_icosphere(1.0f, 2), make_torus(1.0f, 0.35f, 24, 12)}) {
         Shell s = shell_of(m, 0.05f, {8, 4});
         EXPECT_EQ(s.tet_count(), 3 * s.stats.triangles);
         expect_conforming(s, 2 * s.stats.triangles);
@@ -66,7 +67,8 @@ TEST(Shell, MapSendsEveryTetVertexToItsUvw) {
     Shell s = shell_of(make_torus(1.0f, 0.3f, 16, 8), 0.1f, {3, 2});
     EXPECT_LT(check_shell(s).max_map_error, 1e-4);
     for (size_t t = 0; t < s.tet_count(); ++t)
-        for (int c = 0; c < 4; ++c) EXPECT_EQ(s.uvw[t][c].z, s.tets[t][c] >= s.base_vertex_count ? 1.0f : 0.0f);
+        for (int c = 0; c < 4; ++c)
+            EXPECT_EQ(s.uvw[t][c].z, s.tets[t][c] >= s.base_vertex_count ? 1.0f : 0.0f);
 }
 
 TEST(Shell, SeamDuplicatesInAFileGiveTheSameShellAsTheWeldedMesh) {
@@ -156,7 +158,8 @@ TEST(Shell, GeometryUpdateKeepsTopologyAndMatchesARebuild) {
     Shell rebuilt = build_shell(moved, o);
     EXPECT_EQ(s.tets, tets);
     ASSERT_EQ(s.vertices.size(), rebuilt.vertices.size());
-    for (size_t v = 0; v < s.vertices.size(); ++v) EXPECT_LT(glm::length(s.vertices[v] - rebuilt.vertices[v]), 1e-6f);
+    for (size_t v = 0; v < s.vertices.size(); ++v)
+        EXPECT_LT(glm::length(s.vertices[v] - rebuilt.vertices[v]), 1e-6f);
     expect_conforming(s, 2 * s.stats.triangles);
 }
 

@@ -1,9 +1,9 @@
 // Helpers shared by the tests.
 #pragma once
+#include <unistd.h>
 #include <cstdio>
 #include <filesystem>
 #include <string>
-#include <unistd.h>
 
 namespace meso::test {
 
@@ -21,6 +21,8 @@ struct TempDir {
     std::string operator/(const std::string& name) const { return (path / name).string(); }
 };
 
-inline const char* models() { return MESO_ASSIMP_MODELS; }
+inline const char* models() {
+    return MESO_ASSIMP_MODELS;
+}
 
 }  // namespace meso::test

@@ -59,8 +59,9 @@ std::vector<Camera> views(bool torus, float h, unsigned seed) {
                 target = eye + random_unit(rng);
                 break;
         }
-        glm::vec3 up = std::abs(glm::dot(glm::normalize(target - eye), glm::vec3(0, 1, 0))) > 0.95f ? glm::vec3(1, 0, 0)
-                                                                                                 : glm::vec3(0, 1, 0);
+        glm::vec3 up = std::abs(glm::dot(glm::normalize(target - eye), glm::vec3(0, 1, 0))) > 0.95f
+                           ? glm::vec3(1, 0, 0)
+                           : glm::vec3(0, 1, 0);
         cams.push_back(Camera::look_at(eye, target, up, 40.0f + 30.0f * u(rng), 96, 80));
     }
     return cams;
@@ -74,7 +75,8 @@ void expect_exact_on_all_views(const Shell& s, bool torus, float h) {
         const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
         ASSERT_EQ(o.back_to_front.size(), s.tet_count());
         OrderCheck c = check_order(s, cam, o.back_to_front);
-        EXPECT_EQ(c.violating_pixels, 0u) << "view " << v << " eye " << cam.eye.x << "," << cam.eye.y << "," << cam.eye.z;
+        EXPECT_EQ(c.violating_pixels, 0u)
+            << "view " << v << " eye " << cam.eye.x << "," << cam.eye.y << "," << cam.eye.z;
         EXPECT_EQ(c.overlap_pixels, 0u) << "view " << v;
         EXPECT_EQ(o.stats.cycles, 0u) << "view " << v;
         covered += c.covered_pixels;

@@ -2,8 +2,8 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
-#include <random>
 #include <cmath>
+#include <random>
 
 #include "meso/error.h"
 #include "meso/volume.h"
@@ -112,7 +112,8 @@ TEST(VolumeNormals, PointOutOfDenseMatter) {
 
 TEST(TextureGenerators, DeterministicForASpecAndSeedSensitive) {
     TextureContext ctx;
-    Volume a = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx), b = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx);
+    Volume a = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx),
+           b = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx);
     Volume c = make_texture("fur:res=32:depth=16:density=0.3:seed=4", ctx);
     EXPECT_EQ(a.base().nx, 32);
     EXPECT_EQ(a.base().nz, 16);
@@ -142,7 +143,9 @@ Volume gen(const std::string& spec) {
     ctx.thickness = 0.1f;
     return make_texture(spec, ctx);
 }
-const glm::vec4& texel(const Volume& v, int x, int y, int z) { return v.base().rgba[v.base().index(x, y, z)]; }
+const glm::vec4& texel(const Volume& v, int x, int y, int z) {
+    return v.base().rgba[v.base().index(x, y, z)];
+}
 }  // namespace
 
 TEST(TextureGenerators, EveryGeneratorIsDeterministicSizedAndInRange) {
@@ -157,11 +160,12 @@ TEST(TextureGenerators, EveryGeneratorIsDeterministicSizedAndInRange) {
         size_t empty = 0, solid = 0;
         for (const auto& t : a.base().rgba) {
             for (int c = 0; c < 4; ++c) ASSERT_TRUE(t[c] >= 0.0f && t[c] <= 1.0f) << name;
-            empty += t.w < 0.01f, solid += t.w > 0.99f;
+            empty += t.w<0.01f, solid += t.w> 0.99f;
         }
         const size_t n = a.base().voxel_count();
         EXPECT_LT(empty, n) << name << " is empty";
-        if (a.opaque_hint) EXPECT_GT(double(empty + solid), 0.8 * double(n)) << name << " is not mostly opaque/empty";
+        if (a.opaque_hint)
+            EXPECT_GT(double(empty + solid), 0.8 * double(n)) << name << " is not mostly opaque/empty";
         EXPECT_GT(a.level_count(), 1) << name;
         ParamInfo seed{"seed", "", ""};
         auto params = texture_generator_params(name);

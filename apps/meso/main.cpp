@@ -1,17 +1,17 @@
 // The `meso` command: render, shell, sort. All errors end here as one line on stderr:
 // "meso: <input>: <problem>", and a non-zero exit.
+#include <tbb/global_control.h>
+#include <unistd.h>
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
-#include <tbb/global_control.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <filesystem>
 #include <cstdarg>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -42,7 +42,9 @@ std::string strf(const char* format, ...) {
     va_end(args);
     return buffer;
 }
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+double ms_since(Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
 
 glm::vec3 vec3_arg(const std::string& text, const std::string& what) {
     auto v = parse_numbers(text, 3, what);
@@ -52,37 +54,45 @@ glm::vec3 vec3_arg(const std::string& text, const std::string& what) {
 std::string scene_file_arg;  // the scene file, applied before parsing (see main)
 
 void add_scene_options(CLI::App* app, SceneOptions& o) {
-    app->add_option("scene", scene_file_arg, "Scene file (.json, docs/scene-format.md); options given on the command "
-                                             "line override its values");
-    app->add_option("--mesh", o.mesh, "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus, vase, "
-                                      "crease; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
+    app->add_option("scene", scene_file_arg,
+                    "Scene file (.json, docs/scene-format.md); options given on the command "
+                    "line override its values");
+    app->add_option("--mesh", o.mesh,
+                    "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus, vase, "
+                    "crease; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
         ->capture_default_str();
     std::string textures;
     for (const auto& n : texture_generator_names()) textures += (textures.empty() ? "" : ", ") + n;
-    app->add_option("--texture", o.texture, "3D texture generator spec NAME[:key=value...]; generators: " + textures +
-                                            " (meso textures lists their keys)")
+    app->add_option("--texture", o.texture,
+                    "3D texture generator spec NAME[:key=value...]; generators: " + textures +
+                        " (meso textures lists their keys)")
         ->capture_default_str();
-    app->add_option("--thickness", o.thickness, "Shell height along the vertex normals, in mesh units "
-                                                "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, halved "
-                                                "while the shell folds)");
-    app->add_option("--unit-length", o.unit_length, "L0: object length that level-0 texel alpha refers to "
-                                                    "(default: thickness / texture depth)");
+    app->add_option("--thickness", o.thickness,
+                    "Shell height along the vertex normals, in mesh units "
+                    "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, halved "
+                    "while the shell folds)");
+    app->add_option("--unit-length", o.unit_length,
+                    "L0: object length that level-0 texel alpha refers to "
+                    "(default: thickness / texture depth)");
     app->add_option("--tiling", o.tiling, "Texture repeats across u,v")->capture_default_str();
-    app->add_option("--uv", o.uv, "Generate uv: spherical, cylindrical or planar (default: the file's uv; spherical "
-                                  "when it has none)");
+    app->add_option("--uv", o.uv,
+                    "Generate uv: spherical, cylindrical or planar (default: the file's uv; spherical "
+                    "when it has none)");
     app->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
     app->add_option("--target", o.target, "Point looked at X,Y,Z (default: the mesh's centre)");
     app->add_option("--up", o.up, "Up vector X,Y,Z")->capture_default_str();
     app->add_option("--fov", o.fov, "Vertical field of view, degrees")->capture_default_str();
-    app->add_option("--threads", o.threads, "Worker threads (default: all cores); the image does not depend on it");
+    app->add_option("--threads", o.threads,
+                    "Worker threads (default: all cores); the image does not depend on it");
     app->add_flag("-v,--verbose", o.verbose, "Say more");
 }
 
 void add_sort_option(CLI::App* app, RenderOptions& r) {
-    app->add_option("--sort", r.sort, "Visibility order: sxmpvo (exact at pixel centres), mpvonc or centroid "
-                                      "(baselines)")
+    app->add_option("--sort", r.sort,
+                    "Visibility order: sxmpvo (exact at pixel centres), mpvonc or centroid "
+                    "(baselines)")
         ->capture_default_str();
 }
 
@@ -114,12 +124,15 @@ void write_text_atomically(const std::string& path, const std::string& text) {
     }
 }
 
-void warn(const std::string& text) { std::fprintf(stderr, "meso: warning: %s\n", text.c_str()); }
+void warn(const std::string& text) {
+    std::fprintf(stderr, "meso: warning: %s\n", text.c_str());
+}
 
 Scene build_scene(const SceneOptions& o, bool report = true) {
     Scene sc;
     sc.mesh = make_mesh(o.mesh);
-    if (!o.uv.empty()) generate_uv(sc.mesh, parse_uv_mode(o.uv));
+    if (!o.uv.empty())
+        generate_uv(sc.mesh, parse_uv_mode(o.uv));
     else if (!sc.mesh.has_uv()) {
         generate_uv(sc.mesh, UvMode::Spherical);
         if (o.verbose) std::printf("meso: %s has no uv; generated spherical uv\n", o.mesh.c_str());
@@ -157,13 +170,14 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
     if (report)
         for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
     if (report)
-    std::printf("meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
-                o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
-                o.thickness       ? ""
-                : !reduced.empty() ? reduced.c_str()
-                : default_scene    ? " (default scene: 12% of the radius)"
-                                   : " (5% of the bounding radius)",
-                tiling[0], tiling[1], sc.ms_shell);
+        std::printf(
+            "meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
+            o.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(), double(h),
+            o.thickness        ? ""
+            : !reduced.empty() ? reduced.c_str()
+            : default_scene    ? " (default scene: 12% of the radius)"
+                               : " (5% of the bounding radius)",
+            tiling[0], tiling[1], sc.ms_shell);
 
     TextureContext tc;
     tc.thickness = h;
@@ -173,14 +187,15 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
     const VolumeLevel& l0 = sc.volume.base();
     sc.unit_length = o.unit_length ? *o.unit_length : h / float(l0.nz);
     if (o.verbose)
-        std::printf("meso: texture %s: %dx%dx%d, %d mip levels, L0 %g\n", o.texture.c_str(), l0.nx, l0.ny, l0.nz,
-                    sc.volume.level_count(), double(sc.unit_length));
+        std::printf("meso: texture %s: %dx%dx%d, %d mip levels, L0 %g\n", o.texture.c_str(), l0.nx, l0.ny,
+                    l0.nz, sc.volume.level_count(), double(sc.unit_length));
 
     const Bounds sb = compute_bounds(sc.shell.vertices);
     if (o.eye.empty() && o.target.empty()) {
         sc.camera = frame_sphere(sb.centre, sb.radius, o.fov, o.width, o.height);
         if (o.up != "0,1,0")
-            sc.camera = Camera::look_at(sc.camera.eye, sc.camera.target, vec3_arg(o.up, "--up"), o.fov, o.width, o.height);
+            sc.camera = Camera::look_at(sc.camera.eye, sc.camera.target, vec3_arg(o.up, "--up"), o.fov,
+                                        o.width, o.height);
     } else {
         glm::vec3 target = o.target.empty() ? sb.centre : vec3_arg(o.target, "--target");
         glm::vec3 eye = o.eye.empty() ? frame_sphere(sb.centre, sb.radius, o.fov, o.width, o.height).eye
@@ -199,7 +214,8 @@ RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
     s.draw_base = !r.no_base;
     auto bg = parse_numbers(r.background, 4, "--background");
     s.background = glm::vec4(float(bg[0]), float(bg[1]), float(bg[2]), float(bg[3]));
-    if (s.background.w < 0.0f || s.background.w > 1.0f) throw Error("--background", "alpha must be in [0, 1]");
+    if (s.background.w < 0.0f || s.background.w > 1.0f)
+        throw Error("--background", "alpha must be in [0, 1]");
     s.base_colour = vec3_arg(r.base_color, "--base-color");
     for (const auto& l : r.lights) s.lights.push_back(parse_light(l));
     if (s.lights.empty()) {
@@ -215,10 +231,11 @@ RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
 }
 
 std::string sort_summary(const SortStats& st, SortMethod m) {
-    return strf("sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
-                "from %zu fragments, %zu cycles",
-                to_string(m), st.ms_total, st.ms_mpvo, st.ms_abuffer, st.ms_traverse, st.mpvo_edges, st.abuffer_edges,
-                st.abuffer_fragments, st.cycles);
+    return strf(
+        "sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
+        "from %zu fragments, %zu cycles",
+        to_string(m), st.ms_total, st.ms_mpvo, st.ms_abuffer, st.ms_traverse, st.mpvo_edges, st.abuffer_edges,
+        st.abuffer_fragments, st.cycles);
 }
 
 int run_render(const SceneOptions& so, const RenderOptions& ro, const std::string& output) {
@@ -234,8 +251,8 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
         const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
         std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
         if (vo.stats.cycles)
-            warn(strf("%zu visibility cycles among %zu tets; those pixels may show order errors", vo.stats.cycles,
-                      vo.stats.cycle_tets.size()));
+            warn(strf("%zu visibility cycles among %zu tets; those pixels may show order errors",
+                      vo.stats.cycles, vo.stats.cycle_tets.size()));
         order = vo.back_to_front;
     }
     auto renderer = ro.reference ? make_reference_renderer(ro.samples_per_voxel) : make_cpu_renderer();
@@ -243,12 +260,13 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
     write_image(fb, output);
     if (so.verbose)
-        std::printf("meso: render: %llu pixel-tet tests, %llu covered pixels\n", (unsigned long long)rs.pixel_tests,
-                    (unsigned long long)rs.covered_pixels);
-    std::printf("meso: render %s: %.1f ms, %dx%d, %d samples/segment, %.2f M segments, %.1f M samples "
-                "(%.0f M samples/s) -> %s\n",
-                renderer->name(), rs.ms, fb.width, fb.height, settings.samples, double(rs.segments) * 1e-6,
-                double(rs.samples) * 1e-6, double(rs.samples) / (rs.ms * 1e3), output.c_str());
+        std::printf("meso: render: %llu pixel-tet tests, %llu covered pixels\n",
+                    (unsigned long long)rs.pixel_tests, (unsigned long long)rs.covered_pixels);
+    std::printf(
+        "meso: render %s: %.1f ms, %dx%d, %d samples/segment, %.2f M segments, %.1f M samples "
+        "(%.0f M samples/s) -> %s\n",
+        renderer->name(), rs.ms, fb.width, fb.height, settings.samples, double(rs.segments) * 1e-6,
+        double(rs.samples) * 1e-6, double(rs.samples) / (rs.ms * 1e3), output.c_str());
     return 0;
 }
 
@@ -259,7 +277,8 @@ std::vector<std::string> project_scenes(const std::string& prefix) {
     fs::path dir = fs::is_directory("scenes", ec) ? fs::path("scenes") : fs::path(MESO_SCENES_DIR);
     std::vector<std::string> out;
     for (const auto& e : fs::directory_iterator(dir, ec))
-        if (e.path().extension() == ".json" && e.path().filename().string().rfind(prefix, 0) == 0) out.push_back(e.path().string());
+        if (e.path().extension() == ".json" && e.path().filename().string().rfind(prefix, 0) == 0)
+            out.push_back(e.path().string());
     std::sort(out.begin(), out.end());
     if (out.empty()) throw Error(dir.string(), "no scene files (" + prefix + "*.json)");
     return out;
@@ -279,11 +298,12 @@ struct BenchOptions {
 
 int run_bench(const BenchOptions& bo) {
     if (bo.repeat < 1 || bo.repeat > 1000) throw Error("--repeat", "must be in [1, 1000]");
-    if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json") throw Error(bo.json, "expected a .json file");
+    if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json")
+        throw Error(bo.json, "expected a .json file");
     const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
     nlohmann::json rows = nlohmann::json::array();
-    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s\n", "scene", "triangles", "texture", "N", "shell ms",
-                "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB");
+    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s\n", "scene", "triangles", "texture", "N",
+                "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB");
     for (size_t f = 0; f < files.size(); ++f) {
         SceneOptions so;
         RenderOptions ro;
@@ -292,7 +312,8 @@ int run_bench(const BenchOptions& bo) {
         so.width = bo.width, so.height = bo.height;
         if (paper.name.empty()) paper.name = std::filesystem::path(files[f]).stem().string();
         const bool tty = ::isatty(::fileno(stderr));
-        if (tty) std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), paper.name.c_str());
+        if (tty)
+            std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), paper.name.c_str());
         Scene sc = build_scene(so, false);
         RenderSettings settings = make_settings(ro, sc);
         VisibilitySorter sorter;
@@ -305,7 +326,8 @@ int run_bench(const BenchOptions& bo) {
             double ms_shell = ms_since(t0);
             auto t1 = Clock::now();
             std::span<const uint32_t> order;
-            if (!settings.opaque) order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+            if (!settings.opaque)
+                order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
             double ms_sort = ms_since(t1);
             RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
             if (k == 0) continue;
@@ -314,23 +336,36 @@ int run_bench(const BenchOptions& bo) {
         double psnr = NAN;
         if (bo.reference) {
             Framebuffer ref;
-            make_reference_renderer(ro.samples_per_voxel)->render({sc.shell, sc.volume, sc.camera, {}, settings}, ref);
+            make_reference_renderer(ro.samples_per_voxel)
+                ->render({sc.shell, sc.volume, sc.camera, {}, settings}, ref);
             psnr = compare_images(fb, ref).psnr;
         }
         const double sh = median(shell_ms), so_ = median(sort_ms), re = median(render_ms);
         const double fps = 1000.0 / (sh + so_ + re);
         const VolumeLevel& l0 = sc.volume.base();
-        const std::string tex = std::to_string(l0.nx) + "x" + std::to_string(l0.ny) + "x" + std::to_string(l0.nz);
+        const std::string tex =
+            std::to_string(l0.nx) + "x" + std::to_string(l0.ny) + "x" + std::to_string(l0.nz);
         const size_t triangles = 4 * sc.shell.tet_count();  // as the paper counts: tets x 4 faces
         if (tty) std::fprintf(stderr, "\33[2K\r");
-        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f\n", paper.name.c_str(), triangles,
-                    tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps, paper.fps > 0 ? fps / paper.fps : NAN, psnr);
+        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f\n", paper.name.c_str(),
+                    triangles, tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps,
+                    paper.fps > 0 ? fps / paper.fps : NAN, psnr);
         std::fflush(stdout);
-        rows.push_back({{"scene", paper.name},      {"file", files[f]},          {"triangles", triangles},
-                        {"paper_triangles", paper.triangles}, {"texture", tex},  {"samples", settings.samples},
-                        {"shell_ms", sh},           {"sort_ms", so_},            {"render_ms", re},
-                        {"fps", fps},               {"paper_fps", paper.fps},    {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
-                        {"width", bo.width},        {"height", bo.height},       {"repeat", bo.repeat}});
+        rows.push_back({{"scene", paper.name},
+                        {"file", files[f]},
+                        {"triangles", triangles},
+                        {"paper_triangles", paper.triangles},
+                        {"texture", tex},
+                        {"samples", settings.samples},
+                        {"shell_ms", sh},
+                        {"sort_ms", so_},
+                        {"render_ms", re},
+                        {"fps", fps},
+                        {"paper_fps", paper.fps},
+                        {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
+                        {"width", bo.width},
+                        {"height", bo.height},
+                        {"repeat", bo.repeat}});
     }
     if (!bo.json.empty()) write_text_atomically(bo.json, rows.dump(1) + "\n");
     return 0;
@@ -357,11 +392,13 @@ int run_gallery(const std::string& dir, int width, int height, int columns) {
         RenderSettings settings = make_settings(ro, sc);
         VisibilitySorter sorter;
         std::span<const uint32_t> order;
-        if (!settings.opaque) order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+        if (!settings.opaque)
+            order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
         Framebuffer fb;
         make_cpu_renderer()->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
         write_image(fb, (fs::path(dir) / (name + ".png")).string());
-        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(), ms_since(t0));
+        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(),
+                    ms_since(t0));
         std::fflush(stdout);
         images.push_back(std::move(fb));
     }
@@ -379,14 +416,18 @@ int run_gallery(const std::string& dir, int width, int height, int columns) {
     return 0;
 }
 
-int run_compare(const std::string& a_path, const std::string& b_path, const std::string& diff_path, float scale) {
+int run_compare(const std::string& a_path, const std::string& b_path, const std::string& diff_path,
+                float scale) {
     if (!diff_path.empty()) image_format_for(diff_path);
     Framebuffer a = read_image(a_path), b = read_image(b_path);
     ImageDifference d = compare_images(a, b);
-    if (d.identical) std::printf("meso: compare: identical (%dx%d)\n", a.width, a.height);
+    if (d.identical)
+        std::printf("meso: compare: identical (%dx%d)\n", a.width, a.height);
     else
-        std::printf("meso: compare: PSNR %.2f dB, RMSE %.5f, max error %.4f, %zu of %zu pixels differ by more than 1/255\n",
-                    d.psnr, d.rmse, d.max_error, d.pixels_over_1_255, a.pixels.size());
+        std::printf(
+            "meso: compare: PSNR %.2f dB, RMSE %.5f, max error %.4f, %zu of %zu pixels differ by more than "
+            "1/255\n",
+            d.psnr, d.rmse, d.max_error, d.pixels_over_1_255, a.pixels.size());
     if (!diff_path.empty()) write_image(difference_image(a, b, scale), diff_path);
     return 0;
 }
@@ -395,10 +436,11 @@ int run_shell(const SceneOptions& so, const std::string& output) {
     Scene sc = build_scene(so);
     ShellCheck c = check_shell(sc.shell);
     write_vtu(sc.shell, output);
-    std::printf("meso: shell: %zu interior faces, %zu boundary faces, %zu non-manifold, %zu degenerate triangles "
-                "dropped, max map error %.2g -> %s\n",
-                c.interior_faces, c.boundary_faces, sc.shell.stats.nonmanifold_faces, sc.shell.stats.degenerate_dropped,
-                c.max_map_error, output.c_str());
+    std::printf(
+        "meso: shell: %zu interior faces, %zu boundary faces, %zu non-manifold, %zu degenerate triangles "
+        "dropped, max map error %.2g -> %s\n",
+        c.interior_faces, c.boundary_faces, sc.shell.stats.nonmanifold_faces,
+        sc.shell.stats.degenerate_dropped, c.max_map_error, output.c_str());
     return 0;
 }
 
@@ -420,12 +462,10 @@ int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const 
     j["tets"] = sc.shell.tet_count();
     j["order"] = vo.back_to_front;
     j["order_direction"] = "back_to_front";
-    j["stats"] = {{"mpvo_edges", vo.stats.mpvo_edges},
-                  {"abuffer_fragments", vo.stats.abuffer_fragments},
-                  {"abuffer_edges", vo.stats.abuffer_edges},
-                  {"cycles", vo.stats.cycles},
-                  {"cycle_tets", vo.stats.cycle_tets},
-                  {"ms", vo.stats.ms_total}};
+    j["stats"] = {
+        {"mpvo_edges", vo.stats.mpvo_edges},       {"abuffer_fragments", vo.stats.abuffer_fragments},
+        {"abuffer_edges", vo.stats.abuffer_edges}, {"cycles", vo.stats.cycles},
+        {"cycle_tets", vo.stats.cycle_tets},       {"ms", vo.stats.ms_total}};
     if (check) {
         auto t0 = Clock::now();
         OrderCheck oc = check_order(sc.shell, sc.camera, vo.back_to_front);
@@ -447,8 +487,9 @@ int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const 
 
 int main(int argc, char** argv) {
     std::setvbuf(stdout, nullptr, _IOLBF, 0);  // keep reports and warnings in order on a terminal
-    CLI::App app{"meso: renders volumetric 3D textures tiled in a tetrahedral shell over a triangle mesh "
-                 "(Dufort, Leblanc & Poulin, VMV 2005)."};
+    CLI::App app{
+        "meso: renders volumetric 3D textures tiled in a tetrahedral shell over a triangle mesh "
+        "(Dufort, Leblanc & Poulin, VMV 2005)."};
     app.require_subcommand(1, 1);
     app.set_help_all_flag("--help-all", "Help for every subcommand");
 
@@ -457,21 +498,27 @@ int main(int argc, char** argv) {
     std::string output;
     bool check = false;
 
-    CLI::App* render = app.add_subcommand("render", "Render an image (PNG or EXR, by extension); with no options, "
-                                                    "a fur sphere at 512x512");
+    CLI::App* render = app.add_subcommand("render",
+                                          "Render an image (PNG or EXR, by extension); with no options, "
+                                          "a fur sphere at 512x512");
     add_scene_options(render, scene);
     add_sort_option(render, ro);
     render->add_option("--samples", ro.samples, "Samples per tet segment (N)")->capture_default_str();
     render->add_flag("--opaque", ro.opaque, "Opaque texture: z-buffer over the samples, no sort");
     render->add_flag("--unlit", ro.unlit, "Emission-absorption only: colour = albedo, no lighting");
-    render->add_option("--background", ro.background, "Background R,G,B,A (A = 0: transparent)")->capture_default_str();
-    render->add_option("--base-color", ro.base_color, "Colour of the opaque base surface R,G,B")->capture_default_str();
+    render->add_option("--background", ro.background, "Background R,G,B,A (A = 0: transparent)")
+        ->capture_default_str();
+    render->add_option("--base-color", ro.base_color, "Colour of the opaque base surface R,G,B")
+        ->capture_default_str();
     render->add_flag("--no-base", ro.no_base, "Do not draw the base surface");
-    render->add_option("--light", ro.lights, "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; "
-                                             "repeatable (default: a key light over the viewer's shoulder)");
-    render->add_option("--mip-level", ro.mip_level, "Force one mip level (default: chosen from the screen footprint)");
-    render->add_flag("--reference", ro.reference, "Exact reference renderer: per-pixel exact depth order, "
-                                                   "--samples-per-voxel samples per voxel (slow)");
+    render->add_option("--light", ro.lights,
+                       "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; "
+                       "repeatable (default: a key light over the viewer's shoulder)");
+    render->add_option("--mip-level", ro.mip_level,
+                       "Force one mip level (default: chosen from the screen footprint)");
+    render->add_flag("--reference", ro.reference,
+                     "Exact reference renderer: per-pixel exact depth order, "
+                     "--samples-per-voxel samples per voxel (slow)");
     render->add_option("--samples-per-voxel", ro.samples_per_voxel, "Sample density of --reference")
         ->capture_default_str();
     render->add_option("-o,--output", output, "Output image (.png: 8-bit sRGB; .exr: linear float RGBA)")
@@ -479,16 +526,18 @@ int main(int argc, char** argv) {
 
     std::string compare_a, compare_b, diff_path;
     float diff_scale = 10.0f;
-    CLI::App* compare = app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
+    CLI::App* compare =
+        app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
     compare->add_option("A", compare_a, "First image")->required();
     compare->add_option("B", compare_b, "Second image")->required();
     compare->add_option("--diff", diff_path, "Write |A - B| times --diff-scale to this image");
     compare->add_option("--diff-scale", diff_scale, "Scale of the difference image")->capture_default_str();
 
     BenchOptions bench_options;
-    CLI::App* bench = app.add_subcommand("bench", "Render each Table 1 scene (scenes/table1-*.json) K times after a "
-                                                  "warm-up; median stage times, fps against the paper's, PSNR against "
-                                                  "the reference");
+    CLI::App* bench = app.add_subcommand("bench",
+                                         "Render each Table 1 scene (scenes/table1-*.json) K times after a "
+                                         "warm-up; median stage times, fps against the paper's, PSNR against "
+                                         "the reference");
     bench->add_option("--scenes", bench_options.scenes, "Scene files (default: scenes/table1-*.json)");
     bench->add_option("--width", bench_options.width, "Image width")->capture_default_str();
     bench->add_option("--height", bench_options.height, "Image height")->capture_default_str();
@@ -503,9 +552,11 @@ int main(int argc, char** argv) {
     gallery->add_option("-o,--output", gallery_dir, "Output directory")->required();
     gallery->add_option("--width", gallery_width, "Width of each image")->capture_default_str();
     gallery->add_option("--height", gallery_height, "Height of each image")->capture_default_str();
-    gallery->add_option("--columns", gallery_columns, "Images per row of the contact sheet")->capture_default_str();
+    gallery->add_option("--columns", gallery_columns, "Images per row of the contact sheet")
+        ->capture_default_str();
 
-    CLI::App* shell = app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
+    CLI::App* shell =
+        app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
     add_scene_options(shell, scene);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
 
@@ -522,7 +573,8 @@ int main(int argc, char** argv) {
         const bool takes_scene = sub == "render" || sub == "shell" || sub == "sort";
         for (int i = 2; takes_scene && i < argc; ++i) {
             std::string a = argv[i], prev = argv[i - 1];
-            if (prev == "-o" || prev == "--output" || prev == "--diff" || a.size() < 5 || a.rfind(".json") != a.size() - 5)
+            if (prev == "-o" || prev == "--output" || prev == "--diff" || a.size() < 5 ||
+                a.rfind(".json") != a.size() - 5)
                 continue;
             if (!a.empty() && a[0] == '-') continue;
             apply_scene_file(a, scene, ro, paper);
@@ -544,13 +596,15 @@ int main(int argc, char** argv) {
         std::unique_ptr<tbb::global_control> threads;
         if (scene.threads < 0 || scene.threads > 1024) throw Error("--threads", "must be in [1, 1024]");
         if (scene.threads > 0)
-            threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(scene.threads));
+            threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                            size_t(scene.threads));
         if (render->parsed()) return run_render(scene, ro, output.empty() ? "meso.png" : output);
         if (shell->parsed()) return run_shell(scene, output.empty() ? "shell.vtu" : output);
         if (sort->parsed()) return run_sort(scene, ro, check, output.empty() ? "order.json" : output);
         if (compare->parsed()) return run_compare(compare_a, compare_b, diff_path, diff_scale);
         if (bench->parsed()) return run_bench(bench_options);
-        if (gallery->parsed()) return run_gallery(gallery_dir, gallery_width, gallery_height, gallery_columns);
+        if (gallery->parsed())
+            return run_gallery(gallery_dir, gallery_width, gallery_height, gallery_columns);
     } catch (const Error& e) {
         std::fprintf(stderr, "meso: %s\n", e.what());
         return 1;

@@ -53,7 +53,8 @@ struct Reader {
     }
     // An array of n numbers, as the "X,Y,Z" text the command line takes.
     std::string numbers(const json& j, size_t n, const std::string& where) const {
-        if (!j.is_array() || j.size() != n) fail(where, "expected an array of " + std::to_string(n) + " numbers");
+        if (!j.is_array() || j.size() != n)
+            fail(where, "expected an array of " + std::to_string(n) + " numbers");
         std::ostringstream out;
         out.precision(9);
         for (size_t i = 0; i < n; ++i) out << (i ? "," : "") << number(j[i], where + "/" + std::to_string(i));
@@ -74,12 +75,13 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
         size_t line = 1, column = 1;
         for (size_t i = 0; i < std::min(e.byte > 0 ? e.byte - 1 : 0, text.size()); ++i)
             text[i] == '\n' ? (++line, column = 1) : ++column;
-        throw Error(path, "line " + std::to_string(line) + ", column " + std::to_string(column) + ": invalid JSON");
+        throw Error(path,
+                    "line " + std::to_string(line) + ", column " + std::to_string(column) + ": invalid JSON");
     }
     Reader rd{path};
-    rd.keys(j, "", {"name", "mesh", "uv", "texture", "thickness", "unit_length", "tiling", "width", "height", "camera",
-                    "lights", "samples", "sort", "opaque", "unlit", "background", "base_color", "draw_base", "mip_level",
-                    "paper"});
+    rd.keys(j, "", {"name",  "mesh",       "uv",         "texture",   "thickness", "unit_length", "tiling",
+                    "width", "height",     "camera",     "lights",    "samples",   "sort",        "opaque",
+                    "unlit", "background", "base_color", "draw_base", "mip_level", "paper"});
     if (j.contains("name")) paper.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
         s.mesh = rd.string(j["mesh"], "/mesh");
@@ -87,7 +89,8 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
         namespace fs = std::filesystem;
         fs::path candidate = fs::path(path).parent_path() / s.mesh;
         std::error_code ec;
-        if (!fs::path(s.mesh).is_absolute() && fs::exists(candidate, ec) && fs::is_regular_file(candidate, ec))
+        if (!fs::path(s.mesh).is_absolute() && fs::exists(candidate, ec) &&
+            fs::is_regular_file(candidate, ec))
             s.mesh = candidate.string();
     }
     if (j.contains("uv")) s.uv = rd.string(j["uv"], "/uv");

@@ -1,8 +1,8 @@
 // The exact pinhole camera of DESIGN section 9, shared by the renderers, the A-buffer and the oracle so
 // that all of them sample the same rays.
 #pragma once
-#include <glm/vec3.hpp>
 #include <cmath>
+#include <glm/vec3.hpp>
 
 #include "meso/mesh.h"
 
@@ -18,7 +18,8 @@ struct Camera {
     float aspect = 1.0f, k = 0.0f;
 
     // Validates and derives the basis; throws Error on a degenerate set-up.
-    static Camera look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width, int height);
+    static Camera look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width,
+                          int height);
 
     // Unit direction of the ray through the centre of pixel (i, j), j counted down from the top.
     glm::vec3 ray_dir(int i, int j) const {

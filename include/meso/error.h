@@ -7,13 +7,13 @@
 namespace meso {
 
 class Error : public std::runtime_error {
-public:
+  public:
     // `input` names what was wrong (a file path, "--width", "texture fur", "shell"); `problem` says how.
     Error(std::string input, std::string problem);
     const std::string& input() const { return input_; }
     const std::string& problem() const { return problem_; }
 
-private:
+  private:
     std::string input_, problem_;
 };
 

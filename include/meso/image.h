@@ -22,7 +22,8 @@ struct ImageDifference {
     size_t pixels_over_1_255 = 0;
     bool identical = false;
 };
-ImageDifference compare_images(const Framebuffer& a, const Framebuffer& b);  // throws Error on a size mismatch
+ImageDifference compare_images(const Framebuffer& a,
+                               const Framebuffer& b);  // throws Error on a size mismatch
 // |a - b| * scale per channel, alpha 1: what compare --diff writes.
 Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float scale);
 

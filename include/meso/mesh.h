@@ -1,9 +1,9 @@
 // Triangle meshes: the base surface the shell is extruded from. Generators, file loading (assimp),
 // angle-weighted normals and uv generation.
 #pragma once
+#include <cstdint>
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
-#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -35,7 +35,8 @@ Bounds compute_bounds(const std::vector<glm::vec3>& positions);
 
 // Angle-weighted vertex normals of indexed triangles (3 indices each); zero for a vertex no usable
 // triangle touches.
-std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions, std::span<const uint32_t> indices);
+std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions,
+                                              std::span<const uint32_t> indices);
 
 // Angle-weighted vertex normals over the mesh's own indexing (no welding); +y where undefined.
 void compute_normals(TriangleMesh& mesh);

@@ -15,7 +15,7 @@ struct ParamInfo {
 // A parsed specification. Generators read values with the typed getters; `check_keys` rejects keys the
 // generator does not know, listing the valid ones. Values are validated (finite, in range) on read.
 class Params {
-public:
+  public:
     static Params parse(const std::string& spec);  // throws Error on a malformed spec
     const std::string& name() const { return name_; }
     const std::string& spec() const { return spec_; }
@@ -27,7 +27,7 @@ public:
     glm::vec3 get_vec3(const std::string& key, glm::vec3 def, float lo, float hi) const;
     std::string get_string(const std::string& key) const;  // throws when absent
 
-private:
+  private:
     std::string name_, spec_;
     std::map<std::string, std::string> values_;
 };

@@ -1,9 +1,9 @@
 // What both renderers share: lights, settings, the framebuffer, and the small interface they implement
 // (DESIGN section 2). The shading maths both use lives in render/shading.h.
 #pragma once
+#include <cstdint>
 #include <glm/vec3.hpp>
 #include <glm/vec4.hpp>
-#include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
@@ -24,19 +24,19 @@ struct Light {
 Light parse_light(const std::string& text);
 
 struct RenderSettings {
-    int samples = 10;             // N samples per tet segment (DESIGN section 6)
-    bool opaque = false;          // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
-    bool unlit = false;           // emission-absorption only: colour = albedo
-    std::vector<Light> lights;    // empty: no direct light (callers add a default key light)
+    int samples = 10;           // N samples per tet segment (DESIGN section 6)
+    bool opaque = false;        // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
+    bool unlit = false;         // emission-absorption only: colour = albedo
+    std::vector<Light> lights;  // empty: no direct light (callers add a default key light)
     glm::vec3 ambient{0.2f};
     float specular = 0.2f, shininess = 32.0f;
-    bool draw_base = true;        // the base surface, opaque, under the shell
+    bool draw_base = true;  // the base surface, opaque, under the shell
     glm::vec3 base_colour{0.3f, 0.22f, 0.15f};
     glm::vec4 background{0.0f, 0.0f, 0.0f, 0.0f};  // straight colour and alpha
-    float unit_length = 0.0f;     // L0 in object units (required > 0)
-    int mip_level = -1;           // -1: chosen per segment from the screen footprint; k: force level k
+    float unit_length = 0.0f;                      // L0 in object units (required > 0)
+    int mip_level = -1;  // -1: chosen per segment from the screen footprint; k: force level k
     float lod_bias = 0.0f;
-    float termination = 0.999f;   // early ray termination once accumulated opacity exceeds this
+    float termination = 0.999f;  // early ray termination once accumulated opacity exceeds this
 };
 
 // Linear RGBA, premultiplied by alpha; alpha = 1 - transmittance when the background is transparent.
@@ -64,7 +64,7 @@ struct FrameInput {
 };
 
 class Renderer {
-public:
+  public:
     virtual ~Renderer() = default;
     virtual const char* name() const = 0;
     // Throws Error on inconsistent input (order of the wrong size, L0 not positive...).

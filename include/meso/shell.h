@@ -2,11 +2,11 @@
 // prism split into 3 tetrahedra by the smallest-index rule, with adjacency, outward face planes and the
 // affine object->texture map of every tet.
 #pragma once
+#include <array>
+#include <cstdint>
 #include <glm/mat3x3.hpp>
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
-#include <array>
-#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -35,9 +35,9 @@ struct BoundaryFace {
 };
 
 struct ShellOptions {
-    float thickness = 0.05f;             // shell height h along the vertex normals, object units
-    std::vector<float> vertex_thickness; // optional, per mesh vertex: overrides `thickness`
-    glm::vec2 tiling{1.0f, 1.0f};        // (s, t): the texture repeats s times across u in [0,1]
+    float thickness = 0.05f;              // shell height h along the vertex normals, object units
+    std::vector<float> vertex_thickness;  // optional, per mesh vertex: overrides `thickness`
+    glm::vec2 tiling{1.0f, 1.0f};         // (s, t): the texture repeats s times across u in [0,1]
 };
 
 struct ShellStats {
@@ -48,21 +48,21 @@ struct ShellStats {
 
 struct Shell {
     // Topology: fixed while the mesh animates.
-    uint32_t base_vertex_count = 0;               // N welded base vertices; offset vertex of v is v + N
-    std::vector<uint32_t> weld;                   // mesh vertex -> welded base vertex
-    std::vector<std::array<uint32_t, 4>> tets;    // shell vertex indices, positively oriented
-    std::vector<std::array<glm::vec3, 4>> uvw;    // texture coordinate of each tet corner
+    uint32_t base_vertex_count = 0;                  // N welded base vertices; offset vertex of v is v + N
+    std::vector<uint32_t> weld;                      // mesh vertex -> welded base vertex
+    std::vector<std::array<uint32_t, 4>> tets;       // shell vertex indices, positively oriented
+    std::vector<std::array<glm::vec3, 4>> uvw;       // texture coordinate of each tet corner
     std::vector<std::array<int32_t, 4>> neighbours;  // tet across face f, -1 on the boundary
-    std::vector<uint32_t> prism;                  // base triangle (index into base_triangles) of each tet
+    std::vector<uint32_t> prism;                     // base triangle (index into base_triangles) of each tet
     std::vector<std::array<uint32_t, 3>> base_triangles;  // welded indices, the mesh's winding
     std::vector<BoundaryFace> boundary;
     ShellStats stats;
-    std::vector<std::string> warnings;            // for the caller to show; the library prints nothing
+    std::vector<std::string> warnings;  // for the caller to show; the library prints nothing
 
     // Geometry: recomputed by update_shell_geometry when the mesh or thickness changes.
-    std::vector<glm::vec3> vertices;              // 2N: base, then offset
-    std::vector<glm::vec3> normals;               // 2N: angle-weighted normal of the welded vertex
-    std::vector<std::array<Plane, 4>> planes;     // outward face planes per tet
+    std::vector<glm::vec3> vertices;           // 2N: base, then offset
+    std::vector<glm::vec3> normals;            // 2N: angle-weighted normal of the welded vertex
+    std::vector<std::array<Plane, 4>> planes;  // outward face planes per tet
     std::vector<TexMap> maps;
 
     size_t tet_count() const { return tets.size(); }
@@ -75,7 +75,8 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options);
 
 // Recomputes vertices, normals, planes and maps for new base positions (one per mesh vertex, as in the
 // mesh the shell was built from), keeping the topology. Throws Error on a fold.
-void update_shell_geometry(Shell& shell, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& options);
+void update_shell_geometry(Shell& shell, const std::vector<glm::vec3>& mesh_positions,
+                           const ShellOptions& options);
 
 // A shell from explicit tetrahedra (tests, and any caller with a tet mesh of its own): orients them,
 // finds adjacency and boundary, computes planes and maps. Tets must have non-zero volume.
@@ -84,12 +85,12 @@ Shell make_tet_shell(const std::vector<glm::vec3>& vertices, const std::vector<s
 
 // Independent structural checks (DESIGN section 10).
 struct ShellCheck {
-    size_t interior_faces = 0;          // unordered pairs of tets sharing a face
+    size_t interior_faces = 0;  // unordered pairs of tets sharing a face
     size_t boundary_faces = 0;
-    size_t asymmetric_neighbours = 0;   // a's neighbour is b but b's is not a
-    size_t same_side_pairs = 0;         // shared face whose two planes do not point opposite ways
+    size_t asymmetric_neighbours = 0;  // a's neighbour is b but b's is not a
+    size_t same_side_pairs = 0;        // shared face whose two planes do not point opposite ways
     size_t non_positive_volumes = 0;
-    double max_map_error = 0.0;         // max |M x_i - uvw_i| over tet corners
+    double max_map_error = 0.0;  // max |M x_i - uvw_i| over tet corners
 };
 ShellCheck check_shell(const Shell& shell);
 

@@ -17,10 +17,10 @@ SortMethod parse_sort_method(const std::string& text);  // throws Error listing 
 const char* to_string(SortMethod method);
 
 struct SortStats {
-    size_t mpvo_edges = 0;         // shared-face relations with the eye off the face's plane
-    size_t abuffer_fragments = 0;  // boundary-face fragments at the pixel centres
-    size_t abuffer_edges = 0;      // distinct exit->entry relations found along pixel rays
-    size_t cycles = 0;             // edges ignored because they closed a cycle
+    size_t mpvo_edges = 0;             // shared-face relations with the eye off the face's plane
+    size_t abuffer_fragments = 0;      // boundary-face fragments at the pixel centres
+    size_t abuffer_edges = 0;          // distinct exit->entry relations found along pixel rays
+    size_t cycles = 0;                 // edges ignored because they closed a cycle
     std::vector<uint32_t> cycle_tets;  // tets on the reported cycles (at most kMaxCycleTets)
     double ms_mpvo = 0, ms_abuffer = 0, ms_traverse = 0, ms_total = 0;
 };
@@ -33,13 +33,13 @@ struct VisibilityOrder {
 
 // Keeps its scratch between frames (no allocation once sizes settle).
 class VisibilitySorter {
-public:
+  public:
     VisibilitySorter();
     ~VisibilitySorter();
     // The camera gives the eye and, for SXMPVO, the exact resolution and sample points of the A-buffer.
     const VisibilityOrder& sort(const Shell& shell, const Camera& camera, SortMethod method);
 
-private:
+  private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
 };

@@ -1,12 +1,12 @@
 // 3D textures (DESIGN sections 6-8): RGBA voxels with alpha-gradient normals, the paper's mip pyramid,
 // trilinear sampling that wraps in u and v and clamps in w.
 #pragma once
-#include <glm/common.hpp>
-#include <glm/vec3.hpp>
-#include <glm/vec4.hpp>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <glm/common.hpp>
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
 #include <string>
 #include <vector>
 #if defined(__SSE2__)
@@ -21,9 +21,9 @@ namespace meso {
 // of a path of object length L0 * layer_length, L0 being the scene's unit length (DESIGN section 6).
 struct VolumeLevel {
     int nx = 0, ny = 0, nz = 0;
-    float layer_length = 1.0f;        // L_k / L0: 2^k while the pyramid halves the depth
-    std::vector<glm::vec4> rgba;      // x fastest, then y, then z (z = w = height in the shell)
-    std::vector<glm::vec3> normals;   // unit, pointing out of dense matter; zero where alpha is flat
+    float layer_length = 1.0f;       // L_k / L0: 2^k while the pyramid halves the depth
+    std::vector<glm::vec4> rgba;     // x fastest, then y, then z (z = w = height in the shell)
+    std::vector<glm::vec3> normals;  // unit, pointing out of dense matter; zero where alpha is flat
     // Optional (empty: none): radiance a path of length L_k through the voxel emits (glow); rendered as
     // (1 - A) e ds / L_k added to the colour, opacity unchanged (DESIGN section 6).
     std::vector<glm::vec3> emission;
@@ -33,7 +33,9 @@ struct VolumeLevel {
     std::vector<uint8_t> occupied;
     int bx = 0, by = 0, bz = 0;
 
-    size_t index(int x, int y, int z) const { return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x); }
+    size_t index(int x, int y, int z) const {
+        return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
+    }
     size_t voxel_count() const { return size_t(nx) * size_t(ny) * size_t(nz); }
 };
 
@@ -66,15 +68,16 @@ void compute_occupancy(VolumeLevel& level);
 
 // Trilinear lookup with u, v wrapping and w clamped; uvw in texture units (one tile = [0,1]^3).
 struct TrilinearCell {
-    size_t i000;               // index of the lower corner
-    int ix, iy, iz;            // its voxel coordinates
-    ptrdiff_t dx1, dy, dz;     // offsets to the upper neighbours, wrapping already applied
+    size_t i000;            // index of the lower corner
+    int ix, iy, iz;         // its voxel coordinates
+    ptrdiff_t dx1, dy, dz;  // offsets to the upper neighbours, wrapping already applied
     float tx, ty, tz;
 };
 inline TrilinearCell trilinear_cell(const VolumeLevel& l, glm::vec3 uvw) {
     TrilinearCell c;
     // Wrap u and v into [0, 1) first (no integer division on this hot path).
-    float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f, y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
+    float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f,
+          y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
     float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
     float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
     c.tx = x - fx, c.ty = y - fy, c.tz = z - fz;
@@ -114,7 +117,8 @@ inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCe
     auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
     const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
     __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
-    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx), c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
+    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
+           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
     __m128 r = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
     glm::vec4 out;
     _mm_storeu_ps(&out.x, r);
@@ -125,12 +129,15 @@ inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCe
 // False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
 inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     if (l.occupied.empty()) return true;
-    const size_t b = (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
-                     size_t(c.ix >> kBrickShift);
+    const size_t b =
+        (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
+        size_t(c.ix >> kBrickShift);
     return l.occupied[b] != 0;
 }
 
-inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) { return trilinear(l.rgba, trilinear_cell(l, uvw)); }
+inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) {
+    return trilinear(l.rgba, trilinear_cell(l, uvw));
+}
 
 // What a texture generator may need from the scene: L0, the object length that level-0 alpha
 // refers to (DESIGN section 6; by default the shell thickness over the depth resolution).

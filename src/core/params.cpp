@@ -104,7 +104,8 @@ glm::vec3 Params::get_vec3(const std::string& key, glm::vec3 def, float lo, floa
     if (it == values_.end()) return def;
     auto v = parse_numbers(it->second, 3, spec_ + ": " + key);
     for (double x : v)
-        if (x < lo || x > hi) throw Error(spec_, key + "=" + it->second + " is outside " + range_text(lo, hi));
+        if (x < lo || x > hi)
+            throw Error(spec_, key + "=" + it->second + " is outside " + range_text(lo, hi));
     return glm::vec3(float(v[0]), float(v[1]), float(v[2]));
 }
 

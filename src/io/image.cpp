@@ -26,11 +26,14 @@ float linear_to_srgb(float x) {
     if (x >= 1.0f) return 1.0f;
     return x <= 0.0031308f ? 12.92f * x : 1.055f * std::pow(x, 1.0f / 2.4f) - 0.055f;
 }
-float srgb_to_linear(float x) { return x <= 0.04045f ? x / 12.92f : std::pow((x + 0.055f) / 1.055f, 2.4f); }
+float srgb_to_linear(float x) {
+    return x <= 0.04045f ? x / 12.92f : std::pow((x + 0.055f) / 1.055f, 2.4f);
+}
 
 ImageFormat image_format_for(const std::string& path) {
     std::string ext = std::filesystem::path(path).extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return char(std::tolower(c)); });
     if (ext == ".png") return ImageFormat::Png;
     if (ext == ".exr") return ImageFormat::Exr;
     throw Error(path, "unknown image format '" + ext + "' (valid: .png, .exr)");
@@ -46,7 +49,9 @@ void write_image(const Framebuffer& img, const std::string& path) {
                 glm::vec4 p = img.pixels[i];
                 float a = std::clamp(p.w, 0.0f, 1.0f);
                 glm::vec3 straight = a > 0.0f ? glm::vec3(p) / a : glm::vec3(0.0f);
-                for (int c = 0; c < 3; ++c) bytes[4 * i + size_t(c)] = (unsigned char)std::lround(255.0f * linear_to_srgb(straight[c]));
+                for (int c = 0; c < 3; ++c)
+                    bytes[4 * i + size_t(c)] =
+                        (unsigned char)std::lround(255.0f * linear_to_srgb(straight[c]));
                 bytes[4 * i + 3] = (unsigned char)std::lround(255.0f * a);
             }
             if (!stbi_write_png(tmp.c_str(), img.width, img.height, 4, bytes.data(), img.width * 4))
@@ -61,7 +66,8 @@ void write_image(const Framebuffer& img, const std::string& path) {
             Imf::FrameBuffer fb;
             const size_t xs = sizeof(glm::vec4), ys = xs * size_t(img.width);
             char* base = (char*)img.pixels.data();
-            for (int c = 0; c < 4; ++c) fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
+            for (int c = 0; c < 4; ++c)
+                fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
             file.setFrameBuffer(fb);
             file.writePixels(img.height);
         } catch (const std::exception& e) {
@@ -72,8 +78,9 @@ void write_image(const Framebuffer& img, const std::string& path) {
 
 ImageDifference compare_images(const Framebuffer& a, const Framebuffer& b) {
     if (a.width != b.width || a.height != b.height)
-        throw Error("compare", "image sizes differ: " + std::to_string(a.width) + "x" + std::to_string(a.height) +
-                                   " and " + std::to_string(b.width) + "x" + std::to_string(b.height));
+        throw Error("compare", "image sizes differ: " + std::to_string(a.width) + "x" +
+                                   std::to_string(a.height) + " and " + std::to_string(b.width) + "x" +
+                                   std::to_string(b.height));
     ImageDifference d;
     double sum = 0;
     for (size_t i = 0; i < a.pixels.size(); ++i) {
@@ -114,7 +121,8 @@ Framebuffer read_image(const std::string& path) {
             const std::streamoff size = in.tellg();
             char tail[8] = {};
             if (size >= 8) in.seekg(size - 8).read(tail, 8);
-            if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0) throw Error(path, "truncated PNG (no IEND chunk)");
+            if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0)
+                throw Error(path, "truncated PNG (no IEND chunk)");
         }
         int w = 0, h = 0, n = 0;
         unsigned char* data = stbi_load(path.c_str(), &w, &h, &n, 4);
@@ -122,7 +130,8 @@ Framebuffer read_image(const std::string& path) {
         img.resize(w, h);
         for (size_t i = 0; i < img.pixels.size(); ++i) {
             float a = float(data[4 * i + 3]) / 255.0f;
-            glm::vec3 c(srgb_to_linear(float(data[4 * i]) / 255.0f), srgb_to_linear(float(data[4 * i + 1]) / 255.0f),
+            glm::vec3 c(srgb_to_linear(float(data[4 * i]) / 255.0f),
+                        srgb_to_linear(float(data[4 * i + 1]) / 255.0f),
                         srgb_to_linear(float(data[4 * i + 2]) / 255.0f));
             img.pixels[i] = glm::vec4(c * a, a);
         }
@@ -133,14 +142,16 @@ Framebuffer read_image(const std::string& path) {
         Imf::InputFile file(path.c_str());
         Imath::Box2i dw = file.header().dataWindow();
         const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
-        if (w <= 0 || h <= 0 || long(w) * long(h) > kMaxImagePixels) throw Error(path, "image size out of range");
+        if (w <= 0 || h <= 0 || long(w) * long(h) > kMaxImagePixels)
+            throw Error(path, "image size out of range");
         img.resize(w, h);
         Imf::FrameBuffer fb;
         const size_t xs = sizeof(glm::vec4), ys = xs * size_t(w);
         char* base = (char*)img.pixels.data() - (size_t(dw.min.x) * xs + size_t(dw.min.y) * ys);
         const char* names[4] = {"R", "G", "B", "A"};
         for (int c = 0; c < 4; ++c)
-            fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys, 1, 1, c == 3 ? 1.0 : 0.0));
+            fb.insert(names[c],
+                      Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys, 1, 1, c == 3 ? 1.0 : 0.0));
         file.setFrameBuffer(fb);
         file.readPixels(dw.min.y, dw.max.y);
     } catch (const Error&) {

@@ -2,8 +2,8 @@
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <map>
 
 #include "meso/error.h"
@@ -41,10 +41,12 @@ TriangleMesh make_uv_sphere(float radius, int segments, int rings) {
     return grid_mesh(
         rings, segments,
         [&](int r, int c) {
-            float theta = pi * float(r) / float(rings), phi = 2.0f * pi * float(c % segments) / float(segments);
+            float theta = pi * float(r) / float(rings),
+                  phi = 2.0f * pi * float(c % segments) / float(segments);
             if (r == 0) return glm::vec3(0.0f, radius, 0.0f);
             if (r == rings) return glm::vec3(0.0f, -radius, 0.0f);
-            return radius * glm::vec3(std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
+            return radius * glm::vec3(std::sin(theta) * std::cos(phi), std::cos(theta),
+                                      std::sin(theta) * std::sin(phi));
         },
         true);
 }
@@ -86,8 +88,9 @@ TriangleMesh make_vase(float height, int segments, int rings) {
 
 TriangleMesh make_creased_cylinder(float radius, float height, float depth, int segments, int rings) {
     if (rings % 2) ++rings;  // a row of vertices exactly on the crease
-    return make_revolution(height, segments, rings,
-                           [&](float s) { return radius * (1.0f - depth * (1.0f - std::abs(2.0f * s - 1.0f))); });
+    return make_revolution(height, segments, rings, [&](float s) {
+        return radius * (1.0f - depth * (1.0f - std::abs(2.0f * s - 1.0f)));
+    });
 }
 
 TriangleMesh make_torus(float major_radius, float minor_radius, int segments, int sides) {
@@ -128,11 +131,11 @@ TriangleMesh make_plane(float size, int cells) {
 
 TriangleMesh make_icosphere(float radius, int subdivisions) {
     const float t = (1.0f + std::sqrt(5.0f)) / 2.0f;
-    std::vector<glm::vec3> p = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                                {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-    std::vector<uint32_t> f = {0, 11, 5, 0, 5, 1, 0, 1, 7, 0, 7, 10, 0, 10, 11, 1, 5, 9, 5, 11, 4,
-                               11, 10, 2, 10, 7, 6, 7, 1, 8, 3, 9, 4, 3, 4, 2, 3, 2, 6, 3, 6, 8,
-                               3, 8, 9, 4, 9, 5, 2, 4, 11, 6, 2, 10, 8, 6, 7, 9, 8, 1};
+    std::vector<glm::vec3> p = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
+                                {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
+    std::vector<uint32_t> f = {0, 11, 5,  0, 5,  1, 0, 1, 7, 0, 7,  10, 0, 10, 11, 1, 5, 9, 5, 11,
+                               4, 11, 10, 2, 10, 7, 6, 7, 1, 8, 3,  9,  4, 3,  4,  2, 3, 2, 6, 3,
+                               6, 8,  3,  8, 9,  4, 9, 5, 2, 4, 11, 6,  2, 10, 8,  6, 7, 9, 8, 1};
     for (auto& v : p) v = glm::normalize(v);
     for (int s = 0; s < subdivisions; ++s) {
         std::map<std::pair<uint32_t, uint32_t>, uint32_t> mid;
@@ -169,8 +172,11 @@ std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
         return {{"radius", "1", "sphere radius"},
                 {"segments", "64", "divisions around the y axis"},
                 {"rings", "segments/2", "divisions from pole to pole"}};
-    if (name == "icosphere") return {{"radius", "1", "sphere radius"}, {"subdivisions", "3", "times each face is split in 4"}};
-    if (name == "plane") return {{"size", "2", "side length (x and z)"}, {"cells", "4", "grid cells per side (2 triangles each)"}};
+    if (name == "icosphere")
+        return {{"radius", "1", "sphere radius"}, {"subdivisions", "3", "times each face is split in 4"}};
+    if (name == "plane")
+        return {{"size", "2", "side length (x and z)"},
+                {"cells", "4", "grid cells per side (2 triangles each)"}};
     if (name == "cylinder")
         return {{"radius", "1", "tube radius"},
                 {"height", "2", "tube length along y"},
@@ -210,22 +216,27 @@ TriangleMesh generate_mesh(const Params& p) {
                               p.get_int("rings", std::max(2, seg / 2), 2, 4096));
     }
     if (n == "icosphere")
-        return make_icosphere(float(p.get_double("radius", 1, 1e-6, big)), p.get_int("subdivisions", 3, 0, 8));
-    if (n == "plane") return make_plane(float(p.get_double("size", 2, 1e-6, big)), p.get_int("cells", 4, 1, 4096));
+        return make_icosphere(float(p.get_double("radius", 1, 1e-6, big)),
+                              p.get_int("subdivisions", 3, 0, 8));
+    if (n == "plane")
+        return make_plane(float(p.get_double("size", 2, 1e-6, big)), p.get_int("cells", 4, 1, 4096));
     if (n == "cylinder")
-        return make_cylinder(float(p.get_double("radius", 1, 1e-6, big)), float(p.get_double("height", 2, 1e-6, big)),
-                             p.get_int("segments", 20, 3, 4096), p.get_int("rings", 3, 1, 4096));
+        return make_cylinder(float(p.get_double("radius", 1, 1e-6, big)),
+                             float(p.get_double("height", 2, 1e-6, big)), p.get_int("segments", 20, 3, 4096),
+                             p.get_int("rings", 3, 1, 4096));
     if (n == "vase")
         return make_vase(float(p.get_double("height", 2, 1e-6, big)), p.get_int("segments", 72, 3, 4096),
                          p.get_int("rings", 60, 1, 4096));
     if (n == "crease")
-        return make_creased_cylinder(float(p.get_double("radius", 1, 1e-6, big)), float(p.get_double("height", 2, 1e-6, big)),
-                                     float(p.get_double("depth", 0.35, 0.0, 0.95)), p.get_int("segments", 48, 3, 4096),
-                                     p.get_int("rings", 16, 2, 4096));
+        return make_creased_cylinder(float(p.get_double("radius", 1, 1e-6, big)),
+                                     float(p.get_double("height", 2, 1e-6, big)),
+                                     float(p.get_double("depth", 0.35, 0.0, 0.95)),
+                                     p.get_int("segments", 48, 3, 4096), p.get_int("rings", 16, 2, 4096));
     double major = p.get_double("major", 1, 1e-6, big);
     double minor = p.get_double("minor", 0.35, 1e-6, big);
     if (minor >= major) throw Error(p.spec(), "minor radius must be smaller than the major radius");
-    return make_torus(float(major), float(minor), p.get_int("segments", 48, 3, 4096), p.get_int("sides", 24, 3, 4096));
+    return make_torus(float(major), float(minor), p.get_int("segments", 48, 3, 4096),
+                      p.get_int("sides", 24, 3, 4096));
 }
 
 }  // namespace meso

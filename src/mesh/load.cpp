@@ -1,15 +1,15 @@
 // Mesh files through assimp: every mesh of the scene, node transforms applied, merged into one.
-#include <assimp/Importer.hpp>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
+#include <assimp/Importer.hpp>
 
 #include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 
-#include "meso/error.h"
 #include "mesh/ply.h"
+#include "meso/error.h"
 #include "meso/mesh.h"
 
 namespace meso {
@@ -38,8 +38,8 @@ TriangleMesh load_mesh(const std::string& path) {
     // Points and lines are dropped; we keep triangles only. Identical vertices are joined so that the
     // file's own indexing survives, but the shell welds by position anyway.
     importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
-    const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_PreTransformVertices |
-                           aiProcess_SortByPType;
+    const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                           aiProcess_PreTransformVertices | aiProcess_SortByPType;
     const aiScene* scene = importer.ReadFile(path, flags);
     if (!scene || (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE)) {
         std::string why = importer.GetErrorString();
@@ -61,7 +61,8 @@ TriangleMesh load_mesh(const std::string& path) {
             const aiVector3D& p = mesh->mVertices[v];
             out.positions.emplace_back(p.x, p.y, p.z);
             if (all_uv) out.uvs.emplace_back(mesh->mTextureCoords[0][v].x, mesh->mTextureCoords[0][v].y);
-            if (all_normals) out.normals.emplace_back(mesh->mNormals[v].x, mesh->mNormals[v].y, mesh->mNormals[v].z);
+            if (all_normals)
+                out.normals.emplace_back(mesh->mNormals[v].x, mesh->mNormals[v].y, mesh->mNormals[v].z);
         }
         for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
             const aiFace& face = mesh->mFaces[f];
@@ -82,8 +83,10 @@ static TriangleMesh finish_loaded(TriangleMesh out, const std::string& path) {
     bool normals_ok = !out.normals.empty();
     for (auto& n : out.normals) {
         float len = std::sqrt(n.x * n.x + n.y * n.y + n.z * n.z);
-        if (!(len > 1e-12f) || !std::isfinite(len)) normals_ok = false;
-        else n /= len;
+        if (!(len > 1e-12f) || !std::isfinite(len))
+            normals_ok = false;
+        else
+            n /= len;
     }
     if (!normals_ok) compute_normals(out);
     return out;

@@ -26,7 +26,8 @@ Bounds compute_bounds(const std::vector<glm::vec3>& positions) {
     return b;
 }
 
-std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions, std::span<const uint32_t> indices) {
+std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions,
+                                              std::span<const uint32_t> indices) {
     std::vector<glm::dvec3> acc(positions.size(), glm::dvec3(0.0));
     for (size_t t = 0; t + 2 < indices.size(); t += 3) {
         const uint32_t* f = &indices[t];
@@ -65,9 +66,12 @@ UvMode parse_uv_mode(const std::string& text) {
 
 const char* to_string(UvMode mode) {
     switch (mode) {
-        case UvMode::Spherical: return "spherical";
-        case UvMode::Cylindrical: return "cylindrical";
-        case UvMode::Planar: return "planar";
+        case UvMode::Spherical:
+            return "spherical";
+        case UvMode::Cylindrical:
+            return "cylindrical";
+        case UvMode::Planar:
+            return "planar";
     }
     return "?";
 }
@@ -103,7 +107,8 @@ void generate_uv(TriangleMesh& mesh, UvMode mode) {
                     float rxz = std::sqrt(p.x * p.x + p.z * p.z);
                     angular[c] = rxz > 1e-6f * std::max(r, 1e-30f);
                     uv[c].x = angular[c] ? std::atan2(p.z, p.x) / two_pi + 0.5f : 0.0f;
-                    uv[c].y = r > 0.0f ? std::acos(std::clamp(p.y / r, -1.0f, 1.0f)) / glm::pi<float>() : 0.5f;
+                    uv[c].y =
+                        r > 0.0f ? std::acos(std::clamp(p.y / r, -1.0f, 1.0f)) / glm::pi<float>() : 0.5f;
                     uv[c].y = 1.0f - uv[c].y;
                     break;
                 }

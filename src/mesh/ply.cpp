@@ -21,9 +21,9 @@ enum class Type { I8, U8, I16, U16, I32, U32, F32, F64 };
 
 bool parse_type(const std::string& s, Type& t) {
     static const std::pair<const char*, Type> names[] = {
-        {"char", Type::I8},   {"int8", Type::I8},    {"uchar", Type::U8},   {"uint8", Type::U8},
-        {"short", Type::I16}, {"int16", Type::I16},  {"ushort", Type::U16}, {"uint16", Type::U16},
-        {"int", Type::I32},   {"int32", Type::I32},  {"uint", Type::U32},   {"uint32", Type::U32},
+        {"char", Type::I8},   {"int8", Type::I8},     {"uchar", Type::U8},   {"uint8", Type::U8},
+        {"short", Type::I16}, {"int16", Type::I16},   {"ushort", Type::U16}, {"uint16", Type::U16},
+        {"int", Type::I32},   {"int32", Type::I32},   {"uint", Type::U32},   {"uint32", Type::U32},
         {"float", Type::F32}, {"float32", Type::F32}, {"double", Type::F64}, {"float64", Type::F64}};
     for (auto& [n, ty] : names)
         if (s == n) return t = ty, true;
@@ -31,10 +31,18 @@ bool parse_type(const std::string& s, Type& t) {
 }
 size_t type_size(Type t) {
     switch (t) {
-        case Type::I8: case Type::U8: return 1;
-        case Type::I16: case Type::U16: return 2;
-        case Type::I32: case Type::U32: case Type::F32: return 4;
-        case Type::F64: return 8;
+        case Type::I8:
+        case Type::U8:
+            return 1;
+        case Type::I16:
+        case Type::U16:
+            return 2;
+        case Type::I32:
+        case Type::U32:
+        case Type::F32:
+            return 4;
+        case Type::F64:
+            return 8;
     }
     return 0;
 }
@@ -51,21 +59,25 @@ struct Element {
 };
 
 class Reader {
-public:
+  public:
     Reader(const std::string& path, std::string bytes) : path_(path), data_(std::move(bytes)) {}
 
     TriangleMesh read() {
         parse_header();
         TriangleMesh m;
         for (const Element& e : elements_) {
-            if (e.name == "vertex") read_vertices(e, m);
-            else if (e.name == "face") read_faces(e, m);
-            else for (size_t i = 0; i < e.count; ++i) for (const auto& p : e.props) skip(p);
+            if (e.name == "vertex")
+                read_vertices(e, m);
+            else if (e.name == "face")
+                read_faces(e, m);
+            else
+                for (size_t i = 0; i < e.count; ++i)
+                    for (const auto& p : e.props) skip(p);
         }
         return m;
     }
 
-private:
+  private:
     [[noreturn]] void fail(const std::string& why) const { throw Error(path_, why); }
 
     void parse_header() {
@@ -88,10 +100,14 @@ private:
             if (kw == "format") {
                 std::string f, version;
                 ls >> f >> version;
-                if (f == "ascii") ascii_ = true;
-                else if (f == "binary_little_endian") big_ = false;
-                else if (f == "binary_big_endian") big_ = true;
-                else fail("unknown PLY format '" + f + "'");
+                if (f == "ascii")
+                    ascii_ = true;
+                else if (f == "binary_little_endian")
+                    big_ = false;
+                else if (f == "binary_big_endian")
+                    big_ = true;
+                else
+                    fail("unknown PLY format '" + f + "'");
                 have_format = true;
             } else if (kw == "element") {
                 Element e;
@@ -110,7 +126,8 @@ private:
                     std::string ct, it;
                     ls >> ct >> it >> p.name;
                     p.list = true;
-                    if (!parse_type(ct, p.count_type) || !parse_type(it, p.type)) fail("bad property line '" + line + "'");
+                    if (!parse_type(ct, p.count_type) || !parse_type(it, p.type))
+                        fail("bad property line '" + line + "'");
                 } else {
                     ls >> p.name;
                     if (!parse_type(t, p.type)) fail("bad property type '" + t + "'");
@@ -128,7 +145,8 @@ private:
             for (const Element& e : elements_) {
                 size_t row = 0;
                 for (const auto& p : e.props) row += p.list ? type_size(p.count_type) : type_size(p.type);
-                if (row && e.count > (data_.size() - pos_) / row) fail("truncated: " + e.name + " data is incomplete");
+                if (row && e.count > (data_.size() - pos_) / row)
+                    fail("truncated: " + e.name + " data is incomplete");
                 need += e.count * row;
                 if (need > data_.size() - pos_) fail("truncated: " + e.name + " data is incomplete");
             }
@@ -153,14 +171,43 @@ private:
         pos_ += n;
         if (big_ != (std::endian::native == std::endian::big)) std::reverse(b, b + n);
         switch (t) {
-            case Type::I8: { int8_t v; std::memcpy(&v, b, 1); return v; }
-            case Type::U8: return b[0];
-            case Type::I16: { int16_t v; std::memcpy(&v, b, 2); return v; }
-            case Type::U16: { uint16_t v; std::memcpy(&v, b, 2); return v; }
-            case Type::I32: { int32_t v; std::memcpy(&v, b, 4); return v; }
-            case Type::U32: { uint32_t v; std::memcpy(&v, b, 4); return v; }
-            case Type::F32: { float v; std::memcpy(&v, b, 4); return v; }
-            case Type::F64: { double v; std::memcpy(&v, b, 8); return v; }
+            case Type::I8: {
+                int8_t v;
+                std::memcpy(&v, b, 1);
+                return v;
+            }
+            case Type::U8:
+                return b[0];
+            case Type::I16: {
+                int16_t v;
+                std::memcpy(&v, b, 2);
+                return v;
+            }
+            case Type::U16: {
+                uint16_t v;
+                std::memcpy(&v, b, 2);
+                return v;
+            }
+            case Type::I32: {
+                int32_t v;
+                std::memcpy(&v, b, 4);
+                return v;
+            }
+            case Type::U32: {
+                uint32_t v;
+                std::memcpy(&v, b, 4);
+                return v;
+            }
+            case Type::F32: {
+                float v;
+                std::memcpy(&v, b, 4);
+                return v;
+            }
+            case Type::F64: {
+                double v;
+                std::memcpy(&v, b, 8);
+                return v;
+            }
         }
         return 0;
     }
@@ -179,10 +226,22 @@ private:
         for (size_t k = 0; k < e.props.size(); ++k) {
             const std::string& n = e.props[k].name;
             int i = int(k);
-            if (n == "x") ix = i; else if (n == "y") iy = i; else if (n == "z") iz = i;
-            else if (n == "nx") inx = i; else if (n == "ny") iny = i; else if (n == "nz") inz = i;
-            else if (n == "u" || n == "s" || n == "texture_u" || n == "texture_s") iu = i;
-            else if (n == "v" || n == "t" || n == "texture_v" || n == "texture_t") iv = i;
+            if (n == "x")
+                ix = i;
+            else if (n == "y")
+                iy = i;
+            else if (n == "z")
+                iz = i;
+            else if (n == "nx")
+                inx = i;
+            else if (n == "ny")
+                iny = i;
+            else if (n == "nz")
+                inz = i;
+            else if (n == "u" || n == "s" || n == "texture_u" || n == "texture_s")
+                iu = i;
+            else if (n == "v" || n == "t" || n == "texture_v" || n == "texture_t")
+                iv = i;
         }
         if (ix < 0 || iy < 0 || iz < 0) fail("vertex element has no x, y, z");
         if (ascii_ && e.count > data_.size()) fail("truncated: vertex data is incomplete");
@@ -193,11 +252,16 @@ private:
         std::vector<double> row(e.props.size());
         for (size_t i = 0; i < e.count; ++i) {
             for (size_t k = 0; k < e.props.size(); ++k) {
-                if (e.props[k].list) skip(e.props[k]), row[k] = 0;
-                else row[k] = value(e.props[k].type);
+                if (e.props[k].list)
+                    skip(e.props[k]), row[k] = 0;
+                else
+                    row[k] = value(e.props[k].type);
             }
-            m.positions[i] = glm::vec3(float(row[size_t(ix)]), float(row[size_t(iy)]), float(row[size_t(iz)]));
-            if (normals) m.normals[i] = glm::vec3(float(row[size_t(inx)]), float(row[size_t(iny)]), float(row[size_t(inz)]));
+            m.positions[i] =
+                glm::vec3(float(row[size_t(ix)]), float(row[size_t(iy)]), float(row[size_t(iz)]));
+            if (normals)
+                m.normals[i] =
+                    glm::vec3(float(row[size_t(inx)]), float(row[size_t(iny)]), float(row[size_t(inz)]));
             if (uvs) m.uvs[i] = glm::vec2(float(row[size_t(iu)]), float(row[size_t(iv)]));
         }
     }
@@ -205,7 +269,8 @@ private:
     void read_faces(const Element& e, TriangleMesh& m) {
         int idx = -1;
         for (size_t k = 0; k < e.props.size(); ++k)
-            if (e.props[k].list && (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index")) idx = int(k);
+            if (e.props[k].list && (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index"))
+                idx = int(k);
         if (idx < 0) fail("face element has no vertex_indices list");
         std::vector<uint32_t> poly;
         for (size_t i = 0; i < e.count; ++i)
@@ -218,10 +283,12 @@ private:
                 poly.clear();
                 for (size_t j = 0; j < n; ++j) {
                     double v = value(e.props[k].type);
-                    if (!(v >= 0 && v < 4294967295.0)) fail("face " + std::to_string(i) + " has a bad vertex index");
+                    if (!(v >= 0 && v < 4294967295.0))
+                        fail("face " + std::to_string(i) + " has a bad vertex index");
                     poly.push_back(uint32_t(v));
                 }
-                for (size_t j = 2; j < poly.size(); ++j) m.indices.insert(m.indices.end(), {poly[0], poly[j - 1], poly[j]});
+                for (size_t j = 2; j < poly.size(); ++j)
+                    m.indices.insert(m.indices.end(), {poly[0], poly[j - 1], poly[j]});
             }
     }
 

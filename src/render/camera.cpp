@@ -12,10 +12,13 @@
 namespace meso {
 
 namespace {
-bool finite(glm::vec3 v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+bool finite(glm::vec3 v) {
+    return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+}
 }  // namespace
 
-Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width, int height) {
+Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width,
+                       int height) {
     if (!finite(eye)) throw Error("--eye", "must be finite");
     if (!finite(target)) throw Error("--target", "must be finite");
     if (!finite(up)) throw Error("--up", "must be finite");
@@ -26,12 +29,14 @@ Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_
                                             " is too large (at most " + std::to_string(kMaxImageSide) +
                                             " per side and " + std::to_string(kMaxImagePixels) + " pixels)");
     Camera c;
-    c.eye = eye, c.target = target, c.up = up, c.fov_degrees = fov_degrees, c.width = width, c.height = height;
+    c.eye = eye, c.target = target, c.up = up, c.fov_degrees = fov_degrees, c.width = width,
+    c.height = height;
     glm::vec3 fwd = target - eye;
     if (!(glm::length(fwd) > 0.0f)) throw Error("--eye/--target", "eye and target coincide");
     c.f = glm::normalize(fwd);
     glm::vec3 right = glm::cross(c.f, up);
-    if (!(glm::length(right) > 1e-6f * glm::length(up))) throw Error("--up", "is parallel to the view direction");
+    if (!(glm::length(right) > 1e-6f * glm::length(up)))
+        throw Error("--up", "is parallel to the view direction");
     c.r = glm::normalize(right);
     c.u = glm::cross(c.r, c.f);
     c.aspect = float(width) / float(height);
@@ -46,8 +51,8 @@ Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width
     float aspect = float(width) / float(std::max(height, 1));
     float half_narrow = aspect < 1.0f ? std::atan(std::tan(half) * aspect) : half;
     float distance = std::max(radius, 1e-6f) / std::sin(half_narrow) * 1.02f;
-    return Camera::look_at(centre + distance * diagonal, centre, glm::vec3(0.0f, 1.0f, 0.0f), fov_degrees, width,
-                           height);
+    return Camera::look_at(centre + distance * diagonal, centre, glm::vec3(0.0f, 1.0f, 0.0f), fov_degrees,
+                           width, height);
 }
 
 bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& rect) {
@@ -65,7 +70,8 @@ bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& 
     }
     float px0 = INFINITY, px1 = -INFINITY, py0 = INFINITY, py1 = -INFINITY;
     for (int i = 0; i < count; ++i) {
-        // Inverse of ray_dir: pixel centre i + 0.5 = (x / (z a k) + 1) W / 2, j + 0.5 = (1 - y / (z k)) H / 2.
+        // Inverse of ray_dir: pixel centre i + 0.5 = (x / (z a k) + 1) W / 2, j + 0.5 = (1 - y / (z k)) H
+        // / 2.
         float px = (x[i] / (z[i] * c.aspect * c.k) + 1.0f) * 0.5f * float(c.width) - 0.5f;
         float py = (1.0f - y[i] / (z[i] * c.k)) * 0.5f * float(c.height) - 0.5f;
         px0 = std::min(px0, px), px1 = std::max(px1, px), py0 = std::min(py0, py), py1 = std::max(py1, py);

@@ -16,11 +16,15 @@ void Framebuffer::resize(int w, int h) {
 Light parse_light(const std::string& text) {
     Light l;
     auto colon = text.find(':');
-    if (colon == std::string::npos) throw Error("--light", "expected dir:X,Y,Z[:R,G,B] or point:X,Y,Z[:R,G,B], got '" + text + "'");
+    if (colon == std::string::npos)
+        throw Error("--light", "expected dir:X,Y,Z[:R,G,B] or point:X,Y,Z[:R,G,B], got '" + text + "'");
     std::string kind = text.substr(0, colon), rest = text.substr(colon + 1);
-    if (kind == "dir") l.type = Light::Type::Directional;
-    else if (kind == "point") l.type = Light::Type::Point;
-    else throw Error("--light", "unknown light type '" + kind + "' (valid: dir, point)");
+    if (kind == "dir")
+        l.type = Light::Type::Directional;
+    else if (kind == "point")
+        l.type = Light::Type::Point;
+    else
+        throw Error("--light", "unknown light type '" + kind + "' (valid: dir, point)");
     std::string vec = rest, col;
     auto c2 = rest.find(':');
     if (c2 != std::string::npos) vec = rest.substr(0, c2), col = rest.substr(c2 + 1);

@@ -24,14 +24,17 @@ inline float fast_log2(float x) {  // x > 0, finite
     std::memcpy(&m, &bits, 4);
     if (m > 1.41421356f) m *= 0.5f, ++e;
     const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
-    const float ln = 2.0f * s * (1.0f + s2 * (1.0f / 3.0f + s2 * (1.0f / 5.0f + s2 * (1.0f / 7.0f + s2 * (1.0f / 9.0f)))));
+    const float ln =
+        2.0f * s * (1.0f + s2 * (1.0f / 3.0f + s2 * (1.0f / 5.0f + s2 * (1.0f / 7.0f + s2 * (1.0f / 9.0f)))));
     return float(e) + ln * 1.44269504f;
 }
 inline float fast_exp2(float y) {  // y <= 0
     if (y < -126.0f) return 0.0f;
     const float n = std::floor(y), f = y - n;  // f in [0, 1)
-    const float p = 1.0f + f * (0.69314718f + f * (0.24022651f + f * (0.05550411f + f * (0.00961813f +
-                    f * (0.00133336f + f * 0.00015469f)))));
+    const float p =
+        1.0f +
+        f * (0.69314718f +
+             f * (0.24022651f + f * (0.05550411f + f * (0.00961813f + f * (0.00133336f + f * 0.00015469f)))));
     uint32_t bits;
     std::memcpy(&bits, &p, 4);
     bits += uint32_t(int32_t(n)) << 23;
@@ -62,7 +65,8 @@ struct Accum {
 // Blinn-Phong at `pos` with unit normal `n` (zero: no orientation, lit as an isotropic medium), viewed
 // along `view` (unit, from the point towards the eye). Returns the factor that multiplies the albedo,
 // and adds the specular term to `spec`.
-inline glm::vec3 lighting(const RenderSettings& s, glm::vec3 pos, glm::vec3 n, glm::vec3 view, glm::vec3& spec) {
+inline glm::vec3 lighting(const RenderSettings& s, glm::vec3 pos, glm::vec3 n, glm::vec3 view,
+                          glm::vec3& spec) {
     glm::vec3 diffuse = s.ambient;
     const bool oriented = glm::dot(n, n) > 0.0f;
     for (const Light& l : s.lights) {

@@ -40,7 +40,8 @@ uint32_t float_bits(float f) {
 }
 
 // Angle-weighted normals of the welded base vertices over the kept triangles.
-std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos, const std::vector<std::array<uint32_t, 3>>& tris) {
+std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
+                                      const std::vector<std::array<uint32_t, 3>>& tris) {
     static_assert(sizeof(std::array<uint32_t, 3>) == 3 * sizeof(uint32_t));
     const std::vector<glm::vec3> angle = angle_weighted_normals(
         pos, std::span<const uint32_t>(reinterpret_cast<const uint32_t*>(tris.data()), 3 * tris.size()));
@@ -57,7 +58,8 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos, const s
     std::vector<glm::dvec3> face_n(tris.size());
     for (size_t f = 0; f < tris.size(); ++f) {
         const auto& t = tris[f];
-        glm::dvec3 c = glm::cross(glm::dvec3(pos[t[1]]) - glm::dvec3(pos[t[0]]), glm::dvec3(pos[t[2]]) - glm::dvec3(pos[t[0]]));
+        glm::dvec3 c = glm::cross(glm::dvec3(pos[t[1]]) - glm::dvec3(pos[t[0]]),
+                                  glm::dvec3(pos[t[2]]) - glm::dvec3(pos[t[0]]));
         double len = glm::length(c);
         face_n[f] = len > 0.0 ? c / len : glm::dvec3(0.0);
         for (uint32_t v : t) faces[cursor[v]++] = uint32_t(f);
@@ -259,10 +261,11 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
         s.base_triangles.push_back(w);
     }
     if (s.base_triangles.empty())
-        throw Error("shell", "the mesh has no usable triangle (" + std::to_string(s.stats.degenerate_dropped) +
-                                 " degenerate)");
+        throw Error("shell", "the mesh has no usable triangle (" +
+                                 std::to_string(s.stats.degenerate_dropped) + " degenerate)");
     if (s.stats.degenerate_dropped)
-        s.warnings.push_back("dropped " + std::to_string(s.stats.degenerate_dropped) + " degenerate triangles");
+        s.warnings.push_back("dropped " + std::to_string(s.stats.degenerate_dropped) +
+                             " degenerate triangles");
 
     // Where sheets of a mesh fold back onto each other at a vertex (fins, pinched parts), no offset
     // direction lies above all of the vertex's triangles, and any shell over them folds however thin.
@@ -276,7 +279,8 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
             for (size_t t = 0; t < s.base_triangles.size(); ++t) {
                 const auto& w = s.base_triangles[t];
                 glm::vec3 f = glm::cross(pos[w[1]] - pos[w[0]], pos[w[2]] - pos[w[0]]);
-                bool ok = glm::dot(n[w[0]], f) > 0.0f && glm::dot(n[w[1]], f) > 0.0f && glm::dot(n[w[2]], f) > 0.0f;
+                bool ok =
+                    glm::dot(n[w[0]], f) > 0.0f && glm::dot(n[w[1]], f) > 0.0f && glm::dot(n[w[2]], f) > 0.0f;
                 if (!ok) continue;
                 s.base_triangles[kept] = s.base_triangles[t];
                 corners[kept++] = corners[t];
@@ -287,9 +291,11 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
             corners.resize(kept);
         }
         if (s.stats.unshellable_dropped)
-            s.warnings.push_back("left out " + std::to_string(s.stats.unshellable_dropped) +
-                                 " triangles where the mesh folds onto itself (no offset direction clears them)");
-        if (s.base_triangles.empty()) throw Error("shell", "the mesh has no triangle a shell can be built on");
+            s.warnings.push_back(
+                "left out " + std::to_string(s.stats.unshellable_dropped) +
+                " triangles where the mesh folds onto itself (no offset direction clears them)");
+        if (s.base_triangles.empty())
+            throw Error("shell", "the mesh has no triangle a shell can be built on");
     }
     s.stats.triangles = s.base_triangles.size();
 
@@ -307,10 +313,12 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
             return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
         };
         const uint32_t i = w[0], j = w[1], k = w[2];
-        const std::array<std::array<uint32_t, 4>, 3> split = {{{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
-        const std::array<std::array<glm::vec3, 4>, 3> coords = {{{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
-                                                               {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
-                                                               {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
+        const std::array<std::array<uint32_t, 4>, 3> split = {
+            {{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
+        const std::array<std::array<glm::vec3, 4>, 3> coords = {
+            {{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
+             {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
+             {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
         const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
         for (int q = 0; q < 3; ++q) {
             auto tet = split[q];
@@ -330,7 +338,8 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     return s;
 }
 
-void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& options) {
+void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions,
+                           const ShellOptions& options) {
     check_thickness(options.thickness);
     if (mesh_positions.size() != s.weld.size())
         throw Error("shell", "position count does not match the mesh the shell was built from");
@@ -355,7 +364,8 @@ Shell make_tet_shell(const std::vector<glm::vec3>& vertices, const std::vector<s
             if (v >= vertices.size()) throw Error("tets", "vertex index out of range");
         glm::dvec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = vertices[tets[t][c]];
-        if (tet_volume(p[0], p[1], p[2], p[3]) < 0.0) std::swap(s.tets[t][0], s.tets[t][1]), std::swap(s.uvw[t][0], s.uvw[t][1]);
+        if (tet_volume(p[0], p[1], p[2], p[3]) < 0.0)
+            std::swap(s.tets[t][0], s.tets[t][1]), std::swap(s.uvw[t][0], s.uvw[t][1]);
     }
     finalize_topology(s);
     size_t bad = compute_planes_and_maps(s);

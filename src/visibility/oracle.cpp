@@ -1,7 +1,7 @@
 // The ray-order oracle (DESIGN section 4): independent of any sort, it intersects each pixel's ray with
 // every tet that may cover the pixel and checks the drawing positions along the ray.
-#include <glm/geometric.hpp>
 #include <tbb/enumerable_thread_specific.h>
+#include <glm/geometric.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -16,10 +16,13 @@ namespace meso {
 
 OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32_t> order) {
     const size_t T = s.tet_count();
-    if (order.size() != T) throw Error("order", "has " + std::to_string(order.size()) + " entries for " + std::to_string(T) + " tets");
+    if (order.size() != T)
+        throw Error("order",
+                    "has " + std::to_string(order.size()) + " entries for " + std::to_string(T) + " tets");
     std::vector<uint32_t> position(T, UINT32_MAX);
     for (size_t i = 0; i < T; ++i) {
-        if (order[i] >= T || position[order[i]] != UINT32_MAX) throw Error("order", "is not a permutation of the tets");
+        if (order[i] >= T || position[order[i]] != UINT32_MAX)
+            throw Error("order", "is not a permutation of the tets");
         position[order[i]] = uint32_t(i);
     }
     TileBins bins;
@@ -53,14 +56,19 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
                     double t_in = 0.0, t_out = INFINITY;
                     for (int f = 0; f < 4 && t_in < t_out; ++f) {
                         const Plane& p = s.planes[t][f];
-                        double den = glm::dot(glm::dvec3(p.n), d), num = double(p.d) - glm::dot(glm::dvec3(p.n), eye);
-                        if (den > 0) t_out = std::min(t_out, num / den);
-                        else if (den < 0) t_in = std::max(t_in, num / den);
-                        else if (num < 0) t_out = -INFINITY;
+                        double den = glm::dot(glm::dvec3(p.n), d),
+                               num = double(p.d) - glm::dot(glm::dvec3(p.n), eye);
+                        if (den > 0)
+                            t_out = std::min(t_out, num / den);
+                        else if (den < 0)
+                            t_in = std::max(t_in, num / den);
+                        else if (num < 0)
+                            t_out = -INFINITY;
                     }
                     // Segments of no length (a ray along an edge) draw nothing and have no order.
                     if (t_out - t_in > 1e-6 * std::max(1.0, t_out))
-                        L.hits[size_t(y - tr.y0) * kTileSize + size_t(x - tr.x0)].push_back({t_in, t_out, position[t]});
+                        L.hits[size_t(y - tr.y0) * kTileSize + size_t(x - tr.x0)].push_back(
+                            {t_in, t_out, position[t]});
                 }
         }
         for (int y = tr.y0; y <= tr.y1; ++y)
@@ -75,7 +83,8 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
                     if (h[i + 1].t_in < h[i].t_out - 1e-5 * std::max(1.0, h[i].t_out)) overlap = true;
                     if (h[i + 1].pos >= h[i].pos) wrong = true;  // the one in front must be drawn later
                 }
-                if (overlap) ++L.overlap;
+                if (overlap)
+                    ++L.overlap;
                 else if (wrong) {
                     ++L.violating;
                     if (L.first.size() < 16) L.first.push_back({x, y});

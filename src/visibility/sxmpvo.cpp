@@ -1,7 +1,7 @@
 // SXMPVO (DESIGN section 4): MPVO relations across shared faces, plus exit->entry relations between
 // tets found along the pixel rays by an A-buffer of the boundary faces, then a depth-first traversal.
-#include <glm/geometric.hpp>
 #include <tbb/enumerable_thread_specific.h>
+#include <glm/geometric.hpp>
 
 #include <algorithm>
 #include <array>
@@ -25,9 +25,12 @@ SortMethod parse_sort_method(const std::string& text) {
 
 const char* to_string(SortMethod m) {
     switch (m) {
-        case SortMethod::Sxmpvo: return "sxmpvo";
-        case SortMethod::Mpvonc: return "mpvonc";
-        case SortMethod::Centroid: return "centroid";
+        case SortMethod::Sxmpvo:
+            return "sxmpvo";
+        case SortMethod::Mpvonc:
+            return "mpvonc";
+        case SortMethod::Centroid:
+            return "centroid";
     }
     return "?";
 }
@@ -87,8 +90,8 @@ void traverse_into(size_t n, std::span<const uint32_t> offsets, std::span<const 
 
 }  // namespace
 
-TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offsets, std::span<const uint32_t> targets,
-                                       std::span<const uint32_t> roots) {
+TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offsets,
+                                       std::span<const uint32_t> targets, std::span<const uint32_t> roots) {
     TraversalResult r;
     TraversalScratch scratch;
     traverse_into(n, offsets, targets, roots, r, scratch);
@@ -106,7 +109,7 @@ struct VisibilitySorter::Impl {
     struct FaceSetup {
         glm::vec3 c0, c1, c2;  // edge normals through the eye
         glm::vec3 n;
-        float num;             // d - n . eye
+        float num;  // d - n . eye
         uint32_t tet;
     };
     std::vector<FaceSetup> faces;
@@ -164,7 +167,8 @@ struct VisibilitySorter::Impl {
             for (int c = 0; c < 3; ++c) p[c] = s.vertex(bf.tet, (bf.face + 1 + c) % 4);
             glm::vec3 a = p[0] - e, b = p[1] - e, c = p[2] - e;
             const Plane& pl = s.planes[bf.tet][bf.face];
-            faces[i] = {glm::cross(a, b), glm::cross(b, c), glm::cross(c, a), pl.n, pl.d - glm::dot(pl.n, e), bf.tet};
+            faces[i] = {
+                glm::cross(a, b), glm::cross(b, c), glm::cross(c, a), pl.n, pl.d - glm::dot(pl.n, e), bf.tet};
             return pixel_rect(cam, p, 3, rect);
         });
         const int tiles = bins.tile_count();
@@ -191,7 +195,8 @@ struct VisibilitySorter::Impl {
                         const uint32_t local = uint32_t((y - tr.y0) * tw + (x - tr.x0));
                         const glm::vec3 d = sc.dir[local];
                         const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
-                        const bool inside = (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
+                        const bool inside =
+                            (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
                         if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) continue;
                         const float den = glm::dot(fs.n, d);
                         if (den == 0.0f) continue;
@@ -263,17 +268,16 @@ struct VisibilitySorter::Impl {
         parallel_for(
             s.tet_count(),
             [&](size_t t) {
-                glm::vec3 c = 0.25f * (s.vertex(uint32_t(t), 0) + s.vertex(uint32_t(t), 1) + s.vertex(uint32_t(t), 2) +
-                                       s.vertex(uint32_t(t), 3));
+                glm::vec3 c = 0.25f * (s.vertex(uint32_t(t), 0) + s.vertex(uint32_t(t), 1) +
+                                       s.vertex(uint32_t(t), 2) + s.vertex(uint32_t(t), 3));
                 depth[t] = glm::dot(c - eye, c - eye);
             },
             1024);
     }
     // Indices sorted farthest first (ties by index, so the result is deterministic).
     void farthest_first(std::vector<uint32_t>& ids) {
-        std::sort(ids.begin(), ids.end(), [&](uint32_t a, uint32_t b) {
-            return depth[a] != depth[b] ? depth[a] > depth[b] : a < b;
-        });
+        std::sort(ids.begin(), ids.end(),
+                  [&](uint32_t a, uint32_t b) { return depth[a] != depth[b] ? depth[a] > depth[b] : a < b; });
     }
 };
 
@@ -282,7 +286,9 @@ VisibilitySorter::~VisibilitySorter() = default;
 
 const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam, SortMethod method) {
     using clock = std::chrono::steady_clock;
-    auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+    auto ms = [](clock::time_point a, clock::time_point b) {
+        return std::chrono::duration<double, std::milli>(b - a).count();
+    };
     Impl& m = *impl_;
     SortStats& st = m.result.stats;
     st = SortStats{};

@@ -28,7 +28,8 @@ Volume uniform(const Params& p, const TextureContext& ctx) {
     float a = float(-std::expm1(-sigma * double(unit_length(ctx, n))));
     std::fill(v.levels[0].rgba.begin(), v.levels[0].rgba.end(), glm::vec4(colour, a));
     // Emission per object unit, stored per L0.
-    if (emission != glm::vec3(0.0f)) v.levels[0].emission.assign(v.levels[0].voxel_count(), emission * unit_length(ctx, n));
+    if (emission != glm::vec3(0.0f))
+        v.levels[0].emission.assign(v.levels[0].voxel_count(), emission * unit_length(ctx, n));
     return v;
 }
 
@@ -95,12 +96,14 @@ struct Generator {
 
 const std::vector<Generator>& generators() {
     static const std::vector<Generator> list = {
-        {"uniform", procedural::uniform,
+        {"uniform",
+         procedural::uniform,
          {{"color", "0.2,0.8,0.3", "albedo"},
           {"sigma", "10", "extinction per object-space unit: transmittance exp(-sigma * length)"},
           {"emission", "0,0,0", "radiance emitted per object-space unit of path (glow)"},
           {"size", "8", "voxels per side"}}},
-        {"fur", procedural::fur,
+        {"fur",
+         procedural::fur,
          {{"res", "64", "voxels across u and v"},
           {"depth", "32", "voxels across the shell (w)"},
           {"density", "0.5", "fraction of the base covered by strand roots"},
@@ -112,7 +115,8 @@ const std::vector<Generator>& generators() {
           {"color", "0.42,0.27,0.14", "colour at the root"},
           {"tip", "0.92,0.82,0.62", "colour at the tip"},
           {"seed", "1", "random seed"}}},
-        {"clouds", procedural::clouds,
+        {"clouds",
+         procedural::clouds,
          {{"res", "128", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"scale", "4", "noise cells across the tile (first octave)"},
@@ -125,19 +129,22 @@ const std::vector<Generator>& generators() {
           {"color", "1,1,1", "colour of the cloud tops"},
           {"shade", "0.62,0.65,0.72", "colour of the cloud bottoms"},
           {"seed", "1", "random seed"}}},
-        {"ellipsoids", procedural::ellipsoids,
+        {"ellipsoids",
+         procedural::ellipsoids,
          {{"res", "64", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"count", "5", "ellipsoids per tile"},
           {"sigma", "3", "extinction of the red medium per object-space unit"},
           {"color", "0.85,0.1,0.08", "colour of the medium"},
           {"seed", "1", "random seed"}}},
-        {"chain", procedural::chain,
+        {"chain",
+         procedural::chain,
          {{"res", "64", "voxels across u and v (one tile holds two links along u)"},
           {"depth", "32", "voxels across the shell"},
           {"wire", "depth*3/32", "wire radius, voxels"},
           {"color", "0.72,0.72,0.76", "metal colour"}}},
-        {"rocks", procedural::rocks,
+        {"rocks",
+         procedural::rocks,
          {{"res", "128", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"count", "6", "rocks per tile"},
@@ -145,14 +152,16 @@ const std::vector<Generator>& generators() {
           {"roughness", "0.35", "noise displacement of the surface"},
           {"color", "0.46,0.42,0.37", "rock colour"},
           {"seed", "1", "random seed"}}},
-        {"weave", procedural::weave,
+        {"weave",
+         procedural::weave,
          {{"res", "64", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"threads", "4", "threads per tile in each direction (even)"},
           {"radius", "0.33", "thread radius as a fraction of the thread spacing"},
           {"color", "0.75,0.18,0.16", "threads along u"},
           {"color2", "0.9,0.84,0.68", "threads along v"}}},
-        {"trees", procedural::trees,
+        {"trees",
+         procedural::trees,
          {{"res", "128", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"count", "3", "trees per tile"},
@@ -163,13 +172,16 @@ const std::vector<Generator>& generators() {
           {"bark", "0.35,0.24,0.15", "trunk colour"},
           {"fog", "0", "ground fog between the trees: extinction per object-space unit at the base"},
           {"seed", "1", "random seed"}}},
-        {"statue", procedural::statue,
+        {"statue",
+         procedural::statue,
          {{"res", "128", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
-          {"mesh", "torus:major=1:minor=0.45", "the mesh to voxelise: a generator spec or a file (closed meshes work best)"},
+          {"mesh", "torus:major=1:minor=0.45",
+           "the mesh to voxelise: a generator spec or a file (closed meshes work best)"},
           {"fill", "0.8", "fraction of the tile the shape spans"},
           {"color", "0.62,0.5,0.34", "bronze"}}},
-        {"glow", procedural::glow,
+        {"glow",
+         procedural::glow,
          {{"res", "64", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"count", "24", "glowing embers per tile"},
@@ -178,7 +190,8 @@ const std::vector<Generator>& generators() {
           {"intensity", "120", "radiance emitted per object-space unit at an ember's centre"},
           {"opacity", "0.15", "alpha of an ember voxel"},
           {"seed", "1", "random seed"}}},
-        {"fog", procedural::fog,
+        {"fog",
+         procedural::fog,
          {{"res", "8", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"sigma", "4", "extinction per object-space unit at the base"},
@@ -216,6 +229,8 @@ Volume generate_texture(const Params& p, const TextureContext& ctx) {
                               "; texture files are not supported yet)");
 }
 
-Volume make_texture(const std::string& spec, const TextureContext& ctx) { return generate_texture(Params::parse(spec), ctx); }
+Volume make_texture(const std::string& spec, const TextureContext& ctx) {
+    return generate_texture(Params::parse(spec), ctx);
+}
 
 }  // namespace meso

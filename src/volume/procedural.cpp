@@ -14,7 +14,8 @@
 
 namespace meso::procedural {
 
-PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed) : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)) {
+PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed)
+    : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)) {
     Rng rng(seed);
     v_.resize(size_t(px_) * size_t(py_) * size_t(pz_ + 1));
     for (float& x : v_) x = rng.uniform();
@@ -63,7 +64,9 @@ struct Size {
 Size tile_size(const Params& p, int res_default, int depth_default) {
     return {p.get_int("res", res_default, 1, 8192), p.get_int("depth", depth_default, 1, 8192)};
 }
-glm::vec3 centre(int x, int y, int z) { return glm::vec3(float(x) + 0.5f, float(y) + 0.5f, float(z) + 0.5f); }
+glm::vec3 centre(int x, int y, int z) {
+    return glm::vec3(float(x) + 0.5f, float(y) + 0.5f, float(z) + 0.5f);
+}
 
 // Over every voxel of a box around a shape (wrapped in x, y), calls f(voxel, position relative to the
 // shape's centre with x, y wrapped to the nearest copy).
@@ -71,7 +74,8 @@ template <typename F>
 void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
     int x0 = int(std::floor(c.x - half.x)), x1 = int(std::ceil(c.x + half.x));
     int y0 = int(std::floor(c.y - half.y)), y1 = int(std::ceil(c.y + half.y));
-    int z0 = std::max(0, int(std::floor(c.z - half.z))), z1 = std::min(l.nz - 1, int(std::ceil(c.z + half.z)));
+    int z0 = std::max(0, int(std::floor(c.z - half.z))),
+        z1 = std::min(l.nz - 1, int(std::ceil(c.z + half.z)));
     x1 = std::min(x1, x0 + l.nx - 1), y1 = std::min(y1, y0 + l.ny - 1);
     for (int z = z0; z <= z1; ++z)
         for (int y = y0; y <= y1; ++y)
@@ -105,7 +109,8 @@ Volume clouds(const Params& p, const TextureContext&) {
     const float cover = float(p.get_double("coverage", 0.5, 0.0, 1.0));
     const float soft = float(p.get_double("softness", 0.08, 1e-3, 1.0));
     const float opacity = float(p.get_double("opacity", 0.35, 0.0, 1.0));
-    const float bottom = float(p.get_double("bottom", 0.15, 0.0, 1.0)), top = float(p.get_double("top", 0.85, 0.0, 1.0));
+    const float bottom = float(p.get_double("bottom", 0.15, 0.0, 1.0)),
+                top = float(p.get_double("top", 0.85, 0.0, 1.0));
     if (!(top > bottom)) throw Error(p.spec(), "top must be above bottom");
     const glm::vec3 white = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
     const glm::vec3 shade = p.get_vec3("shade", glm::vec3(0.62f, 0.65f, 0.72f), 0.0f, 1.0f);
@@ -124,9 +129,11 @@ Volume clouds(const Params& p, const TextureContext&) {
     // The threshold is the noise's (1 - coverage) quantile in the middle of the layer, so that
     // `coverage` is the cloudy fraction there, whatever the noise's distribution.
     const int zmid = std::clamp(int(0.5f * (bottom + top) * float(l.nz)), 0, l.nz - 1);
-    std::vector<float> mid(n.begin() + ptrdiff_t(l.index(0, 0, zmid)), n.begin() + ptrdiff_t(l.index(0, 0, zmid) + size_t(l.nx) * size_t(l.ny)));
+    std::vector<float> mid(n.begin() + ptrdiff_t(l.index(0, 0, zmid)),
+                           n.begin() + ptrdiff_t(l.index(0, 0, zmid) + size_t(l.nx) * size_t(l.ny)));
     std::sort(mid.begin(), mid.end());
-    const float threshold = cover >= 1.0f ? -1.0f : mid[std::min(mid.size() - 1, size_t((1.0f - cover) * float(mid.size())))];
+    const float threshold =
+        cover >= 1.0f ? -1.0f : mid[std::min(mid.size() - 1, size_t((1.0f - cover) * float(mid.size())))];
     for (int z = 0; z < l.nz; ++z) {
         const float w = (float(z) + 0.5f) / float(l.nz);
         // A bump across the layer: densest in its middle, nothing outside it.
@@ -152,7 +159,8 @@ Volume ellipsoids(const Params& p, const TextureContext& ctx) {
     VolumeLevel& l = v.levels[0];
     const float medium = float(-std::expm1(-sigma * double(unit_length(ctx, s.depth))));
     std::fill(l.rgba.begin(), l.rgba.end(), glm::vec4(red, medium));
-    const glm::vec3 palette[4] = {{0.95f, 0.85f, 0.3f}, {0.9f, 0.9f, 0.92f}, {0.25f, 0.45f, 0.9f}, {0.3f, 0.75f, 0.35f}};
+    const glm::vec3 palette[4] = {
+        {0.95f, 0.85f, 0.3f}, {0.9f, 0.9f, 0.92f}, {0.25f, 0.45f, 0.9f}, {0.3f, 0.75f, 0.35f}};
     for (int e = 0; e < count; ++e) {
         glm::vec3 r(rng.range(0.07f, 0.15f) * float(s.res), rng.range(0.07f, 0.15f) * float(s.res),
                     rng.range(0.12f, 0.28f) * float(s.depth));
@@ -193,7 +201,9 @@ Volume chain(const Params& p, const TextureContext&) {
         paint(t, coverage(link_sdf(q.x, q.y, q.z)), metal);  // flat
     });
     around(l, glm::vec3(0.75f * float(s.res), 0.5f * float(s.res), zc), glm::vec3(half.x, half.z, half.y),
-           [&](glm::vec4& t, glm::vec3 q) { paint(t, coverage(link_sdf(q.x, q.z, q.y)), metal * 0.92f); });  // standing
+           [&](glm::vec4& t, glm::vec3 q) {
+               paint(t, coverage(link_sdf(q.x, q.z, q.y)), metal * 0.92f);
+           });  // standing
     return v;
 }
 
@@ -213,7 +223,8 @@ Volume rocks(const Params& p, const TextureContext&) {
         glm::vec3 r(rng.range(0.6f, 1.0f) * size * float(s.res), rng.range(0.6f, 1.0f) * size * float(s.res),
                     rng.range(0.45f, 0.9f) * float(s.depth));
         // Resting on the base, partly buried.
-        glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)), r.z * rng.range(0.2f, 0.5f));
+        glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)),
+                    r.z * rng.range(0.2f, 0.5f));
         float angle = rng.range(0.0f, glm::two_pi<float>()), ca = std::cos(angle), sa = std::sin(angle);
         float tint = rng.range(0.8f, 1.15f);
         float offset = rng.range(0.0f, 8.0f);
@@ -239,7 +250,8 @@ Volume weave(const Params& p, const TextureContext&) {
     const glm::vec3 cu = p.get_vec3("color", glm::vec3(0.75f, 0.18f, 0.16f), 0.0f, 1.0f);
     const glm::vec3 cv = p.get_vec3("color2", glm::vec3(0.9f, 0.84f, 0.68f), 0.0f, 1.0f);
     if (4.0f * r > float(s.depth) + 1e-3f)
-        throw Error(p.spec(), "the depth (" + std::to_string(s.depth) + ") is too small for threads of this radius");
+        throw Error(p.spec(),
+                    "the depth (" + std::to_string(s.depth) + ") is too small for threads of this radius");
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
     VolumeLevel& l = v.levels[0];
     v.opaque_hint = true;
@@ -249,7 +261,8 @@ Volume weave(const Params& p, const TextureContext&) {
             for (int x = 0; x < l.nx; ++x) {
                 glm::vec3 q = centre(x, y, z);
                 // Thread i along u sits at y = (i + 0.5) spacing and goes over crossing j when i + j is even.
-                int i = std::min(threads - 1, int(q.y / spacing)), j = std::min(threads - 1, int(q.x / spacing));
+                int i = std::min(threads - 1, int(q.y / spacing)),
+                    j = std::min(threads - 1, int(q.x / spacing));
                 float zu = zc + amp * std::cos(pi * (q.x / spacing - 0.5f) + pi * float(i));
                 float zv = zc - amp * std::cos(pi * (q.y / spacing - 0.5f) + pi * float(j));
                 float du = std::hypot(q.y - (float(i) + 0.5f) * spacing, q.z - zu) - r;
@@ -290,11 +303,17 @@ Volume trees(const Params& p, const TextureContext& ctx) {
         const float scale = rng.range(0.75f, 1.1f);
         const glm::vec3 cr(crown * scale, crown * scale, 0.3f * float(s.depth) * scale);
         const glm::vec3 base(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)), 0.0f);
-        const glm::vec3 top = base + glm::vec3(0, 0, std::min(float(s.depth) - cr.z - 0.5f, 0.62f * float(s.depth)));
+        const glm::vec3 top =
+            base + glm::vec3(0, 0, std::min(float(s.depth) - cr.z - 0.5f, 0.62f * float(s.depth)));
         const float offset = rng.range(0.0f, 16.0f);
         // Trunk: from the ground into the crown.
-        around(l, glm::vec3(base.x, base.y, 0.5f * top.z), glm::vec3(trunk + 1.0f, trunk + 1.0f, 0.5f * top.z + 1.0f),
-               [&](glm::vec4& t, glm::vec3 q) { paint(t, coverage(std::hypot(q.x, q.y) - trunk * (1.0f - 0.3f * (q.z + 0.5f * top.z) / top.z)), bark); });
+        around(l, glm::vec3(base.x, base.y, 0.5f * top.z),
+               glm::vec3(trunk + 1.0f, trunk + 1.0f, 0.5f * top.z + 1.0f), [&](glm::vec4& t, glm::vec3 q) {
+                   paint(
+                       t,
+                       coverage(std::hypot(q.x, q.y) - trunk * (1.0f - 0.3f * (q.z + 0.5f * top.z) / top.z)),
+                       bark);
+               });
         // Crown: a noisy ellipsoid with gaps between the leaves.
         around(l, top, cr + 1.0f, [&](glm::vec4& t, glm::vec3 q) {
             glm::vec3 np = q / crown * 3.0f + offset;
@@ -341,8 +360,8 @@ Volume statue(const Params& p, const TextureContext&) {
     const glm::vec3 ext = glm::max(b.hi - b.lo, glm::vec3(1e-30f));
     const float k = fill * std::min({float(s.res) / ext.x, float(s.res) / ext.z, float(s.depth) / ext.y});
     auto to_voxel = [&](glm::vec3 q) {
-        return glm::vec3((q.x - b.centre.x) * k + 0.5f * float(s.res), (q.z - b.centre.z) * k + 0.5f * float(s.res),
-                         (q.y - b.lo.y) * k);
+        return glm::vec3((q.x - b.centre.x) * k + 0.5f * float(s.res),
+                         (q.z - b.centre.z) * k + 0.5f * float(s.res), (q.y - b.lo.y) * k);
     };
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
     VolumeLevel& l = v.levels[0];
@@ -351,7 +370,8 @@ Volume statue(const Params& p, const TextureContext&) {
     // their footprint covers.
     std::vector<std::vector<float>> crossings(size_t(s.res) * size_t(s.res));
     for (size_t t = 0; t < m.triangle_count(); ++t) {
-        glm::vec3 a = to_voxel(m.positions[m.indices[3 * t]]), c1 = to_voxel(m.positions[m.indices[3 * t + 1]]),
+        glm::vec3 a = to_voxel(m.positions[m.indices[3 * t]]),
+                  c1 = to_voxel(m.positions[m.indices[3 * t + 1]]),
                   c2 = to_voxel(m.positions[m.indices[3 * t + 2]]);
         int x0 = std::max(0, int(std::floor(std::min({a.x, c1.x, c2.x}) - 0.5f)));
         int x1 = std::min(s.res - 1, int(std::ceil(std::max({a.x, c1.x, c2.x}))));
@@ -366,7 +386,8 @@ Volume statue(const Params& p, const TextureContext&) {
                 const float l1 = ((px - a.x) * (c2.y - a.y) - (c2.x - a.x) * (py - a.y)) / det;
                 const float l2 = ((c1.x - a.x) * (py - a.y) - (px - a.x) * (c1.y - a.y)) / det;
                 if (l1 < 0.0f || l2 < 0.0f || l1 + l2 >= 1.0f) continue;
-                crossings[size_t(y) * size_t(s.res) + size_t(x)].push_back(a.z + l1 * (c1.z - a.z) + l2 * (c2.z - a.z));
+                crossings[size_t(y) * size_t(s.res) + size_t(x)].push_back(a.z + l1 * (c1.z - a.z) +
+                                                                           l2 * (c2.z - a.z));
             }
     }
     for (int y = 0; y < s.res; ++y)
@@ -374,9 +395,11 @@ Volume statue(const Params& p, const TextureContext&) {
             auto& c = crossings[size_t(y) * size_t(s.res) + size_t(x)];
             std::sort(c.begin(), c.end());
             for (size_t i = 0; i + 1 < c.size(); i += 2)
-                for (int z = std::max(0, int(std::ceil(c[i] - 0.5f))); z < std::min(s.depth, int(std::ceil(c[i + 1] - 0.5f))); ++z) {
+                for (int z = std::max(0, int(std::ceil(c[i] - 0.5f)));
+                     z < std::min(s.depth, int(std::ceil(c[i + 1] - 0.5f))); ++z) {
                     const float h = (float(z) + 0.5f) / float(s.depth);
-                    l.rgba[l.index(x, y, z)] = glm::vec4(glm::clamp(colour * (0.8f + 0.4f * h), 0.0f, 1.0f), 1.0f);
+                    l.rgba[l.index(x, y, z)] =
+                        glm::vec4(glm::clamp(colour * (0.8f + 0.4f * h), 0.0f, 1.0f), 1.0f);
                 }
         }
     return v;
@@ -401,7 +424,8 @@ Volume glow(const Params& p, const TextureContext& ctx) {
     for (int k = 0; k < count; ++k) {
         const float r = radius * rng.range(0.6f, 1.2f);
         const glm::vec3 c(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)),
-                          rng.range(std::min(r, 0.5f * float(s.depth)), std::max(0.5f * float(s.depth), float(s.depth) - r)));
+                          rng.range(std::min(r, 0.5f * float(s.depth)),
+                                    std::max(0.5f * float(s.depth), float(s.depth) - r)));
         const float bright = rng.range(0.5f, 1.0f);
         around(l, c, glm::vec3(r + 1.0f), [&](glm::vec4& t, glm::vec3 q) {
             // A soft ember: emission and opacity fall off smoothly to its rim.

@@ -28,22 +28,26 @@ struct Rng {  // splitmix64: the same numbers on every platform and standard lib
 // Value noise on a lattice that repeats every (px, py) cells in x and y (so textures tile) and clamps
 // in z; smooth (quintic) interpolation; values in [0, 1].
 class PeriodicNoise {
-public:
+  public:
     PeriodicNoise(int px, int py, int pz, uint64_t seed);
     float at(float x, float y, float z) const;  // lattice units
     // Fractal sum of `octaves` octaves, each twice the frequency and half the amplitude; in [0, 1].
     float fbm(float x, float y, float z, int octaves) const;
 
-private:
+  private:
     int px_, py_, pz_;
     std::vector<float> v_;
     float lattice(int x, int y, int z) const;
 };
 
 // Antialiased coverage of a voxel by a solid whose signed distance (in voxels) is sdf.
-inline float coverage(float sdf) { return std::fmin(1.0f, std::fmax(0.0f, 0.5f - sdf)); }
+inline float coverage(float sdf) {
+    return std::fmin(1.0f, std::fmax(0.0f, 0.5f - sdf));
+}
 // x - c wrapped into [-n/2, n/2): distances on a tile that repeats every n voxels.
-inline float wrapped(float d, float n) { return d - n * std::floor(d / n + 0.5f); }
+inline float wrapped(float d, float n) {
+    return d - n * std::floor(d / n + 0.5f);
+}
 
 Volume uniform(const Params& p, const TextureContext& ctx);
 Volume fur(const Params& p, const TextureContext& ctx);

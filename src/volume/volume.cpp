@@ -10,12 +10,13 @@ namespace meso {
 
 Volume make_volume(int nx, int ny, int nz, const std::string& what) {
     if (nx <= 0 || ny <= 0 || nz <= 0)
-        throw Error(what, "texture size must be positive, got " + std::to_string(nx) + "x" + std::to_string(ny) + "x" +
-                              std::to_string(nz));
+        throw Error(what, "texture size must be positive, got " + std::to_string(nx) + "x" +
+                              std::to_string(ny) + "x" + std::to_string(nz));
     const double voxels = double(nx) * double(ny) * double(nz);
     if (voxels > double(kMaxVoxels))
-        throw Error(what, "texture of " + std::to_string(nx) + "x" + std::to_string(ny) + "x" + std::to_string(nz) +
-                              " voxels is too large (at most " + std::to_string(kMaxVoxels) + " voxels)");
+        throw Error(what, "texture of " + std::to_string(nx) + "x" + std::to_string(ny) + "x" +
+                              std::to_string(nz) + " voxels is too large (at most " +
+                              std::to_string(kMaxVoxels) + " voxels)");
     Volume v;
     VolumeLevel l;
     l.nx = nx, l.ny = ny, l.nz = nz;
@@ -34,9 +35,10 @@ void compute_alpha_normals(VolumeLevel& l) {
                 int ym = y == 0 ? l.ny - 1 : y - 1, yp = y + 1 == l.ny ? 0 : y + 1;
                 int zm = std::max(z - 1, 0), zp = std::min(z + 1, l.nz - 1);
                 // d alpha / d(u, v, w): differences over the voxel spacing 1/n.
-                glm::vec3 g((alpha(xp, y, z) - alpha(xm, y, z)) * float(l.nx) * 0.5f,
-                            (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) * 0.5f,
-                            zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
+                glm::vec3 g(
+                    (alpha(xp, y, z) - alpha(xm, y, z)) * float(l.nx) * 0.5f,
+                    (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) * 0.5f,
+                    zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
                 float len = glm::length(g);
                 // Flat alpha (uniform media, empty space) has no surface orientation.
                 if (len > 1e-3f * float(std::max({l.nx, l.ny, l.nz}))) l.normals[l.index(x, y, z)] = -g / len;
@@ -60,7 +62,8 @@ void compute_occupancy(VolumeLevel& l) {
                             const size_t i = l.index(wx, wy, z);
                             any = l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
                         }
-                l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] = any ? 1 : 0;
+                l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
+                    any ? 1 : 0;
             }
 }
 
@@ -87,7 +90,8 @@ VolumeLevel reduce(const VolumeLevel& s) {
                         int sx = 2 * x + dx, sy = 2 * y + dy;
                         glm::vec4 c;
                         if (halve_w) {
-                            glm::vec4 bot = s.rgba[s.index(sx, sy, 2 * z)], top = s.rgba[s.index(sx, sy, 2 * z + 1)];
+                            glm::vec4 bot = s.rgba[s.index(sx, sy, 2 * z)],
+                                      top = s.rgba[s.index(sx, sy, 2 * z + 1)];
                             // Emission over the doubled length: the top layer's, plus the bottom's seen
                             // through the top.
                             if (glow)

@@ -8,10 +8,10 @@ namespace meso {
 namespace {
 
 class CpuRenderer final : public cpu::TiledRenderer {
-public:
+  public:
     const char* name() const override { return "cpu"; }
 
-protected:
+  protected:
     const uint32_t* tet_sequence(const FrameInput& in) override {
         if (in.settings.opaque) return nullptr;  // a z-buffer needs no order
         if (in.back_to_front.size() != in.shell.tet_count())
@@ -40,12 +40,14 @@ protected:
         }
     }
 
-private:
+  private:
     std::vector<uint32_t> front_to_back_;
 };
 
 }  // namespace
 
-std::unique_ptr<Renderer> make_cpu_renderer() { return std::make_unique<CpuRenderer>(); }
+std::unique_ptr<Renderer> make_cpu_renderer() {
+    return std::make_unique<CpuRenderer>();
+}
 
 }  // namespace meso

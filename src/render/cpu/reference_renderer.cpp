@@ -12,11 +12,11 @@ namespace meso {
 namespace {
 
 class ReferenceRenderer final : public cpu::TiledRenderer {
-public:
+  public:
     explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {}
     const char* name() const override { return "reference"; }
 
-protected:
+  protected:
     const uint32_t* tet_sequence(const FrameInput&) override { return nullptr; }
 
     void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
@@ -35,14 +35,18 @@ protected:
                     const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
                     ++counters.tests;
                     float t_in, t_out;
-                    if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out)) hits[i].push_back({t_in, t_out, t});
+                    if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+                        hits[i].push_back({t_in, t_out, t});
                 }
         }
         for (size_t i = 0; i < hits.size(); ++i) {
             auto& h = hits[i];
-            std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) { return a.t_in != b.t_in ? a.t_in < b.t_in : a.tet < b.tet; });
+            std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) {
+                return a.t_in != b.t_in ? a.t_in < b.t_in : a.tet < b.tet;
+            });
             for (const Hit& hit : h) {
-                if (in.settings.opaque ? hit.t_in >= sc.t_limit[i] : sc.alpha[i] > in.settings.termination) break;
+                if (in.settings.opaque ? hit.t_in >= sc.t_limit[i] : sc.alpha[i] > in.settings.termination)
+                    break;
                 const float t_out = std::min(hit.t_out, sc.t_limit[i]);
                 // Level-0 voxels crossed along the ray, times the samples wanted per voxel.
                 const float voxels = (t_out - hit.t_in) * glm::length(res * (tets_[hit.tet].A * sc.dir[i]));
@@ -52,7 +56,7 @@ protected:
         }
     }
 
-private:
+  private:
     struct Hit {
         float t_in, t_out;
         uint32_t tet;

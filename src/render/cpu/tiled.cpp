@@ -42,8 +42,8 @@ ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
 }
 
 // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
-glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 premul, float a, glm::vec3 nt, glm::vec3 pos,
-                glm::vec3 dir) {
+glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 premul, float a, glm::vec3 nt,
+                glm::vec3 pos, glm::vec3 dir) {
     if (s.unlit) return premul;
     glm::vec3 spec(0.0f);
     glm::vec3 light = shading::lighting(s, pos, frame.normal(nt), -dir, spec);
@@ -98,8 +98,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         if (a0 < 0.5f) {
             for (int b = 0; b < 4; ++b) {
                 const float tm = 0.5f * (t0 + t1), am = fetch(tm, nullptr).w;
-                if (am >= 0.5f) t1 = tm, a1 = am;
-                else t0 = tm, a0 = am;
+                if (am >= 0.5f)
+                    t1 = tm, a1 = am;
+                else
+                    t0 = tm, a0 = am;
             }
             t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
         }
@@ -173,7 +175,8 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const RenderSettings& s = in.settings;
     const size_t T = shell.tet_count();
     if (in.volume.levels.empty()) throw Error("texture", "has no levels");
-    if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length)) throw Error("unit length", "must be positive");
+    if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
+        throw Error("unit length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("--samples", "must be in [1, 4096]");
     out.resize(cam.width, cam.height);
 
@@ -208,7 +211,9 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     bin_items(base_bins_, cam, B, nullptr, [&](size_t b, PixelRect& rect) {
         const auto& tri = shell.base_triangles[b];
         glm::vec3 p[3] = {shell.vertices[tri[0]], shell.vertices[tri[1]], shell.vertices[tri[2]]};
-        base_[b] = {eye - p[0], p[1] - p[0], p[2] - p[0], shell.normals[tri[0]], shell.normals[tri[1]], shell.normals[tri[2]]};
+        base_[b] = {
+            eye - p[0],           p[1] - p[0], p[2] - p[0], shell.normals[tri[0]], shell.normals[tri[1]],
+            shell.normals[tri[2]]};
         return pixel_rect(cam, p, 3, rect);
     });
 
@@ -271,7 +276,8 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
                     glm::vec3 c = s.base_colour;
                     if (!s.unlit) {
                         glm::vec3 spec(0.0f);
-                        c = c * shading::lighting(s, eye + sc.t_limit[i] * d, sc.base_normal[i], -d, spec) + spec;
+                        c = c * shading::lighting(s, eye + sc.t_limit[i] * d, sc.base_normal[i], -d, spec) +
+                            spec;
                     }
                     acc.add(c, 1.0f);
                 }

@@ -4,9 +4,9 @@
 // (sections 6-8), and the final composite over base and background. They differ only in which tets a
 // pixel visits in which order, and how many samples a segment gets.
 #pragma once
+#include <tbb/enumerable_thread_specific.h>
 #include <glm/geometric.hpp>
 #include <glm/mat3x3.hpp>
-#include <tbb/enumerable_thread_specific.h>
 
 #include <array>
 #include <cmath>
@@ -25,8 +25,8 @@ struct TetSetup {
     std::array<glm::vec3, 4> n;
     std::array<float, 4> num;  // d - n . eye: the ray meets plane f at t = num / (n . dir)
     glm::mat3 A;
-    glm::vec3 eye_tex;         // M applied to the eye
-    float lod_scale;           // level-0 voxels (u, v) per object unit across the screen
+    glm::vec3 eye_tex;  // M applied to the eye
+    float lod_scale;    // level-0 voxels (u, v) per object unit across the screen
     // Smooth shading frame: barycentric coordinates of a point are B (x - x0) (for corners 1..3), and
     // the gradient of w, whose direction is faceted per tet, is replaced by |grad w| times the
     // interpolated vertex normal (the paper's per-vertex frame).
@@ -56,18 +56,21 @@ inline bool tet_segment(const TetSetup& ts, glm::vec3 d, float t_limit, float& t
     t_in = 0.0f, t_out = t_limit;
     for (size_t f = 0; f < 4; ++f) {
         const float den = glm::dot(ts.n[f], d), num = ts.num[f];
-        if (den > 0.0f) t_out = std::min(t_out, num / den);
-        else if (den < 0.0f) t_in = std::max(t_in, num / den);
-        else if (num < 0.0f) return false;
+        if (den > 0.0f)
+            t_out = std::min(t_out, num / den);
+        else if (den < 0.0f)
+            t_in = std::max(t_in, num / den);
+        else if (num < 0.0f)
+            return false;
     }
     return t_in < t_out;
 }
 
 class TiledRenderer : public Renderer {
-public:
+  public:
     RenderStats render(const FrameInput& in, Framebuffer& out) final;
 
-protected:
+  protected:
     // The tets in the order each tile should list them (nullptr: index order).
     virtual const uint32_t* tet_sequence(const FrameInput& in) = 0;
     // Composites the shell into the tile's pixels (scratch holds rays, base depth and the accumulators).
@@ -76,13 +79,13 @@ protected:
 
     // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
-    void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N, TileScratch& sc,
-                       TileCounters& counters) const;
+    void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
+                       TileScratch& sc, TileCounters& counters) const;
 
     std::vector<TetSetup> tets_;
     TileBins tet_bins_;
 
-private:
+  private:
     std::vector<BaseSetup> base_;
     TileBins base_bins_;
     tbb::enumerable_thread_specific<TileScratch> scratch_;
