@@ -60,17 +60,24 @@ std::vector<Camera> slab_views() {
     return cams;
 }
 
+// The path length of pixel (x, y)'s ray between the planes y = h and y = 0, when it enters and leaves
+// through the slab's top and bottom well inside its edges (|x|, |z| < 0.9).
+bool slab_path(const Camera& cam, int x, int y, double h, double& length) {
+    glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+    double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
+    glm::dvec3 a = e + t_top * d, b = e + t_base * d;
+    length = t_base - t_top;
+    return std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9 && std::abs(b.x) < 0.9 && std::abs(b.z) < 0.9;
+}
+
 // Beer-Lambert: the pixel's colour is 1 - exp(-sigma L), L the path between the planes y = h and y = 0.
 size_t expect_beer_lambert(const Framebuffer& fb, const Camera& cam, float h, double sigma) {
     size_t checked = 0;
     for (int y = 0; y < fb.height; ++y)
         for (int x = 0; x < fb.width; ++x) {
-            glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
-            double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
-            glm::dvec3 a = e + t_top * d, b = e + t_base * d;
-            const double m = 0.9;
-            if (!(std::abs(a.x) < m && std::abs(a.z) < m && std::abs(b.x) < m && std::abs(b.z) < m)) continue;
-            double expected = 1.0 - std::exp(-sigma * (t_base - t_top));
+            double length;
+            if (!slab_path(cam, x, y, h, length)) continue;
+            double expected = 1.0 - std::exp(-sigma * length);
             EXPECT_NEAR(fb.at(x, y).x, expected, 1.0 / 255.0) << "pixel " << x << "," << y;
             ++checked;
         }
@@ -314,15 +321,10 @@ TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
             size_t checked = 0;
             for (int y = 0; y < fb.height; ++y)
                 for (int x = 0; x < fb.width; ++x) {
-                    glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
-                    double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
-                    glm::dvec3 a = e + t_top * d, b = e + t_base * d;
-                    if (!(std::abs(a.x) < 0.9 && std::abs(a.z) < 0.9 && std::abs(b.x) < 0.9 &&
-                          std::abs(b.z) < 0.9))
-                        continue;
-                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * (t_base - t_top), 1e-4)
-                        << "level " << level << " N " << samples;
-                    EXPECT_NEAR(fb.at(x, y).z, 0.2 * (t_base - t_top), 1e-4);
+                    double length;
+                    if (!slab_path(cam, x, y, h, length)) continue;
+                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * length, 1e-4) << "level " << level << " N " << samples;
+                    EXPECT_NEAR(fb.at(x, y).z, 0.2 * length, 1e-4);
                     ++checked;
                 }
             EXPECT_GT(checked, 1000u);

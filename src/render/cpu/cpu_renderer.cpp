@@ -24,20 +24,13 @@ class CpuRenderer final : public cpu::TiledRenderer {
     void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
                     cpu::TileCounters& counters) override {
         const RenderSettings& s = in.settings;
-        const int tw = tr.x1 - tr.x0 + 1;
-        for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
-            const uint32_t t = tet_bins_.items[k];
-            const PixelRect& r = tet_bins_.rects[t];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
-                    const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                    if (!s.opaque && sc.alpha[i] > s.termination) continue;
-                    ++counters.tests;
-                    float t_in, t_out;
-                    if (!cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out)) continue;
-                    march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
-                }
-        }
+        for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
+            if (!s.opaque && sc.alpha[i] > s.termination) return;
+            ++counters.tests;
+            float t_in, t_out;
+            if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+                march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
+        });
     }
 
   private:

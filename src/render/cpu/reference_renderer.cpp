@@ -21,24 +21,17 @@ class ReferenceRenderer final : public cpu::TiledRenderer {
 
     void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
                     cpu::TileCounters& counters) override {
-        const int tw = tr.x1 - tr.x0 + 1;
         const VolumeLevel& l0 = in.volume.base();
         const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
         auto& hits = hits_.local();
         hits.resize(size_t(cpu::kTilePixels));
         for (auto& h : hits) h.clear();
-        for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
-            const uint32_t t = tet_bins_.items[k];
-            const PixelRect& r = tet_bins_.rects[t];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
-                    const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                    ++counters.tests;
-                    float t_in, t_out;
-                    if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
-                        hits[i].push_back({t_in, t_out, t});
-                }
-        }
+        for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
+            ++counters.tests;
+            float t_in, t_out;
+            if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+                hits[i].push_back({t_in, t_out, t});
+        });
         for (size_t i = 0; i < hits.size(); ++i) {
             auto& h = hits[i];
             std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) {

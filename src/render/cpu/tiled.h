@@ -82,6 +82,20 @@ class TiledRenderer : public Renderer {
     void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
                        TileScratch& sc, TileCounters& counters) const;
 
+    // Calls f(tet, pixel index in the tile) for every pixel of the tile inside each binned tet's rectangle,
+    // tets in their binned order.
+    template <typename F>
+    void for_each_tet_pixel(size_t tile, const PixelRect& tr, F f) const {
+        const int tw = tr.x1 - tr.x0 + 1;
+        for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
+            const uint32_t t = tet_bins_.items[k];
+            const PixelRect& r = tet_bins_.rects[t];
+            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
+                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x)
+                    f(t, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
+        }
+    }
+
     std::vector<TetSetup> tets_;
     TileBins tet_bins_;
 
