@@ -164,13 +164,14 @@ TEST(TextureGenerators, EveryGeneratorIsDeterministicSizedAndInRange) {
         }
         const size_t n = a.base().voxel_count();
         EXPECT_LT(empty, n) << name << " is empty";
-        if (a.opaque_hint)
+        if (a.opaque_hint) {
             EXPECT_GT(double(empty + solid), 0.8 * double(n)) << name << " is not mostly opaque/empty";
+        }
         EXPECT_GT(a.level_count(), 1) << name;
-        ParamInfo seed{"seed", "", ""};
         auto params = texture_generator_params(name);
-        if (std::any_of(params.begin(), params.end(), [](const ParamInfo& p) { return p.key == "seed"; }))
+        if (std::any_of(params.begin(), params.end(), [](const ParamInfo& p) { return p.key == "seed"; })) {
             EXPECT_FALSE(gen(spec + ":seed=9").base().rgba == a.base().rgba) << name << " ignores its seed";
+        }
     }
 }
 
@@ -272,9 +273,13 @@ TEST(VolumeSampling, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
                 if (maybe_occupied(l, c)) continue;
                 ++skipped;
                 ASSERT_EQ(trilinear(l.rgba, c).w, 0.0f) << spec << " at " << p.x << "," << p.y << "," << p.z;
-                if (!l.emission.empty()) ASSERT_EQ(trilinear(l.emission, c), glm::vec3(0.0f)) << spec;
+                if (!l.emission.empty()) {
+                    ASSERT_EQ(trilinear(l.emission, c), glm::vec3(0.0f)) << spec;
+                }
             }
-            if (&l == &v.levels[0]) EXPECT_GT(skipped, 0u) << spec;
+            if (&l == &v.levels[0]) {
+                EXPECT_GT(skipped, 0u) << spec;
+            }
         }
     }
 }

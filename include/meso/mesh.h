@@ -63,9 +63,6 @@ TriangleMesh make_icosphere(float radius, int subdivisions);
 TriangleMesh make_plane(float size, int cells);
 TriangleMesh make_cylinder(float radius, float height, int segments, int rings);
 TriangleMesh make_torus(float major_radius, float minor_radius, int segments, int sides);
-// A surface of revolution about y, open at both ends: radius(y) = profile(s) for s in [0, 1] bottom to top.
-template <typename Profile>
-TriangleMesh make_revolution(float height, int segments, int rings, Profile profile);
 // The paper's vase (Table 1: 8640 triangles at 72 x 60): a bulb, a neck and a flared lip.
 TriangleMesh make_vase(float height, int segments, int rings);
 // Figure 5: an open cylinder with a sharp V-shaped crease around its middle (`depth` of the groove as a

@@ -63,6 +63,7 @@ TriangleMesh make_cylinder(float radius, float height, int segments, int rings) 
         false);
 }
 
+// A surface of revolution about y, open at both ends: radius(y) = profile(s), s in [0, 1] bottom to top.
 template <typename Profile>
 TriangleMesh make_revolution(float height, int segments, int rings, Profile profile) {
     const float pi = glm::pi<float>();

@@ -95,11 +95,4 @@ inline glm::vec3 lighting(const RenderSettings& s, glm::vec3 pos, glm::vec3 n, g
     return diffuse;
 }
 
-// Texture-space normal to object space through the tet's map: n_o = normalize(A^T n_t).
-inline glm::vec3 object_normal(const glm::mat3& A, glm::vec3 nt) {
-    glm::vec3 n(glm::dot(A[0], nt), glm::dot(A[1], nt), glm::dot(A[2], nt));
-    float l2 = glm::dot(n, n);
-    return l2 > 1e-20f ? n / std::sqrt(l2) : glm::vec3(0.0f);
-}
-
 }  // namespace meso::shading
