@@ -2,6 +2,7 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 
 #include "meso/error.h"
@@ -179,4 +180,30 @@ TEST(Shell, PrismsWhereTheMeshFoldsOntoItselfAreLeftOutWithAWarning) {
     ShellCheck check = check_shell(s);
     EXPECT_EQ(check.non_positive_volumes, 0u);
     EXPECT_EQ(check.asymmetric_neighbours, 0u);
+}
+
+TEST(Shell, FitThicknessThinsOnlyWhereTheShellWouldFold) {
+    // A torus of minor radius 0.2 under a shell of 1.0: the inner equator (radius 0.8, concave along
+    // the ring) folds; the outer side does not and keeps the full thickness.
+    TriangleMesh torus = make_torus(1.0f, 0.2f, 32, 12);
+    ShellOptions o;
+    o.thickness = 1.0f;
+    EXPECT_THROW(build_shell(torus, o), Error);
+    o.fit_thickness = true;
+    Shell s = build_shell(torus, o);
+    EXPECT_EQ(check_shell(s).non_positive_volumes, 0u);
+    EXPECT_GT(s.stats.thinned_vertices, 0u);
+    EXPECT_LT(s.stats.thinned_vertices, s.base_vertex_count);
+    EXPECT_LT(s.stats.min_thickness_scale, 1.0f);
+    size_t full = 0;
+    for (uint32_t v = 0; v < s.base_vertex_count; ++v) {
+        const glm::vec3 p = s.vertices[v];
+        const float height = glm::length(s.vertices[v + s.base_vertex_count] - p);
+        if (std::hypot(p.x, p.z) > 1.15f) {  // the outer side
+            EXPECT_NEAR(height, 1.0f, 1e-4f);
+            ++full;
+        }
+        EXPECT_LE(height, 1.0f + 1e-4f);
+    }
+    EXPECT_GT(full, 0u);
 }

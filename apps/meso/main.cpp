@@ -75,6 +75,10 @@ void add_scene_options(CLI::App* app, SceneOptions& o) {
                     "L0: object length that level-0 texel alpha refers to "
                     "(default: thickness / texture depth)");
     app->add_option("--tiling", o.tiling, "Texture repeats across u,v")->capture_default_str();
+    app->add_flag(
+        "--fit-thickness", o.fit_thickness,
+        "Where the shell would fold, thin it locally instead of failing (the thickness stays as asked "
+        "elsewhere)");
     app->add_option("--uv", o.uv,
                     "Generate uv: spherical, cylindrical or planar (default: the file's uv; spherical "
                     "when it has none)");
@@ -147,6 +151,7 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
         if (!(std::abs(t) <= 1e6)) throw Error("--tiling", "out of range");
     sc.shell_options.thickness = h;
     sc.shell_options.tiling = glm::vec2(float(tiling[0]), float(tiling[1]));
+    sc.shell_options.fit_thickness = o.fit_thickness;
     auto t0 = Clock::now();
     // A default thickness that folds the shell in a tight concavity is halved until it does not (a
     // thickness the user asked for is never changed: that fold is an error).
@@ -169,6 +174,12 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
     sc.ms_shell = ms_since(t0);
     if (report)
         for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
+    if (report && sc.shell.stats.thinned_vertices)
+        std::printf(
+            "meso: shell thinned at %zu of %u vertices where it would fold (down to %.0f%% of the "
+            "thickness)\n",
+            sc.shell.stats.thinned_vertices, sc.shell.base_vertex_count,
+            100.0 * double(sc.shell.stats.min_thickness_scale));
     if (report)
         std::printf(
             "meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",

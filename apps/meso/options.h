@@ -12,6 +12,7 @@ struct SceneOptions {
     std::string texture = "fur";
     std::optional<float> thickness, unit_length;
     std::string tiling = "12,6";
+    bool fit_thickness = false;
     std::string uv;
     int width = 512, height = 512;
     std::string eye, target, up = "0,1,0";

@@ -79,9 +79,10 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
                     "line " + std::to_string(line) + ", column " + std::to_string(column) + ": invalid JSON");
     }
     Reader rd{path};
-    rd.keys(j, "", {"name",  "mesh",       "uv",         "texture",   "thickness", "unit_length", "tiling",
-                    "width", "height",     "camera",     "lights",    "samples",   "sort",        "opaque",
-                    "unlit", "background", "base_color", "draw_base", "mip_level", "paper"});
+    rd.keys(j, "",
+            {"name",   "mesh",  "uv",         "texture",    "thickness", "fit_thickness", "unit_length",
+             "tiling", "width", "height",     "camera",     "lights",    "samples",       "sort",
+             "opaque", "unlit", "background", "base_color", "draw_base", "mip_level",     "paper"});
     if (j.contains("name")) paper.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
         s.mesh = rd.string(j["mesh"], "/mesh");
@@ -96,6 +97,7 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
     if (j.contains("uv")) s.uv = rd.string(j["uv"], "/uv");
     if (j.contains("texture")) s.texture = rd.string(j["texture"], "/texture");
     if (j.contains("thickness")) s.thickness = float(rd.number(j["thickness"], "/thickness"));
+    if (j.contains("fit_thickness")) s.fit_thickness = rd.boolean(j["fit_thickness"], "/fit_thickness");
     if (j.contains("unit_length")) s.unit_length = float(rd.number(j["unit_length"], "/unit_length"));
     if (j.contains("tiling")) s.tiling = rd.numbers(j["tiling"], 2, "/tiling");
     if (j.contains("width")) s.width = rd.integer(j["width"], "/width");

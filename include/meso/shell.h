@@ -38,12 +38,17 @@ struct ShellOptions {
     float thickness = 0.05f;              // shell height h along the vertex normals, object units
     std::vector<float> vertex_thickness;  // optional, per mesh vertex: overrides `thickness`
     glm::vec2 tiling{1.0f, 1.0f};         // (s, t): the texture repeats s times across u in [0,1]
+    // Where the shell would fold (too thick for a tight concavity), thin it at the offending vertices
+    // until no tet is inverted, instead of failing; the thickness stays as asked everywhere else.
+    bool fit_thickness = false;
 };
 
 struct ShellStats {
     size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0, unshellable_dropped = 0;
     size_t welded_vertices = 0, tets = 0;
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
+    size_t thinned_vertices = 0;       // with fit_thickness: welded vertices whose thickness was reduced
+    float min_thickness_scale = 1.0f;  // the smallest fraction of the asked thickness kept
 };
 
 struct Shell {
@@ -64,6 +69,8 @@ struct Shell {
     std::vector<glm::vec3> normals;            // 2N: angle-weighted normal of the welded vertex
     std::vector<std::array<Plane, 4>> planes;  // outward face planes per tet
     std::vector<TexMap> maps;
+    std::vector<float>
+        thickness_scale;  // per welded vertex, with fit_thickness: fraction of the thickness kept
 
     size_t tet_count() const { return tets.size(); }
     glm::vec3 vertex(uint32_t tet, int corner) const { return vertices[tets[tet][corner]]; }

@@ -138,7 +138,7 @@ void finalize_topology(Shell& s) {
 }
 
 // Planes and maps from the current vertices; counts tets of non-positive volume.
-size_t compute_planes_and_maps(Shell& s) {
+size_t compute_planes_and_maps(Shell& s, std::vector<uint32_t>* bad_tets = nullptr) {
     const size_t T = s.tets.size();
     s.planes.resize(T);
     s.maps.resize(T);
@@ -146,7 +146,10 @@ size_t compute_planes_and_maps(Shell& s) {
     for (size_t t = 0; t < T; ++t) {
         glm::dvec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = glm::dvec3(s.vertices[s.tets[t][c]]);
-        if (!(tet_volume(p[0], p[1], p[2], p[3]) > 0.0)) ++bad;
+        if (!(tet_volume(p[0], p[1], p[2], p[3]) > 0.0)) {
+            ++bad;
+            if (bad_tets) bad_tets->push_back(uint32_t(t));
+        }
         for (int f = 0; f < 4; ++f) {
             const glm::dvec3& a = p[(f + 1) % 4];
             const glm::dvec3& b = p[(f + 2) % 4];
@@ -346,8 +349,32 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     std::vector<glm::vec3> base;
     std::vector<float> h;
     welded_inputs(s, mesh_positions, options, base, h);
-    place_vertices(s, base, h);
-    throw_if_folded(compute_planes_and_maps(s), s, options);
+    if (!options.fit_thickness) {
+        s.thickness_scale.clear();
+        place_vertices(s, base, h);
+        throw_if_folded(compute_planes_and_maps(s), s, options);
+        return;
+    }
+    // Thin the shell where it folds: the vertices of inverted tets keep 70% of their thickness per round.
+    s.thickness_scale.assign(s.base_vertex_count, 1.0f);
+    std::vector<uint32_t> bad;
+    std::vector<float> hs(h.size());
+    for (int round = 0;; ++round) {
+        for (size_t v = 0; v < h.size(); ++v) hs[v] = h[v] * s.thickness_scale[v];
+        place_vertices(s, base, hs);
+        bad.clear();
+        const size_t folded = compute_planes_and_maps(s, &bad);
+        if (folded == 0) break;
+        if (round == 40) throw_if_folded(folded, s, options);
+        for (uint32_t t : bad)
+            for (uint32_t v : s.tets[t]) s.thickness_scale[v % s.base_vertex_count] *= 0.7f;
+    }
+    s.stats.thinned_vertices = 0;
+    s.stats.min_thickness_scale = 1.0f;
+    for (float k : s.thickness_scale) {
+        s.stats.thinned_vertices += k < 1.0f;
+        s.stats.min_thickness_scale = std::min(s.stats.min_thickness_scale, k);
+    }
 }
 
 Shell make_tet_shell(const std::vector<glm::vec3>& vertices, const std::vector<std::array<uint32_t, 4>>& tets,
