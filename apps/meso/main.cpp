@@ -313,8 +313,8 @@ int run_bench(const BenchOptions& bo) {
         throw Error(bo.json, "expected a .json file");
     const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
     nlohmann::json rows = nlohmann::json::array();
-    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s\n", "scene", "triangles", "texture", "N",
-                "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB");
+    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s\n", "scene", "triangles", "texture", "N",
+                "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB", "order errors");
     for (size_t f = 0; f < files.size(); ++f) {
         SceneOptions so;
         RenderOptions ro;
@@ -351,6 +351,10 @@ int run_bench(const BenchOptions& bo) {
                 ->render({sc.shell, sc.volume, sc.camera, {}, settings}, ref);
             psnr = compare_images(fb, ref).psnr;
         }
+        // The oracle on SXMPVO's order at this view (opaque scenes render without one, but the bar is the
+        // same): violating pixels, and pixels where tets overlap (a self-intersecting mesh).
+        const OrderCheck oc = check_order(sc.shell, sc.camera,
+                                          sorter.sort(sc.shell, sc.camera, SortMethod::Sxmpvo).back_to_front);
         const double sh = median(shell_ms), so_ = median(sort_ms), re = median(render_ms);
         const double fps = 1000.0 / (sh + so_ + re);
         const VolumeLevel& l0 = sc.volume.base();
@@ -358,9 +362,12 @@ int run_bench(const BenchOptions& bo) {
             std::to_string(l0.nx) + "x" + std::to_string(l0.ny) + "x" + std::to_string(l0.nz);
         const size_t triangles = 4 * sc.shell.tet_count();  // as the paper counts: tets x 4 faces
         if (tty) std::fprintf(stderr, "\33[2K\r");
-        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f\n", paper.name.c_str(),
-                    triangles, tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps,
-                    paper.fps > 0 ? fps / paper.fps : NAN, psnr);
+        const std::string order_errors =
+            std::to_string(oc.violating_pixels) +
+            (oc.overlap_pixels ? " (+" + std::to_string(oc.overlap_pixels) + " ov)" : std::string());
+        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s\n",
+                    paper.name.c_str(), triangles, tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps,
+                    paper.fps > 0 ? fps / paper.fps : NAN, psnr, order_errors.c_str());
         std::fflush(stdout);
         rows.push_back({{"scene", paper.name},
                         {"file", files[f]},
@@ -374,6 +381,8 @@ int run_bench(const BenchOptions& bo) {
                         {"fps", fps},
                         {"paper_fps", paper.fps},
                         {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
+                        {"order_violating_pixels", oc.violating_pixels},
+                        {"order_overlap_pixels", oc.overlap_pixels},
                         {"width", bo.width},
                         {"height", bo.height},
                         {"repeat", bo.repeat}});
