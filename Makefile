@@ -23,7 +23,7 @@ test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
 bench: build
-	./$(BUILD)/meso_bench
+	./$(BUILD)/bench/meso_bench
 
 clean:
 	rm -rf $(BUILD)
