@@ -17,7 +17,7 @@ namespace meso {
 
 struct Light {
     enum class Type { Directional, Point } type = Type::Directional;
-    glm::vec3 vector{0.4f, 0.8f, 0.6f};  // towards the light (directional) or its position (point)
+    glm::vec3 vector{0.37139f, 0.74278f, 0.55709f};  // unit, towards the light (directional); position (point)
     glm::vec3 colour{1.0f};              // radiance; a point light's falls off as 1 / distance^2
 };
 // "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error naming --light.
