@@ -17,8 +17,9 @@ namespace meso {
 
 struct Light {
     enum class Type { Directional, Point } type = Type::Directional;
-    glm::vec3 vector{0.37139f, 0.74278f, 0.55709f};  // unit, towards the light (directional); position (point)
-    glm::vec3 colour{1.0f};              // radiance; a point light's falls off as 1 / distance^2
+    glm::vec3 vector{0.37139f, 0.74278f,
+                     0.55709f};  // unit, towards the light (directional); position (point)
+    glm::vec3 colour{1.0f};      // radiance; a point light's falls off as 1 / distance^2
 };
 // "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error naming --light.
 Light parse_light(const std::string& text);
