@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 #include <glm/geometric.hpp>
+#include <glm/gtc/constants.hpp>
 #include <glm/trigonometric.hpp>
 
 #include <cmath>
@@ -330,4 +331,81 @@ TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
             EXPECT_GT(checked, 1000u);
         }
     }
+}
+
+TEST(Render, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
+    // The three cyclically overlapping sticks of the visibility test, each opaque and of its own colour
+    // (u picks a voxel of a 3x1x1 texture). No order is right for all pixels; with the cycle's tets
+    // drawn per pixel in exact order, every pixel shows the colour of the stick its ray meets first.
+    std::vector<glm::vec3> verts;
+    std::vector<std::array<uint32_t, 4>> tets;
+    std::vector<std::array<glm::vec3, 4>> uvw;
+    glm::vec3 P[3];
+    for (int i = 0; i < 3; ++i) {
+        float a = glm::two_pi<float>() * float(i) / 3.0f;
+        P[i] = glm::vec3(std::cos(a), std::sin(a), 0.0f);
+    }
+    for (int i = 0; i < 3; ++i) {
+        glm::vec3 dir = P[(i + 1) % 3] - P[i];
+        glm::vec3 start = P[i] - 0.35f * dir, end = P[(i + 1) % 3] + 0.35f * dir;
+        glm::vec3 perp = 0.12f * glm::normalize(glm::vec3(-dir.y, dir.x, 0.0f));
+        uint32_t b = uint32_t(verts.size());
+        verts.insert(verts.end(), {start + perp, start - perp, end + perp + glm::vec3(0, 0, 1.05f),
+                                   end - perp + glm::vec3(0, 0, 0.95f)});
+        tets.push_back({b, b + 1, b + 2, b + 3});
+        const glm::vec3 t((float(i) + 0.5f) / 3.0f, 0.5f, 0.5f);
+        uvw.push_back({t, t, t, t});
+    }
+    Shell s = make_tet_shell(verts, tets, uvw);
+    Volume v = make_volume(3, 1, 1, "sticks");
+    const glm::vec3 colours[3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    for (int i = 0; i < 3; ++i) v.levels[0].rgba[size_t(i)] = glm::vec4(colours[i], 1.0f);
+    build_mip_pyramid(v);
+    Camera cam = Camera::look_at({0.1f, 0.05f, 8}, {0, 0, 0}, {0, 1, 0}, 30.0f, 96, 96);
+    VisibilitySorter sorter;
+    const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
+    ASSERT_GT(o.stats.cycles, 0u);
+    RenderSettings st = unlit_settings(1.0f, 4);
+    st.mip_level = 0;
+    auto wrong_pixels = [&](std::span<const uint32_t> exact) {
+        Framebuffer fb;
+        make_cpu_renderer()->render({s, v, cam, o.back_to_front, st, exact}, fb);
+        size_t wrong = 0, checked = 0;
+        for (int y = 0; y < fb.height; ++y)
+            for (int x = 0; x < fb.width; ++x) {
+                // The first stick along the ray, by exact double-precision intersection.
+                const glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+                double best = INFINITY, first_length = 0;
+                int first = -1;
+                std::vector<std::pair<double, double>> segments;  // (t_in, t_out) per stick
+                for (int t = 0; t < 3; ++t) {
+                    double t_in = 0, t_out = INFINITY;
+                    for (int f = 0; f < 4; ++f) {
+                        const Plane& p = s.planes[size_t(t)][f];
+                        double den = glm::dot(glm::dvec3(p.n), d),
+                               num = double(p.d) - glm::dot(glm::dvec3(p.n), e);
+                        if (den > 0)
+                            t_out = std::min(t_out, num / den);
+                        else if (den < 0)
+                            t_in = std::max(t_in, num / den);
+                    }
+                    segments.push_back({t_in, t_out});
+                    if (t_out > t_in && t_in < best) best = t_in, first = t, first_length = t_out - t_in;
+                }
+                if (first < 0) continue;
+                bool near_miss_in_front = false;
+                for (int t = 0; t < 3; ++t)
+                    if (t != first && segments[size_t(t)].first < best &&
+                        segments[size_t(t)].second - segments[size_t(t)].first > -1e-3)
+                        near_miss_in_front = true;
+                ++checked;
+                if (first_length < 1e-2) continue;  // the first stick only grazed: too close to call in float
+                if (near_miss_in_front) continue;   // a ray grazing another stick first: too close to call
+                wrong += glm::length(glm::vec3(fb.at(x, y)) - colours[first]) > 0.05f;
+            }
+        EXPECT_GT(checked, 500u);
+        return wrong;
+    };
+    EXPECT_GT(wrong_pixels({}), 0u);                  // the cycle shows without the fallback...
+    EXPECT_EQ(wrong_pixels(o.stats.cycle_tets), 0u);  // ...and never with it
 }

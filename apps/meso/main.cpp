@@ -254,7 +254,7 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     Scene sc = build_scene(so);
     RenderSettings settings = make_settings(ro, sc);
     VisibilitySorter sorter;
-    std::span<const uint32_t> order;
+    std::span<const uint32_t> order, exact;
     SortMethod method = parse_sort_method(ro.sort);
     if (ro.reference && !(ro.samples_per_voxel > 0.0f && ro.samples_per_voxel <= 64.0f))
         throw Error("--samples-per-voxel", "must be in (0, 64]");
@@ -262,13 +262,16 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
         const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
         std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
         if (vo.stats.cycles)
-            warn(strf("%zu visibility cycles among %zu tets; those pixels may show order errors",
-                      vo.stats.cycles, vo.stats.cycle_tets.size()));
+            warn(
+                strf("%zu visibility cycles among %zu tets; the pixels they cover are drawn in exact "
+                     "per-pixel order",
+                     vo.stats.cycles, vo.stats.cycle_tets.size()));
         order = vo.back_to_front;
+        exact = vo.stats.cycle_tets;
     }
     auto renderer = ro.reference ? make_reference_renderer(ro.samples_per_voxel) : make_cpu_renderer();
     Framebuffer fb;
-    RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+    RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
     write_image(fb, output);
     if (so.verbose)
         std::printf("meso: render: %llu pixel-tet tests, %llu covered pixels\n",
@@ -336,11 +339,13 @@ int run_bench(const BenchOptions& bo) {
             update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);  // nothing precomputed
             double ms_shell = ms_since(t0);
             auto t1 = Clock::now();
-            std::span<const uint32_t> order;
-            if (!settings.opaque)
-                order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+            std::span<const uint32_t> order, exact;
+            if (!settings.opaque) {
+                const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort));
+                order = vo.back_to_front, exact = vo.stats.cycle_tets;
+            }
             double ms_sort = ms_since(t1);
-            RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+            RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
             if (k == 0) continue;
             shell_ms.push_back(ms_shell), sort_ms.push_back(ms_sort), render_ms.push_back(rs.ms);
         }
@@ -411,11 +416,13 @@ int run_gallery(const std::string& dir, int width, int height, int columns) {
         Scene sc = build_scene(so, false);
         RenderSettings settings = make_settings(ro, sc);
         VisibilitySorter sorter;
-        std::span<const uint32_t> order;
-        if (!settings.opaque)
-            order = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort)).back_to_front;
+        std::span<const uint32_t> order, exact;
+        if (!settings.opaque) {
+            const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort));
+            order = vo.back_to_front, exact = vo.stats.cycle_tets;
+        }
         Framebuffer fb;
-        make_cpu_renderer()->render({sc.shell, sc.volume, sc.camera, order, settings}, fb);
+        make_cpu_renderer()->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
         write_image(fb, (fs::path(dir) / (name + ".png")).string());
         std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(),
                     ms_since(t0));

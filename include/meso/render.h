@@ -62,6 +62,9 @@ struct FrameInput {
     const Camera& camera;
     std::span<const uint32_t> back_to_front;  // visibility order; ignored (may be empty) in opaque mode
     const RenderSettings& settings;
+    // Tets on visibility cycles (SortStats::cycle_tets): the CPU renderer draws the pixels they may cover
+    // in the exact per-pixel order instead.
+    std::span<const uint32_t> exact_tets = {};
 };
 
 class Renderer {

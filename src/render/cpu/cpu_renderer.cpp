@@ -24,17 +24,39 @@ class CpuRenderer final : public cpu::TiledRenderer {
     void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
                     cpu::TileCounters& counters) override {
         const RenderSettings& s = in.settings;
+        // Pixels that tets on a visibility cycle may cover get the exact per-pixel order (DESIGN
+        // section 4, beyond the paper), so a cycle never shows as an artefact.
+        auto& mask = masks_.local();
+        bool any_exact = false;
+        if (!s.opaque && !in.exact_tets.empty()) {
+            mask.fill(0);
+            const int tw = tr.x1 - tr.x0 + 1;
+            for (uint32_t t : in.exact_tets) {
+                if (t >= tet_bins_.rects.size() || !tet_bins_.visible[t]) continue;
+                const PixelRect& r = tet_bins_.rects[t];
+                for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
+                    for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
+                        mask[size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0)] = 1;
+                        any_exact = true;
+                    }
+            }
+        }
         for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
+            if (any_exact && mask[i]) return;
             if (!s.opaque && sc.alpha[i] > s.termination) return;
             ++counters.tests;
             float t_in, t_out;
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
         });
+        if (any_exact)
+            march_exact(in, tile, tr, sc, counters, mask.data(),
+                        [&](uint32_t, size_t, float, float) { return s.samples; });
     }
 
   private:
     std::vector<uint32_t> front_to_back_;
+    tbb::enumerable_thread_specific<std::array<uint8_t, cpu::kTilePixels>> masks_;
 };
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <glm/geometric.hpp>
 #include <glm/mat3x3.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -96,10 +97,46 @@ class TiledRenderer : public Renderer {
         }
     }
 
+    // The exact per-pixel order: for the tile's pixels with mask[i] set (all when mask is null), the ray
+    // meets every binned tet, the segments are sorted by entry depth and sampled front to back;
+    // samples(tet, pixel, t_in, t_out) gives each segment's sample count.
+    template <typename Samples>
+    void march_exact(const FrameInput& in, size_t tile, const PixelRect& tr, TileScratch& sc,
+                     TileCounters& counters, const uint8_t* mask, Samples samples) {
+        auto& hits = hits_.local();
+        hits.resize(size_t(kTilePixels));
+        for (auto& h : hits) h.clear();
+        for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
+            if (mask && !mask[i]) return;
+            ++counters.tests;
+            float t_in, t_out;
+            if (tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+                hits[i].push_back({t_in, t_out, t});
+        });
+        for (size_t i = 0; i < hits.size(); ++i) {
+            auto& h = hits[i];
+            std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) {
+                return a.t_in != b.t_in ? a.t_in < b.t_in : a.tet < b.tet;
+            });
+            for (const Hit& hit : h) {
+                if (in.settings.opaque ? hit.t_in >= sc.t_limit[i] : sc.alpha[i] > in.settings.termination)
+                    break;
+                const float t_out = std::min(hit.t_out, sc.t_limit[i]);
+                march_segment(in, hit.tet, i, hit.t_in, t_out, samples(hit.tet, i, hit.t_in, t_out), sc,
+                              counters);
+            }
+        }
+    }
+
     std::vector<TetSetup> tets_;
     TileBins tet_bins_;
 
   private:
+    struct Hit {
+        float t_in, t_out;
+        uint32_t tet;
+    };
+    tbb::enumerable_thread_specific<std::vector<std::vector<Hit>>> hits_;
     std::vector<BaseSetup> base_;
     TileBins base_bins_;
     tbb::enumerable_thread_specific<TileScratch> scratch_;
