@@ -12,6 +12,7 @@
 #include "meso/shell.h"
 #include "meso/visibility.h"
 #include "meso/volume.h"
+#include "test_util.h"
 
 using namespace meso;
 
@@ -337,26 +338,7 @@ TEST(Render, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
     // The three cyclically overlapping sticks of the visibility test, each opaque and of its own colour
     // (u picks a voxel of a 3x1x1 texture). No order is right for all pixels; with the cycle's tets
     // drawn per pixel in exact order, every pixel shows the colour of the stick its ray meets first.
-    std::vector<glm::vec3> verts;
-    std::vector<std::array<uint32_t, 4>> tets;
-    std::vector<std::array<glm::vec3, 4>> uvw;
-    glm::vec3 P[3];
-    for (int i = 0; i < 3; ++i) {
-        float a = glm::two_pi<float>() * float(i) / 3.0f;
-        P[i] = glm::vec3(std::cos(a), std::sin(a), 0.0f);
-    }
-    for (int i = 0; i < 3; ++i) {
-        glm::vec3 dir = P[(i + 1) % 3] - P[i];
-        glm::vec3 start = P[i] - 0.35f * dir, end = P[(i + 1) % 3] + 0.35f * dir;
-        glm::vec3 perp = 0.12f * glm::normalize(glm::vec3(-dir.y, dir.x, 0.0f));
-        uint32_t b = uint32_t(verts.size());
-        verts.insert(verts.end(), {start + perp, start - perp, end + perp + glm::vec3(0, 0, 1.05f),
-                                   end - perp + glm::vec3(0, 0, 0.95f)});
-        tets.push_back({b, b + 1, b + 2, b + 3});
-        const glm::vec3 t((float(i) + 0.5f) / 3.0f, 0.5f, 0.5f);
-        uvw.push_back({t, t, t, t});
-    }
-    Shell s = make_tet_shell(verts, tets, uvw);
+    Shell s = test::cyclic_sticks();
     Volume v = make_volume(3, 1, 1, "sticks");
     const glm::vec3 colours[3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
     for (int i = 0; i < 3; ++i) v.levels[0].rgba[size_t(i)] = glm::vec4(colours[i], 1.0f);
@@ -379,16 +361,8 @@ TEST(Render, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
                 int first = -1;
                 std::vector<std::pair<double, double>> segments;  // (t_in, t_out) per stick
                 for (int t = 0; t < 3; ++t) {
-                    double t_in = 0, t_out = INFINITY;
-                    for (int f = 0; f < 4; ++f) {
-                        const Plane& p = s.planes[size_t(t)][f];
-                        double den = glm::dot(glm::dvec3(p.n), d),
-                               num = double(p.d) - glm::dot(glm::dvec3(p.n), e);
-                        if (den > 0)
-                            t_out = std::min(t_out, num / den);
-                        else if (den < 0)
-                            t_in = std::max(t_in, num / den);
-                    }
+                    double t_in, t_out;
+                    exact_tet_segment(s.planes[size_t(t)], e, d, t_in, t_out);
                     segments.push_back({t_in, t_out});
                     if (t_out > t_in && t_in < best) best = t_in, first = t, first_length = t_out - t_in;
                 }

@@ -21,6 +21,14 @@ Shell shell_of(const TriangleMesh& m, float h, glm::vec2 tiling = {1, 1}) {
     return build_shell(m, o);
 }
 
+// Every tet positive, every neighbour relation mutual (what a shell with open or non-manifold parts
+// still owes the visibility stage).
+void expect_sound(const Shell& s) {
+    ShellCheck c = check_shell(s);
+    EXPECT_EQ(c.asymmetric_neighbours, 0u);
+    EXPECT_EQ(c.non_positive_volumes, 0u);
+}
+
 void expect_conforming(const Shell& s, size_t boundary_expected) {
     ShellCheck c = check_shell(s);
     EXPECT_EQ(c.asymmetric_neighbours, 0u);
@@ -120,9 +128,7 @@ TEST(Shell, NonManifoldEdgesBecomeBoundaryFacesWithAWarning) {
     Shell s = shell_of(fin, 0.01f);
     EXPECT_GT(s.stats.nonmanifold_faces, 0u);
     EXPECT_FALSE(s.warnings.empty());
-    ShellCheck c = check_shell(s);
-    EXPECT_EQ(c.asymmetric_neighbours, 0u);
-    EXPECT_EQ(c.non_positive_volumes, 0u);
+    expect_sound(s);
 }
 
 TEST(Shell, DegenerateTrianglesAreDroppedAndCounted) {
@@ -177,9 +183,7 @@ TEST(Shell, PrismsWhereTheMeshFoldsOntoItselfAreLeftOutWithAWarning) {
     EXPECT_GT(s.stats.unshellable_dropped, 0u);
     EXPECT_LE(s.stats.unshellable_dropped, 4u);
     EXPECT_FALSE(s.warnings.empty());
-    ShellCheck check = check_shell(s);
-    EXPECT_EQ(check.non_positive_volumes, 0u);
-    EXPECT_EQ(check.asymmetric_neighbours, 0u);
+    expect_sound(s);
 }
 
 TEST(Shell, FitThicknessThinsOnlyWhereTheShellWouldFold) {

@@ -9,6 +9,7 @@
 #include "meso/mesh.h"
 #include "meso/shell.h"
 #include "meso/visibility.h"
+#include "test_util.h"
 
 using namespace meso;
 
@@ -114,29 +115,7 @@ TEST(Sxmpvo, MpvoncIsBetterThanCentroidButNotExact) {
 }
 
 TEST(Sxmpvo, CyclicConfigurationIsReportedAndEveryTetEmittedOnce) {
-    // Three sticks on the edges of a triangle, each rising from its start to its end, so that each one
-    // lies over the next where they cross: seen from above, 0 over 1 over 2 over 0.
-    std::vector<glm::vec3> v;
-    std::vector<std::array<uint32_t, 4>> tets;
-    std::vector<std::array<glm::vec3, 4>> uvw;
-    glm::vec3 P[3];
-    for (int i = 0; i < 3; ++i) {
-        float a = glm::two_pi<float>() * float(i) / 3.0f;
-        P[i] = glm::vec3(std::cos(a), std::sin(a), 0.0f);
-    }
-    for (int i = 0; i < 3; ++i) {
-        glm::vec3 dir = P[(i + 1) % 3] - P[i];
-        glm::vec3 start = P[i] - 0.35f * dir, end = P[(i + 1) % 3] + 0.35f * dir;
-        glm::vec3 perp = 0.12f * glm::normalize(glm::vec3(-dir.y, dir.x, 0.0f));
-        uint32_t b = uint32_t(v.size());
-        v.push_back(start + perp + glm::vec3(0, 0, 0.0f));
-        v.push_back(start - perp + glm::vec3(0, 0, 0.0f));
-        v.push_back(end + perp + glm::vec3(0, 0, 1.05f));
-        v.push_back(end - perp + glm::vec3(0, 0, 0.95f));
-        tets.push_back({b, b + 1, b + 2, b + 3});
-        uvw.push_back({glm::vec3(0), glm::vec3(0), glm::vec3(0), glm::vec3(0)});
-    }
-    Shell s = make_tet_shell(v, tets, uvw);
+    Shell s = test::cyclic_sticks();
     EXPECT_EQ(s.boundary.size(), 12u);
     Camera cam = Camera::look_at({0, 0, 8}, {0, 0, 0}, {0, 1, 0}, 30.0f, 128, 128);
     VisibilitySorter sorter;

@@ -12,11 +12,11 @@
 #include <cstdarg>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <memory>
 #include <optional>
 
+#include "meso/atomic_file.h"
 #include "meso/camera.h"
 #include "meso/error.h"
 #include "meso/image.h"
@@ -109,24 +109,6 @@ struct Scene {
     float unit_length = 0.0f;
     double ms_shell = 0.0;
 };
-
-// Same rule as images: a complete new file or none.
-void write_text_atomically(const std::string& path, const std::string& text) {
-    const std::string tmp = path + ".tmp";
-    {
-        std::ofstream out(tmp);
-        out << text;
-        out.flush();
-        if (!out) {
-            std::remove(tmp.c_str());
-            throw Error(path, "cannot write");
-        }
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-        std::remove(tmp.c_str());
-        throw Error(path, "cannot write");
-    }
-}
 
 void warn(const std::string& text) {
     std::fprintf(stderr, "meso: warning: %s\n", text.c_str());
@@ -241,6 +223,27 @@ RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
     return s;
 }
 
+// One frame: the visibility order (when the render needs one: not opaque, not the reference), then the
+// render, with the tets on visibility cycles drawn in exact per-pixel order.
+struct FrameResult {
+    const VisibilityOrder* order = nullptr;
+    double sort_ms = 0.0;
+    RenderStats stats;
+};
+FrameResult sort_and_render(const Scene& sc, const RenderSettings& settings, SortMethod method,
+                            bool need_order, VisibilitySorter& sorter, Renderer& renderer, Framebuffer& fb) {
+    FrameResult f;
+    std::span<const uint32_t> order, exact;
+    if (need_order) {
+        auto t0 = Clock::now();
+        f.order = &sorter.sort(sc.shell, sc.camera, method);
+        f.sort_ms = ms_since(t0);
+        order = f.order->back_to_front, exact = f.order->stats.cycle_tets;
+    }
+    f.stats = renderer.render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
+    return f;
+}
+
 std::string sort_summary(const SortStats& st, SortMethod m) {
     return strf(
         "sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
@@ -253,25 +256,23 @@ int run_render(const SceneOptions& so, const RenderOptions& ro, const std::strin
     image_format_for(output);  // refuse an unknown extension before any work
     Scene sc = build_scene(so);
     RenderSettings settings = make_settings(ro, sc);
-    VisibilitySorter sorter;
-    std::span<const uint32_t> order, exact;
     SortMethod method = parse_sort_method(ro.sort);
     if (ro.reference && !(ro.samples_per_voxel > 0.0f && ro.samples_per_voxel <= 64.0f))
         throw Error("--samples-per-voxel", "must be in (0, 64]");
-    if (!settings.opaque && !ro.reference) {
-        const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, method);
-        std::printf("meso: %s\n", sort_summary(vo.stats, method).c_str());
-        if (vo.stats.cycles)
+    VisibilitySorter sorter;
+    auto renderer = ro.reference ? make_reference_renderer(ro.samples_per_voxel) : make_cpu_renderer();
+    Framebuffer fb;
+    const FrameResult frame =
+        sort_and_render(sc, settings, method, !settings.opaque && !ro.reference, sorter, *renderer, fb);
+    if (frame.order) {
+        std::printf("meso: %s\n", sort_summary(frame.order->stats, method).c_str());
+        if (frame.order->stats.cycles)
             warn(
                 strf("%zu visibility cycles among %zu tets; the pixels they cover are drawn in exact "
                      "per-pixel order",
-                     vo.stats.cycles, vo.stats.cycle_tets.size()));
-        order = vo.back_to_front;
-        exact = vo.stats.cycle_tets;
+                     frame.order->stats.cycles, frame.order->stats.cycle_tets.size()));
     }
-    auto renderer = ro.reference ? make_reference_renderer(ro.samples_per_voxel) : make_cpu_renderer();
-    Framebuffer fb;
-    RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
+    const RenderStats& rs = frame.stats;
     write_image(fb, output);
     if (so.verbose)
         std::printf("meso: render: %llu pixel-tet tests, %llu covered pixels\n",
@@ -338,16 +339,11 @@ int run_bench(const BenchOptions& bo) {
             auto t0 = Clock::now();
             update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);  // nothing precomputed
             double ms_shell = ms_since(t0);
-            auto t1 = Clock::now();
-            std::span<const uint32_t> order, exact;
-            if (!settings.opaque) {
-                const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort));
-                order = vo.back_to_front, exact = vo.stats.cycle_tets;
-            }
-            double ms_sort = ms_since(t1);
-            RenderStats rs = renderer->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
+            const FrameResult frame = sort_and_render(sc, settings, parse_sort_method(ro.sort),
+                                                      !settings.opaque, sorter, *renderer, fb);
             if (k == 0) continue;
-            shell_ms.push_back(ms_shell), sort_ms.push_back(ms_sort), render_ms.push_back(rs.ms);
+            shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms),
+                render_ms.push_back(frame.stats.ms);
         }
         double psnr = NAN;
         if (bo.reference) {
@@ -416,13 +412,9 @@ int run_gallery(const std::string& dir, int width, int height, int columns) {
         Scene sc = build_scene(so, false);
         RenderSettings settings = make_settings(ro, sc);
         VisibilitySorter sorter;
-        std::span<const uint32_t> order, exact;
-        if (!settings.opaque) {
-            const VisibilityOrder& vo = sorter.sort(sc.shell, sc.camera, parse_sort_method(ro.sort));
-            order = vo.back_to_front, exact = vo.stats.cycle_tets;
-        }
         Framebuffer fb;
-        make_cpu_renderer()->render({sc.shell, sc.volume, sc.camera, order, settings, exact}, fb);
+        sort_and_render(sc, settings, parse_sort_method(ro.sort), !settings.opaque, sorter,
+                        *make_cpu_renderer(), fb);
         write_image(fb, (fs::path(dir) / (name + ".png")).string());
         std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(),
                     ms_since(t0));

@@ -1,6 +1,7 @@
 // Visibility order of the shell's tets (DESIGN section 4): SXMPVO (exact at the pixel centres), the
 // baselines MPVONC and centroid sort, and the independent per-ray order oracle.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -55,6 +56,11 @@ struct TraversalResult {
 };
 TraversalResult traverse_back_to_front(size_t node_count, std::span<const uint32_t> offsets,
                                        std::span<const uint32_t> targets, std::span<const uint32_t> roots);
+
+// The ray eye + t dir (t >= 0) through a tet given by its outward face planes, in double precision:
+// the segment is [t_in, t_out], empty when t_out <= t_in. What the oracle intersects with.
+void exact_tet_segment(const std::array<Plane, 4>& planes, const glm::dvec3& eye, const glm::dvec3& dir,
+                       double& t_in, double& t_out);
 
 // The oracle: at every pixel centre, the ray through every tet it meets, sorted by entry depth; the
 // drawing position must strictly decrease from front to back.

@@ -1,4 +1,4 @@
-#include "core/atomic_file.h"
+#include "meso/atomic_file.h"
 
 #include <unistd.h>
 
@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "meso/error.h"
 
@@ -34,6 +35,15 @@ void write_atomically(const std::string& path, const std::function<void(const st
         std::remove(tmp.c_str());
         throw Error(path, std::string("cannot write: ") + std::strerror(err));
     }
+}
+
+void write_text_atomically(const std::string& path, const std::string& text) {
+    write_atomically(path, [&](const std::string& tmp) {
+        std::ofstream out(tmp);
+        out << text;
+        out.flush();
+        if (!out) throw Error(path, "cannot write");
+    });
 }
 
 }  // namespace meso

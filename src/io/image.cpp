@@ -16,7 +16,7 @@
 #include <fstream>
 #include <vector>
 
-#include "core/atomic_file.h"
+#include "meso/atomic_file.h"
 #include "meso/error.h"
 
 namespace meso {

@@ -2,7 +2,7 @@
 
 #include <fstream>
 
-#include "core/atomic_file.h"
+#include "meso/atomic_file.h"
 #include "meso/error.h"
 
 namespace meso {

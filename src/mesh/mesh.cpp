@@ -5,7 +5,7 @@
 #include <cmath>
 #include <fstream>
 
-#include "core/atomic_file.h"
+#include "meso/atomic_file.h"
 #include "meso/error.h"
 #include "meso/mesh.h"
 

@@ -14,6 +14,21 @@
 
 namespace meso {
 
+void exact_tet_segment(const std::array<Plane, 4>& planes, const glm::dvec3& eye, const glm::dvec3& dir,
+                       double& t_in, double& t_out) {
+    t_in = 0.0, t_out = INFINITY;
+    for (int f = 0; f < 4 && t_in < t_out; ++f) {
+        const glm::dvec3 n(planes[size_t(f)].n);
+        const double den = glm::dot(n, dir), num = double(planes[size_t(f)].d) - glm::dot(n, eye);
+        if (den > 0)
+            t_out = std::min(t_out, num / den);
+        else if (den < 0)
+            t_in = std::max(t_in, num / den);
+        else if (num < 0)
+            t_out = -INFINITY;
+    }
+}
+
 OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32_t> order) {
     const size_t T = s.tet_count();
     if (order.size() != T)
@@ -47,33 +62,16 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
         L.hits.resize(size_t(kTileSize) * kTileSize);
         for (auto& h : L.hits) h.clear();
         const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
-        for (uint32_t k = bins.offsets[tile]; k < bins.offsets[tile + 1]; ++k) {
-            const uint32_t t = bins.items[k];
-            const PixelRect& r = bins.rects[t];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
-                    const glm::dvec3 d(cam.ray_dir(x, y));
-                    double t_in = 0.0, t_out = INFINITY;
-                    for (int f = 0; f < 4 && t_in < t_out; ++f) {
-                        const Plane& p = s.planes[t][f];
-                        double den = glm::dot(glm::dvec3(p.n), d),
-                               num = double(p.d) - glm::dot(glm::dvec3(p.n), eye);
-                        if (den > 0)
-                            t_out = std::min(t_out, num / den);
-                        else if (den < 0)
-                            t_in = std::max(t_in, num / den);
-                        else if (num < 0)
-                            t_out = -INFINITY;
-                    }
-                    // Segments of no length (a ray along an edge) draw nothing and have no order.
-                    if (t_out - t_in > 1e-6 * std::max(1.0, t_out))
-                        L.hits[size_t(y - tr.y0) * kTileSize + size_t(x - tr.x0)].push_back(
-                            {t_in, t_out, position[t]});
-                }
-        }
+        for_each_binned_pixel(bins, tile, tr, [&](uint32_t t, int x, int y, size_t i) {
+            double t_in, t_out;
+            exact_tet_segment(s.planes[t], eye, glm::dvec3(cam.ray_dir(x, y)), t_in, t_out);
+            // Segments of no length (a ray along an edge) draw nothing and have no order.
+            if (t_out - t_in > 1e-6 * std::max(1.0, t_out)) L.hits[i].push_back({t_in, t_out, position[t]});
+        });
+        const int tw = tr.x1 - tr.x0 + 1;
         for (int y = tr.y0; y <= tr.y1; ++y)
             for (int x = tr.x0; x <= tr.x1; ++x) {
-                auto& h = L.hits[size_t(y - tr.y0) * kTileSize + size_t(x - tr.x0)];
+                auto& h = L.hits[size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0)];
                 if (h.empty()) continue;
                 ++L.covered;
                 L.segments += h.size();

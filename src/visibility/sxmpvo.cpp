@@ -184,27 +184,18 @@ struct VisibilitySorter::Impl {
             const int tw = tr.x1 - tr.x0 + 1, th = tr.y1 - tr.y0 + 1;
             for (int y = 0; y < th; ++y)
                 for (int x = 0; x < tw; ++x) sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
-            for (uint32_t k = bins.offsets[tile]; k < bins.offsets[tile + 1]; ++k) {
-                const uint32_t i = bins.items[k];
-                const FaceSetup& fs = faces[i];
-                const PixelRect& r = bins.rects[i];
-                const int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
-                const int y0 = std::max(r.y0, tr.y0), y1 = std::min(r.y1, tr.y1);
-                for (int y = y0; y <= y1; ++y)
-                    for (int x = x0; x <= x1; ++x) {
-                        const uint32_t local = uint32_t((y - tr.y0) * tw + (x - tr.x0));
-                        const glm::vec3 d = sc.dir[local];
-                        const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
-                        const bool inside =
-                            (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
-                        if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) continue;
-                        const float den = glm::dot(fs.n, d);
-                        if (den == 0.0f) continue;
-                        const float t = fs.num / den;
-                        if (!(t > 0.0f)) continue;  // clipped at the eye
-                        frags.push_back({local, t, fs.tet, den > 0.0f ? 1u : 0u});
-                    }
-            }
+            for_each_binned_pixel(bins, tile, tr, [&](uint32_t face, int, int, size_t local) {
+                const FaceSetup& fs = faces[face];
+                const glm::vec3 d = sc.dir[local];
+                const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
+                const bool inside = (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
+                if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) return;
+                const float den = glm::dot(fs.n, d);
+                if (den == 0.0f) return;
+                const float t = fs.num / den;
+                if (!(t > 0.0f)) return;  // clipped at the eye
+                frags.push_back({uint32_t(local), t, fs.tet, den > 0.0f ? 1u : 0u});
+            });
             tile_fragments[tile] = frags.size();
             // Counting sort by pixel, then each pixel's short list by depth (insertion sort).
             const size_t P = size_t(tw * th);

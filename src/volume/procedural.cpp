@@ -103,6 +103,76 @@ float ellipsoid_sdf(glm::vec3 q, glm::vec3 r) {
 
 }  // namespace
 
+float unit_length(const TextureContext& ctx, int nz) {
+    return ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(nz);
+}
+
+Volume uniform(const Params& p, const TextureContext& ctx) {
+    int n = p.get_int("size", 8, 1, 1024);
+    glm::vec3 colour = p.get_vec3("color", glm::vec3(0.2f, 0.8f, 0.3f), 0.0f, 1.0f);
+    double sigma = p.get_double("sigma", 10.0, 0.0, 1e9);
+    glm::vec3 emission = p.get_vec3("emission", glm::vec3(0.0f), 0.0f, 1e6f);
+    Volume v = make_volume(n, n, n, p.spec());
+    // a_t = 1 - exp(-sigma L0): transmittance exp(-sigma * length) after opacity correction.
+    float a = float(-std::expm1(-sigma * double(unit_length(ctx, n))));
+    std::fill(v.levels[0].rgba.begin(), v.levels[0].rgba.end(), glm::vec4(colour, a));
+    // Emission per object unit, stored per L0.
+    if (emission != glm::vec3(0.0f))
+        v.levels[0].emission.assign(v.levels[0].voxel_count(), emission * unit_length(ctx, n));
+    return v;
+}
+
+Volume fur(const Params& p, const TextureContext& ctx) {
+    int res = p.get_int("res", 64, 1, 8192), depth = p.get_int("depth", 32, 1, 8192);
+    float density = float(p.get_double("density", 0.5, 0.0, 1.0));
+    float radius = float(p.get_double("radius", 1.3, 0.3, 64.0));
+    float min_len = float(p.get_double("length", 0.6, 0.0, 1.0));
+    float tilt = float(p.get_double("tilt", 0.4, 0.0, 4.0));
+    float curl = float(p.get_double("curl", 0.0, 0.0, 4.0));
+    float opacity = float(p.get_double("opacity", 0.7, 0.0, 1.0));
+    glm::vec3 root = p.get_vec3("color", glm::vec3(0.42f, 0.27f, 0.14f), 0.0f, 1.0f);
+    glm::vec3 tip = p.get_vec3("tip", glm::vec3(0.92f, 0.82f, 0.62f), 0.0f, 1.0f);
+    Rng rng(uint64_t(p.get_int("seed", 1, 0, 1 << 30)));
+    Volume v = make_volume(res, res, depth, p.spec());
+    VolumeLevel& l = v.levels[0];
+    const float pi = glm::pi<float>();
+    const int strands = int(std::lround(density * float(res) * float(res) / (pi * radius * radius)));
+    // Strands lean in a common combing direction, each with its own spread; tilt is the tip's horizontal
+    // offset as a fraction of the tile.
+    const float comb = rng.range(0.0f, 2.0f * pi);
+    for (int s = 0; s < strands; ++s) {
+        float x0 = rng.range(0.0f, float(res)), y0 = rng.range(0.0f, float(res));
+        float len = rng.range(min_len, 1.0f);
+        float dir = comb + rng.range(-0.6f, 0.6f);
+        float lean = tilt * float(res) * rng.range(0.4f, 1.0f);
+        float phase = rng.range(0.0f, 2.0f * pi);
+        float shade = rng.range(0.8f, 1.15f);
+        int top = std::min(depth, int(std::ceil(len * float(depth))));
+        for (int z = 0; z < top; ++z) {
+            float h = (float(z) + 0.5f) / float(depth), f = h / std::max(len, 1e-6f);
+            if (f > 1.0f) break;
+            float r = radius * (1.0f - 0.75f * f);
+            float cx = x0 + lean * f * f * std::cos(dir) + curl * radius * 2.0f * std::sin(6.0f * f + phase);
+            float cy = y0 + lean * f * f * std::sin(dir) + curl * radius * 2.0f * std::cos(6.0f * f + phase);
+            glm::vec3 colour = glm::clamp(glm::mix(root, tip, f) * shade, 0.0f, 1.0f);
+            int xa = int(std::floor(cx - r - 1.0f)), xb = int(std::ceil(cx + r + 1.0f));
+            int ya = int(std::floor(cy - r - 1.0f)), yb = int(std::ceil(cy + r + 1.0f));
+            for (int y = ya; y <= yb; ++y)
+                for (int x = xa; x <= xb; ++x) {
+                    float dx = float(x) + 0.5f - cx, dy = float(y) + 0.5f - cy;
+                    float cover = std::clamp(r - std::sqrt(dx * dx + dy * dy) + 0.5f, 0.0f, 1.0f);
+                    if (cover <= 0.0f) continue;
+                    int wx = ((x % res) + res) % res, wy = ((y % res) + res) % res;
+                    glm::vec4& t = l.rgba[l.index(wx, wy, z)];
+                    float a = opacity * cover;
+                    if (a > t.w) t = glm::vec4(colour, a);
+                }
+        }
+    }
+    (void)ctx;
+    return v;
+}
+
 Volume clouds(const Params& p, const TextureContext&) {
     Size s = tile_size(p, 128, 32);
     const int scale = p.get_int("scale", 4, 1, 256), octaves = p.get_int("octaves", 5, 1, 10);

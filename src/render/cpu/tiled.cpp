@@ -236,33 +236,27 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             }
 
         // The base surface first: its depth clips the shell's segments (visual masking).
-        for (uint32_t k = base_bins_.offsets[tile]; k < base_bins_.offsets[tile + 1]; ++k) {
-            const uint32_t b = base_bins_.items[k];
+        for_each_binned_pixel(base_bins_, tile, tr, [&](uint32_t b, int, int, size_t i) {
             const BaseSetup& bs = base_[b];
-            const PixelRect& r = base_bins_.rects[b];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x) {
-                    const size_t i = local(x, y);
-                    const glm::vec3 d = sc.dir[i];
-                    const glm::vec3 p = glm::cross(d, bs.e2);
-                    const float det = glm::dot(bs.e1, p);
-                    if (det == 0.0f) continue;
-                    const float inv = 1.0f / det;
-                    const float u = glm::dot(bs.v0_to_eye, p) * inv;
-                    if (u < 0.0f || u > 1.0f) continue;
-                    const glm::vec3 q = glm::cross(bs.v0_to_eye, bs.e1);
-                    const float v = glm::dot(d, q) * inv;
-                    if (v < 0.0f || u + v > 1.0f) continue;
-                    const float t = glm::dot(bs.e2, q) * inv;
-                    if (!(t > 0.0f) || t >= sc.t_limit[i]) continue;
-                    sc.t_limit[i] = t;
-                    sc.base_hit[i] = 1;
-                    glm::vec3 n = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
-                    if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
-                    float l2 = glm::dot(n, n);
-                    sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
-                }
-        }
+            const glm::vec3 d = sc.dir[i];
+            const glm::vec3 p = glm::cross(d, bs.e2);
+            const float det = glm::dot(bs.e1, p);
+            if (det == 0.0f) return;
+            const float inv = 1.0f / det;
+            const float u = glm::dot(bs.v0_to_eye, p) * inv;
+            if (u < 0.0f || u > 1.0f) return;
+            const glm::vec3 q = glm::cross(bs.v0_to_eye, bs.e1);
+            const float v = glm::dot(d, q) * inv;
+            if (v < 0.0f || u + v > 1.0f) return;
+            const float t = glm::dot(bs.e2, q) * inv;
+            if (!(t > 0.0f) || t >= sc.t_limit[i]) return;
+            sc.t_limit[i] = t;
+            sc.base_hit[i] = 1;
+            glm::vec3 n = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
+            if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
+            float l2 = glm::dot(n, n);
+            sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
+        });
 
         march_tile(in, tile, tr, sc, counters);
 

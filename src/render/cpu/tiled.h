@@ -87,14 +87,7 @@ class TiledRenderer : public Renderer {
     // tets in their binned order.
     template <typename F>
     void for_each_tet_pixel(size_t tile, const PixelRect& tr, F f) const {
-        const int tw = tr.x1 - tr.x0 + 1;
-        for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
-            const uint32_t t = tet_bins_.items[k];
-            const PixelRect& r = tet_bins_.rects[t];
-            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-                for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x)
-                    f(t, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
-        }
+        for_each_binned_pixel(tet_bins_, tile, tr, [&](uint32_t t, int, int, size_t i) { f(t, i); });
     }
 
     // The exact per-pixel order: for the tile's pixels with mask[i] set (all when mask is null), the ray
