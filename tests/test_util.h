@@ -1,8 +1,8 @@
 // Helpers shared by the tests.
 #pragma once
+#include <unistd.h>
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
-#include <unistd.h>
 
 #include <array>
 #include <cmath>
@@ -29,7 +29,9 @@ struct TempDir {
     std::string operator/(const std::string& name) const { return (path / name).string(); }
 };
 
-inline const char* models() { return MESO_ASSIMP_MODELS; }
+inline const char* models() {
+    return MESO_ASSIMP_MODELS;
+}
 
 // Three sticks (one tet each) on the edges of a triangle in z = 0..1, each rising from its start to its
 // end, so that each lies over the next where they cross: seen from +z, 0 over 1 over 2 over 0, a
