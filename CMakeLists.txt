@@ -50,7 +50,9 @@ add_library(meso
   src/mesh/generators.cpp
   src/mesh/load.cpp
   src/mesh/ply.cpp
+  src/mesh/teapot.cpp
   src/shell/shell.cpp
+  src/shell/clearance.cpp
   src/volume/volume.cpp
   src/volume/generators.cpp
   src/volume/procedural.cpp

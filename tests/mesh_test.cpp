@@ -2,8 +2,11 @@
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
 
+#include <array>
 #include <cmath>
 #include <fstream>
+#include <map>
+#include <set>
 
 #include "meso/error.h"
 #include "meso/mesh.h"
@@ -37,6 +40,118 @@ TEST(MeshGenerators, TriangleCountsOfThePapersMeshes) {
     EXPECT_EQ(make_cylinder(1.0f, 2.0f, 20, 3).triangle_count(), 120u);  // Table 1 "Tube"
     EXPECT_EQ(make_uv_sphere(1.0f, 8, 4).triangle_count(), 8u * 2 + 8u * 2 * 2);
     EXPECT_EQ(make_vase(2.0f, 72, 60).triangle_count(), 8640u);  // Table 1 "Vase"
+}
+
+namespace {
+// Union-find over welded (by exact position) vertices: connected pieces and boundary loops.
+struct Topology {
+    size_t components = 0, boundary_loops = 0, nonmanifold_edges = 0;
+    std::vector<uint32_t> piece;  // per mesh vertex: a label of its connected piece
+};
+Topology topology(const TriangleMesh& m) {
+    std::map<std::array<float, 3>, uint32_t> weld;
+    std::vector<uint32_t> w(m.vertex_count());
+    for (size_t v = 0; v < m.vertex_count(); ++v)
+        w[v] = weld.emplace(std::array<float, 3>{m.positions[v].x, m.positions[v].y, m.positions[v].z},
+                            uint32_t(weld.size()))
+                   .first->second;
+    std::vector<uint32_t> parent(weld.size());
+    for (uint32_t i = 0; i < parent.size(); ++i) parent[i] = i;
+    auto find = [&](uint32_t a) {
+        while (parent[a] != a) a = parent[a] = parent[parent[a]];
+        return a;
+    };
+    std::map<std::pair<uint32_t, uint32_t>, int> edges;
+    for (size_t t = 0; t < m.triangle_count(); ++t)
+        for (int e = 0; e < 3; ++e) {
+            uint32_t a = w[m.indices[3 * t + e]], b = w[m.indices[3 * t + (e + 1) % 3]];
+            parent[find(a)] = find(b);
+            ++edges[{std::min(a, b), std::max(a, b)}];
+        }
+    Topology r;
+    std::vector<uint32_t> loop_parent(weld.size());
+    for (uint32_t i = 0; i < loop_parent.size(); ++i) loop_parent[i] = i;
+    auto find_loop = [&](uint32_t a) {
+        while (loop_parent[a] != a) a = loop_parent[a] = loop_parent[loop_parent[a]];
+        return a;
+    };
+    std::set<uint32_t> on_boundary;
+    for (auto& [e, n] : edges) {
+        r.nonmanifold_edges += n > 2;
+        if (n != 1) continue;
+        on_boundary.insert(e.first), on_boundary.insert(e.second);
+        loop_parent[find_loop(e.first)] = find_loop(e.second);
+    }
+    std::set<uint32_t> roots, loops;
+    for (uint32_t i = 0; i < parent.size(); ++i) roots.insert(find(i));
+    for (uint32_t v : on_boundary) loops.insert(find_loop(v));
+    r.components = roots.size();
+    r.boundary_loops = loops.size();
+    for (uint32_t v : w) r.piece.push_back(find(v));
+    return r;
+}
+}  // namespace
+
+TEST(MeshGenerators, TeapotFromTheBezierPatches) {
+    const TriangleMesh t = make_teapot(1.6f, 2142, 0.15f);
+    // As close to the paper's 2142 triangles as grids without T-junctions allow.
+    EXPECT_LE(std::abs(int(t.triangle_count()) - 2142), 12) << t.triangle_count();
+    // Bottom, body and rim weld into one piece; lid, handle and spout are the other three. Open
+    // boundaries: the rim's inner edge, the lid's edge, both ends of the handle and of the spout.
+    const Topology top = topology(t);
+    EXPECT_EQ(top.components, 4u);
+    EXPECT_EQ(top.boundary_loops, 6u);
+    EXPECT_EQ(top.nonmanifold_edges, 0u);
+    Bounds b = compute_bounds(t.positions);
+    EXPECT_NEAR(b.hi.y - b.lo.y, 1.6f, 1e-4f);
+    // The spout's and handle's control points reach x = 3.525 and -3; the surface stays inside.
+    EXPECT_GT(b.hi.x - b.lo.x, 1.6f / 3.15f * 6.0f);
+    EXPECT_LT(b.hi.x - b.lo.x, 1.6f / 3.15f * 6.525f);
+    // Winding agrees with the outward normals (all but a few triangles where a grid cell spans a tight
+    // bend, the spout's curled tip), and they point out: up at the knob, down at the base, away from
+    // the axis round the belly.
+    size_t disagree = 0;
+    for (size_t i = 0; i < t.triangle_count(); ++i) {
+        const glm::vec3 a = t.positions[t.indices[3 * i]], c = t.positions[t.indices[3 * i + 1]],
+                        d = t.positions[t.indices[3 * i + 2]];
+        const glm::vec3 n =
+            t.normals[t.indices[3 * i]] + t.normals[t.indices[3 * i + 1]] + t.normals[t.indices[3 * i + 2]];
+        disagree += !(glm::dot(glm::normalize(glm::cross(c - a, d - a)), glm::normalize(n)) > 0.2f);
+    }
+    EXPECT_LE(disagree, t.triangle_count() / 200);
+    for (size_t v = 0; v < t.vertex_count(); ++v) {
+        const glm::vec3 p = t.positions[v], n = t.normals[v];
+        EXPECT_NEAR(glm::length(n), 1.0f, 1e-4f);
+        if (p.y > b.hi.y - 1e-5f) {
+            EXPECT_GT(n.y, 0.99f);
+        }
+        if (p.y < b.lo.y + 1e-5f) {
+            EXPECT_LT(n.y, -0.99f);
+        }
+        if (std::abs(p.y - (0.9f / 3.15f - 0.5f) * 1.6f) < 0.05f && std::hypot(p.x, p.z) > 0.95f &&
+            std::abs(p.z) > 0.4f) {  // the belly, away from the spout and handle
+            EXPECT_GT(glm::dot(n, glm::normalize(glm::vec3(p.x, 0, p.z))), 0.9f);
+        }
+    }
+    // The spout and handle start on the body's offset at the clearance: their vertices come that close
+    // to the body's, no closer (the raw patches pierce the body, down to distance 0).
+    for (float clearance : {0.0f, 0.15f}) {
+        const TriangleMesh m = make_teapot(1.6f, 8000, clearance);
+        const Topology tm = topology(m);
+        size_t lowest = 0;
+        for (size_t v = 0; v < m.vertex_count(); ++v)
+            if (m.positions[v].y < m.positions[lowest].y) lowest = v;
+        float closest = 1e9f;
+        for (size_t v = 0; v < m.vertex_count(); ++v) {
+            if (tm.piece[v] == tm.piece[lowest] || m.positions[v].y > 0.3f) continue;  // not the lid
+            for (size_t u = 0; u < m.vertex_count(); ++u)
+                if (tm.piece[u] == tm.piece[lowest])
+                    closest = std::min(closest, glm::length(m.positions[v] - m.positions[u]));
+        }
+        EXPECT_GT(closest, 0.7f * clearance) << clearance;
+        EXPECT_LT(closest, 1.2f * clearance + 0.02f) << clearance;
+    }
+    EXPECT_THROW(generate_mesh(Params::parse("teapot:clearance=-1")), Error);
 }
 
 TEST(MeshGenerators, NormalsAreUnitAndOutward) {

@@ -188,7 +188,8 @@ TEST(Shell, PrismsWhereTheMeshFoldsOntoItselfAreLeftOutWithAWarning) {
 
 TEST(Shell, FitThicknessThinsOnlyWhereTheShellWouldFold) {
     // A torus of minor radius 0.2 under a shell of 1.0: the inner equator (radius 0.8, concave along
-    // the ring) folds; the outer side does not and keeps the full thickness.
+    // the ring) folds; the outer side does not and keeps nearly the full thickness (the thinning tapers
+    // at a slope of one half, so the outer side may lose a little), some of it all of it.
     TriangleMesh torus = make_torus(1.0f, 0.2f, 32, 12);
     ShellOptions o;
     o.thickness = 1.0f;
@@ -204,10 +205,59 @@ TEST(Shell, FitThicknessThinsOnlyWhereTheShellWouldFold) {
         const glm::vec3 p = s.vertices[v];
         const float height = glm::length(s.vertices[v + s.base_vertex_count] - p);
         if (std::hypot(p.x, p.z) > 1.15f) {  // the outer side
-            EXPECT_NEAR(height, 1.0f, 1e-4f);
-            ++full;
+            EXPECT_GT(height, 0.9f);
         }
+        full += std::abs(height - 1.0f) < 1e-4f;
         EXPECT_LE(height, 1.0f + 1e-4f);
     }
     EXPECT_GT(full, 0u);
+}
+
+namespace {
+// Two parallel 2 x 2 plates 0.1 apart: the upper one facing down towards the lower (facing = true),
+// or up, away from it.
+TriangleMesh two_plates(bool facing) {
+    TriangleMesh lower = make_plane(2.0f, 4), upper = make_plane(2.0f, 4);
+    for (auto& p : upper.positions) p.y += 0.1f;
+    if (facing)
+        for (size_t t = 0; t < upper.triangle_count(); ++t)
+            std::swap(upper.indices[3 * t + 1], upper.indices[3 * t + 2]);
+    const uint32_t base = uint32_t(lower.vertex_count());
+    lower.positions.insert(lower.positions.end(), upper.positions.begin(), upper.positions.end());
+    lower.uvs.insert(lower.uvs.end(), upper.uvs.begin(), upper.uvs.end());
+    for (uint32_t i : upper.indices) lower.indices.push_back(base + i);
+    compute_normals(lower);
+    return lower;
+}
+}  // namespace
+
+TEST(Shell, FitThicknessKeepsSheetsThatFaceEachOtherApart) {
+    ShellOptions o;
+    o.thickness = 0.08f;  // two such shells need 0.16 and have 0.1
+    o.fit_thickness = true;
+    const Shell s = build_shell(two_plates(true), o);
+    EXPECT_EQ(s.stats.intersecting_tet_pairs, 0u);
+    EXPECT_EQ(s.stats.thinned_vertices, s.base_vertex_count);
+    float lower_top = 0.0f, upper_bottom = 1.0f;
+    for (uint32_t v = 0; v < s.base_vertex_count; ++v) {
+        const float y = s.vertices[v + s.base_vertex_count].y;
+        if (s.vertices[v].y < 0.05f)
+            lower_top = std::max(lower_top, y);
+        else
+            upper_bottom = std::min(upper_bottom, y);
+        EXPECT_GT(std::abs(y - s.vertices[v].y), 0.03f);  // thinned to share the gap, not collapsed
+    }
+    EXPECT_LT(lower_top, upper_bottom);
+    expect_sound(s);
+
+    // Without fitting, the two shells overlap (and nothing fails: the overlap is the caller's call).
+    o.fit_thickness = false;
+    const Shell raw = build_shell(two_plates(true), o);
+    EXPECT_NEAR(raw.vertices[raw.base_vertex_count].y - raw.vertices[0].y, 0.08f, 1e-6f);
+
+    // Stacked the same way up, the lower shell fits under the upper plate: nothing is thinned.
+    o.fit_thickness = true;
+    const Shell stacked = build_shell(two_plates(false), o);
+    EXPECT_EQ(stacked.stats.thinned_vertices, 0u);
+    EXPECT_EQ(stacked.stats.intersecting_tet_pairs, 0u);
 }

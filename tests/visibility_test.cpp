@@ -68,7 +68,8 @@ std::vector<Camera> views(bool torus, float h, unsigned seed) {
     return cams;
 }
 
-void expect_exact_on_all_views(const Shell& s, bool torus, float h) {
+void expect_exact_on_all_views(const Shell& s, bool torus, float h,
+                               size_t min_covered = 50u * 96u * 80u / 4u) {
     VisibilitySorter sorter;
     size_t covered = 0, centroid_violations = 0, views_with_centroid_errors = 0;
     int v = 0;
@@ -86,13 +87,24 @@ void expect_exact_on_all_views(const Shell& s, bool torus, float h) {
         views_with_centroid_errors += cc.violating_pixels > 0;
         ++v;
     }
-    EXPECT_GT(covered, 50u * 96u * 80u / 4u);
+    EXPECT_GT(covered, min_covered);
     // The oracle can fail: the centroid sort is wrong on thin shells.
     EXPECT_GT(views_with_centroid_errors, 25u);
     EXPECT_GT(centroid_violations, covered / 20);
 }
 
 }  // namespace
+
+TEST(Sxmpvo, NoOrderViolationsOnTheTeapotShellFrom50Views) {
+    // The Bezier teapot (cut where spout and handle meet the body) under a shell thinned where it would
+    // run into another sheet: no interpenetration, so an exact order exists and SXMPVO finds it.
+    ShellOptions o;
+    o.thickness = 0.05f;
+    o.fit_thickness = true;
+    const Shell s = build_shell(make_teapot(1.2f, 2142, 0.1f), o);
+    EXPECT_EQ(s.stats.intersecting_tet_pairs, 0u);
+    expect_exact_on_all_views(s, false, 0.05f, 50u * 96u * 80u / 8u);
+}
 
 TEST(Sxmpvo, NoOrderViolationsOnSphereShellFrom50Views) {
     expect_exact_on_all_views(shell_of(make_uv_sphere(1.0f, 32, 16), 0.08f), false, 0.08f);

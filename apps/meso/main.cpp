@@ -57,9 +57,11 @@ void add_scene_options(CLI::App* app, SceneOptions& o) {
     app->add_option("scene", scene_file_arg,
                     "Scene file (.json, docs/scene-format.md); options given on the command "
                     "line override its values");
+    std::string meshes;
+    for (const auto& n : mesh_generator_names()) meshes += (meshes.empty() ? "" : ", ") + n;
     app->add_option("--mesh", o.mesh,
-                    "Base mesh: a generator spec (sphere, icosphere, plane, cylinder, torus, vase, "
-                    "crease; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
+                    "Base mesh: a generator spec (" + meshes +
+                        "; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
         ->capture_default_str();
     std::string textures;
     for (const auto& n : texture_generator_names()) textures += (textures.empty() ? "" : ", ") + n;
@@ -158,10 +160,14 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
         for (const auto& w : sc.shell.warnings) warn(o.mesh + ": " + w);
     if (report && sc.shell.stats.thinned_vertices)
         std::printf(
-            "meso: shell thinned at %zu of %u vertices where it would fold (down to %.0f%% of the "
-            "thickness)\n",
+            "meso: shell thinned at %zu of %u vertices where it would fold or run into another sheet "
+            "(down to %.0f%% of the thickness)\n",
             sc.shell.stats.thinned_vertices, sc.shell.base_vertex_count,
             100.0 * double(sc.shell.stats.min_thickness_scale));
+    if (report && sc.shell.stats.intersecting_tet_pairs)
+        warn(o.mesh + ": " + std::to_string(sc.shell.stats.intersecting_tet_pairs) +
+             " pairs of tets still intersect at the thinnest shell: the mesh intersects itself there, and no "
+             "visibility order is exact where they overlap");
     if (report)
         std::printf(
             "meso: mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)\n",
@@ -492,10 +498,16 @@ int run_sort(const SceneOptions& so, const RenderOptions& ro, bool check, const 
                     oc.covered_pixels, oc.violating_pixels, oc.overlap_pixels, ms_since(t0));
         nlohmann::json first = nlohmann::json::array();
         for (auto& p : oc.first_violations) first.push_back({p.x, p.y});
+        nlohmann::json overlaps = nlohmann::json::array();
+        for (auto& p : oc.first_overlaps)
+            overlaps.push_back({{"pixel", {p.x, p.y}},
+                                {"tets", {p.tets[0], p.tets[1]}},
+                                {"triangles", {sc.shell.prism[p.tets[0]], sc.shell.prism[p.tets[1]]}}});
         j["check"] = {{"covered_pixels", oc.covered_pixels},
                       {"violating_pixels", oc.violating_pixels},
                       {"overlap_pixels", oc.overlap_pixels},
-                      {"first_violations", first}};
+                      {"first_violations", first},
+                      {"first_overlaps", overlaps}};
     }
     write_text_atomically(output, j.dump(1) + "\n");
     std::printf("meso: order of %zu tets -> %s\n", vo.back_to_front.size(), output.c_str());

@@ -53,7 +53,7 @@ void generate_uv(TriangleMesh& mesh, UvMode mode);
 void validate(const TriangleMesh& mesh, const std::string& what);
 
 // Generators, by spec "NAME:key=value...". Names: sphere (uv sphere), icosphere, plane, cylinder
-// (open tube), torus, vase, crease.
+// (open tube), torus, vase, crease, teapot.
 TriangleMesh generate_mesh(const Params& params);
 std::vector<std::string> mesh_generator_names();
 std::vector<ParamInfo> mesh_generator_params(const std::string& name);
@@ -68,6 +68,13 @@ TriangleMesh make_vase(float height, int segments, int rings);
 // Figure 5: an open cylinder with a sharp V-shaped crease around its middle (`depth` of the groove as a
 // fraction of the radius); the crease is a ring of vertices where the surface normal jumps.
 TriangleMesh make_creased_cylinder(float radius, float height, float depth, int segments, int rings);
+// The Utah teapot from Newell's 32 Bezier patches (y up, `height` tall, lid and bottom included), with
+// grids sized to come as close as they can to `triangles` (the paper's teapot has 2142). The spout and
+// handle are cut `clearance` outside the body instead of piercing it, so the surface never intersects
+// itself; a clearance above the shell thickness keeps their shells apart from the body's. uv: u once
+// around the body and lid, a quarter around each tube (so a u tiling that is a multiple of 4 is
+// seamless); v along them, at one texel density.
+TriangleMesh make_teapot(float height, int triangles, float clearance);
 
 // Loads every mesh of a file (OBJ, PLY, STL, glTF/GLB, Collada, ... through assimp), node transforms
 // applied, triangulated, merged. Throws Error("path", problem) on a missing, unreadable or malformed

@@ -38,8 +38,10 @@ struct ShellOptions {
     float thickness = 0.05f;              // shell height h along the vertex normals, object units
     std::vector<float> vertex_thickness;  // optional, per mesh vertex: overrides `thickness`
     glm::vec2 tiling{1.0f, 1.0f};         // (s, t): the texture repeats s times across u in [0,1]
-    // Where the shell would fold (too thick for a tight concavity), thin it at the offending vertices
-    // until no tet is inverted, instead of failing; the thickness stays as asked everywhere else.
+    // Where the shell would fold (too thick for a tight concavity) or run into another sheet of the
+    // mesh (a lid in its rim, a spout near the body), thin it there, tapering, until no tet is inverted
+    // and no two tets without a common vertex intersect, instead of failing; the thickness stays as
+    // asked everywhere else.
     bool fit_thickness = false;
 };
 
@@ -47,8 +49,9 @@ struct ShellStats {
     size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0, unshellable_dropped = 0;
     size_t welded_vertices = 0, tets = 0;
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
-    size_t thinned_vertices = 0;       // with fit_thickness: welded vertices whose thickness was reduced
-    float min_thickness_scale = 1.0f;  // the smallest fraction of the asked thickness kept
+    size_t thinned_vertices = 0;        // with fit_thickness: welded vertices whose thickness was reduced
+    float min_thickness_scale = 1.0f;   // the smallest fraction of the asked thickness kept
+    size_t intersecting_tet_pairs = 0;  // with fit_thickness: pairs left intersecting (sheets that touch)
 };
 
 struct Shell {

@@ -73,6 +73,11 @@ struct OrderCheck {
         int x, y;
     };
     std::vector<Pixel> first_violations;  // up to 16, for reports
+    struct Overlap {
+        int x, y;
+        uint32_t tets[2];  // two tets whose segments overlap there: the shell intersects itself
+    };
+    std::vector<Overlap> first_overlaps;  // up to 16
 };
 OrderCheck check_order(const Shell& shell, const Camera& camera, std::span<const uint32_t> back_to_front);
 

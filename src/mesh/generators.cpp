@@ -165,7 +165,7 @@ TriangleMesh make_icosphere(float radius, int subdivisions) {
 }
 
 std::vector<std::string> mesh_generator_names() {
-    return {"sphere", "icosphere", "plane", "cylinder", "torus", "vase", "crease"};
+    return {"sphere", "icosphere", "plane", "cylinder", "torus", "vase", "crease", "teapot"};
 }
 
 std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
@@ -198,6 +198,10 @@ std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
                 {"depth", "0.35", "depth of the V groove at mid-height, as a fraction of the radius"},
                 {"segments", "48", "divisions around y"},
                 {"rings", "16", "divisions along y"}};
+    if (name == "teapot")
+        return {{"height", "1.6", "height along y (the lid's knob to the base)"},
+                {"triangles", "2142", "triangle count to come close to (the paper's teapot: 2142)"},
+                {"clearance", "0.1", "gap left between the body and where the spout and handle start"}};
     return {};
 }
 
@@ -233,6 +237,10 @@ TriangleMesh generate_mesh(const Params& p) {
                                      float(p.get_double("height", 2, 1e-6, big)),
                                      float(p.get_double("depth", 0.35, 0.0, 0.95)),
                                      p.get_int("segments", 48, 3, 4096), p.get_int("rings", 16, 2, 4096));
+    if (n == "teapot")
+        return make_teapot(float(p.get_double("height", 1.6, 1e-6, big)),
+                           p.get_int("triangles", 2142, 100, 4000000),
+                           float(p.get_double("clearance", 0.1, 0.0, big)));
     double major = p.get_double("major", 1, 1e-6, big);
     double minor = p.get_double("minor", 0.35, 1e-6, big);
     if (minor >= major) throw Error(p.spec(), "minor radius must be smaller than the major radius");

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <unordered_map>
 
+#include "clearance.h"
 #include "meso/error.h"
 
 namespace meso {
@@ -205,6 +206,9 @@ void welded_inputs(const Shell& s, const std::vector<glm::vec3>& mesh_positions,
     for (float x : h) check_thickness(x);
 }
 
+constexpr float kMinThicknessScale = 0.01f;  // fit_thickness thins the shell down to 1% at most
+constexpr int kThinningRounds = 60;
+
 void throw_if_folded(size_t bad, const Shell& s, const ShellOptions& o) {
     if (bad == 0) return;
     throw Error("shell", "folded: " + std::to_string(bad) + " of " + std::to_string(s.tets.size()) +
@@ -355,20 +359,41 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
         throw_if_folded(compute_planes_and_maps(s), s, options);
         return;
     }
-    // Thin the shell where it folds: the vertices of inverted tets keep 70% of their thickness per round.
-    s.thickness_scale.assign(s.base_vertex_count, 1.0f);
+    // Thin the shell first where it would run into another part of the mesh (clearance.h), then, round
+    // by round, at the vertices of tets that still fold or intersect another sheet: each keeps 70% of
+    // its thickness per round, never less than kMinThicknessScale, and the result is tapered so that
+    // no thin spot sits next to a thick one (a steep step folds the shell over the thin vertex).
+    std::vector<float> H = clearance_limits(base, welded_normals(base, s.base_triangles), s.base_triangles, h,
+                                            kMinThicknessScale);
     std::vector<uint32_t> bad;
-    std::vector<float> hs(h.size());
+    std::vector<char> flagged(h.size());
+    s.stats.intersecting_tet_pairs = 0;
     for (int round = 0;; ++round) {
-        for (size_t v = 0; v < h.size(); ++v) hs[v] = h[v] * s.thickness_scale[v];
-        place_vertices(s, base, hs);
+        place_vertices(s, base, H);
         bad.clear();
         const size_t folded = compute_planes_and_maps(s, &bad);
-        if (folded == 0) break;
-        if (round == 40) throw_if_folded(folded, s, options);
+        size_t pairs = 0;
+        if (folded == 0) {
+            for (auto [a, b] : intersecting_tets(s)) bad.push_back(a), bad.push_back(b), ++pairs;
+            if (pairs == 0) break;
+        }
+        bool thinner = false;
+        std::fill(flagged.begin(), flagged.end(), 0);
         for (uint32_t t : bad)
-            for (uint32_t v : s.tets[t]) s.thickness_scale[v % s.base_vertex_count] *= 0.7f;
+            for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 1;
+        for (size_t v = 0; v < h.size(); ++v) {
+            const float k = std::max(kMinThicknessScale * h[v], 0.7f * H[v]);
+            if (flagged[v] && k < H[v]) H[v] = k, thinner = true;
+        }
+        if (!thinner || round == kThinningRounds) {
+            throw_if_folded(folded, s, options);
+            s.stats.intersecting_tet_pairs = pairs;  // sheets that touch: no thickness separates them
+            break;
+        }
+        taper_thickness(base, s.base_triangles, H);
     }
+    s.thickness_scale.resize(h.size());
+    for (size_t v = 0; v < h.size(); ++v) s.thickness_scale[v] = std::min(1.0f, H[v] / h[v]);
     s.stats.thinned_vertices = 0;
     s.stats.min_thickness_scale = 1.0f;
     for (float k : s.thickness_scale) {

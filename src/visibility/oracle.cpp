@@ -48,12 +48,13 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
     });
     struct Hit {
         double t_in, t_out;
-        uint32_t pos;
+        uint32_t pos, tet;
     };
     struct Local {
         std::vector<std::vector<Hit>> hits;  // per pixel of the tile
         size_t covered = 0, violating = 0, overlap = 0, segments = 0;
         std::vector<OrderCheck::Pixel> first;
+        std::vector<OrderCheck::Overlap> first_overlaps;
     };
     tbb::enumerable_thread_specific<Local> locals;
     const glm::dvec3 eye(cam.eye);
@@ -66,7 +67,8 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
             double t_in, t_out;
             exact_tet_segment(s.planes[t], eye, glm::dvec3(cam.ray_dir(x, y)), t_in, t_out);
             // Segments of no length (a ray along an edge) draw nothing and have no order.
-            if (t_out - t_in > 1e-6 * std::max(1.0, t_out)) L.hits[i].push_back({t_in, t_out, position[t]});
+            if (t_out - t_in > 1e-6 * std::max(1.0, t_out))
+                L.hits[i].push_back({t_in, t_out, position[t], t});
         });
         const int tw = tr.x1 - tr.x0 + 1;
         for (int y = tr.y0; y <= tr.y1; ++y)
@@ -78,7 +80,11 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
                 std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) { return a.t_in < b.t_in; });
                 bool overlap = false, wrong = false;
                 for (size_t i = 0; i + 1 < h.size(); ++i) {
-                    if (h[i + 1].t_in < h[i].t_out - 1e-5 * std::max(1.0, h[i].t_out)) overlap = true;
+                    if (!overlap && h[i + 1].t_in < h[i].t_out - 1e-5 * std::max(1.0, h[i].t_out)) {
+                        overlap = true;
+                        if (L.first_overlaps.size() < 16)
+                            L.first_overlaps.push_back({x, y, {h[i].tet, h[i + 1].tet}});
+                    }
                     if (h[i + 1].pos >= h[i].pos) wrong = true;  // the one in front must be drawn later
                 }
                 if (overlap)
@@ -94,10 +100,13 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
         c.covered_pixels += L.covered, c.violating_pixels += L.violating, c.overlap_pixels += L.overlap;
         c.segments += L.segments;
         c.first_violations.insert(c.first_violations.end(), L.first.begin(), L.first.end());
+        c.first_overlaps.insert(c.first_overlaps.end(), L.first_overlaps.begin(), L.first_overlaps.end());
     }
-    std::sort(c.first_violations.begin(), c.first_violations.end(),
-              [](auto& a, auto& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; });
+    const auto scan_order = [](auto& a, auto& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
+    std::sort(c.first_violations.begin(), c.first_violations.end(), scan_order);
     if (c.first_violations.size() > 16) c.first_violations.resize(16);
+    std::sort(c.first_overlaps.begin(), c.first_overlaps.end(), scan_order);
+    if (c.first_overlaps.size() > 16) c.first_overlaps.resize(16);
     return c;
 }
 

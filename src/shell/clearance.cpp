@@ -1,0 +1,242 @@
+// Shell clearance: offset rays against a bounding volume hierarchy of the base triangles.
+#include "clearance.h"
+
+#include "meso/shell.h"
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <utility>
+
+namespace meso {
+
+namespace {
+
+using glm::dvec3;
+
+struct Box {
+    dvec3 lo{std::numeric_limits<double>::max()}, hi{-std::numeric_limits<double>::max()};
+    void add(const dvec3& p) { lo = glm::min(lo, p), hi = glm::max(hi, p); }
+    void add(const Box& b) { lo = glm::min(lo, b.lo), hi = glm::max(hi, b.hi); }
+};
+
+// Median-split hierarchy, four triangles or fewer per leaf.
+struct Bvh {
+    struct Node {
+        Box box;
+        uint32_t first, count;  // leaf: its triangles in `order`; inner: children at first, first + 1
+    };
+    std::vector<Node> nodes;
+    std::vector<uint32_t> order;
+
+    Bvh(const std::vector<Box>& boxes) {
+        order.resize(boxes.size());
+        for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+        nodes.reserve(2 * boxes.size() + 1);
+        nodes.push_back({});
+        build(0, 0, uint32_t(order.size()), boxes);
+    }
+
+    void build(uint32_t node, uint32_t first, uint32_t count, const std::vector<Box>& boxes) {
+        Box box, centres;
+        for (uint32_t i = first; i < first + count; ++i) {
+            box.add(boxes[order[i]]);
+            centres.add(0.5 * (boxes[order[i]].lo + boxes[order[i]].hi));
+        }
+        nodes[node].box = box;
+        if (count <= 4) {
+            nodes[node].first = first, nodes[node].count = count;
+            return;
+        }
+        const dvec3 extent = centres.hi - centres.lo;
+        const int axis = extent.x >= extent.y && extent.x >= extent.z ? 0 : extent.y >= extent.z ? 1 : 2;
+        const uint32_t mid = first + count / 2;
+        std::nth_element(order.begin() + first, order.begin() + mid, order.begin() + first + count,
+                         [&](uint32_t a, uint32_t b) {
+                             return boxes[a].lo[axis] + boxes[a].hi[axis] <
+                                    boxes[b].lo[axis] + boxes[b].hi[axis];
+                         });
+        const uint32_t children = uint32_t(nodes.size());
+        nodes.push_back({});
+        nodes.push_back({});
+        nodes[node].first = children, nodes[node].count = 0;
+        build(children, first, mid - first, boxes);
+        build(children + 1, mid, first + count - mid, boxes);
+    }
+};
+
+bool segment_hits_box(const Box& b, const dvec3& o, const dvec3& inv_dir, double t_max) {
+    double t0 = 0.0, t1 = t_max;
+    for (int a = 0; a < 3; ++a) {
+        double n = (b.lo[a] - o[a]) * inv_dir[a], f = (b.hi[a] - o[a]) * inv_dir[a];
+        if (n > f) std::swap(n, f);
+        t0 = std::max(t0, n), t1 = std::min(t1, f);
+        if (t0 > t1) return false;
+    }
+    return true;
+}
+
+// Möller-Trumbore; the distance along the ray, or infinity.
+double ray_triangle(const dvec3& o, const dvec3& d, const dvec3& a, const dvec3& b, const dvec3& c) {
+    const dvec3 e1 = b - a, e2 = c - a, p = glm::cross(d, e2);
+    const double det = glm::dot(e1, p);
+    if (std::abs(det) < 1e-300) return std::numeric_limits<double>::infinity();
+    const double inv = 1.0 / det;
+    const dvec3 s = o - a;
+    const double u = glm::dot(s, p) * inv;
+    if (u < 0.0 || u > 1.0) return std::numeric_limits<double>::infinity();
+    const dvec3 q = glm::cross(s, e1);
+    const double v = glm::dot(d, q) * inv;
+    if (v < 0.0 || u + v > 1.0) return std::numeric_limits<double>::infinity();
+    const double t = glm::dot(e2, q) * inv;
+    return t > 0.0 ? t : std::numeric_limits<double>::infinity();
+}
+
+bool boxes_overlap(const Box& a, const Box& b) {
+    return a.lo.x <= b.hi.x && b.lo.x <= a.hi.x && a.lo.y <= b.hi.y && b.lo.y <= a.hi.y && a.lo.z <= b.hi.z &&
+           b.lo.z <= a.hi.z;
+}
+
+// Separating axis test for two tetrahedra; touching (within `eps` along an axis) counts as apart.
+bool tets_intersect(const dvec3 (&a)[4], const dvec3 (&b)[4], double eps) {
+    auto separated = [&](const dvec3& axis) {
+        const double len = glm::length(axis);
+        if (!(len > 1e-300)) return false;
+        double a0 = std::numeric_limits<double>::max(), a1 = -a0, b0 = a0, b1 = -a0;
+        for (int i = 0; i < 4; ++i) {
+            const double pa = glm::dot(a[i], axis), pb = glm::dot(b[i], axis);
+            a0 = std::min(a0, pa), a1 = std::max(a1, pa), b0 = std::min(b0, pb), b1 = std::max(b1, pb);
+        }
+        return a1 <= b0 + eps * len || b1 <= a0 + eps * len;
+    };
+    static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}};
+    static constexpr int kEdge[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+    for (const auto* t : {&a, &b})
+        for (const auto& f : kFace)
+            if (separated(glm::cross((*t)[f[1]] - (*t)[f[0]], (*t)[f[2]] - (*t)[f[0]]))) return false;
+    for (const auto& e : kEdge)
+        for (const auto& g : kEdge)
+            if (separated(glm::cross(a[e[1]] - a[e[0]], b[g[1]] - b[g[0]]))) return false;
+    return true;
+}
+
+}  // namespace
+
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s) {
+    const size_t n = s.tets.size();
+    std::vector<Box> boxes(n);
+    double size = 0.0;
+    for (size_t t = 0; t < n; ++t) {
+        for (int c = 0; c < 4; ++c) boxes[t].add(dvec3(s.vertex(uint32_t(t), c)));
+        size = std::max(size, glm::length(boxes[t].hi - boxes[t].lo));
+    }
+    std::vector<std::pair<uint32_t, uint32_t>> pairs;
+    if (n == 0) return pairs;
+    const Bvh bvh(boxes);
+    const uint32_t N = s.base_vertex_count;
+    std::vector<uint32_t> stack;
+    for (uint32_t a = 0; a < n; ++a) {
+        dvec3 pa[4];
+        for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c);
+        stack.assign(1, 0);
+        while (!stack.empty()) {
+            const Bvh::Node& node = bvh.nodes[stack.back()];
+            stack.pop_back();
+            if (!boxes_overlap(node.box, boxes[a])) continue;
+            if (node.count == 0) {
+                stack.push_back(node.first), stack.push_back(node.first + 1);
+                continue;
+            }
+            for (uint32_t k = node.first; k < node.first + node.count; ++k) {
+                const uint32_t b = bvh.order[k];
+                if (b <= a || !boxes_overlap(boxes[a], boxes[b])) continue;
+                bool shared = false;  // neighbours touch along faces and edges; their folds are found apart
+                for (uint32_t va : s.tets[a])
+                    for (uint32_t vb : s.tets[b]) shared |= va % N == vb % N;
+                if (shared) continue;
+                dvec3 pb[4];
+                for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
+                if (tets_intersect(pa, pb, 1e-7 * size)) pairs.push_back({a, b});
+            }
+        }
+    }
+    std::sort(pairs.begin(), pairs.end());
+    return pairs;
+}
+
+void taper_thickness(const std::vector<glm::vec3>& positions,
+                     const std::vector<std::array<uint32_t, 3>>& triangles, std::vector<float>& thickness) {
+    // Dijkstra from every vertex at once: the result is the largest function below `thickness` with
+    // slope at most kSlope along edges.
+    constexpr double kSlope = 0.5;
+    const size_t n = positions.size();
+    std::vector<std::vector<uint32_t>> around(n);
+    for (const auto& t : triangles)
+        for (int e = 0; e < 3; ++e)
+            around[t[e]].push_back(t[(e + 1) % 3]), around[t[(e + 1) % 3]].push_back(t[e]);
+    using Item = std::pair<double, uint32_t>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+    std::vector<double> limit(thickness.begin(), thickness.end());
+    for (uint32_t v = 0; v < n; ++v) queue.push({limit[v], v});
+    while (!queue.empty()) {
+        const auto [value, v] = queue.top();
+        queue.pop();
+        if (value > limit[v]) continue;
+        for (uint32_t u : around[v]) {
+            const double reach = value + kSlope * glm::length(dvec3(positions[u]) - dvec3(positions[v]));
+            if (reach < limit[u]) limit[u] = reach, queue.push({reach, u});
+        }
+    }
+    for (size_t v = 0; v < n; ++v) thickness[v] = float(std::min(double(thickness[v]), limit[v]));
+}
+
+std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
+                                    const std::vector<glm::vec3>& directions,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles,
+                                    const std::vector<float>& wanted, float floor) {
+    const size_t n = positions.size();
+    std::vector<Box> boxes(triangles.size());
+    for (size_t t = 0; t < triangles.size(); ++t)
+        for (uint32_t v : triangles[t]) boxes[t].add(dvec3(positions[v]));
+    const Bvh bvh(boxes);
+
+    constexpr double kShareFacing = 0.45, kShareAway = 0.9;
+    std::vector<double> limit(n);
+    std::vector<uint32_t> stack;
+    for (size_t v = 0; v < n; ++v) {
+        limit[v] = wanted[v];
+        const dvec3 o(positions[v]), d(directions[v]);
+        if (!(glm::dot(d, d) > 0.0) || triangles.empty()) continue;
+        const double reach = wanted[v] / kShareFacing;
+        const dvec3 inv(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        stack.assign(1, 0);
+        while (!stack.empty()) {
+            const Bvh::Node& node = bvh.nodes[stack.back()];
+            stack.pop_back();
+            if (!segment_hits_box(node.box, o, inv, reach)) continue;
+            if (node.count == 0) {
+                stack.push_back(node.first), stack.push_back(node.first + 1);
+                continue;
+            }
+            for (uint32_t k = node.first; k < node.first + node.count; ++k) {
+                const auto& tri = triangles[bvh.order[k]];
+                if (tri[0] == v || tri[1] == v || tri[2] == v) continue;  // v's own triangles
+                const dvec3 a(positions[tri[0]]), b(positions[tri[1]]), c(positions[tri[2]]);
+                const double t = ray_triangle(o, d, a, b, c);
+                if (!(t < reach)) continue;
+                const bool facing = glm::dot(glm::cross(b - a, c - a), d) < 0.0;
+                limit[v] = std::min(limit[v], (facing ? kShareFacing : kShareAway) * t);
+            }
+        }
+    }
+
+    std::vector<float> out(n);
+    for (size_t v = 0; v < n; ++v) out[v] = float(std::max(limit[v], double(floor) * wanted[v]));
+    taper_thickness(positions, triangles, out);
+    return out;
+}
+
+}  // namespace meso

@@ -1,0 +1,34 @@
+// How thick the shell may grow at each vertex before it runs into another part of the mesh.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <glm/vec3.hpp>
+#include <utility>
+#include <vector>
+
+namespace meso {
+
+struct Shell;
+
+// For each vertex v (positions and unit offset directions of the welded base mesh), the largest
+// thickness, at most wanted[v], whose offset stays clear of the other sheets of the mesh: the offset
+// ray from v meets a triangle not around v at distance t; if that triangle faces back (its own shell
+// grows towards this one) the two shells share the gap, 0.45 t each, else this one may take 0.9 t.
+// The limits are then made to vary slowly (by at most half the distance between neighbours), so the
+// shell's outer surface tapers instead of stepping. Lids over rims, a spout near a body, a sheet
+// folding back over itself: each is found here, without any tet being built. Never below
+// floor * wanted[v].
+std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
+                                    const std::vector<glm::vec3>& directions,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles,
+                                    const std::vector<float>& wanted, float floor);
+
+// Lowers thickness[v] to at most thickness[u] + 0.5 |u - v| along every edge (u, v) of the triangles.
+void taper_thickness(const std::vector<glm::vec3>& positions,
+                     const std::vector<std::array<uint32_t, 3>>& triangles, std::vector<float>& thickness);
+
+// Pairs of tets (a < b) that share no base vertex and whose interiors intersect (separating axis test
+// over face normals and edge pairs): where two sheets of a shell run into each other.
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& shell);
+
+}  // namespace meso
