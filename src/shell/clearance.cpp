@@ -1,6 +1,9 @@
 // Shell clearance: offset rays against a bounding volume hierarchy of the base triangles.
 #include "clearance.h"
 
+#include <tbb/enumerable_thread_specific.h>
+
+#include "core/parallel.h"
 #include "meso/shell.h"
 
 #include <glm/geometric.hpp>
@@ -125,44 +128,69 @@ bool tets_intersect(const dvec3 (&a)[4], const dvec3 (&b)[4], double eps) {
 
 }  // namespace
 
-std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s) {
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
+                                                             const std::vector<char>* changed) {
     const size_t n = s.tets.size();
+    const uint32_t N = s.base_vertex_count;
     std::vector<Box> boxes(n);
     double size = 0.0;
+    std::vector<char> moved(n, 1);  // tets with a vertex in `changed`
     for (size_t t = 0; t < n; ++t) {
         for (int c = 0; c < 4; ++c) boxes[t].add(dvec3(s.vertex(uint32_t(t), c)));
         size = std::max(size, glm::length(boxes[t].hi - boxes[t].lo));
+        if (changed) {
+            moved[t] = 0;
+            for (uint32_t v : s.tets[t]) moved[t] |= (*changed)[v % N];
+        }
     }
     std::vector<std::pair<uint32_t, uint32_t>> pairs;
     if (n == 0) return pairs;
     const Bvh bvh(boxes);
-    const uint32_t N = s.base_vertex_count;
-    std::vector<uint32_t> stack;
-    for (uint32_t a = 0; a < n; ++a) {
-        dvec3 pa[4];
-        for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c);
-        stack.assign(1, 0);
-        while (!stack.empty()) {
-            const Bvh::Node& node = bvh.nodes[stack.back()];
-            stack.pop_back();
-            if (!boxes_overlap(node.box, boxes[a])) continue;
-            if (node.count == 0) {
-                stack.push_back(node.first), stack.push_back(node.first + 1);
-                continue;
-            }
-            for (uint32_t k = node.first; k < node.first + node.count; ++k) {
-                const uint32_t b = bvh.order[k];
-                if (b <= a || !boxes_overlap(boxes[a], boxes[b])) continue;
-                bool shared = false;  // neighbours touch along faces and edges; their folds are found apart
-                for (uint32_t va : s.tets[a])
-                    for (uint32_t vb : s.tets[b]) shared |= va % N == vb % N;
-                if (shared) continue;
-                dvec3 pb[4];
-                for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
-                if (tets_intersect(pa, pb, 1e-7 * size)) pairs.push_back({a, b});
-            }
+    // Cheap rejection first: all of b outside one face plane of a (or a of b).
+    auto outside_a_face = [&](uint32_t a, uint32_t b, double eps) {
+        for (const Plane& p : s.planes[a]) {
+            bool all = true;
+            for (uint32_t v : s.tets[b]) all &= double(glm::dot(p.n, s.vertices[v])) - double(p.d) >= -eps;
+            if (all) return true;
         }
-    }
+        return false;
+    };
+    tbb::enumerable_thread_specific<std::vector<std::pair<uint32_t, uint32_t>>> found;
+    parallel_for(
+        n,
+        [&](size_t index) {
+            const uint32_t a = uint32_t(index);
+            if (!moved[a]) return;
+            auto& out = found.local();
+            dvec3 pa[4];
+            for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c);
+            std::vector<uint32_t> stack(1, 0);
+            while (!stack.empty()) {
+                const Bvh::Node& node = bvh.nodes[stack.back()];
+                stack.pop_back();
+                if (!boxes_overlap(node.box, boxes[a])) continue;
+                if (node.count == 0) {
+                    stack.push_back(node.first), stack.push_back(node.first + 1);
+                    continue;
+                }
+                for (uint32_t k = node.first; k < node.first + node.count; ++k) {
+                    const uint32_t b = bvh.order[k];
+                    // Each pair once: from its smaller tet, or from the one that moved.
+                    if (b == a || (moved[b] && b < a) || !boxes_overlap(boxes[a], boxes[b])) continue;
+                    bool shared =
+                        false;  // neighbours touch along faces and edges; their folds are found apart
+                    for (uint32_t va : s.tets[a])
+                        for (uint32_t vb : s.tets[b]) shared |= va % N == vb % N;
+                    if (shared || outside_a_face(a, b, 1e-7 * size) || outside_a_face(b, a, 1e-7 * size))
+                        continue;
+                    dvec3 pb[4];
+                    for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
+                    if (tets_intersect(pa, pb, 1e-7 * size)) out.push_back({std::min(a, b), std::max(a, b)});
+                }
+            }
+        },
+        64);
+    for (auto& f : found) pairs.insert(pairs.end(), f.begin(), f.end());
     std::sort(pairs.begin(), pairs.end());
     return pairs;
 }

@@ -28,7 +28,9 @@ void taper_thickness(const std::vector<glm::vec3>& positions,
                      const std::vector<std::array<uint32_t, 3>>& triangles, std::vector<float>& thickness);
 
 // Pairs of tets (a < b) that share no base vertex and whose interiors intersect (separating axis test
-// over face normals and edge pairs): where two sheets of a shell run into each other.
-std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& shell);
+// over face normals and edge pairs): where two sheets of a shell run into each other. With `changed`
+// (per base vertex), only pairs with a tet on a changed vertex: the others are as they were.
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& shell,
+                                                             const std::vector<char>* changed = nullptr);
 
 }  // namespace meso

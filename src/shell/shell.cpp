@@ -366,7 +366,9 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     std::vector<float> H = clearance_limits(base, welded_normals(base, s.base_triangles), s.base_triangles, h,
                                             kMinThicknessScale);
     std::vector<uint32_t> bad;
-    std::vector<char> flagged(h.size());
+    std::vector<char> flagged(h.size()), changed(h.size());
+    std::vector<float> before;
+    bool checked = false;  // for intersections, once in full
     s.stats.intersecting_tet_pairs = 0;
     for (int round = 0;; ++round) {
         place_vertices(s, base, H);
@@ -374,13 +376,19 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
         const size_t folded = compute_planes_and_maps(s, &bad);
         size_t pairs = 0;
         if (folded == 0) {
-            for (auto [a, b] : intersecting_tets(s)) bad.push_back(a), bad.push_back(b), ++pairs;
+            // After the first check, only tets on vertices that moved since the last one can newly
+            // intersect, and every pair left from it involves one (it was thinned).
+            for (auto [a, b] : intersecting_tets(s, checked ? &changed : nullptr))
+                bad.push_back(a), bad.push_back(b), ++pairs;
+            checked = true;
             if (pairs == 0) break;
+            std::fill(changed.begin(), changed.end(), 0);  // changes since this check
         }
         bool thinner = false;
         std::fill(flagged.begin(), flagged.end(), 0);
         for (uint32_t t : bad)
             for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 1;
+        before = H;
         for (size_t v = 0; v < h.size(); ++v) {
             const float k = std::max(kMinThicknessScale * h[v], 0.7f * H[v]);
             if (flagged[v] && k < H[v]) H[v] = k, thinner = true;
@@ -391,6 +399,7 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
             break;
         }
         taper_thickness(base, s.base_triangles, H);
+        for (size_t v = 0; v < h.size(); ++v) changed[v] |= H[v] != before[v];
     }
     s.thickness_scale.resize(h.size());
     for (size_t v = 0; v < h.size(); ++v) s.thickness_scale[v] = std::min(1.0f, H[v] / h[v]);
