@@ -250,6 +250,22 @@ TEST(Shell, FitThicknessKeepsSheetsThatFaceEachOtherApart) {
     EXPECT_LT(lower_top, upper_bottom);
     expect_sound(s);
 
+    // An update with the same mesh keeps the fit bit for bit; a moved mesh is fitted anew.
+    const TriangleMesh plates = two_plates(true);
+    Shell again = s;
+    update_shell_geometry(again, plates.positions, o);
+    EXPECT_EQ(again.vertices, s.vertices);
+    std::vector<glm::vec3> closer = plates.positions;
+    for (auto& p : closer)
+        if (p.y > 0.05f) p.y -= 0.04f;  // 0.06 apart
+    update_shell_geometry(again, closer, o);
+    float closer_top = 0.0f;
+    for (uint32_t v = 0; v < again.base_vertex_count; ++v)
+        if (again.vertices[v].y < 0.03f)
+            closer_top = std::max(closer_top, again.vertices[v + again.base_vertex_count].y);
+    EXPECT_LT(closer_top, 0.031f);
+    EXPECT_EQ(again.stats.intersecting_tet_pairs, 0u);
+
     // Without fitting, the two shells overlap (and nothing fails: the overlap is the caller's call).
     o.fit_thickness = false;
     const Shell raw = build_shell(two_plates(true), o);

@@ -74,6 +74,10 @@ struct Shell {
     std::vector<TexMap> maps;
     std::vector<float>
         thickness_scale;  // per welded vertex, with fit_thickness: fraction of the thickness kept
+    // With fit_thickness: the base positions and thickness the scale was fitted to, and the heights it
+    // gave; an update with the same two reuses the heights.
+    std::vector<glm::vec3> fitted_base;
+    std::vector<float> fitted_thickness, fitted_heights;
 
     size_t tet_count() const { return tets.size(); }
     glm::vec3 vertex(uint32_t tet, int corner) const { return vertices[tets[tet][corner]]; }

@@ -363,6 +363,13 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     // by round, at the vertices of tets that still fold or intersect another sheet: each keeps 70% of
     // its thickness per round, never less than kMinThicknessScale, and the result is tapered so that
     // no thin spot sits next to a thick one (a steep step folds the shell over the thin vertex).
+    // The fit depends only on the base positions and the thickness asked: an update that changes
+    // neither (a static mesh re-rendered) keeps the last fit.
+    if (!s.thickness_scale.empty() && s.fitted_base == base && s.fitted_thickness == h) {
+        place_vertices(s, base, s.fitted_heights);
+        compute_planes_and_maps(s);
+        return;
+    }
     std::vector<float> H = clearance_limits(base, welded_normals(base, s.base_triangles), s.base_triangles, h,
                                             kMinThicknessScale);
     std::vector<uint32_t> bad;
@@ -403,6 +410,9 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     }
     s.thickness_scale.resize(h.size());
     for (size_t v = 0; v < h.size(); ++v) s.thickness_scale[v] = std::min(1.0f, H[v] / h[v]);
+    s.fitted_base = base;
+    s.fitted_thickness = h;
+    s.fitted_heights = H;
     s.stats.thinned_vertices = 0;
     s.stats.min_thickness_scale = 1.0f;
     for (float k : s.thickness_scale) {
