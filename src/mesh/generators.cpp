@@ -201,7 +201,9 @@ std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
     if (name == "teapot")
         return {{"height", "1.6", "height along y (the lid's knob to the base)"},
                 {"triangles", "2142", "triangle count to come close to (the paper's teapot: 2142)"},
-                {"clearance", "0.1", "gap left between the body and where the spout and handle start"}};
+                {"clearance", "0.15",
+                 "gap left between the body and where the spout and handle start (keep it above the shell "
+                 "thickness)"}};
     return {};
 }
 
@@ -240,7 +242,7 @@ TriangleMesh generate_mesh(const Params& p) {
     if (n == "teapot")
         return make_teapot(float(p.get_double("height", 1.6, 1e-6, big)),
                            p.get_int("triangles", 2142, 100, 4000000),
-                           float(p.get_double("clearance", 0.1, 0.0, big)));
+                           float(p.get_double("clearance", 0.15, 0.0, big)));
     double major = p.get_double("major", 1, 1e-6, big);
     double minor = p.get_double("minor", 0.35, 1e-6, big);
     if (minor >= major) throw Error(p.spec(), "minor radius must be smaller than the major radius");
