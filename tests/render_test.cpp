@@ -264,6 +264,35 @@ TEST(Reference, CpuRendererConvergesToTheReferenceAsSamplesGrow) {
     }
 }
 
+TEST(Reference, ADensityFloorBringsLargeTetsToTheReference) {
+    // Table 1's plane: 32 triangles under a tree texture, seen obliquely, so a ray crosses tens of voxels
+    // in one tet and a fixed N steps over leaves; a floor of one sample per voxel does not.
+    ShellOptions o;
+    o.thickness = 0.3f;
+    o.tiling = {2, 2};
+    const Shell shell = build_shell(make_plane(2.0f, 4), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    const Volume volume = make_texture("trees:res=64:depth=16:count=4", ctx);
+    const Camera camera = Camera::look_at({1.5f, 0.9f, 1.9f}, {0, 0.05f, 0}, {0, 1, 0}, 40.0f, 96, 96);
+    RenderSettings st;
+    st.unit_length = o.thickness / 16;
+    st.lights = {Light{}};
+    st.samples = 6;
+    VisibilitySorter sorter;
+    const auto order = sorter.sort(shell, camera, SortMethod::Sxmpvo).back_to_front;
+    Framebuffer ref, fixed, floored;
+    make_reference_renderer(8.0f)->render({shell, volume, camera, {}, st}, ref);
+    const RenderStats a = make_cpu_renderer()->render({shell, volume, camera, order, st}, fixed);
+    st.min_samples_per_voxel = 1.0f;
+    const RenderStats b = make_cpu_renderer()->render({shell, volume, camera, order, st}, floored);
+    const double p_fixed = psnr(fixed, ref), p_floor = psnr(floored, ref);
+    std::printf("psnr N=6 %.1f, N=6 with >= 1 sample per voxel %.1f (%.1fx the samples)\n", p_fixed, p_floor,
+                double(b.samples) / double(a.samples));
+    EXPECT_GT(b.samples, a.samples);
+    EXPECT_GT(p_floor, p_fixed + 3.0);
+}
+
 TEST(Reference, AWrongVisibilityOrderShowsAgainstTheReference) {
     FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
     const Framebuffer ref = scene.reference();

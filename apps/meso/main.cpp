@@ -208,6 +208,9 @@ RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
     RenderSettings s;
     if (r.samples < 1 || r.samples > 4096) throw Error("--samples", "must be in [1, 4096]");
     s.samples = r.samples;
+    if (!(r.min_samples_per_voxel >= 0.0f && r.min_samples_per_voxel <= 64.0f))
+        throw Error("--min-samples-per-voxel", "must be in [0, 64]");
+    s.min_samples_per_voxel = r.min_samples_per_voxel;
     s.opaque = r.opaque;
     s.unlit = r.unlit;
     s.draw_base = !r.no_base;
@@ -315,6 +318,7 @@ struct BenchOptions {
     int width = 512, height = 512, repeat = 5;
     std::string json;
     bool reference = true;
+    float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
 };
 
 int run_bench(const BenchOptions& bo) {
@@ -331,6 +335,7 @@ int run_bench(const BenchOptions& bo) {
         PaperRow paper;
         apply_scene_file(files[f], so, ro, paper);
         so.width = bo.width, so.height = bo.height;
+        if (bo.min_samples_per_voxel >= 0.0f) ro.min_samples_per_voxel = bo.min_samples_per_voxel;
         if (paper.name.empty()) paper.name = std::filesystem::path(files[f]).stem().string();
         const bool tty = ::isatty(::fileno(stderr));
         if (tty)
@@ -341,6 +346,7 @@ int run_bench(const BenchOptions& bo) {
         auto renderer = make_cpu_renderer();
         Framebuffer fb;
         std::vector<double> shell_ms, sort_ms, render_ms;
+        uint64_t samples_taken = 0;
         for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
             auto t0 = Clock::now();
             update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);  // nothing precomputed
@@ -350,6 +356,7 @@ int run_bench(const BenchOptions& bo) {
             if (k == 0) continue;
             shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms),
                 render_ms.push_back(frame.stats.ms);
+            samples_taken = frame.stats.samples;
         }
         double psnr = NAN;
         if (bo.reference) {
@@ -372,8 +379,11 @@ int run_bench(const BenchOptions& bo) {
         const std::string order_errors =
             std::to_string(oc.violating_pixels) +
             (oc.overlap_pixels ? " (+" + std::to_string(oc.overlap_pixels) + " ov)" : std::string());
-        std::printf("%-20s %9zu %11s %4d %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s\n",
-                    paper.name.c_str(), triangles, tex.c_str(), settings.samples, sh, so_, re, fps, paper.fps,
+        // "15+": at least N per segment, more where a floor on the density asks for them.
+        const std::string n_text =
+            std::to_string(settings.samples) + (settings.min_samples_per_voxel > 0.0f ? "+" : "");
+        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s\n",
+                    paper.name.c_str(), triangles, tex.c_str(), n_text.c_str(), sh, so_, re, fps, paper.fps,
                     paper.fps > 0 ? fps / paper.fps : NAN, psnr, order_errors.c_str());
         std::fflush(stdout);
         rows.push_back({{"scene", paper.name},
@@ -382,6 +392,8 @@ int run_bench(const BenchOptions& bo) {
                         {"paper_triangles", paper.triangles},
                         {"texture", tex},
                         {"samples", settings.samples},
+                        {"min_samples_per_voxel", settings.min_samples_per_voxel},
+                        {"samples_taken", samples_taken},
                         {"shell_ms", sh},
                         {"sort_ms", so_},
                         {"render_ms", re},
@@ -535,6 +547,11 @@ int main(int argc, char** argv) {
     add_scene_options(render, scene);
     add_sort_option(render, ro);
     render->add_option("--samples", ro.samples, "Samples per tet segment (N)")->capture_default_str();
+    render
+        ->add_option("--min-samples-per-voxel", ro.min_samples_per_voxel,
+                     "At least this many samples per voxel crossed, where a tet spans more voxels than N "
+                     "covers (0: N everywhere, as in the paper)")
+        ->capture_default_str();
     render->add_flag("--opaque", ro.opaque, "Opaque texture: z-buffer over the samples, no sort");
     render->add_flag("--unlit", ro.unlit, "Emission-absorption only: colour = albedo, no lighting");
     render->add_option("--background", ro.background, "Background R,G,B,A (A = 0: transparent)")
@@ -576,6 +593,8 @@ int main(int argc, char** argv) {
     bench->add_option("--json", bench_options.json, "Also write the table as JSON");
     bench->add_flag("!--no-reference", bench_options.reference, "Skip the reference render and the PSNR");
     bench->add_option("--threads", scene.threads, "Worker threads (default: all cores)");
+    bench->add_option("--min-samples-per-voxel", bench_options.min_samples_per_voxel,
+                      "Override every scene's floor on the sample density (0: the paper's fixed N)");
 
     std::string gallery_dir;
     int gallery_width = 256, gallery_height = 256, gallery_columns = 4;

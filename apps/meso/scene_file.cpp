@@ -79,10 +79,17 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
                     "line " + std::to_string(line) + ", column " + std::to_string(column) + ": invalid JSON");
     }
     Reader rd{path};
-    rd.keys(j, "",
-            {"name",   "mesh",  "uv",         "texture",    "thickness", "fit_thickness", "unit_length",
-             "tiling", "width", "height",     "camera",     "lights",    "samples",       "sort",
-             "opaque", "unlit", "background", "base_color", "draw_base", "mip_level",     "paper"});
+    rd.keys(j, "", {"name",        "mesh",
+                    "uv",          "texture",
+                    "thickness",   "fit_thickness",
+                    "unit_length", "tiling",
+                    "width",       "height",
+                    "camera",      "lights",
+                    "samples",     "sort",
+                    "opaque",      "unlit",
+                    "background",  "base_color",
+                    "draw_base",   "mip_level",
+                    "paper",       "min_samples_per_voxel"});
     if (j.contains("name")) paper.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
         s.mesh = rd.string(j["mesh"], "/mesh");
@@ -134,6 +141,8 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
         }
     }
     if (j.contains("samples")) r.samples = rd.integer(j["samples"], "/samples");
+    if (j.contains("min_samples_per_voxel"))
+        r.min_samples_per_voxel = float(rd.number(j["min_samples_per_voxel"], "/min_samples_per_voxel"));
     if (j.contains("sort")) r.sort = rd.string(j["sort"], "/sort");
     if (j.contains("opaque")) r.opaque = rd.boolean(j["opaque"], "/opaque");
     if (j.contains("unlit")) r.unlit = rd.boolean(j["unlit"], "/unlit");

@@ -25,7 +25,11 @@ struct Light {
 Light parse_light(const std::string& text);
 
 struct RenderSettings {
-    int samples = 10;           // N samples per tet segment (DESIGN section 6)
+    int samples = 10;  // N samples per tet segment (DESIGN section 6)
+    // Beyond the paper: a floor on the sample density, in samples per voxel of the mip level sampled
+    // along the segment (0: none, N everywhere). A tet that spans many voxels gets more than N samples,
+    // so that thin matter inside large tets is not stepped over.
+    float min_samples_per_voxel = 0.0f;
     bool opaque = false;        // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
     bool unlit = false;         // emission-absorption only: colour = albedo
     std::vector<Light> lights;  // empty: no direct light (callers add a default key light)

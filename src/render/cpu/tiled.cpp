@@ -58,16 +58,21 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir[i], eye = in.camera.eye;
     ++counters.segments;
-    const float ds = (t_out - t_in) / float(N);
     const glm::vec3 ad = ts.A * d;
-    const glm::vec3 step = ds * ad;
-    glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
     const float lod = segment_lod(in, ts, 0.5f * (t_in + t_out));
     const int k0 = int(lod), last = in.volume.level_count() - 1;
     const float frac = lod - float(k0);
     const bool blend = frac > 1.0f / 256.0f && k0 < last;
     const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed, times the density
+        const float voxels =
+            (t_out - t_in) * glm::length(glm::vec3(float(L0.nx), float(L0.ny), float(L0.nz)) * ad);
+        N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
+    }
+    const float ds = (t_out - t_in) / float(N);
+    const glm::vec3 step = ds * ad;
+    glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
     const bool lit = !s.unlit, glow = in.volume.emissive();
     const ShadingFrame frame = lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
@@ -84,10 +89,15 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     auto fetch = [&](float t, glm::vec3* normal) {
         const glm::vec3 q = ts.eye_tex + t * ad;
         const TrilinearCell h0 = trilinear_cell(L0, q);
+        TrilinearCell h1{};
+        if (blend) h1 = trilinear_cell(L1, q);
+        if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) {  // exactly zero
+            if (normal) *normal = glm::vec3(0.0f);
+            return glm::vec4(0.0f);
+        }
         glm::vec4 r = trilinear(L0.rgba, h0);
         if (normal) *normal = trilinear(L0.normals, h0);
         if (blend) {
-            const TrilinearCell h1 = trilinear_cell(L1, q);
             r = glm::mix(r, trilinear(L1.rgba, h1), frac);
             if (normal) *normal = glm::mix(*normal, trilinear(L1.normals, h1), frac);
         }
