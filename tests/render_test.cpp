@@ -12,6 +12,7 @@
 #include "meso/shell.h"
 #include "meso/visibility.h"
 #include "meso/volume.h"
+#include "render/shading.h"
 #include "test_util.h"
 
 using namespace meso;
@@ -411,4 +412,22 @@ TEST(Render, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
     };
     EXPECT_GT(wrong_pixels({}), 0u);                  // the cycle shows without the fallback...
     EXPECT_EQ(wrong_pixels(o.stats.cycle_tets), 0u);  // ...and never with it
+}
+
+TEST(Shading, OpacityCorrectionMatchesThePowerLawOneAndEightAtATime) {
+    // a = 1 - (1 - a_t)^e against std::pow, over alphas from empty to opaque and exponents of thin and
+    // long steps; the 8-lane version (the semi-transparent renderer's) against the scalar one.
+    for (float e : {0.01f, 0.3f, 1.0f, 2.5f, 40.0f}) {
+        float at[8], out[8];
+        for (int k = 0; k <= 1000; k += 8) {
+            for (int j = 0; j < 8; ++j)
+                at[j] = std::min(1.0f, float(k + j) / 1000.0f) * (j == 7 ? 0.0f : 1.0f);
+            shading::corrected_opacity8(at, e, out);
+            for (int j = 0; j < 8; ++j) {
+                const double exact = 1.0 - std::pow(1.0 - double(at[j]), double(e));
+                EXPECT_NEAR(shading::corrected_opacity(at[j], e), exact, 2e-6) << at[j] << " " << e;
+                EXPECT_NEAR(out[j], shading::corrected_opacity(at[j], e), 1e-6) << at[j] << " " << e;
+            }
+        }
+    }
 }

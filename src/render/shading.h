@@ -7,6 +7,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 #include "meso/render.h"
 
@@ -14,7 +17,8 @@ namespace meso::shading {
 
 // log2 and exp2 without libm calls (they were a quarter of the frame): log2 through atanh's series on a
 // mantissa in [sqrt(1/2), sqrt(2)), relative error below 1e-7; exp2 by a degree-6 polynomial on the
-// fraction, relative error below 2e-7.
+// fraction taken in [-1/2, 1/2] (relative error below 2e-7; on [0, 1) it was 1.5e-5, which for thin
+// media is most of a sample's opacity: Shading.OpacityCorrectionMatchesThePowerLaw...).
 inline float fast_log2(float x) {  // x > 0, finite
     uint32_t bits;
     std::memcpy(&bits, &x, 4);
@@ -29,8 +33,8 @@ inline float fast_log2(float x) {  // x > 0, finite
     return float(e) + ln * 1.44269504f;
 }
 inline float fast_exp2(float y) {  // y <= 0
-    if (y < -126.0f) return 0.0f;
-    const float n = std::floor(y), f = y - n;  // f in [0, 1)
+    if (y < -125.0f) return 0.0f;
+    const float n = std::floor(y + 0.5f), f = y - n;  // f in [-1/2, 1/2]: the polynomial is good there
     const float p =
         1.0f +
         f * (0.69314718f +
@@ -49,6 +53,59 @@ inline float corrected_opacity(float a_t, float exponent) {
     if (a_t <= 0.0f) return 0.0f;
     if (a_t >= 1.0f) return 1.0f;
     return 1.0f - fast_exp2(exponent * fast_log2(1.0f - a_t));
+}
+
+#if defined(__AVX2__) && defined(__FMA__)
+#define MESO_SIMD8 1
+// fast_log2 and fast_exp2 on 8 lanes, the same operations lane by lane.
+inline __m256 fast_log2_8(__m256 x) {  // x > 0, finite
+    const __m256 one = _mm256_set1_ps(1.0f);
+    const __m256i bits = _mm256_castps_si256(x);
+    __m256i e = _mm256_sub_epi32(_mm256_and_si256(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(0xff)),
+                                 _mm256_set1_epi32(127));
+    __m256 m = _mm256_castsi256_ps(_mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi32(0x007fffff)),
+                                                   _mm256_set1_epi32(0x3f800000)));
+    const __m256 big = _mm256_cmp_ps(m, _mm256_set1_ps(1.41421356f), _CMP_GT_OQ);
+    m = _mm256_blendv_ps(m, _mm256_mul_ps(m, _mm256_set1_ps(0.5f)), big);
+    e = _mm256_sub_epi32(e, _mm256_castps_si256(big));  // the mask is -1 where m was halved
+    const __m256 sn = _mm256_div_ps(_mm256_sub_ps(m, one), _mm256_add_ps(m, one)), s2 = _mm256_mul_ps(sn, sn);
+    __m256 poly = _mm256_fmadd_ps(s2, _mm256_set1_ps(1.0f / 9.0f), _mm256_set1_ps(1.0f / 7.0f));
+    poly = _mm256_fmadd_ps(s2, poly, _mm256_set1_ps(1.0f / 5.0f));
+    poly = _mm256_fmadd_ps(s2, poly, _mm256_set1_ps(1.0f / 3.0f));
+    poly = _mm256_fmadd_ps(s2, poly, one);
+    const __m256 ln = _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(2.0f), sn), poly);
+    return _mm256_fmadd_ps(ln, _mm256_set1_ps(1.44269504f), _mm256_cvtepi32_ps(e));
+}
+inline __m256 fast_exp2_8(__m256 y) {  // y <= 0
+    const __m256 n = _mm256_round_ps(_mm256_add_ps(y, _mm256_set1_ps(0.5f)),
+                                     _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC),
+                 f = _mm256_sub_ps(y, n);
+    __m256 q = _mm256_fmadd_ps(f, _mm256_set1_ps(0.00015469f), _mm256_set1_ps(0.00133336f));
+    q = _mm256_fmadd_ps(f, q, _mm256_set1_ps(0.00961813f));
+    q = _mm256_fmadd_ps(f, q, _mm256_set1_ps(0.05550411f));
+    q = _mm256_fmadd_ps(f, q, _mm256_set1_ps(0.24022651f));
+    q = _mm256_fmadd_ps(f, q, _mm256_set1_ps(0.69314718f));
+    q = _mm256_fmadd_ps(f, q, _mm256_set1_ps(1.0f));
+    const __m256 r = _mm256_castsi256_ps(
+        _mm256_add_epi32(_mm256_castps_si256(q), _mm256_slli_epi32(_mm256_cvtps_epi32(n), 23)));
+    return _mm256_blendv_ps(r, _mm256_setzero_ps(), _mm256_cmp_ps(y, _mm256_set1_ps(-125.0f), _CMP_LT_OQ));
+}
+#endif
+
+// corrected_opacity for 8 samples at once. A sample's opacity is a chain of some 30 dependent
+// operations (a log2, an exp2); one sample after another, that latency held the semi-transparent
+// renderer back, eight at a time it is throughput.
+inline void corrected_opacity8(const float* a_t, float exponent, float* out) {
+#if defined(MESO_SIMD8)
+    const __m256 x = _mm256_loadu_ps(a_t), one = _mm256_set1_ps(1.0f);
+    const __m256 r = fast_exp2_8(_mm256_mul_ps(_mm256_set1_ps(exponent), fast_log2_8(_mm256_sub_ps(one, x))));
+    __m256 a = _mm256_sub_ps(one, r);
+    a = _mm256_blendv_ps(a, _mm256_setzero_ps(), _mm256_cmp_ps(x, _mm256_setzero_ps(), _CMP_LE_OQ));
+    a = _mm256_blendv_ps(a, one, _mm256_cmp_ps(x, one, _CMP_GE_OQ));
+    _mm256_storeu_ps(out, a);
+#else
+    for (int j = 0; j < 8; ++j) out[j] = corrected_opacity(a_t[j], exponent);
+#endif
 }
 
 // Front-to-back compositing of a premultiplied colour (paper's blend (1 - a_dst, 1)).

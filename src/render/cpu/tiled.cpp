@@ -50,6 +50,88 @@ glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 pr
     return premul * light + a * spec;
 }
 
+#if defined(MESO_SIMD8)
+// shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
+// operations as shade and shading::lighting.
+void shade8(const RenderSettings& s, const ShadingFrame& frame, const glm::vec3* premul, const float* a,
+            const glm::vec3* nt, const float* t, glm::vec3 eye, glm::vec3 dir, glm::vec3* out) {
+    struct V3 {
+        __m256 x, y, z;
+    };
+    auto set = [](glm::vec3 v) { return V3{_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)}; };
+    auto load = [](const glm::vec3* v) {
+        alignas(32) float x[8], y[8], z[8];
+        for (int j = 0; j < 8; ++j) x[j] = v[j].x, y[j] = v[j].y, z[j] = v[j].z;
+        return V3{_mm256_load_ps(x), _mm256_load_ps(y), _mm256_load_ps(z)};
+    };
+    auto dot = [](const V3& p, const V3& q) {
+        return _mm256_fmadd_ps(p.z, q.z, _mm256_fmadd_ps(p.y, q.y, _mm256_mul_ps(p.x, q.x)));
+    };
+    auto madd = [](const V3& acc, __m256 k, const V3& v, __m256 mask) {  // acc + k v where mask
+        return V3{_mm256_add_ps(acc.x, _mm256_and_ps(mask, _mm256_mul_ps(k, v.x))),
+                  _mm256_add_ps(acc.y, _mm256_and_ps(mask, _mm256_mul_ps(k, v.y))),
+                  _mm256_add_ps(acc.z, _mm256_and_ps(mask, _mm256_mul_ps(k, v.z)))};
+    };
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+    // Object-space unit normal (zero where the texture has no orientation).
+    const V3 tn = load(nt), gu = set(frame.gu), gv = set(frame.gv), gw = set(frame.gw);
+    V3 n{_mm256_fmadd_ps(tn.z, gw.x, _mm256_fmadd_ps(tn.y, gv.x, _mm256_mul_ps(tn.x, gu.x))),
+         _mm256_fmadd_ps(tn.z, gw.y, _mm256_fmadd_ps(tn.y, gv.y, _mm256_mul_ps(tn.x, gu.y))),
+         _mm256_fmadd_ps(tn.z, gw.z, _mm256_fmadd_ps(tn.y, gv.z, _mm256_mul_ps(tn.x, gu.z)))};
+    const __m256 l2 = dot(n, n);
+    const __m256 has = _mm256_cmp_ps(l2, _mm256_set1_ps(1e-20f), _CMP_GT_OQ);
+    const __m256 inv_len = _mm256_div_ps(one, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
+    n = {_mm256_and_ps(has, _mm256_mul_ps(n.x, inv_len)), _mm256_and_ps(has, _mm256_mul_ps(n.y, inv_len)),
+         _mm256_and_ps(has, _mm256_mul_ps(n.z, inv_len))};
+    const __m256 oriented = _mm256_cmp_ps(dot(n, n), zero, _CMP_GT_OQ);
+    const V3 view = set(-dir);
+    V3 diffuse = set(s.ambient), spec{zero, zero, zero};
+    const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    for (const Light& l : s.lights) {
+        V3 to_light = set(l.vector), radiance = set(l.colour);
+        __m256 valid = all;
+        if (l.type == Light::Type::Point) {
+            const __m256 tt = _mm256_loadu_ps(t);
+            const V3 pos{_mm256_fmadd_ps(tt, _mm256_set1_ps(dir.x), _mm256_set1_ps(eye.x)),
+                         _mm256_fmadd_ps(tt, _mm256_set1_ps(dir.y), _mm256_set1_ps(eye.y)),
+                         _mm256_fmadd_ps(tt, _mm256_set1_ps(dir.z), _mm256_set1_ps(eye.z))};
+            to_light = {_mm256_sub_ps(to_light.x, pos.x), _mm256_sub_ps(to_light.y, pos.y),
+                        _mm256_sub_ps(to_light.z, pos.z)};
+            const __m256 d2 = dot(to_light, to_light);
+            valid = _mm256_cmp_ps(d2, zero, _CMP_GT_OQ);
+            const __m256 safe = _mm256_blendv_ps(one, d2, valid),
+                         inv = _mm256_div_ps(one, _mm256_sqrt_ps(safe));
+            to_light = {_mm256_mul_ps(to_light.x, inv), _mm256_mul_ps(to_light.y, inv),
+                        _mm256_mul_ps(to_light.z, inv)};
+            radiance = {_mm256_div_ps(radiance.x, safe), _mm256_div_ps(radiance.y, safe),
+                        _mm256_div_ps(radiance.z, safe)};
+        }
+        // Unoriented samples take the light whole (an isotropic medium).
+        diffuse = madd(diffuse, one, radiance, _mm256_andnot_ps(oriented, valid));
+        const __m256 ndl = dot(n, to_light);
+        const __m256 lit =
+            _mm256_and_ps(_mm256_and_ps(oriented, valid), _mm256_cmp_ps(ndl, zero, _CMP_GT_OQ));
+        diffuse = madd(diffuse, ndl, radiance, lit);
+        if (!(s.specular > 0.0f)) continue;
+        const V3 h{_mm256_add_ps(to_light.x, view.x), _mm256_add_ps(to_light.y, view.y),
+                   _mm256_add_ps(to_light.z, view.z)};
+        const __m256 hl = dot(h, h), hl_ok = _mm256_cmp_ps(hl, zero, _CMP_GT_OQ);
+        const __m256 ndh = _mm256_div_ps(dot(n, h), _mm256_sqrt_ps(_mm256_blendv_ps(one, hl, hl_ok)));
+        const __m256 shiny = _mm256_and_ps(_mm256_and_ps(lit, hl_ok), _mm256_cmp_ps(ndh, zero, _CMP_GT_OQ));
+        const __m256 pw = shading::fast_exp2_8(_mm256_mul_ps(
+            _mm256_set1_ps(s.shininess), shading::fast_log2_8(_mm256_blendv_ps(one, ndh, shiny))));
+        spec = madd(spec, _mm256_mul_ps(_mm256_set1_ps(s.specular), pw), radiance, shiny);
+    }
+    const V3 pm = load(premul);
+    const __m256 av = _mm256_loadu_ps(a);
+    alignas(32) float ox[8], oy[8], oz[8];
+    _mm256_store_ps(ox, _mm256_fmadd_ps(av, spec.x, _mm256_mul_ps(pm.x, diffuse.x)));
+    _mm256_store_ps(oy, _mm256_fmadd_ps(av, spec.y, _mm256_mul_ps(pm.y, diffuse.y)));
+    _mm256_store_ps(oz, _mm256_fmadd_ps(av, spec.z, _mm256_mul_ps(pm.z, diffuse.z)));
+    for (int j = 0; j < 8; ++j) out[j] = glm::vec3(ox[j], oy[j], oz[j]);
+}
+#endif
+
 }  // namespace
 
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
@@ -122,6 +204,71 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         sc.colour[i] = shade(s, frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
         sc.alpha[i] = 1.0f;
     };
+    if (!s.opaque && !glow) {
+        // Semi-transparent: fetch a batch of samples, correct their opacities together (the latency of
+        // one sample's log2 and exp2 otherwise dominates), then composite them in order. A batch may
+        // fetch up to 7 samples past an early termination.
+        constexpr int kBatch = 8;
+        float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], tb[kBatch];
+        glm::vec3 col0[kBatch], col1[kBatch], nrm[kBatch];
+        for (int n0 = 0; n0 < N; n0 += kBatch) {
+            const int m = std::min(kBatch, N - n0);
+            bool any = false;
+            for (int j = 0; j < kBatch; ++j) {
+                at0[j] = at1[j] = 0.0f, tb[j] = t_sample;
+                col0[j] = col1[j] = nrm[j] = glm::vec3(0.0f);
+            }
+            for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
+                ++counters.samples;
+                tb[j] = t_sample;
+                const TrilinearCell cell0 = trilinear_cell(L0, p);
+                TrilinearCell cell1{};
+                if (blend) cell1 = trilinear_cell(L1, p);
+                if (!maybe_occupied(L0, cell0) && !(blend && maybe_occupied(L1, cell1))) continue;  // zero
+                const glm::vec4 c = trilinear(L0.rgba, cell0);
+                const glm::vec4 c1 = blend ? trilinear(L1.rgba, cell1) : glm::vec4(0.0f);
+                if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
+                at0[j] = c.w, col0[j] = glm::vec3(c), at1[j] = c1.w, col1[j] = glm::vec3(c1);
+                if (lit) {
+                    nrm[j] = trilinear(L0.normals, cell0);
+                    if (blend) nrm[j] = glm::mix(nrm[j], trilinear(L1.normals, cell1), frac);
+                }
+                any = true;
+            }
+            if (!any) continue;
+            shading::corrected_opacity8(at0, e0, a0);
+            if (blend) shading::corrected_opacity8(at1, e1, a1);
+            float a[kBatch];
+            glm::vec3 premul[kBatch], lit_colour[kBatch];
+            for (int j = 0; j < kBatch; ++j) {
+                a[j] = a0[j], premul[j] = col0[j] * a0[j];
+                if (blend) {
+                    premul[j] = glm::mix(premul[j], col1[j] * a1[j], frac);
+                    a[j] = glm::mix(a0[j], a1[j], frac);
+                }
+            }
+#if defined(MESO_SIMD8)
+            if (lit) shade8(s, frame, premul, a, nrm, tb, eye, d, lit_colour);
+#endif
+            for (int j = 0; j < m; ++j) {
+                if (at0[j] <= 0.0f && at1[j] <= 0.0f) continue;
+                if (a[j] <= 0.0f) continue;
+#if defined(MESO_SIMD8)
+                const glm::vec3 colour = lit ? lit_colour[j] : premul[j];
+#else
+                const glm::vec3 colour =
+                    shade(s, frame, premul[j], a[j], lit ? nrm[j] : glm::vec3(0.0f), eye + tb[j] * d, d);
+#endif
+                acc.add(colour, a[j]);
+                if (acc.alpha > s.termination) {
+                    sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+                    return;
+                }
+            }
+        }
+        sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+        return;
+    }
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
         const TrilinearCell cell0 = trilinear_cell(L0, p);
