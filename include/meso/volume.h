@@ -127,6 +127,24 @@ inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCe
 #endif
 
 // False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
+#if defined(__SSE2__)
+// Normals: three floats a texel, read 16 bytes at a time (the level keeps one spare texel at the end).
+template <>
+inline glm::vec3 trilinear(const std::vector<glm::vec3>& data, const TrilinearCell& c) {
+    const float* p = reinterpret_cast<const float*>(data.data() + c.i000);
+    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + 3 * o); };
+    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
+    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
+    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
+    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
+           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
+    __m128 r = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+    alignas(16) float out[4];
+    _mm_store_ps(out, r);
+    return glm::vec3(out[0], out[1], out[2]);
+}
+#endif
+
 inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     if (l.occupied.empty()) return true;
     const size_t b =

@@ -26,7 +26,8 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what) {
 }
 
 void compute_alpha_normals(VolumeLevel& l) {
-    l.normals.assign(l.voxel_count(), glm::vec3(0.0f));
+    // One spare texel: trilinear reads a normal as 16 bytes, 4 past the last one's end.
+    l.normals.assign(l.voxel_count() + 1, glm::vec3(0.0f));
     auto alpha = [&](int x, int y, int z) { return l.rgba[l.index(x, y, z)].w; };
     for (int z = 0; z < l.nz; ++z)
         for (int y = 0; y < l.ny; ++y)
