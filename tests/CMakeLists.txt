@@ -14,7 +14,8 @@ target_include_directories(meso_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(meso_tests PRIVATE meso::meso meso_app GTest::gtest_main TBB::tbb meso_warnings meso_flags)
 target_compile_definitions(meso_tests PRIVATE
   MESO_EXE="$<TARGET_FILE:meso_cli>"
-  MESO_ASSIMP_MODELS="/usr/share/assimp/models")
+  MESO_ASSIMP_MODELS="/usr/share/assimp/models"
+  MESO_SCENES_DIR="${PROJECT_SOURCE_DIR}/scenes")
 add_dependencies(meso_tests meso_cli)
 include(GoogleTest)
 gtest_discover_tests(meso_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

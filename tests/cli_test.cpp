@@ -136,6 +136,18 @@ TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
                             "Plane (trees)", "Tube (rocks)"})
         EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
     EXPECT_NE(slurp(dir / "b.json").find("\"paper_fps\": 30"), std::string::npos);
+
+    // With a density floor the N column says "at least": 15+, and more samples are taken.
+    const std::string plane = std::string(MESO_SCENES_DIR) + "/table1-plane-trees.json";
+    r = run_meso("bench --scenes " + plane + " --width 48 --height 48 --repeat 1 --no-reference " +
+                 "--min-samples-per-voxel 1 --json " + (dir / "f.json"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find(" 15+ "), std::string::npos) << r.out;
+    EXPECT_NE(slurp(dir / "f.json").find("\"min_samples_per_voxel\": 1"), std::string::npos);
+    r = run_meso("bench --scenes " + plane + " --no-reference --min-samples-per-voxel 100");
+    EXPECT_NE(r.code, 0);
+    EXPECT_LT(r.code, 128);
+    EXPECT_NE(r.out.find("meso: --min-samples-per-voxel: must be in [0, 64]"), std::string::npos) << r.out;
 }
 
 TEST(Cli, GalleryRendersEverySceneAndAContactSheet) {
