@@ -32,6 +32,9 @@ struct VolumeLevel {
     // empty brick samples exactly zero (see maybe_occupied).
     std::vector<uint8_t> occupied;
     int bx = 0, by = 0, bz = 0;
+    // Alpha in 8 bits, one byte a voxel (build_mip_pyramid fills it): what opaque mode searches for its
+    // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
+    std::vector<uint8_t> alpha8;
 
     size_t index(int x, int y, int z) const {
         return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
@@ -151,6 +154,17 @@ inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
         (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
         size_t(c.ix >> kBrickShift);
     return l.occupied[b] != 0;
+}
+
+// Trilinear alpha from alpha8 (0..1).
+inline float trilinear_alpha8(const VolumeLevel& l, const TrilinearCell& c) {
+    const uint8_t* p = l.alpha8.data() + c.i000;
+    auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
+    const float c00 = lerp(float(p[0]), float(p[c.dx1]), c.tx),
+                c10 = lerp(float(p[c.dy]), float(p[c.dy + c.dx1]), c.tx);
+    const float c01 = lerp(float(p[c.dz]), float(p[c.dz + c.dx1]), c.tx),
+                c11 = lerp(float(p[c.dz + c.dy]), float(p[c.dz + c.dy + c.dx1]), c.tx);
+    return lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz) * (1.0f / 255.0f);
 }
 
 inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) {

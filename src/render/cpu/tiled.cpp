@@ -185,11 +185,29 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         }
         return r;
     };
+    // Opaque mode searches alpha8 (the surface's colour and normal come from the full texels).
+    const bool alpha8 = !L0.alpha8.empty() && !L1.alpha8.empty();
+    auto alpha_at = [&](const TrilinearCell& h0, const TrilinearCell& h1) {
+        if (!alpha8) {
+            float a = trilinear(L0.rgba, h0).w;
+            return blend ? glm::mix(a, trilinear(L1.rgba, h1).w, frac) : a;
+        }
+        float a = trilinear_alpha8(L0, h0);
+        return blend ? glm::mix(a, trilinear_alpha8(L1, h1), frac) : a;
+    };
+    auto fetch_alpha = [&](float t) {
+        const glm::vec3 q = ts.eye_tex + t * ad;
+        const TrilinearCell h0 = trilinear_cell(L0, q);
+        TrilinearCell h1{};
+        if (blend) h1 = trilinear_cell(L1, q);
+        if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return 0.0f;
+        return alpha_at(h0, h1);
+    };
     auto surface_hit = [&](float t0, float a0, float t1, float a1) {
         float t_hit = t0;
         if (a0 < 0.5f) {
             for (int b = 0; b < 4; ++b) {
-                const float tm = 0.5f * (t0 + t1), am = fetch(tm, nullptr).w;
+                const float tm = 0.5f * (t0 + t1), am = fetch_alpha(tm);
                 if (am >= 0.5f)
                     t1 = tm, a1 = am;
                 else
@@ -278,9 +296,20 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             prev_alpha = 0.0f;
             continue;
         }
+        if (s.opaque) {
+            const float a = alpha_at(cell0, cell1);
+            if (a >= 0.5f) {
+                const float t0 = prev_alpha >= 0.0f ? t_sample - ds : t_in;
+                surface_hit(t0, prev_alpha >= 0.0f ? prev_alpha : fetch_alpha(t0), t_sample, a);
+                return;
+            }
+            prev_alpha = a;
+            continue;
+        }
+        // Transparent with glow (the batched loop above has the rest).
         glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
         if (blend) c1 = trilinear(L1.rgba, cell1);
-        if (glow && !s.opaque) {
+        if (glow) {
             // Glow: (1 - A) e ds / L_k, opacity unchanged.
             glm::vec3 e = trilinear(L0.emission, cell0) * e0;
             if (blend) e = glm::mix(e, trilinear(L1.emission, cell1) * e1, frac);
@@ -291,19 +320,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             continue;
         }
         glm::vec3 nt(0.0f);
-        if (lit && !s.opaque) {  // opaque mode fetches the normal at the hit only
+        if (lit) {
             nt = trilinear(L0.normals, cell0);
             if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
-        }
-        if (s.opaque) {
-            if (blend) c = glm::mix(c, c1, frac);
-            if (c.w >= 0.5f) {
-                const float t0 = prev_alpha >= 0.0f ? t_sample - ds : t_in;
-                surface_hit(t0, prev_alpha >= 0.0f ? prev_alpha : fetch(t0, nullptr).w, t_sample, c.w);
-                return;
-            }
-            prev_alpha = c.w;
-            continue;
         }
         float a = shading::corrected_opacity(c.w, e0);
         glm::vec3 premul = glm::vec3(c) * a;
@@ -321,7 +340,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         return;
     }
     // The surface may also lie between the last sample and the segment's exit.
-    const float a_exit = fetch(t_out, nullptr).w;
+    const float a_exit = fetch_alpha(t_out);
     if (a_exit >= 0.5f) surface_hit(t_in + (float(N) - 0.5f) * ds, std::max(prev_alpha, 0.0f), t_out, a_exit);
 }
 
