@@ -50,19 +50,24 @@ glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 pr
     return premul * light + a * spec;
 }
 
+// Three components of 8 samples, one array each (so that 8-lane code loads them whole).
+struct Lanes3 {
+    alignas(32) float x[8], y[8], z[8];
+    void set(int j, glm::vec3 v) { x[j] = v.x, y[j] = v.y, z[j] = v.z; }
+    glm::vec3 get(int j) const { return {x[j], y[j], z[j]}; }
+};
+
 #if defined(MESO_SIMD8)
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
 // operations as shade and shading::lighting.
-void shade8(const RenderSettings& s, const ShadingFrame& frame, const glm::vec3* premul, const float* a,
-            const glm::vec3* nt, const float* t, glm::vec3 eye, glm::vec3 dir, glm::vec3* out) {
+void shade8(const RenderSettings& s, const ShadingFrame& frame, const Lanes3& premul, const float* a,
+            const Lanes3& nt, const float* t, glm::vec3 eye, glm::vec3 dir, Lanes3& out) {
     struct V3 {
         __m256 x, y, z;
     };
     auto set = [](glm::vec3 v) { return V3{_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)}; };
-    auto load = [](const glm::vec3* v) {
-        alignas(32) float x[8], y[8], z[8];
-        for (int j = 0; j < 8; ++j) x[j] = v[j].x, y[j] = v[j].y, z[j] = v[j].z;
-        return V3{_mm256_load_ps(x), _mm256_load_ps(y), _mm256_load_ps(z)};
+    auto load = [](const Lanes3& v) {
+        return V3{_mm256_load_ps(v.x), _mm256_load_ps(v.y), _mm256_load_ps(v.z)};
     };
     auto dot = [](const V3& p, const V3& q) {
         return _mm256_fmadd_ps(p.z, q.z, _mm256_fmadd_ps(p.y, q.y, _mm256_mul_ps(p.x, q.x)));
@@ -124,11 +129,9 @@ void shade8(const RenderSettings& s, const ShadingFrame& frame, const glm::vec3*
     }
     const V3 pm = load(premul);
     const __m256 av = _mm256_loadu_ps(a);
-    alignas(32) float ox[8], oy[8], oz[8];
-    _mm256_store_ps(ox, _mm256_fmadd_ps(av, spec.x, _mm256_mul_ps(pm.x, diffuse.x)));
-    _mm256_store_ps(oy, _mm256_fmadd_ps(av, spec.y, _mm256_mul_ps(pm.y, diffuse.y)));
-    _mm256_store_ps(oz, _mm256_fmadd_ps(av, spec.z, _mm256_mul_ps(pm.z, diffuse.z)));
-    for (int j = 0; j < 8; ++j) out[j] = glm::vec3(ox[j], oy[j], oz[j]);
+    _mm256_store_ps(out.x, _mm256_fmadd_ps(av, spec.x, _mm256_mul_ps(pm.x, diffuse.x)));
+    _mm256_store_ps(out.y, _mm256_fmadd_ps(av, spec.y, _mm256_mul_ps(pm.y, diffuse.y)));
+    _mm256_store_ps(out.z, _mm256_fmadd_ps(av, spec.z, _mm256_mul_ps(pm.z, diffuse.z)));
 }
 #endif
 
@@ -227,14 +230,14 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         // one sample's log2 and exp2 otherwise dominates), then composite them in order. A batch may
         // fetch up to 7 samples past an early termination.
         constexpr int kBatch = 8;
-        float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], tb[kBatch];
-        glm::vec3 col0[kBatch], col1[kBatch], nrm[kBatch];
+        alignas(32) float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], a[kBatch], tb[kBatch];
+        Lanes3 col0, col1, nrm, premul, lit_colour;
         for (int n0 = 0; n0 < N; n0 += kBatch) {
             const int m = std::min(kBatch, N - n0);
             bool any = false;
             for (int j = 0; j < kBatch; ++j) {
                 at0[j] = at1[j] = 0.0f, tb[j] = t_sample;
-                col0[j] = col1[j] = nrm[j] = glm::vec3(0.0f);
+                col0.set(j, glm::vec3(0.0f)), col1.set(j, glm::vec3(0.0f)), nrm.set(j, glm::vec3(0.0f));
             }
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
@@ -246,25 +249,30 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 const glm::vec4 c = trilinear(L0.rgba, cell0);
                 const glm::vec4 c1 = blend ? trilinear(L1.rgba, cell1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
-                at0[j] = c.w, col0[j] = glm::vec3(c), at1[j] = c1.w, col1[j] = glm::vec3(c1);
+                at0[j] = c.w, at1[j] = c1.w;
+                col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
                 if (lit) {
-                    nrm[j] = trilinear(L0.normals, cell0);
-                    if (blend) nrm[j] = glm::mix(nrm[j], trilinear(L1.normals, cell1), frac);
+                    glm::vec3 nt = trilinear(L0.normals, cell0);
+                    if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
+                    nrm.set(j, nt);
                 }
                 any = true;
             }
             if (!any) continue;
             shading::corrected_opacity8(at0, e0, a0);
             if (blend) shading::corrected_opacity8(at1, e1, a1);
-            float a[kBatch];
-            glm::vec3 premul[kBatch], lit_colour[kBatch];
             for (int j = 0; j < kBatch; ++j) {
-                a[j] = a0[j], premul[j] = col0[j] * a0[j];
-                if (blend) {
-                    premul[j] = glm::mix(premul[j], col1[j] * a1[j], frac);
-                    a[j] = glm::mix(a0[j], a1[j], frac);
-                }
+                a[j] = a0[j];
+                premul.x[j] = col0.x[j] * a0[j], premul.y[j] = col0.y[j] * a0[j],
+                premul.z[j] = col0.z[j] * a0[j];
             }
+            if (blend)
+                for (int j = 0; j < kBatch; ++j) {
+                    premul.x[j] += frac * (col1.x[j] * a1[j] - premul.x[j]);
+                    premul.y[j] += frac * (col1.y[j] * a1[j] - premul.y[j]);
+                    premul.z[j] += frac * (col1.z[j] * a1[j] - premul.z[j]);
+                    a[j] += frac * (a1[j] - a[j]);
+                }
 #if defined(MESO_SIMD8)
             if (lit) shade8(s, frame, premul, a, nrm, tb, eye, d, lit_colour);
 #endif
@@ -272,10 +280,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 if (at0[j] <= 0.0f && at1[j] <= 0.0f) continue;
                 if (a[j] <= 0.0f) continue;
 #if defined(MESO_SIMD8)
-                const glm::vec3 colour = lit ? lit_colour[j] : premul[j];
+                const glm::vec3 colour = lit ? lit_colour.get(j) : premul.get(j);
 #else
-                const glm::vec3 colour =
-                    shade(s, frame, premul[j], a[j], lit ? nrm[j] : glm::vec3(0.0f), eye + tb[j] * d, d);
+                const glm::vec3 colour = shade(s, frame, premul.get(j), a[j],
+                                               lit ? nrm.get(j) : glm::vec3(0.0f), eye + tb[j] * d, d);
 #endif
                 acc.add(colour, a[j]);
                 if (acc.alpha > s.termination) {
