@@ -129,7 +129,6 @@ inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCe
 }
 #endif
 
-// False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
 #if defined(__SSE2__)
 // Normals: three floats a texel, read 16 bytes at a time (the level keeps one spare texel at the end).
 template <>
@@ -148,6 +147,7 @@ inline glm::vec3 trilinear(const std::vector<glm::vec3>& data, const TrilinearCe
 }
 #endif
 
+// False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
 inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     if (l.occupied.empty()) return true;
     const size_t b =
