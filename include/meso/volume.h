@@ -147,6 +147,24 @@ inline glm::vec3 trilinear(const std::vector<glm::vec3>& data, const TrilinearCe
 }
 #endif
 
+// maybe_occupied(l, trilinear_cell(l, uvw)) without the rest of the cell: the same lower corner, found
+// by the same arithmetic, so the same answer (the cheap test that empty samples stop at).
+inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
+    if (l.occupied.empty()) return true;
+    const float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f,
+                y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
+    const float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
+    long ix = long(std::floor(x)), iy = long(std::floor(y));
+    if (ix < 0) ix += l.nx;
+    if (iy < 0) iy += l.ny;
+    if (ix >= l.nx) ix -= l.nx;
+    if (iy >= l.ny) iy -= l.ny;
+    const int iz = int(std::floor(z));
+    const size_t b = (size_t(iz >> kBrickShift) * size_t(l.by) + size_t(iy >> kBrickShift)) * size_t(l.bx) +
+                     size_t(ix >> kBrickShift);
+    return l.occupied[b] != 0;
+}
+
 // False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
 inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     if (l.occupied.empty()) return true;

@@ -160,7 +160,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
     const bool lit = !s.unlit, glow = in.volume.emissive();
-    const ShadingFrame frame = lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
+    // Opaque mode needs the frame at its hit only (most segments have none).
+    const ShadingFrame frame =
+        lit && !s.opaque ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = t_in + 0.5f * ds;
     // Opaque mode: alpha of the previous sample of this segment (-1: none). Only within the segment:
@@ -173,13 +175,13 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     // entry; the z-buffer keeps the nearest hit over all tets.
     auto fetch = [&](float t, glm::vec3* normal) {
         const glm::vec3 q = ts.eye_tex + t * ad;
-        const TrilinearCell h0 = trilinear_cell(L0, q);
-        TrilinearCell h1{};
-        if (blend) h1 = trilinear_cell(L1, q);
-        if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) {  // exactly zero
+        if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) {  // exactly zero
             if (normal) *normal = glm::vec3(0.0f);
             return glm::vec4(0.0f);
         }
+        const TrilinearCell h0 = trilinear_cell(L0, q);
+        TrilinearCell h1{};
+        if (blend) h1 = trilinear_cell(L1, q);
         glm::vec4 r = trilinear(L0.rgba, h0);
         if (normal) *normal = trilinear(L0.normals, h0);
         if (blend) {
@@ -200,10 +202,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     };
     auto fetch_alpha = [&](float t) {
         const glm::vec3 q = ts.eye_tex + t * ad;
+        if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return 0.0f;
         const TrilinearCell h0 = trilinear_cell(L0, q);
         TrilinearCell h1{};
         if (blend) h1 = trilinear_cell(L1, q);
-        if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return 0.0f;
         return alpha_at(h0, h1);
     };
     auto surface_hit = [&](float t0, float a0, float t1, float a1) {
@@ -222,7 +224,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         const glm::vec4 ch = fetch(t_hit, lit ? &nh : nullptr);
         sc.t_limit[i] = t_hit;
         sc.base_hit[i] = 0;
-        sc.colour[i] = shade(s, frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
+        const ShadingFrame hit_frame =
+            lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
+        sc.colour[i] = shade(s, hit_frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
         sc.alpha[i] = 1.0f;
     };
     if (!s.opaque && !glow) {
@@ -242,10 +246,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
                 tb[j] = t_sample;
+                if (!maybe_occupied_at(L0, p) && !(blend && maybe_occupied_at(L1, p))) continue;  // zero
                 const TrilinearCell cell0 = trilinear_cell(L0, p);
                 TrilinearCell cell1{};
                 if (blend) cell1 = trilinear_cell(L1, p);
-                if (!maybe_occupied(L0, cell0) && !(blend && maybe_occupied(L1, cell1))) continue;  // zero
                 const glm::vec4 c = trilinear(L0.rgba, cell0);
                 const glm::vec4 c1 = blend ? trilinear(L1.rgba, cell1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
@@ -297,13 +301,13 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     }
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
-        const TrilinearCell cell0 = trilinear_cell(L0, p);
-        TrilinearCell cell1{};
-        if (blend) cell1 = trilinear_cell(L1, p);
-        if (!maybe_occupied(L0, cell0) && !(blend && maybe_occupied(L1, cell1))) {  // empty brick: zero
+        if (!maybe_occupied_at(L0, p) && !(blend && maybe_occupied_at(L1, p))) {  // empty brick: zero
             prev_alpha = 0.0f;
             continue;
         }
+        const TrilinearCell cell0 = trilinear_cell(L0, p);
+        TrilinearCell cell1{};
+        if (blend) cell1 = trilinear_cell(L1, p);
         if (s.opaque) {
             const float a = alpha_at(cell0, cell1);
             if (a >= 0.5f) {
