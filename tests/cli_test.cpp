@@ -84,12 +84,13 @@ TEST(Cli, ShellWritesVtuAndSortChecksTheOrder) {
 
 TEST(Cli, AnyRealMeshRendersWithNoOptions) {
     // Wuson.ply has fins where its sheets meet and a tight fold where 5% of its radius is too thick: the
-    // command leaves those prisms out, halves the default thickness, and says so.
+    // command leaves those prisms out, thins the default thickness where it folds, and says so.
     meso::test::TempDir dir;
     CommandResult r = run_meso("render --width 64 --height 64 --mesh " + std::string(meso::test::models()) +
                                "/PLY/Wuson.ply -o " + (dir / "w.png"));
     ASSERT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(r.out.find("reduced from"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("fitted where the shell would fold"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("shell thinned at"), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("warning: "), std::string::npos) << r.out;
     EXPECT_TRUE(std::filesystem::exists(dir / "w.png"));
 }

@@ -71,8 +71,8 @@ void add_scene_options(CLI::App* app, SceneOptions& o) {
         ->capture_default_str();
     app->add_option("--thickness", o.thickness,
                     "Shell height along the vertex normals, in mesh units "
-                    "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, halved "
-                    "while the shell folds)");
+                    "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, "
+                    "fitted where the shell would fold as with --fit-thickness)");
     app->add_option("--unit-length", o.unit_length,
                     "L0: object length that level-0 texel alpha refers to "
                     "(default: thickness / texture depth)");
@@ -137,8 +137,9 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
     sc.shell_options.tiling = glm::vec2(float(tiling[0]), float(tiling[1]));
     sc.shell_options.fit_thickness = o.fit_thickness;
     auto t0 = Clock::now();
-    // A default thickness that folds the shell in a tight concavity is halved until it does not (a
-    // thickness the user asked for is never changed: that fold is an error).
+    // A default thickness that folds the shell in a tight concavity is thinned there (fit_thickness),
+    // and halved only if even that fails; a thickness the user asked for is never changed without
+    // --fit-thickness: that fold is an error.
     std::string reduced;
     for (int attempt = 0;; ++attempt) {
         try {
@@ -150,7 +151,14 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
                 if (e.input() != "shell") throw;
                 throw Error(o.mesh + ": shell", e.problem());  // name the mesh the shell was built from
             }
-            if (reduced.empty()) reduced = strf(" (reduced from %g, where the shell folded)", double(h));
+            if (!sc.shell_options.fit_thickness) {
+                sc.shell_options.fit_thickness = true;
+                reduced = strf(" (%g%% of the bounding radius, fitted where the shell would fold)",
+                               double(fraction) * 100.0);
+                continue;
+            }
+            reduced = strf(" (reduced from %g, where even the fitted shell folded)",
+                           double(o.thickness ? *o.thickness : fraction * bounds.radius));
             h *= 0.5f;
             sc.shell_options.thickness = h;
         }
