@@ -8,8 +8,9 @@
 //   pierce itself the way the raw patches do; a shell over the raw teapot interpenetrates and has
 //   visibility cycles.
 // - Grid sizes are chosen per group of patches (rings of the body, lid and bottom share their divisions
-//   around; each tube its own) from one target edge length, searched so that the triangle count comes
-//   as close as it can to the requested one (the paper's 2142 by default), with no T-junction.
+//   around; each tube its own, so there is no T-junction) from a target edge length for the rings and
+//   one within 32% of it for the tubes, counting bends as length (kBendLength), searched so that the
+//   triangle count comes as close as it can to the requested one (the paper's 2142 by default).
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
 
