@@ -47,7 +47,7 @@ struct ShellOptions {
 
 struct ShellStats {
     size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0, unshellable_dropped = 0;
-    size_t welded_vertices = 0, tets = 0;
+    size_t tets = 0;
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
     size_t thinned_vertices = 0;        // with fit_thickness: welded vertices whose thickness was reduced
     float min_thickness_scale = 1.0f;   // the smallest fraction of the asked thickness kept

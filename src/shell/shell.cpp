@@ -340,7 +340,6 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     if (s.stats.nonmanifold_faces)
         s.warnings.push_back(std::to_string(s.stats.nonmanifold_faces) +
                              " shell faces lie on non-manifold edges; they are treated as boundary faces");
-    s.stats.welded_vertices = N;
     update_shell_geometry(s, mesh.positions, options);
     return s;
 }
