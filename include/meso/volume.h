@@ -112,40 +112,41 @@ inline T trilinear(const std::vector<T>& data, const TrilinearCell& c) {
 }
 
 #if defined(__SSE2__)
-// The RGBA fetch is the renderer's innermost operation: one 16-byte register per texel.
+// The trilinear fetch is the renderer's innermost operation: one 16-byte register per texel of
+// `stride` floats (4 for RGBA; 3 for normals, read past the texel: see trilinear_normals).
+template <int stride>
+inline __m128 trilinear_sse(const float* base, const TrilinearCell& c) {
+    const float* p = base + stride * c.i000;
+    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + stride * o); };
+    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
+    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
+    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
+    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
+           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
+    return lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+}
+
 template <>
 inline glm::vec4 trilinear(const std::vector<glm::vec4>& data, const TrilinearCell& c) {
-    const float* p = reinterpret_cast<const float*>(data.data() + c.i000);
-    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + 4 * o); };
-    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
-    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
-    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
-    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
-           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
-    __m128 r = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
     glm::vec4 out;
-    _mm_storeu_ps(&out.x, r);
+    _mm_storeu_ps(&out.x, trilinear_sse<4>(&data.data()->x, c));
     return out;
 }
+
 #endif
 
+// The normal at a cell. compute_alpha_normals keeps one spare texel at the end of the array, so the
+// texels can be read 16 bytes at a time; an array without it takes the plain path.
+inline glm::vec3 trilinear_normals(const VolumeLevel& l, const TrilinearCell& c) {
 #if defined(__SSE2__)
-// Normals: three floats a texel, read 16 bytes at a time (the level keeps one spare texel at the end).
-template <>
-inline glm::vec3 trilinear(const std::vector<glm::vec3>& data, const TrilinearCell& c) {
-    const float* p = reinterpret_cast<const float*>(data.data() + c.i000);
-    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + 3 * o); };
-    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
-    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
-    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
-    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
-           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
-    __m128 r = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
-    alignas(16) float out[4];
-    _mm_store_ps(out, r);
-    return glm::vec3(out[0], out[1], out[2]);
-}
+    if (l.normals.size() > l.voxel_count()) {
+        alignas(16) float out[4];
+        _mm_store_ps(out, trilinear_sse<3>(&l.normals.data()->x, c));
+        return glm::vec3(out[0], out[1], out[2]);
+    }
 #endif
+    return trilinear(l.normals, c);
+}
 
 // maybe_occupied(l, trilinear_cell(l, uvw)) without the rest of the cell: the same lower corner, found
 // by the same arithmetic, so the same answer (the cheap test that empty samples stop at).

@@ -183,10 +183,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         TrilinearCell h1{};
         if (blend) h1 = trilinear_cell(L1, q);
         glm::vec4 r = trilinear(L0.rgba, h0);
-        if (normal) *normal = trilinear(L0.normals, h0);
+        if (normal) *normal = trilinear_normals(L0, h0);
         if (blend) {
             r = glm::mix(r, trilinear(L1.rgba, h1), frac);
-            if (normal) *normal = glm::mix(*normal, trilinear(L1.normals, h1), frac);
+            if (normal) *normal = glm::mix(*normal, trilinear_normals(L1, h1), frac);
         }
         return r;
     };
@@ -256,8 +256,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 at0[j] = c.w, at1[j] = c1.w;
                 col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
                 if (lit) {
-                    glm::vec3 nt = trilinear(L0.normals, cell0);
-                    if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
+                    glm::vec3 nt = trilinear_normals(L0, cell0);
+                    if (blend) nt = glm::mix(nt, trilinear_normals(L1, cell1), frac);
                     nrm.set(j, nt);
                 }
                 any = true;
@@ -333,8 +333,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         }
         glm::vec3 nt(0.0f);
         if (lit) {
-            nt = trilinear(L0.normals, cell0);
-            if (blend) nt = glm::mix(nt, trilinear(L1.normals, cell1), frac);
+            nt = trilinear_normals(L0, cell0);
+            if (blend) nt = glm::mix(nt, trilinear_normals(L1, cell1), frac);
         }
         float a = shading::corrected_opacity(c.w, e0);
         glm::vec3 premul = glm::vec3(c) * a;
