@@ -152,6 +152,12 @@ TEST(MeshGenerators, TeapotFromTheBezierPatches) {
         EXPECT_LT(closest, 1.2f * clearance + 0.02f) << clearance;
     }
     EXPECT_THROW(generate_mesh(Params::parse("teapot:clearance=-1")), Error);
+    try {  // a clearance past the spout's tip leaves no spout: an error, not an empty part
+        make_teapot(1.6f, 2142, 5.0f);
+        ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("clearance 5 leaves nothing"), std::string::npos) << e.what();
+    }
 }
 
 TEST(MeshGenerators, NormalsAreUnitAndOutward) {

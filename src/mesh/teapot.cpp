@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <tuple>
 
@@ -423,8 +424,13 @@ TriangleMesh make_teapot(float height, int triangles, float clearance) {
                         const double inner = end == 0 ? 0.0 : 1.0;
                         if (f(inner) >= 0.0) continue;
                         double lo = inner, hi = 1.0 - inner;  // f(lo) < 0 <= f(hi)
-                        if (f(hi) < 0.0)
-                            throw Error("teapot", "a handle or spout column lies inside the body");
+                        if (f(hi) < 0.0) {
+                            char text[96];
+                            std::snprintf(text, sizeof text,
+                                          "clearance %g leaves nothing of the spout or handle outside it",
+                                          double(clearance));
+                            throw Error("teapot", text);
+                        }
                         for (int it = 0; it < 60; ++it) {
                             const double mid = 0.5 * (lo + hi);
                             (f(mid) < 0.0 ? lo : hi) = mid;
