@@ -158,7 +158,7 @@ Scene build_scene(const SceneOptions& o, bool report = true) {
                 continue;
             }
             reduced = strf(" (reduced from %g, where even the fitted shell folded)",
-                           double(o.thickness ? *o.thickness : fraction * bounds.radius));
+                           double(fraction * bounds.radius));  // only a default thickness gets here
             h *= 0.5f;
             sc.shell_options.thickness = h;
         }

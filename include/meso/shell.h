@@ -72,12 +72,11 @@ struct Shell {
     std::vector<glm::vec3> normals;            // 2N: angle-weighted normal of the welded vertex
     std::vector<std::array<Plane, 4>> planes;  // outward face planes per tet
     std::vector<TexMap> maps;
-    std::vector<float>
-        thickness_scale;  // per welded vertex, with fit_thickness: fraction of the thickness kept
-    // With fit_thickness: the base positions and thickness the scale was fitted to, and the heights it
-    // gave; an update with the same two reuses the heights.
+    // With fit_thickness: the heights kept per welded vertex (fitted_heights / fitted_thickness is the
+    // fraction of the asked thickness), and the base positions and asked thickness they were fitted to;
+    // an update with the same two reuses the heights. Empty without fit_thickness.
+    std::vector<float> fitted_heights, fitted_thickness;
     std::vector<glm::vec3> fitted_base;
-    std::vector<float> fitted_thickness, fitted_heights;
 
     size_t tet_count() const { return tets.size(); }
     glm::vec3 vertex(uint32_t tet, int corner) const { return vertices[tets[tet][corner]]; }

@@ -69,6 +69,24 @@ struct Bvh {
         build(children, first, mid - first, boxes);
         build(children + 1, mid, first + count - mid, boxes);
     }
+
+    // Calls leaf(item) for the items of every leaf whose box passes enters(box). A median split keeps
+    // the depth at log2(items / 4) + 1, so a fixed stack serves (no allocation per query).
+    template <typename Enters, typename Leaf>
+    void visit(Enters enters, Leaf leaf) const {
+        uint32_t stack[96];
+        int top = 0;
+        stack[top++] = 0;
+        while (top > 0) {
+            const Node& node = nodes[stack[--top]];
+            if (!enters(node.box)) continue;
+            if (node.count == 0) {
+                stack[top++] = node.first, stack[top++] = node.first + 1;
+                continue;
+            }
+            for (uint32_t k = node.first; k < node.first + node.count; ++k) leaf(order[k]);
+        }
+    }
 };
 
 bool segment_hits_box(const Box& b, const dvec3& o, const dvec3& inv_dir, double t_max) {
@@ -164,30 +182,20 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
             auto& out = found.local();
             dvec3 pa[4];
             for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c);
-            std::vector<uint32_t> stack(1, 0);
-            while (!stack.empty()) {
-                const Bvh::Node& node = bvh.nodes[stack.back()];
-                stack.pop_back();
-                if (!boxes_overlap(node.box, boxes[a])) continue;
-                if (node.count == 0) {
-                    stack.push_back(node.first), stack.push_back(node.first + 1);
-                    continue;
-                }
-                for (uint32_t k = node.first; k < node.first + node.count; ++k) {
-                    const uint32_t b = bvh.order[k];
-                    // Each pair once: from its smaller tet, or from the one that moved.
-                    if (b == a || (moved[b] && b < a) || !boxes_overlap(boxes[a], boxes[b])) continue;
-                    bool shared =
-                        false;  // neighbours touch along faces and edges; their folds are found apart
-                    for (uint32_t va : s.tets[a])
-                        for (uint32_t vb : s.tets[b]) shared |= va % N == vb % N;
-                    if (shared || outside_a_face(a, b, 1e-7 * size) || outside_a_face(b, a, 1e-7 * size))
-                        continue;
-                    dvec3 pb[4];
-                    for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
-                    if (tets_intersect(pa, pb, 1e-7 * size)) out.push_back({std::min(a, b), std::max(a, b)});
-                }
-            }
+            bvh.visit([&](const Box& box) { return boxes_overlap(box, boxes[a]); },
+                      [&](uint32_t b) {
+                          // Each pair once: from its smaller tet, or from the one that moved.
+                          if (b == a || (moved[b] && b < a) || !boxes_overlap(boxes[a], boxes[b])) return;
+                          // Neighbours touch along faces and edges; their folds are found apart.
+                          for (uint32_t va : s.tets[a])
+                              for (uint32_t vb : s.tets[b])
+                                  if (va % N == vb % N) return;
+                          if (outside_a_face(a, b, 1e-7 * size) || outside_a_face(b, a, 1e-7 * size)) return;
+                          dvec3 pb[4];
+                          for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
+                          if (tets_intersect(pa, pb, 1e-7 * size))
+                              out.push_back({std::min(a, b), std::max(a, b)});
+                      });
         },
         64);
     for (auto& f : found) pairs.insert(pairs.end(), f.begin(), f.end());
@@ -195,16 +203,29 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
     return pairs;
 }
 
-void taper_thickness(const std::vector<glm::vec3>& positions,
-                     const std::vector<std::array<uint32_t, 3>>& triangles, std::vector<float>& thickness) {
+VertexEdges vertex_edges(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>& triangles) {
+    VertexEdges e;
+    e.offsets.assign(vertex_count + 1, 0);
+    for (const auto& t : triangles)
+        for (uint32_t v : t) e.offsets[v + 1] += 2;
+    for (size_t v = 0; v < vertex_count; ++v) e.offsets[v + 1] += e.offsets[v];
+    e.neighbours.resize(e.offsets.back());
+    std::vector<uint32_t> cursor(e.offsets.begin(), e.offsets.end() - 1);
+    for (const auto& t : triangles)
+        for (int k = 0; k < 3; ++k) {
+            const uint32_t v = t[size_t(k)];
+            e.neighbours[cursor[v]++] = t[size_t((k + 1) % 3)],
+            e.neighbours[cursor[v]++] = t[size_t((k + 2) % 3)];
+        }
+    return e;
+}
+
+void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges& edges,
+                     std::vector<float>& thickness) {
     // Dijkstra from every vertex at once: the result is the largest function below `thickness` with
     // slope at most kSlope along edges.
     constexpr double kSlope = 0.5;
     const size_t n = positions.size();
-    std::vector<std::vector<uint32_t>> around(n);
-    for (const auto& t : triangles)
-        for (int e = 0; e < 3; ++e)
-            around[t[e]].push_back(t[(e + 1) % 3]), around[t[(e + 1) % 3]].push_back(t[e]);
     using Item = std::pair<double, uint32_t>;
     std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
     std::vector<double> limit(thickness.begin(), thickness.end());
@@ -213,7 +234,8 @@ void taper_thickness(const std::vector<glm::vec3>& positions,
         const auto [value, v] = queue.top();
         queue.pop();
         if (value > limit[v]) continue;
-        for (uint32_t u : around[v]) {
+        for (uint32_t k = edges.offsets[v]; k < edges.offsets[v + 1]; ++k) {
+            const uint32_t u = edges.neighbours[k];
             const double reach = value + kSlope * glm::length(dvec3(positions[u]) - dvec3(positions[v]));
             if (reach < limit[u]) limit[u] = reach, queue.push({reach, u});
         }
@@ -224,7 +246,7 @@ void taper_thickness(const std::vector<glm::vec3>& positions,
 std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
                                     const std::vector<glm::vec3>& directions,
                                     const std::vector<std::array<uint32_t, 3>>& triangles,
-                                    const std::vector<float>& wanted, float floor) {
+                                    const VertexEdges& edges, const std::vector<float>& wanted, float floor) {
     const size_t n = positions.size();
     std::vector<Box> boxes(triangles.size());
     for (size_t t = 0; t < triangles.size(); ++t)
@@ -233,37 +255,27 @@ std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
 
     constexpr double kShareFacing = 0.45, kShareAway = 0.9;
     std::vector<double> limit(n);
-    std::vector<uint32_t> stack;
     for (size_t v = 0; v < n; ++v) {
         limit[v] = wanted[v];
         const dvec3 o(positions[v]), d(directions[v]);
         if (!(glm::dot(d, d) > 0.0) || triangles.empty()) continue;
         const double reach = wanted[v] / kShareFacing;
         const dvec3 inv(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        stack.assign(1, 0);
-        while (!stack.empty()) {
-            const Bvh::Node& node = bvh.nodes[stack.back()];
-            stack.pop_back();
-            if (!segment_hits_box(node.box, o, inv, reach)) continue;
-            if (node.count == 0) {
-                stack.push_back(node.first), stack.push_back(node.first + 1);
-                continue;
-            }
-            for (uint32_t k = node.first; k < node.first + node.count; ++k) {
-                const auto& tri = triangles[bvh.order[k]];
-                if (tri[0] == v || tri[1] == v || tri[2] == v) continue;  // v's own triangles
-                const dvec3 a(positions[tri[0]]), b(positions[tri[1]]), c(positions[tri[2]]);
-                const double t = ray_triangle(o, d, a, b, c);
-                if (!(t < reach)) continue;
-                const bool facing = glm::dot(glm::cross(b - a, c - a), d) < 0.0;
-                limit[v] = std::min(limit[v], (facing ? kShareFacing : kShareAway) * t);
-            }
-        }
+        bvh.visit([&](const Box& box) { return segment_hits_box(box, o, inv, reach); },
+                  [&](uint32_t t) {
+                      const auto& tri = triangles[t];
+                      if (tri[0] == v || tri[1] == v || tri[2] == v) return;  // v's own triangles
+                      const dvec3 a(positions[tri[0]]), b(positions[tri[1]]), c(positions[tri[2]]);
+                      const double hit = ray_triangle(o, d, a, b, c);
+                      if (!(hit < reach)) return;
+                      const bool facing = glm::dot(glm::cross(b - a, c - a), d) < 0.0;
+                      limit[v] = std::min(limit[v], (facing ? kShareFacing : kShareAway) * hit);
+                  });
     }
 
     std::vector<float> out(n);
     for (size_t v = 0; v < n; ++v) out[v] = float(std::max(limit[v], double(floor) * wanted[v]));
-    taper_thickness(positions, triangles, out);
+    taper_thickness(positions, edges, out);
     return out;
 }
 

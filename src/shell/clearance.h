@@ -10,6 +10,14 @@ namespace meso {
 
 struct Shell;
 
+// The edges at each vertex of a triangle mesh, as offsets into one array (an edge shared by two
+// triangles is listed twice; that changes nothing for taper_thickness).
+struct VertexEdges {
+    std::vector<uint32_t> offsets;  // vertex v's neighbours are neighbours[offsets[v] .. offsets[v + 1])
+    std::vector<uint32_t> neighbours;
+};
+VertexEdges vertex_edges(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>& triangles);
+
 // For each vertex v (positions and unit offset directions of the welded base mesh), the largest
 // thickness, at most wanted[v], whose offset stays clear of the other sheets of the mesh: the offset
 // ray from v meets a triangle not around v at distance t; if that triangle faces back (its own shell
@@ -21,11 +29,11 @@ struct Shell;
 std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
                                     const std::vector<glm::vec3>& directions,
                                     const std::vector<std::array<uint32_t, 3>>& triangles,
-                                    const std::vector<float>& wanted, float floor);
+                                    const VertexEdges& edges, const std::vector<float>& wanted, float floor);
 
-// Lowers thickness[v] to at most thickness[u] + 0.5 |u - v| along every edge (u, v) of the triangles.
-void taper_thickness(const std::vector<glm::vec3>& positions,
-                     const std::vector<std::array<uint32_t, 3>>& triangles, std::vector<float>& thickness);
+// Lowers thickness[v] to at most thickness[u] + 0.5 |u - v| along every edge (u, v).
+void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges& edges,
+                     std::vector<float>& thickness);
 
 // Pairs of tets (a < b) that share no base vertex and whose interiors intersect (separating axis test
 // over face normals and edge pairs): where two sheets of a shell run into each other. With `changed`

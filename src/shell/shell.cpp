@@ -173,15 +173,21 @@ size_t compute_planes_and_maps(Shell& s, std::vector<uint32_t>* bad_tets = nullp
     return bad;
 }
 
-void place_vertices(Shell& s, const std::vector<glm::vec3>& base, const std::vector<float>& h) {
+// The offset directions of the welded base vertices (both halves of Shell::normals).
+void set_normals(Shell& s, const std::vector<glm::vec3>& base) {
     const uint32_t N = s.base_vertex_count;
     s.normals = welded_normals(base, s.base_triangles);
-    s.vertices.resize(2 * size_t(N));
     s.normals.resize(2 * size_t(N));
+    for (uint32_t v = 0; v < N; ++v) s.normals[v + N] = s.normals[v];
+}
+
+// Base and offset vertices for heights h along the normals set_normals computed.
+void place_vertices(Shell& s, const std::vector<glm::vec3>& base, const std::vector<float>& h) {
+    const uint32_t N = s.base_vertex_count;
+    s.vertices.resize(2 * size_t(N));
     for (uint32_t v = 0; v < N; ++v) {
         s.vertices[v] = base[v];
         s.vertices[v + N] = base[v] + h[v] * s.normals[v];
-        s.normals[v + N] = s.normals[v];
     }
 }
 
@@ -352,8 +358,9 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     std::vector<glm::vec3> base;
     std::vector<float> h;
     welded_inputs(s, mesh_positions, options, base, h);
+    set_normals(s, base);
     if (!options.fit_thickness) {
-        s.thickness_scale.clear();
+        s.fitted_heights.clear();
         place_vertices(s, base, h);
         throw_if_folded(compute_planes_and_maps(s), s, options);
         return;
@@ -364,13 +371,14 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
     // no thin spot sits next to a thick one (a steep step folds the shell over the thin vertex).
     // The fit depends only on the base positions and the thickness asked: an update that changes
     // neither (a static mesh re-rendered) keeps the last fit.
-    if (!s.thickness_scale.empty() && s.fitted_base == base && s.fitted_thickness == h) {
+    if (!s.fitted_heights.empty() && s.fitted_base == base && s.fitted_thickness == h) {
         place_vertices(s, base, s.fitted_heights);
         compute_planes_and_maps(s);
         return;
     }
-    std::vector<float> H = clearance_limits(base, welded_normals(base, s.base_triangles), s.base_triangles, h,
-                                            kMinThicknessScale);
+    const VertexEdges edges = vertex_edges(h.size(), s.base_triangles);
+    const std::vector<glm::vec3> directions(s.normals.begin(), s.normals.begin() + ptrdiff_t(h.size()));
+    std::vector<float> H = clearance_limits(base, directions, s.base_triangles, edges, h, kMinThicknessScale);
     std::vector<uint32_t> bad;
     std::vector<char> flagged(h.size()), changed(h.size());
     std::vector<float> before;
@@ -404,17 +412,16 @@ void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_position
             s.stats.intersecting_tet_pairs = pairs;  // sheets that touch: no thickness separates them
             break;
         }
-        taper_thickness(base, s.base_triangles, H);
+        taper_thickness(base, edges, H);
         for (size_t v = 0; v < h.size(); ++v) changed[v] |= H[v] != before[v];
     }
-    s.thickness_scale.resize(h.size());
-    for (size_t v = 0; v < h.size(); ++v) s.thickness_scale[v] = std::min(1.0f, H[v] / h[v]);
     s.fitted_base = base;
     s.fitted_thickness = h;
     s.fitted_heights = H;
     s.stats.thinned_vertices = 0;
     s.stats.min_thickness_scale = 1.0f;
-    for (float k : s.thickness_scale) {
+    for (size_t v = 0; v < h.size(); ++v) {
+        const float k = std::min(1.0f, H[v] / h[v]);
         s.stats.thinned_vertices += k < 1.0f;
         s.stats.min_thickness_scale = std::min(s.stats.min_thickness_scale, k);
     }

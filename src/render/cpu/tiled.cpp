@@ -150,6 +150,14 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const bool blend = frac > 1.0f / 256.0f && k0 < last;
     const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    // Both levels' bricks are empty at q: the sample there is exactly zero (no cell needed).
+    auto empty_at = [&](glm::vec3 q) {
+        return !maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q));
+    };
+    auto cells_at = [&](glm::vec3 q, TrilinearCell& h0, TrilinearCell& h1) {
+        h0 = trilinear_cell(L0, q);
+        if (blend) h1 = trilinear_cell(L1, q);
+    };
     if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed, times the density
         const float voxels =
             (t_out - t_in) * glm::length(glm::vec3(float(L0.nx), float(L0.ny), float(L0.nz)) * ad);
@@ -175,13 +183,12 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     // entry; the z-buffer keeps the nearest hit over all tets.
     auto fetch = [&](float t, glm::vec3* normal) {
         const glm::vec3 q = ts.eye_tex + t * ad;
-        if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) {  // exactly zero
+        if (empty_at(q)) {
             if (normal) *normal = glm::vec3(0.0f);
             return glm::vec4(0.0f);
         }
-        const TrilinearCell h0 = trilinear_cell(L0, q);
-        TrilinearCell h1{};
-        if (blend) h1 = trilinear_cell(L1, q);
+        TrilinearCell h0, h1{};
+        cells_at(q, h0, h1);
         glm::vec4 r = trilinear(L0.rgba, h0);
         if (normal) *normal = trilinear_normals(L0, h0);
         if (blend) {
@@ -202,10 +209,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     };
     auto fetch_alpha = [&](float t) {
         const glm::vec3 q = ts.eye_tex + t * ad;
-        if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return 0.0f;
-        const TrilinearCell h0 = trilinear_cell(L0, q);
-        TrilinearCell h1{};
-        if (blend) h1 = trilinear_cell(L1, q);
+        if (empty_at(q)) return 0.0f;
+        TrilinearCell h0, h1{};
+        cells_at(q, h0, h1);
         return alpha_at(h0, h1);
     };
     auto surface_hit = [&](float t0, float a0, float t1, float a1) {
@@ -246,10 +252,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
                 tb[j] = t_sample;
-                if (!maybe_occupied_at(L0, p) && !(blend && maybe_occupied_at(L1, p))) continue;  // zero
-                const TrilinearCell cell0 = trilinear_cell(L0, p);
-                TrilinearCell cell1{};
-                if (blend) cell1 = trilinear_cell(L1, p);
+                if (empty_at(p)) continue;
+                TrilinearCell cell0, cell1{};
+                cells_at(p, cell0, cell1);
                 const glm::vec4 c = trilinear(L0.rgba, cell0);
                 const glm::vec4 c1 = blend ? trilinear(L1.rgba, cell1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
@@ -301,13 +306,12 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     }
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
-        if (!maybe_occupied_at(L0, p) && !(blend && maybe_occupied_at(L1, p))) {  // empty brick: zero
+        if (empty_at(p)) {
             prev_alpha = 0.0f;
             continue;
         }
-        const TrilinearCell cell0 = trilinear_cell(L0, p);
-        TrilinearCell cell1{};
-        if (blend) cell1 = trilinear_cell(L1, p);
+        TrilinearCell cell0, cell1{};
+        cells_at(p, cell0, cell1);
         if (s.opaque) {
             const float a = alpha_at(cell0, cell1);
             if (a >= 0.5f) {
