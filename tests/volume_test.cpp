@@ -110,6 +110,47 @@ TEST(VolumeNormals, PointOutOfDenseMatter) {
     EXPECT_EQ(l.normals[l.index(1, 2, 0)], glm::vec3(0.0f));  // flat inside: no orientation
 }
 
+TEST(VolumeNormals, MatterJustInsideItsSurfaceTakesTheSurfacesOrientation) {
+    // Dense below w = 0.5 (layers 0..7 of 16): layers 6 and 5 are flat to the central difference but
+    // within 3 voxels of the surface, so they face up like it; layer 3 is deep inside and has none; an
+    // empty layer far above stays without orientation too.
+    Volume v = make_volume(4, 4, 16, "slab");
+    VolumeLevel& l = v.levels[0];
+    for (int z = 0; z < 8; ++z)
+        for (int y = 0; y < 4; ++y)
+            for (int x = 0; x < 4; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(1, 1, 1, 1);
+    compute_alpha_normals(l);
+    for (int z : {7, 6, 5})
+        EXPECT_NEAR(glm::dot(l.normals[l.index(2, 1, z)], glm::vec3(0, 0, 1)), 1.0f, 1e-6f) << z;
+    EXPECT_EQ(l.normals[l.index(2, 1, 3)], glm::vec3(0.0f));
+    EXPECT_EQ(l.normals[l.index(2, 1, 12)], glm::vec3(0.0f));
+}
+
+TEST(TextureGenerators, TreesStayBelowTheTopLayerAndInsideTheTileWhenAsked) {
+    TextureContext ctx;
+    const Volume v = make_texture("trees:res=64:depth=16:count=6:inside=1:crown=0.2", ctx);
+    const VolumeLevel& l = v.base();
+    double top = 0, rim = 0, crowns = 0;
+    for (int y = 0; y < l.ny; ++y)
+        for (int x = 0; x < l.nx; ++x) {
+            top += l.rgba[l.index(x, y, l.nz - 1)].w;
+            for (int z = 0; z < l.nz; ++z) {
+                const float a = l.rgba[l.index(x, y, z)].w;
+                crowns += a;
+                if (x == 0 || y == 0 || x == l.nx - 1 || y == l.ny - 1) rim += a;
+            }
+        }
+    EXPECT_GT(crowns, 100.0);
+    EXPECT_EQ(top, 0.0);  // the crowns end below the top layer: none is cut flat there
+    EXPECT_EQ(rim, 0.0);  // nor at the tile's edges
+    // Foliage is a medium: in one tree no voxel is more opaque than `density` but the trunk's bark.
+    const Volume one = make_texture("trees:res=64:depth=16:count=1:density=0.4", ctx);
+    size_t denser = 0, foliage = 0;
+    for (const auto& t : one.base().rgba) denser += t.w > 0.4f + 1e-6f, foliage += t.w > 0.2f;
+    EXPECT_GT(foliage, 500u);
+    EXPECT_LT(denser, 300u);
+}
+
 TEST(TextureGenerators, DeterministicForASpecAndSeedSensitive) {
     TextureContext ctx;
     Volume a = make_texture("fur:res=32:depth=16:density=0.3:seed=3", ctx),

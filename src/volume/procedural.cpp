@@ -350,8 +350,10 @@ Volume trees(const Params& p, const TextureContext& ctx) {
     const float crown = float(p.get_double("crown", 0.14, 0.01, 0.5)) * float(s.res);
     const float trunk = float(p.get_double("trunk", 0.025, 0.001, 0.2)) * float(s.res);
     const float leaves = float(p.get_double("leaves", 0.55, 0.0, 1.0));
+    const float density = float(p.get_double("density", 0.5, 0.0, 1.0));
     const glm::vec3 green = p.get_vec3("color", glm::vec3(0.2f, 0.45f, 0.15f), 0.0f, 1.0f);
     const glm::vec3 bark = p.get_vec3("bark", glm::vec3(0.35f, 0.24f, 0.15f), 0.0f, 1.0f);
+    const bool inside = p.get_int("inside", 0, 0, 1) != 0;
     const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
     Rng rng(seed);
     PeriodicNoise noise(16, 16, 16, seed + 7);
@@ -369,12 +371,25 @@ Volume trees(const Params& p, const TextureContext& ctx) {
                 for (int x = 0; x < l.nx; ++x) l.rgba[l.index(x, y, z)] = glm::vec4(0.86f, 0.88f, 0.92f, a);
         }
     }
+    // Leaves thin out over kGapRamp of the noise around the gap threshold (a hard cut aliased at
+    // every sample spacing), so the noise grows the crown's surface by at most `grow` voxels.
+    constexpr float kGapRamp = 0.1f;
+    const float gap = 1.0f - leaves - 0.2f;
+    const float grow = std::max(0.0f, 0.5f - (gap - 0.5f * kGapRamp)) * 0.5f * crown + 0.5f;
     for (int k = 0; k < count; ++k) {
         const float scale = rng.range(0.75f, 1.1f);
         const glm::vec3 cr(crown * scale, crown * scale, 0.3f * float(s.depth) * scale);
-        const glm::vec3 base(rng.range(0.0f, float(s.res)), rng.range(0.0f, float(s.res)), 0.0f);
+        // ellipsoid_sdf measures in units of the shortest semi-axis: the reach along each axis.
+        const glm::vec3 reach = cr * (1.0f + (grow + 1.0f) / std::min(cr.x, cr.z));
+        // inside: the crown clear of the tile's edges, so that where a finite surface ends (a plane's
+        // rim) no tree is cut open; otherwise anywhere, trees wrapping across the tile's edges.
+        const float lo = inside ? std::min(reach.x, 0.5f * float(s.res)) : 0.0f;
+        const glm::vec3 base(rng.range(lo, float(s.res) - lo), rng.range(lo, float(s.res) - lo), 0.0f);
+        // The whole crown below the texture's top layer (clamped there, it showed as a flat cut).
         const glm::vec3 top =
-            base + glm::vec3(0, 0, std::min(float(s.depth) - cr.z - 0.5f, 0.62f * float(s.depth)));
+            base + glm::vec3(0, 0,
+                             std::max(0.3f * float(s.depth),
+                                      std::min(float(s.depth) - reach.z - 0.5f, 0.62f * float(s.depth))));
         const float offset = rng.range(0.0f, 16.0f);
         // Trunk: from the ground into the crown.
         around(l, glm::vec3(base.x, base.y, 0.5f * top.z),
@@ -384,14 +399,17 @@ Volume trees(const Params& p, const TextureContext& ctx) {
                        coverage(std::hypot(q.x, q.y) - trunk * (1.0f - 0.3f * (q.z + 0.5f * top.z) / top.z)),
                        bark);
                });
-        // Crown: a noisy ellipsoid with gaps between the leaves.
-        around(l, top, cr + 1.0f, [&](glm::vec4& t, glm::vec3 q) {
-            glm::vec3 np = q / crown * 3.0f + offset;
+        // Crown: a noisy ellipsoid of foliage (a medium of `density` per voxel layer, so light enters a
+        // few voxels) with gaps between clumps of leaves.
+        around(l, top, reach, [&](glm::vec4& t, glm::vec3 q) {
+            glm::vec3 np = q / crown * 1.5f + offset;
             float n = noise.fbm(np.x, np.y, np.z, 3);
+            const float leaf = std::clamp((n - gap) / kGapRamp + 0.5f, 0.0f, 1.0f);
+            if (leaf <= 0.0f) return;  // a gap
             float sdf = ellipsoid_sdf(q, cr) + (n - 0.5f) * 0.5f * crown;
-            if (n < 1.0f - leaves - 0.2f) return;  // a gap
             float light = 0.75f + 0.5f * std::clamp(q.z / cr.z * 0.5f + 0.5f, 0.0f, 1.0f);
-            paint(t, coverage(sdf), glm::clamp(green * light * (0.85f + 0.3f * n), 0.0f, 1.0f));
+            paint(t, density * leaf * coverage(sdf),
+                  glm::clamp(green * light * (0.85f + 0.3f * n), 0.0f, 1.0f));
         });
     }
     return v;

@@ -29,20 +29,30 @@ void compute_alpha_normals(VolumeLevel& l) {
     // One spare texel: trilinear reads a normal as 16 bytes, 4 past the last one's end.
     l.normals.assign(l.voxel_count() + 1, glm::vec3(0.0f));
     auto alpha = [&](int x, int y, int z) { return l.rgba[l.index(x, y, z)].w; };
+    auto wrap = [](int i, int n) { return ((i % n) + n) % n; };
+    const float flat = 1e-3f * float(std::max({l.nx, l.ny, l.nz}));
+    // d alpha / d(u, v, w) by differences r voxels either side (u and v wrap, w clamps).
+    auto gradient = [&](int x, int y, int z, int r) {
+        const int xm = wrap(x - r, l.nx), xp = wrap(x + r, l.nx), ym = wrap(y - r, l.ny),
+                  yp = wrap(y + r, l.ny);
+        const int zm = std::max(z - r, 0), zp = std::min(z + r, l.nz - 1);
+        return glm::vec3((alpha(xp, y, z) - alpha(xm, y, z)) * float(l.nx) / float(2 * r),
+                         (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) / float(2 * r),
+                         zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
+    };
     for (int z = 0; z < l.nz; ++z)
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) {
-                int xm = x == 0 ? l.nx - 1 : x - 1, xp = x + 1 == l.nx ? 0 : x + 1;
-                int ym = y == 0 ? l.ny - 1 : y - 1, yp = y + 1 == l.ny ? 0 : y + 1;
-                int zm = std::max(z - 1, 0), zp = std::min(z + 1, l.nz - 1);
-                // d alpha / d(u, v, w): differences over the voxel spacing 1/n.
-                glm::vec3 g(
-                    (alpha(xp, y, z) - alpha(xm, y, z)) * float(l.nx) * 0.5f,
-                    (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) * 0.5f,
-                    zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
-                float len = glm::length(g);
+                glm::vec3 g = gradient(x, y, z, 1);
+                // Inside matter a few voxels past its surface alpha is flat; the wider differences give
+                // such a voxel the surface's orientation, so a sample that steps past the one-voxel
+                // ramp (every few voxels at the paper's sample counts) is lit as that surface, not as
+                // an isotropic medium (which showed as a colour shift over whole tree crowns).
+                for (int r = 2; r <= 3 && glm::length(g) <= flat && alpha(x, y, z) > 0.0f; ++r)
+                    g = gradient(x, y, z, r);
+                const float len = glm::length(g);
                 // Flat alpha (uniform media, empty space) has no surface orientation.
-                if (len > 1e-3f * float(std::max({l.nx, l.ny, l.nz}))) l.normals[l.index(x, y, z)] = -g / len;
+                if (len > flat) l.normals[l.index(x, y, z)] = -g / len;
             }
 }
 
