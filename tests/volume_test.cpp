@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "meso/error.h"
@@ -297,6 +298,40 @@ TEST(TextureGenerators, FogAndTheRedMediumFollowTheirClosedForms) {
     }
     EXPECT_GT(medium, red.base().voxel_count() / 2);
     EXPECT_GT(solid, 0u);
+}
+
+TEST(VolumeSampling, LayeredBricksSampleTheLayerTableBitForBit) {
+    // Against the trilinear cell: wherever a brick is layered, the table's sample (colour and normal)
+    // must be the cell's exactly; fog, a uniform medium and trees in fog must have layered bricks (on
+    // their coarser levels too), and trees without fog none that are not empty.
+    for (const char* spec : {"fog:res=16:depth=16", "uniform:size=16",
+                             "trees:res=32:depth=16:count=2:fog=20", "trees:res=32:depth=16:count=2"}) {
+        Volume v = gen(spec);
+        const bool fogless = std::string(spec) == "trees:res=32:depth=16:count=2";
+        for (const VolumeLevel& l : v.levels) {
+            std::mt19937 rng(7);
+            std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(-0.1f, 1.1f);
+            size_t layered = 0;
+            for (int i = 0; i < 20000; ++i) {
+                const glm::vec3 p(u(rng), u(rng), w(rng));
+                if (brick_at(l, p) != kBrickLayered) continue;
+                ++layered;
+                const TrilinearCell c = trilinear_cell(l, p);
+                const LayerCell lc = layer_cell(l, p.z);
+                const glm::vec4 a = trilinear(l.rgba, c), b = layer_rgba(l, lc);
+                const glm::vec3 na = trilinear_normals(l, c), nb = layer_normal(l, lc);
+                ASSERT_EQ(std::memcmp(&a, &b, sizeof a), 0)
+                    << spec << " at " << p.x << "," << p.y << "," << p.z;
+                ASSERT_EQ(std::memcmp(&na, &nb, sizeof na), 0) << spec;
+            }
+            if (&l == &v.levels[0] || &l == &v.levels[1]) {
+                if (fogless)
+                    EXPECT_EQ(layered, 0u) << spec;
+                else
+                    EXPECT_GT(layered, 1000u) << spec;
+            }
+        }
+    }
 }
 
 TEST(VolumeSampling, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {

@@ -27,11 +27,17 @@ struct VolumeLevel {
     // Optional (empty: none): radiance a path of length L_k through the voxel emits (glow); rendered as
     // (1 - A) e ds / L_k added to the colour, opacity unchanged (DESIGN section 6).
     std::vector<glm::vec3> emission;
-    // Empty-space skipping: one byte per brick of kBrick^3 voxels, non-zero when the brick grown by one
-    // voxel on every side holds any alpha or emission, so a trilinear cell whose lower corner lies in an
-    // empty brick samples exactly zero (see maybe_occupied).
+    // Empty-space skipping: one byte per brick of kBrick^3 voxels, kBrickEmpty when the brick grown by
+    // one voxel on every side holds no alpha or emission, so a trilinear cell whose lower corner lies in
+    // an empty brick samples exactly zero (see maybe_occupied); kBrickLayered when that grown brick
+    // equals the layer table below layer by layer (fog, layered and uniform media), so such a cell
+    // samples the table along w alone, with the same result (layer_rgba, layer_normal); else kBrickMixed.
     std::vector<uint8_t> occupied;
     int bx = 0, by = 0, bz = 0;
+    // One texel per layer (nz; the normals one spare for 16-byte reads): the layers of the column with
+    // the least alpha, taken as the level's background medium. Empty when no brick is layered.
+    std::vector<glm::vec4> layer_rgba;
+    std::vector<glm::vec3> layer_normals;
     // Alpha in 8 bits, one byte a voxel (build_mip_pyramid fills it): what opaque mode searches for its
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
     std::vector<uint8_t> alpha8;
@@ -55,6 +61,7 @@ struct Volume {
 };
 
 constexpr int kBrickShift = 2;  // bricks of 4^3 voxels
+constexpr uint8_t kBrickEmpty = 0, kBrickMixed = 1, kBrickLayered = 2;
 
 // Largest texture meso accepts (voxels at level 0), to refuse absurd sizes before allocating.
 constexpr size_t kMaxVoxels = size_t(1) << 26;
@@ -76,12 +83,16 @@ struct TrilinearCell {
     ptrdiff_t dx1, dy, dz;  // offsets to the upper neighbours, wrapping already applied
     float tx, ty, tz;
 };
+// The cell's continuous voxel coordinate along w (clamped to the first and last layer centres).
+inline float cell_z(const VolumeLevel& l, float w) {
+    return glm::clamp(w * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
+}
 inline TrilinearCell trilinear_cell(const VolumeLevel& l, glm::vec3 uvw) {
     TrilinearCell c;
     // Wrap u and v into [0, 1) first (no integer division on this hot path).
     float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f,
           y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
-    float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
+    float z = cell_z(l, uvw.z);
     float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
     c.tx = x - fx, c.ty = y - fy, c.tz = z - fz;
     long ix = long(fx), iy = long(fy);
@@ -148,13 +159,13 @@ inline glm::vec3 trilinear_normals(const VolumeLevel& l, const TrilinearCell& c)
     return trilinear(l.normals, c);
 }
 
-// maybe_occupied(l, trilinear_cell(l, uvw)) without the rest of the cell: the same lower corner, found
-// by the same arithmetic, so the same answer (the cheap test that empty samples stop at).
-inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
-    if (l.occupied.empty()) return true;
+// The kind of the brick that trilinear_cell(l, uvw)'s lower corner lies in, without the rest of the
+// cell: the same corner, found by the same arithmetic (the cheap test that empty samples stop at).
+inline uint8_t brick_at(const VolumeLevel& l, glm::vec3 uvw) {
+    if (l.occupied.empty()) return kBrickMixed;
     const float x = (uvw.x - std::floor(uvw.x)) * float(l.nx) - 0.5f,
                 y = (uvw.y - std::floor(uvw.y)) * float(l.ny) - 0.5f;
-    const float z = glm::clamp(uvw.z * float(l.nz) - 0.5f, 0.0f, float(l.nz - 1));
+    const float z = cell_z(l, uvw.z);
     long ix = long(std::floor(x)), iy = long(std::floor(y));
     if (ix < 0) ix += l.nx;
     if (iy < 0) iy += l.ny;
@@ -163,7 +174,10 @@ inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
     const int iz = int(std::floor(z));
     const size_t b = (size_t(iz >> kBrickShift) * size_t(l.by) + size_t(iy >> kBrickShift)) * size_t(l.bx) +
                      size_t(ix >> kBrickShift);
-    return l.occupied[b] != 0;
+    return l.occupied[b];
+}
+inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
+    return brick_at(l, uvw) != kBrickEmpty;
 }
 
 // False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
@@ -173,6 +187,48 @@ inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
         (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
         size_t(c.ix >> kBrickShift);
     return l.occupied[b] != 0;
+}
+
+// Where a cell in a layered brick (brick_at == kBrickLayered) reads the layer table: its two layers
+// and the weight between them, from the same arithmetic as trilinear_cell.
+struct LayerCell {
+    int iz, iz1;
+    float tz;
+};
+inline LayerCell layer_cell(const VolumeLevel& l, float w) {
+    const float z = cell_z(l, w), fz = std::floor(z);
+    const int iz = int(fz);
+    return {iz, iz + 1 < l.nz ? iz + 1 : iz, z - fz};
+}
+// The trilinear sample of such a cell: its four texels of each layer are the table's, so the lerps in
+// u and v return them unchanged and the one along w is trilinear's last, bit for bit.
+template <typename T>
+inline T layer_lerp(const T& a, const T& b, float t) {
+    return a + t * (b - a);
+}
+#if defined(__SSE2__)
+inline __m128 layer_sse(const float* base, int stride, const LayerCell& c) {
+    const __m128 a = _mm_loadu_ps(base + stride * c.iz), b = _mm_loadu_ps(base + stride * c.iz1);
+    return _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(c.tz), _mm_sub_ps(b, a)));
+}
+#endif
+inline glm::vec4 layer_rgba(const VolumeLevel& l, const LayerCell& c) {
+#if defined(__SSE2__)
+    glm::vec4 out;
+    _mm_storeu_ps(&out.x, layer_sse(&l.layer_rgba.data()->x, 4, c));
+    return out;
+#else
+    return layer_lerp(l.layer_rgba[size_t(c.iz)], l.layer_rgba[size_t(c.iz1)], c.tz);
+#endif
+}
+inline glm::vec3 layer_normal(const VolumeLevel& l, const LayerCell& c) {
+#if defined(__SSE2__)
+    alignas(16) float out[4];
+    _mm_store_ps(out, layer_sse(&l.layer_normals.data()->x, 3, c));  // the table has a spare texel
+    return glm::vec3(out[0], out[1], out[2]);
+#else
+    return layer_lerp(l.layer_normals[size_t(c.iz)], l.layer_normals[size_t(c.iz1)], c.tz);
+#endif
 }
 
 // Trilinear alpha from alpha8 (0..1).

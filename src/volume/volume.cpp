@@ -2,6 +2,7 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <cstring>
 
 #include "meso/error.h"
 #include "meso/volume.h"
@@ -59,22 +60,52 @@ void compute_alpha_normals(VolumeLevel& l) {
 void compute_occupancy(VolumeLevel& l) {
     const int B = 1 << kBrickShift;
     l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
-    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz), 0);
+    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz), kBrickEmpty);
     const bool glow = !l.emission.empty();
+    // The layer table: the column with the least alpha, the level's background medium if it has one.
+    // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
+    // and no emission.
+    l.layer_rgba.clear(), l.layer_normals.clear();
+#if defined(__SSE2__)
+    const bool layered = !glow && l.normals.size() >= l.voxel_count();
+#else
+    const bool layered = false;
+#endif
+    if (layered) {
+        size_t best = 0;
+        float least = INFINITY;
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                float sum = 0.0f;
+                for (int z = 0; z < l.nz; ++z) sum += l.rgba[l.index(x, y, z)].w;
+                if (sum < least) least = sum, best = l.index(x, y, 0);
+            }
+        const size_t layer = size_t(l.nx) * size_t(l.ny);
+        for (int z = 0; z < l.nz; ++z) {
+            l.layer_rgba.push_back(l.rgba[best + size_t(z) * layer]);
+            l.layer_normals.push_back(l.normals[best + size_t(z) * layer]);
+        }
+        l.layer_normals.push_back(glm::vec3(0.0f));  // the spare texel
+    }
+    auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof a) == 0; };
     for (int bz = 0; bz < l.bz; ++bz)
         for (int by = 0; by < l.by; ++by)
             for (int bx = 0; bx < l.bx; ++bx) {
-                bool any = false;
+                bool any = false, table = layered;
                 // The brick grown by one voxel on every side (a cell reaches one voxel past its corner).
-                for (int z = std::max(0, bz * B - 1); !any && z <= std::min(l.nz - 1, bz * B + B); ++z)
-                    for (int y = by * B - 1; !any && y <= by * B + B; ++y)
-                        for (int x = bx * B - 1; !any && x <= bx * B + B; ++x) {
+                for (int z = std::max(0, bz * B - 1); z <= std::min(l.nz - 1, bz * B + B); ++z)
+                    for (int y = by * B - 1; y <= by * B + B; ++y)
+                        for (int x = bx * B - 1; x <= bx * B + B; ++x) {
                             const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
                             const size_t i = l.index(wx, wy, z);
-                            any = l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
+                            any = any || l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
+                            table = table && same(l.rgba[i], l.layer_rgba[size_t(z)]) &&
+                                    same(l.normals[i], l.layer_normals[size_t(z)]);
                         }
                 l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
-                    any ? 1 : 0;
+                    !any    ? kBrickEmpty
+                    : table ? kBrickLayered
+                            : kBrickMixed;
             }
 }
 

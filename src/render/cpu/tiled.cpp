@@ -50,6 +50,27 @@ glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 pr
     return premul * light + a * spec;
 }
 
+// Where one level's sample reads: a layered brick's layer table along w (texture fetches of fog and
+// other layered media stay in the L1 cache), else the trilinear cell. The same values either way.
+struct LevelFetch {
+    bool layered = false;
+    LayerCell lc{};
+    TrilinearCell cell{};
+    LevelFetch() = default;
+    LevelFetch(const VolumeLevel& l, uint8_t brick, glm::vec3 p) : layered(brick == kBrickLayered) {
+        if (layered)
+            lc = layer_cell(l, p.z);
+        else
+            cell = trilinear_cell(l, p);
+    }
+    glm::vec4 rgba(const VolumeLevel& l) const {
+        return layered ? layer_rgba(l, lc) : trilinear(l.rgba, cell);
+    }
+    glm::vec3 normal(const VolumeLevel& l) const {
+        return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
+    }
+};
+
 // Three components of 8 samples, one array each (so that 8-lane code loads them whole).
 struct Lanes3 {
     alignas(32) float x[8], y[8], z[8];
@@ -252,17 +273,18 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
                 tb[j] = t_sample;
-                if (empty_at(p)) continue;
-                TrilinearCell cell0, cell1{};
-                cells_at(p, cell0, cell1);
-                const glm::vec4 c = trilinear(L0.rgba, cell0);
-                const glm::vec4 c1 = blend ? trilinear(L1.rgba, cell1) : glm::vec4(0.0f);
+                const uint8_t b0 = brick_at(L0, p), b1 = blend ? brick_at(L1, p) : kBrickEmpty;
+                if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
+                LevelFetch f0(L0, b0, p), f1;
+                if (blend) f1 = LevelFetch(L1, b1, p);
+                const glm::vec4 c = f0.rgba(L0);
+                const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
                 at0[j] = c.w, at1[j] = c1.w;
                 col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
                 if (lit) {
-                    glm::vec3 nt = trilinear_normals(L0, cell0);
-                    if (blend) nt = glm::mix(nt, trilinear_normals(L1, cell1), frac);
+                    glm::vec3 nt = f0.normal(L0);
+                    if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
                     nrm.set(j, nt);
                 }
                 any = true;
