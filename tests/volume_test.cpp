@@ -304,8 +304,8 @@ TEST(VolumeSampling, LayeredBricksSampleTheLayerTableBitForBit) {
     // Against the trilinear cell: wherever a brick is layered, the table's sample (colour and normal)
     // must be the cell's exactly; fog, a uniform medium and trees in fog must have layered bricks (on
     // their coarser levels too), and trees without fog none that are not empty.
-    for (const char* spec : {"fog:res=16:depth=16", "uniform:size=16",
-                             "trees:res=32:depth=16:count=2:fog=20", "trees:res=32:depth=16:count=2"}) {
+    for (const char* spec : {"fog:res=16:depth=16", "uniform:size=16", "trees:res=32:depth=16:count=2:fog=20",
+                             "trees:res=32:depth=16:count=2"}) {
         Volume v = gen(spec);
         const bool fogless = std::string(spec) == "trees:res=32:depth=16:count=2";
         for (const VolumeLevel& l : v.levels) {
@@ -329,6 +329,42 @@ TEST(VolumeSampling, LayeredBricksSampleTheLayerTableBitForBit) {
                     EXPECT_EQ(layered, 0u) << spec;
                 else
                     EXPECT_GT(layered, 1000u) << spec;
+            }
+        }
+    }
+}
+
+TEST(VolumeSampling, EmptyBoxesHoldOnlyEmptyBricks) {
+    // Against brute force over random boxes (u and v across tile edges and several tiles): a box said
+    // empty has no point whose cell is in a non-empty brick; one around a non-empty point is not empty;
+    // and some boxes are empty, or the test skips nothing.
+    for (const char* spec : {"rocks:res=64:depth=16:count=6", "fur:res=32:depth=16:density=0.05"}) {
+        Volume v = gen(spec);
+        for (const VolumeLevel& l : v.levels) {
+            std::mt19937 rng(11);
+            std::uniform_real_distribution<float> c(-3.0f, 3.0f), w(-0.2f, 1.2f), e(0.0f, 0.3f);
+            size_t empty = 0;
+            for (int i = 0; i < 3000; ++i) {
+                const glm::vec3 a(c(rng), c(rng), w(rng)), size(e(rng), e(rng), e(rng) * 3.0f);
+                const glm::vec3 lo = a, hi = a + size;
+                std::uniform_real_distribution<float> fx(lo.x, hi.x), fy(lo.y, hi.y), fz(lo.z, hi.z);
+                const bool maybe = box_maybe_occupied(l, lo, hi);
+                for (int k = 0; k < 200; ++k) {
+                    const glm::vec3 p(fx(rng), fy(rng), fz(rng));
+                    if (brick_at(l, p) != kBrickEmpty) {
+                        ASSERT_TRUE(maybe) << spec << " box at " << lo.x << "," << lo.y << "," << lo.z;
+                        break;
+                    }
+                }
+                for (const glm::vec3 p : {lo, hi}) {
+                    if (brick_at(l, p) != kBrickEmpty) {
+                        ASSERT_TRUE(maybe) << spec;
+                    }
+                }
+                empty += !maybe;
+            }
+            if (&l == &v.levels[0]) {
+                EXPECT_GT(empty, 100u) << spec;
             }
         }
     }

@@ -34,6 +34,9 @@ struct VolumeLevel {
     // samples the table along w alone, with the same result (layer_rgba, layer_normal); else kBrickMixed.
     std::vector<uint8_t> occupied;
     int bx = 0, by = 0, bz = 0;
+    // Summed counts of the non-empty bricks, (bx + 1) x (by + 1) x (bz + 1): entry (x, y, z) counts
+    // those in [0, x) x [0, y) x [0, z), so that any box of bricks is tested in 8 reads (box_maybe_occupied).
+    std::vector<uint32_t> occupied_sum;
     // One texel per layer (nz; the normals one spare for 16-byte reads): the layers of the column with
     // the least alpha, taken as the level's background medium. Empty when no brick is layered.
     std::vector<glm::vec4> layer_rgba;
@@ -187,6 +190,54 @@ inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
         (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
         size_t(c.ix >> kBrickShift);
     return l.occupied[b] != 0;
+}
+
+// False only when every trilinear cell whose lower corner lies in the box [lo, hi] of texture
+// coordinates (u and v unwrapped, any number of tiles) is in an empty brick: every sample in the box is
+// exactly zero. (The caller widens the box by what rounding may move its samples.)
+inline bool box_maybe_occupied(const VolumeLevel& l, glm::vec3 lo, glm::vec3 hi) {
+    if (l.occupied_sum.empty()) return true;
+    constexpr double pad = 1e-3;  // voxels: the cell's own arithmetic is in floats
+    // Lower corners along one axis: unwrapped voxel range, then the brick ranges it wraps onto.
+    struct Range {
+        int n = 0, b0[2] = {0, 0}, b1[2] = {0, 0};
+    };
+    auto wrapped = [&](float a, float b, int n, int bricks) {
+        Range r;
+        const double v0 = std::floor(double(a) * n - 0.5 - pad), v1 = std::floor(double(b) * n - 0.5 + pad);
+        if (!(v1 - v0 + 1.0 < double(n))) {  // the whole tile (or a NaN)
+            r.n = 1, r.b1[0] = bricks - 1;
+            return r;
+        }
+        const long start = long(v0 - double(n) * std::floor(v0 / double(n))), end = start + long(v1 - v0);
+        r.b0[0] = int(start >> kBrickShift);
+        if (end < n) {
+            r.n = 1, r.b1[0] = int(end >> kBrickShift);
+        } else {
+            r.n = 2, r.b1[0] = bricks - 1, r.b0[1] = 0, r.b1[1] = int((end - n) >> kBrickShift);
+        }
+        return r;
+    };
+    const Range rx = wrapped(lo.x, hi.x, l.nx, l.bx), ry = wrapped(lo.y, hi.y, l.ny, l.by);
+    auto layer = [&](float w, float sign) {
+        const float z = glm::clamp(w * float(l.nz) - 0.5f + sign * float(pad), 0.0f, float(l.nz - 1));
+        return int(std::floor(z)) >> kBrickShift;
+    };
+    const int z0 = layer(lo.z, -1.0f), z1 = layer(hi.z, 1.0f) + 1;
+    const size_t sx = 1, sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
+    for (int i = 0; i < rx.n; ++i)
+        for (int j = 0; j < ry.n; ++j) {
+            const size_t x0 = size_t(rx.b0[i]), x1 = size_t(rx.b1[i]) + 1, y0 = size_t(ry.b0[j]),
+                         y1 = size_t(ry.b1[j]) + 1;
+            auto at = [&](size_t x, size_t y, size_t z) {
+                return int64_t(l.occupied_sum[x * sx + y * sy + z * sz]);
+            };
+            const int64_t count = at(x1, y1, size_t(z1)) - at(x0, y1, size_t(z1)) - at(x1, y0, size_t(z1)) +
+                                  at(x0, y0, size_t(z1)) - at(x1, y1, size_t(z0)) + at(x0, y1, size_t(z0)) +
+                                  at(x1, y0, size_t(z0)) - at(x0, y0, size_t(z0));
+            if (count > 0) return true;
+        }
+    return false;
 }
 
 // Where a cell in a layered brick (brick_at == kBrickLayered) reads the layer table: its two layers

@@ -107,6 +107,18 @@ void compute_occupancy(VolumeLevel& l) {
                     : table ? kBrickLayered
                             : kBrickMixed;
             }
+    const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
+    l.occupied_sum.assign(sz * (size_t(l.bz) + 1), 0);
+    for (size_t z = 1; z <= size_t(l.bz); ++z)
+        for (size_t y = 1; y <= size_t(l.by); ++y)
+            for (size_t x = 1; x <= size_t(l.bx); ++x) {
+                const uint32_t here =
+                    l.occupied[((z - 1) * size_t(l.by) + (y - 1)) * size_t(l.bx) + (x - 1)] != kBrickEmpty;
+                auto S = [&](size_t i, size_t j, size_t k) { return l.occupied_sum[i + j * sy + k * sz]; };
+                l.occupied_sum[x + y * sy + z * sz] =
+                    here + S(x - 1, y, z) + S(x, y - 1, z) + S(x, y, z - 1) - S(x - 1, y - 1, z) -
+                    S(x - 1, y, z - 1) - S(x, y - 1, z - 1) + S(x - 1, y - 1, z - 1);
+            }
 }
 
 namespace {

@@ -187,6 +187,18 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const float ds = (t_out - t_in) / float(N);
     const glm::vec3 step = ds * ad;
     glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
+    {
+        // Every point the segment may sample lies between its ends, give or take the rounding of N
+        // steps: when no brick in that box holds anything, every sample is exactly zero.
+        const glm::vec3 q0 = ts.eye_tex + t_in * ad, q1 = ts.eye_tex + t_out * ad;
+        const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(step) + 1.0f;
+        const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
+        const glm::vec3 lo = glm::min(q0, q1) - pad, hi = glm::max(q0, q1) + pad;
+        if (!box_maybe_occupied(L0, lo, hi) && !(blend && box_maybe_occupied(L1, lo, hi))) {
+            counters.samples += uint64_t(N);
+            return;
+        }
+    }
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
     const bool lit = !s.unlit, glow = in.volume.emissive();
     // Opaque mode needs the frame at its hit only (most segments have none).
