@@ -201,13 +201,18 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     }
     const float e0 = ds / (s.unit_length * L0.layer_length), e1 = ds / (s.unit_length * L1.layer_length);
     const bool lit = !s.unlit, glow = in.volume.emissive();
-    // Opaque mode needs the frame at its hit only (most segments have none).
-    const ShadingFrame frame =
-        lit && !s.opaque ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
+    // The segment's shading frame, made when a sample first needs it (opaque mode: at its hit; fog and
+    // other media without orientation: never).
+    ShadingFrame frame{};
+    bool have_frame = false;
+    auto need_frame = [&] {
+        if (!have_frame) frame = shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d), have_frame = true;
+    };
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = t_in + 0.5f * ds;
     // Opaque mode: alpha of the previous sample of this segment (-1: none). Only within the segment:
-    // opaque mode visits tets in index order, so the pixel's previous segment may lie anywhere.
+    // opaque mode's tet order is only roughly front to back, so the pixel's previous segment may lie
+    // anywhere.
     float prev_alpha = -1.0f;
     // Opaque mode (DESIGN section 6: the first a_t >= 0.5 is the surface): the surface lies between a
     // sample below 0.5 (or the segment's entry) and the next one at or above it. It is found by
@@ -263,9 +268,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         const glm::vec4 ch = fetch(t_hit, lit ? &nh : nullptr);
         sc.t_limit[i] = t_hit;
         sc.base_hit[i] = 0;
-        const ShadingFrame hit_frame =
-            lit ? shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d) : ShadingFrame{};
-        sc.colour[i] = shade(s, hit_frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
+        if (lit) need_frame();
+        sc.colour[i] = shade(s, frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
         sc.alpha[i] = 1.0f;
     };
     if (!s.opaque && !glow) {
@@ -273,11 +277,19 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         // one sample's log2 and exp2 otherwise dominates), then composite them in order. A batch may
         // fetch up to 7 samples past an early termination.
         constexpr int kBatch = 8;
+        // shade8's light for samples without orientation when every light is directional: the ambient
+        // plus each light whole, summed in shade8's order.
+        glm::vec3 k_unoriented = s.ambient;
+        bool unoriented_light = true;
+        for (const Light& l : s.lights) {
+            unoriented_light = unoriented_light && l.type == Light::Type::Directional;
+            k_unoriented += l.colour;
+        }
         alignas(32) float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], a[kBatch], tb[kBatch];
         Lanes3 col0, col1, nrm, premul, lit_colour;
         for (int n0 = 0; n0 < N; n0 += kBatch) {
             const int m = std::min(kBatch, N - n0);
-            bool any = false;
+            bool any = false, oriented = false;
             for (int j = 0; j < kBatch; ++j) {
                 at0[j] = at1[j] = 0.0f, tb[j] = t_sample;
                 col0.set(j, glm::vec3(0.0f)), col1.set(j, glm::vec3(0.0f)), nrm.set(j, glm::vec3(0.0f));
@@ -298,6 +310,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                     glm::vec3 nt = f0.normal(L0);
                     if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
                     nrm.set(j, nt);
+                    oriented = oriented || nt != glm::vec3(0.0f);
                 }
                 any = true;
             }
@@ -317,7 +330,20 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                     a[j] += frac * (a1[j] - a[j]);
                 }
 #if defined(MESO_SIMD8)
-            if (lit) shade8(s, frame, premul, a, nrm, tb, eye, d, lit_colour);
+            if (lit && !oriented && unoriented_light) {
+                // No sample has an orientation and every light is directional: shade8's light is
+                // the same factor for all (ambient plus each light whole, no specular).
+                for (int j = 0; j < kBatch; ++j) {
+                    lit_colour.x[j] = premul.x[j] * k_unoriented.x,
+                    lit_colour.y[j] = premul.y[j] * k_unoriented.y;
+                    lit_colour.z[j] = premul.z[j] * k_unoriented.z;
+                }
+            } else if (lit) {
+                need_frame();
+                shade8(s, frame, premul, a, nrm, tb, eye, d, lit_colour);
+            }
+#else
+            if (lit) need_frame();
 #endif
             for (int j = 0; j < m; ++j) {
                 if (at0[j] <= 0.0f && at1[j] <= 0.0f) continue;
@@ -382,6 +408,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             a = glm::mix(a, a1, frac);
         }
         if (a <= 0.0f) continue;
+        if (lit) need_frame();
         acc.add(shade(s, frame, premul, a, nt, eye + t_sample * d, d), a);
         if (acc.alpha > s.termination) break;
     }
