@@ -242,6 +242,54 @@ struct FurScene {
 
 }  // namespace
 
+TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
+    // The 8-lane march against the one-pixel march (itself checked against Beer-Lambert and the
+    // reference): fur and clouds (mixed bricks, levels blended at this distance), trees in fog (layered
+    // bricks), with a point light, unlit, and with a density floor (lanes with different sample counts).
+    struct Case {
+        const char* texture;
+        bool point_light, unlit;
+        float floor;
+    };
+    for (const Case& c :
+         {Case{"fur:res=32:depth=16", false, false, 0.0f}, Case{"clouds:res=32:depth=16", true, false, 0.0f},
+          Case{"trees:res=32:depth=16:count=3:fog=30", false, false, 0.0f},
+          Case{"trees:res=32:depth=16:count=3:fog=30", true, true, 1.0f}}) {
+        FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 4.5f});
+        TextureContext ctx;
+        ctx.thickness = 0.12f;
+        scene.volume = make_texture(c.texture, ctx);
+        if (c.point_light) scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}});
+        scene.settings.unlit = c.unlit;
+        scene.settings.min_samples_per_voxel = c.floor;
+        VisibilitySorter sorter;
+        const auto order = sorter.sort(scene.shell, scene.camera, SortMethod::Sxmpvo).back_to_front;
+        Framebuffer lanes, single;
+        RenderSettings st = scene.settings;
+        st.samples = 12;
+        const RenderStats a =
+            make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, order, st}, lanes);
+        st.packets = false;
+        const RenderStats b =
+            make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, order, st}, single);
+        // Rounding may end a ray one sample earlier or later at the termination threshold, which moves
+        // a pixel by up to 1 - termination; everything else agrees to float rounding.
+        float worst = 0.0f;
+        double sum2 = 0.0;
+        size_t seen = 0;
+        for (size_t i = 0; i < lanes.pixels.size(); ++i) {
+            const glm::vec4 d = glm::abs(lanes.pixels[i] - single.pixels[i]);
+            worst = std::max({worst, d.x, d.y, d.z, d.w});
+            sum2 += double(glm::dot(d, d));
+            seen += single.pixels[i].w > 0.0f;
+        }
+        EXPECT_LT(worst, 2.0f * (1.0f - st.termination)) << c.texture;
+        EXPECT_LT(std::sqrt(sum2 / double(lanes.pixels.size())), 1e-5) << c.texture;
+        EXPECT_GT(seen, 1000u) << c.texture;
+        EXPECT_EQ(a.segments, b.segments) << c.texture;
+    }
+}
+
 TEST(Reference, MatchesBeerLambertOnTheSlab) {
     Slab slab(2.0);
     for (const Camera& cam : {slab_views()[0], slab_views()[2]}) {

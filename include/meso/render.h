@@ -42,6 +42,9 @@ struct RenderSettings {
     int mip_level = -1;  // -1: chosen per segment from the screen footprint; k: force level k
     float lod_bias = 0.0f;
     float termination = 0.999f;  // early ray termination once accumulated opacity exceeds this
+    // The CPU renderer marches runs of 8 pixels through a tet in 8 SIMD lanes where it can (semi-
+    // transparent, no glow, AVX2); false: one pixel at a time. The same image within float rounding.
+    bool packets = true;
 };
 
 // Linear RGBA, premultiplied by alpha; alpha = 1 - transmittance when the background is transparent.

@@ -41,6 +41,7 @@ struct VolumeLevel {
     // the least alpha, taken as the level's background medium. Empty when no brick is layered.
     std::vector<glm::vec4> layer_rgba;
     std::vector<glm::vec3> layer_normals;
+    size_t layered_bricks = 0;
     // Alpha in 8 bits, one byte a voxel (build_mip_pyramid fills it): what opaque mode searches for its
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
     std::vector<uint8_t> alpha8;
@@ -65,6 +66,8 @@ struct Volume {
 
 constexpr int kBrickShift = 2;  // bricks of 4^3 voxels
 constexpr uint8_t kBrickEmpty = 0, kBrickMixed = 1, kBrickLayered = 2;
+// Bytes past the last brick in VolumeLevel::occupied, so that 8 bricks can be read as 32-bit gathers.
+constexpr size_t kBrickPadding = 3;
 
 // Largest texture meso accepts (voxels at level 0), to refuse absurd sizes before allocating.
 constexpr size_t kMaxVoxels = size_t(1) << 26;

@@ -108,6 +108,17 @@ inline void corrected_opacity8(const float* a_t, float exponent, float* out) {
 #endif
 }
 
+#if defined(MESO_SIMD8)
+// The same with one exponent per lane (8 pixels, each with its own step length).
+inline __m256 corrected_opacity8(__m256 a_t, __m256 exponent) {
+    const __m256 one = _mm256_set1_ps(1.0f);
+    const __m256 r = fast_exp2_8(_mm256_mul_ps(exponent, fast_log2_8(_mm256_sub_ps(one, a_t))));
+    __m256 a = _mm256_sub_ps(one, r);
+    a = _mm256_blendv_ps(a, _mm256_setzero_ps(), _mm256_cmp_ps(a_t, _mm256_setzero_ps(), _CMP_LE_OQ));
+    return _mm256_blendv_ps(a, one, _mm256_cmp_ps(a_t, one, _CMP_GE_OQ));
+}
+#endif
+
 // Front-to-back compositing of a premultiplied colour (paper's blend (1 - a_dst, 1)).
 struct Accum {
     glm::vec3 colour{0.0f};

@@ -60,12 +60,13 @@ void compute_alpha_normals(VolumeLevel& l) {
 void compute_occupancy(VolumeLevel& l) {
     const int B = 1 << kBrickShift;
     l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
-    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz), kBrickEmpty);
+    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz) + kBrickPadding, kBrickEmpty);
     const bool glow = !l.emission.empty();
     // The layer table: the column with the least alpha, the level's background medium if it has one.
     // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
     // and no emission.
     l.layer_rgba.clear(), l.layer_normals.clear();
+    l.layered_bricks = 0;
 #if defined(__SSE2__)
     const bool layered = !glow && l.normals.size() >= l.voxel_count();
 #else
@@ -106,6 +107,7 @@ void compute_occupancy(VolumeLevel& l) {
                     !any    ? kBrickEmpty
                     : table ? kBrickLayered
                             : kBrickMixed;
+                l.layered_bricks += any && table;
             }
     const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
     l.occupied_sum.assign(sz * (size_t(l.bz) + 1), 0);

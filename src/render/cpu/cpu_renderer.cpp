@@ -61,14 +61,42 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     }
             }
         }
-        for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
-            if (any_exact && mask[i]) return;
-            if (!s.opaque && sc.alpha[i] > s.termination) return;
-            ++counters.tests;
+        auto one_pixel = [&](uint32_t t, size_t i) {
             float t_in, t_out;
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
-        });
+        };
+        if (!s.opaque && !in.volume.emissive() && s.packets && cpu::kPackets) {
+            // Runs of up to 8 pixels of a row through each tet, in 8 lanes.
+            const int tw = tr.x1 - tr.x0 + 1;
+            for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
+                const uint32_t t = tet_bins_.items[k];
+                const PixelRect& r = tet_bins_.rects[t];
+                const int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
+                for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
+                    for (int x = x0; x <= x1; x += 8) {
+                        const size_t i0 = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
+                        unsigned lanes = 0;
+                        for (int l = 0; l < 8 && x + l <= x1; ++l) {
+                            const size_t i = i0 + size_t(l);
+                            if ((any_exact && mask[i]) || sc.alpha[i] > s.termination) continue;
+                            lanes |= 1u << l;
+                        }
+                        if (!lanes) continue;
+                        counters.tests += uint64_t(__builtin_popcount(lanes));
+                        for (unsigned rest = march_packet(in, t, i0, lanes, sc, counters); rest;
+                             rest &= rest - 1)
+                            one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
+                    }
+            }
+        } else {
+            for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
+                if (any_exact && mask[i]) return;
+                if (!s.opaque && sc.alpha[i] > s.termination) return;
+                ++counters.tests;
+                one_pixel(t, i);
+            });
+        }
         if (any_exact)
             march_exact(in, tile, tr, sc, counters, mask.data(),
                         [&](uint32_t, size_t, float, float) { return s.samples; });

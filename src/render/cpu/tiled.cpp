@@ -71,18 +71,82 @@ struct LevelFetch {
     }
 };
 
+#if defined(MESO_SIMD8)
+// The bricks of 8 sample points on one level and, for the layered ones, their layer cells: brick_at and
+// layer_cell on 8 lanes (a batch in fog then needs no per-sample set-up). Bit k of `layered` / `empty`
+// is lane k's brick kind.
+struct Bricks8 {
+    alignas(32) int iz[8], iz1[8];
+    alignas(32) float tz[8];
+    unsigned layered = 0, empty = 0;
+    LayerCell layer(int j) const { return {iz[j], iz1[j], tz[j]}; }
+};
+void bricks8(const VolumeLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
+    const __m256 half = _mm256_set1_ps(0.5f);
+    // Voxel coordinate of the lower corner along a wrapping axis of n voxels.
+    auto wrapped = [&](const float* q, int n) {
+        const __m256 u = _mm256_load_ps(q);
+        const __m256 x = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
+        __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
+        const __m256i vn = _mm256_set1_epi32(n);
+        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+        i = _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+        return i;
+    };
+    const __m256i ix = wrapped(px, l.nx), iy = wrapped(py, l.ny);
+    const __m256 z = _mm256_min_ps(
+        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
+                      _mm256_setzero_ps()),
+        _mm256_set1_ps(float(l.nz - 1)));
+    const __m256 fz = _mm256_floor_ps(z);
+    const __m256i iz = _mm256_cvttps_epi32(fz);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out.iz), iz);
+    _mm256_store_si256(
+        reinterpret_cast<__m256i*>(out.iz1),
+        _mm256_min_epi32(_mm256_add_epi32(iz, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1)));
+    _mm256_store_ps(out.tz, _mm256_sub_ps(z, fz));
+    const __m256i b = _mm256_add_epi32(
+        _mm256_mullo_epi32(
+            _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iz, kBrickShift), _mm256_set1_epi32(l.by)),
+                             _mm256_srai_epi32(iy, kBrickShift)),
+            _mm256_set1_epi32(l.bx)),
+        _mm256_srai_epi32(ix, kBrickShift));
+    const __m256i kind =
+        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(l.occupied.data()), b, 1),
+                         _mm256_set1_epi32(0xff));
+    out.layered = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickLayered)))));
+    out.empty = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
+}
+#endif
+
 // Three components of 8 samples, one array each (so that 8-lane code loads them whole).
 struct Lanes3 {
     alignas(32) float x[8], y[8], z[8];
     void set(int j, glm::vec3 v) { x[j] = v.x, y[j] = v.y, z[j] = v.z; }
     glm::vec3 get(int j) const { return {x[j], y[j], z[j]}; }
+#if defined(__AVX__)
+    // Whether any lane is non-zero (after the loop that fills the lanes: no branch on each load).
+    bool any_nonzero() const {
+        const __m256 zero = _mm256_setzero_ps();
+        const __m256 nz = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(_mm256_load_ps(x), zero, _CMP_NEQ_UQ),
+                                                    _mm256_cmp_ps(_mm256_load_ps(y), zero, _CMP_NEQ_UQ)),
+                                       _mm256_cmp_ps(_mm256_load_ps(z), zero, _CMP_NEQ_UQ));
+        return _mm256_movemask_ps(nz) != 0;
+    }
+#endif
 };
 
 #if defined(MESO_SIMD8)
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
 // operations as shade and shading::lighting.
-void shade8(const RenderSettings& s, const ShadingFrame& frame, const Lanes3& premul, const float* a,
-            const Lanes3& nt, const float* t, glm::vec3 eye, glm::vec3 dir, Lanes3& out) {
+// Each lane has its own gradient of w (`gw`) and ray direction (`dir`): the 8 samples may be along one
+// ray or across 8 pixels.
+void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
+            const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, glm::vec3 eye,
+            const Lanes3& dir, Lanes3& out) {
     struct V3 {
         __m256 x, y, z;
     };
@@ -100,7 +164,7 @@ void shade8(const RenderSettings& s, const ShadingFrame& frame, const Lanes3& pr
     };
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
     // Object-space unit normal (zero where the texture has no orientation).
-    const V3 tn = load(nt), gu = set(frame.gu), gv = set(frame.gv), gw = set(frame.gw);
+    const V3 tn = load(nt), gu = set(frame_gu), gv = set(frame_gv), gw = load(gw_lanes), dl = load(dir);
     V3 n{_mm256_fmadd_ps(tn.z, gw.x, _mm256_fmadd_ps(tn.y, gv.x, _mm256_mul_ps(tn.x, gu.x))),
          _mm256_fmadd_ps(tn.z, gw.y, _mm256_fmadd_ps(tn.y, gv.y, _mm256_mul_ps(tn.x, gu.y))),
          _mm256_fmadd_ps(tn.z, gw.z, _mm256_fmadd_ps(tn.y, gv.z, _mm256_mul_ps(tn.x, gu.z)))};
@@ -110,7 +174,7 @@ void shade8(const RenderSettings& s, const ShadingFrame& frame, const Lanes3& pr
     n = {_mm256_and_ps(has, _mm256_mul_ps(n.x, inv_len)), _mm256_and_ps(has, _mm256_mul_ps(n.y, inv_len)),
          _mm256_and_ps(has, _mm256_mul_ps(n.z, inv_len))};
     const __m256 oriented = _mm256_cmp_ps(dot(n, n), zero, _CMP_GT_OQ);
-    const V3 view = set(-dir);
+    const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
     V3 diffuse = set(s.ambient), spec{zero, zero, zero};
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     for (const Light& l : s.lights) {
@@ -118,9 +182,9 @@ void shade8(const RenderSettings& s, const ShadingFrame& frame, const Lanes3& pr
         __m256 valid = all;
         if (l.type == Light::Type::Point) {
             const __m256 tt = _mm256_loadu_ps(t);
-            const V3 pos{_mm256_fmadd_ps(tt, _mm256_set1_ps(dir.x), _mm256_set1_ps(eye.x)),
-                         _mm256_fmadd_ps(tt, _mm256_set1_ps(dir.y), _mm256_set1_ps(eye.y)),
-                         _mm256_fmadd_ps(tt, _mm256_set1_ps(dir.z), _mm256_set1_ps(eye.z))};
+            const V3 pos{_mm256_fmadd_ps(tt, dl.x, _mm256_set1_ps(eye.x)),
+                         _mm256_fmadd_ps(tt, dl.y, _mm256_set1_ps(eye.y)),
+                         _mm256_fmadd_ps(tt, dl.z, _mm256_set1_ps(eye.z))};
             to_light = {_mm256_sub_ps(to_light.x, pos.x), _mm256_sub_ps(to_light.y, pos.y),
                         _mm256_sub_ps(to_light.z, pos.z)};
             const __m256 d2 = dot(to_light, to_light);
@@ -279,6 +343,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         constexpr int kBatch = 8;
         // shade8's light for samples without orientation when every light is directional: the ambient
         // plus each light whole, summed in shade8's order.
+        const bool layered_levels = L0.layered_bricks > 0 && (!blend || L1.layered_bricks > 0);
         glm::vec3 k_unoriented = s.ambient;
         bool unoriented_light = true;
         for (const Light& l : s.lights) {
@@ -289,18 +354,51 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         Lanes3 col0, col1, nrm, premul, lit_colour;
         for (int n0 = 0; n0 < N; n0 += kBatch) {
             const int m = std::min(kBatch, N - n0);
-            bool any = false, oriented = false;
+            bool any = false;
             for (int j = 0; j < kBatch; ++j) {
                 at0[j] = at1[j] = 0.0f, tb[j] = t_sample;
                 col0.set(j, glm::vec3(0.0f)), col1.set(j, glm::vec3(0.0f)), nrm.set(j, glm::vec3(0.0f));
             }
+            // A batch whose samples all lie in layered bricks (or empty ones, on every level sampled)
+            // takes its brick kinds and layer cells from 8 lanes at once.
+            bool layers = false;
+#if defined(MESO_SIMD8)
+            Bricks8 k0, k1;
+            if (layered_levels) {
+                alignas(32) float px[kBatch], py[kBatch], pz[kBatch];
+                glm::vec3 q = p;
+                for (int j = 0; j < kBatch; ++j, q += step) px[j] = q.x, py[j] = q.y, pz[j] = q.z;
+                const unsigned valid = (1u << m) - 1u;
+                bricks8(L0, px, py, pz, k0);
+                if (blend) {
+                    bricks8(L1, px, py, pz, k1);
+                    layers = (((k0.layered & k1.layered) | (k0.empty & k1.empty)) & valid) == valid;
+                } else {
+                    layers = ((k0.layered | k0.empty) & valid) == valid;
+                    k1.empty = ~0u;
+                }
+            }
+#endif
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
                 tb[j] = t_sample;
-                const uint8_t b0 = brick_at(L0, p), b1 = blend ? brick_at(L1, p) : kBrickEmpty;
-                if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
-                LevelFetch f0(L0, b0, p), f1;
-                if (blend) f1 = LevelFetch(L1, b1, p);
+                uint8_t b0, b1;
+                LevelFetch f0, f1;
+#if defined(MESO_SIMD8)
+                if (layers) {
+                    if ((k0.empty >> j) & (k1.empty >> j) & 1u) continue;
+                    b0 = b1 = kBrickLayered;
+                    f0.layered = f1.layered = true;
+                    f0.lc = k0.layer(j);
+                    if (blend) f1.lc = k1.layer(j);
+                } else
+#endif
+                {
+                    b0 = brick_at(L0, p), b1 = blend ? brick_at(L1, p) : kBrickEmpty;
+                    if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
+                    f0 = LevelFetch(L0, b0, p);
+                    if (blend) f1 = LevelFetch(L1, b1, p);
+                }
                 const glm::vec4 c = f0.rgba(L0);
                 const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
@@ -310,7 +408,6 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                     glm::vec3 nt = f0.normal(L0);
                     if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
                     nrm.set(j, nt);
-                    oriented = oriented || nt != glm::vec3(0.0f);
                 }
                 any = true;
             }
@@ -330,7 +427,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                     a[j] += frac * (a1[j] - a[j]);
                 }
 #if defined(MESO_SIMD8)
-            if (lit && !oriented && unoriented_light) {
+            if (lit && !nrm.any_nonzero() && unoriented_light) {
                 // No sample has an orientation and every light is directional: shade8's light is
                 // the same factor for all (ambient plus each light whole, no specular).
                 for (int j = 0; j < kBatch; ++j) {
@@ -340,7 +437,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 }
             } else if (lit) {
                 need_frame();
-                shade8(s, frame, premul, a, nrm, tb, eye, d, lit_colour);
+                Lanes3 gw, dir;
+                for (int j = 0; j < kBatch; ++j) gw.set(j, frame.gw), dir.set(j, d);
+                shade8(s, frame.gu, frame.gv, gw, premul, a, nrm, tb, eye, dir, lit_colour);
             }
 #else
             if (lit) need_frame();
@@ -419,6 +518,287 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     // The surface may also lie between the last sample and the segment's exit.
     const float a_exit = fetch_alpha(t_out);
     if (a_exit >= 0.5f) surface_hit(t_in + (float(N) - 0.5f) * ds, std::max(prev_alpha, 0.0f), t_out, a_exit);
+}
+
+unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
+                                     TileScratch& sc, TileCounters& counters) const {
+#if !defined(MESO_SIMD8)
+    (void)in, (void)t, (void)i0, (void)sc, (void)counters;
+    return lanes;
+#else
+    const RenderSettings& s = in.settings;
+    const TetSetup& ts = tets_[t];
+    const glm::vec3 eye = in.camera.eye;
+    using V = __m256;
+    auto set1 = [](float v) { return _mm256_set1_ps(v); };
+    auto mask_of = [](unsigned bits) {  // lane k all ones where bit k is set
+        const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        return _mm256_castsi256_ps(
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+    };
+    auto bits_of = [](V m) { return unsigned(_mm256_movemask_ps(m)); };
+    // The pixels' rays and accumulators, lane by lane (lanes outside `lanes` get harmless values).
+    Lanes3 dir, colour;
+    alignas(32) float limit[8], alpha[8];
+    for (int k = 0; k < 8; ++k) {
+        const bool on = (lanes >> k) & 1u;
+        dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
+        colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
+        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
+        alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
+    }
+    const V dx = _mm256_load_ps(dir.x), dy = _mm256_load_ps(dir.y), dz = _mm256_load_ps(dir.z);
+    // The segment (DESIGN section 5), as tet_segment.
+    V t_in = _mm256_setzero_ps(), t_out = _mm256_load_ps(limit), miss = _mm256_setzero_ps();
+    for (size_t f = 0; f < 4; ++f) {
+        const V den = _mm256_fmadd_ps(
+            set1(ts.n[f].z), dz, _mm256_fmadd_ps(set1(ts.n[f].y), dy, _mm256_mul_ps(set1(ts.n[f].x), dx)));
+        const V num = set1(ts.num[f]), q = _mm256_div_ps(num, den);
+        const V leaves = _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ),
+                enters = _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ);
+        t_out = _mm256_blendv_ps(t_out, _mm256_min_ps(t_out, q), leaves);
+        t_in = _mm256_blendv_ps(t_in, _mm256_max_ps(t_in, q), enters);
+        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
+    }
+    unsigned active = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(t_in, t_out, _CMP_LT_OQ)));
+    if (!active) return 0;
+    // Level of detail per lane (segment_lod); the packet needs one finer level for all its lanes.
+    const int last = in.volume.level_count() - 1;
+    const V t_mid = _mm256_mul_ps(set1(0.5f), _mm256_add_ps(t_in, t_out));
+    V lod;
+    if (s.mip_level >= 0) {
+        lod = set1(float(std::min(s.mip_level, last)));
+    } else {
+        const V footprint =
+            _mm256_mul_ps(_mm256_mul_ps(t_mid, set1(in.camera.pixel_angle())), set1(ts.lod_scale));
+        const V pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
+        const V l = _mm256_and_ps(
+            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set1(1.0f), footprint, pos)),
+                               set1(s.lod_bias)));
+        lod = _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set1(float(last)));
+    }
+    alignas(32) float lods[8];
+    _mm256_store_ps(lods, lod);
+    const int k0 = int(lods[__builtin_ctz(active)]);
+    unsigned rejected = 0;
+    for (int k = 0; k < 8; ++k)
+        if (((active >> k) & 1u) && int(lods[k]) != k0) rejected |= 1u << k;
+    active &= ~rejected;
+    if (!active) return rejected;
+    alignas(32) float fracs[8];
+    bool blend = false;
+    for (int k = 0; k < 8; ++k) {
+        const float frac = lods[k] - float(k0);
+        const bool b = ((active >> k) & 1u) && frac > 1.0f / 256.0f && k0 < last;
+        fracs[k] = b ? frac : 0.0f;  // a lane that does not blend mixes in nothing of the next level
+        blend = blend || b;
+    }
+    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
+    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    counters.segments += uint64_t(__builtin_popcount(active));
+    // Texture-space direction, sample count, step and first sample per lane.
+    const glm::mat3& A = ts.A;
+    const V adx =
+        _mm256_fmadd_ps(set1(A[2].x), dz, _mm256_fmadd_ps(set1(A[1].x), dy, _mm256_mul_ps(set1(A[0].x), dx)));
+    const V ady =
+        _mm256_fmadd_ps(set1(A[2].y), dz, _mm256_fmadd_ps(set1(A[1].y), dy, _mm256_mul_ps(set1(A[0].y), dx)));
+    const V adz =
+        _mm256_fmadd_ps(set1(A[2].z), dz, _mm256_fmadd_ps(set1(A[1].z), dy, _mm256_mul_ps(set1(A[0].z), dx)));
+    const V len = _mm256_sub_ps(t_out, t_in);
+    V n_lane = set1(float(s.samples));
+    if (s.min_samples_per_voxel > 0.0f) {  // as march_segment: voxels of the finer level crossed
+        const V vx = _mm256_mul_ps(adx, set1(float(L0.nx))), vy = _mm256_mul_ps(ady, set1(float(L0.ny))),
+                vz = _mm256_mul_ps(adz, set1(float(L0.nz)));
+        const V voxels = _mm256_mul_ps(
+            len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
+        const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set1(s.min_samples_per_voxel), voxels)),
+                                     set1(4096.0f));
+        n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(mask_of(active), want));
+    }
+    alignas(32) float ns[8];
+    _mm256_store_ps(ns, n_lane);
+    int n_max = 0;
+    for (int k = 0; k < 8; ++k)
+        if ((active >> k) & 1u) n_max = std::max(n_max, int(ns[k]));
+    const V ds = _mm256_div_ps(len, n_lane);
+    const V sx = _mm256_mul_ps(ds, adx), sy = _mm256_mul_ps(ds, ady), sz = _mm256_mul_ps(ds, adz);
+    const V t_first = _mm256_fmadd_ps(set1(0.5f), ds, t_in);
+    V px = _mm256_fmadd_ps(t_first, adx, set1(ts.eye_tex.x)),
+      py = _mm256_fmadd_ps(t_first, ady, set1(ts.eye_tex.y)),
+      pz = _mm256_fmadd_ps(t_first, adz, set1(ts.eye_tex.z));
+    V t_sample = t_first;
+    const V e0 = _mm256_div_ps(ds, set1(s.unit_length * L0.layer_length)),
+            e1 = _mm256_div_ps(ds, set1(s.unit_length * L1.layer_length));
+    const V frac = _mm256_load_ps(fracs);
+    const bool lit = !s.unlit;
+    glm::vec3 k_unoriented = s.ambient;
+    bool unoriented_light = true;
+    for (const Light& l : s.lights) {
+        unoriented_light = unoriented_light && l.type == Light::Type::Directional;
+        k_unoriented += l.colour;
+    }
+    // Shading frames, per lane when a lane first needs one.
+    glm::vec3 gu(0.0f), gv(0.0f);
+    Lanes3 gw{};
+    unsigned framed = 0;
+    alignas(32) float tmids[8];
+    _mm256_store_ps(tmids, t_mid);
+    V C[3] = {_mm256_load_ps(colour.x), _mm256_load_ps(colour.y), _mm256_load_ps(colour.z)};
+    V Aacc = _mm256_load_ps(alpha);
+    const V termination = set1(s.termination);
+    unsigned done = 0;
+    alignas(32) float at0[8], at1[8], ps[3][8], tb[8];
+    Lanes3 col0, col1, nrm, premul, lit_colour;
+    for (int n = 0; n < n_max; ++n) {
+        const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set1(float(n)), n_lane, _CMP_LT_OQ));
+        if (!live) break;
+        counters.samples += uint64_t(__builtin_popcount(live));
+        _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
+        Bricks8 b0, b1;
+        bricks8(L0, ps[0], ps[1], ps[2], b0);
+        if (blend)
+            bricks8(L1, ps[0], ps[1], ps[2], b1);
+        else
+            b1.empty = ~0u;
+        const unsigned fetch = live & ~(b0.empty & b1.empty);
+        unsigned contrib = 0;
+        const unsigned all_layered = blend ? b0.layered & b1.layered : b0.layered;
+        if (fetch && (fetch & ~all_layered) == 0) {
+            // Every lane that reads is in layered bricks (fog): gathers from the small layer tables.
+            const V keep = mask_of(fetch);
+            auto layer8 = [&](const VolumeLevel& l, const Bricks8& b, float* a_out, Lanes3& c_out, V* n_out) {
+                const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
+                              iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
+                const V tz = _mm256_load_ps(b.tz);
+                auto lerp = [&](const float* base, int stride, int c) {
+                    const __m256i st = _mm256_set1_epi32(stride), off = _mm256_set1_epi32(c);
+                    const V lo = _mm256_i32gather_ps(base, _mm256_add_epi32(_mm256_mullo_epi32(iz, st), off),
+                                                     4),
+                            hi = _mm256_i32gather_ps(base, _mm256_add_epi32(_mm256_mullo_epi32(iz1, st), off),
+                                                     4);
+                    return _mm256_add_ps(lo, _mm256_mul_ps(tz, _mm256_sub_ps(hi, lo)));  // as layer_sse
+                };
+                const float* rgba = &l.layer_rgba.data()->x;
+                _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba, 4, 3)));
+                _mm256_store_ps(c_out.x, _mm256_and_ps(keep, lerp(rgba, 4, 0)));
+                _mm256_store_ps(c_out.y, _mm256_and_ps(keep, lerp(rgba, 4, 1)));
+                _mm256_store_ps(c_out.z, _mm256_and_ps(keep, lerp(rgba, 4, 2)));
+                if (n_out) {
+                    const float* nb = &l.layer_normals.data()->x;
+                    for (int c = 0; c < 3; ++c) n_out[c] = _mm256_and_ps(keep, lerp(nb, 3, c));
+                }
+            };
+            V n0[3], n1[3];
+            layer8(L0, b0, at0, col0, lit ? n0 : nullptr);
+            if (blend) {
+                layer8(L1, b1, at1, col1, lit ? n1 : nullptr);
+            } else {
+                _mm256_store_ps(at1, _mm256_setzero_ps());
+                for (float* c : {col1.x, col1.y, col1.z}) _mm256_store_ps(c, _mm256_setzero_ps());
+            }
+            const V has = _mm256_or_ps(_mm256_cmp_ps(_mm256_load_ps(at0), _mm256_setzero_ps(), _CMP_GT_OQ),
+                                       _mm256_cmp_ps(_mm256_load_ps(at1), _mm256_setzero_ps(), _CMP_GT_OQ));
+            contrib = fetch & bits_of(has);
+            if (lit) {
+                float* dst[3] = {nrm.x, nrm.y, nrm.z};
+                for (int c = 0; c < 3; ++c) {
+                    V nt = n0[c];
+                    if (blend)  // glm::mix: a (1 - t) + b t
+                        nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set1(1.0f), frac)),
+                                           _mm256_mul_ps(n1[c], frac));
+                    _mm256_store_ps(dst[c], _mm256_and_ps(has, nt));
+                }
+            }
+        } else if (fetch) {
+            for (int k = 0; k < 8; ++k) {
+                at0[k] = at1[k] = 0.0f;
+                col0.set(k, glm::vec3(0.0f)), col1.set(k, glm::vec3(0.0f)), nrm.set(k, glm::vec3(0.0f));
+            }
+            for (unsigned rest = fetch; rest; rest &= rest - 1) {
+                const int k = __builtin_ctz(rest);
+                const glm::vec3 p(ps[0][k], ps[1][k], ps[2][k]);
+                LevelFetch f0, f1;
+                if ((b0.layered >> k) & 1u) {
+                    f0.layered = true, f0.lc = b0.layer(k);
+                } else {
+                    f0.cell = trilinear_cell(L0, p);
+                }
+                if (blend) {
+                    if ((b1.layered >> k) & 1u)
+                        f1.layered = true, f1.lc = b1.layer(k);
+                    else
+                        f1.cell = trilinear_cell(L1, p);
+                }
+                const glm::vec4 c = f0.rgba(L0);
+                const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
+                if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
+                at0[k] = c.w, at1[k] = c1.w;
+                col0.set(k, glm::vec3(c)), col1.set(k, glm::vec3(c1));
+                if (lit) {
+                    glm::vec3 nt = f0.normal(L0);
+                    if (blend) nt = glm::mix(nt, f1.normal(L1), fracs[k]);
+                    nrm.set(k, nt);
+                }
+                contrib |= 1u << k;
+            }
+        }
+        if (contrib) {
+            const V a0 = shading::corrected_opacity8(_mm256_load_ps(at0), e0);
+            V a = a0;
+            V pm[3] = {_mm256_mul_ps(_mm256_load_ps(col0.x), a0), _mm256_mul_ps(_mm256_load_ps(col0.y), a0),
+                       _mm256_mul_ps(_mm256_load_ps(col0.z), a0)};
+            if (blend) {
+                const V a1 = shading::corrected_opacity8(_mm256_load_ps(at1), e1);
+                const float* c1[3] = {col1.x, col1.y, col1.z};
+                for (int c = 0; c < 3; ++c)
+                    pm[c] = _mm256_add_ps(
+                        pm[c],
+                        _mm256_mul_ps(frac, _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(c1[c]), a1), pm[c])));
+                a = _mm256_add_ps(a, _mm256_mul_ps(frac, _mm256_sub_ps(a1, a)));
+            }
+            V out[3] = {pm[0], pm[1], pm[2]};
+            if (lit) {
+                if (!nrm.any_nonzero() && unoriented_light) {
+                    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set1(k_unoriented[c]));
+                } else {
+                    for (unsigned need = contrib & ~framed; need; need &= need - 1) {
+                        const int k = __builtin_ctz(need);
+                        const glm::vec3 d = dir.get(k);
+                        const ShadingFrame fr = shading_frame(ts, eye + tmids[k] * d);
+                        gu = fr.gu, gv = fr.gv;
+                        gw.set(k, fr.gw);
+                        framed |= 1u << k;
+                    }
+                    _mm256_store_ps(premul.x, pm[0]), _mm256_store_ps(premul.y, pm[1]),
+                        _mm256_store_ps(premul.z, pm[2]);
+                    alignas(32) float av[8];
+                    _mm256_store_ps(av, a);
+                    _mm256_store_ps(tb, t_sample);
+                    shade8(s, gu, gv, gw, premul, av, nrm, tb, eye, dir, lit_colour);
+                    out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
+                    out[2] = _mm256_load_ps(lit_colour.z);
+                }
+            }
+            // Front to back (shading::Accum), in the lanes with a sample of some opacity.
+            const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
+            const V w = _mm256_sub_ps(set1(1.0f), Aacc);
+            for (int c = 0; c < 3; ++c)
+                C[c] = _mm256_blendv_ps(C[c], _mm256_add_ps(C[c], _mm256_mul_ps(w, out[c])), add);
+            Aacc = _mm256_blendv_ps(Aacc, _mm256_add_ps(Aacc, _mm256_mul_ps(w, a)), add);
+            done |= live & bits_of(_mm256_cmp_ps(Aacc, termination, _CMP_GT_OQ));
+        }
+        px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
+        t_sample = _mm256_add_ps(t_sample, ds);
+    }
+    _mm256_store_ps(colour.x, C[0]), _mm256_store_ps(colour.y, C[1]), _mm256_store_ps(colour.z, C[2]);
+    _mm256_store_ps(alpha, Aacc);
+    for (unsigned rest = active; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        sc.colour[i0 + size_t(k)] = colour.get(k);
+        sc.alpha[i0 + size_t(k)] = alpha[k];
+    }
+    return rejected;
+#endif
 }
 
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {

@@ -21,6 +21,11 @@
 namespace meso::cpu {
 
 constexpr int kTilePixels = kTileSize * kTileSize;
+#if defined(MESO_SIMD8)
+constexpr bool kPackets = true;  // TiledRenderer::march_packet has its 8 lanes
+#else
+constexpr bool kPackets = false;
+#endif
 
 struct TetSetup {
     std::array<glm::vec3, 4> n;
@@ -82,6 +87,13 @@ class TiledRenderer : public Renderer {
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
     void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
                        TileScratch& sc, TileCounters& counters) const;
+
+    // Semi-transparent mode without glow, 8 pixels of one tile row at once (pixel indices i0 .. i0 + 7,
+    // those with their bit in `lanes`) through tet t: the same segments, samples, shading and
+    // compositing as march_segment on each, in 8 lanes. Returns the lanes it left to march_segment (a
+    // packet whose pixels pick different mip levels). Only with MESO_SIMD8; elsewhere returns `lanes`.
+    unsigned march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
+                          TileCounters& counters) const;
 
     // Calls f(tet, pixel index in the tile) for every pixel of the tile inside each binned tet's rectangle,
     // tets in their binned order.
