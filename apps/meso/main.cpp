@@ -222,6 +222,7 @@ RenderSettings make_settings(const RenderOptions& r, const Scene& sc) {
     s.opaque = r.opaque;
     s.unlit = r.unlit;
     s.draw_base = !r.no_base;
+    s.packets = !r.no_packets;
     auto bg = parse_numbers(r.background, 4, "--background");
     s.background = glm::vec4(float(bg[0]), float(bg[1]), float(bg[2]), float(bg[3]));
     if (s.background.w < 0.0f || s.background.w > 1.0f)
@@ -567,6 +568,8 @@ int main(int argc, char** argv) {
     render->add_option("--base-color", ro.base_color, "Colour of the opaque base surface R,G,B")
         ->capture_default_str();
     render->add_flag("--no-base", ro.no_base, "Do not draw the base surface");
+    render->add_flag("--no-packets", ro.no_packets,
+                     "March one pixel at a time instead of 8 in SIMD lanes (the same image within rounding)");
     render->add_option("--light", ro.lights,
                        "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; "
                        "repeatable (default: a key light over the viewer's shoulder)");

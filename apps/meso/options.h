@@ -25,7 +25,7 @@ struct RenderOptions {
     std::string sort = "sxmpvo";
     int samples = 10;
     float min_samples_per_voxel = 0.0f;
-    bool opaque = false, unlit = false, no_base = false;
+    bool opaque = false, unlit = false, no_base = false, no_packets = false;
     std::string background = "0.06,0.06,0.08,1";
     std::string base_color = "0.3,0.22,0.15";
     std::vector<std::string> lights;
