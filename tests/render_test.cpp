@@ -290,6 +290,33 @@ TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
     }
 }
 
+TEST(Render, OpaquePacketsLeaveEveryHitToThePerPixelMarch) {
+    // Opaque mode: the 8-lane search only settles lanes that clearly miss, every possible hit is found
+    // and shaded by the one-pixel march, so the two images are the same bit for bit (rocks and a
+    // statue, one and two mip levels).
+    for (const char* texture : {"rocks:res=64:depth=16:count=12", "statue:res=32:depth=16"}) {
+        for (float distance : {2.8f, 6.0f}) {
+            FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, distance});
+            TextureContext ctx;
+            ctx.thickness = 0.12f;
+            scene.volume = make_texture(texture, ctx);
+            RenderSettings st = scene.settings;
+            st.opaque = true;
+            Framebuffer lanes, single;
+            make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, {}, st}, lanes);
+            st.packets = false;
+            make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, {}, st}, single);
+            size_t differ = 0, rock = 0;
+            for (size_t i = 0; i < lanes.pixels.size(); ++i) {
+                differ += lanes.pixels[i] != single.pixels[i];
+                rock += single.pixels[i] != lanes.pixels[0];
+            }
+            EXPECT_EQ(differ, 0u) << texture << " at " << distance;
+            EXPECT_GT(rock, 500u) << texture;
+        }
+    }
+}
+
 TEST(Reference, MatchesBeerLambertOnTheSlab) {
     Slab slab(2.0);
     for (const Camera& cam : {slab_views()[0], slab_views()[2]}) {

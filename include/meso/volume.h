@@ -44,6 +44,7 @@ struct VolumeLevel {
     size_t layered_bricks = 0;
     // Alpha in 8 bits, one byte a voxel (build_mip_pyramid fills it): what opaque mode searches for its
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
+    // (kBrickPadding bytes longer than the level, for 32-bit gathers.)
     std::vector<uint8_t> alpha8;
 
     size_t index(int x, int y, int z) const {

@@ -186,7 +186,7 @@ void build_mip_pyramid(Volume& v) {
         compute_occupancy(v.levels.back());
     }
     for (VolumeLevel& l : v.levels) {
-        l.alpha8.resize(l.rgba.size());
+        l.alpha8.assign(l.rgba.size() + kBrickPadding, 0);  // padded for 32-bit gathers
         for (size_t i = 0; i < l.rgba.size(); ++i)
             l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
     }

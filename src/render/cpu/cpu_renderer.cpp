@@ -66,7 +66,8 @@ class CpuRenderer final : public cpu::TiledRenderer {
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
         };
-        if (!s.opaque && !in.volume.emissive() && s.packets && cpu::kPackets) {
+        const bool packets = s.packets && cpu::kPackets && (s.opaque || !in.volume.emissive());
+        if (packets) {
             // Runs of up to 8 pixels of a row through each tet, in 8 lanes.
             const int tw = tr.x1 - tr.x0 + 1;
             for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
@@ -79,13 +80,15 @@ class CpuRenderer final : public cpu::TiledRenderer {
                         unsigned lanes = 0;
                         for (int l = 0; l < 8 && x + l <= x1; ++l) {
                             const size_t i = i0 + size_t(l);
-                            if ((any_exact && mask[i]) || sc.alpha[i] > s.termination) continue;
+                            if ((any_exact && mask[i]) || (!s.opaque && sc.alpha[i] > s.termination))
+                                continue;
                             lanes |= 1u << l;
                         }
                         if (!lanes) continue;
                         counters.tests += uint64_t(__builtin_popcount(lanes));
-                        for (unsigned rest = march_packet(in, t, i0, lanes, sc, counters); rest;
-                             rest &= rest - 1)
+                        const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
+                                                       : march_packet(in, t, i0, lanes, sc, counters);
+                        for (unsigned rest = left; rest; rest &= rest - 1)
                             one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
                     }
             }

@@ -801,6 +801,215 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
 #endif
 }
 
+#if defined(MESO_SIMD8)
+namespace {
+// trilinear_alpha8 at 8 points (lanes outside `on` give 0): the cell of each lane in 8 lanes, its 8
+// corners by 32-bit gathers of the padded alpha8 bytes.
+__m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const float* pz, __m256 on) {
+    using V = __m256;
+    using I = __m256i;
+    const V half = _mm256_set1_ps(0.5f);
+    auto axis = [&](const float* q, int n, V& t, I& i0, I& i1) {
+        const V u = _mm256_load_ps(q);
+        const V x = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
+        const V fx = _mm256_floor_ps(x);
+        t = _mm256_sub_ps(x, fx);
+        I i = _mm256_cvttps_epi32(fx);
+        const I vn = _mm256_set1_epi32(n), one = _mm256_set1_epi32(1);
+        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+        i = _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+        i0 = i;
+        const I next = _mm256_add_epi32(i, one);
+        i1 = _mm256_andnot_si256(_mm256_cmpeq_epi32(next, vn), next);  // wraps to 0
+    };
+    V tx, ty;
+    I x0, x1, y0, y1;
+    axis(px, l.nx, tx, x0, x1);
+    axis(py, l.ny, ty, y0, y1);
+    const V z = _mm256_min_ps(
+        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
+                      _mm256_setzero_ps()),
+        _mm256_set1_ps(float(l.nz - 1)));
+    const V fz = _mm256_floor_ps(z), tz = _mm256_sub_ps(z, fz);
+    const I z0 = _mm256_cvttps_epi32(fz),
+            z1 = _mm256_min_epi32(_mm256_add_epi32(z0, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1));
+    const I ny = _mm256_set1_epi32(l.ny), nx = _mm256_set1_epi32(l.nx);
+    auto row = [&](I zz, I yy) {
+        return _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(zz, ny), yy), nx);
+    };
+    const I keep = _mm256_castps_si256(on);
+    const int* base = reinterpret_cast<const int*>(l.alpha8.data());
+    auto at = [&](I r, I x) {
+        const I idx = _mm256_and_si256(keep, _mm256_add_epi32(r, x));  // off lanes read texel 0
+        return _mm256_cvtepi32_ps(
+            _mm256_and_si256(_mm256_i32gather_epi32(base, idx, 1), _mm256_set1_epi32(0xff)));
+    };
+    auto lerp = [](V a, V b, V t) { return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a))); };
+    const I r00 = row(z0, y0), r10 = row(z0, y1), r01 = row(z1, y0), r11 = row(z1, y1);
+    const V c00 = lerp(at(r00, x0), at(r00, x1), tx), c10 = lerp(at(r10, x0), at(r10, x1), tx);
+    const V c01 = lerp(at(r01, x0), at(r01, x1), tx), c11 = lerp(at(r11, x0), at(r11, x1), tx);
+    const V a = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+    return _mm256_and_ps(on, _mm256_mul_ps(a, _mm256_set1_ps(1.0f / 255.0f)));
+}
+}  // namespace
+#endif
+
+unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
+                                      TileScratch& sc, TileCounters& counters) const {
+#if !defined(MESO_SIMD8)
+    (void)in, (void)t, (void)i0, (void)sc, (void)counters;
+    return lanes;
+#else
+    // Samples this far below 0.5 cannot reach it by the rounding in which the two marches differ.
+    constexpr float kClearlyBelow = 0.5f - 1.0f / 512.0f;
+    const RenderSettings& s = in.settings;
+    const TetSetup& ts = tets_[t];
+    using V = __m256;
+    auto set1 = [](float v) { return _mm256_set1_ps(v); };
+    auto mask_of = [](unsigned bits) {
+        const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        return _mm256_castsi256_ps(
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+    };
+    auto bits_of = [](V m) { return unsigned(_mm256_movemask_ps(m)); };
+    Lanes3 dir;
+    alignas(32) float limit[8];
+    for (int k = 0; k < 8; ++k) {
+        const bool on = (lanes >> k) & 1u;
+        dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
+        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
+    }
+    const V dx = _mm256_load_ps(dir.x), dy = _mm256_load_ps(dir.y), dz = _mm256_load_ps(dir.z);
+    V t_in = _mm256_setzero_ps(), t_out = _mm256_load_ps(limit), miss = _mm256_setzero_ps();
+    for (size_t f = 0; f < 4; ++f) {
+        const V den = _mm256_fmadd_ps(
+            set1(ts.n[f].z), dz, _mm256_fmadd_ps(set1(ts.n[f].y), dy, _mm256_mul_ps(set1(ts.n[f].x), dx)));
+        const V q = _mm256_div_ps(set1(ts.num[f]), den);
+        t_out = _mm256_blendv_ps(t_out, _mm256_min_ps(t_out, q),
+                                 _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ));
+        t_in = _mm256_blendv_ps(t_in, _mm256_max_ps(t_in, q),
+                                _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ));
+        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
+    }
+    // Lanes whose segment is close to empty either way go to march_segment (it decides exactly).
+    const unsigned hit = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(t_in, t_out, _CMP_LT_OQ)));
+    const unsigned near_miss =
+        lanes & ~hit &
+        bits_of(_mm256_cmp_ps(_mm256_sub_ps(t_in, t_out),
+                              _mm256_mul_ps(set1(1e-5f), _mm256_add_ps(t_out, set1(1.0f))), _CMP_LE_OQ));
+    unsigned active = hit;
+    unsigned scalar = near_miss & ~bits_of(miss);
+    if (!active) return scalar;
+    // One level of detail for the packet (as segment_lod), or the lanes go one by one.
+    const int last = in.volume.level_count() - 1;
+    const V t_mid = _mm256_mul_ps(set1(0.5f), _mm256_add_ps(t_in, t_out));
+    alignas(32) float lods[8];
+    if (s.mip_level >= 0) {
+        _mm256_store_ps(lods, set1(float(std::min(s.mip_level, last))));
+    } else {
+        const V footprint =
+            _mm256_mul_ps(_mm256_mul_ps(t_mid, set1(in.camera.pixel_angle())), set1(ts.lod_scale));
+        const V pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
+        const V l = _mm256_and_ps(
+            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set1(1.0f), footprint, pos)),
+                               set1(s.lod_bias)));
+        _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set1(float(last))));
+    }
+    const int k0 = int(lods[__builtin_ctz(active)]);
+    bool blend = false;
+    alignas(32) float fracs[8] = {};
+    for (int k = 0; k < 8; ++k) {
+        if (!((active >> k) & 1u)) continue;
+        if (int(lods[k]) != k0) {
+            scalar |= 1u << k, active &= ~(1u << k);
+            continue;
+        }
+        const float frac = lods[k] - float(k0);
+        const bool b = frac > 1.0f / 256.0f && k0 < last;
+        fracs[k] = b ? frac : 0.0f;
+        blend = blend || b;
+    }
+    if (!active) return scalar;
+    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
+    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    if (L0.alpha8.empty() || L1.alpha8.empty() || s.min_samples_per_voxel > 0.0f) return scalar | active;
+    const glm::mat3& A = ts.A;
+    const V adx =
+        _mm256_fmadd_ps(set1(A[2].x), dz, _mm256_fmadd_ps(set1(A[1].x), dy, _mm256_mul_ps(set1(A[0].x), dx)));
+    const V ady =
+        _mm256_fmadd_ps(set1(A[2].y), dz, _mm256_fmadd_ps(set1(A[1].y), dy, _mm256_mul_ps(set1(A[0].y), dx)));
+    const V adz =
+        _mm256_fmadd_ps(set1(A[2].z), dz, _mm256_fmadd_ps(set1(A[1].z), dy, _mm256_mul_ps(set1(A[0].z), dx)));
+    const int N = s.samples;
+    const V ds = _mm256_div_ps(_mm256_sub_ps(t_out, t_in), set1(float(N)));
+    const V sx = _mm256_mul_ps(ds, adx), sy = _mm256_mul_ps(ds, ady), sz = _mm256_mul_ps(ds, adz);
+    const V t_first = _mm256_fmadd_ps(set1(0.5f), ds, t_in);
+    V px = _mm256_fmadd_ps(t_first, adx, set1(ts.eye_tex.x)),
+      py = _mm256_fmadd_ps(t_first, ady, set1(ts.eye_tex.y)),
+      pz = _mm256_fmadd_ps(t_first, adz, set1(ts.eye_tex.z));
+    const V frac = _mm256_load_ps(fracs), below = set1(kClearlyBelow);
+    alignas(32) float ps[3][8];
+    // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points.
+    auto alpha_at = [&](unsigned on_bits) {
+        Bricks8 b0, b1;
+        bricks8(L0, ps[0], ps[1], ps[2], b0);
+        if (blend)
+            bricks8(L1, ps[0], ps[1], ps[2], b1);
+        else
+            b1.empty = ~0u;
+        const unsigned fetch = on_bits & ~(b0.empty & b1.empty);
+        if (!fetch) return _mm256_setzero_ps();
+        const V on = mask_of(fetch);
+        V a = alpha8_8(L0, ps[0], ps[1], ps[2], on);
+        if (blend)  // glm::mix
+            a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set1(1.0f), frac)),
+                              _mm256_mul_ps(alpha8_8(L1, ps[0], ps[1], ps[2], on), frac));
+        return a;
+    };
+    {
+        // As march_segment: a segment whose box holds only empty bricks samples nothing.
+        alignas(32) float q[2][3][8];
+        const V ends[2] = {t_in, t_out};
+        for (int e = 0; e < 2; ++e) {
+            _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], adx, set1(ts.eye_tex.x)));
+            _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], ady, set1(ts.eye_tex.y)));
+            _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], adz, set1(ts.eye_tex.z)));
+        }
+        glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
+        for (unsigned rest = active; rest; rest &= rest - 1) {
+            const int k = __builtin_ctz(rest);
+            for (int e = 0; e < 2; ++e) {
+                const glm::vec3 v(q[e][0][k], q[e][1][k], q[e][2][k]);
+                lo = glm::min(lo, v), hi = glm::max(hi, v), reach = glm::max(reach, glm::abs(v));
+            }
+        }
+        const glm::vec3 pad = (reach + 1.0f) * (float(N + 8) * 4.8e-7f);
+        if (!box_maybe_occupied(L0, lo - pad, hi + pad) &&
+            !(blend && box_maybe_occupied(L1, lo - pad, hi + pad))) {
+            counters.segments += uint64_t(__builtin_popcount(active));
+            counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
+            return scalar;
+        }
+    }
+    unsigned clear = active;  // lanes whose every alpha so far is clearly below 0.5
+    for (int n = 0; n < N && clear; ++n) {
+        _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
+        clear &= ~bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
+        px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
+    }
+    if (clear) {  // the segment's exit (march_segment's last look)
+        _mm256_store_ps(ps[0], _mm256_fmadd_ps(t_out, adx, set1(ts.eye_tex.x)));
+        _mm256_store_ps(ps[1], _mm256_fmadd_ps(t_out, ady, set1(ts.eye_tex.y)));
+        _mm256_store_ps(ps[2], _mm256_fmadd_ps(t_out, adz, set1(ts.eye_tex.z)));
+        clear &= ~bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
+    }
+    counters.segments += uint64_t(__builtin_popcount(clear));
+    counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(clear));
+    return scalar | (active & ~clear);
+#endif
+}
+
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     auto start = std::chrono::steady_clock::now();
     const Shell& shell = in.shell;

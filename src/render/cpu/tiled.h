@@ -95,6 +95,12 @@ class TiledRenderer : public Renderer {
     unsigned march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
                           TileCounters& counters) const;
 
+    // Opaque mode, 8 pixels of one tile row through tet t: the search for alpha >= 0.5 in 8 lanes, which
+    // settles the lanes whose samples all stay clearly below it (no hit in this tet). Returns the lanes
+    // that may hit, for march_segment to find and shade their surface exactly.
+    unsigned opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
+                           TileCounters& counters) const;
+
     // Calls f(tet, pixel index in the tile) for every pixel of the tile inside each binned tet's rectangle,
     // tets in their binned order.
     template <typename F>
