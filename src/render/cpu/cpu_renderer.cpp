@@ -61,10 +61,10 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     }
             }
         }
-        auto one_pixel = [&](uint32_t t, size_t i) {
+        auto one_pixel = [&](uint32_t t, size_t i, int clear) {
             float t_in, t_out;
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
-                march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
+                march_segment(in, t, i, t_in, t_out, s.samples, sc, counters, clear);
         };
         const bool packets = s.packets && cpu::kPackets && (s.opaque || !in.volume.emissive());
         if (packets) {
@@ -86,10 +86,13 @@ class CpuRenderer final : public cpu::TiledRenderer {
                         }
                         if (!lanes) continue;
                         counters.tests += uint64_t(__builtin_popcount(lanes));
-                        const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
+                        int clear[8] = {};
+                        const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters, clear)
                                                        : march_packet(in, t, i0, lanes, sc, counters);
-                        for (unsigned rest = left; rest; rest &= rest - 1)
-                            one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
+                        for (unsigned rest = left; rest; rest &= rest - 1) {
+                            const int l = __builtin_ctz(rest);
+                            one_pixel(t, i0 + size_t(l), clear[l]);
+                        }
                     }
             }
         } else {
@@ -97,7 +100,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
                 if (any_exact && mask[i]) return;
                 if (!s.opaque && sc.alpha[i] > s.termination) return;
                 ++counters.tests;
-                one_pixel(t, i);
+                one_pixel(t, i, 0);
             });
         }
         if (any_exact)

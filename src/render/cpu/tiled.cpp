@@ -223,7 +223,7 @@ void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, con
 }  // namespace
 
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                                  TileScratch& sc, TileCounters& counters) const {
+                                  TileScratch& sc, TileCounters& counters, int clear) const {
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir[i], eye = in.camera.eye;
@@ -465,6 +465,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     }
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
+        if (n + 1 < clear) continue;  // clear of the surface (its alpha is only needed as the previous)
         if (empty_at(p)) {
             prev_alpha = 0.0f;
             continue;
@@ -856,7 +857,8 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
 #endif
 
 unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
-                                      TileScratch& sc, TileCounters& counters) const {
+                                      TileScratch& sc, TileCounters& counters, int* clear_samples) const {
+    for (int k = 0; k < 8; ++k) clear_samples[k] = 0;
 #if !defined(MESO_SIMD8)
     (void)in, (void)t, (void)i0, (void)sc, (void)counters;
     return lanes;
@@ -995,9 +997,12 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     unsigned clear = active;  // lanes whose every alpha so far is clearly below 0.5
     for (int n = 0; n < N && clear; ++n) {
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
-        clear &= ~bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
+        const unsigned reached = clear & bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
+        for (unsigned rest = reached; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = n;
+        clear &= ~reached;
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
     }
+    for (unsigned rest = clear; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = N;
     if (clear) {  // the segment's exit (march_segment's last look)
         _mm256_store_ps(ps[0], _mm256_fmadd_ps(t_out, adx, set1(ts.eye_tex.x)));
         _mm256_store_ps(ps[1], _mm256_fmadd_ps(t_out, ady, set1(ts.eye_tex.y)));
@@ -1006,6 +1011,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     }
     counters.segments += uint64_t(__builtin_popcount(clear));
     counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(clear));
+    for (unsigned rest = scalar; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = 0;
     return scalar | (active & ~clear);
 #endif
 }

@@ -85,8 +85,10 @@ class TiledRenderer : public Renderer {
 
     // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
+    // Opaque mode may pass `clear`: its first `clear` samples are known to lie clearly below the surface
+    // (opaque_packet saw them), so they are stepped over without a fetch.
     void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                       TileScratch& sc, TileCounters& counters) const;
+                       TileScratch& sc, TileCounters& counters, int clear = 0) const;
 
     // Semi-transparent mode without glow, 8 pixels of one tile row at once (pixel indices i0 .. i0 + 7,
     // those with their bit in `lanes`) through tet t: the same segments, samples, shading and
@@ -97,9 +99,10 @@ class TiledRenderer : public Renderer {
 
     // Opaque mode, 8 pixels of one tile row through tet t: the search for alpha >= 0.5 in 8 lanes, which
     // settles the lanes whose samples all stay clearly below it (no hit in this tet). Returns the lanes
-    // that may hit, for march_segment to find and shade their surface exactly.
+    // that may hit, for march_segment to find and shade their surface exactly; clear[k] is how many of
+    // lane k's first samples it saw clearly below (0 where it does not know).
     unsigned opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
-                           TileCounters& counters) const;
+                           TileCounters& counters, int* clear) const;
 
     // Calls f(tet, pixel index in the tile) for every pixel of the tile inside each binned tet's rectangle,
     // tets in their binned order.
