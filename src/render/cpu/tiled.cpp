@@ -841,15 +841,27 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
     };
     const I keep = _mm256_castps_si256(on);
     const int* base = reinterpret_cast<const int*>(l.alpha8.data());
-    auto at = [&](I r, I x) {
-        const I idx = _mm256_and_si256(keep, _mm256_add_epi32(r, x));  // off lanes read texel 0
-        return _mm256_cvtepi32_ps(
-            _mm256_and_si256(_mm256_i32gather_epi32(base, idx, 1), _mm256_set1_epi32(0xff)));
-    };
+    const I byte = _mm256_set1_epi32(0xff);
+    // One 32-bit gather reads a row's two corners (x0 and the byte after it); where x wraps (x1 is not
+    // x0 + 1) a second, masked gather reads x1.
+    const I wraps =
+        _mm256_andnot_si256(_mm256_cmpeq_epi32(x1, _mm256_add_epi32(x0, _mm256_set1_epi32(1))), keep);
+    const bool any_wrap = !_mm256_testz_si256(wraps, wraps);
     auto lerp = [](V a, V b, V t) { return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a))); };
+    auto pair = [&](I r) {  // lerp in x of the row's two corners
+        const I g = _mm256_i32gather_epi32(base, _mm256_and_si256(keep, _mm256_add_epi32(r, x0)), 1);
+        I hi = _mm256_and_si256(_mm256_srli_epi32(g, 8), byte);
+        if (any_wrap)
+            hi = _mm256_blendv_epi8(
+                hi,
+                _mm256_and_si256(_mm256_mask_i32gather_epi32(
+                                     hi, base, _mm256_and_si256(wraps, _mm256_add_epi32(r, x1)), wraps, 1),
+                                 byte),
+                wraps);
+        return lerp(_mm256_cvtepi32_ps(_mm256_and_si256(g, byte)), _mm256_cvtepi32_ps(hi), tx);
+    };
     const I r00 = row(z0, y0), r10 = row(z0, y1), r01 = row(z1, y0), r11 = row(z1, y1);
-    const V c00 = lerp(at(r00, x0), at(r00, x1), tx), c10 = lerp(at(r10, x0), at(r10, x1), tx);
-    const V c01 = lerp(at(r01, x0), at(r01, x1), tx), c11 = lerp(at(r11, x0), at(r11, x1), tx);
+    const V c00 = pair(r00), c10 = pair(r10), c01 = pair(r01), c11 = pair(r11);
     const V a = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
     return _mm256_and_ps(on, _mm256_mul_ps(a, _mm256_set1_ps(1.0f / 255.0f)));
 }
