@@ -81,11 +81,18 @@ struct Bricks8 {
     unsigned layered = 0, empty = 0;
     LayerCell layer(int j) const { return {iz[j], iz1[j], tz[j]}; }
 };
+// Lanes a packet does not use may hold any coordinate (a ray nearly parallel to a face divides by almost
+// nothing): NaN and huge values become 2^20, so that every lane's texel index stays inside the level
+// (min and max return their second operand where the first is NaN; w is clamped to the layers anyway).
+inline __m256 finite_coordinate(__m256 u) {
+    return _mm256_max_ps(_mm256_min_ps(u, _mm256_set1_ps(1048576.0f)), _mm256_set1_ps(-1048576.0f));
+}
+
 void bricks8(const VolumeLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
     const __m256 half = _mm256_set1_ps(0.5f);
     // Voxel coordinate of the lower corner along a wrapping axis of n voxels.
     auto wrapped = [&](const float* q, int n) {
-        const __m256 u = _mm256_load_ps(q);
+        const __m256 u = finite_coordinate(_mm256_load_ps(q));
         const __m256 x = _mm256_sub_ps(
             _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
         __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
@@ -811,7 +818,7 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
     using I = __m256i;
     const V half = _mm256_set1_ps(0.5f);
     auto axis = [&](const float* q, int n, V& t, I& i0, I& i1) {
-        const V u = _mm256_load_ps(q);
+        const V u = finite_coordinate(_mm256_load_ps(q));
         const V x = _mm256_sub_ps(
             _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
         const V fx = _mm256_floor_ps(x);
