@@ -73,8 +73,9 @@ class CpuRenderer final : public cpu::TiledRenderer {
             for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
                 const uint32_t t = tet_bins_.items[k];
                 const PixelRect& r = tet_bins_.rects[t];
-                const int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
-                for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
+                for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
+                    int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
+                    if (!cpu::row_span(tets_[t], y, x0, x1)) continue;
                     for (int x = x0; x <= x1; x += 8) {
                         const size_t i0 = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
                         unsigned lanes = 0;
@@ -94,6 +95,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
                             one_pixel(t, i0 + size_t(l), clear[l]);
                         }
                     }
+                }
             }
         } else {
             for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {

@@ -1071,6 +1071,17 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
         for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
         ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
+        // Screen corners, as pixel_rect projects them.
+        float zmin = INFINITY, zmax = -INFINITY;
+        for (int c = 0; c < 4; ++c) {
+            const glm::vec3 q = p[c] - eye;
+            const float z = glm::dot(q, cam.f);
+            zmin = std::min(zmin, z), zmax = std::max(zmax, z);
+            ts.sx[size_t(c)] =
+                (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
+            ts.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
+        }
+        ts.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
         return pixel_rect(cam, p, 4, rect);
     });
     const size_t B = s.draw_base ? shell.base_triangles.size() : 0;

@@ -40,7 +40,36 @@ struct TetSetup {
     glm::vec3 x0;
     std::array<glm::vec3, 4> vn;
     float grad_w;
+    // The corners on the screen, in pixel coordinates with pixel centres at integers (as pixel_rect),
+    // when all lie well in front of the eye (`projected`): what row_span narrows a row to.
+    std::array<float, 4> sx, sy;
+    bool projected;
 };
+
+// The pixels [x0, x1] of row y whose centres the tet's projection may cover (a convex hull of its 4
+// corners): its crossings with the lines y -+ 1/64 and the corners between them, widened by 1/64 pixel
+// (the exact test happens per pixel). False when none; unchanged where the tet is not `projected`.
+inline bool row_span(const TetSetup& ts, int y, int& x0, int& x1) {
+    if (!ts.projected) return x0 <= x1;
+    constexpr float m = 1.0f / 64.0f;
+    float lo = INFINITY, hi = -INFINITY;
+    for (const float line : {float(y) - m, float(y) + m}) {
+        for (int a = 0; a < 4; ++a)
+            for (int b = a + 1; b < 4; ++b) {
+                const float ya = ts.sy[size_t(a)] - line, yb = ts.sy[size_t(b)] - line;
+                if ((ya > 0.0f && yb > 0.0f) || (ya < 0.0f && yb < 0.0f) || ya == yb) continue;
+                const float x = ts.sx[size_t(a)] + (ts.sx[size_t(b)] - ts.sx[size_t(a)]) * (ya / (ya - yb));
+                lo = std::min(lo, x), hi = std::max(hi, x);
+            }
+    }
+    for (int a = 0; a < 4; ++a)
+        if (std::abs(ts.sy[size_t(a)] - float(y)) <= m)
+            lo = std::min(lo, ts.sx[size_t(a)]), hi = std::max(hi, ts.sx[size_t(a)]);
+    if (!(lo <= hi)) return false;
+    x0 = std::max(x0, int(std::ceil(lo - m)));
+    x1 = std::min(x1, int(std::floor(hi + m)));
+    return x0 <= x1;
+}
 
 struct BaseSetup {
     glm::vec3 v0_to_eye, e1, e2;  // Moller-Trumbore terms relative to the eye
