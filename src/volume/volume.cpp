@@ -66,7 +66,6 @@ void compute_occupancy(VolumeLevel& l) {
     // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
     // and no emission.
     l.layer_rgba.clear(), l.layer_normals.clear();
-    l.layered_bricks = 0;
 #if defined(__SSE2__)
     const bool layered = !glow && l.normals.size() >= l.voxel_count();
 #else
@@ -107,7 +106,6 @@ void compute_occupancy(VolumeLevel& l) {
                     !any    ? kBrickEmpty
                     : table ? kBrickLayered
                             : kBrickMixed;
-                l.layered_bricks += any && table;
             }
     const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
     l.occupied_sum.assign(sz * (size_t(l.bz) + 1), 0);

@@ -350,15 +350,15 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         constexpr int kBatch = 8;
         // shade8's light for samples without orientation when every light is directional: the ambient
         // plus each light whole, summed in shade8's order.
-        const bool layered_levels = L0.layered_bricks > 0 && (!blend || L1.layered_bricks > 0);
-        glm::vec3 k_unoriented = s.ambient;
-        bool unoriented_light = true;
+        [[maybe_unused]] glm::vec3 k_unoriented = s.ambient;
+        [[maybe_unused]] bool unoriented_light = true;
         for (const Light& l : s.lights) {
             unoriented_light = unoriented_light && l.type == Light::Type::Directional;
             k_unoriented += l.colour;
         }
         alignas(32) float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], a[kBatch], tb[kBatch];
-        Lanes3 col0, col1, nrm, premul, lit_colour;
+        Lanes3 col0, col1, nrm, premul;
+        [[maybe_unused]] Lanes3 lit_colour;
         for (int n0 = 0; n0 < N; n0 += kBatch) {
             const int m = std::min(kBatch, N - n0);
             bool any = false;
@@ -366,46 +366,13 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 at0[j] = at1[j] = 0.0f, tb[j] = t_sample;
                 col0.set(j, glm::vec3(0.0f)), col1.set(j, glm::vec3(0.0f)), nrm.set(j, glm::vec3(0.0f));
             }
-            // A batch whose samples all lie in layered bricks (or empty ones, on every level sampled)
-            // takes its brick kinds and layer cells from 8 lanes at once.
-            bool layers = false;
-#if defined(MESO_SIMD8)
-            Bricks8 k0, k1;
-            if (layered_levels) {
-                alignas(32) float px[kBatch], py[kBatch], pz[kBatch];
-                glm::vec3 q = p;
-                for (int j = 0; j < kBatch; ++j, q += step) px[j] = q.x, py[j] = q.y, pz[j] = q.z;
-                const unsigned valid = (1u << m) - 1u;
-                bricks8(L0, px, py, pz, k0);
-                if (blend) {
-                    bricks8(L1, px, py, pz, k1);
-                    layers = (((k0.layered & k1.layered) | (k0.empty & k1.empty)) & valid) == valid;
-                } else {
-                    layers = ((k0.layered | k0.empty) & valid) == valid;
-                    k1.empty = ~0u;
-                }
-            }
-#endif
             for (int j = 0; j < m; ++j, p += step, t_sample += ds) {
                 ++counters.samples;
                 tb[j] = t_sample;
-                uint8_t b0, b1;
-                LevelFetch f0, f1;
-#if defined(MESO_SIMD8)
-                if (layers) {
-                    if ((k0.empty >> j) & (k1.empty >> j) & 1u) continue;
-                    b0 = b1 = kBrickLayered;
-                    f0.layered = f1.layered = true;
-                    f0.lc = k0.layer(j);
-                    if (blend) f1.lc = k1.layer(j);
-                } else
-#endif
-                {
-                    b0 = brick_at(L0, p), b1 = blend ? brick_at(L1, p) : kBrickEmpty;
-                    if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
-                    f0 = LevelFetch(L0, b0, p);
-                    if (blend) f1 = LevelFetch(L1, b1, p);
-                }
+                const uint8_t b0 = brick_at(L0, p), b1 = blend ? brick_at(L1, p) : kBrickEmpty;
+                if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
+                LevelFetch f0(L0, b0, p), f1;
+                if (blend) f1 = LevelFetch(L1, b1, p);
                 const glm::vec4 c = f0.rgba(L0);
                 const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
                 if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
