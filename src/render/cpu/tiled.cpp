@@ -495,6 +495,107 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     if (a_exit >= 0.5f) surface_hit(t_in + (float(N) - 0.5f) * ds, std::max(prev_alpha, 0.0f), t_out, a_exit);
 }
 
+#if defined(MESO_SIMD8)
+namespace {
+// What both packet marches share: 8 pixels' rays through one tet and the tet's level of detail.
+using V8 = __m256;
+inline V8 set8(float v) {
+    return _mm256_set1_ps(v);
+}
+inline V8 mask_of(unsigned bits) {  // lane k all ones where bit k is set
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    return _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+}
+inline unsigned bits_of(V8 m) {
+    return unsigned(_mm256_movemask_ps(m));
+}
+
+struct PacketRays {
+    Lanes3 dir;  // lanes outside the packet get a harmless (0, 0, 1)
+    V8 dx, dy, dz, t_in, t_out;
+    V8 ax, ay, az;           // the direction in texture space (A d)
+    unsigned hit = 0;        // lanes whose ray meets the tet: t_in < t_out, as tet_segment
+    unsigned near_miss = 0;  // lanes that miss by a hair, which tet_segment may see otherwise
+};
+PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t i0, unsigned lanes) {
+    PacketRays r;
+    alignas(32) float limit[8];
+    for (int k = 0; k < 8; ++k) {
+        const bool on = (lanes >> k) & 1u;
+        r.dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
+        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
+    }
+    r.dx = _mm256_load_ps(r.dir.x), r.dy = _mm256_load_ps(r.dir.y), r.dz = _mm256_load_ps(r.dir.z);
+    V8 miss = _mm256_setzero_ps();
+    r.t_in = _mm256_setzero_ps(), r.t_out = _mm256_load_ps(limit);
+    for (size_t f = 0; f < 4; ++f) {
+        const V8 den =
+            _mm256_fmadd_ps(set8(ts.n[f].z), r.dz,
+                            _mm256_fmadd_ps(set8(ts.n[f].y), r.dy, _mm256_mul_ps(set8(ts.n[f].x), r.dx)));
+        const V8 q = _mm256_div_ps(set8(ts.num[f]), den);
+        r.t_out = _mm256_blendv_ps(r.t_out, _mm256_min_ps(r.t_out, q),
+                                   _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ));
+        r.t_in = _mm256_blendv_ps(r.t_in, _mm256_max_ps(r.t_in, q),
+                                  _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ));
+        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
+    }
+    r.hit = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(r.t_in, r.t_out, _CMP_LT_OQ)));
+    r.near_miss =
+        lanes & ~r.hit & ~bits_of(miss) &
+        bits_of(_mm256_cmp_ps(_mm256_sub_ps(r.t_in, r.t_out),
+                              _mm256_mul_ps(set8(1e-5f), _mm256_add_ps(r.t_out, set8(1.0f))), _CMP_LE_OQ));
+    const glm::mat3& A = ts.A;
+    auto row = [&](int c) {
+        return _mm256_fmadd_ps(set8(A[2][c]), r.dz,
+                               _mm256_fmadd_ps(set8(A[1][c]), r.dy, _mm256_mul_ps(set8(A[0][c]), r.dx)));
+    };
+    r.ax = row(0), r.ay = row(1), r.az = row(2);
+    return r;
+}
+
+// The packet's levels (segment_lod per lane): the finer level k0 of its first active lane; lanes on
+// another leave `active` for `rejected` (they go one by one). frac is each lane's weight of level
+// k0 + 1, zero where march_segment would not blend.
+struct PacketLevels {
+    int k0 = 0;
+    bool blend = false;
+    alignas(32) float frac[8] = {};
+};
+PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t_mid, unsigned& active,
+                           unsigned& rejected) {
+    const RenderSettings& s = in.settings;
+    const int last = in.volume.level_count() - 1;
+    alignas(32) float lods[8];
+    if (s.mip_level >= 0) {
+        _mm256_store_ps(lods, set8(float(std::min(s.mip_level, last))));
+    } else {
+        const V8 footprint =
+            _mm256_mul_ps(_mm256_mul_ps(t_mid, set8(in.camera.pixel_angle())), set8(ts.lod_scale));
+        const V8 pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
+        const V8 l = _mm256_and_ps(
+            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
+                               set8(s.lod_bias)));
+        _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last))));
+    }
+    PacketLevels pl;
+    if (!active) return pl;
+    pl.k0 = int(lods[__builtin_ctz(active)]);
+    for (int k = 0; k < 8; ++k) {
+        if (!((active >> k) & 1u)) continue;
+        if (int(lods[k]) != pl.k0) {
+            rejected |= 1u << k, active &= ~(1u << k);
+            continue;
+        }
+        const float frac = lods[k] - float(pl.k0);
+        const bool b = frac > 1.0f / 256.0f && pl.k0 < last;
+        pl.frac[k] = b ? frac : 0.0f;  // a lane that does not blend mixes in nothing of the next level
+        pl.blend = pl.blend || b;
+    }
+    return pl;
+}
+}  // namespace
+#endif
+
 unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
                                      TileScratch& sc, TileCounters& counters) const {
 #if !defined(MESO_SIMD8)
@@ -505,89 +606,38 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     const TetSetup& ts = tets_[t];
     const glm::vec3 eye = in.camera.eye;
     using V = __m256;
-    auto set1 = [](float v) { return _mm256_set1_ps(v); };
-    auto mask_of = [](unsigned bits) {  // lane k all ones where bit k is set
-        const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-        return _mm256_castsi256_ps(
-            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
-    };
-    auto bits_of = [](V m) { return unsigned(_mm256_movemask_ps(m)); };
-    // The pixels' rays and accumulators, lane by lane (lanes outside `lanes` get harmless values).
-    Lanes3 dir, colour;
-    alignas(32) float limit[8], alpha[8];
+    const PacketRays rays = packet_rays(ts, sc, i0, lanes);
+    const Lanes3& dir = rays.dir;
+    const V t_in = rays.t_in, t_out = rays.t_out, adx = rays.ax, ady = rays.ay, adz = rays.az;
+    unsigned active = rays.hit, rejected = rays.near_miss;
+    if (!active) return rejected;
+    // The accumulators, lane by lane.
+    Lanes3 colour;
+    alignas(32) float alpha[8];
     for (int k = 0; k < 8; ++k) {
-        const bool on = (lanes >> k) & 1u;
-        dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
+        const bool on = (active >> k) & 1u;
         colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
-        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
         alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
     }
-    const V dx = _mm256_load_ps(dir.x), dy = _mm256_load_ps(dir.y), dz = _mm256_load_ps(dir.z);
-    // The segment (DESIGN section 5), as tet_segment.
-    V t_in = _mm256_setzero_ps(), t_out = _mm256_load_ps(limit), miss = _mm256_setzero_ps();
-    for (size_t f = 0; f < 4; ++f) {
-        const V den = _mm256_fmadd_ps(
-            set1(ts.n[f].z), dz, _mm256_fmadd_ps(set1(ts.n[f].y), dy, _mm256_mul_ps(set1(ts.n[f].x), dx)));
-        const V num = set1(ts.num[f]), q = _mm256_div_ps(num, den);
-        const V leaves = _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ),
-                enters = _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ);
-        t_out = _mm256_blendv_ps(t_out, _mm256_min_ps(t_out, q), leaves);
-        t_in = _mm256_blendv_ps(t_in, _mm256_max_ps(t_in, q), enters);
-        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
-    }
-    unsigned active = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(t_in, t_out, _CMP_LT_OQ)));
-    if (!active) return 0;
-    // Level of detail per lane (segment_lod); the packet needs one finer level for all its lanes.
-    const int last = in.volume.level_count() - 1;
-    const V t_mid = _mm256_mul_ps(set1(0.5f), _mm256_add_ps(t_in, t_out));
-    V lod;
-    if (s.mip_level >= 0) {
-        lod = set1(float(std::min(s.mip_level, last)));
-    } else {
-        const V footprint =
-            _mm256_mul_ps(_mm256_mul_ps(t_mid, set1(in.camera.pixel_angle())), set1(ts.lod_scale));
-        const V pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
-        const V l = _mm256_and_ps(
-            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set1(1.0f), footprint, pos)),
-                               set1(s.lod_bias)));
-        lod = _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set1(float(last)));
-    }
-    alignas(32) float lods[8];
-    _mm256_store_ps(lods, lod);
-    const int k0 = int(lods[__builtin_ctz(active)]);
-    unsigned rejected = 0;
-    for (int k = 0; k < 8; ++k)
-        if (((active >> k) & 1u) && int(lods[k]) != k0) rejected |= 1u << k;
-    active &= ~rejected;
+    const V t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(t_in, t_out));
+    const PacketLevels pl = packet_levels(in, ts, t_mid, active, rejected);
     if (!active) return rejected;
-    alignas(32) float fracs[8];
-    bool blend = false;
-    for (int k = 0; k < 8; ++k) {
-        const float frac = lods[k] - float(k0);
-        const bool b = ((active >> k) & 1u) && frac > 1.0f / 256.0f && k0 < last;
-        fracs[k] = b ? frac : 0.0f;  // a lane that does not blend mixes in nothing of the next level
-        blend = blend || b;
-    }
+    const int k0 = pl.k0;
+    const bool blend = pl.blend;
+    const float* fracs = pl.frac;
     const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
     counters.segments += uint64_t(__builtin_popcount(active));
-    // Texture-space direction, sample count, step and first sample per lane.
-    const glm::mat3& A = ts.A;
-    const V adx =
-        _mm256_fmadd_ps(set1(A[2].x), dz, _mm256_fmadd_ps(set1(A[1].x), dy, _mm256_mul_ps(set1(A[0].x), dx)));
-    const V ady =
-        _mm256_fmadd_ps(set1(A[2].y), dz, _mm256_fmadd_ps(set1(A[1].y), dy, _mm256_mul_ps(set1(A[0].y), dx)));
-    const V adz =
-        _mm256_fmadd_ps(set1(A[2].z), dz, _mm256_fmadd_ps(set1(A[1].z), dy, _mm256_mul_ps(set1(A[0].z), dx)));
+    // Sample count, step and first sample per lane.
     const V len = _mm256_sub_ps(t_out, t_in);
-    V n_lane = set1(float(s.samples));
+    V n_lane = set8(float(s.samples));
     if (s.min_samples_per_voxel > 0.0f) {  // as march_segment: voxels of the finer level crossed
-        const V vx = _mm256_mul_ps(adx, set1(float(L0.nx))), vy = _mm256_mul_ps(ady, set1(float(L0.ny))),
-                vz = _mm256_mul_ps(adz, set1(float(L0.nz)));
+        const V vx = _mm256_mul_ps(adx, set8(float(L0.nx))), vy = _mm256_mul_ps(ady, set8(float(L0.ny))),
+                vz = _mm256_mul_ps(adz, set8(float(L0.nz)));
         const V voxels = _mm256_mul_ps(
             len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
-        const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set1(s.min_samples_per_voxel), voxels)),
-                                     set1(4096.0f));
+        const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)),
+                                     set8(4096.0f));
         n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(mask_of(active), want));
     }
     alignas(32) float ns[8];
@@ -597,13 +647,13 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if ((active >> k) & 1u) n_max = std::max(n_max, int(ns[k]));
     const V ds = _mm256_div_ps(len, n_lane);
     const V sx = _mm256_mul_ps(ds, adx), sy = _mm256_mul_ps(ds, ady), sz = _mm256_mul_ps(ds, adz);
-    const V t_first = _mm256_fmadd_ps(set1(0.5f), ds, t_in);
-    V px = _mm256_fmadd_ps(t_first, adx, set1(ts.eye_tex.x)),
-      py = _mm256_fmadd_ps(t_first, ady, set1(ts.eye_tex.y)),
-      pz = _mm256_fmadd_ps(t_first, adz, set1(ts.eye_tex.z));
+    const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, t_in);
+    V px = _mm256_fmadd_ps(t_first, adx, set8(ts.eye_tex.x)),
+      py = _mm256_fmadd_ps(t_first, ady, set8(ts.eye_tex.y)),
+      pz = _mm256_fmadd_ps(t_first, adz, set8(ts.eye_tex.z));
     V t_sample = t_first;
-    const V e0 = _mm256_div_ps(ds, set1(s.unit_length * L0.layer_length)),
-            e1 = _mm256_div_ps(ds, set1(s.unit_length * L1.layer_length));
+    const V e0 = _mm256_div_ps(ds, set8(s.unit_length * L0.layer_length)),
+            e1 = _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length));
     const V frac = _mm256_load_ps(fracs);
     const bool lit = !s.unlit;
     glm::vec3 k_unoriented = s.ambient;
@@ -620,12 +670,12 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     _mm256_store_ps(tmids, t_mid);
     V C[3] = {_mm256_load_ps(colour.x), _mm256_load_ps(colour.y), _mm256_load_ps(colour.z)};
     V Aacc = _mm256_load_ps(alpha);
-    const V termination = set1(s.termination);
+    const V termination = set8(s.termination);
     unsigned done = 0;
     alignas(32) float at0[8], at1[8], ps[3][8], tb[8];
     Lanes3 col0, col1, nrm, premul, lit_colour;
     for (int n = 0; n < n_max; ++n) {
-        const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set1(float(n)), n_lane, _CMP_LT_OQ));
+        const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
         if (!live) break;
         counters.samples += uint64_t(__builtin_popcount(live));
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
@@ -679,7 +729,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                 for (int c = 0; c < 3; ++c) {
                     V nt = n0[c];
                     if (blend)  // glm::mix: a (1 - t) + b t
-                        nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set1(1.0f), frac)),
+                        nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set8(1.0f), frac)),
                                            _mm256_mul_ps(n1[c], frac));
                     _mm256_store_ps(dst[c], _mm256_and_ps(has, nt));
                 }
@@ -734,7 +784,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             V out[3] = {pm[0], pm[1], pm[2]};
             if (lit) {
                 if (!nrm.any_nonzero() && unoriented_light) {
-                    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set1(k_unoriented[c]));
+                    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
                 } else {
                     for (unsigned need = contrib & ~framed; need; need &= need - 1) {
                         const int k = __builtin_ctz(need);
@@ -756,7 +806,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             }
             // Front to back (shading::Accum), in the lanes with a sample of some opacity.
             const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
-            const V w = _mm256_sub_ps(set1(1.0f), Aacc);
+            const V w = _mm256_sub_ps(set8(1.0f), Aacc);
             for (int c = 0; c < 3; ++c)
                 C[c] = _mm256_blendv_ps(C[c], _mm256_add_ps(C[c], _mm256_mul_ps(w, out[c])), add);
             Aacc = _mm256_blendv_ps(Aacc, _mm256_add_ps(Aacc, _mm256_mul_ps(w, a)), add);
@@ -854,89 +904,28 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     using V = __m256;
-    auto set1 = [](float v) { return _mm256_set1_ps(v); };
-    auto mask_of = [](unsigned bits) {
-        const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-        return _mm256_castsi256_ps(
-            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
-    };
-    auto bits_of = [](V m) { return unsigned(_mm256_movemask_ps(m)); };
-    Lanes3 dir;
-    alignas(32) float limit[8];
-    for (int k = 0; k < 8; ++k) {
-        const bool on = (lanes >> k) & 1u;
-        dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
-        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
-    }
-    const V dx = _mm256_load_ps(dir.x), dy = _mm256_load_ps(dir.y), dz = _mm256_load_ps(dir.z);
-    V t_in = _mm256_setzero_ps(), t_out = _mm256_load_ps(limit), miss = _mm256_setzero_ps();
-    for (size_t f = 0; f < 4; ++f) {
-        const V den = _mm256_fmadd_ps(
-            set1(ts.n[f].z), dz, _mm256_fmadd_ps(set1(ts.n[f].y), dy, _mm256_mul_ps(set1(ts.n[f].x), dx)));
-        const V q = _mm256_div_ps(set1(ts.num[f]), den);
-        t_out = _mm256_blendv_ps(t_out, _mm256_min_ps(t_out, q),
-                                 _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ));
-        t_in = _mm256_blendv_ps(t_in, _mm256_max_ps(t_in, q),
-                                _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ));
-        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
-    }
+    const PacketRays rays = packet_rays(ts, sc, i0, lanes);
+    const V t_in = rays.t_in, t_out = rays.t_out, adx = rays.ax, ady = rays.ay, adz = rays.az;
     // Lanes whose segment is close to empty either way go to march_segment (it decides exactly).
-    const unsigned hit = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(t_in, t_out, _CMP_LT_OQ)));
-    const unsigned near_miss =
-        lanes & ~hit &
-        bits_of(_mm256_cmp_ps(_mm256_sub_ps(t_in, t_out),
-                              _mm256_mul_ps(set1(1e-5f), _mm256_add_ps(t_out, set1(1.0f))), _CMP_LE_OQ));
-    unsigned active = hit;
-    unsigned scalar = near_miss & ~bits_of(miss);
+    unsigned active = rays.hit, scalar = rays.near_miss;
     if (!active) return scalar;
-    // One level of detail for the packet (as segment_lod), or the lanes go one by one.
-    const int last = in.volume.level_count() - 1;
-    const V t_mid = _mm256_mul_ps(set1(0.5f), _mm256_add_ps(t_in, t_out));
-    alignas(32) float lods[8];
-    if (s.mip_level >= 0) {
-        _mm256_store_ps(lods, set1(float(std::min(s.mip_level, last))));
-    } else {
-        const V footprint =
-            _mm256_mul_ps(_mm256_mul_ps(t_mid, set1(in.camera.pixel_angle())), set1(ts.lod_scale));
-        const V pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
-        const V l = _mm256_and_ps(
-            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set1(1.0f), footprint, pos)),
-                               set1(s.lod_bias)));
-        _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set1(float(last))));
-    }
-    const int k0 = int(lods[__builtin_ctz(active)]);
-    bool blend = false;
-    alignas(32) float fracs[8] = {};
-    for (int k = 0; k < 8; ++k) {
-        if (!((active >> k) & 1u)) continue;
-        if (int(lods[k]) != k0) {
-            scalar |= 1u << k, active &= ~(1u << k);
-            continue;
-        }
-        const float frac = lods[k] - float(k0);
-        const bool b = frac > 1.0f / 256.0f && k0 < last;
-        fracs[k] = b ? frac : 0.0f;
-        blend = blend || b;
-    }
+    const V t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(t_in, t_out));
+    const PacketLevels pl = packet_levels(in, ts, t_mid, active, scalar);
+    const int k0 = pl.k0;
+    const bool blend = pl.blend;
+    const float* fracs = pl.frac;
     if (!active) return scalar;
     const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
     const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
     if (L0.alpha8.empty() || L1.alpha8.empty() || s.min_samples_per_voxel > 0.0f) return scalar | active;
-    const glm::mat3& A = ts.A;
-    const V adx =
-        _mm256_fmadd_ps(set1(A[2].x), dz, _mm256_fmadd_ps(set1(A[1].x), dy, _mm256_mul_ps(set1(A[0].x), dx)));
-    const V ady =
-        _mm256_fmadd_ps(set1(A[2].y), dz, _mm256_fmadd_ps(set1(A[1].y), dy, _mm256_mul_ps(set1(A[0].y), dx)));
-    const V adz =
-        _mm256_fmadd_ps(set1(A[2].z), dz, _mm256_fmadd_ps(set1(A[1].z), dy, _mm256_mul_ps(set1(A[0].z), dx)));
     const int N = s.samples;
-    const V ds = _mm256_div_ps(_mm256_sub_ps(t_out, t_in), set1(float(N)));
+    const V ds = _mm256_div_ps(_mm256_sub_ps(t_out, t_in), set8(float(N)));
     const V sx = _mm256_mul_ps(ds, adx), sy = _mm256_mul_ps(ds, ady), sz = _mm256_mul_ps(ds, adz);
-    const V t_first = _mm256_fmadd_ps(set1(0.5f), ds, t_in);
-    V px = _mm256_fmadd_ps(t_first, adx, set1(ts.eye_tex.x)),
-      py = _mm256_fmadd_ps(t_first, ady, set1(ts.eye_tex.y)),
-      pz = _mm256_fmadd_ps(t_first, adz, set1(ts.eye_tex.z));
-    const V frac = _mm256_load_ps(fracs), below = set1(kClearlyBelow);
+    const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, t_in);
+    V px = _mm256_fmadd_ps(t_first, adx, set8(ts.eye_tex.x)),
+      py = _mm256_fmadd_ps(t_first, ady, set8(ts.eye_tex.y)),
+      pz = _mm256_fmadd_ps(t_first, adz, set8(ts.eye_tex.z));
+    const V frac = _mm256_load_ps(fracs), below = set8(kClearlyBelow);
     alignas(32) float ps[3][8];
     // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points.
     auto alpha_at = [&](unsigned on_bits) {
@@ -951,7 +940,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         const V on = mask_of(fetch);
         V a = alpha8_8(L0, ps[0], ps[1], ps[2], on);
         if (blend)  // glm::mix
-            a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set1(1.0f), frac)),
+            a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)),
                               _mm256_mul_ps(alpha8_8(L1, ps[0], ps[1], ps[2], on), frac));
         return a;
     };
@@ -960,9 +949,9 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         alignas(32) float q[2][3][8];
         const V ends[2] = {t_in, t_out};
         for (int e = 0; e < 2; ++e) {
-            _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], adx, set1(ts.eye_tex.x)));
-            _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], ady, set1(ts.eye_tex.y)));
-            _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], adz, set1(ts.eye_tex.z)));
+            _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], adx, set8(ts.eye_tex.x)));
+            _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], ady, set8(ts.eye_tex.y)));
+            _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], adz, set8(ts.eye_tex.z)));
         }
         glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
         for (unsigned rest = active; rest; rest &= rest - 1) {
@@ -990,9 +979,9 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     }
     for (unsigned rest = clear; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = N;
     if (clear) {  // the segment's exit (march_segment's last look)
-        _mm256_store_ps(ps[0], _mm256_fmadd_ps(t_out, adx, set1(ts.eye_tex.x)));
-        _mm256_store_ps(ps[1], _mm256_fmadd_ps(t_out, ady, set1(ts.eye_tex.y)));
-        _mm256_store_ps(ps[2], _mm256_fmadd_ps(t_out, adz, set1(ts.eye_tex.z)));
+        _mm256_store_ps(ps[0], _mm256_fmadd_ps(t_out, adx, set8(ts.eye_tex.x)));
+        _mm256_store_ps(ps[1], _mm256_fmadd_ps(t_out, ady, set8(ts.eye_tex.y)));
+        _mm256_store_ps(ps[2], _mm256_fmadd_ps(t_out, adz, set8(ts.eye_tex.z)));
         clear &= ~bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
     }
     counters.segments += uint64_t(__builtin_popcount(clear));
