@@ -146,6 +146,24 @@ struct Lanes3 {
 #endif
 };
 
+// One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
+// between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
+inline bool read_sample(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, const LevelFetch& f0,
+                        const LevelFetch& f1, float frac, bool lit, int j, float* at0, float* at1,
+                        Lanes3& col0, Lanes3& col1, Lanes3& nrm) {
+    const glm::vec4 c = f0.rgba(L0);
+    const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
+    if (c.w <= 0.0f && c1.w <= 0.0f) return false;
+    at0[j] = c.w, at1[j] = c1.w;
+    col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
+    if (lit) {
+        glm::vec3 nt = f0.normal(L0);
+        if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
+        nrm.set(j, nt);
+    }
+    return true;
+}
+
 #if defined(MESO_SIMD8)
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
 // operations as shade and shading::lighting.
@@ -373,16 +391,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                 if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
                 LevelFetch f0(L0, b0, p), f1;
                 if (blend) f1 = LevelFetch(L1, b1, p);
-                const glm::vec4 c = f0.rgba(L0);
-                const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
-                if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
-                at0[j] = c.w, at1[j] = c1.w;
-                col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
-                if (lit) {
-                    glm::vec3 nt = f0.normal(L0);
-                    if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
-                    nrm.set(j, nt);
-                }
+                if (!read_sample(L0, L1, blend, f0, f1, frac, lit, j, at0, at1, col0, col1, nrm)) continue;
                 any = true;
             }
             if (!any) continue;
@@ -497,6 +506,18 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
 
 #if defined(MESO_SIMD8)
 namespace {
+// The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
+// counts as empty there); returns the lanes not empty on both.
+unsigned level_bricks8(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, const float (*ps)[8],
+                       Bricks8& b0, Bricks8& b1) {
+    bricks8(L0, ps[0], ps[1], ps[2], b0);
+    if (blend)
+        bricks8(L1, ps[0], ps[1], ps[2], b1);
+    else
+        b1.empty = ~0u;
+    return ~(b0.empty & b1.empty) & 0xffu;
+}
+
 // What both packet marches share: 8 pixels' rays through one tet and the tet's level of detail.
 using V8 = __m256;
 inline V8 set8(float v) {
@@ -680,12 +701,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         counters.samples += uint64_t(__builtin_popcount(live));
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
         Bricks8 b0, b1;
-        bricks8(L0, ps[0], ps[1], ps[2], b0);
-        if (blend)
-            bricks8(L1, ps[0], ps[1], ps[2], b1);
-        else
-            b1.empty = ~0u;
-        const unsigned fetch = live & ~(b0.empty & b1.empty);
+        const unsigned fetch = live & level_bricks8(L0, L1, blend, ps, b0, b1);
         unsigned contrib = 0;
         const unsigned all_layered = blend ? b0.layered & b1.layered : b0.layered;
         if (fetch && (fetch & ~all_layered) == 0) {
@@ -754,17 +770,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                     else
                         f1.cell = trilinear_cell(L1, p);
                 }
-                const glm::vec4 c = f0.rgba(L0);
-                const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
-                if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
-                at0[k] = c.w, at1[k] = c1.w;
-                col0.set(k, glm::vec3(c)), col1.set(k, glm::vec3(c1));
-                if (lit) {
-                    glm::vec3 nt = f0.normal(L0);
-                    if (blend) nt = glm::mix(nt, f1.normal(L1), fracs[k]);
-                    nrm.set(k, nt);
-                }
-                contrib |= 1u << k;
+                if (read_sample(L0, L1, blend, f0, f1, fracs[k], lit, k, at0, at1, col0, col1, nrm))
+                    contrib |= 1u << k;
             }
         }
         if (contrib) {
@@ -930,12 +937,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points.
     auto alpha_at = [&](unsigned on_bits) {
         Bricks8 b0, b1;
-        bricks8(L0, ps[0], ps[1], ps[2], b0);
-        if (blend)
-            bricks8(L1, ps[0], ps[1], ps[2], b1);
-        else
-            b1.empty = ~0u;
-        const unsigned fetch = on_bits & ~(b0.empty & b1.empty);
+        const unsigned fetch = on_bits & level_bricks8(L0, L1, blend, ps, b0, b1);
         if (!fetch) return _mm256_setzero_ps();
         const V on = mask_of(fetch);
         V a = alpha8_8(L0, ps[0], ps[1], ps[2], on);
