@@ -12,6 +12,7 @@
 #include "meso/shell.h"
 #include "meso/visibility.h"
 #include "meso/volume.h"
+#include "render/cpu/tiled.h"
 #include "render/shading.h"
 #include "test_util.h"
 
@@ -314,6 +315,44 @@ TEST(Render, OpaquePacketsLeaveEveryHitToThePerPixelMarch) {
             EXPECT_EQ(differ, 0u) << texture << " at " << distance;
             EXPECT_GT(rock, 500u) << texture;
         }
+    }
+}
+
+TEST(Render, RowSpansHoldEveryPixelWhoseRayMeetsTheTet) {
+    // Against the exact ray test: every pixel whose ray meets a tet lies in its row's projected span, for
+    // a sphere shell seen whole, close up and from inside the shell (corners behind the eye: no narrowing);
+    // and the spans are narrower than the rectangles, or they narrow nothing.
+    ShellOptions o;
+    o.thickness = 0.15f;
+    const Shell shell = build_shell(make_uv_sphere(1.0f, 16, 8), o);
+    struct View {
+        glm::vec3 eye, target;
+    };
+    for (const View& v : {View{{0.3f, 0.8f, 3.0f}, {0, 0, 0}}, View{{0.2f, 0.4f, 1.4f}, {0, 0.2f, 0}},
+                          View{{0.0f, 0.0f, 1.07f}, {0.3f, 0.1f, 0.0f}}}) {
+        const Camera cam = Camera::look_at(v.eye, v.target, {0, 1, 0}, 50.0f, 64, 48);
+        size_t in_rect = 0, in_span = 0, hits = 0;
+        for (uint32_t t = 0; t < uint32_t(shell.tet_count()); ++t) {
+            const cpu::TetSetup ts = cpu::tet_setup(shell, cam, t, glm::vec3(32.0f));
+            glm::vec3 p[4];
+            for (int c = 0; c < 4; ++c) p[c] = shell.vertex(t, c);
+            PixelRect r;
+            if (!pixel_rect(cam, p, 4, r)) continue;
+            for (int y = r.y0; y <= r.y1; ++y) {
+                int x0 = r.x0, x1 = r.x1;
+                const bool any = cpu::row_span(ts, y, x0, x1);
+                in_rect += size_t(r.x1 - r.x0 + 1);
+                if (any) in_span += size_t(x1 - x0 + 1);
+                for (int x = r.x0; x <= r.x1; ++x) {
+                    float t_in, t_out;
+                    if (!cpu::tet_segment(ts, cam.ray_dir(x, y), INFINITY, t_in, t_out)) continue;
+                    ++hits;
+                    ASSERT_TRUE(any && x >= x0 && x <= x1) << "tet " << t << " pixel " << x << "," << y;
+                }
+            }
+        }
+        EXPECT_GT(hits, 1000u);
+        EXPECT_LT(in_span, in_rect);
     }
 }
 

@@ -66,45 +66,33 @@ class CpuRenderer final : public cpu::TiledRenderer {
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters, clear);
         };
+        // Runs of up to 8 pixels of a row through each tet in 8 lanes where the packets can take them,
+        // else pixel by pixel; rows narrowed to the tet's projected span.
         const bool packets = s.packets && cpu::kPackets && (s.opaque || !in.volume.emissive());
-        if (packets) {
-            // Runs of up to 8 pixels of a row through each tet, in 8 lanes.
-            const int tw = tr.x1 - tr.x0 + 1;
-            for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
-                const uint32_t t = tet_bins_.items[k];
-                const PixelRect& r = tet_bins_.rects[t];
-                for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
-                    int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
-                    if (!cpu::row_span(tets_[t], y, x0, x1)) continue;
-                    for (int x = x0; x <= x1; x += 8) {
-                        const size_t i0 = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
-                        unsigned lanes = 0;
-                        for (int l = 0; l < 8 && x + l <= x1; ++l) {
-                            const size_t i = i0 + size_t(l);
-                            if ((any_exact && mask[i]) || (!s.opaque && sc.alpha[i] > s.termination))
-                                continue;
-                            lanes |= 1u << l;
-                        }
-                        if (!lanes) continue;
-                        counters.tests += uint64_t(__builtin_popcount(lanes));
-                        int clear[8] = {};
-                        const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters, clear)
-                                                       : march_packet(in, t, i0, lanes, sc, counters);
-                        for (unsigned rest = left; rest; rest &= rest - 1) {
-                            const int l = __builtin_ctz(rest);
-                            one_pixel(t, i0 + size_t(l), clear[l]);
-                        }
-                    }
+        auto wanted = [&](size_t i) {
+            return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination);
+        };
+        for_each_tet_row(tile, tr, [&](uint32_t t, size_t row, int x0, int x1) {
+            for (int x = x0; x <= x1; x += packets ? 8 : 1) {
+                const size_t i0 = row + size_t(x - x0);
+                if (!packets) {
+                    if (wanted(i0)) ++counters.tests, one_pixel(t, i0, 0);
+                    continue;
+                }
+                unsigned lanes = 0;
+                for (int l = 0; l < 8 && x + l <= x1; ++l)
+                    if (wanted(i0 + size_t(l))) lanes |= 1u << l;
+                if (!lanes) continue;
+                counters.tests += uint64_t(__builtin_popcount(lanes));
+                int clear[8] = {};
+                const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters, clear)
+                                               : march_packet(in, t, i0, lanes, sc, counters);
+                for (unsigned rest = left; rest; rest &= rest - 1) {
+                    const int l = __builtin_ctz(rest);
+                    one_pixel(t, i0 + size_t(l), clear[l]);
                 }
             }
-        } else {
-            for_each_tet_pixel(tile, tr, [&](uint32_t t, size_t i) {
-                if (any_exact && mask[i]) return;
-                if (!s.opaque && sc.alpha[i] > s.termination) return;
-                ++counters.tests;
-                one_pixel(t, i, 0);
-            });
-        }
+        });
         if (any_exact)
             march_exact(in, tile, tr, sc, counters, mask.data(),
                         [&](uint32_t, size_t, float, float) { return s.samples; });

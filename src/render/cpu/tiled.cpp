@@ -993,6 +993,41 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
 #endif
 }
 
+TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 res) {
+    TetSetup ts;
+    const glm::vec3 eye = cam.eye;
+    glm::vec3 p[4];
+    for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
+    for (int f = 0; f < 4; ++f) {
+        ts.n[size_t(f)] = shell.planes[t][f].n;
+        ts.num[size_t(f)] = shell.planes[t][f].d - glm::dot(shell.planes[t][f].n, eye);
+    }
+    const TexMap& m = shell.maps[t];
+    ts.A = m.A;
+    ts.eye_tex = m.A * eye + m.b;
+    // Footprint across the surface only (u and v): along w the N samples of the ray already
+    // integrate, and counting w would blur u and v wherever the shell is seen obliquely.
+    const glm::vec3 fr = res * (m.A * cam.r), fu = res * (m.A * cam.u);
+    ts.lod_scale = std::max(std::hypot(fr.x, fr.y), std::hypot(fu.x, fu.y));
+    ts.x0 = p[0];
+    const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+    ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
+    for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
+    ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
+    // Screen corners, as pixel_rect projects them.
+    float zmin = INFINITY, zmax = -INFINITY;
+    for (int c = 0; c < 4; ++c) {
+        const glm::vec3 q = p[c] - eye;
+        const float z = glm::dot(q, cam.f);
+        zmin = std::min(zmin, z), zmax = std::max(zmax, z);
+        ts.sx[size_t(c)] =
+            (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
+        ts.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
+    }
+    ts.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
+    return ts;
+}
+
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     auto start = std::chrono::steady_clock::now();
     const Shell& shell = in.shell;
@@ -1010,36 +1045,9 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const glm::vec3 eye = cam.eye;
     tets_.resize(T);
     bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
-        TetSetup& ts = tets_[t];
+        tets_[t] = tet_setup(shell, cam, uint32_t(t), res);
         glm::vec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
-        for (int f = 0; f < 4; ++f) {
-            ts.n[size_t(f)] = shell.planes[t][f].n;
-            ts.num[size_t(f)] = shell.planes[t][f].d - glm::dot(shell.planes[t][f].n, eye);
-        }
-        const TexMap& m = shell.maps[t];
-        ts.A = m.A;
-        ts.eye_tex = m.A * eye + m.b;
-        // Footprint across the surface only (u and v): along w the N samples of the ray already
-        // integrate, and counting w would blur u and v wherever the shell is seen obliquely.
-        const glm::vec3 fr = res * (m.A * cam.r), fu = res * (m.A * cam.u);
-        ts.lod_scale = std::max(std::hypot(fr.x, fr.y), std::hypot(fu.x, fu.y));
-        ts.x0 = p[0];
-        const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);
-        ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
-        for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
-        ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
-        // Screen corners, as pixel_rect projects them.
-        float zmin = INFINITY, zmax = -INFINITY;
-        for (int c = 0; c < 4; ++c) {
-            const glm::vec3 q = p[c] - eye;
-            const float z = glm::dot(q, cam.f);
-            zmin = std::min(zmin, z), zmax = std::max(zmax, z);
-            ts.sx[size_t(c)] =
-                (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
-            ts.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
-        }
-        ts.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
         return pixel_rect(cam, p, 4, rect);
     });
     const size_t B = s.draw_base ? shell.base_triangles.size() : 0;

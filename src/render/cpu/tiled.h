@@ -46,6 +46,9 @@ struct TetSetup {
     bool projected;
 };
 
+// The per-frame set-up of tet t for a camera (res: the texture's level-0 size, for the level of detail).
+TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::vec3 res);
+
 // The pixels [x0, x1] of row y whose centres the tet's projection may cover (a convex hull of its 4
 // corners): its crossings with the lines y -+ 1/64 and the corners between them, widened by 1/64 pixel
 // (the exact test happens per pixel). False when none; unchanged where the tet is not `projected`.
@@ -133,11 +136,28 @@ class TiledRenderer : public Renderer {
     unsigned opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
                            TileCounters& counters, int* clear) const;
 
-    // Calls f(tet, pixel index in the tile) for every pixel of the tile inside each binned tet's rectangle,
-    // tets in their binned order.
+    // Calls f(tet, i0, x0, x1) for every row of the tile inside each binned tet's rectangle, narrowed to
+    // its projected span (row_span): the row's pixels x0..x1 have tile indices i0 + (x - x0); tets in
+    // their binned order.
+    template <typename F>
+    void for_each_tet_row(size_t tile, const PixelRect& tr, F f) const {
+        const int tw = tr.x1 - tr.x0 + 1;
+        for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
+            const uint32_t t = tet_bins_.items[k];
+            const PixelRect& r = tet_bins_.rects[t];
+            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
+                int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
+                if (row_span(tets_[t], y, x0, x1))
+                    f(t, size_t(y - tr.y0) * size_t(tw) + size_t(x0 - tr.x0), x0, x1);
+            }
+        }
+    }
+    // Calls f(tet, pixel index in the tile) for every pixel for_each_tet_row visits.
     template <typename F>
     void for_each_tet_pixel(size_t tile, const PixelRect& tr, F f) const {
-        for_each_binned_pixel(tet_bins_, tile, tr, [&](uint32_t t, int, int, size_t i) { f(t, i); });
+        for_each_tet_row(tile, tr, [&](uint32_t t, size_t i0, int x0, int x1) {
+            for (int x = x0; x <= x1; ++x) f(t, i0 + size_t(x - x0));
+        });
     }
 
     // The exact per-pixel order: for the tile's pixels with mask[i] set (all when mask is null), the ray
