@@ -711,22 +711,22 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                 const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
                               iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
                 const V tz = _mm256_load_ps(b.tz);
-                auto lerp = [&](const float* base, int stride, int c) {
-                    const __m256i st = _mm256_set1_epi32(stride), off = _mm256_set1_epi32(c);
-                    const V lo = _mm256_i32gather_ps(base, _mm256_add_epi32(_mm256_mullo_epi32(iz, st), off),
-                                                     4),
-                            hi = _mm256_i32gather_ps(base, _mm256_add_epi32(_mm256_mullo_epi32(iz1, st), off),
-                                                     4);
+                // Texel indices of the two layers in the tables (4 floats a colour, 3 a normal).
+                const __m256i c_lo = _mm256_slli_epi32(iz, 2), c_hi = _mm256_slli_epi32(iz1, 2);
+                auto lerp = [&](const float* base, __m256i lo_i, __m256i hi_i) {
+                    const V lo = _mm256_i32gather_ps(base, lo_i, 4), hi = _mm256_i32gather_ps(base, hi_i, 4);
                     return _mm256_add_ps(lo, _mm256_mul_ps(tz, _mm256_sub_ps(hi, lo)));  // as layer_sse
                 };
                 const float* rgba = &l.layer_rgba.data()->x;
-                _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba, 4, 3)));
-                _mm256_store_ps(c_out.x, _mm256_and_ps(keep, lerp(rgba, 4, 0)));
-                _mm256_store_ps(c_out.y, _mm256_and_ps(keep, lerp(rgba, 4, 1)));
-                _mm256_store_ps(c_out.z, _mm256_and_ps(keep, lerp(rgba, 4, 2)));
+                _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba + 3, c_lo, c_hi)));
+                _mm256_store_ps(c_out.x, _mm256_and_ps(keep, lerp(rgba, c_lo, c_hi)));
+                _mm256_store_ps(c_out.y, _mm256_and_ps(keep, lerp(rgba + 1, c_lo, c_hi)));
+                _mm256_store_ps(c_out.z, _mm256_and_ps(keep, lerp(rgba + 2, c_lo, c_hi)));
                 if (n_out) {
                     const float* nb = &l.layer_normals.data()->x;
-                    for (int c = 0; c < 3; ++c) n_out[c] = _mm256_and_ps(keep, lerp(nb, 3, c));
+                    const __m256i n_lo = _mm256_add_epi32(_mm256_slli_epi32(iz, 1), iz),
+                                  n_hi = _mm256_add_epi32(_mm256_slli_epi32(iz1, 1), iz1);
+                    for (int c = 0; c < 3; ++c) n_out[c] = _mm256_and_ps(keep, lerp(nb + c, n_lo, n_hi));
                 }
             };
             V n0[3], n1[3];
