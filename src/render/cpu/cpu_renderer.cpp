@@ -1,5 +1,6 @@
-// The CPU renderer (the paper's pipeline): tets binned to tiles in visibility order, each pixel visiting
-// them front to back with N samples per segment and early termination.
+// The CPU renderer (the paper's pipeline): tets binned to tiles in visibility order (opaque mode: nearest
+// first), each pixel visiting them front to back with N samples per segment and early termination, runs
+// of 8 pixels of a row at once in SIMD lanes where it can.
 #include <algorithm>
 #include <utility>
 
