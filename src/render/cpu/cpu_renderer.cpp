@@ -6,6 +6,7 @@
 
 #include "core/parallel.h"
 #include "meso/error.h"
+#include "meso/visibility.h"
 #include "render/cpu/tiled.h"
 
 namespace meso {
@@ -20,19 +21,10 @@ class CpuRenderer final : public cpu::TiledRenderer {
     const uint32_t* tet_sequence(const FrameInput& in) override {
         if (in.settings.opaque) {
             // A z-buffer needs no order, but nearer tets first let the first hit clip the segments
-            // behind it: tets by the distance of their centroid from the eye (ties by index).
-            const Shell& sh = in.shell;
-            const size_t T = sh.tet_count();
-            keyed_.resize(T);
-            parallel_for(T, [&](size_t t) {
-                glm::vec3 c(0.0f);
-                for (int k = 0; k < 4; ++k) c += sh.vertex(uint32_t(t), k);
-                const glm::vec3 d = 0.25f * c - in.camera.eye;
-                keyed_[t] = {glm::dot(d, d), uint32_t(t)};
-            });
-            std::sort(keyed_.begin(), keyed_.end());
-            front_to_back_.resize(T);
-            for (size_t i = 0; i < T; ++i) front_to_back_[i] = keyed_[i].second;
+            // behind it: MPVONC's order (the tets across each shared face in order; cheap, and where
+            // it is wrong only slower, never a different image).
+            const VisibilityOrder& o = sorter_.sort(in.shell, in.camera, SortMethod::Mpvonc);
+            front_to_back_.assign(o.back_to_front.rbegin(), o.back_to_front.rend());
             return front_to_back_.data();
         }
         if (in.back_to_front.size() != in.shell.tet_count())
@@ -101,7 +93,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
 
   private:
     std::vector<uint32_t> front_to_back_;
-    std::vector<std::pair<float, uint32_t>> keyed_;
+    VisibilitySorter sorter_;
     tbb::enumerable_thread_specific<std::array<uint8_t, cpu::kTilePixels>> masks_;
 };
 
