@@ -276,9 +276,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const float ds = (t_out - t_in) / float(N);
     const glm::vec3 step = ds * ad;
     glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
-    {
+    if (clear == 0) {
         // Every point the segment may sample lies between its ends, give or take the rounding of N
-        // steps: when no brick in that box holds anything, every sample is exactly zero.
+        // steps: when no brick in that box holds anything, every sample is exactly zero. (A segment
+        // with samples seen clear comes from a packet that found matter in it.)
         const glm::vec3 q0 = ts.eye_tex + t_in * ad, q1 = ts.eye_tex + t_out * ad;
         const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(step) + 1.0f;
         const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
@@ -939,11 +940,13 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         Bricks8 b0, b1;
         const unsigned fetch = on_bits & level_bricks8(L0, L1, blend, ps, b0, b1);
         if (!fetch) return _mm256_setzero_ps();
-        const V on = mask_of(fetch);
-        V a = alpha8_8(L0, ps[0], ps[1], ps[2], on);
-        if (blend)  // glm::mix
-            a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)),
-                              _mm256_mul_ps(alpha8_8(L1, ps[0], ps[1], ps[2], on), frac));
+        // A level is read only in the lanes whose cell there is not in an empty brick (exactly zero).
+        const unsigned on0 = fetch & ~b0.empty, on1 = fetch & ~b1.empty;
+        V a = on0 ? alpha8_8(L0, ps[0], ps[1], ps[2], mask_of(on0)) : _mm256_setzero_ps();
+        if (blend) {  // glm::mix
+            const V a1 = on1 ? alpha8_8(L1, ps[0], ps[1], ps[2], mask_of(on1)) : _mm256_setzero_ps();
+            a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(a1, frac));
+        }
         return a;
     };
     {
