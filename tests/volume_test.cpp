@@ -330,6 +330,10 @@ TEST(VolumeSampling, LayeredBricksSampleTheLayerTableBitForBit) {
                 else
                     EXPECT_GT(layered, 1000u) << spec;
             }
+            // The fog of one colour and no orientation is flagged so (its samples read alpha alone).
+            if (std::string(spec).rfind("fog", 0) == 0) {
+                EXPECT_TRUE(l.layer_one_colour && l.layer_no_normals) << spec;
+            }
         }
     }
 }

@@ -41,6 +41,9 @@ struct VolumeLevel {
     // the least alpha, taken as the level's background medium. Empty when no brick is layered.
     std::vector<glm::vec4> layer_rgba;
     std::vector<glm::vec3> layer_normals;
+    // The table's colour is the same in every layer / its normals are all zero (a fog of one colour):
+    // a layered sample's colour is then that colour, its normal zero, whatever its layer.
+    bool layer_one_colour = false, layer_no_normals = false;
     // Alpha in 8 bits, one byte a voxel (build_mip_pyramid fills it): what opaque mode searches for its
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
     // (kBrickPadding bytes longer than the level, for 32-bit gathers.)

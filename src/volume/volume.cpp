@@ -66,6 +66,7 @@ void compute_occupancy(VolumeLevel& l) {
     // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
     // and no emission.
     l.layer_rgba.clear(), l.layer_normals.clear();
+    l.layer_one_colour = l.layer_no_normals = false;
 #if defined(__SSE2__)
     const bool layered = !glow && l.normals.size() >= l.voxel_count();
 #else
@@ -86,6 +87,12 @@ void compute_occupancy(VolumeLevel& l) {
             l.layer_normals.push_back(l.normals[best + size_t(z) * layer]);
         }
         l.layer_normals.push_back(glm::vec3(0.0f));  // the spare texel
+        l.layer_one_colour = l.layer_no_normals = true;
+        for (int z = 0; z < l.nz; ++z) {
+            const glm::vec3 c(l.layer_rgba[size_t(z)]), c0(l.layer_rgba[0]);
+            l.layer_one_colour = l.layer_one_colour && std::memcmp(&c, &c0, sizeof c) == 0;
+            l.layer_no_normals = l.layer_no_normals && l.layer_normals[size_t(z)] == glm::vec3(0.0f);
+        }
     }
     auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof a) == 0; };
     for (int bz = 0; bz < l.bz; ++bz)

@@ -720,10 +720,14 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                 };
                 const float* rgba = &l.layer_rgba.data()->x;
                 _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba + 3, c_lo, c_hi)));
-                _mm256_store_ps(c_out.x, _mm256_and_ps(keep, lerp(rgba, c_lo, c_hi)));
-                _mm256_store_ps(c_out.y, _mm256_and_ps(keep, lerp(rgba + 1, c_lo, c_hi)));
-                _mm256_store_ps(c_out.z, _mm256_and_ps(keep, lerp(rgba + 2, c_lo, c_hi)));
-                if (n_out) {
+                float* out[3] = {c_out.x, c_out.y, c_out.z};
+                for (int c = 0; c < 3; ++c)  // a lerp between equal colours returns the colour
+                    _mm256_store_ps(
+                        out[c],
+                        _mm256_and_ps(keep, l.layer_one_colour ? set8(rgba[c]) : lerp(rgba + c, c_lo, c_hi)));
+                if (n_out && l.layer_no_normals) {
+                    for (int c = 0; c < 3; ++c) n_out[c] = _mm256_setzero_ps();
+                } else if (n_out) {
                     const float* nb = &l.layer_normals.data()->x;
                     const __m256i n_lo = _mm256_add_epi32(_mm256_slli_epi32(iz, 1), iz),
                                   n_hi = _mm256_add_epi32(_mm256_slli_epi32(iz1, 1), iz1);
