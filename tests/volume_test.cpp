@@ -330,11 +330,30 @@ TEST(VolumeSampling, LayeredBricksSampleTheLayerTableBitForBit) {
                 else
                     EXPECT_GT(layered, 1000u) << spec;
             }
-            // The fog of one colour and no orientation is flagged so (its samples read alpha alone).
-            if (std::string(spec).rfind("fog", 0) == 0) {
-                EXPECT_TRUE(l.layer_one_colour && l.layer_no_normals) << spec;
-            }
         }
+    }
+}
+
+TEST(VolumeSampling, AFogOfOneColourIsFlaggedSo) {
+    // Table 1's plane: its ground fog is one colour and too thin for an orientation, so level 0's layer
+    // table says so (layered samples then read alpha alone); a denser fog has normals (its alpha falls
+    // steeply enough with height), a textured one no single colour.
+    TextureContext ctx;
+    ctx.thickness = 0.3f;
+    const Volume plane = make_texture("trees:res=64:depth=32:count=4:fog=0.6:inside=1", ctx);
+    EXPECT_TRUE(plane.base().layer_one_colour);
+    EXPECT_TRUE(plane.base().layer_no_normals);
+    const Volume dense = make_texture("fog:res=8:depth=32:sigma=400", ctx);
+    EXPECT_FALSE(dense.base().layer_no_normals);
+    for (const bool tinted : {false, true}) {  // one colour, or a colour per layer
+        Volume v = make_volume(4, 4, 8, "layers");
+        VolumeLevel& l = v.levels[0];
+        for (int z = 0; z < 8; ++z)
+            for (int i = 0; i < 16; ++i)
+                l.rgba[l.index(i % 4, i / 4, z)] =
+                    glm::vec4(0.5f, tinted ? 0.1f * float(z) : 0.5f, 0.5f, 0.01f);
+        build_mip_pyramid(v);
+        EXPECT_EQ(v.base().layer_one_colour, !tinted);
     }
 }
 
