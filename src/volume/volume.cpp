@@ -2,12 +2,39 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "meso/error.h"
 #include "meso/volume.h"
 
 namespace meso {
+
+namespace {
+
+// Fills v with n copies of value. A large texel array asks for 2 MB pages first (Linux, where
+// transparent huge pages are on "madvise"): a trilinear cell reads 4 rows far apart in a level of
+// hundreds of MB, and with 4 kB pages nearly every cell missed the TLB.
+template <typename T>
+void fill_texels(std::vector<T>& v, size_t n, const T& value) {
+    v.clear();
+#if defined(__linux__)
+    constexpr size_t kHuge = size_t(2) << 20;
+    if (n * sizeof(T) >= 2 * kHuge) {
+        v.shrink_to_fit();
+        v.reserve(n);  // allocated, not yet touched
+        const uintptr_t begin = (reinterpret_cast<uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
+        const uintptr_t end = (reinterpret_cast<uintptr_t>(v.data() + n)) & ~(kHuge - 1);
+        if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);  // a hint
+    }
+#endif
+    v.assign(n, value);
+}
+
+}  // namespace
 
 Volume make_volume(int nx, int ny, int nz, const std::string& what) {
     if (nx <= 0 || ny <= 0 || nz <= 0)
@@ -21,14 +48,14 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what) {
     Volume v;
     VolumeLevel l;
     l.nx = nx, l.ny = ny, l.nz = nz;
-    l.rgba.assign(l.voxel_count(), glm::vec4(0.0f));
+    fill_texels(l.rgba, l.voxel_count(), glm::vec4(0.0f));
     v.levels.push_back(std::move(l));
     return v;
 }
 
 void compute_alpha_normals(VolumeLevel& l) {
     // One spare texel: trilinear reads a normal as 16 bytes, 4 past the last one's end.
-    l.normals.assign(l.voxel_count() + 1, glm::vec3(0.0f));
+    fill_texels(l.normals, l.voxel_count() + 1, glm::vec3(0.0f));
     auto alpha = [&](int x, int y, int z) { return l.rgba[l.index(x, y, z)].w; };
     auto wrap = [](int i, int n) { return ((i % n) + n) % n; };
     const float flat = 1e-3f * float(std::max({l.nx, l.ny, l.nz}));
@@ -137,7 +164,7 @@ VolumeLevel reduce(const VolumeLevel& s) {
     d.nx = std::max(1, s.nx / 2), d.ny = std::max(1, s.ny / 2), d.nz = std::max(1, s.nz / 2);
     const bool halve_w = s.nz > 1;
     d.layer_length = s.layer_length * (halve_w ? 2.0f : 1.0f);
-    d.rgba.resize(d.voxel_count());
+    fill_texels(d.rgba, d.voxel_count(), glm::vec4(0.0f));
     const bool glow = !s.emission.empty();
     if (glow) d.emission.resize(d.voxel_count());
     for (int z = 0; z < d.nz; ++z)
@@ -191,7 +218,7 @@ void build_mip_pyramid(Volume& v) {
         compute_occupancy(v.levels.back());
     }
     for (VolumeLevel& l : v.levels) {
-        l.alpha8.assign(l.rgba.size() + kBrickPadding, 0);  // padded for 32-bit gathers
+        fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
         for (size_t i = 0; i < l.rgba.size(); ++i)
             l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
     }
