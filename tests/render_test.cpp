@@ -291,10 +291,11 @@ TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
     }
 }
 
-TEST(Render, OpaquePacketsLeaveEveryHitToThePerPixelMarch) {
-    // Opaque mode: the 8-lane search only settles lanes that clearly miss, every possible hit is found
-    // and shaded by the one-pixel march, so the two images are the same bit for bit (rocks and a
-    // statue, one and two mip levels).
+TEST(Render, OpaquePacketsFindAndShadeTheSurfacesThePerPixelMarchFinds) {
+    // Opaque mode in 8 lanes (search, bisection, shading) against the one-pixel march (itself checked
+    // against the half-alpha surface): rocks and a statue, one and two mip levels. The lanes' arithmetic
+    // rounds differently, so a sample right at alpha 0.5 may fall either side: a few edge pixels may
+    // differ, the rest to float rounding.
     for (const char* texture : {"rocks:res=64:depth=16:count=12", "statue:res=32:depth=16"}) {
         for (float distance : {2.8f, 6.0f}) {
             FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, distance});
@@ -308,11 +309,15 @@ TEST(Render, OpaquePacketsLeaveEveryHitToThePerPixelMarch) {
             st.packets = false;
             make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, {}, st}, single);
             size_t differ = 0, rock = 0;
+            double sum2 = 0.0;
             for (size_t i = 0; i < lanes.pixels.size(); ++i) {
-                differ += lanes.pixels[i] != single.pixels[i];
-                rock += single.pixels[i] != lanes.pixels[0];
+                const glm::vec4 d = glm::abs(lanes.pixels[i] - single.pixels[i]);
+                differ += std::max({d.x, d.y, d.z, d.w}) > 1.0f / 255.0f;
+                sum2 += double(glm::dot(d, d));
+                rock += single.pixels[i] != single.pixels[0];
             }
-            EXPECT_EQ(differ, 0u) << texture << " at " << distance;
+            EXPECT_LE(differ, rock / 500) << texture << " at " << distance;
+            EXPECT_LT(std::sqrt(sum2 / double(lanes.pixels.size())), 1e-3) << texture << " at " << distance;
             EXPECT_GT(rock, 500u) << texture;
         }
     }

@@ -54,10 +54,10 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     }
             }
         }
-        auto one_pixel = [&](uint32_t t, size_t i, int clear) {
+        auto one_pixel = [&](uint32_t t, size_t i) {
             float t_in, t_out;
             if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
-                march_segment(in, t, i, t_in, t_out, s.samples, sc, counters, clear);
+                march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
         };
         // Runs of up to 8 pixels of a row through each tet in 8 lanes where the packets can take them,
         // else pixel by pixel; rows narrowed to the tet's projected span.
@@ -69,7 +69,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
             for (int x = x0; x <= x1; x += packets ? 8 : 1) {
                 const size_t i0 = row + size_t(x - x0);
                 if (!packets) {
-                    if (wanted(i0)) ++counters.tests, one_pixel(t, i0, 0);
+                    if (wanted(i0)) ++counters.tests, one_pixel(t, i0);
                     continue;
                 }
                 unsigned lanes = 0;
@@ -77,12 +77,11 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     if (wanted(i0 + size_t(l))) lanes |= 1u << l;
                 if (!lanes) continue;
                 counters.tests += uint64_t(__builtin_popcount(lanes));
-                int clear[8] = {};
-                const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters, clear)
+                const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
                                                : march_packet(in, t, i0, lanes, sc, counters);
                 for (unsigned rest = left; rest; rest &= rest - 1) {
                     const int l = __builtin_ctz(rest);
-                    one_pixel(t, i0 + size_t(l), clear[l]);
+                    one_pixel(t, i0 + size_t(l));
                 }
             }
         });

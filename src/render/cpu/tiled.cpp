@@ -248,7 +248,7 @@ void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, con
 }  // namespace
 
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                                  TileScratch& sc, TileCounters& counters, int clear) const {
+                                  TileScratch& sc, TileCounters& counters) const {
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir[i], eye = in.camera.eye;
@@ -276,10 +276,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const float ds = (t_out - t_in) / float(N);
     const glm::vec3 step = ds * ad;
     glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
-    if (clear == 0) {
+    {
         // Every point the segment may sample lies between its ends, give or take the rounding of N
-        // steps: when no brick in that box holds anything, every sample is exactly zero. (A segment
-        // with samples seen clear comes from a packet that found matter in it.)
+        // steps: when no brick in that box holds anything, every sample is exactly zero.
         const glm::vec3 q0 = ts.eye_tex + t_in * ad, q1 = ts.eye_tex + t_out * ad;
         const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(step) + 1.0f;
         const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
@@ -449,7 +448,6 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     }
     for (int n = 0; n < N; ++n, p += step, t_sample += ds) {
         ++counters.samples;
-        if (n + 1 < clear) continue;  // clear of the surface (its alpha is only needed as the previous)
         if (empty_at(p)) {
             prev_alpha = 0.0f;
             continue;
@@ -905,14 +903,11 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
 #endif
 
 unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
-                                      TileScratch& sc, TileCounters& counters, int* clear_samples) const {
-    for (int k = 0; k < 8; ++k) clear_samples[k] = 0;
+                                      TileScratch& sc, TileCounters& counters) const {
 #if !defined(MESO_SIMD8)
     (void)in, (void)t, (void)i0, (void)sc, (void)counters;
     return lanes;
 #else
-    // Samples this far below 0.5 cannot reach it by the rounding in which the two marches differ.
-    constexpr float kClearlyBelow = 0.5f - 1.0f / 512.0f;
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     using V = __m256;
@@ -937,7 +932,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     V px = _mm256_fmadd_ps(t_first, adx, set8(ts.eye_tex.x)),
       py = _mm256_fmadd_ps(t_first, ady, set8(ts.eye_tex.y)),
       pz = _mm256_fmadd_ps(t_first, adz, set8(ts.eye_tex.z));
-    const V frac = _mm256_load_ps(fracs), below = set8(kClearlyBelow);
+    const V frac = _mm256_load_ps(fracs);
     alignas(32) float ps[3][8];
     // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points.
     auto alpha_at = [&](unsigned on_bits) {
@@ -978,25 +973,111 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
             return scalar;
         }
     }
-    unsigned clear = active;  // lanes whose every alpha so far is clearly below 0.5
-    for (int n = 0; n < N && clear; ++n) {
+    // The search (march_segment's, in 8 lanes): the first sample with alpha >= 0.5, the surface between
+    // it and the previous sample (or the entry) found by bisection, then linear interpolation.
+    auto at_t = [&](V tt) {  // the positions of depth tt, for alpha_at
+        _mm256_store_ps(ps[0], _mm256_fmadd_ps(tt, adx, set8(ts.eye_tex.x)));
+        _mm256_store_ps(ps[1], _mm256_fmadd_ps(tt, ady, set8(ts.eye_tex.y)));
+        _mm256_store_ps(ps[2], _mm256_fmadd_ps(tt, adz, set8(ts.eye_tex.z)));
+    };
+    const V half = set8(0.5f);
+    V prev = set8(-1.0f);  // alpha of each lane's previous sample (-1: none yet)
+    V t0 = t_in, a0 = _mm256_setzero_ps(), t1 = t_in, a1 = _mm256_setzero_ps();
+    V t_sample = t_first;
+    unsigned searching = active, found = 0, from_entry = 0;
+    for (int n = 0; n < N && searching; ++n) {
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
-        const unsigned reached = clear & bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
-        for (unsigned rest = reached; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = n;
-        clear &= ~reached;
+        const V a = alpha_at(searching);
+        const unsigned hit = searching & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
+        if (hit) {
+            const V h = mask_of(hit), has_prev = _mm256_cmp_ps(prev, _mm256_setzero_ps(), _CMP_GE_OQ);
+            t1 = _mm256_blendv_ps(t1, t_sample, h), a1 = _mm256_blendv_ps(a1, a, h);
+            t0 = _mm256_blendv_ps(t0, _mm256_blendv_ps(t_in, _mm256_sub_ps(t_sample, ds), has_prev), h);
+            a0 = _mm256_blendv_ps(a0, prev, h);
+            from_entry |= hit & ~bits_of(has_prev);  // their a0 is the entry's, fetched below
+            found |= hit, searching &= ~hit;
+        }
+        prev = _mm256_blendv_ps(prev, a, mask_of(searching));
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
+        t_sample = _mm256_add_ps(t_sample, ds);
     }
-    for (unsigned rest = clear; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = N;
-    if (clear) {  // the segment's exit (march_segment's last look)
-        _mm256_store_ps(ps[0], _mm256_fmadd_ps(t_out, adx, set8(ts.eye_tex.x)));
-        _mm256_store_ps(ps[1], _mm256_fmadd_ps(t_out, ady, set8(ts.eye_tex.y)));
-        _mm256_store_ps(ps[2], _mm256_fmadd_ps(t_out, adz, set8(ts.eye_tex.z)));
-        clear &= ~bits_of(_mm256_cmp_ps(alpha_at(clear), below, _CMP_GE_OQ));
+    if (searching) {  // the surface may also lie between the last sample and the exit
+        at_t(t_out);
+        const V a = alpha_at(searching);
+        const unsigned hit = searching & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
+        const V h = mask_of(hit);
+        t0 = _mm256_blendv_ps(t0, _mm256_fmadd_ps(set8(float(N) - 0.5f), ds, t_in), h);
+        a0 = _mm256_blendv_ps(a0, _mm256_max_ps(prev, _mm256_setzero_ps()), h);
+        t1 = _mm256_blendv_ps(t1, t_out, h), a1 = _mm256_blendv_ps(a1, a, h);
+        found |= hit;
     }
-    counters.segments += uint64_t(__builtin_popcount(clear));
-    counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(clear));
-    for (unsigned rest = scalar; rest; rest &= rest - 1) clear_samples[__builtin_ctz(rest)] = 0;
-    return scalar | (active & ~clear);
+    counters.segments += uint64_t(__builtin_popcount(active));
+    counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
+    if (!found) return scalar;
+    if (from_entry) {
+        at_t(t0);
+        a0 = _mm256_blendv_ps(a0, alpha_at(from_entry), mask_of(from_entry));
+    }
+    // Lanes that enter inside matter hit at the entry; the others bisect 4 times.
+    const unsigned bisect = found & bits_of(_mm256_cmp_ps(a0, half, _CMP_LT_OQ));
+    V t_hit = t0;
+    if (bisect) {
+        for (int b = 0; b < 4; ++b) {
+            const V tm = _mm256_mul_ps(half, _mm256_add_ps(t0, t1));
+            at_t(tm);
+            const V am = alpha_at(bisect);
+            const V up = _mm256_and_ps(mask_of(bisect), _mm256_cmp_ps(am, half, _CMP_GE_OQ)),
+                    down = _mm256_andnot_ps(up, mask_of(bisect));
+            t1 = _mm256_blendv_ps(t1, tm, up), a1 = _mm256_blendv_ps(a1, am, up);
+            t0 = _mm256_blendv_ps(t0, tm, down), a0 = _mm256_blendv_ps(a0, am, down);
+        }
+        const V lerped =
+            _mm256_add_ps(t0, _mm256_div_ps(_mm256_mul_ps(_mm256_sub_ps(t1, t0), _mm256_sub_ps(half, a0)),
+                                            _mm256_max_ps(_mm256_sub_ps(a1, a0), set8(1e-12f))));
+        t_hit = _mm256_blendv_ps(t0, lerped, mask_of(bisect));
+    }
+    // Shading at the hits: colour and normal of the cell there (one lane at a time), the lanes' frames,
+    // Blinn-Phong in 8 lanes.
+    alignas(32) float th[8], tm_[8], one[8];
+    _mm256_store_ps(th, t_hit), _mm256_store_ps(tm_, t_mid), _mm256_store_ps(one, set8(1.0f));
+    alignas(32) float qx[8], qy[8], qz[8];
+    _mm256_store_ps(qx, _mm256_fmadd_ps(t_hit, adx, set8(ts.eye_tex.x)));
+    _mm256_store_ps(qy, _mm256_fmadd_ps(t_hit, ady, set8(ts.eye_tex.y)));
+    _mm256_store_ps(qz, _mm256_fmadd_ps(t_hit, adz, set8(ts.eye_tex.z)));
+    const bool lit = !s.unlit;
+    Lanes3 colour{}, nrm{}, gw{}, shaded;
+    glm::vec3 gu(0.0f), gv(0.0f);
+    const Lanes3& dir = rays.dir;
+    for (unsigned rest = found; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        const glm::vec3 q(qx[k], qy[k], qz[k]);
+        if (maybe_occupied_at(L0, q) || (blend && maybe_occupied_at(L1, q))) {
+            const TrilinearCell h0 = trilinear_cell(L0, q);
+            glm::vec4 c = trilinear(L0.rgba, h0);
+            glm::vec3 nt = lit ? trilinear_normals(L0, h0) : glm::vec3(0.0f);
+            if (blend) {
+                const TrilinearCell h1 = trilinear_cell(L1, q);
+                c = glm::mix(c, trilinear(L1.rgba, h1), fracs[k]);
+                if (lit) nt = glm::mix(nt, trilinear_normals(L1, h1), fracs[k]);
+            }
+            colour.set(k, glm::vec3(c)), nrm.set(k, nt);
+        }
+        if (lit) {
+            const ShadingFrame fr = shading_frame(ts, in.camera.eye + tm_[k] * dir.get(k));
+            gu = fr.gu, gv = fr.gv;
+            gw.set(k, fr.gw);
+        }
+    }
+    if (lit) shade8(s, gu, gv, gw, colour, one, nrm, th, in.camera.eye, dir, shaded);
+    for (unsigned rest = found; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        const size_t i = i0 + size_t(k);
+        sc.t_limit[i] = th[k];
+        sc.base_hit[i] = 0;
+        sc.colour[i] = lit ? shaded.get(k) : colour.get(k);
+        sc.alpha[i] = 1.0f;
+    }
+    return scalar;
 #endif
 }
 

@@ -117,10 +117,8 @@ class TiledRenderer : public Renderer {
 
     // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
-    // Opaque mode may pass `clear`: its first `clear` samples are known to lie clearly below the surface
-    // (opaque_packet saw them), so they are stepped over without a fetch.
     void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                       TileScratch& sc, TileCounters& counters, int clear = 0) const;
+                       TileScratch& sc, TileCounters& counters) const;
 
     // Semi-transparent mode without glow, 8 pixels of one tile row at once (pixel indices i0 .. i0 + 7,
     // those with their bit in `lanes`) through tet t: the same segments, samples, shading and
@@ -129,12 +127,12 @@ class TiledRenderer : public Renderer {
     unsigned march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
                           TileCounters& counters) const;
 
-    // Opaque mode, 8 pixels of one tile row through tet t: the search for alpha >= 0.5 in 8 lanes, which
-    // settles the lanes whose samples all stay clearly below it (no hit in this tet). Returns the lanes
-    // that may hit, for march_segment to find and shade their surface exactly; clear[k] is how many of
-    // lane k's first samples it saw clearly below (0 where it does not know).
+    // Opaque mode, 8 pixels of one tile row through tet t: march_segment's search for alpha >= 0.5,
+    // bisection and shading of the hit, in 8 lanes (the same within float rounding). Returns the lanes
+    // it left to march_segment (different mip levels, a density floor, a ray that misses the tet by a
+    // hair). Only with MESO_SIMD8; elsewhere returns `lanes`.
     unsigned opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
-                           TileCounters& counters, int* clear) const;
+                           TileCounters& counters) const;
 
     // Calls f(tet, i0, x0, x1) for every row of the tile inside each binned tet's rectangle, narrowed to
     // its projected span (row_span): the row's pixels x0..x1 have tile indices i0 + (x - x0); tets in
