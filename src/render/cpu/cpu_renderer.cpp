@@ -62,6 +62,10 @@ class CpuRenderer final : public cpu::TiledRenderer {
         // Runs of up to 8 pixels of a row through each tet in 8 lanes where the packets can take them,
         // else pixel by pixel; rows narrowed to the tet's projected span.
         const bool packets = s.packets && cpu::kPackets && (s.opaque || !in.volume.emissive());
+        // A semi-transparent packet costs about what a few pixels one by one cost: small tets (a dense
+        // mesh, a small image) leave most lanes empty, and those go one by one. (An opaque one with
+        // two lanes is still cheaper than their two one-pixel marches.)
+        constexpr int kFewLanes = 2;
         auto wanted = [&](size_t i) {
             return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination);
         };
@@ -76,6 +80,11 @@ class CpuRenderer final : public cpu::TiledRenderer {
                 for (int l = 0; l < 8 && x + l <= x1; ++l)
                     if (wanted(i0 + size_t(l))) lanes |= 1u << l;
                 if (!lanes) continue;
+                if (!s.opaque && __builtin_popcount(lanes) <= kFewLanes) {  // cheaper one by one
+                    for (unsigned rest = lanes; rest; rest &= rest - 1)
+                        ++counters.tests, one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
+                    continue;
+                }
                 counters.tests += uint64_t(__builtin_popcount(lanes));
                 const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
                                                : march_packet(in, t, i0, lanes, sc, counters);
