@@ -198,11 +198,17 @@ inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     return l.occupied[b] != 0;
 }
 
+// Whether the level has an empty brick at all (not so for a medium that fills it, the plane's fog):
+// otherwise no box of it is empty, and nothing needs looking up.
+inline bool has_empty_bricks(const VolumeLevel& l) {
+    return !l.occupied_sum.empty() && l.occupied_sum.back() < uint32_t(l.bx) * uint32_t(l.by) * uint32_t(l.bz);
+}
+
 // False only when every trilinear cell whose lower corner lies in the box [lo, hi] of texture
 // coordinates (u and v unwrapped, any number of tiles) is in an empty brick: every sample in the box is
 // exactly zero. (The caller widens the box by what rounding may move its samples.)
 inline bool box_maybe_occupied(const VolumeLevel& l, glm::vec3 lo, glm::vec3 hi) {
-    if (l.occupied_sum.empty()) return true;
+    if (!has_empty_bricks(l)) return true;
     constexpr double pad = 1e-3;  // voxels: the cell's own arithmetic is in floats
     // Lower corners along one axis: unwrapped voxel range, then the brick ranges it wraps onto.
     struct Range {

@@ -50,6 +50,31 @@ glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 pr
     return premul * light + a * spec;
 }
 
+// False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1
+// only where it blends): every sample in it is then exactly zero.
+bool levels_maybe_occupied(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, glm::vec3 lo,
+                           glm::vec3 hi) {
+    return box_maybe_occupied(L0, lo, hi) || (blend && box_maybe_occupied(L1, lo, hi));
+}
+
+// Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
+// mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
+// shades its hit with.
+glm::vec4 surface_texel(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, float frac, glm::vec3 q,
+                        glm::vec3* normal) {
+    if (normal) *normal = glm::vec3(0.0f);
+    if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return glm::vec4(0.0f);
+    const TrilinearCell h0 = trilinear_cell(L0, q);
+    glm::vec4 r = trilinear(L0.rgba, h0);
+    if (normal) *normal = trilinear_normals(L0, h0);
+    if (blend) {
+        const TrilinearCell h1 = trilinear_cell(L1, q);
+        r = glm::mix(r, trilinear(L1.rgba, h1), frac);
+        if (normal) *normal = glm::mix(*normal, trilinear_normals(L1, h1), frac);
+    }
+    return r;
+}
+
 // Where one level's sample reads: a layered brick's layer table along w (texture fetches of fog and
 // other layered media stay in the L1 cache), else the trilinear cell. The same values either way.
 struct LevelFetch {
@@ -283,7 +308,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(step) + 1.0f;
         const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
         const glm::vec3 lo = glm::min(q0, q1) - pad, hi = glm::max(q0, q1) + pad;
-        if (!box_maybe_occupied(L0, lo, hi) && !(blend && box_maybe_occupied(L1, lo, hi))) {
+        if (!levels_maybe_occupied(L0, L1, blend, lo, hi)) {
             counters.samples += uint64_t(N);
             return;
         }
@@ -308,22 +333,6 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     // bisection, then linear interpolation, and shaded there, so that an opaque texture's surface and
     // silhouette do not step with the sample spacing. A segment that enters inside matter hits at its
     // entry; the z-buffer keeps the nearest hit over all tets.
-    auto fetch = [&](float t, glm::vec3* normal) {
-        const glm::vec3 q = ts.eye_tex + t * ad;
-        if (empty_at(q)) {
-            if (normal) *normal = glm::vec3(0.0f);
-            return glm::vec4(0.0f);
-        }
-        TrilinearCell h0, h1{};
-        cells_at(q, h0, h1);
-        glm::vec4 r = trilinear(L0.rgba, h0);
-        if (normal) *normal = trilinear_normals(L0, h0);
-        if (blend) {
-            r = glm::mix(r, trilinear(L1.rgba, h1), frac);
-            if (normal) *normal = glm::mix(*normal, trilinear_normals(L1, h1), frac);
-        }
-        return r;
-    };
     // Opaque mode searches alpha8 (the surface's colour and normal come from the full texels).
     const bool alpha8 = !L0.alpha8.empty() && !L1.alpha8.empty();
     auto alpha_at = [&](const TrilinearCell& h0, const TrilinearCell& h1) {
@@ -354,7 +363,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
         }
         glm::vec3 nh(0.0f);
-        const glm::vec4 ch = fetch(t_hit, lit ? &nh : nullptr);
+        const glm::vec4 ch = surface_texel(L0, L1, blend, frac, ts.eye_tex + t_hit * ad, lit ? &nh : nullptr);
         sc.t_limit[i] = t_hit;
         sc.base_hit[i] = 0;
         if (lit) need_frame();
@@ -368,15 +377,10 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
         constexpr int kBatch = 8;
         // shade8's light for samples without orientation when every light is directional: the ambient
         // plus each light whole, summed in shade8's order.
-        [[maybe_unused]] glm::vec3 k_unoriented = s.ambient;
-        [[maybe_unused]] bool unoriented_light = true;
-        for (const Light& l : s.lights) {
-            unoriented_light = unoriented_light && l.type == Light::Type::Directional;
-            k_unoriented += l.colour;
-        }
         alignas(32) float at0[kBatch], at1[kBatch], a0[kBatch], a1[kBatch], a[kBatch], tb[kBatch];
         Lanes3 col0, col1, nrm, premul;
-        [[maybe_unused]] Lanes3 lit_colour;
+        [[maybe_unused]] Lanes3 lit_colour, gw, dir;
+        [[maybe_unused]] bool have_lanes = false;
         for (int n0 = 0; n0 < N; n0 += kBatch) {
             const int m = std::min(kBatch, N - n0);
             bool any = false;
@@ -410,18 +414,20 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                     a[j] += frac * (a1[j] - a[j]);
                 }
 #if defined(MESO_SIMD8)
-            if (lit && !nrm.any_nonzero() && unoriented_light) {
+            if (lit && !nrm.any_nonzero() && unoriented_light_) {
                 // No sample has an orientation and every light is directional: shade8's light is
                 // the same factor for all (ambient plus each light whole, no specular).
                 for (int j = 0; j < kBatch; ++j) {
-                    lit_colour.x[j] = premul.x[j] * k_unoriented.x,
-                    lit_colour.y[j] = premul.y[j] * k_unoriented.y;
-                    lit_colour.z[j] = premul.z[j] * k_unoriented.z;
+                    lit_colour.x[j] = premul.x[j] * k_unoriented_.x,
+                    lit_colour.y[j] = premul.y[j] * k_unoriented_.y;
+                    lit_colour.z[j] = premul.z[j] * k_unoriented_.z;
                 }
             } else if (lit) {
-                need_frame();
-                Lanes3 gw, dir;
-                for (int j = 0; j < kBatch; ++j) gw.set(j, frame.gw), dir.set(j, d);
+                if (!have_lanes) {  // the segment's frame and ray in every lane, once
+                    need_frame();
+                    for (int j = 0; j < kBatch; ++j) gw.set(j, frame.gw), dir.set(j, d);
+                    have_lanes = true;
+                }
                 shade8(s, frame.gu, frame.gv, gw, premul, a, nrm, tb, eye, dir, lit_colour);
             }
 #else
@@ -505,6 +511,18 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
 
 #if defined(MESO_SIMD8)
 namespace {
+// Lane k's read of level l for a packet: its layer cell from the 8-lane brick look-up where layered,
+// else its trilinear cell at p.
+LevelFetch lane_fetch(const VolumeLevel& l, const Bricks8& b, int k, glm::vec3 p) {
+    LevelFetch f;
+    f.layered = (b.layered >> k) & 1u;
+    if (f.layered)
+        f.lc = b.layer(k);
+    else
+        f.cell = trilinear_cell(l, p);
+    return f;
+}
+
 // The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
 // counts as empty there); returns the lanes not empty on both.
 unsigned level_bricks8(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, const float (*ps)[8],
@@ -613,6 +631,52 @@ PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t_mid, u
     }
     return pl;
 }
+
+// The set-up both packet marches share: the rays through the tet, the lanes that meet it on one finer
+// level, and that level and the next.
+struct Packet {
+    PacketRays rays;
+    PacketLevels pl;
+    V8 t_mid;
+    const VolumeLevel* L0 = nullptr;
+    const VolumeLevel* L1 = nullptr;
+    unsigned active = 0, rejected = 0;  // lanes the packet marches; lanes it leaves to march_segment
+};
+Packet start_packet(const FrameInput& in, const TetSetup& ts, const TileScratch& sc, size_t i0,
+                    unsigned lanes) {
+    Packet pk;
+    pk.rays = packet_rays(ts, sc, i0, lanes);
+    pk.active = pk.rays.hit, pk.rejected = pk.rays.near_miss;
+    if (!pk.active) return pk;
+    pk.t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(pk.rays.t_in, pk.rays.t_out));
+    pk.pl = packet_levels(in, ts, pk.t_mid, pk.active, pk.rejected);
+    pk.L0 = &in.volume.levels[size_t(pk.pl.k0)];
+    pk.L1 = &in.volume.levels[size_t(pk.pl.blend ? pk.pl.k0 + 1 : pk.pl.k0)];
+    return pk;
+}
+
+// As march_segment's box test, for the union of the active lanes' segments (their ends, widened by
+// what the rounding of `steps` steps may move a sample): false when it holds only empty bricks.
+bool packet_maybe_occupied(const Packet& pk, const TetSetup& ts, int steps) {
+    if (!has_empty_bricks(*pk.L0) && !(pk.pl.blend && has_empty_bricks(*pk.L1))) return true;
+    alignas(32) float q[2][3][8];
+    const V8 ends[2] = {pk.rays.t_in, pk.rays.t_out};
+    for (int e = 0; e < 2; ++e) {
+        _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], pk.rays.ax, set8(ts.eye_tex.x)));
+        _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], pk.rays.ay, set8(ts.eye_tex.y)));
+        _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], pk.rays.az, set8(ts.eye_tex.z)));
+    }
+    glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
+    for (unsigned rest = pk.active; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        for (int e = 0; e < 2; ++e) {
+            const glm::vec3 v(q[e][0][k], q[e][1][k], q[e][2][k]);
+            lo = glm::min(lo, v), hi = glm::max(hi, v), reach = glm::max(reach, glm::abs(v));
+        }
+    }
+    const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f);
+    return levels_maybe_occupied(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad);
+}
 }  // namespace
 #endif
 
@@ -626,27 +690,15 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     const TetSetup& ts = tets_[t];
     const glm::vec3 eye = in.camera.eye;
     using V = __m256;
-    const PacketRays rays = packet_rays(ts, sc, i0, lanes);
-    const Lanes3& dir = rays.dir;
-    const V t_in = rays.t_in, t_out = rays.t_out, adx = rays.ax, ady = rays.ay, adz = rays.az;
-    unsigned active = rays.hit, rejected = rays.near_miss;
+    const Packet pk = start_packet(in, ts, sc, i0, lanes);
+    const unsigned active = pk.active, rejected = pk.rejected;
     if (!active) return rejected;
-    // The accumulators, lane by lane.
-    Lanes3 colour;
-    alignas(32) float alpha[8];
-    for (int k = 0; k < 8; ++k) {
-        const bool on = (active >> k) & 1u;
-        colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
-        alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
-    }
-    const V t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(t_in, t_out));
-    const PacketLevels pl = packet_levels(in, ts, t_mid, active, rejected);
-    if (!active) return rejected;
-    const int k0 = pl.k0;
-    const bool blend = pl.blend;
-    const float* fracs = pl.frac;
-    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
-    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    const Lanes3& dir = pk.rays.dir;
+    const V t_in = pk.rays.t_in, t_out = pk.rays.t_out, adx = pk.rays.ax, ady = pk.rays.ay, adz = pk.rays.az;
+    const V t_mid = pk.t_mid;
+    const bool blend = pk.pl.blend;
+    const float* fracs = pk.pl.frac;
+    const VolumeLevel &L0 = *pk.L0, &L1 = *pk.L1;
     counters.segments += uint64_t(__builtin_popcount(active));
     // Sample count, step and first sample per lane.
     const V len = _mm256_sub_ps(t_out, t_in);
@@ -665,6 +717,14 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     int n_max = 0;
     for (int k = 0; k < 8; ++k)
         if ((active >> k) & 1u) n_max = std::max(n_max, int(ns[k]));
+    // The accumulators, lane by lane.
+    Lanes3 colour;
+    alignas(32) float alpha[8];
+    for (int k = 0; k < 8; ++k) {
+        const bool on = (active >> k) & 1u;
+        colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
+        alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
+    }
     const V ds = _mm256_div_ps(len, n_lane);
     const V sx = _mm256_mul_ps(ds, adx), sy = _mm256_mul_ps(ds, ady), sz = _mm256_mul_ps(ds, adz);
     const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, t_in);
@@ -676,12 +736,6 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             e1 = _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length));
     const V frac = _mm256_load_ps(fracs);
     const bool lit = !s.unlit;
-    glm::vec3 k_unoriented = s.ambient;
-    bool unoriented_light = true;
-    for (const Light& l : s.lights) {
-        unoriented_light = unoriented_light && l.type == Light::Type::Directional;
-        k_unoriented += l.colour;
-    }
     // Shading frames, per lane when a lane first needs one.
     glm::vec3 gu(0.0f), gv(0.0f);
     Lanes3 gw{};
@@ -761,18 +815,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             for (unsigned rest = fetch; rest; rest &= rest - 1) {
                 const int k = __builtin_ctz(rest);
                 const glm::vec3 p(ps[0][k], ps[1][k], ps[2][k]);
-                LevelFetch f0, f1;
-                if ((b0.layered >> k) & 1u) {
-                    f0.layered = true, f0.lc = b0.layer(k);
-                } else {
-                    f0.cell = trilinear_cell(L0, p);
-                }
-                if (blend) {
-                    if ((b1.layered >> k) & 1u)
-                        f1.layered = true, f1.lc = b1.layer(k);
-                    else
-                        f1.cell = trilinear_cell(L1, p);
-                }
+                const LevelFetch f0 = lane_fetch(L0, b0, k, p),
+                                 f1 = blend ? lane_fetch(L1, b1, k, p) : LevelFetch{};
                 if (read_sample(L0, L1, blend, f0, f1, fracs[k], lit, k, at0, at1, col0, col1, nrm))
                     contrib |= 1u << k;
             }
@@ -793,8 +837,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             }
             V out[3] = {pm[0], pm[1], pm[2]};
             if (lit) {
-                if (!nrm.any_nonzero() && unoriented_light) {
-                    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
+                if (!nrm.any_nonzero() && unoriented_light_) {
+                    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented_[c]));
                 } else {
                     for (unsigned need = contrib & ~framed; need; need &= need - 1) {
                         const int k = __builtin_ctz(need);
@@ -911,19 +955,15 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     using V = __m256;
-    const PacketRays rays = packet_rays(ts, sc, i0, lanes);
+    const Packet pk = start_packet(in, ts, sc, i0, lanes);
+    const unsigned active = pk.active, scalar = pk.rejected;
+    if (!active) return scalar;
+    const PacketRays& rays = pk.rays;
     const V t_in = rays.t_in, t_out = rays.t_out, adx = rays.ax, ady = rays.ay, adz = rays.az;
-    // Lanes whose segment is close to empty either way go to march_segment (it decides exactly).
-    unsigned active = rays.hit, scalar = rays.near_miss;
-    if (!active) return scalar;
-    const V t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(t_in, t_out));
-    const PacketLevels pl = packet_levels(in, ts, t_mid, active, scalar);
-    const int k0 = pl.k0;
-    const bool blend = pl.blend;
-    const float* fracs = pl.frac;
-    if (!active) return scalar;
-    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
-    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    const V t_mid = pk.t_mid;
+    const bool blend = pk.pl.blend;
+    const float* fracs = pk.pl.frac;
+    const VolumeLevel &L0 = *pk.L0, &L1 = *pk.L1;
     if (L0.alpha8.empty() || L1.alpha8.empty() || s.min_samples_per_voxel > 0.0f) return scalar | active;
     const int N = s.samples;
     const V ds = _mm256_div_ps(_mm256_sub_ps(t_out, t_in), set8(float(N)));
@@ -948,30 +988,10 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         }
         return a;
     };
-    {
-        // As march_segment: a segment whose box holds only empty bricks samples nothing.
-        alignas(32) float q[2][3][8];
-        const V ends[2] = {t_in, t_out};
-        for (int e = 0; e < 2; ++e) {
-            _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], adx, set8(ts.eye_tex.x)));
-            _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], ady, set8(ts.eye_tex.y)));
-            _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], adz, set8(ts.eye_tex.z)));
-        }
-        glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
-        for (unsigned rest = active; rest; rest &= rest - 1) {
-            const int k = __builtin_ctz(rest);
-            for (int e = 0; e < 2; ++e) {
-                const glm::vec3 v(q[e][0][k], q[e][1][k], q[e][2][k]);
-                lo = glm::min(lo, v), hi = glm::max(hi, v), reach = glm::max(reach, glm::abs(v));
-            }
-        }
-        const glm::vec3 pad = (reach + 1.0f) * (float(N + 8) * 4.8e-7f);
-        if (!box_maybe_occupied(L0, lo - pad, hi + pad) &&
-            !(blend && box_maybe_occupied(L1, lo - pad, hi + pad))) {
-            counters.segments += uint64_t(__builtin_popcount(active));
-            counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
-            return scalar;
-        }
+    if (!packet_maybe_occupied(pk, ts, N)) {  // as march_segment: nothing to sample
+        counters.segments += uint64_t(__builtin_popcount(active));
+        counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
+        return scalar;
     }
     // The search (march_segment's, in 8 lanes): the first sample with alpha >= 0.5, the surface between
     // it and the previous sample (or the entry) found by bisection, then linear interpolation.
@@ -1050,18 +1070,10 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const Lanes3& dir = rays.dir;
     for (unsigned rest = found; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);
-        const glm::vec3 q(qx[k], qy[k], qz[k]);
-        if (maybe_occupied_at(L0, q) || (blend && maybe_occupied_at(L1, q))) {
-            const TrilinearCell h0 = trilinear_cell(L0, q);
-            glm::vec4 c = trilinear(L0.rgba, h0);
-            glm::vec3 nt = lit ? trilinear_normals(L0, h0) : glm::vec3(0.0f);
-            if (blend) {
-                const TrilinearCell h1 = trilinear_cell(L1, q);
-                c = glm::mix(c, trilinear(L1.rgba, h1), fracs[k]);
-                if (lit) nt = glm::mix(nt, trilinear_normals(L1, h1), fracs[k]);
-            }
-            colour.set(k, glm::vec3(c)), nrm.set(k, nt);
-        }
+        glm::vec3 nt;
+        colour.set(k, glm::vec3(surface_texel(L0, L1, blend, fracs[k], glm::vec3(qx[k], qy[k], qz[k]),
+                                              lit ? &nt : nullptr)));
+        if (lit) nrm.set(k, nt);
         if (lit) {
             const ShadingFrame fr = shading_frame(ts, in.camera.eye + tm_[k] * dir.get(k));
             gu = fr.gu, gv = fr.gv;
@@ -1132,6 +1144,11 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     const glm::vec3 eye = cam.eye;
     tets_.resize(T);
+    k_unoriented_ = s.ambient, unoriented_light_ = true;
+    for (const Light& l : s.lights) {
+        unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
+        k_unoriented_ += l.colour;
+    }
     bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
         tets_[t] = tet_setup(shell, cam, uint32_t(t), res);
         glm::vec3 p[4];

@@ -190,6 +190,11 @@ class TiledRenderer : public Renderer {
     }
 
     std::vector<TetSetup> tets_;
+    // shade8's light for samples without orientation, the same for all when every light is
+    // directional (`unoriented_light`): the ambient plus each light whole, summed in shade8's order.
+    // Set per frame.
+    glm::vec3 k_unoriented_{0.0f};
+    bool unoriented_light_ = false;
     TileBins tet_bins_;
 
   private:
