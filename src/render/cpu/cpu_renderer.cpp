@@ -66,19 +66,22 @@ class CpuRenderer final : public cpu::TiledRenderer {
         // mesh, a small image) leave most lanes empty, and those go one by one. (An opaque one with
         // two lanes is still cheaper than their two one-pixel marches.)
         constexpr int kFewLanes = 2;
-        auto wanted = [&](size_t i) {
-            return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination);
+        // Pixels whose ray ends (at the base, or opaque mode's hit) surely before the tet need nothing.
+        auto wanted = [&](size_t i, float z_near) {
+            return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination) &&
+                   !cpu::surely_behind(sc.limit_depth(i), z_near);
         };
         for_each_tet_row(tile, tr, [&](uint32_t t, size_t row, int x0, int x1) {
+            const float z_near = tets_[t].z_near;
             for (int x = x0; x <= x1; x += packets ? 8 : 1) {
                 const size_t i0 = row + size_t(x - x0);
                 if (!packets) {
-                    if (wanted(i0)) ++counters.tests, one_pixel(t, i0);
+                    if (wanted(i0, z_near)) ++counters.tests, one_pixel(t, i0);
                     continue;
                 }
                 unsigned lanes = 0;
                 for (int l = 0; l < 8 && x + l <= x1; ++l)
-                    if (wanted(i0 + size_t(l))) lanes |= 1u << l;
+                    if (wanted(i0 + size_t(l), z_near)) lanes |= 1u << l;
                 if (!lanes) continue;
                 if (!s.opaque && __builtin_popcount(lanes) <= kFewLanes) {  // cheaper one by one
                     for (unsigned rest = lanes; rest; rest &= rest - 1)
@@ -93,7 +96,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     one_pixel(t, i0 + size_t(l));
                 }
             }
-        });
+        }, sc.far_depth);
         if (any_exact)
             march_exact(in, tile, tr, sc, counters, mask.data(),
                         [&](uint32_t, size_t, float, float) { return s.samples; });

@@ -1125,6 +1125,9 @@ TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 
         ts.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
     }
     ts.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
+    // The margin: the corners' depths and the pixel's limit depth are each a few roundings off, and
+    // tet_segment's entry more (a quotient of plane terms); 1e-4 relative is far above all of them.
+    ts.z_near = ts.projected ? zmin * (1.0f - 1e-4f) - 1e-6f * zmax : -INFINITY;
     return ts;
 }
 
@@ -1178,6 +1181,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             for (int x = tr.x0; x <= tr.x1; ++x) {
                 const size_t i = local(x, y);
                 sc.dir[i] = cam.ray_dir(x, y);
+                sc.depth_per_t[i] = glm::dot(sc.dir[i], cam.f);
                 sc.colour[i] = glm::vec3(0.0f);
                 sc.alpha[i] = 0.0f;
                 sc.t_limit[i] = INFINITY;
@@ -1207,6 +1211,9 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
         });
 
+        sc.far_depth = 0.0f;
+        for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i)
+            sc.far_depth = std::max(sc.far_depth, sc.base_hit[i] ? sc.limit_depth(i) : INFINITY);
         march_tile(in, tile, tr, sc, counters);
 
         for (int y = tr.y0; y <= tr.y1; ++y)

@@ -44,7 +44,17 @@ struct TetSetup {
     // when all lie well in front of the eye (`projected`): what row_span narrows a row to.
     std::array<float, 4> sx, sy;
     bool projected;
+    // No point of the tet is nearer the eye along the view axis than this (its nearest corner's depth,
+    // less a margin for rounding; -infinity when not projected): a ray whose limit is nearer, at
+    // depth t_limit * (dir . f), misses it, the same as tet_segment finds.
+    float z_near;
 };
+
+// Whether pixel i's ray surely misses a tet of near depth z_near before its limit (`limit_depth`: its
+// t_limit times dir . f). False where unsure (NaN included), so that only misses are skipped.
+inline bool surely_behind(float limit_depth, float z_near) {
+    return limit_depth < z_near;
+}
 
 // The per-frame set-up of tet t for a camera (res: the texture's level-0 size, for the level of detail).
 TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::vec3 res);
@@ -82,6 +92,11 @@ struct BaseSetup {
 struct TileScratch {
     std::array<glm::vec3, kTilePixels> dir, colour, base_normal;
     std::array<float, kTilePixels> alpha, t_limit;
+    std::array<float, kTilePixels> depth_per_t;  // dir . f: the view depth of the ray's t = 1
+    // The largest limit depth of the tile's pixels after the base surface (infinite where a ray has no
+    // base): a tet whose z_near lies past it is behind every pixel of the tile.
+    float far_depth = INFINITY;
+    float limit_depth(size_t i) const { return t_limit[i] * depth_per_t[i]; }
     std::array<uint8_t, kTilePixels> base_hit;
 };
 
@@ -136,12 +151,13 @@ class TiledRenderer : public Renderer {
 
     // Calls f(tet, i0, x0, x1) for every row of the tile inside each binned tet's rectangle, narrowed to
     // its projected span (row_span): the row's pixels x0..x1 have tile indices i0 + (x - x0); tets in
-    // their binned order.
+    // their binned order. Tets surely behind `far_depth` (the tile's TileScratch::far_depth) are skipped.
     template <typename F>
-    void for_each_tet_row(size_t tile, const PixelRect& tr, F f) const {
+    void for_each_tet_row(size_t tile, const PixelRect& tr, F f, float far_depth = INFINITY) const {
         const int tw = tr.x1 - tr.x0 + 1;
         for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
             const uint32_t t = tet_bins_.items[k];
+            if (surely_behind(far_depth, tets_[t].z_near)) continue;
             const PixelRect& r = tet_bins_.rects[t];
             for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
                 int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
