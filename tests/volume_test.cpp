@@ -393,6 +393,44 @@ TEST(VolumeSampling, EmptyBoxesHoldOnlyEmptyBricks) {
     }
 }
 
+TEST(VolumeSampling, DenseCellsAreTheCellsWithACornerOfHalfAlphaOrMore) {
+    // Against brute force over random points (u and v across tile edges, w past both ends): a cell's bit
+    // is set exactly when one of its 8 corners (wrapped in u and v, clamped in w, as the cell reads them)
+    // has alpha8 128 or more; so a clear bit never hides a sample of 0.5 or more; and both kinds occur.
+    for (const char* spec :
+         {"rocks:res=64:depth=16:count=6", "chain:res=32:depth=16", "statue:res=32:depth=16"}) {
+        Volume v = gen(spec);
+        for (const VolumeLevel& l : v.levels) {
+            ASSERT_EQ(l.dense_cells.size(), (l.voxel_count() + 31) / 32) << spec;
+            std::mt19937 rng(3);
+            std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(-0.1f, 1.1f);
+            size_t dense = 0, clear = 0;
+            for (int i = 0; i < 20000; ++i) {
+                const glm::vec3 p(u(rng), u(rng), w(rng));
+                const TrilinearCell c = trilinear_cell(l, p);
+                uint8_t most = 0;
+                for (int dz = 0; dz < 2; ++dz)
+                    for (int dy = 0; dy < 2; ++dy)
+                        for (int dx = 0; dx < 2; ++dx) {
+                            const int x = (c.ix + dx) % l.nx, y = (c.iy + dy) % l.ny,
+                                      z = std::min(c.iz + dz, l.nz - 1);
+                            most = std::max(most, l.alpha8[l.index(x, y, z)]);
+                        }
+                const bool bit = dense_cell(l, c.i000);
+                ASSERT_EQ(bit, most >= kDenseAlpha8) << spec << " at " << p.x << "," << p.y << "," << p.z;
+                if (!bit) {
+                    ASSERT_LT(trilinear_alpha8(l, c), 0.5f) << spec;
+                }
+                dense += bit, clear += !bit;
+            }
+            if (&l == &v.levels[0]) {
+                EXPECT_GT(dense, 100u) << spec;
+                EXPECT_GT(clear, 100u) << spec;
+            }
+        }
+    }
+}
+
 TEST(VolumeSampling, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
     // Against brute force: wherever the occupancy says "empty", the trilinear sample must be zero; and it
     // must say "empty" somewhere, or it skips nothing.

@@ -48,6 +48,11 @@ struct VolumeLevel {
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
     // (kBrickPadding bytes longer than the level, for 32-bit gathers.)
     std::vector<uint8_t> alpha8;
+    // One bit a voxel (bit i & 31 of word i >> 5, i = index(x, y, z)): set when the trilinear cell whose
+    // lower corner is voxel i has a corner of alpha8 128 or more. Only such a cell can sample an alpha8
+    // of 0.5 or more, so opaque mode's search tests this bit (the whole level in 1/8 of alpha8's memory,
+    // within a core's cache) before it reads alpha8 at all (build_mip_pyramid fills it).
+    std::vector<uint32_t> dense_cells;
 
     size_t index(int x, int y, int z) const {
         return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
@@ -84,6 +89,8 @@ void build_mip_pyramid(Volume& volume);
 void compute_alpha_normals(VolumeLevel& level);
 // The level's brick occupancy (called by build_mip_pyramid).
 void compute_occupancy(VolumeLevel& level);
+// The level's dense_cells from its alpha8 (called by build_mip_pyramid).
+void compute_dense_cells(VolumeLevel& level);
 
 // Trilinear lookup with u, v wrapping and w clamped; uvw in texture units (one tile = [0,1]^3).
 struct TrilinearCell {
@@ -201,7 +208,8 @@ inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
 // Whether the level has an empty brick at all (not so for a medium that fills it, the plane's fog):
 // otherwise no box of it is empty, and nothing needs looking up.
 inline bool has_empty_bricks(const VolumeLevel& l) {
-    return !l.occupied_sum.empty() && l.occupied_sum.back() < uint32_t(l.bx) * uint32_t(l.by) * uint32_t(l.bz);
+    return !l.occupied_sum.empty() &&
+           l.occupied_sum.back() < uint32_t(l.bx) * uint32_t(l.by) * uint32_t(l.bz);
 }
 
 // False only when every trilinear cell whose lower corner lies in the box [lo, hi] of texture
@@ -293,6 +301,12 @@ inline glm::vec3 layer_normal(const VolumeLevel& l, const LayerCell& c) {
     return layer_lerp(l.layer_normals[size_t(c.iz)], l.layer_normals[size_t(c.iz1)], c.tz);
 #endif
 }
+
+// The bit of dense_cells for the cell whose lower corner is voxel i.
+inline bool dense_cell(const VolumeLevel& l, size_t i) {
+    return (l.dense_cells[i >> 5] >> (i & 31)) & 1u;
+}
+constexpr uint8_t kDenseAlpha8 = 128;  // the least alpha8 of 0.5 or more (127 / 255 < 0.5)
 
 // Trilinear alpha from alpha8 (0..1).
 inline float trilinear_alpha8(const VolumeLevel& l, const TrilinearCell& c) {

@@ -205,6 +205,27 @@ VolumeLevel reduce(const VolumeLevel& s) {
 
 }  // namespace
 
+void compute_dense_cells(VolumeLevel& l) {
+    // Dense voxels grown towards lower coordinates by one along each axis in turn (x and y wrap, z
+    // clamps: the cell's upper corners as trilinear_cell finds them), then packed to bits.
+    std::vector<uint8_t> d(l.voxel_count()), e(l.voxel_count());
+    for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x)
+                e[l.index(x, y, z)] = d[l.index(x, y, z)] | d[l.index(x + 1 == l.nx ? 0 : x + 1, y, z)];
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x)
+                d[l.index(x, y, z)] = e[l.index(x, y, z)] | e[l.index(x, y + 1 == l.ny ? 0 : y + 1, z)];
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x)
+                e[l.index(x, y, z)] = d[l.index(x, y, z)] | d[l.index(x, y, std::min(z + 1, l.nz - 1))];
+    fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
+    for (size_t i = 0; i < e.size(); ++i) l.dense_cells[i >> 5] |= uint32_t(e[i]) << (i & 31);
+}
+
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
     if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
@@ -221,6 +242,7 @@ void build_mip_pyramid(Volume& v) {
         fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
         for (size_t i = 0; i < l.rgba.size(); ++i)
             l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
+        compute_dense_cells(l);
     }
 }
 

@@ -943,6 +943,39 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
     const V a = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
     return _mm256_and_ps(on, _mm256_mul_ps(a, _mm256_set1_ps(1.0f / 255.0f)));
 }
+
+// dense_cell at 8 points: bit k set where lane k (of `on`) lies in a cell that can sample 0.5 or more.
+unsigned dense8(const VolumeLevel& l, const float* px, const float* py, const float* pz, unsigned on) {
+    using V = __m256;
+    using I = __m256i;
+    const V half = _mm256_set1_ps(0.5f);
+    auto axis = [&](const float* q, int n) {  // as alpha8_8's lower corner
+        const V u = finite_coordinate(_mm256_load_ps(q));
+        const V x = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
+        I i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
+        const I vn = _mm256_set1_epi32(n);
+        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+        return _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+    };
+    const I x0 = axis(px, l.nx), y0 = axis(py, l.ny);
+    const V z = _mm256_min_ps(
+        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
+                      _mm256_setzero_ps()),
+        _mm256_set1_ps(float(l.nz - 1)));
+    const I z0 = _mm256_cvttps_epi32(_mm256_floor_ps(z));
+    const I i = _mm256_and_si256(
+        _mm256_castps_si256(mask_of(on)),
+        _mm256_add_epi32(
+            _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(z0, _mm256_set1_epi32(l.ny)), y0),
+                               _mm256_set1_epi32(l.nx)),
+            x0));
+    const I w = _mm256_i32gather_epi32(reinterpret_cast<const int*>(l.dense_cells.data()),
+                                       _mm256_srli_epi32(i, 5), 4);
+    const I bit = _mm256_and_si256(_mm256_srlv_epi32(w, _mm256_and_si256(i, _mm256_set1_epi32(31))),
+                                   _mm256_set1_epi32(1));
+    return on & bits_of(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1))));
+}
 }  // namespace
 #endif
 
@@ -974,16 +1007,17 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
       pz = _mm256_fmadd_ps(t_first, adz, set8(ts.eye_tex.z));
     const V frac = _mm256_load_ps(fracs);
     alignas(32) float ps[3][8];
-    // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points.
-    auto alpha_at = [&](unsigned on_bits) {
+    // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points (ps unless given).
+    auto alpha_at = [&](unsigned on_bits, const float(*q)[8] = nullptr) {
+        if (!q) q = ps;
         Bricks8 b0, b1;
-        const unsigned fetch = on_bits & level_bricks8(L0, L1, blend, ps, b0, b1);
+        const unsigned fetch = on_bits & level_bricks8(L0, L1, blend, q, b0, b1);
         if (!fetch) return _mm256_setzero_ps();
         // A level is read only in the lanes whose cell there is not in an empty brick (exactly zero).
         const unsigned on0 = fetch & ~b0.empty, on1 = fetch & ~b1.empty;
-        V a = on0 ? alpha8_8(L0, ps[0], ps[1], ps[2], mask_of(on0)) : _mm256_setzero_ps();
+        V a = on0 ? alpha8_8(L0, q[0], q[1], q[2], mask_of(on0)) : _mm256_setzero_ps();
         if (blend) {  // glm::mix
-            const V a1 = on1 ? alpha8_8(L1, ps[0], ps[1], ps[2], mask_of(on1)) : _mm256_setzero_ps();
+            const V a1 = on1 ? alpha8_8(L1, q[0], q[1], q[2], mask_of(on1)) : _mm256_setzero_ps();
             a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(a1, frac));
         }
         return a;
@@ -1001,35 +1035,50 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         _mm256_store_ps(ps[2], _mm256_fmadd_ps(tt, adz, set8(ts.eye_tex.z)));
     };
     const V half = set8(0.5f);
-    V prev = set8(-1.0f);  // alpha of each lane's previous sample (-1: none yet)
+    // Only lanes in a dense cell of a level they read can reach 0.5 (dense8); the others' alpha is
+    // read only once a lane hits, as the alpha of the sample before its hit (prev: those positions).
+    auto may_hit = [&](unsigned on_bits) {
+        return dense8(L0, ps[0], ps[1], ps[2], on_bits) |
+               (blend ? dense8(L1, ps[0], ps[1], ps[2], on_bits) : 0u);
+    };
+    alignas(32) float prev[3][8];
     V t0 = t_in, a0 = _mm256_setzero_ps(), t1 = t_in, a1 = _mm256_setzero_ps();
     V t_sample = t_first;
     unsigned searching = active, found = 0, from_entry = 0;
     for (int n = 0; n < N && searching; ++n) {
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
-        const V a = alpha_at(searching);
-        const unsigned hit = searching & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
-        if (hit) {
-            const V h = mask_of(hit), has_prev = _mm256_cmp_ps(prev, _mm256_setzero_ps(), _CMP_GE_OQ);
-            t1 = _mm256_blendv_ps(t1, t_sample, h), a1 = _mm256_blendv_ps(a1, a, h);
-            t0 = _mm256_blendv_ps(t0, _mm256_blendv_ps(t_in, _mm256_sub_ps(t_sample, ds), has_prev), h);
-            a0 = _mm256_blendv_ps(a0, prev, h);
-            from_entry |= hit & ~bits_of(has_prev);  // their a0 is the entry's, fetched below
-            found |= hit, searching &= ~hit;
+        const unsigned may = may_hit(searching);
+        if (may) {
+            const V a = alpha_at(may);
+            const unsigned hit = may & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
+            if (hit) {
+                const V h = mask_of(hit);
+                t1 = _mm256_blendv_ps(t1, t_sample, h), a1 = _mm256_blendv_ps(a1, a, h);
+                if (n == 0) {
+                    from_entry = hit;  // their a0 is the entry's, fetched below
+                } else {
+                    t0 = _mm256_blendv_ps(t0, _mm256_sub_ps(t_sample, ds), h);
+                    a0 = _mm256_blendv_ps(a0, alpha_at(hit, prev), h);
+                }
+                found |= hit, searching &= ~hit;
+            }
         }
-        prev = _mm256_blendv_ps(prev, a, mask_of(searching));
+        std::copy(&ps[0][0], &ps[0][0] + 24, &prev[0][0]);
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);
     }
     if (searching) {  // the surface may also lie between the last sample and the exit
         at_t(t_out);
-        const V a = alpha_at(searching);
-        const unsigned hit = searching & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
-        const V h = mask_of(hit);
-        t0 = _mm256_blendv_ps(t0, _mm256_fmadd_ps(set8(float(N) - 0.5f), ds, t_in), h);
-        a0 = _mm256_blendv_ps(a0, _mm256_max_ps(prev, _mm256_setzero_ps()), h);
-        t1 = _mm256_blendv_ps(t1, t_out, h), a1 = _mm256_blendv_ps(a1, a, h);
-        found |= hit;
+        const unsigned may = may_hit(searching);
+        const V a = may ? alpha_at(may) : _mm256_setzero_ps();
+        const unsigned hit = may & bits_of(_mm256_cmp_ps(a, half, _CMP_GE_OQ));
+        if (hit) {
+            const V h = mask_of(hit);
+            t0 = _mm256_blendv_ps(t0, _mm256_fmadd_ps(set8(float(N) - 0.5f), ds, t_in), h);
+            t1 = _mm256_blendv_ps(t1, t_out, h), a1 = _mm256_blendv_ps(a1, a, h);
+            a0 = _mm256_blendv_ps(a0, alpha_at(hit, prev), h);  // the last sample's
+            found |= hit;
+        }
     }
     counters.segments += uint64_t(__builtin_popcount(active));
     counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
