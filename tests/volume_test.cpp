@@ -431,6 +431,34 @@ TEST(VolumeSampling, DenseCellsAreTheCellsWithACornerOfHalfAlphaOrMore) {
     }
 }
 
+TEST(VolumeSampling, SurfaceTexelsAreTheFloatTexelsIn8Bits) {
+    // Against the float texels at random points of every level: colour within half a step of 8 bits,
+    // the normal within half a step of its 127, a texel without orientation exactly without one.
+    for (const char* spec :
+         {"rocks:res=32:depth=16:count=6", "chain:res=32:depth=16", "fur:res=16:depth=8"}) {
+        Volume v = gen(spec);
+        for (const VolumeLevel& l : v.levels) {
+            ASSERT_EQ(l.surface8.size(), l.voxel_count()) << spec;
+            std::mt19937 rng(7);
+            std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(-0.1f, 1.1f);
+            for (int i = 0; i < 5000; ++i) {
+                const TrilinearCell c = trilinear_cell(l, glm::vec3(u(rng), u(rng), w(rng)));
+                glm::vec3 n8;
+                const glm::vec3 c8 = trilinear_surface8(l, c, &n8);
+                const glm::vec3 cf = glm::vec3(trilinear(l.rgba, c)), nf = trilinear(l.normals, c);
+                for (int k = 0; k < 3; ++k) {
+                    ASSERT_NEAR(c8[k], cf[k], 0.5f / 255.0f + 1e-5f) << spec;
+                    ASSERT_NEAR(n8[k], nf[k], 0.5f / 127.0f + 1e-5f) << spec;
+                }
+                if (nf == glm::vec3(0.0f)) {
+                    ASSERT_EQ(n8, glm::vec3(0.0f)) << spec;
+                }
+                EXPECT_EQ(trilinear_surface8(l, c, nullptr), c8);
+            }
+        }
+    }
+}
+
 TEST(VolumeSampling, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
     // Against brute force: wherever the occupancy says "empty", the trilinear sample must be zero; and it
     // must say "empty" somewhere, or it skips nothing.

@@ -53,6 +53,12 @@ struct VolumeLevel {
     // of 0.5 or more, so opaque mode's search tests this bit (the whole level in 1/8 of alpha8's memory,
     // within a core's cache) before it reads alpha8 at all (build_mip_pyramid fills it).
     std::vector<uint32_t> dense_cells;
+    // What opaque mode shades its hits with, one 8-byte word a voxel (build_mip_pyramid fills it): the
+    // straight colour in 8 bits (bytes 0-2) and the normal as 128 + 127 n (bytes 4-6; 128: none), as the
+    // paper's 8-bit textures. A hit's cell then reads 4 or 5 cache lines a level, not the float texels'
+    // 10 (colour and normal apart, 28 bytes a voxel): a frame's hits lie all over a large texture, and
+    // each line is a read from memory.
+    std::vector<uint64_t> surface8;
 
     size_t index(int x, int y, int z) const {
         return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
@@ -307,6 +313,43 @@ inline bool dense_cell(const VolumeLevel& l, size_t i) {
     return (l.dense_cells[i >> 5] >> (i & 31)) & 1u;
 }
 constexpr uint8_t kDenseAlpha8 = 128;  // the least alpha8 of 0.5 or more (127 / 255 < 0.5)
+
+// A voxel's surface8 word from its colour and normal.
+inline uint64_t pack_surface8(glm::vec3 colour, glm::vec3 normal) {
+    auto unorm = [](float v) { return uint64_t(std::lround(glm::clamp(v, 0.0f, 1.0f) * 255.0f)); };
+    auto snorm = [](float v) { return uint64_t(128 + std::lround(glm::clamp(v, -1.0f, 1.0f) * 127.0f)); };
+    return unorm(colour.x) | unorm(colour.y) << 8 | unorm(colour.z) << 16 | snorm(normal.x) << 32 |
+           snorm(normal.y) << 40 | snorm(normal.z) << 48 | uint64_t(128) << 56;
+}
+// Trilinear colour and (when `normal` is given) normal of a cell from surface8.
+inline glm::vec3 trilinear_surface8(const VolumeLevel& l, const TrilinearCell& c, glm::vec3* normal) {
+    const uint64_t* p = l.surface8.data() + c.i000;
+    float v[8];
+#if defined(__AVX2__)
+    auto at = [&](ptrdiff_t o) {
+        return _mm256_cvtepi32_ps(
+            _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + o))));
+    };
+    auto lerp = [](__m256 a, __m256 b, float t) {
+        return _mm256_add_ps(a, _mm256_mul_ps(_mm256_set1_ps(t), _mm256_sub_ps(b, a)));
+    };
+    const __m256 c00 = lerp(at(0), at(c.dx1), c.tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), c.tx);
+    const __m256 c01 = lerp(at(c.dz), at(c.dz + c.dx1), c.tx),
+                 c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), c.tx);
+    _mm256_storeu_ps(v, lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz));
+#else
+    auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
+    for (int k = 0; k < 8; ++k) {
+        auto at = [&](ptrdiff_t o) { return float((p[o] >> (8 * k)) & 0xffu); };
+        const float c00 = lerp(at(0), at(c.dx1), c.tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), c.tx);
+        const float c01 = lerp(at(c.dz), at(c.dz + c.dx1), c.tx),
+                    c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), c.tx);
+        v[k] = lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz);
+    }
+#endif
+    if (normal) *normal = (glm::vec3(v[4], v[5], v[6]) - 128.0f) * (1.0f / 127.0f);
+    return glm::vec3(v[0], v[1], v[2]) * (1.0f / 255.0f);
+}
 
 // Trilinear alpha from alpha8 (0..1).
 inline float trilinear_alpha8(const VolumeLevel& l, const TrilinearCell& c) {

@@ -243,6 +243,9 @@ void build_mip_pyramid(Volume& v) {
         for (size_t i = 0; i < l.rgba.size(); ++i)
             l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
         compute_dense_cells(l);
+        fill_texels(l.surface8, l.voxel_count(), uint64_t(0));
+        for (size_t i = 0; i < l.surface8.size(); ++i)
+            l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
     }
 }
 

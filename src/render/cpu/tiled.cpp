@@ -60,17 +60,15 @@ bool levels_maybe_occupied(const VolumeLevel& L0, const VolumeLevel& L1, bool bl
 // Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
 // mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
 // shades its hit with.
-glm::vec4 surface_texel(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, float frac, glm::vec3 q,
+glm::vec3 surface_texel(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, float frac, glm::vec3 q,
                         glm::vec3* normal) {
     if (normal) *normal = glm::vec3(0.0f);
-    if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return glm::vec4(0.0f);
-    const TrilinearCell h0 = trilinear_cell(L0, q);
-    glm::vec4 r = trilinear(L0.rgba, h0);
-    if (normal) *normal = trilinear_normals(L0, h0);
+    if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return glm::vec3(0.0f);
+    glm::vec3 r = trilinear_surface8(L0, trilinear_cell(L0, q), normal);
     if (blend) {
-        const TrilinearCell h1 = trilinear_cell(L1, q);
-        r = glm::mix(r, trilinear(L1.rgba, h1), frac);
-        if (normal) *normal = glm::mix(*normal, trilinear_normals(L1, h1), frac);
+        glm::vec3 n1;
+        r = glm::mix(r, trilinear_surface8(L1, trilinear_cell(L1, q), normal ? &n1 : nullptr), frac);
+        if (normal) *normal = glm::mix(*normal, n1, frac);
     }
     return r;
 }
@@ -363,11 +361,11 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
         }
         glm::vec3 nh(0.0f);
-        const glm::vec4 ch = surface_texel(L0, L1, blend, frac, ts.eye_tex + t_hit * ad, lit ? &nh : nullptr);
+        const glm::vec3 ch = surface_texel(L0, L1, blend, frac, ts.eye_tex + t_hit * ad, lit ? &nh : nullptr);
         sc.t_limit[i] = t_hit;
         sc.base_hit[i] = 0;
         if (lit) need_frame();
-        sc.colour[i] = shade(s, frame, glm::vec3(ch), 1.0f, nh, eye + t_hit * d, d);
+        sc.colour[i] = shade(s, frame, ch, 1.0f, nh, eye + t_hit * d, d);
         sc.alpha[i] = 1.0f;
     };
     if (!s.opaque && !glow) {
@@ -1120,8 +1118,8 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     for (unsigned rest = found; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);
         glm::vec3 nt;
-        colour.set(k, glm::vec3(surface_texel(L0, L1, blend, fracs[k], glm::vec3(qx[k], qy[k], qz[k]),
-                                              lit ? &nt : nullptr)));
+        colour.set(
+            k, surface_texel(L0, L1, blend, fracs[k], glm::vec3(qx[k], qy[k], qz[k]), lit ? &nt : nullptr));
         if (lit) nrm.set(k, nt);
         if (lit) {
             const ShadingFrame fr = shading_frame(ts, in.camera.eye + tm_[k] * dir.get(k));
