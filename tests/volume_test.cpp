@@ -360,20 +360,23 @@ TEST(VolumeSampling, AFogOfOneColourIsFlaggedSo) {
 TEST(VolumeSampling, EmptyBoxesHoldOnlyEmptyBricks) {
     // Against brute force over random boxes (u and v across tile edges and several tiles): a box said
     // empty has no point whose cell is in a non-empty brick; one around a non-empty point is not empty;
-    // and some boxes are empty, or the test skips nothing.
+    // and some boxes are empty, or the test skips nothing. The same for dense cells (box_maybe_dense).
     for (const char* spec : {"rocks:res=64:depth=16:count=6", "fur:res=32:depth=16:density=0.05"}) {
         Volume v = gen(spec);
         for (const VolumeLevel& l : v.levels) {
             std::mt19937 rng(11);
             std::uniform_real_distribution<float> c(-3.0f, 3.0f), w(-0.2f, 1.2f), e(0.0f, 0.3f);
-            size_t empty = 0;
+            size_t empty = 0, undense = 0;
             for (int i = 0; i < 3000; ++i) {
                 const glm::vec3 a(c(rng), c(rng), w(rng)), size(e(rng), e(rng), e(rng) * 3.0f);
                 const glm::vec3 lo = a, hi = a + size;
                 std::uniform_real_distribution<float> fx(lo.x, hi.x), fy(lo.y, hi.y), fz(lo.z, hi.z);
-                const bool maybe = box_maybe_occupied(l, lo, hi);
+                const bool maybe = box_maybe_occupied(l, lo, hi), dense = box_maybe_dense(l, lo, hi);
                 for (int k = 0; k < 200; ++k) {
                     const glm::vec3 p(fx(rng), fy(rng), fz(rng));
+                    if (dense_cell(l, trilinear_cell(l, p).i000)) {
+                        ASSERT_TRUE(dense) << spec << " box at " << lo.x << "," << lo.y << "," << lo.z;
+                    }
                     if (brick_at(l, p) != kBrickEmpty) {
                         ASSERT_TRUE(maybe) << spec << " box at " << lo.x << "," << lo.y << "," << lo.z;
                         break;
@@ -383,11 +386,16 @@ TEST(VolumeSampling, EmptyBoxesHoldOnlyEmptyBricks) {
                     if (brick_at(l, p) != kBrickEmpty) {
                         ASSERT_TRUE(maybe) << spec;
                     }
+                    if (dense_cell(l, trilinear_cell(l, p).i000)) {
+                        ASSERT_TRUE(dense) << spec;
+                    }
                 }
                 empty += !maybe;
+                undense += !dense && maybe;
             }
             if (&l == &v.levels[0]) {
                 EXPECT_GT(empty, 100u) << spec;
+                EXPECT_GT(undense, 10u) << spec;  // boxes with matter but no surface
             }
         }
     }

@@ -53,6 +53,8 @@ struct VolumeLevel {
     // of 0.5 or more, so opaque mode's search tests this bit (the whole level in 1/8 of alpha8's memory,
     // within a core's cache) before it reads alpha8 at all (build_mip_pyramid fills it).
     std::vector<uint32_t> dense_cells;
+    // Summed counts of the bricks that hold a dense cell, laid out as occupied_sum (box_maybe_dense).
+    std::vector<uint32_t> dense_sum;
     // What opaque mode shades its hits with, one 8-byte word a voxel (build_mip_pyramid fills it): the
     // straight colour in 8 bits (bytes 0-2) and the normal as 128 + 127 n (bytes 4-6; 128: none), as the
     // paper's 8-bit textures. A hit's cell then reads 4 or 5 cache lines a level, not the float texels'
@@ -221,8 +223,18 @@ inline bool has_empty_bricks(const VolumeLevel& l) {
 // False only when every trilinear cell whose lower corner lies in the box [lo, hi] of texture
 // coordinates (u and v unwrapped, any number of tiles) is in an empty brick: every sample in the box is
 // exactly zero. (The caller widens the box by what rounding may move its samples.)
+inline bool box_any_brick(const VolumeLevel& l, const std::vector<uint32_t>& sum, glm::vec3 lo, glm::vec3 hi);
 inline bool box_maybe_occupied(const VolumeLevel& l, glm::vec3 lo, glm::vec3 hi) {
-    if (!has_empty_bricks(l)) return true;
+    return !has_empty_bricks(l) || box_any_brick(l, l.occupied_sum, lo, hi);
+}
+// False only when no trilinear cell whose lower corner lies in the box is dense (dense_cells): no
+// sample in the box reaches alpha8 0.5.
+inline bool box_maybe_dense(const VolumeLevel& l, glm::vec3 lo, glm::vec3 hi) {
+    return l.dense_sum.empty() || (l.dense_sum.back() > 0 && box_any_brick(l, l.dense_sum, lo, hi));
+}
+// Whether any brick counted by the summed table `sum` holds a cell whose lower corner lies in the box.
+inline bool box_any_brick(const VolumeLevel& l, const std::vector<uint32_t>& sum, glm::vec3 lo,
+                          glm::vec3 hi) {
     constexpr double pad = 1e-3;  // voxels: the cell's own arithmetic is in floats
     // Lower corners along one axis: unwrapped voxel range, then the brick ranges it wraps onto.
     struct Range {
@@ -255,9 +267,7 @@ inline bool box_maybe_occupied(const VolumeLevel& l, glm::vec3 lo, glm::vec3 hi)
         for (int j = 0; j < ry.n; ++j) {
             const size_t x0 = size_t(rx.b0[i]), x1 = size_t(rx.b1[i]) + 1, y0 = size_t(ry.b0[j]),
                          y1 = size_t(ry.b1[j]) + 1;
-            auto at = [&](size_t x, size_t y, size_t z) {
-                return int64_t(l.occupied_sum[x * sx + y * sy + z * sz]);
-            };
+            auto at = [&](size_t x, size_t y, size_t z) { return int64_t(sum[x * sx + y * sy + z * sz]); };
             const int64_t count = at(x1, y1, size_t(z1)) - at(x0, y1, size_t(z1)) - at(x1, y0, size_t(z1)) +
                                   at(x0, y0, size_t(z1)) - at(x1, y1, size_t(z0)) + at(x0, y1, size_t(z0)) +
                                   at(x1, y0, size_t(z0)) - at(x0, y0, size_t(z0));

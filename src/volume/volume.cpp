@@ -84,6 +84,24 @@ void compute_alpha_normals(VolumeLevel& l) {
             }
 }
 
+namespace {
+// Summed counts of the bricks b (index as in VolumeLevel::occupied) with counted(b), as occupied_sum.
+template <typename Counted>
+void summed_bricks(const VolumeLevel& l, std::vector<uint32_t>& sum, Counted counted) {
+    const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
+    sum.assign(sz * (size_t(l.bz) + 1), 0);
+    for (size_t z = 1; z <= size_t(l.bz); ++z)
+        for (size_t y = 1; y <= size_t(l.by); ++y)
+            for (size_t x = 1; x <= size_t(l.bx); ++x) {
+                const uint32_t here = counted(((z - 1) * size_t(l.by) + (y - 1)) * size_t(l.bx) + (x - 1));
+                auto S = [&](size_t i, size_t j, size_t k) { return sum[i + j * sy + k * sz]; };
+                sum[x + y * sy + z * sz] = here + S(x - 1, y, z) + S(x, y - 1, z) + S(x, y, z - 1) -
+                                           S(x - 1, y - 1, z) - S(x - 1, y, z - 1) - S(x, y - 1, z - 1) +
+                                           S(x - 1, y - 1, z - 1);
+            }
+}
+}  // namespace
+
 void compute_occupancy(VolumeLevel& l) {
     const int B = 1 << kBrickShift;
     l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
@@ -141,18 +159,7 @@ void compute_occupancy(VolumeLevel& l) {
                     : table ? kBrickLayered
                             : kBrickMixed;
             }
-    const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
-    l.occupied_sum.assign(sz * (size_t(l.bz) + 1), 0);
-    for (size_t z = 1; z <= size_t(l.bz); ++z)
-        for (size_t y = 1; y <= size_t(l.by); ++y)
-            for (size_t x = 1; x <= size_t(l.bx); ++x) {
-                const uint32_t here =
-                    l.occupied[((z - 1) * size_t(l.by) + (y - 1)) * size_t(l.bx) + (x - 1)] != kBrickEmpty;
-                auto S = [&](size_t i, size_t j, size_t k) { return l.occupied_sum[i + j * sy + k * sz]; };
-                l.occupied_sum[x + y * sy + z * sz] =
-                    here + S(x - 1, y, z) + S(x, y - 1, z) + S(x, y, z - 1) - S(x - 1, y - 1, z) -
-                    S(x - 1, y, z - 1) - S(x, y - 1, z - 1) + S(x - 1, y - 1, z - 1);
-            }
+    summed_bricks(l, l.occupied_sum, [&](size_t b) { return l.occupied[b] != kBrickEmpty; });
 }
 
 namespace {
@@ -224,6 +231,16 @@ void compute_dense_cells(VolumeLevel& l) {
                 e[l.index(x, y, z)] = d[l.index(x, y, z)] | d[l.index(x, y, std::min(z + 1, l.nz - 1))];
     fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
     for (size_t i = 0; i < e.size(); ++i) l.dense_cells[i >> 5] |= uint32_t(e[i]) << (i & 31);
+    // The bricks holding a dense cell, summed.
+    std::vector<uint8_t> dense_brick(size_t(l.bx) * size_t(l.by) * size_t(l.bz), 0);
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x)
+                if (e[l.index(x, y, z)])
+                    dense_brick[(size_t(z >> kBrickShift) * size_t(l.by) + size_t(y >> kBrickShift)) *
+                                    size_t(l.bx) +
+                                size_t(x >> kBrickShift)] = 1;
+    summed_bricks(l, l.dense_sum, [&](size_t b) { return dense_brick[b] != 0; });
 }
 
 void build_mip_pyramid(Volume& v) {

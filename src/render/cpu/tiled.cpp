@@ -56,6 +56,12 @@ bool levels_maybe_occupied(const VolumeLevel& L0, const VolumeLevel& L1, bool bl
                            glm::vec3 hi) {
     return box_maybe_occupied(L0, lo, hi) || (blend && box_maybe_occupied(L1, lo, hi));
 }
+// False when no cell of the box is dense on the levels a segment samples: opaque mode's search of
+// alpha8 finds no surface there.
+bool levels_maybe_dense(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, glm::vec3 lo,
+                        glm::vec3 hi) {
+    return box_maybe_dense(L0, lo, hi) || (blend && box_maybe_dense(L1, lo, hi));
+}
 
 // Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
 // mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
@@ -301,12 +307,15 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     glm::vec3 p = ts.eye_tex + (t_in + 0.5f * ds) * ad;
     {
         // Every point the segment may sample lies between its ends, give or take the rounding of N
-        // steps: when no brick in that box holds anything, every sample is exactly zero.
+        // steps: when no brick in that box holds anything, every sample is exactly zero; in opaque
+        // mode's search of alpha8, when none holds a dense cell, no sample is a surface.
         const glm::vec3 q0 = ts.eye_tex + t_in * ad, q1 = ts.eye_tex + t_out * ad;
         const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(step) + 1.0f;
         const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
         const glm::vec3 lo = glm::min(q0, q1) - pad, hi = glm::max(q0, q1) + pad;
-        if (!levels_maybe_occupied(L0, L1, blend, lo, hi)) {
+        const bool dense = s.opaque && !L0.alpha8.empty() && !L1.alpha8.empty();
+        if (dense ? !levels_maybe_dense(L0, L1, blend, lo, hi)
+                  : !levels_maybe_occupied(L0, L1, blend, lo, hi)) {
             counters.samples += uint64_t(N);
             return;
         }
@@ -654,9 +663,10 @@ Packet start_packet(const FrameInput& in, const TetSetup& ts, const TileScratch&
 }
 
 // As march_segment's box test, for the union of the active lanes' segments (their ends, widened by
-// what the rounding of `steps` steps may move a sample): false when it holds only empty bricks.
-bool packet_maybe_occupied(const Packet& pk, const TetSetup& ts, int steps) {
-    if (!has_empty_bricks(*pk.L0) && !(pk.pl.blend && has_empty_bricks(*pk.L1))) return true;
+// what the rounding of `steps` steps may move a sample): false when it holds only empty bricks, or
+// (`dense`, opaque mode's search) no dense cell.
+bool packet_maybe_occupied(const Packet& pk, const TetSetup& ts, int steps, bool dense) {
+    if (!dense && !has_empty_bricks(*pk.L0) && !(pk.pl.blend && has_empty_bricks(*pk.L1))) return true;
     alignas(32) float q[2][3][8];
     const V8 ends[2] = {pk.rays.t_in, pk.rays.t_out};
     for (int e = 0; e < 2; ++e) {
@@ -673,7 +683,8 @@ bool packet_maybe_occupied(const Packet& pk, const TetSetup& ts, int steps) {
         }
     }
     const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f);
-    return levels_maybe_occupied(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad);
+    return dense ? levels_maybe_dense(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad)
+                 : levels_maybe_occupied(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad);
 }
 }  // namespace
 #endif
@@ -1020,7 +1031,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         }
         return a;
     };
-    if (!packet_maybe_occupied(pk, ts, N)) {  // as march_segment: nothing to sample
+    if (!packet_maybe_occupied(pk, ts, N, true)) {  // as march_segment: no surface to find
         counters.segments += uint64_t(__builtin_popcount(active));
         counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
         return scalar;
