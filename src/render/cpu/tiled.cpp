@@ -973,12 +973,12 @@ unsigned dense8(const VolumeLevel& l, const float* px, const float* py, const fl
                       _mm256_setzero_ps()),
         _mm256_set1_ps(float(l.nz - 1)));
     const I z0 = _mm256_cvttps_epi32(_mm256_floor_ps(z));
-    const I i = _mm256_and_si256(
-        _mm256_castps_si256(mask_of(on)),
-        _mm256_add_epi32(
-            _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(z0, _mm256_set1_epi32(l.ny)), y0),
-                               _mm256_set1_epi32(l.nx)),
-            x0));
+    // Every lane's index lies inside the level (finite_coordinate), so none is masked: the gather then
+    // waits on no earlier sample's result (the lanes still searching), and successive samples overlap.
+    const I i = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(z0, _mm256_set1_epi32(l.ny)), y0),
+                           _mm256_set1_epi32(l.nx)),
+        x0);
     const I w = _mm256_i32gather_epi32(reinterpret_cast<const int*>(l.dense_cells.data()),
                                        _mm256_srli_epi32(i, 5), 4);
     const I bit = _mm256_and_si256(_mm256_srlv_epi32(w, _mm256_and_si256(i, _mm256_set1_epi32(31))),
@@ -1019,14 +1019,12 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points (ps unless given).
     auto alpha_at = [&](unsigned on_bits, const float(*q)[8] = nullptr) {
         if (!q) q = ps;
-        Bricks8 b0, b1;
-        const unsigned fetch = on_bits & level_bricks8(L0, L1, blend, q, b0, b1);
-        if (!fetch) return _mm256_setzero_ps();
-        // A level is read only in the lanes whose cell there is not in an empty brick (exactly zero).
-        const unsigned on0 = fetch & ~b0.empty, on1 = fetch & ~b1.empty;
-        V a = on0 ? alpha8_8(L0, q[0], q[1], q[2], mask_of(on0)) : _mm256_setzero_ps();
+        // (No brick test: the lanes read lie in dense cells or next to a surface, seldom in an empty
+        // brick, where alpha8 reads exactly zero anyway.)
+        const V on = mask_of(on_bits);
+        V a = alpha8_8(L0, q[0], q[1], q[2], on);
         if (blend) {  // glm::mix
-            const V a1 = on1 ? alpha8_8(L1, q[0], q[1], q[2], mask_of(on1)) : _mm256_setzero_ps();
+            const V a1 = alpha8_8(L1, q[0], q[1], q[2], on);
             a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(a1, frac));
         }
         return a;
