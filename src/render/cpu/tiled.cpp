@@ -893,7 +893,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
 namespace {
 // trilinear_alpha8 at 8 points (lanes outside `on` give 0): the cell of each lane in 8 lanes, its 8
 // corners by 32-bit gathers of the padded alpha8 bytes.
-__m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const float* pz, __m256 on) {
+[[gnu::always_inline]] inline __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py,
+                                              const float* pz, __m256 on) {
     using V = __m256;
     using I = __m256i;
     const V half = _mm256_set1_ps(0.5f);
@@ -954,7 +955,8 @@ __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py, const fl
 }
 
 // dense_cell at 8 points: bit k set where lane k (of `on`) lies in a cell that can sample 0.5 or more.
-unsigned dense8(const VolumeLevel& l, const float* px, const float* py, const float* pz, unsigned on) {
+[[gnu::always_inline]] inline unsigned dense8(const VolumeLevel& l, const float* px, const float* py,
+                                              const float* pz, unsigned on) {
     using V = __m256;
     using I = __m256i;
     const V half = _mm256_set1_ps(0.5f);
