@@ -891,10 +891,12 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
 
 #if defined(MESO_SIMD8)
 namespace {
-// trilinear_alpha8 at 8 points (lanes outside `on` give 0): the cell of each lane in 8 lanes, its 8
-// corners by 32-bit gathers of the padded alpha8 bytes.
+// trilinear_alpha8 at 8 points (lanes outside `on_bits` give 0): the cell of each lane in 8 lanes, its
+// 8 corners by 32-bit gathers of the padded alpha8 bytes (or byte loads, for a few lanes).
+constexpr int kFewGatherLanes = 4;
 [[gnu::always_inline]] inline __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py,
-                                              const float* pz, __m256 on) {
+                                              const float* pz, unsigned on_bits) {
+    const __m256 on = mask_of(on_bits);
     using V = __m256;
     using I = __m256i;
     const V half = _mm256_set1_ps(0.5f);
@@ -949,7 +951,29 @@ namespace {
         return lerp(_mm256_cvtepi32_ps(_mm256_and_si256(g, byte)), _mm256_cvtepi32_ps(hi), tx);
     };
     const I r00 = row(z0, y0), r10 = row(z0, y1), r01 = row(z1, y0), r11 = row(z1, y1);
-    const V c00 = pair(r00), c10 = pair(r10), c01 = pair(r01), c11 = pair(r11);
+    V c00, c10, c01, c11;
+    if (__builtin_popcount(on_bits) <= kFewGatherLanes) {
+        // Few lanes: byte loads lane by lane cost less than gathers, which cost the same for one lane
+        // as for eight. The same bytes, the same lerps.
+        alignas(32) int xs[2][8], rs[4][8], b[2][4][8] = {};
+        _mm256_store_si256(reinterpret_cast<__m256i*>(xs[0]), x0);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(xs[1]), x1);
+        const I rows[4] = {r00, r10, r01, r11};
+        for (int j = 0; j < 4; ++j) _mm256_store_si256(reinterpret_cast<__m256i*>(rs[j]), rows[j]);
+        const uint8_t* bytes = l.alpha8.data();
+        for (unsigned rest = on_bits; rest; rest &= rest - 1) {
+            const int k = __builtin_ctz(rest);
+            for (int j = 0; j < 4; ++j)
+                b[0][j][k] = bytes[rs[j][k] + xs[0][k]], b[1][j][k] = bytes[rs[j][k] + xs[1][k]];
+        }
+        auto corners = [&](int j) {
+            return lerp(_mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(b[0][j]))),
+                        _mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(b[1][j]))), tx);
+        };
+        c00 = corners(0), c10 = corners(1), c01 = corners(2), c11 = corners(3);
+    } else {
+        c00 = pair(r00), c10 = pair(r10), c01 = pair(r01), c11 = pair(r11);
+    }
     const V a = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
     return _mm256_and_ps(on, _mm256_mul_ps(a, _mm256_set1_ps(1.0f / 255.0f)));
 }
@@ -1023,10 +1047,9 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         if (!q) q = ps;
         // (No brick test: the lanes read lie in dense cells or next to a surface, seldom in an empty
         // brick, where alpha8 reads exactly zero anyway.)
-        const V on = mask_of(on_bits);
-        V a = alpha8_8(L0, q[0], q[1], q[2], on);
+        V a = alpha8_8(L0, q[0], q[1], q[2], on_bits);
         if (blend) {  // glm::mix
-            const V a1 = alpha8_8(L1, q[0], q[1], q[2], on);
+            const V a1 = alpha8_8(L1, q[0], q[1], q[2], on_bits);
             a = _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(a1, frac));
         }
         return a;
