@@ -3,6 +3,7 @@
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
 #include <glm/trigonometric.hpp>
+#include <random>
 
 #include <cmath>
 
@@ -358,6 +359,40 @@ TEST(Render, RowSpansHoldEveryPixelWhoseRayMeetsTheTet) {
         }
         EXPECT_GT(hits, 1000u);
         EXPECT_LT(in_span, in_rect);
+    }
+}
+
+TEST(Render, TetsSurelyBehindARaysLimitAreMissedByIt) {
+    // Against the exact ray test: where a pixel's limit depth (t_limit times dir . f) lies surely before
+    // a tet's z_near, its ray meets the tet nowhere before the limit, with limits drawn around the
+    // tet's own entries (the cases near the margin); and some segments are skipped so, or nothing is.
+    ShellOptions o;
+    o.thickness = 0.15f;
+    const Shell shell = build_shell(make_uv_sphere(1.0f, 16, 8), o);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> near(0.9f, 1.1f);
+    for (const glm::vec3 eye : {glm::vec3(0.3f, 0.8f, 3.0f), glm::vec3(0.0f, 0.0f, 1.07f)}) {
+        const Camera cam = Camera::look_at(eye, {0.3f, 0.1f, 0.0f}, {0, 1, 0}, 50.0f, 64, 48);
+        size_t skipped = 0;
+        for (uint32_t t = 0; t < uint32_t(shell.tet_count()); ++t) {
+            const cpu::TetSetup ts = cpu::tet_setup(shell, cam, t, glm::vec3(32.0f));
+            for (int y = 0; y < cam.height; y += 2)
+                for (int x = 0; x < cam.width; x += 2) {
+                    const glm::vec3 d = cam.ray_dir(x, y);
+                    float t_in, t_out;
+                    const bool meets = cpu::tet_segment(ts, d, INFINITY, t_in, t_out);
+                    // Limits just before and after the entry, and far ones.
+                    for (const float limit :
+                         {meets ? t_in * near(rng) : 2.0f, meets ? t_in * 0.9999f : 0.5f, 5.0f}) {
+                        if (!cpu::surely_behind(limit * glm::dot(d, cam.f), ts.z_near)) continue;
+                        ++skipped;
+                        float a, b;
+                        ASSERT_FALSE(cpu::tet_segment(ts, d, limit, a, b))
+                            << "tet " << t << " pixel " << x << "," << y;
+                    }
+                }
+        }
+        EXPECT_GT(skipped, 1000u);
     }
 }
 
