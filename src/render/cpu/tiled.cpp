@@ -564,15 +564,15 @@ struct PacketRays {
 };
 PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t i0, unsigned lanes) {
     PacketRays r;
-    alignas(32) float limit[8];
-    for (int k = 0; k < 8; ++k) {
-        const bool on = (lanes >> k) & 1u;
-        r.dir.set(k, on ? sc.dir[i0 + size_t(k)] : glm::vec3(0.0f, 0.0f, 1.0f));
-        limit[k] = on ? sc.t_limit[i0 + size_t(k)] : 0.0f;
-    }
-    r.dx = _mm256_load_ps(r.dir.x), r.dy = _mm256_load_ps(r.dir.y), r.dz = _mm256_load_ps(r.dir.z);
+    // The lanes' directions and limits, whole from the tile's arrays (lanes off: not read).
+    const V8 on = mask_of(lanes);
+    const __m256i load = _mm256_castps_si256(on);
+    r.dx = _mm256_maskload_ps(sc.dir_x.data() + i0, load),
+    r.dy = _mm256_maskload_ps(sc.dir_y.data() + i0, load);
+    r.dz = _mm256_blendv_ps(set8(1.0f), _mm256_maskload_ps(sc.dir_z.data() + i0, load), on);
+    _mm256_store_ps(r.dir.x, r.dx), _mm256_store_ps(r.dir.y, r.dy), _mm256_store_ps(r.dir.z, r.dz);
     V8 miss = _mm256_setzero_ps();
-    r.t_in = _mm256_setzero_ps(), r.t_out = _mm256_load_ps(limit);
+    r.t_in = _mm256_setzero_ps(), r.t_out = _mm256_maskload_ps(sc.t_limit.data() + i0, load);
     for (size_t f = 0; f < 4; ++f) {
         const V8 den =
             _mm256_fmadd_ps(set8(ts.n[f].z), r.dz,
@@ -1262,6 +1262,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             for (int x = tr.x0; x <= tr.x1; ++x) {
                 const size_t i = local(x, y);
                 sc.dir[i] = cam.ray_dir(x, y);
+                sc.dir_x[i] = sc.dir[i].x, sc.dir_y[i] = sc.dir[i].y, sc.dir_z[i] = sc.dir[i].z;
                 sc.depth_per_t[i] = glm::dot(sc.dir[i], cam.f);
                 sc.colour[i] = glm::vec3(0.0f);
                 sc.alpha[i] = 0.0f;

@@ -91,6 +91,7 @@ struct BaseSetup {
 
 struct TileScratch {
     std::array<glm::vec3, kTilePixels> dir, colour, base_normal;
+    std::array<float, kTilePixels> dir_x, dir_y, dir_z;  // dir again, a component an array (packets)
     std::array<float, kTilePixels> alpha, t_limit;
     std::array<float, kTilePixels> depth_per_t;  // dir . f: the view depth of the ray's t = 1
     // The largest limit depth of the tile's pixels after the base surface (infinite where a ray has no
