@@ -117,24 +117,28 @@ inline __m256 finite_coordinate(__m256 u) {
     return _mm256_max_ps(_mm256_min_ps(u, _mm256_set1_ps(1048576.0f)), _mm256_set1_ps(-1048576.0f));
 }
 
+// Voxel coordinate of the cell's lower corner along a wrapping axis of n voxels (as trilinear_cell).
+inline __m256i wrapped_corner8(const float* q, int n) {
+    const __m256 u = finite_coordinate(_mm256_load_ps(q));
+    const __m256 x = _mm256_sub_ps(
+        _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), _mm256_set1_ps(0.5f));
+    __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
+    const __m256i vn = _mm256_set1_epi32(n);
+    i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+    return _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+}
+// The cell's continuous coordinate along w, clamped (cell_z).
+inline __m256 clamped_z8(const float* q, int nz) {
+    return _mm256_min_ps(
+        _mm256_max_ps(
+            _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(q), _mm256_set1_ps(float(nz))), _mm256_set1_ps(0.5f)),
+            _mm256_setzero_ps()),
+        _mm256_set1_ps(float(nz - 1)));
+}
+
 void bricks8(const VolumeLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
-    const __m256 half = _mm256_set1_ps(0.5f);
-    // Voxel coordinate of the lower corner along a wrapping axis of n voxels.
-    auto wrapped = [&](const float* q, int n) {
-        const __m256 u = finite_coordinate(_mm256_load_ps(q));
-        const __m256 x = _mm256_sub_ps(
-            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
-        __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
-        const __m256i vn = _mm256_set1_epi32(n);
-        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
-        i = _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
-        return i;
-    };
-    const __m256i ix = wrapped(px, l.nx), iy = wrapped(py, l.ny);
-    const __m256 z = _mm256_min_ps(
-        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
-                      _mm256_setzero_ps()),
-        _mm256_set1_ps(float(l.nz - 1)));
+    const __m256i ix = wrapped_corner8(px, l.nx), iy = wrapped_corner8(py, l.ny);
+    const __m256 z = clamped_z8(pz, l.nz);
     const __m256 fz = _mm256_floor_ps(z);
     const __m256i iz = _mm256_cvttps_epi32(fz);
     _mm256_store_si256(reinterpret_cast<__m256i*>(out.iz), iz);
@@ -981,24 +985,9 @@ constexpr int kFewGatherLanes = 4;
 // dense_cell at 8 points: bit k set where lane k (of `on`) lies in a cell that can sample 0.5 or more.
 [[gnu::always_inline]] inline unsigned dense8(const VolumeLevel& l, const float* px, const float* py,
                                               const float* pz, unsigned on) {
-    using V = __m256;
     using I = __m256i;
-    const V half = _mm256_set1_ps(0.5f);
-    auto axis = [&](const float* q, int n) {  // as alpha8_8's lower corner
-        const V u = finite_coordinate(_mm256_load_ps(q));
-        const V x = _mm256_sub_ps(
-            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
-        I i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
-        const I vn = _mm256_set1_epi32(n);
-        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
-        return _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
-    };
-    const I x0 = axis(px, l.nx), y0 = axis(py, l.ny);
-    const V z = _mm256_min_ps(
-        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
-                      _mm256_setzero_ps()),
-        _mm256_set1_ps(float(l.nz - 1)));
-    const I z0 = _mm256_cvttps_epi32(_mm256_floor_ps(z));
+    const I x0 = wrapped_corner8(px, l.nx), y0 = wrapped_corner8(py, l.ny);
+    const I z0 = _mm256_cvttps_epi32(_mm256_floor_ps(clamped_z8(pz, l.nz)));
     // Every lane's index lies inside the level (finite_coordinate), so none is masked: the gather then
     // waits on no earlier sample's result (the lanes still searching), and successive samples overlap.
     const I i = _mm256_add_epi32(
