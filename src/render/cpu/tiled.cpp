@@ -69,11 +69,12 @@ bool levels_maybe_dense(const VolumeLevel& L0, const VolumeLevel& L1, bool blend
 glm::vec3 surface_texel(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, float frac, glm::vec3 q,
                         glm::vec3* normal) {
     if (normal) *normal = glm::vec3(0.0f);
-    if (!maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q))) return glm::vec3(0.0f);
-    glm::vec3 r = trilinear_surface8(L0, trilinear_cell(L0, q), normal);
+    const TrilinearCell h0 = trilinear_cell(L0, q), h1 = blend ? trilinear_cell(L1, q) : h0;
+    if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return glm::vec3(0.0f);
+    glm::vec3 r = trilinear_surface8(L0, h0, normal);
     if (blend) {
         glm::vec3 n1;
-        r = glm::mix(r, trilinear_surface8(L1, trilinear_cell(L1, q), normal ? &n1 : nullptr), frac);
+        r = glm::mix(r, trilinear_surface8(L1, h1, normal ? &n1 : nullptr), frac);
         if (normal) *normal = glm::mix(*normal, n1, frac);
     }
     return r;
