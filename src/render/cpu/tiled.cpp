@@ -670,7 +670,7 @@ Packet start_packet(const FrameInput& in, const TetSetup& ts, const TileScratch&
 // As march_segment's box test, for the union of the active lanes' segments (their ends, widened by
 // what the rounding of `steps` steps may move a sample): false when it holds only empty bricks, or
 // (`dense`, opaque mode's search) no dense cell.
-bool packet_maybe_occupied(const Packet& pk, const TetSetup& ts, int steps, bool dense) {
+bool packet_may_hold(const Packet& pk, const TetSetup& ts, int steps, bool dense) {
     if (!dense && !has_empty_bricks(*pk.L0) && !(pk.pl.blend && has_empty_bricks(*pk.L1))) return true;
     alignas(32) float q[2][3][8];
     const V8 ends[2] = {pk.rays.t_in, pk.rays.t_out};
@@ -1044,7 +1044,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
         }
         return a;
     };
-    if (!packet_maybe_occupied(pk, ts, N, true)) {  // as march_segment: no surface to find
+    if (!packet_may_hold(pk, ts, N, true)) {  // as march_segment: no surface to find
         counters.segments += uint64_t(__builtin_popcount(active));
         counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
         return scalar;
