@@ -1,7 +1,9 @@
 #include <gtest/gtest.h>
+#define GLM_ENABLE_EXPERIMENTAL
 #include <tbb/global_control.h>
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
+#include <glm/gtx/intersect.hpp>
 #include <glm/trigonometric.hpp>
 #include <random>
 
@@ -346,7 +348,7 @@ TEST(Render, RowSpansHoldEveryPixelWhoseRayMeetsTheTet) {
             if (!pixel_rect(cam, p, 4, r)) continue;
             for (int y = r.y0; y <= r.y1; ++y) {
                 int x0 = r.x0, x1 = r.x1;
-                const bool any = cpu::row_span(ts, y, x0, x1);
+                const bool any = cpu::row_span(ts.hull, y, x0, x1);
                 in_rect += size_t(r.x1 - r.x0 + 1);
                 if (any) in_span += size_t(x1 - x0 + 1);
                 for (int x = r.x0; x <= r.x1; ++x) {
@@ -359,6 +361,31 @@ TEST(Render, RowSpansHoldEveryPixelWhoseRayMeetsTheTet) {
         }
         EXPECT_GT(hits, 1000u);
         EXPECT_LT(in_span, in_rect);
+        // The same for the base triangles (the base raster narrows its rows too), against glm's own
+        // ray-triangle test.
+        size_t base_hits = 0;
+        for (const auto& tri : shell.base_triangles) {
+            const glm::vec3 p[3] = {shell.vertices[tri[0]], shell.vertices[tri[1]], shell.vertices[tri[2]]};
+            PixelRect r;
+            if (!pixel_rect(cam, p, 3, r)) continue;
+            float zmin, zmax;
+            const cpu::ScreenHull hull = cpu::screen_hull(cam, p, 3, zmin, zmax);
+            for (int y = r.y0; y <= r.y1; ++y) {
+                int x0 = r.x0, x1 = r.x1;
+                const bool any = cpu::row_span(hull, y, x0, x1);
+                for (int x = r.x0; x <= r.x1; ++x) {
+                    glm::vec2 bary;
+                    float dist;
+                    if (!glm::intersectRayTriangle(cam.eye, cam.ray_dir(x, y), p[0], p[1], p[2], bary,
+                                                   dist) ||
+                        dist <= 0.0f)
+                        continue;
+                    ++base_hits;
+                    ASSERT_TRUE(any && x >= x0 && x <= x1) << "triangle pixel " << x << "," << y;
+                }
+            }
+        }
+        EXPECT_GT(base_hits, 500u);
     }
 }
 

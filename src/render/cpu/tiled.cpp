@@ -1185,21 +1185,27 @@ TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 
     ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
     for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
     ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
-    // Screen corners, as pixel_rect projects them.
-    float zmin = INFINITY, zmax = -INFINITY;
-    for (int c = 0; c < 4; ++c) {
-        const glm::vec3 q = p[c] - eye;
-        const float z = glm::dot(q, cam.f);
-        zmin = std::min(zmin, z), zmax = std::max(zmax, z);
-        ts.sx[size_t(c)] =
-            (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
-        ts.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
-    }
-    ts.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
+    float zmin, zmax;
+    ts.hull = screen_hull(cam, p, 4, zmin, zmax);
     // The margin: the corners' depths and the pixel's limit depth are each a few roundings off, and
     // tet_segment's entry more (a quotient of plane terms); 1e-4 relative is far above all of them.
-    ts.z_near = ts.projected ? zmin * (1.0f - 1e-4f) - 1e-6f * zmax : -INFINITY;
+    ts.z_near = ts.hull.projected ? zmin * (1.0f - 1e-4f) - 1e-6f * zmax : -INFINITY;
     return ts;
+}
+
+ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin, float& zmax) {
+    ScreenHull h;
+    zmin = INFINITY, zmax = -INFINITY;
+    for (int c = 0; c < 4; ++c) {  // as pixel_rect projects them
+        const glm::vec3 q = p[std::min(c, n - 1)] - cam.eye;
+        const float z = glm::dot(q, cam.f);
+        zmin = std::min(zmin, z), zmax = std::max(zmax, z);
+        h.sx[size_t(c)] =
+            (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
+        h.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
+    }
+    h.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
+    return h;
 }
 
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
@@ -1234,9 +1240,14 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     bin_items(base_bins_, cam, B, nullptr, [&](size_t b, PixelRect& rect) {
         const auto& tri = shell.base_triangles[b];
         glm::vec3 p[3] = {shell.vertices[tri[0]], shell.vertices[tri[1]], shell.vertices[tri[2]]};
-        base_[b] = {
-            eye - p[0],           p[1] - p[0], p[2] - p[0], shell.normals[tri[0]], shell.normals[tri[1]],
-            shell.normals[tri[2]]};
+        float zmin, zmax;
+        base_[b] = {eye - p[0],
+                    p[1] - p[0],
+                    p[2] - p[0],
+                    shell.normals[tri[0]],
+                    shell.normals[tri[1]],
+                    shell.normals[tri[2]],
+                    screen_hull(cam, p, 3, zmin, zmax)};
         return pixel_rect(cam, p, 3, rect);
     });
 
@@ -1261,7 +1272,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             }
 
         // The base surface first: its depth clips the shell's segments (visual masking).
-        for_each_binned_pixel(base_bins_, tile, tr, [&](uint32_t b, int, int, size_t i) {
+        auto base_pixel = [&](uint32_t b, size_t i) {
             const BaseSetup& bs = base_[b];
             const glm::vec3 d = sc.dir[i];
             const glm::vec3 p = glm::cross(d, bs.e2);
@@ -1281,7 +1292,17 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
             if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
             float l2 = glm::dot(n, n);
             sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
-        });
+        };
+        // Each row of a triangle's rectangle narrowed to its projected span, as the tets' rows.
+        for (uint32_t k = base_bins_.offsets[tile]; k < base_bins_.offsets[tile + 1]; ++k) {
+            const uint32_t b = base_bins_.items[k];
+            const PixelRect& r = base_bins_.rects[b];
+            for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
+                int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
+                if (!row_span(base_[b].hull, y, x0, x1)) continue;
+                for (int x = x0; x <= x1; ++x) base_pixel(b, local(x, y));
+            }
+        }
 
         sc.far_depth = 0.0f;
         for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i)

@@ -27,6 +27,16 @@ constexpr bool kPackets = true;  // TiledRenderer::march_packet has its 8 lanes
 constexpr bool kPackets = false;
 #endif
 
+// Corners of a tet or triangle on the screen, in pixel coordinates with pixel centres at integers (as
+// pixel_rect), when all lie well in front of the eye (`projected`): what row_span narrows a row to.
+// A triangle repeats its last corner.
+struct ScreenHull {
+    std::array<float, 4> sx, sy;
+    bool projected;
+};
+// The hull of points p[0..n) (n = 3 or 4) seen by cam; zmin and zmax their depths along its axis.
+ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin, float& zmax);
+
 struct TetSetup {
     std::array<glm::vec3, 4> n;
     std::array<float, 4> num;  // d - n . eye: the ray meets plane f at t = num / (n . dir)
@@ -40,10 +50,7 @@ struct TetSetup {
     glm::vec3 x0;
     std::array<glm::vec3, 4> vn;
     float grad_w;
-    // The corners on the screen, in pixel coordinates with pixel centres at integers (as pixel_rect),
-    // when all lie well in front of the eye (`projected`): what row_span narrows a row to.
-    std::array<float, 4> sx, sy;
-    bool projected;
+    ScreenHull hull;  // its corners on the screen
     // No point of the tet is nearer the eye along the view axis than this (its nearest corner's depth,
     // less a margin for rounding; -infinity when not projected): a ray whose limit is nearer, at
     // depth t_limit * (dir . f), misses it, the same as tet_segment finds.
@@ -62,7 +69,7 @@ TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::ve
 // The pixels [x0, x1] of row y whose centres the tet's projection may cover (a convex hull of its 4
 // corners): its crossings with the lines y -+ 1/64 and the corners between them, widened by 1/64 pixel
 // (the exact test happens per pixel). False when none; unchanged where the tet is not `projected`.
-inline bool row_span(const TetSetup& ts, int y, int& x0, int& x1) {
+inline bool row_span(const ScreenHull& ts, int y, int& x0, int& x1) {
     if (!ts.projected) return x0 <= x1;
     constexpr float m = 1.0f / 64.0f;
     float lo = INFINITY, hi = -INFINITY;
@@ -87,6 +94,7 @@ inline bool row_span(const TetSetup& ts, int y, int& x0, int& x1) {
 struct BaseSetup {
     glm::vec3 v0_to_eye, e1, e2;  // Moller-Trumbore terms relative to the eye
     glm::vec3 n0, n1, n2;         // vertex normals
+    ScreenHull hull;              // its corners on the screen
 };
 
 struct TileScratch {
@@ -162,7 +170,7 @@ class TiledRenderer : public Renderer {
             const PixelRect& r = tet_bins_.rects[t];
             for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
                 int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
-                if (row_span(tets_[t], y, x0, x1))
+                if (row_span(tets_[t].hull, y, x0, x1))
                     f(t, size_t(y - tr.y0) * size_t(tw) + size_t(x0 - tr.x0), x0, x1);
             }
         }
