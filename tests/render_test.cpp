@@ -423,6 +423,34 @@ TEST(Render, TetsSurelyBehindARaysLimitAreMissedByIt) {
     }
 }
 
+TEST(Opaque, TheBaseSeenFromTheSideAwayFromTheShellShowsNoneOfIt) {
+    // From inside an open tube (its shell outside), every ray meets the base's inner side before any
+    // tet: an opaque medium filling the shell must change no pixel of the base-only image, for both
+    // renderers, whatever the rounding where a tet's inner face lies on the base.
+    ShellOptions o;
+    o.thickness = 0.15f;
+    const Shell shell = build_shell(make_cylinder(1.0f, 2.0f, 20, 3), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    const Volume dense = make_texture("uniform:size=8:sigma=2000", ctx),
+                 none = make_texture("uniform:size=8:sigma=0", ctx);
+    RenderSettings st;
+    st.opaque = true;
+    st.unit_length = o.thickness / 8.0f;
+    for (const glm::vec3 target : {glm::vec3(1.0f, 0.1f, 0.2f), glm::vec3(-0.3f, -0.2f, 1.0f)}) {
+        const Camera cam = Camera::look_at({0.05f, 0.02f, -0.03f}, target, {0, 1, 0}, 60.0f, 64, 48);
+        for (bool reference : {false, true}) {
+            Framebuffer with, without;
+            auto r = reference ? make_reference_renderer() : make_cpu_renderer();
+            r->render({shell, dense, cam, {}, st}, with);
+            r->render({shell, none, cam, {}, st}, without);
+            size_t differ = 0;
+            for (size_t i = 0; i < with.pixels.size(); ++i) differ += with.pixels[i] != without.pixels[i];
+            EXPECT_EQ(differ, 0u) << (reference ? "reference" : "cpu");
+        }
+    }
+}
+
 TEST(Reference, MatchesBeerLambertOnTheSlab) {
     Slab slab(2.0);
     for (const Camera& cam : {slab_views()[0], slab_views()[2]}) {

@@ -12,6 +12,14 @@ namespace meso::cpu {
 
 namespace {
 
+// A segment of opaque mode this short (relative to its depth) is the rounding of a ray that ends at the
+// base surface on a tet's face (seen from the side the shell is not on, through a tube's open end, say):
+// it finds no surface, or matter at w = 0 would be hit at its entry and speckle the base it lies on.
+constexpr float kVanishing = 1e-5f;
+inline bool vanishing(float t_in, float t_out) {
+    return t_out - t_in <= kVanishing * t_out;
+}
+
 // Level of detail of a tet segment: log2 of the level-0 voxels one pixel spans at depth t.
 float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
     const int last = in.volume.level_count() - 1;
@@ -284,6 +292,7 @@ void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, con
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
                                   TileScratch& sc, TileCounters& counters) const {
     const RenderSettings& s = in.settings;
+    if (s.opaque && vanishing(t_in, t_out)) return;
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir[i], eye = in.camera.eye;
     ++counters.segments;
@@ -1014,9 +1023,13 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const TetSetup& ts = tets_[t];
     using V = __m256;
     const Packet pk = start_packet(in, ts, sc, i0, lanes);
-    const unsigned active = pk.active, scalar = pk.rejected;
-    if (!active) return scalar;
     const PacketRays& rays = pk.rays;
+    // (vanishing, in 8 lanes: those lanes find nothing)
+    const unsigned active =
+        pk.active & ~bits_of(_mm256_cmp_ps(_mm256_sub_ps(rays.t_out, rays.t_in),
+                                           _mm256_mul_ps(set8(kVanishing), rays.t_out), _CMP_LE_OQ));
+    const unsigned scalar = pk.rejected;
+    if (!active) return scalar;
     const V t_in = rays.t_in, t_out = rays.t_out, adx = rays.ax, ady = rays.ay, adz = rays.az;
     const V t_mid = pk.t_mid;
     const bool blend = pk.pl.blend;
