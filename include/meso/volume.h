@@ -183,6 +183,12 @@ inline glm::vec3 trilinear_normals(const VolumeLevel& l, const TrilinearCell& c)
     return trilinear(l.normals, c);
 }
 
+// The brick (index into VolumeLevel::occupied) that voxel (x, y, z) lies in.
+inline size_t brick_index(const VolumeLevel& l, int x, int y, int z) {
+    return (size_t(z >> kBrickShift) * size_t(l.by) + size_t(y >> kBrickShift)) * size_t(l.bx) +
+           size_t(x >> kBrickShift);
+}
+
 // The kind of the brick that trilinear_cell(l, uvw)'s lower corner lies in, without the rest of the
 // cell: the same corner, found by the same arithmetic (the cheap test that empty samples stop at).
 inline uint8_t brick_at(const VolumeLevel& l, glm::vec3 uvw) {
@@ -195,10 +201,7 @@ inline uint8_t brick_at(const VolumeLevel& l, glm::vec3 uvw) {
     if (iy < 0) iy += l.ny;
     if (ix >= l.nx) ix -= l.nx;
     if (iy >= l.ny) iy -= l.ny;
-    const int iz = int(std::floor(z));
-    const size_t b = (size_t(iz >> kBrickShift) * size_t(l.by) + size_t(iy >> kBrickShift)) * size_t(l.bx) +
-                     size_t(ix >> kBrickShift);
-    return l.occupied[b];
+    return l.occupied[brick_index(l, int(ix), int(iy), int(std::floor(z)))];
 }
 inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
     return brick_at(l, uvw) != kBrickEmpty;
@@ -207,10 +210,7 @@ inline bool maybe_occupied_at(const VolumeLevel& l, glm::vec3 uvw) {
 // False only when every corner of the cell is empty (no alpha, no emission): the sample is zero.
 inline bool maybe_occupied(const VolumeLevel& l, const TrilinearCell& c) {
     if (l.occupied.empty()) return true;
-    const size_t b =
-        (size_t(c.iz >> kBrickShift) * size_t(l.by) + size_t(c.iy >> kBrickShift)) * size_t(l.bx) +
-        size_t(c.ix >> kBrickShift);
-    return l.occupied[b] != 0;
+    return l.occupied[brick_index(l, c.ix, c.iy, c.iz)] != 0;
 }
 
 // Whether the level has an empty brick at all (not so for a medium that fills it, the plane's fog):

@@ -217,29 +217,26 @@ void compute_dense_cells(VolumeLevel& l) {
     // clamps: the cell's upper corners as trilinear_cell finds them), then packed to bits.
     std::vector<uint8_t> d(l.voxel_count()), e(l.voxel_count());
     for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
-    for (int z = 0; z < l.nz; ++z)
-        for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x)
-                e[l.index(x, y, z)] = d[l.index(x, y, z)] | d[l.index(x + 1 == l.nx ? 0 : x + 1, y, z)];
-    for (int z = 0; z < l.nz; ++z)
-        for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x)
-                d[l.index(x, y, z)] = e[l.index(x, y, z)] | e[l.index(x, y + 1 == l.ny ? 0 : y + 1, z)];
-    for (int z = 0; z < l.nz; ++z)
-        for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x)
-                e[l.index(x, y, z)] = d[l.index(x, y, z)] | d[l.index(x, y, std::min(z + 1, l.nz - 1))];
+    // to = from or from's upper neighbour along one axis (dx, dy, dz: one of them 1).
+    auto grow = [&](const std::vector<uint8_t>& from, std::vector<uint8_t>& to, int dx, int dy, int dz) {
+        for (int z = 0; z < l.nz; ++z)
+            for (int y = 0; y < l.ny; ++y)
+                for (int x = 0; x < l.nx; ++x)
+                    to[l.index(x, y, z)] =
+                        from[l.index(x, y, z)] |
+                        from[l.index((x + dx) % l.nx, (y + dy) % l.ny, std::min(z + dz, l.nz - 1))];
+    };
+    grow(d, e, 1, 0, 0), grow(e, d, 0, 1, 0), grow(d, e, 0, 0, 1);
     fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
-    for (size_t i = 0; i < e.size(); ++i) l.dense_cells[i >> 5] |= uint32_t(e[i]) << (i & 31);
-    // The bricks holding a dense cell, summed.
-    std::vector<uint8_t> dense_brick(size_t(l.bx) * size_t(l.by) * size_t(l.bz), 0);
+    std::vector<uint8_t> dense_brick(l.occupied.size(), 0);  // the bricks holding a dense cell
     for (int z = 0; z < l.nz; ++z)
         for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x)
-                if (e[l.index(x, y, z)])
-                    dense_brick[(size_t(z >> kBrickShift) * size_t(l.by) + size_t(y >> kBrickShift)) *
-                                    size_t(l.bx) +
-                                size_t(x >> kBrickShift)] = 1;
+            for (int x = 0; x < l.nx; ++x) {
+                const size_t i = l.index(x, y, z);
+                if (!e[i]) continue;
+                l.dense_cells[i >> 5] |= 1u << (i & 31);
+                dense_brick[brick_index(l, x, y, z)] = 1;
+            }
     summed_bricks(l, l.dense_sum, [&](size_t b) { return dense_brick[b] != 0; });
 }
 

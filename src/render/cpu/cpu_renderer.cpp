@@ -56,7 +56,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
         }
         auto one_pixel = [&](uint32_t t, size_t i) {
             float t_in, t_out;
-            if (cpu::tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+            if (cpu::tet_segment(tets_[t], sc.dir(i), sc.t_limit[i], t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
         };
         // Runs of up to 8 pixels of a row through each tet in 8 lanes where the packets can take them,
@@ -71,32 +71,35 @@ class CpuRenderer final : public cpu::TiledRenderer {
             return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination) &&
                    !cpu::surely_behind(sc.limit_depth(i), z_near);
         };
-        for_each_tet_row(tile, tr, [&](uint32_t t, size_t row, int x0, int x1) {
-            const float z_near = tets_[t].z_near;
-            for (int x = x0; x <= x1; x += packets ? 8 : 1) {
-                const size_t i0 = row + size_t(x - x0);
-                if (!packets) {
-                    if (wanted(i0, z_near)) ++counters.tests, one_pixel(t, i0);
-                    continue;
+        for_each_tet_row(
+            tile, tr,
+            [&](uint32_t t, size_t row, int x0, int x1) {
+                const float z_near = tets_[t].z_near;
+                for (int x = x0; x <= x1; x += packets ? 8 : 1) {
+                    const size_t i0 = row + size_t(x - x0);
+                    if (!packets) {
+                        if (wanted(i0, z_near)) ++counters.tests, one_pixel(t, i0);
+                        continue;
+                    }
+                    unsigned lanes = 0;
+                    for (int l = 0; l < 8 && x + l <= x1; ++l)
+                        if (wanted(i0 + size_t(l), z_near)) lanes |= 1u << l;
+                    if (!lanes) continue;
+                    if (!s.opaque && __builtin_popcount(lanes) <= kFewLanes) {  // cheaper one by one
+                        for (unsigned rest = lanes; rest; rest &= rest - 1)
+                            ++counters.tests, one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
+                        continue;
+                    }
+                    counters.tests += uint64_t(__builtin_popcount(lanes));
+                    const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
+                                                   : march_packet(in, t, i0, lanes, sc, counters);
+                    for (unsigned rest = left; rest; rest &= rest - 1) {
+                        const int l = __builtin_ctz(rest);
+                        one_pixel(t, i0 + size_t(l));
+                    }
                 }
-                unsigned lanes = 0;
-                for (int l = 0; l < 8 && x + l <= x1; ++l)
-                    if (wanted(i0 + size_t(l), z_near)) lanes |= 1u << l;
-                if (!lanes) continue;
-                if (!s.opaque && __builtin_popcount(lanes) <= kFewLanes) {  // cheaper one by one
-                    for (unsigned rest = lanes; rest; rest &= rest - 1)
-                        ++counters.tests, one_pixel(t, i0 + size_t(__builtin_ctz(rest)));
-                    continue;
-                }
-                counters.tests += uint64_t(__builtin_popcount(lanes));
-                const unsigned left = s.opaque ? opaque_packet(in, t, i0, lanes, sc, counters)
-                                               : march_packet(in, t, i0, lanes, sc, counters);
-                for (unsigned rest = left; rest; rest &= rest - 1) {
-                    const int l = __builtin_ctz(rest);
-                    one_pixel(t, i0 + size_t(l));
-                }
-            }
-        }, sc.far_depth);
+            },
+            sc.far_depth);
         if (any_exact)
             march_exact(in, tile, tr, sc, counters, mask.data(),
                         [&](uint32_t, size_t, float, float) { return s.samples; });

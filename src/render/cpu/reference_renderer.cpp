@@ -25,7 +25,7 @@ class ReferenceRenderer final : public cpu::TiledRenderer {
         const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
         // Level-0 voxels crossed along the ray, times the samples wanted per voxel.
         march_exact(in, tile, tr, sc, counters, nullptr, [&](uint32_t t, size_t i, float t_in, float t_out) {
-            const float voxels = (t_out - t_in) * glm::length(res * (tets_[t].A * sc.dir[i]));
+            const float voxels = (t_out - t_in) * glm::length(res * (tets_[t].A * sc.dir(i)));
             return int(std::clamp(std::ceil(samples_per_voxel_ * voxels), 1.0f, 4096.0f));
         });
     }

@@ -294,7 +294,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const RenderSettings& s = in.settings;
     if (s.opaque && vanishing(t_in, t_out)) return;
     const TetSetup& ts = tets_[t];
-    const glm::vec3 d = sc.dir[i], eye = in.camera.eye;
+    const glm::vec3 d = sc.dir(i), eye = in.camera.eye;
     ++counters.segments;
     const glm::vec3 ad = ts.A * d;
     const float lod = segment_lod(in, ts, 0.5f * (t_in + t_out));
@@ -1275,9 +1275,9 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         for (int y = tr.y0; y <= tr.y1; ++y)
             for (int x = tr.x0; x <= tr.x1; ++x) {
                 const size_t i = local(x, y);
-                sc.dir[i] = cam.ray_dir(x, y);
-                sc.dir_x[i] = sc.dir[i].x, sc.dir_y[i] = sc.dir[i].y, sc.dir_z[i] = sc.dir[i].z;
-                sc.depth_per_t[i] = glm::dot(sc.dir[i], cam.f);
+                const glm::vec3 d = cam.ray_dir(x, y);
+                sc.dir_x[i] = d.x, sc.dir_y[i] = d.y, sc.dir_z[i] = d.z;
+                sc.depth_per_t[i] = glm::dot(d, cam.f);
                 sc.colour[i] = glm::vec3(0.0f);
                 sc.alpha[i] = 0.0f;
                 sc.t_limit[i] = INFINITY;
@@ -1287,7 +1287,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         // The base surface first: its depth clips the shell's segments (visual masking).
         auto base_pixel = [&](uint32_t b, size_t i) {
             const BaseSetup& bs = base_[b];
-            const glm::vec3 d = sc.dir[i];
+            const glm::vec3 d = sc.dir(i);
             const glm::vec3 p = glm::cross(d, bs.e2);
             const float det = glm::dot(bs.e1, p);
             if (det == 0.0f) return;
@@ -1328,7 +1328,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
                 shading::Accum acc{sc.colour[i], sc.alpha[i]};
                 if (acc.alpha > 0.0f) ++counters.covered;
                 if (sc.base_hit[i]) {
-                    const glm::vec3 d = sc.dir[i];
+                    const glm::vec3 d = sc.dir(i);
                     glm::vec3 c = s.base_colour;
                     if (!s.unlit) {
                         glm::vec3 spec(0.0f);

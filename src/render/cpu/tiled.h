@@ -98,8 +98,10 @@ struct BaseSetup {
 };
 
 struct TileScratch {
-    std::array<glm::vec3, kTilePixels> dir, colour, base_normal;
-    std::array<float, kTilePixels> dir_x, dir_y, dir_z;  // dir again, a component an array (packets)
+    // Each pixel's ray direction, a component an array (packets load 8 at once).
+    std::array<float, kTilePixels> dir_x, dir_y, dir_z;
+    glm::vec3 dir(size_t i) const { return {dir_x[i], dir_y[i], dir_z[i]}; }
+    std::array<glm::vec3, kTilePixels> colour, base_normal;
     std::array<float, kTilePixels> alpha, t_limit;
     std::array<float, kTilePixels> depth_per_t;  // dir . f: the view depth of the ray's t = 1
     // The largest limit depth of the tile's pixels after the base surface (infinite where a ray has no
@@ -196,7 +198,7 @@ class TiledRenderer : public Renderer {
             if (mask && !mask[i]) return;
             ++counters.tests;
             float t_in, t_out;
-            if (tet_segment(tets_[t], sc.dir[i], sc.t_limit[i], t_in, t_out))
+            if (tet_segment(tets_[t], sc.dir(i), sc.t_limit[i], t_in, t_out))
                 hits[i].push_back({t_in, t_out, t});
         });
         for (size_t i = 0; i < hits.size(); ++i) {
