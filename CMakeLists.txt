@@ -38,7 +38,7 @@ if(MESO_NATIVE)
   target_compile_options(meso_flags INTERFACE -march=native)
 endif()
 if(MESO_SANITIZE)
-  target_compile_options(meso_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_compile_options(meso_flags INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(meso_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
@@ -63,6 +63,8 @@ add_library(meso
   src/render/cpu/tiled.cpp
   src/render/cpu/cpu_renderer.cpp
   src/render/cpu/reference_renderer.cpp
+  src/scene/scene.cpp
+  src/scene/scene_file.cpp
   src/io/image.cpp
   src/io/vtu.cpp
 )
@@ -73,20 +75,25 @@ target_include_directories(meso PUBLIC
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(meso
   PUBLIC glm::glm
-  PRIVATE TBB::tbb assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB
+  PRIVATE TBB::tbb assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB nlohmann_json::nlohmann_json
           $<BUILD_INTERFACE:meso_warnings> $<BUILD_INTERFACE:meso_flags>)
 target_compile_definitions(meso PUBLIC GLM_FORCE_XYZW_ONLY)
 set_target_properties(meso PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# The command's option and scene-file handling, in a library of its own so that tests link it.
-add_library(meso_app STATIC apps/meso/scene_file.cpp)
-target_include_directories(meso_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/apps/meso)
-target_link_libraries(meso_app PUBLIC meso::meso PRIVATE nlohmann_json::nlohmann_json meso_warnings meso_flags)
-
-add_executable(meso_cli apps/meso/main.cpp)
+# The command: options (main.cpp, the one file that includes CLI11) and one file per subcommand.
+add_executable(meso_cli
+  apps/meso/main.cpp
+  apps/meso/scene_options.cpp
+  apps/meso/render.cpp
+  apps/meso/compare.cpp
+  apps/meso/bench.cpp
+  apps/meso/gallery.cpp
+  apps/meso/shell.cpp
+  apps/meso/sort.cpp
+)
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
 target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
-target_link_libraries(meso_cli PRIVATE meso::meso meso_app CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
+target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
 
 if(MESO_FUZZ)
@@ -124,6 +131,7 @@ find_dependency(TBB CONFIG)
 find_dependency(assimp CONFIG)
 find_dependency(Imath CONFIG)
 find_dependency(OpenEXR CONFIG)
+find_dependency(nlohmann_json CONFIG)
 find_dependency(PkgConfig)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 include("${CMAKE_CURRENT_LIST_DIR}/mesoTargets.cmake")

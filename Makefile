@@ -3,7 +3,7 @@ BUILD ?= build
 TYPE  ?= Release
 JOBS  ?= $(shell nproc)
 
-.PHONY: all deps configure build demo test bench clean
+.PHONY: all deps configure build demo test test-scalar test-sanitize ci bench clean
 
 all: build
 
@@ -22,8 +22,23 @@ demo: build
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
+# The same suite on the scalar paths (no -march=native: no AVX2 packets) and under ASan + UBSan,
+# each in a build folder of its own; CI runs both after `make test`.
+test-scalar: deps
+	@cmake -S . -B build-scalar -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_NATIVE=OFF -DMESO_BUILD_BENCH=OFF >/dev/null
+	@cmake --build build-scalar -j $(JOBS)
+	ctest --test-dir build-scalar --output-on-failure -j $(JOBS)
+
+test-sanitize: deps
+	@cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_SANITIZE=ON -DMESO_BUILD_BENCH=OFF >/dev/null
+	@cmake --build build-sanitize -j $(JOBS)
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+	  ctest --test-dir build-sanitize --output-on-failure -j $(JOBS)
+
+ci: test test-scalar test-sanitize
+
 bench: build
 	./$(BUILD)/bench/meso_bench
 
 clean:
-	rm -rf $(BUILD)
+	rm -rf $(BUILD) build-scalar build-sanitize

@@ -11,7 +11,7 @@ add_executable(meso_tests
   scene_file_test.cpp
 )
 target_include_directories(meso_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(meso_tests PRIVATE meso::meso meso_app GTest::gtest_main TBB::tbb meso_warnings meso_flags)
+target_link_libraries(meso_tests PRIVATE meso::meso GTest::gtest_main TBB::tbb meso_warnings meso_flags)
 target_compile_definitions(meso_tests PRIVATE
   MESO_EXE="$<TARGET_FILE:meso_cli>"
   MESO_ASSIMP_MODELS="/usr/share/assimp/models"

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <set>
+#include <sstream>
 
 #include "test_util.h"
 
@@ -160,16 +162,86 @@ TEST(Cli, GalleryRendersEverySceneAndAContactSheet) {
     EXPECT_TRUE(std::filesystem::exists(dir / "g/table1-tube-rocks.png"));
 }
 
-TEST(Cli, HelpDescribesEveryOption) {
-    CommandResult r = run_meso("--help");
-    EXPECT_EQ(r.code, 0);
-    EXPECT_NE(r.out.find("render"), std::string::npos);
-    r = run_meso("render --help");
-    EXPECT_EQ(r.code, 0);
-    for (const char* opt :
-         {"--mesh", "--texture", "--thickness", "--tiling", "--uv", "--samples", "--sort", "--opaque",
-          "--unlit", "--eye", "--fov", "--background", "--base-color", "--light"})
-        EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
+namespace {
+// The options a subcommand's --help lists (its "Options:" and "Positionals:" sections), each by every
+// name it has ("-o" and "--output"), and whether each has a description.
+struct HelpEntry {
+    std::string name;
+    bool described;
+};
+std::vector<HelpEntry> help_entries(const std::string& help) {
+    std::vector<HelpEntry> out;
+    std::istringstream in(help);
+    std::vector<std::string> lines;
+    for (std::string line; std::getline(in, line);) lines.push_back(line);
+    bool listing = false;
+    for (size_t i = 0; i < lines.size(); ++i) {
+        const std::string& line = lines[i];
+        if (line == "Options:" || line == "Positionals:") {
+            listing = true;
+            continue;
+        }
+        if (line.empty() || line[0] != ' ') {
+            listing = listing && line.empty();
+            continue;
+        }
+        // An entry: two spaces, its names, then (after its type and default) its description, on the
+        // same line past the names column or on the next line, indented further.
+        if (!listing || line.size() < 3 || line[2] == ' ') continue;
+        const size_t end = line.find(' ', 2);
+        std::string names = line.substr(2, end == std::string::npos ? std::string::npos : end - 2);
+        names = names.substr(0, names.find_first_of("{="));
+        const size_t text = line.find_first_not_of(' ', std::min(line.size(), size_t(30)));
+        const bool described = (line.size() > 30 && line[29] == ' ' && text != std::string::npos) ||
+                               (i + 1 < lines.size() && lines[i + 1].rfind(std::string(30, ' '), 0) == 0 &&
+                                lines[i + 1].find_first_not_of(' ') != std::string::npos);
+        for (size_t a = 0; a < names.size();) {
+            const size_t comma = names.find(',', a);
+            out.push_back({names.substr(a, comma == std::string::npos ? std::string::npos : comma - a), described});
+            a = comma == std::string::npos ? names.size() : comma + 1;
+        }
+    }
+    return out;
+}
+}  // namespace
+
+TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
+    const std::vector<std::string> scene = {"-h",         "--help",   "--help-all",      "scene",      "--mesh",
+                                            "--texture",  "--thickness", "--unit-length", "--tiling",  "--fit-thickness",
+                                            "--uv",       "--width",  "--height",        "--eye",      "--target",
+                                            "--up",       "--fov",    "--threads",       "-v",         "--verbose"};
+    auto with = [&](std::vector<std::string> more) {
+        std::vector<std::string> all = scene;
+        all.insert(all.end(), more.begin(), more.end());
+        return all;
+    };
+    const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
+        {"render", with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background",
+                         "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
+                         "--samples-per-voxel", "-o", "--output"})},
+        {"shell", with({"-o", "--output"})},
+        {"sort", with({"--sort", "--check", "-o", "--output"})},
+        {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
+        {"bench", {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
+                   "--no-reference", "--threads", "--min-samples-per-voxel"}},
+        {"gallery", {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns"}},
+    };
+    CommandResult top = run_meso("--help");
+    EXPECT_EQ(top.code, 0);
+    for (const auto& [sub, options] : expected) {
+        // Every subcommand is listed at the top, with its description.
+        EXPECT_NE(top.out.find("\n  " + sub + " "), std::string::npos) << sub;
+        CommandResult r = run_meso(sub + " --help");
+        EXPECT_EQ(r.code, 0) << sub;
+        const std::vector<HelpEntry> listed = help_entries(r.out);
+        std::set<std::string> names;
+        for (const HelpEntry& e : listed) {
+            names.insert(e.name);
+            EXPECT_TRUE(e.described) << sub << " " << e.name << " has no description";
+        }
+        // Exactly the expected options, by their exact names: none missing, none unlisted here.
+        EXPECT_EQ(names, std::set<std::string>(options.begin(), options.end())) << sub << " --help:\n" << r.out;
+    }
 }
 
 TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
@@ -212,6 +284,30 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --eye 1,2", {"--eye"}, out);
     expect_clean_failure("render --sort bubble", {"--sort", "sxmpvo"}, out);
     expect_clean_failure("render " + small, {"out.bmp", "unknown image format"}, dir / "out.bmp");
+}
+
+TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {
+    meso::test::TempDir dir;
+    const std::string out = dir / "out.png";
+    // The library names a value by its scene-file key; the command names the option that carried it.
+    expect_clean_failure("render --width 0", {"meso: --width: must be positive"}, out);
+    expect_clean_failure("render --height -3", {"meso: --height: must be positive"}, out);
+    expect_clean_failure("render --fov 0", {"meso: --fov: must be in (0, 180)"}, out);
+    expect_clean_failure("render --eye 1,1,1 --target 1,1,1", {"meso: --eye: coincides with the target"}, out);
+    expect_clean_failure("render --up 0,0,0", {"meso: --up:"}, out);
+    expect_clean_failure("render --unit-length -1", {"meso: --unit-length: must be positive"}, out);
+    expect_clean_failure("render --light dir:0,0,0", {"meso: --light: direction must not be zero"}, out);
+    expect_clean_failure("render --uv cubic", {"meso: --uv: unknown mode 'cubic'"}, out);
+    expect_clean_failure("render --background 0,0,0,2", {"meso: --background: alpha"}, out);
+    expect_clean_failure("render --reference --samples-per-voxel 0", {"meso: --samples-per-voxel:"}, out);
+    // The same values from a scene file name the file and the key; an option given over it, the option.
+    const std::string scene = dir / "s.json";
+    std::ofstream(scene) << R"J({"width": 64, "height": 48, "camera": {"fov": 200}})J";
+    expect_clean_failure("render " + scene, {"s.json: /camera/fov: must be in (0, 180)"}, out);
+    expect_clean_failure("render " + scene + " --fov 0.0", {"meso: --fov: must be in (0, 180)"}, out);
+    std::ofstream(scene) << R"J({"width": 64, "height": 48, "samples": 0})J";
+    expect_clean_failure("render " + scene, {"s.json: /samples: must be in [1, 4096]"}, out);
+    expect_clean_failure("render " + scene + " --samples -2", {"meso: --samples: must be in"}, out);
 }
 
 TEST(Cli, FailedRunLeavesAnExistingOutputUntouched) {

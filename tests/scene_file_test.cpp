@@ -3,23 +3,17 @@
 #include <fstream>
 
 #include "meso/error.h"
-#include "options.h"
+#include "meso/scene.h"
 #include "test_util.h"
 
 using namespace meso;
-using namespace meso::app;
 
 namespace {
-struct Parsed {
-    SceneOptions scene;
-    RenderOptions render;
-    PaperRow paper;
-};
-Parsed parse(const test::TempDir& dir, const std::string& json) {
+SceneDescription parse(const test::TempDir& dir, const std::string& json) {
     std::ofstream(dir / "s.json") << json;
-    Parsed p;
-    apply_scene_file(dir / "s.json", p.scene, p.render, p.paper);
-    return p;
+    SceneDescription d;
+    read_scene_file(dir / "s.json", d);
+    return d;
 }
 std::string error_of(const test::TempDir& dir, const std::string& json) {
     try {
@@ -33,30 +27,38 @@ std::string error_of(const test::TempDir& dir, const std::string& json) {
 
 TEST(SceneFile, SetsEveryOptionItNames) {
     test::TempDir dir;
-    Parsed p = parse(
+    SceneDescription p = parse(
         dir, R"J({"name": "Plane (trees)", "mesh": "plane:cells=4", "texture": "trees", "thickness": 0.4,
         "tiling": [2, 3], "width": 320, "height": 200, "camera": {"eye": [1, 2, 3], "target": [0, 0.5, 0], "fov": 30},
         "lights": [{"type": "dir", "direction": [0, 1, 0], "color": [1, 0.9, 0.8]}, {"type": "point", "position": [1, 1, 1]}],
         "samples": 15, "opaque": true, "background": [0, 0, 0, 0], "draw_base": false,
         "paper": {"triangles": 384, "samples": 15, "fps": 16, "texture": "128x128x32"}})J");
-    EXPECT_EQ(p.scene.mesh, "plane:cells=4");
-    EXPECT_EQ(p.scene.texture, "trees");
-    EXPECT_FLOAT_EQ(*p.scene.thickness, 0.4f);
-    EXPECT_EQ(p.scene.tiling, "2,3");
-    EXPECT_EQ(p.scene.width, 320);
-    EXPECT_EQ(p.scene.eye, "1,2,3");
-    EXPECT_EQ(p.scene.target, "0,0.5,0");
-    EXPECT_FLOAT_EQ(p.scene.fov, 30.0f);
+    EXPECT_EQ(p.mesh, "plane:cells=4");
+    EXPECT_EQ(p.texture, "trees");
+    EXPECT_FLOAT_EQ(*p.thickness, 0.4f);
+    EXPECT_EQ(p.tiling, glm::vec2(2.0f, 3.0f));
+    EXPECT_EQ(p.view.width, 320);
+    EXPECT_EQ(p.view.height, 200);
+    EXPECT_EQ(*p.view.eye, glm::vec3(1.0f, 2.0f, 3.0f));
+    EXPECT_EQ(*p.view.target, glm::vec3(0.0f, 0.5f, 0.0f));
+    EXPECT_FLOAT_EQ(p.view.fov_degrees, 30.0f);
     ASSERT_EQ(p.render.lights.size(), 2u);
-    EXPECT_EQ(p.render.lights[0], "dir:0,1,0:1,0.9,0.8");
-    EXPECT_EQ(p.render.lights[1], "point:1,1,1");
+    EXPECT_EQ(p.render.lights[0].type, Light::Type::Directional);
+    EXPECT_EQ(p.render.lights[0].vector, glm::vec3(0.0f, 1.0f, 0.0f));
+    EXPECT_EQ(p.render.lights[0].colour, glm::vec3(1.0f, 0.9f, 0.8f));
+    EXPECT_EQ(p.render.lights[1].type, Light::Type::Point);
+    EXPECT_EQ(p.render.lights[1].vector, glm::vec3(1.0f));
+    EXPECT_EQ(p.render.lights[1].colour, glm::vec3(1.0f));  // the default colour
     EXPECT_EQ(p.render.samples, 15);
     EXPECT_TRUE(p.render.opaque);
-    EXPECT_TRUE(p.render.no_base);
-    EXPECT_EQ(p.paper.name, "Plane (trees)");
+    EXPECT_FALSE(p.render.draw_base);
+    EXPECT_EQ(p.render.background, glm::vec4(0.0f));
+    EXPECT_EQ(p.name, "Plane (trees)");
     EXPECT_DOUBLE_EQ(p.paper.fps, 16.0);
+    EXPECT_EQ(p.paper.triangles, 384);
     // Keys the file does not name keep their defaults.
-    EXPECT_EQ(p.render.sort, "sxmpvo");
+    EXPECT_EQ(p.sort, SortMethod::Sxmpvo);
+    EXPECT_EQ(p.render.base_colour, SceneDescription{}.render.base_colour);
 }
 
 TEST(SceneFile, BadValuesNameTheirJsonPath) {
@@ -78,13 +80,18 @@ TEST(SceneFile, BadValuesNameTheirJsonPath) {
     EXPECT_NE(error_of(dir, "[1, 2]").find("/: expected an object"), std::string::npos);
     // Syntax errors give the line and column.
     EXPECT_NE(error_of(dir, "{\n  \"samples\": 10,\n  \"sort\" \"x\"\n}").find("line 3"), std::string::npos);
-    Parsed p;
-    EXPECT_THROW(apply_scene_file(dir / "none.json", p.scene, p.render, p.paper), Error);
+    EXPECT_NE(error_of(dir, R"J({"lights": [{"type": "dir", "direction": [0, 0, 0]}]})J")
+                  .find("/lights/0: direction must not be zero"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"sort": "bubble"})J").find("/sort: unknown method 'bubble'"), std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"uv": "cubic"})J").find("/uv: unknown mode 'cubic'"), std::string::npos);
+    SceneDescription d;
+    EXPECT_THROW(read_scene_file(dir / "none.json", d), Error);
 }
 
 TEST(SceneFile, RelativeMeshPathsAreRelativeToTheSceneFile) {
     test::TempDir dir;
     std::ofstream(dir / "m.obj") << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-    Parsed p = parse(dir, R"J({"mesh": "m.obj"})J");
-    EXPECT_EQ(p.scene.mesh, dir / "m.obj");
+    SceneDescription p = parse(dir, R"J({"mesh": "m.obj"})J");
+    EXPECT_EQ(p.mesh, dir / "m.obj");
 }

@@ -21,7 +21,10 @@ struct Light {
                      0.55709f};  // unit, towards the light (directional); position (point)
     glm::vec3 colour{1.0f};      // radiance; a point light's falls off as 1 / distance^2
 };
-// "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error naming --light.
+// A light from its type, direction (towards the light; normalised here) or position, and colour;
+// throws Error("light", ...) on a zero direction, a negative colour or a non-finite value.
+Light make_light(Light::Type type, glm::vec3 vector, glm::vec3 colour);
+// "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error("light", ...) saying what is wrong.
 Light parse_light(const std::string& text);
 
 struct RenderSettings {
@@ -78,6 +81,9 @@ class Renderer {
   public:
     virtual ~Renderer() = default;
     virtual const char* name() const = 0;
+    // Whether render() reads FrameInput::back_to_front for these settings (the CPU renderer: unless
+    // opaque; the exact reference: never), so that callers sort only when it is used.
+    virtual bool needs_order(const RenderSettings& settings) const { return !settings.opaque; }
     // Throws Error on inconsistent input (order of the wrong size, L0 not positive...).
     virtual RenderStats render(const FrameInput& input, Framebuffer& out) = 0;
 };

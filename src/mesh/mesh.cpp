@@ -61,7 +61,7 @@ UvMode parse_uv_mode(const std::string& text) {
     if (text == "spherical") return UvMode::Spherical;
     if (text == "cylindrical") return UvMode::Cylindrical;
     if (text == "planar") return UvMode::Planar;
-    throw Error("--uv", "unknown mode '" + text + "' (valid: spherical, cylindrical, planar)");
+    throw Error("uv", "unknown mode '" + text + "' (valid: spherical, cylindrical, planar)");
 }
 
 const char* to_string(UvMode mode) {

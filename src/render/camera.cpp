@@ -15,28 +15,34 @@ namespace {
 bool finite(glm::vec3 v) {
     return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
 }
+// The field of view and image size every camera needs, checked before anything is derived from them.
+void check_image(float fov_degrees, int width, int height) {
+    if (!(fov_degrees > 0.0f && fov_degrees < 180.0f)) throw Error("camera/fov", "must be in (0, 180) degrees");
+    if (width <= 0) throw Error("width", "must be positive");
+    if (height <= 0) throw Error("height", "must be positive");
+    if (width > kMaxImageSide || height > kMaxImageSide || long(width) * long(height) > kMaxImagePixels)
+        throw Error("width/height", std::to_string(width) + "x" + std::to_string(height) +
+                                        " is too large (at most " + std::to_string(kMaxImageSide) +
+                                        " per side and " + std::to_string(kMaxImagePixels) + " pixels)");
+}
+
 }  // namespace
 
 Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_degrees, int width,
                        int height) {
-    if (!finite(eye)) throw Error("--eye", "must be finite");
-    if (!finite(target)) throw Error("--target", "must be finite");
-    if (!finite(up)) throw Error("--up", "must be finite");
-    if (!(fov_degrees > 0.0f && fov_degrees < 180.0f)) throw Error("--fov", "must be in (0, 180) degrees");
-    if (width <= 0 || height <= 0) throw Error("--width/--height", "image size must be positive");
-    if (width > kMaxImageSide || height > kMaxImageSide || long(width) * long(height) > kMaxImagePixels)
-        throw Error("--width/--height", std::to_string(width) + "x" + std::to_string(height) +
-                                            " is too large (at most " + std::to_string(kMaxImageSide) +
-                                            " per side and " + std::to_string(kMaxImagePixels) + " pixels)");
+    if (!finite(eye)) throw Error("camera/eye", "must be finite");
+    if (!finite(target)) throw Error("camera/target", "must be finite");
+    if (!finite(up)) throw Error("camera/up", "must be finite");
+    check_image(fov_degrees, width, height);
     Camera c;
     c.eye = eye, c.target = target, c.up = up, c.fov_degrees = fov_degrees, c.width = width,
     c.height = height;
     glm::vec3 fwd = target - eye;
-    if (!(glm::length(fwd) > 0.0f)) throw Error("--eye/--target", "eye and target coincide");
+    if (!(glm::length(fwd) > 0.0f)) throw Error("camera/eye", "coincides with the target");
     c.f = glm::normalize(fwd);
     glm::vec3 right = glm::cross(c.f, up);
     if (!(glm::length(right) > 1e-6f * glm::length(up)))
-        throw Error("--up", "is parallel to the view direction");
+        throw Error("camera/up", "is parallel to the view direction");
     c.r = glm::normalize(right);
     c.u = glm::cross(c.r, c.f);
     c.aspect = float(width) / float(height);
@@ -45,6 +51,7 @@ Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_
 }
 
 Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width, int height) {
+    check_image(fov_degrees, width, height);
     const glm::vec3 diagonal = glm::normalize(glm::vec3(0.55f, 0.45f, 1.0f));
     float half = glm::radians(fov_degrees) * 0.5f;
     // Fit in the narrower of the two fields of view.

@@ -13,35 +13,49 @@ void Framebuffer::resize(int w, int h) {
     pixels.assign(size_t(w) * size_t(h), glm::vec4(0.0f));
 }
 
-Light parse_light(const std::string& text) {
+Light make_light(Light::Type type, glm::vec3 vector, glm::vec3 colour) {
     Light l;
+    l.type = type;
+    l.vector = vector;
+    for (float x : {vector.x, vector.y, vector.z})
+        if (!std::isfinite(x)) throw Error("light", "position or direction must be finite");
+    if (type == Light::Type::Directional) {
+        float len = std::sqrt(glm::dot(l.vector, l.vector));
+        if (!(len > 0.0f)) throw Error("light", "direction must not be zero");
+        l.vector /= len;
+    }
+    for (float x : {colour.x, colour.y, colour.z})
+        if (!(x >= 0.0f) || !std::isfinite(x)) throw Error("light", "colour must be finite and not negative");
+    l.colour = colour;
+    return l;
+}
+
+Light parse_light(const std::string& text) {
     auto colon = text.find(':');
     if (colon == std::string::npos)
-        throw Error("--light", "expected dir:X,Y,Z[:R,G,B] or point:X,Y,Z[:R,G,B], got '" + text + "'");
+        throw Error("light", "expected dir:X,Y,Z[:R,G,B] or point:X,Y,Z[:R,G,B], got '" + text + "'");
     std::string kind = text.substr(0, colon), rest = text.substr(colon + 1);
+    Light::Type type;
     if (kind == "dir")
-        l.type = Light::Type::Directional;
+        type = Light::Type::Directional;
     else if (kind == "point")
-        l.type = Light::Type::Point;
+        type = Light::Type::Point;
     else
-        throw Error("--light", "unknown light type '" + kind + "' (valid: dir, point)");
+        throw Error("light", "unknown light type '" + kind + "' in '" + text + "' (valid: dir, point)");
     std::string vec = rest, col;
     auto c2 = rest.find(':');
     if (c2 != std::string::npos) vec = rest.substr(0, c2), col = rest.substr(c2 + 1);
-    auto v = parse_numbers(vec, 3, "--light " + text);
-    l.vector = glm::vec3(float(v[0]), float(v[1]), float(v[2]));
-    if (l.type == Light::Type::Directional) {
-        float len = std::sqrt(glm::dot(l.vector, l.vector));
-        if (!(len > 0.0f)) throw Error("--light " + text, "direction must not be zero");
-        l.vector /= len;
+    try {
+        auto v = parse_numbers(vec, 3, "light");
+        glm::vec3 colour(1.0f);
+        if (!col.empty()) {
+            auto c = parse_numbers(col, 3, "light");
+            colour = glm::vec3(float(c[0]), float(c[1]), float(c[2]));
+        }
+        return make_light(type, glm::vec3(float(v[0]), float(v[1]), float(v[2])), colour);
+    } catch (const Error& e) {
+        throw Error("light", e.problem() + " in '" + text + "'");
     }
-    if (!col.empty()) {
-        auto c = parse_numbers(col, 3, "--light " + text);
-        for (double x : c)
-            if (x < 0) throw Error("--light " + text, "colour must not be negative");
-        l.colour = glm::vec3(float(c[0]), float(c[1]), float(c[2]));
-    }
-    return l;
 }
 
 }  // namespace meso

@@ -193,7 +193,7 @@ void place_vertices(Shell& s, const std::vector<glm::vec3>& base, const std::vec
 
 void check_thickness(float h) {
     if (!(h > 0.0f) || !std::isfinite(h))
-        throw Error("--thickness", "must be a positive finite number, got " + std::to_string(h));
+        throw Error("thickness", "must be a positive finite number, got " + std::to_string(h));
 }
 
 // Per welded vertex: base position and thickness (first mesh vertex that welds to it wins).

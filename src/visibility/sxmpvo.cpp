@@ -20,7 +20,7 @@ SortMethod parse_sort_method(const std::string& text) {
     if (text == "sxmpvo") return SortMethod::Sxmpvo;
     if (text == "mpvonc") return SortMethod::Mpvonc;
     if (text == "centroid") return SortMethod::Centroid;
-    throw Error("--sort", "unknown method '" + text + "' (valid: sxmpvo, mpvonc, centroid)");
+    throw Error("sort", "unknown method '" + text + "' (valid: sxmpvo, mpvonc, centroid)");
 }
 
 const char* to_string(SortMethod m) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "meso/error.h"
 #include "render/cpu/tiled.h"
 
 namespace meso {
@@ -15,6 +16,7 @@ class ReferenceRenderer final : public cpu::TiledRenderer {
   public:
     explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {}
     const char* name() const override { return "reference"; }
+    bool needs_order(const RenderSettings&) const override { return false; }  // exact per pixel
 
   protected:
     const uint32_t* tet_sequence(const FrameInput&) override { return nullptr; }
@@ -37,6 +39,8 @@ class ReferenceRenderer final : public cpu::TiledRenderer {
 }  // namespace
 
 std::unique_ptr<Renderer> make_reference_renderer(float samples_per_voxel) {
+    if (!(samples_per_voxel > 0.0f && samples_per_voxel <= 64.0f))
+        throw Error("samples_per_voxel", "must be in (0, 64]");
     return std::make_unique<ReferenceRenderer>(samples_per_voxel);
 }
 

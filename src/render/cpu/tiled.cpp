@@ -1229,8 +1229,8 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const size_t T = shell.tet_count();
     if (in.volume.levels.empty()) throw Error("texture", "has no levels");
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
-        throw Error("unit length", "must be positive");
-    if (s.samples < 1 || s.samples > 4096) throw Error("--samples", "must be in [1, 4096]");
+        throw Error("unit_length", "must be positive");
+    if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
     out.resize(cam.width, cam.height);
 
     const VolumeLevel& l0 = in.volume.base();

@@ -6,9 +6,9 @@
 #include <sstream>
 
 #include "meso/error.h"
-#include "options.h"
+#include "meso/scene.h"
 
-namespace meso::app {
+namespace meso {
 
 namespace {
 
@@ -51,20 +51,32 @@ struct Reader {
         if (!j.is_string()) fail(where, "expected a string");
         return j.get<std::string>();
     }
-    // An array of n numbers, as the "X,Y,Z" text the command line takes.
-    std::string numbers(const json& j, size_t n, const std::string& where) const {
+    // An array of n numbers.
+    std::vector<float> numbers(const json& j, size_t n, const std::string& where) const {
         if (!j.is_array() || j.size() != n)
             fail(where, "expected an array of " + std::to_string(n) + " numbers");
-        std::ostringstream out;
-        out.precision(9);
-        for (size_t i = 0; i < n; ++i) out << (i ? "," : "") << number(j[i], where + "/" + std::to_string(i));
-        return out.str();
+        std::vector<float> out;
+        for (size_t i = 0; i < n; ++i) out.push_back(float(number(j[i], where + "/" + std::to_string(i))));
+        return out;
+    }
+    glm::vec3 vec3(const json& j, const std::string& where) const {
+        const auto v = numbers(j, 3, where);
+        return {v[0], v[1], v[2]};
+    }
+    // A library parser's error on a value of the file, named by the value's path.
+    template <typename F>
+    auto parsed(const std::string& where, F f) const {
+        try {
+            return f();
+        } catch (const Error& e) {
+            fail(where, e.problem());
+        }
     }
 };
 
 }  // namespace
 
-void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r, PaperRow& paper) {
+void read_scene_file(const std::string& path, SceneDescription& d) {
     std::ifstream in(path);
     if (!in) throw Error(path, std::filesystem::exists(path) ? "cannot open for reading" : "no such file");
     std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -90,32 +102,39 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
                     "background",  "base_color",
                     "draw_base",   "mip_level",
                     "paper",       "min_samples_per_voxel"});
-    if (j.contains("name")) paper.name = rd.string(j["name"], "/name");
+    RenderSettings& r = d.render;
+    if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
-        s.mesh = rd.string(j["mesh"], "/mesh");
+        d.mesh = rd.string(j["mesh"], "/mesh");
         // A relative file path is relative to the scene file's folder.
         namespace fs = std::filesystem;
-        fs::path candidate = fs::path(path).parent_path() / s.mesh;
+        fs::path candidate = fs::path(path).parent_path() / d.mesh;
         std::error_code ec;
-        if (!fs::path(s.mesh).is_absolute() && fs::exists(candidate, ec) &&
+        if (!fs::path(d.mesh).is_absolute() && fs::exists(candidate, ec) &&
             fs::is_regular_file(candidate, ec))
-            s.mesh = candidate.string();
+            d.mesh = candidate.string();
     }
-    if (j.contains("uv")) s.uv = rd.string(j["uv"], "/uv");
-    if (j.contains("texture")) s.texture = rd.string(j["texture"], "/texture");
-    if (j.contains("thickness")) s.thickness = float(rd.number(j["thickness"], "/thickness"));
-    if (j.contains("fit_thickness")) s.fit_thickness = rd.boolean(j["fit_thickness"], "/fit_thickness");
-    if (j.contains("unit_length")) s.unit_length = float(rd.number(j["unit_length"], "/unit_length"));
-    if (j.contains("tiling")) s.tiling = rd.numbers(j["tiling"], 2, "/tiling");
-    if (j.contains("width")) s.width = rd.integer(j["width"], "/width");
-    if (j.contains("height")) s.height = rd.integer(j["height"], "/height");
+    if (j.contains("uv")) {
+        const std::string uv = rd.string(j["uv"], "/uv");
+        d.uv = rd.parsed("/uv", [&] { return parse_uv_mode(uv); });
+    }
+    if (j.contains("texture")) d.texture = rd.string(j["texture"], "/texture");
+    if (j.contains("thickness")) d.thickness = float(rd.number(j["thickness"], "/thickness"));
+    if (j.contains("fit_thickness")) d.fit_thickness = rd.boolean(j["fit_thickness"], "/fit_thickness");
+    if (j.contains("unit_length")) d.unit_length = float(rd.number(j["unit_length"], "/unit_length"));
+    if (j.contains("tiling")) {
+        const auto t = rd.numbers(j["tiling"], 2, "/tiling");
+        d.tiling = glm::vec2(t[0], t[1]);
+    }
+    if (j.contains("width")) d.view.width = rd.integer(j["width"], "/width");
+    if (j.contains("height")) d.view.height = rd.integer(j["height"], "/height");
     if (j.contains("camera")) {
         const json& c = j["camera"];
         rd.keys(c, "/camera", {"eye", "target", "up", "fov"});
-        if (c.contains("eye")) s.eye = rd.numbers(c["eye"], 3, "/camera/eye");
-        if (c.contains("target")) s.target = rd.numbers(c["target"], 3, "/camera/target");
-        if (c.contains("up")) s.up = rd.numbers(c["up"], 3, "/camera/up");
-        if (c.contains("fov")) s.fov = float(rd.number(c["fov"], "/camera/fov"));
+        if (c.contains("eye")) d.view.eye = rd.vec3(c["eye"], "/camera/eye");
+        if (c.contains("target")) d.view.target = rd.vec3(c["target"], "/camera/target");
+        if (c.contains("up")) d.view.up = rd.vec3(c["up"], "/camera/up");
+        if (c.contains("fov")) d.view.fov_degrees = float(rd.number(c["fov"], "/camera/fov"));
     }
     if (j.contains("lights")) {
         const json& ls = j["lights"];
@@ -126,32 +145,41 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
             const json& l = ls[i];
             rd.keys(l, where, {"type", "direction", "position", "color"});
             const std::string type = l.contains("type") ? rd.string(l["type"], where + "/type") : "";
-            std::string text;
+            Light::Type kind = Light::Type::Directional;
+            glm::vec3 v;
             if (type == "dir") {
                 if (!l.contains("direction")) rd.fail(where, "a dir light needs a direction");
-                text = "dir:" + rd.numbers(l["direction"], 3, where + "/direction");
+                v = rd.vec3(l["direction"], where + "/direction");
             } else if (type == "point") {
                 if (!l.contains("position")) rd.fail(where, "a point light needs a position");
-                text = "point:" + rd.numbers(l["position"], 3, where + "/position");
+                kind = Light::Type::Point;
+                v = rd.vec3(l["position"], where + "/position");
             } else {
                 rd.fail(where + "/type", "expected \"dir\" or \"point\"");
             }
-            if (l.contains("color")) text += ":" + rd.numbers(l["color"], 3, where + "/color");
-            r.lights.push_back(text);
+            const glm::vec3 colour = l.contains("color") ? rd.vec3(l["color"], where + "/color") : glm::vec3(1.0f);
+            r.lights.push_back(rd.parsed(where, [&] { return make_light(kind, v, colour); }));
         }
     }
     if (j.contains("samples")) r.samples = rd.integer(j["samples"], "/samples");
     if (j.contains("min_samples_per_voxel"))
         r.min_samples_per_voxel = float(rd.number(j["min_samples_per_voxel"], "/min_samples_per_voxel"));
-    if (j.contains("sort")) r.sort = rd.string(j["sort"], "/sort");
+    if (j.contains("sort")) {
+        const std::string sort = rd.string(j["sort"], "/sort");
+        d.sort = rd.parsed("/sort", [&] { return parse_sort_method(sort); });
+    }
     if (j.contains("opaque")) r.opaque = rd.boolean(j["opaque"], "/opaque");
     if (j.contains("unlit")) r.unlit = rd.boolean(j["unlit"], "/unlit");
-    if (j.contains("background")) r.background = rd.numbers(j["background"], 4, "/background");
-    if (j.contains("base_color")) r.base_color = rd.numbers(j["base_color"], 3, "/base_color");
-    if (j.contains("draw_base")) r.no_base = !rd.boolean(j["draw_base"], "/draw_base");
-    if (j.contains("mip_level")) r.mip_level = rd.integer(j["mip_level"], "/mip_level");
+    if (j.contains("background")) {
+        const auto b = rd.numbers(j["background"], 4, "/background");
+        r.background = glm::vec4(b[0], b[1], b[2], b[3]);
+    }
+    if (j.contains("base_color")) r.base_colour = rd.vec3(j["base_color"], "/base_color");
+    if (j.contains("draw_base")) r.draw_base = rd.boolean(j["draw_base"], "/draw_base");
+    if (j.contains("mip_level")) r.mip_level = std::max(-1, rd.integer(j["mip_level"], "/mip_level"));
     if (j.contains("paper")) {
         const json& p = j["paper"];
+        PaperFigures& paper = d.paper;
         rd.keys(p, "/paper", {"triangles", "samples", "fps", "texture"});
         if (p.contains("triangles")) paper.triangles = rd.integer(p["triangles"], "/paper/triangles");
         if (p.contains("samples")) paper.samples = rd.integer(p["samples"], "/paper/samples");
@@ -160,4 +188,4 @@ void apply_scene_file(const std::string& path, SceneOptions& s, RenderOptions& r
     }
 }
 
-}  // namespace meso::app
+}  // namespace meso

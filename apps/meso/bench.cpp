@@ -1,0 +1,109 @@
+// meso bench: the paper's Table 1 on this machine: each scene rendered K times after a warm-up, median
+// stage times, fps against the paper's, PSNR against the exact reference, the oracle's order errors.
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "cli.h"
+#include "meso/atomic_file.h"
+#include "meso/image.h"
+
+namespace meso::app {
+
+namespace {
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+}  // namespace
+
+int run_bench(const BenchFlags& bo) {
+    if (bo.repeat < 1 || bo.repeat > 1000) throw Error("--repeat", "must be in [1, 1000]");
+    if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json")
+        throw Error(bo.json, "expected a .json file");
+    if (bo.min_samples_per_voxel > 64.0f) throw Error("--min-samples-per-voxel", "must be in [0, 64]");
+    const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
+    nlohmann::json rows = nlohmann::json::array();
+    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s\n", "scene", "triangles", "texture", "N",
+                "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB", "order errors");
+    for (size_t f = 0; f < files.size(); ++f) {
+        SceneDescription d;
+        read_scene_file(files[f], d);
+        d.view.width = bo.width, d.view.height = bo.height;
+        if (bo.min_samples_per_voxel >= 0.0f) d.render.min_samples_per_voxel = bo.min_samples_per_voxel;
+        const std::string name = d.name.empty() ? std::filesystem::path(files[f]).stem().string() : d.name;
+        const bool tty = ::isatty(::fileno(stderr));
+        if (tty) std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), name.c_str());
+        Scene sc = build_scene(d);
+        const RenderSettings& settings = sc.settings;
+        VisibilitySorter sorter;
+        auto renderer = make_cpu_renderer();
+        Framebuffer fb;
+        std::vector<double> shell_ms, sort_ms, render_ms;
+        uint64_t samples_taken = 0;
+        for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
+            const double ms_shell = update_scene_geometry(sc);  // nothing precomputed
+            const FrameResult frame = render_frame(sc, sorter, *renderer, fb);
+            if (k == 0) continue;
+            shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms), render_ms.push_back(frame.stats.ms);
+            samples_taken = frame.stats.samples;
+        }
+        double psnr = NAN;
+        if (bo.reference) {
+            Framebuffer ref;
+            make_reference_renderer()->render({sc.shell, sc.volume, sc.camera, {}, settings}, ref);
+            psnr = compare_images(fb, ref).psnr;
+        }
+        // The oracle on SXMPVO's order at this view (opaque scenes render without one, but the bar is the
+        // same): violating pixels, and pixels where tets overlap (a self-intersecting mesh).
+        const OrderCheck oc = check_order(sc.shell, sc.camera,
+                                          sorter.sort(sc.shell, sc.camera, SortMethod::Sxmpvo).back_to_front);
+        const double sh = median(shell_ms), so_ = median(sort_ms), re = median(render_ms);
+        const double fps = 1000.0 / (sh + so_ + re);
+        const VolumeLevel& l0 = sc.volume.base();
+        const std::string tex =
+            std::to_string(l0.nx) + "x" + std::to_string(l0.ny) + "x" + std::to_string(l0.nz);
+        const size_t triangles = 4 * sc.shell.tet_count();  // as the paper counts: tets x 4 faces
+        if (tty) std::fprintf(stderr, "\33[2K\r");
+        const std::string order_errors =
+            std::to_string(oc.violating_pixels) +
+            (oc.overlap_pixels ? " (+" + std::to_string(oc.overlap_pixels) + " ov)" : std::string());
+        // "15+": at least N per segment, more where a floor on the density asks for them.
+        const std::string n_text =
+            std::to_string(settings.samples) + (settings.min_samples_per_voxel > 0.0f ? "+" : "");
+        const PaperFigures& paper = d.paper;
+        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s\n", name.c_str(),
+                    triangles, tex.c_str(), n_text.c_str(), sh, so_, re, fps, paper.fps,
+                    paper.fps > 0 ? fps / paper.fps : NAN, psnr, order_errors.c_str());
+        std::fflush(stdout);
+        rows.push_back({{"scene", name},
+                        {"file", files[f]},
+                        {"triangles", triangles},
+                        {"paper_triangles", paper.triangles},
+                        {"texture", tex},
+                        {"samples", settings.samples},
+                        {"min_samples_per_voxel", settings.min_samples_per_voxel},
+                        {"samples_taken", samples_taken},
+                        {"shell_ms", sh},
+                        {"sort_ms", so_},
+                        {"render_ms", re},
+                        {"fps", fps},
+                        {"paper_fps", paper.fps},
+                        {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
+                        {"order_violating_pixels", oc.violating_pixels},
+                        {"order_overlap_pixels", oc.overlap_pixels},
+                        {"width", bo.width},
+                        {"height", bo.height},
+                        {"repeat", bo.repeat}});
+    }
+    if (!bo.json.empty()) write_text_atomically(bo.json, rows.dump(1) + "\n");
+    return 0;
+}
+
+}  // namespace meso::app

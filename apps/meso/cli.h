@@ -1,0 +1,97 @@
+// The `meso` command: its options, one run_* per subcommand (one file each), and what they share. The
+// options are declared in main.cpp (CLI11, slow to compile, stays in one file); scenes are built by
+// the library (meso/scene.h) from a description that scene_options.cpp makes of a scene file and the
+// options that override it.
+#pragma once
+#include <chrono>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "meso/error.h"
+#include "meso/scene.h"
+
+namespace meso::app {
+
+// The options that describe a scene (render, shell, sort). `given` holds the names of those given on
+// the command line: they override the scene file, whose values override the defaults.
+struct SceneFlags {
+    std::string scene_file;
+    std::string mesh, texture, uv, tiling, eye, target, up;
+    float thickness = 0.0f, unit_length = 0.0f, fov = 0.0f;
+    int width = 0, height = 0;
+    bool fit_thickness = false;
+    std::string sort;
+    int samples = 0;
+    float min_samples_per_voxel = 0.0f;
+    bool opaque = false, unlit = false, no_base = false, no_packets = false;
+    std::string background, base_color;
+    std::vector<std::string> lights;
+    int mip_level = -1;
+    std::set<std::string> given;
+    bool has(const std::string& flag) const { return given.count(flag) != 0; }
+};
+// The flags' starting values, which --help shows: the library's defaults.
+SceneFlags default_scene_flags();
+
+// Where each value of a scene came from, so that an error about it (named by its scene-file key, as
+// the library names it) names the option or the file's key that carried it.
+class Origins {
+  public:
+    void set(const std::string& key, const std::string& origin) { by_key_[key] = origin; }
+    // The error with its input renamed when it is a key we know the origin of.
+    Error rename(const Error& e) const;
+
+  private:
+    std::map<std::string, std::string> by_key_;
+};
+
+// The scene file (if any) with the given options applied over it. Errors in an option's value name
+// the option; `origins` learns which key came from where.
+SceneDescription describe_scene(const SceneFlags& flags, Origins& origins);
+
+// Prints what building the scene found (warnings always; the summary unless quiet; details when
+// verbose).
+void print_notes(const Scene& scene, bool quiet, bool verbose);
+void warn(const std::string& text);
+
+struct RenderFlags {
+    bool reference = false;
+    float samples_per_voxel = 8.0f;
+    std::string output = "meso.png";
+    bool verbose = false;
+};
+struct BenchFlags {
+    std::vector<std::string> scenes;
+    int width = 512, height = 512, repeat = 5;
+    std::string json;
+    bool reference = true;
+    float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
+};
+struct GalleryFlags {
+    std::string dir;
+    int width = 256, height = 256, columns = 4;
+};
+struct CompareFlags {
+    std::string a, b, diff;
+    float diff_scale = 10.0f;
+};
+
+int run_render(const SceneDescription& scene, const RenderFlags& flags);
+int run_shell(const SceneDescription& scene, const std::string& output, bool verbose);
+int run_sort(const SceneDescription& scene, bool check, const std::string& output, bool verbose);
+int run_compare(const CompareFlags& flags);
+int run_bench(const BenchFlags& flags);
+int run_gallery(const GalleryFlags& flags);
+
+// Shared helpers.
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t);
+std::string strf(const char* format, ...) __attribute__((format(printf, 1, 2)));
+std::string sort_summary(const SortStats& stats, SortMethod method);
+// The scene files of the project whose names start with `prefix`: ./scenes when run from the source
+// tree, else the folder the command was built from.
+std::vector<std::string> project_scenes(const std::string& prefix);
+
+}  // namespace meso::app

@@ -1,0 +1,185 @@
+// What the subcommands share: the scene a command line describes (a scene file, then the options that
+// override it), where each value came from, and the command's reports.
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <cstdarg>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "cli.h"
+#include "meso/params.h"
+
+namespace meso::app {
+
+namespace {
+
+std::string numbers_text(std::initializer_list<float> v) {
+    std::ostringstream out;
+    out.precision(9);
+    bool first = true;
+    for (float x : v) out << (first ? "" : ",") << x, first = false;
+    return out.str();
+}
+
+// A library parser's error on an option's value, named by the option.
+template <typename F>
+auto from_flag(const std::string& flag, F f) {
+    try {
+        return f();
+    } catch (const Error& e) {
+        throw Error(flag, e.problem());
+    }
+}
+
+glm::vec3 vec3_flag(const std::string& text, const std::string& flag) {
+    const auto v = parse_numbers(text, 3, flag);
+    return glm::vec3(float(v[0]), float(v[1]), float(v[2]));
+}
+
+// Scene-file keys (as the library names values in its errors) and the options that set them.
+const std::pair<const char*, const char*> kKeyFlags[] = {
+    {"mesh", "--mesh"},
+    {"texture", "--texture"},
+    {"uv", "--uv"},
+    {"thickness", "--thickness"},
+    {"unit_length", "--unit-length"},
+    {"tiling", "--tiling"},
+    {"width", "--width"},
+    {"height", "--height"},
+    {"camera/eye", "--eye"},
+    {"camera/target", "--target"},
+    {"camera/up", "--up"},
+    {"camera/fov", "--fov"},
+    {"sort", "--sort"},
+    {"samples", "--samples"},
+    {"min_samples_per_voxel", "--min-samples-per-voxel"},
+    {"background", "--background"},
+    {"base_color", "--base-color"},
+    {"mip_level", "--mip-level"},
+    {"lights", "--light"},
+};
+
+}  // namespace
+
+SceneFlags default_scene_flags() {
+    const SceneDescription d;
+    SceneFlags f;
+    f.mesh = d.mesh, f.texture = d.texture;
+    f.tiling = numbers_text({d.tiling.x, d.tiling.y});
+    f.up = numbers_text({d.view.up.x, d.view.up.y, d.view.up.z});
+    f.fov = d.view.fov_degrees, f.width = d.view.width, f.height = d.view.height;
+    f.sort = to_string(d.sort);
+    f.samples = d.render.samples, f.min_samples_per_voxel = d.render.min_samples_per_voxel;
+    const glm::vec4 bg = d.render.background;
+    f.background = numbers_text({bg.x, bg.y, bg.z, bg.w});
+    const glm::vec3 base = d.render.base_colour;
+    f.base_color = numbers_text({base.x, base.y, base.z});
+    return f;
+}
+
+Error Origins::rename(const Error& e) const {
+    auto it = by_key_.find(e.input());
+    if (it == by_key_.end()) return e;
+    return Error(it->second, e.problem());
+}
+
+SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
+    SceneDescription d;
+    for (const auto& [key, flag] : kKeyFlags)
+        if (f.has(flag))
+            origins.set(key, flag);
+        else if (!f.scene_file.empty())
+            origins.set(key, f.scene_file + ": /" + key);
+    const bool size_flag = f.has("--width") || f.has("--height");
+    if (size_flag || !f.scene_file.empty())
+        origins.set("width/height", size_flag ? "--width/--height" : f.scene_file + ": /width, /height");
+    if (!f.scene_file.empty()) read_scene_file(f.scene_file, d);
+
+    if (f.has("--mesh")) d.mesh = f.mesh;
+    if (f.has("--texture")) d.texture = f.texture;
+    if (f.has("--uv")) d.uv = from_flag("--uv", [&] { return parse_uv_mode(f.uv); });
+    if (f.has("--thickness")) d.thickness = f.thickness;
+    if (f.has("--unit-length")) d.unit_length = f.unit_length;
+    if (f.has("--tiling")) {
+        const auto t = parse_numbers(f.tiling, 2, "--tiling");
+        d.tiling = glm::vec2(float(t[0]), float(t[1]));
+    }
+    if (f.has("--fit-thickness")) d.fit_thickness = true;
+    if (f.has("--width")) d.view.width = f.width;
+    if (f.has("--height")) d.view.height = f.height;
+    if (f.has("--eye")) d.view.eye = vec3_flag(f.eye, "--eye");
+    if (f.has("--target")) d.view.target = vec3_flag(f.target, "--target");
+    if (f.has("--up")) d.view.up = vec3_flag(f.up, "--up");
+    if (f.has("--fov")) d.view.fov_degrees = f.fov;
+
+    RenderSettings& r = d.render;
+    if (f.has("--sort")) d.sort = from_flag("--sort", [&] { return parse_sort_method(f.sort); });
+    if (f.has("--samples")) r.samples = f.samples;
+    if (f.has("--min-samples-per-voxel")) r.min_samples_per_voxel = f.min_samples_per_voxel;
+    if (f.has("--opaque")) r.opaque = true;
+    if (f.has("--unlit")) r.unlit = true;
+    if (f.has("--no-base")) r.draw_base = false;
+    if (f.has("--no-packets")) r.packets = false;
+    if (f.has("--background")) {
+        const auto b = parse_numbers(f.background, 4, "--background");
+        r.background = glm::vec4(float(b[0]), float(b[1]), float(b[2]), float(b[3]));
+    }
+    if (f.has("--base-color")) r.base_colour = vec3_flag(f.base_color, "--base-color");
+    if (f.has("--light")) {
+        r.lights.clear();
+        for (const auto& l : f.lights) r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
+    }
+    if (f.has("--mip-level")) r.mip_level = std::max(-1, f.mip_level);
+    return d;
+}
+
+void warn(const std::string& text) {
+    std::fprintf(stderr, "meso: warning: %s\n", text.c_str());
+}
+
+void print_notes(const Scene& scene, bool quiet, bool verbose) {
+    for (const SceneNote& n : scene.notes) {
+        if (n.kind == SceneNote::Kind::Warning && !quiet)
+            warn(n.text);
+        else if ((n.kind == SceneNote::Kind::Summary && !quiet) || (n.kind == SceneNote::Kind::Detail && verbose))
+            std::printf("meso: %s\n", n.text.c_str());
+    }
+}
+
+double ms_since(Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+std::string strf(const char* format, ...) {
+    char buffer[1024];
+    va_list args;
+    va_start(args, format);
+    std::vsnprintf(buffer, sizeof buffer, format, args);
+    va_end(args);
+    return buffer;
+}
+
+std::string sort_summary(const SortStats& st, SortMethod m) {
+    return strf(
+        "sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
+        "from %zu fragments, %zu cycles",
+        to_string(m), st.ms_total, st.ms_mpvo, st.ms_abuffer, st.ms_traverse, st.mpvo_edges, st.abuffer_edges,
+        st.abuffer_fragments, st.cycles);
+}
+
+std::vector<std::string> project_scenes(const std::string& prefix) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    fs::path dir = fs::is_directory("scenes", ec) ? fs::path("scenes") : fs::path(MESO_SCENES_DIR);
+    std::vector<std::string> out;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+        if (e.path().extension() == ".json" && e.path().filename().string().rfind(prefix, 0) == 0)
+            out.push_back(e.path().string());
+    std::sort(out.begin(), out.end());
+    if (out.empty()) throw Error(dir.string(), "no scene files (" + prefix + "*.json)");
+    return out;
+}
+
+}  // namespace meso::app

@@ -1,0 +1,186 @@
+// Scenes and their policies (DESIGN section 15): what makes any mesh render something sensible with no
+// options, kept out of the command so that the viewer and library users get the same.
+#include "meso/scene.h"
+
+#include <glm/geometric.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "meso/error.h"
+
+namespace meso {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+template <typename... Args>
+std::string strf(const char* format, Args... args) {
+    char buffer[1024];
+    std::snprintf(buffer, sizeof buffer, format, args...);
+    return buffer;
+}
+
+// The shell with today's thickness policy; fills sc.shell, sc.shell_options and the summary's note on
+// how the thickness was chosen.
+std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, Scene& sc) {
+    const float fraction = d.default_mesh() ? 0.12f : 0.05f;
+    float h = d.thickness ? *d.thickness : fraction * bounds.radius;
+    sc.shell_options.thickness = h;
+    sc.shell_options.tiling = d.tiling;
+    sc.shell_options.fit_thickness = d.fit_thickness;
+    // A default thickness that folds the shell in a tight concavity is thinned there (fit_thickness),
+    // and halved only if even that fails; a thickness the user asked for is never changed without
+    // fit_thickness: that fold is an error.
+    std::string reduced;
+    for (int attempt = 0;; ++attempt) {
+        try {
+            sc.shell = build_shell(sc.mesh, sc.shell_options);
+            break;
+        } catch (const Error& e) {
+            const bool folded = e.input() == "shell" && e.problem().rfind("folded", 0) == 0;
+            if (!folded || d.thickness || attempt == 6) {
+                if (e.input() != "shell") throw;
+                throw Error(d.mesh + ": shell", e.problem());  // name the mesh the shell was built from
+            }
+            if (!sc.shell_options.fit_thickness) {
+                sc.shell_options.fit_thickness = true;
+                reduced = strf(" (%g%% of the bounding radius, fitted where the shell would fold)",
+                               double(fraction) * 100.0);
+                continue;
+            }
+            reduced = strf(" (reduced from %g, where even the fitted shell folded)",
+                           double(fraction * bounds.radius));  // only a default thickness gets here
+            h *= 0.5f;
+            sc.shell_options.thickness = h;
+        }
+    }
+    if (d.thickness) return "";
+    if (!reduced.empty()) return reduced;
+    return d.default_mesh() ? " (default scene: 12% of the radius)" : " (5% of the bounding radius)";
+}
+
+void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& sc) {
+    auto note = [&](SceneNote::Kind k, std::string text) { sc.notes.push_back({k, std::move(text)}); };
+    for (const auto& w : sc.shell.warnings) note(SceneNote::Kind::Warning, d.mesh + ": " + w);
+    if (sc.shell.stats.thinned_vertices)
+        note(SceneNote::Kind::Summary,
+             strf("shell thinned at %zu of %u vertices where it would fold or run into another sheet "
+                  "(down to %.0f%% of the thickness)",
+                  sc.shell.stats.thinned_vertices, sc.shell.base_vertex_count,
+                  100.0 * double(sc.shell.stats.min_thickness_scale)));
+    if (sc.shell.stats.intersecting_tet_pairs)
+        note(SceneNote::Kind::Warning,
+             d.mesh + ": " + std::to_string(sc.shell.stats.intersecting_tet_pairs) +
+                 " pairs of tets still intersect at the thinnest shell: the mesh intersects itself there, "
+                 "and no visibility order is exact where they overlap");
+    note(SceneNote::Kind::Summary,
+         strf("mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)",
+              d.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(),
+              double(sc.shell_options.thickness), how.c_str(), double(d.tiling.x), double(d.tiling.y),
+              sc.ms_shell));
+}
+
+Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
+    const Camera framed = frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width,
+                                       v.height);
+    if (!v.eye && !v.target) {
+        if (v.up == glm::vec3(0.0f, 1.0f, 0.0f)) return framed;
+        return Camera::look_at(framed.eye, framed.target, v.up, v.fov_degrees, v.width, v.height);
+    }
+    return Camera::look_at(v.eye ? *v.eye : framed.eye, v.target ? *v.target : shell_bounds.centre, v.up,
+                           v.fov_degrees, v.width, v.height);
+}
+
+void check_settings(const RenderSettings& s) {
+    if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
+    if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
+        throw Error("min_samples_per_voxel", "must be in [0, 64]");
+    if (!(s.background.w >= 0.0f && s.background.w <= 1.0f))
+        throw Error("background", "alpha must be in [0, 1]");
+}
+
+}  // namespace
+
+RenderSettings default_scene_settings() {
+    RenderSettings s;
+    s.background = glm::vec4(0.06f, 0.06f, 0.08f, 1.0f);
+    s.base_colour = glm::vec3(0.3f, 0.22f, 0.15f);
+    return s;
+}
+
+Light default_key_light(const Camera& camera) {
+    Light key;
+    key.vector = glm::normalize(0.55f * camera.r + 0.75f * camera.u - 0.45f * camera.f);
+    key.colour = glm::vec3(1.0f);
+    return key;
+}
+
+Scene build_scene(const SceneDescription& d) {
+    Scene sc;
+    sc.description = d;
+    for (float t : {d.tiling.x, d.tiling.y})
+        if (!(std::abs(t) <= 1e6f)) throw Error("tiling", "out of range");
+    if (d.unit_length && !(*d.unit_length > 0.0f && std::isfinite(*d.unit_length)))
+        throw Error("unit_length", "must be positive");
+    check_settings(d.render);
+
+    sc.mesh = make_mesh(d.mesh);
+    if (d.uv) {
+        generate_uv(sc.mesh, *d.uv);
+    } else if (!sc.mesh.has_uv()) {
+        generate_uv(sc.mesh, UvMode::Spherical);
+        sc.notes.push_back({SceneNote::Kind::Detail, d.mesh + " has no uv; generated spherical uv"});
+    }
+    const auto t0 = Clock::now();
+    const std::string how = build_shell_policy(d, compute_bounds(sc.mesh.positions), sc);
+    sc.ms_shell = ms_since(t0);
+    add_shell_notes(d, how, sc);
+
+    TextureContext tc;
+    tc.thickness = sc.shell_options.thickness;
+    tc.unit_length = d.unit_length ? *d.unit_length : 0.0f;
+    sc.volume = make_texture(d.texture, tc);
+    const VolumeLevel& l0 = sc.volume.base();
+    sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
+
+    sc.settings = d.render;
+    sc.settings.unit_length = d.unit_length ? *d.unit_length : sc.shell_options.thickness / float(l0.nz);
+    if (sc.settings.lights.empty()) sc.settings.lights.push_back(default_key_light(sc.camera));
+    sc.notes.push_back({SceneNote::Kind::Detail,
+                        strf("texture %s: %dx%dx%d, %d mip levels, L0 %g", d.texture.c_str(), l0.nx, l0.ny,
+                             l0.nz, sc.volume.level_count(), double(sc.settings.unit_length))});
+    return sc;
+}
+
+double update_scene_geometry(Scene& sc) {
+    const auto t0 = Clock::now();
+    update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);
+    return ms_since(t0);
+}
+
+FrameResult render_frame(const Scene& sc, VisibilitySorter& sorter, Renderer& renderer, Framebuffer& out) {
+    return render_frame(sc, sc.settings, sorter, renderer, out);
+}
+
+FrameResult render_frame(const Scene& sc, const RenderSettings& settings, VisibilitySorter& sorter,
+                         Renderer& renderer, Framebuffer& out) {
+    FrameResult f;
+    std::span<const uint32_t> order, exact;
+    if (renderer.needs_order(settings)) {
+        const auto t0 = Clock::now();
+        f.order = &sorter.sort(sc.shell, sc.camera, sc.description.sort);
+        f.sort_ms = ms_since(t0);
+        order = f.order->back_to_front, exact = f.order->stats.cycle_tets;
+    }
+    f.stats = renderer.render({sc.shell, sc.volume, sc.camera, order, settings, exact}, out);
+    return f;
+}
+
+}  // namespace meso
