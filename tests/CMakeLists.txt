@@ -4,6 +4,7 @@ add_executable(meso_tests
   mesh_test.cpp
   shell_test.cpp
   volume_test.cpp
+  cpu_texels_test.cpp
   visibility_test.cpp
   render_test.cpp
   image_test.cpp

@@ -31,6 +31,9 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
         "(%.0f M samples/s) -> %s\n",
         renderer->name(), rs.ms, fb.width, fb.height, sc.settings.samples, double(rs.segments) * 1e-6,
         double(rs.samples) * 1e-6, double(rs.samples) / (rs.ms * 1e3), flags.output.c_str());
+    if (rs.ms_first_use > 0.0 && flags.verbose)
+        std::printf("meso: render: %.1f ms more to build the texture's caches (once per texture)\n",
+                    rs.ms_first_use);
     return 0;
 }
 

@@ -64,6 +64,9 @@ struct RenderStats {
     uint64_t covered_pixels = 0;
     uint64_t pixel_tests = 0;  // (pixel, tet) pairs whose ray was intersected with the tet
     double ms = 0.0;
+    // One-time work for this frame's inputs, not counted in `ms`: the CPU renderer's caches of a
+    // texture it draws for the first time (texels.h).
+    double ms_first_use = 0.0;
 };
 
 struct FrameInput {

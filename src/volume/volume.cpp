@@ -2,39 +2,20 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <cstring>
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
+#include "core/texel_array.h"
 #include "meso/error.h"
 #include "meso/volume.h"
 
 namespace meso {
 
-namespace {
-
-// Fills v with n copies of value. A large texel array asks for 2 MB pages first (Linux, where
-// transparent huge pages are on "madvise"): a trilinear cell reads 4 rows far apart in a level of
-// hundreds of MB, and with 4 kB pages nearly every cell missed the TLB.
-template <typename T>
-void fill_texels(std::vector<T>& v, size_t n, const T& value) {
-    v.clear();
-#if defined(__linux__)
-    constexpr size_t kHuge = size_t(2) << 20;
-    if (n * sizeof(T) >= 2 * kHuge) {
-        v.shrink_to_fit();
-        v.reserve(n);  // allocated, not yet touched
-        const uintptr_t begin = (reinterpret_cast<uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
-        const uintptr_t end = (reinterpret_cast<uintptr_t>(v.data() + n)) & ~(kHuge - 1);
-        if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);  // a hint
-    }
-#endif
-    v.assign(n, value);
+uint64_t next_volume_revision() {
+    static std::atomic<uint64_t> last{0};
+    return ++last;
 }
-
-}  // namespace
 
 Volume make_volume(int nx, int ny, int nz, const std::string& what) {
     if (nx <= 0 || ny <= 0 || nz <= 0)
@@ -46,6 +27,7 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what) {
                               std::to_string(nz) + " voxels is too large (at most " +
                               std::to_string(kMaxVoxels) + " voxels)");
     Volume v;
+    v.revision = next_volume_revision();
     VolumeLevel l;
     l.nx = nx, l.ny = ny, l.nz = nz;
     fill_texels(l.rgba, l.voxel_count(), glm::vec4(0.0f));
@@ -82,84 +64,6 @@ void compute_alpha_normals(VolumeLevel& l) {
                 // Flat alpha (uniform media, empty space) has no surface orientation.
                 if (len > flat) l.normals[l.index(x, y, z)] = -g / len;
             }
-}
-
-namespace {
-// Summed counts of the bricks b (index as in VolumeLevel::occupied) with counted(b), as occupied_sum.
-template <typename Counted>
-void summed_bricks(const VolumeLevel& l, std::vector<uint32_t>& sum, Counted counted) {
-    const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
-    sum.assign(sz * (size_t(l.bz) + 1), 0);
-    for (size_t z = 1; z <= size_t(l.bz); ++z)
-        for (size_t y = 1; y <= size_t(l.by); ++y)
-            for (size_t x = 1; x <= size_t(l.bx); ++x) {
-                const uint32_t here = counted(((z - 1) * size_t(l.by) + (y - 1)) * size_t(l.bx) + (x - 1));
-                auto S = [&](size_t i, size_t j, size_t k) { return sum[i + j * sy + k * sz]; };
-                sum[x + y * sy + z * sz] = here + S(x - 1, y, z) + S(x, y - 1, z) + S(x, y, z - 1) -
-                                           S(x - 1, y - 1, z) - S(x - 1, y, z - 1) - S(x, y - 1, z - 1) +
-                                           S(x - 1, y - 1, z - 1);
-            }
-}
-}  // namespace
-
-void compute_occupancy(VolumeLevel& l) {
-    const int B = 1 << kBrickShift;
-    l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
-    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz) + kBrickPadding, kBrickEmpty);
-    const bool glow = !l.emission.empty();
-    // The layer table: the column with the least alpha, the level's background medium if it has one.
-    // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
-    // and no emission.
-    l.layer_rgba.clear(), l.layer_normals.clear();
-    l.layer_one_colour = l.layer_no_normals = false;
-#if defined(__SSE2__)
-    const bool layered = !glow && l.normals.size() >= l.voxel_count();
-#else
-    const bool layered = false;
-#endif
-    if (layered) {
-        size_t best = 0;
-        float least = INFINITY;
-        for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x) {
-                float sum = 0.0f;
-                for (int z = 0; z < l.nz; ++z) sum += l.rgba[l.index(x, y, z)].w;
-                if (sum < least) least = sum, best = l.index(x, y, 0);
-            }
-        const size_t layer = size_t(l.nx) * size_t(l.ny);
-        for (int z = 0; z < l.nz; ++z) {
-            l.layer_rgba.push_back(l.rgba[best + size_t(z) * layer]);
-            l.layer_normals.push_back(l.normals[best + size_t(z) * layer]);
-        }
-        l.layer_normals.push_back(glm::vec3(0.0f));  // the spare texel
-        l.layer_one_colour = l.layer_no_normals = true;
-        for (int z = 0; z < l.nz; ++z) {
-            const glm::vec3 c(l.layer_rgba[size_t(z)]), c0(l.layer_rgba[0]);
-            l.layer_one_colour = l.layer_one_colour && std::memcmp(&c, &c0, sizeof c) == 0;
-            l.layer_no_normals = l.layer_no_normals && l.layer_normals[size_t(z)] == glm::vec3(0.0f);
-        }
-    }
-    auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof a) == 0; };
-    for (int bz = 0; bz < l.bz; ++bz)
-        for (int by = 0; by < l.by; ++by)
-            for (int bx = 0; bx < l.bx; ++bx) {
-                bool any = false, table = layered;
-                // The brick grown by one voxel on every side (a cell reaches one voxel past its corner).
-                for (int z = std::max(0, bz * B - 1); z <= std::min(l.nz - 1, bz * B + B); ++z)
-                    for (int y = by * B - 1; y <= by * B + B; ++y)
-                        for (int x = bx * B - 1; x <= bx * B + B; ++x) {
-                            const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
-                            const size_t i = l.index(wx, wy, z);
-                            any = any || l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
-                            table = table && same(l.rgba[i], l.layer_rgba[size_t(z)]) &&
-                                    same(l.normals[i], l.layer_normals[size_t(z)]);
-                        }
-                l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
-                    !any    ? kBrickEmpty
-                    : table ? kBrickLayered
-                            : kBrickMixed;
-            }
-    summed_bricks(l, l.occupied_sum, [&](size_t b) { return l.occupied[b] != kBrickEmpty; });
 }
 
 namespace {
@@ -212,55 +116,17 @@ VolumeLevel reduce(const VolumeLevel& s) {
 
 }  // namespace
 
-void compute_dense_cells(VolumeLevel& l) {
-    // Dense voxels grown towards lower coordinates by one along each axis in turn (x and y wrap, z
-    // clamps: the cell's upper corners as trilinear_cell finds them), then packed to bits.
-    std::vector<uint8_t> d(l.voxel_count()), e(l.voxel_count());
-    for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
-    // to = from or from's upper neighbour along one axis (dx, dy, dz: one of them 1).
-    auto grow = [&](const std::vector<uint8_t>& from, std::vector<uint8_t>& to, int dx, int dy, int dz) {
-        for (int z = 0; z < l.nz; ++z)
-            for (int y = 0; y < l.ny; ++y)
-                for (int x = 0; x < l.nx; ++x)
-                    to[l.index(x, y, z)] =
-                        from[l.index(x, y, z)] |
-                        from[l.index((x + dx) % l.nx, (y + dy) % l.ny, std::min(z + dz, l.nz - 1))];
-    };
-    grow(d, e, 1, 0, 0), grow(e, d, 0, 1, 0), grow(d, e, 0, 0, 1);
-    fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
-    std::vector<uint8_t> dense_brick(l.occupied.size(), 0);  // the bricks holding a dense cell
-    for (int z = 0; z < l.nz; ++z)
-        for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x) {
-                const size_t i = l.index(x, y, z);
-                if (!e[i]) continue;
-                l.dense_cells[i >> 5] |= 1u << (i & 31);
-                dense_brick[brick_index(l, x, y, z)] = 1;
-            }
-    summed_bricks(l, l.dense_sum, [&](size_t b) { return dense_brick[b] != 0; });
-}
-
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
     if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
         throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
     compute_alpha_normals(v.levels[0]);
-    compute_occupancy(v.levels[0]);
     while (v.levels.back().nx > 1 || v.levels.back().ny > 1 || v.levels.back().nz > 1) {
         v.levels.push_back(reduce(v.levels.back()));
         compute_alpha_normals(v.levels.back());
-        compute_occupancy(v.levels.back());
     }
-    for (VolumeLevel& l : v.levels) {
-        fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
-        for (size_t i = 0; i < l.rgba.size(); ++i)
-            l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
-        compute_dense_cells(l);
-        fill_texels(l.surface8, l.voxel_count(), uint64_t(0));
-        for (size_t i = 0; i < l.surface8.size(); ++i)
-            l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
-    }
+    v.revision = next_volume_revision();
 }
 
 }  // namespace meso

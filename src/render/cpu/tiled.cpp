@@ -60,13 +60,13 @@ glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 pr
 
 // False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1
 // only where it blends): every sample in it is then exactly zero.
-bool levels_maybe_occupied(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, glm::vec3 lo,
+bool levels_maybe_occupied(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
                            glm::vec3 hi) {
     return box_maybe_occupied(L0, lo, hi) || (blend && box_maybe_occupied(L1, lo, hi));
 }
 // False when no cell of the box is dense on the levels a segment samples: opaque mode's search of
 // alpha8 finds no surface there.
-bool levels_maybe_dense(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, glm::vec3 lo,
+bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
                         glm::vec3 hi) {
     return box_maybe_dense(L0, lo, hi) || (blend && box_maybe_dense(L1, lo, hi));
 }
@@ -74,7 +74,7 @@ bool levels_maybe_dense(const VolumeLevel& L0, const VolumeLevel& L1, bool blend
 // Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
 // mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
 // shades its hit with.
-glm::vec3 surface_texel(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, float frac, glm::vec3 q,
+glm::vec3 surface_texel(const CpuLevel& L0, const CpuLevel& L1, bool blend, float frac, glm::vec3 q,
                         glm::vec3* normal) {
     if (normal) *normal = glm::vec3(0.0f);
     const TrilinearCell h0 = trilinear_cell(L0, q), h1 = blend ? trilinear_cell(L1, q) : h0;
@@ -95,16 +95,16 @@ struct LevelFetch {
     LayerCell lc{};
     TrilinearCell cell{};
     LevelFetch() = default;
-    LevelFetch(const VolumeLevel& l, uint8_t brick, glm::vec3 p) : layered(brick == kBrickLayered) {
+    LevelFetch(const CpuLevel& l, uint8_t brick, glm::vec3 p) : layered(brick == kBrickLayered) {
         if (layered)
             lc = layer_cell(l, p.z);
         else
             cell = trilinear_cell(l, p);
     }
-    glm::vec4 rgba(const VolumeLevel& l) const {
-        return layered ? layer_rgba(l, lc) : trilinear(l.rgba, cell);
+    glm::vec4 rgba(const CpuLevel& l) const {
+        return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell);
     }
-    glm::vec3 normal(const VolumeLevel& l) const {
+    glm::vec3 normal(const CpuLevel& l) const {
         return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
     }
 };
@@ -145,7 +145,7 @@ inline __m256 clamped_z8(const float* q, int nz) {
         _mm256_set1_ps(float(nz - 1)));
 }
 
-void bricks8(const VolumeLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
+void bricks8(const CpuLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
     const __m256i ix = wrapped_corner8(px, l.nx), iy = wrapped_corner8(py, l.ny);
     const __m256 z = clamped_z8(pz, l.nz);
     const __m256 fz = _mm256_floor_ps(z);
@@ -190,7 +190,7 @@ struct Lanes3 {
 
 // One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
 // between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
-inline bool read_sample(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, const LevelFetch& f0,
+inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, const LevelFetch& f0,
                         const LevelFetch& f1, float frac, bool lit, int j, float* at0, float* at1,
                         Lanes3& col0, Lanes3& col1, Lanes3& nrm) {
     const glm::vec4 c = f0.rgba(L0);
@@ -301,8 +301,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const int k0 = int(lod), last = in.volume.level_count() - 1;
     const float frac = lod - float(k0);
     const bool blend = frac > 1.0f / 256.0f && k0 < last;
-    const VolumeLevel& L0 = in.volume.levels[size_t(k0)];
-    const VolumeLevel& L1 = in.volume.levels[size_t(blend ? k0 + 1 : k0)];
+    const CpuLevel& L0 = cache_->levels[size_t(k0)];
+    const CpuLevel& L1 = cache_->levels[size_t(blend ? k0 + 1 : k0)];
     // Both levels' bricks are empty at q: the sample there is exactly zero (no cell needed).
     auto empty_at = [&](glm::vec3 q) {
         return !maybe_occupied_at(L0, q) && !(blend && maybe_occupied_at(L1, q));
@@ -358,8 +358,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const bool alpha8 = !L0.alpha8.empty() && !L1.alpha8.empty();
     auto alpha_at = [&](const TrilinearCell& h0, const TrilinearCell& h1) {
         if (!alpha8) {
-            float a = trilinear(L0.rgba, h0).w;
-            return blend ? glm::mix(a, trilinear(L1.rgba, h1).w, frac) : a;
+            float a = fetch_rgba(L0, h0).w;
+            return blend ? glm::mix(a, fetch_rgba(L1, h1).w, frac) : a;
         }
         float a = trilinear_alpha8(L0, h0);
         return blend ? glm::mix(a, trilinear_alpha8(L1, h1), frac) : a;
@@ -492,8 +492,8 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
             continue;
         }
         // Transparent with glow (the batched loop above has the rest).
-        glm::vec4 c = trilinear(L0.rgba, cell0), c1(0.0f);
-        if (blend) c1 = trilinear(L1.rgba, cell1);
+        glm::vec4 c = fetch_rgba(L0, cell0), c1(0.0f);
+        if (blend) c1 = fetch_rgba(L1, cell1);
         if (glow) {
             // Glow: (1 - A) e ds / L_k, opacity unchanged.
             glm::vec3 e = trilinear(L0.emission, cell0) * e0;
@@ -534,7 +534,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
 namespace {
 // Lane k's read of level l for a packet: its layer cell from the 8-lane brick look-up where layered,
 // else its trilinear cell at p.
-LevelFetch lane_fetch(const VolumeLevel& l, const Bricks8& b, int k, glm::vec3 p) {
+LevelFetch lane_fetch(const CpuLevel& l, const Bricks8& b, int k, glm::vec3 p) {
     LevelFetch f;
     f.layered = (b.layered >> k) & 1u;
     if (f.layered)
@@ -546,7 +546,7 @@ LevelFetch lane_fetch(const VolumeLevel& l, const Bricks8& b, int k, glm::vec3 p
 
 // The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
 // counts as empty there); returns the lanes not empty on both.
-unsigned level_bricks8(const VolumeLevel& L0, const VolumeLevel& L1, bool blend, const float (*ps)[8],
+unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
                        Bricks8& b0, Bricks8& b1) {
     bricks8(L0, ps[0], ps[1], ps[2], b0);
     if (blend)
@@ -659,20 +659,20 @@ struct Packet {
     PacketRays rays;
     PacketLevels pl;
     V8 t_mid;
-    const VolumeLevel* L0 = nullptr;
-    const VolumeLevel* L1 = nullptr;
+    const CpuLevel* L0 = nullptr;
+    const CpuLevel* L1 = nullptr;
     unsigned active = 0, rejected = 0;  // lanes the packet marches; lanes it leaves to march_segment
 };
-Packet start_packet(const FrameInput& in, const TetSetup& ts, const TileScratch& sc, size_t i0,
-                    unsigned lanes) {
+Packet start_packet(const FrameInput& in, const VolumeCache& cache, const TetSetup& ts, const TileScratch& sc,
+                    size_t i0, unsigned lanes) {
     Packet pk;
     pk.rays = packet_rays(ts, sc, i0, lanes);
     pk.active = pk.rays.hit, pk.rejected = pk.rays.near_miss;
     if (!pk.active) return pk;
     pk.t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(pk.rays.t_in, pk.rays.t_out));
     pk.pl = packet_levels(in, ts, pk.t_mid, pk.active, pk.rejected);
-    pk.L0 = &in.volume.levels[size_t(pk.pl.k0)];
-    pk.L1 = &in.volume.levels[size_t(pk.pl.blend ? pk.pl.k0 + 1 : pk.pl.k0)];
+    pk.L0 = &cache.levels[size_t(pk.pl.k0)];
+    pk.L1 = &cache.levels[size_t(pk.pl.blend ? pk.pl.k0 + 1 : pk.pl.k0)];
     return pk;
 }
 
@@ -713,7 +713,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     const TetSetup& ts = tets_[t];
     const glm::vec3 eye = in.camera.eye;
     using V = __m256;
-    const Packet pk = start_packet(in, ts, sc, i0, lanes);
+    const Packet pk = start_packet(in, *cache_, ts, sc, i0, lanes);
     const unsigned active = pk.active, rejected = pk.rejected;
     if (!active) return rejected;
     const Lanes3& dir = pk.rays.dir;
@@ -721,7 +721,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     const V t_mid = pk.t_mid;
     const bool blend = pk.pl.blend;
     const float* fracs = pk.pl.frac;
-    const VolumeLevel &L0 = *pk.L0, &L1 = *pk.L1;
+    const CpuLevel &L0 = *pk.L0, &L1 = *pk.L1;
     counters.segments += uint64_t(__builtin_popcount(active));
     // Sample count, step and first sample per lane.
     const V len = _mm256_sub_ps(t_out, t_in);
@@ -783,7 +783,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if (fetch && (fetch & ~all_layered) == 0) {
             // Every lane that reads is in layered bricks (fog): gathers from the small layer tables.
             const V keep = mask_of(fetch);
-            auto layer8 = [&](const VolumeLevel& l, const Bricks8& b, float* a_out, Lanes3& c_out, V* n_out) {
+            auto layer8 = [&](const CpuLevel& l, const Bricks8& b, float* a_out, Lanes3& c_out, V* n_out) {
                 const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
                               iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
                 const V tz = _mm256_load_ps(b.tz);
@@ -908,7 +908,7 @@ namespace {
 // trilinear_alpha8 at 8 points (lanes outside `on_bits` give 0): the cell of each lane in 8 lanes, its
 // 8 corners by 32-bit gathers of the padded alpha8 bytes (or byte loads, for a few lanes).
 constexpr int kFewGatherLanes = 4;
-[[gnu::always_inline]] inline __m256 alpha8_8(const VolumeLevel& l, const float* px, const float* py,
+[[gnu::always_inline]] inline __m256 alpha8_8(const CpuLevel& l, const float* px, const float* py,
                                               const float* pz, unsigned on_bits) {
     const __m256 on = mask_of(on_bits);
     using V = __m256;
@@ -993,7 +993,7 @@ constexpr int kFewGatherLanes = 4;
 }
 
 // dense_cell at 8 points: bit k set where lane k (of `on`) lies in a cell that can sample 0.5 or more.
-[[gnu::always_inline]] inline unsigned dense8(const VolumeLevel& l, const float* px, const float* py,
+[[gnu::always_inline]] inline unsigned dense8(const CpuLevel& l, const float* px, const float* py,
                                               const float* pz, unsigned on) {
     using I = __m256i;
     const I x0 = wrapped_corner8(px, l.nx), y0 = wrapped_corner8(py, l.ny);
@@ -1022,7 +1022,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const RenderSettings& s = in.settings;
     const TetSetup& ts = tets_[t];
     using V = __m256;
-    const Packet pk = start_packet(in, ts, sc, i0, lanes);
+    const Packet pk = start_packet(in, *cache_, ts, sc, i0, lanes);
     const PacketRays& rays = pk.rays;
     // (vanishing, in 8 lanes: those lanes find nothing)
     const unsigned active =
@@ -1034,7 +1034,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const V t_mid = pk.t_mid;
     const bool blend = pk.pl.blend;
     const float* fracs = pk.pl.frac;
-    const VolumeLevel &L0 = *pk.L0, &L1 = *pk.L1;
+    const CpuLevel &L0 = *pk.L0, &L1 = *pk.L1;
     if (L0.alpha8.empty() || L1.alpha8.empty() || s.min_samples_per_voxel > 0.0f) return scalar | active;
     const int N = s.samples;
     const V ds = _mm256_div_ps(_mm256_sub_ps(t_out, t_in), set8(float(N)));
@@ -1222,7 +1222,6 @@ ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin
 }
 
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
-    auto start = std::chrono::steady_clock::now();
     const Shell& shell = in.shell;
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
@@ -1231,6 +1230,15 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
         throw Error("unit_length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
+    double first_use_ms = 0.0;
+    // The caches of this volume's texels, built when a renderer first draws it (texels.h).
+    if (!cache_ || cache_->revision != in.volume.revision || in.volume.revision == 0 ||
+        &cache_->levels.front().texels != &in.volume.levels.front()) {
+        const auto t0 = std::chrono::steady_clock::now();
+        cache_ = volume_cache(in.volume);
+        first_use_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    }
+    const auto start = std::chrono::steady_clock::now();
     out.resize(cam.width, cam.height);
 
     const VolumeLevel& l0 = in.volume.base();
@@ -1351,6 +1359,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     st.covered_pixels = covered;
     st.pixel_tests = tests;
     st.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    st.ms_first_use = first_use_ms;
     return st;
 }
 

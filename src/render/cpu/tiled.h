@@ -16,6 +16,7 @@
 
 #include "meso/render.h"
 #include "render/binning.h"
+#include "render/cpu/texels.h"
 #include "render/shading.h"
 
 namespace meso::cpu {
@@ -217,6 +218,7 @@ class TiledRenderer : public Renderer {
     }
 
     std::vector<TetSetup> tets_;
+    std::shared_ptr<const VolumeCache> cache_;  // the frame's volume, as the marches read it
     // shade8's light for samples without orientation, the same for all when every light is
     // directional (`unoriented_light`): the ambient plus each light whole, summed in shade8's order.
     // Set per frame.

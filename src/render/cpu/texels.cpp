@@ -1,0 +1,165 @@
+// The CPU renderer's caches of a texture (texels.h): built from the public texels once per volume
+// revision and shared by the renderers that draw it.
+#include "render/cpu/texels.h"
+
+#include <algorithm>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <utility>
+
+#include "core/parallel.h"
+#include "core/texel_array.h"
+
+namespace meso::cpu {
+
+namespace {
+// Summed counts of the bricks b (index as in CpuLevel::occupied) with counted(b), as occupied_sum.
+template <typename Counted>
+void summed_bricks(const CpuLevel& l, std::vector<uint32_t>& sum, Counted counted) {
+    const size_t sy = size_t(l.bx) + 1, sz = sy * (size_t(l.by) + 1);
+    sum.assign(sz * (size_t(l.bz) + 1), 0);
+    for (size_t z = 1; z <= size_t(l.bz); ++z)
+        for (size_t y = 1; y <= size_t(l.by); ++y)
+            for (size_t x = 1; x <= size_t(l.bx); ++x) {
+                const uint32_t here = counted(((z - 1) * size_t(l.by) + (y - 1)) * size_t(l.bx) + (x - 1));
+                auto S = [&](size_t i, size_t j, size_t k) { return sum[i + j * sy + k * sz]; };
+                sum[x + y * sy + z * sz] = here + S(x - 1, y, z) + S(x, y - 1, z) + S(x, y, z - 1) -
+                                           S(x - 1, y - 1, z) - S(x - 1, y, z - 1) - S(x, y - 1, z - 1) +
+                                           S(x - 1, y - 1, z - 1);
+            }
+}
+}  // namespace
+
+void compute_occupancy(CpuLevel& l) {
+    const int B = 1 << kBrickShift;
+    l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
+    l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz) + kBrickPadding, kBrickEmpty);
+    const bool glow = !l.emission.empty();
+    // The layer table: the column with the least alpha, the level's background medium if it has one.
+    // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
+    // and no emission.
+    l.layer_rgba.clear(), l.layer_normals.clear();
+    l.layer_one_colour = l.layer_no_normals = false;
+#if defined(__SSE2__)
+    const bool layered = !glow && l.normals.size() >= l.voxel_count();
+#else
+    const bool layered = false;
+#endif
+    if (layered) {
+        size_t best = 0;
+        float least = INFINITY;
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                float sum = 0.0f;
+                for (int z = 0; z < l.nz; ++z) sum += l.rgba[l.index(x, y, z)].w;
+                if (sum < least) least = sum, best = l.index(x, y, 0);
+            }
+        const size_t layer = size_t(l.nx) * size_t(l.ny);
+        for (int z = 0; z < l.nz; ++z) {
+            l.layer_rgba.push_back(l.rgba[best + size_t(z) * layer]);
+            l.layer_normals.push_back(l.normals[best + size_t(z) * layer]);
+        }
+        l.layer_normals.push_back(glm::vec3(0.0f));  // the spare texel
+        l.layer_one_colour = l.layer_no_normals = true;
+        for (int z = 0; z < l.nz; ++z) {
+            const glm::vec3 c(l.layer_rgba[size_t(z)]), c0(l.layer_rgba[0]);
+            l.layer_one_colour = l.layer_one_colour && std::memcmp(&c, &c0, sizeof c) == 0;
+            l.layer_no_normals = l.layer_no_normals && l.layer_normals[size_t(z)] == glm::vec3(0.0f);
+        }
+    }
+    auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+    for (int bz = 0; bz < l.bz; ++bz)
+        for (int by = 0; by < l.by; ++by)
+            for (int bx = 0; bx < l.bx; ++bx) {
+                bool any = false, table = layered;
+                // The brick grown by one voxel on every side (a cell reaches one voxel past its corner).
+                for (int z = std::max(0, bz * B - 1); z <= std::min(l.nz - 1, bz * B + B); ++z)
+                    for (int y = by * B - 1; y <= by * B + B; ++y)
+                        for (int x = bx * B - 1; x <= bx * B + B; ++x) {
+                            const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
+                            const size_t i = l.index(wx, wy, z);
+                            any = any || l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
+                            table = table && same(l.rgba[i], l.layer_rgba[size_t(z)]) &&
+                                    same(l.normals[i], l.layer_normals[size_t(z)]);
+                        }
+                l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
+                    !any    ? kBrickEmpty
+                    : table ? kBrickLayered
+                            : kBrickMixed;
+            }
+    summed_bricks(l, l.occupied_sum, [&](size_t b) { return l.occupied[b] != kBrickEmpty; });
+}
+
+void compute_dense_cells(CpuLevel& l) {
+    // Dense voxels grown towards lower coordinates by one along each axis in turn (x and y wrap, z
+    // clamps: the cell's upper corners as trilinear_cell finds them), then packed to bits.
+    std::vector<uint8_t> d(l.voxel_count()), e(l.voxel_count());
+    for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
+    // to = from or from's upper neighbour along one axis (dx, dy, dz: one of them 1).
+    auto grow = [&](const std::vector<uint8_t>& from, std::vector<uint8_t>& to, int dx, int dy, int dz) {
+        for (int z = 0; z < l.nz; ++z)
+            for (int y = 0; y < l.ny; ++y)
+                for (int x = 0; x < l.nx; ++x)
+                    to[l.index(x, y, z)] =
+                        from[l.index(x, y, z)] |
+                        from[l.index((x + dx) % l.nx, (y + dy) % l.ny, std::min(z + dz, l.nz - 1))];
+    };
+    grow(d, e, 1, 0, 0), grow(e, d, 0, 1, 0), grow(d, e, 0, 0, 1);
+    fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
+    std::vector<uint8_t> dense_brick(l.occupied.size(), 0);  // the bricks holding a dense cell
+    for (int z = 0; z < l.nz; ++z)
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                const size_t i = l.index(x, y, z);
+                if (!e[i]) continue;
+                l.dense_cells[i >> 5] |= 1u << (i & 31);
+                dense_brick[brick_index(l, x, y, z)] = 1;
+            }
+    summed_bricks(l, l.dense_sum, [&](size_t b) { return dense_brick[b] != 0; });
+}
+
+namespace {
+
+// alpha8, the dense cells and surface8 of one level (after its occupancy).
+void compute_8bit_copies(CpuLevel& l) {
+    fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
+    for (size_t i = 0; i < l.rgba.size(); ++i)
+        l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
+    compute_dense_cells(l);
+    fill_texels(l.surface8, l.voxel_count(), uint64_t(0));
+    for (size_t i = 0; i < l.surface8.size(); ++i) l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
+}
+
+}  // namespace
+
+std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
+    auto cache = std::make_shared<VolumeCache>();
+    cache->revision = volume.revision;
+    cache->levels.reserve(volume.levels.size());
+    for (const VolumeLevel& l : volume.levels) cache->levels.emplace_back(l);
+    // Levels are independent: one task each (the first, the largest, bounds the time).
+    parallel_for(cache->levels.size(), [&](size_t k) {
+        compute_occupancy(cache->levels[k]);
+        compute_8bit_copies(cache->levels[k]);
+    }, 1);
+    return cache;
+}
+
+std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume) {
+    if (volume.revision == 0 || volume.levels.empty()) return build_volume_cache(volume);
+    // Keyed by the revision and where the levels live: a copy of a volume (same revision, its own
+    // texels) gets caches of its own; a moved volume keeps its texels and its caches.
+    using Key = std::pair<uint64_t, const void*>;
+    static std::mutex mutex;
+    static std::map<Key, std::weak_ptr<const VolumeCache>> shared;
+    const Key key{volume.revision, volume.levels.data()};
+    std::lock_guard<std::mutex> lock(mutex);
+    for (auto it = shared.begin(); it != shared.end();) it = it->second.expired() ? shared.erase(it) : std::next(it);
+    if (auto found = shared[key].lock()) return found;
+    std::shared_ptr<const VolumeCache> built = build_volume_cache(volume);
+    shared[key] = built;
+    return built;
+}
+
+}  // namespace meso::cpu
