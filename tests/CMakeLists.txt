@@ -20,3 +20,15 @@ target_compile_definitions(meso_tests PRIVATE
 add_dependencies(meso_tests meso_cli)
 include(GoogleTest)
 gtest_discover_tests(meso_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The installed package: a program built against it with find_package(meso) and no -march flags
+# renders the same image as the command.
+set(consumer_link_flags "")
+if(MESO_SANITIZE)
+  set(consumer_link_flags "-fsanitize=address,undefined")
+endif()
+add_test(NAME Install.AProgramBuiltAgainstThePackageRendersAsTheCommand
+         COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/install
+                 -DMESO=$<TARGET_FILE:meso_cli> -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test
+                 -DLINK_FLAGS=${consumer_link_flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
+set_tests_properties(Install.AProgramBuiltAgainstThePackageRendersAsTheCommand PROPERTIES TIMEOUT 300)
