@@ -62,6 +62,9 @@ add_library(meso
   src/render/framebuffer.cpp
   src/render/cpu/texels.cpp
   src/render/cpu/tiled.cpp
+  src/render/cpu/march_segment.cpp
+  src/render/cpu/march_packet.cpp
+  src/render/cpu/opaque_packet.cpp
   src/render/cpu/cpu_renderer.cpp
   src/render/cpu/reference_renderer.cpp
   src/scene/scene.cpp

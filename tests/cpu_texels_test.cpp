@@ -8,6 +8,7 @@
 #include <cstring>
 #include <random>
 
+#include "meso/error.h"
 #include "meso/volume.h"
 #include "render/cpu/texels.h"
 
@@ -256,4 +257,18 @@ TEST(CpuTexels, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
             }
         }
     }
+}
+
+TEST(CpuTexels, AVolumeWithoutItsPyramidIsRefusedNotRead) {
+    Volume v = make_volume(4, 4, 4, "bare");  // texels, but no normals: build_mip_pyramid was not called
+    try {
+        build_volume_cache(v);
+        FAIL() << "no error";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("no normals"), std::string::npos) << e.what();
+    }
+    v.levels[0].rgba.pop_back();  // fewer texels than the size says
+    EXPECT_THROW(build_volume_cache(v), Error);
+    build_mip_pyramid(v = make_volume(4, 4, 4, "built"));
+    EXPECT_NO_THROW(build_volume_cache(v));
 }

@@ -6,10 +6,12 @@
 #include <cstring>
 #include <map>
 #include <mutex>
+#include <string>
 #include <utility>
 
 #include "core/parallel.h"
 #include "core/texel_array.h"
+#include "meso/error.h"
 
 namespace meso::cpu {
 
@@ -134,6 +136,17 @@ void compute_8bit_copies(CpuLevel& l) {
 }  // namespace
 
 std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
+    for (size_t k = 0; k < volume.levels.size(); ++k) {
+        const VolumeLevel& l = volume.levels[k];
+        const std::string level = "texture level " + std::to_string(k);
+        if (l.nx <= 0 || l.ny <= 0 || l.nz <= 0 || l.rgba.size() != l.voxel_count())
+            throw Error(level, "holds " + std::to_string(l.rgba.size()) + " texels for " + std::to_string(l.nx) + "x" +
+                                   std::to_string(l.ny) + "x" + std::to_string(l.nz));
+        if (l.normals.size() <= l.voxel_count())
+            throw Error(level, "has no normals (build_mip_pyramid makes them, and the mip levels)");
+        if (!l.emission.empty() && l.emission.size() != l.voxel_count())
+            throw Error(level, "emission does not match the texels");
+    }
     auto cache = std::make_shared<VolumeCache>();
     cache->revision = volume.revision;
     cache->levels.reserve(volume.levels.size());

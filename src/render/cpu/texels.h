@@ -89,7 +89,8 @@ struct VolumeCache {
 // build per revision is shared by every CPU renderer alive that draws it; a volume of revision 0 (not
 // made by make_volume or build_mip_pyramid) gets a build of its own each time.
 std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume);
-// A fresh build of the caches (what volume_cache shares).
+// A fresh build of the caches (what volume_cache shares). Throws Error on a level whose texels do not
+// match its size, or that has no normals (a volume whose pyramid was never built).
 std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume);
 
 // The parts of a build, for tests: the level's brick occupancy and layer table, then (from alpha8)

@@ -227,6 +227,16 @@ class TiledRenderer : public Renderer {
     TileBins tet_bins_;
 
   private:
+    // The frame's set-up: each tet's and base triangle's per-frame data, binned to tiles.
+    void prepare_frame(const FrameInput& in);
+    // A tile's rays, cleared accumulators and limits.
+    void start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const;
+    // The base surface's depth and normal per pixel (the limit that clips the shell), and far_depth.
+    void raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const;
+    // The tile's pixels: the shell's colour over the lit base, over the background.
+    void finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc, TileCounters& counters,
+                     Framebuffer& out) const;
+
     struct Hit {
         float t_in, t_out;
         uint32_t tet;

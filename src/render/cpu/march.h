@@ -1,0 +1,150 @@
+// What the CPU renderer's marches share (one pixel at a time and in packets of 8): the level of
+// detail and two-level mip blend of a segment, the shading frame, shading, the box tests that skip
+// empty space, the per-level fetch, and the batch of 8 samples.
+#pragma once
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+#include "render/cpu/tiled.h"
+
+namespace meso::cpu {
+// (Internal linkage, as when these lived in one file: each marching file inlines what it calls, as the
+// compiler chose when all of it was one translation unit.)
+namespace {
+
+// A segment of opaque mode this short (relative to its depth) is the rounding of a ray that ends at the
+// base surface on a tet's face (seen from the side the shell is not on, through a tube's open end, say):
+// it finds no surface, or matter at w = 0 would be hit at its entry and speckle the base it lies on.
+constexpr float kVanishing = 1e-5f;
+inline bool vanishing(float t_in, float t_out) {
+    return t_out - t_in <= kVanishing * t_out;
+}
+
+// Level of detail of a tet segment: log2 of the level-0 voxels one pixel spans at depth t.
+inline float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
+    const int last = in.volume.level_count() - 1;
+    if (in.settings.mip_level >= 0) return float(std::min(in.settings.mip_level, last));
+    float footprint = t * in.camera.pixel_angle() * ts.lod_scale;
+    float l = footprint > 0.0f ? shading::fast_log2(footprint) + in.settings.lod_bias : 0.0f;
+    return std::clamp(l, 0.0f, float(last));
+}
+
+// The object-space gradients of u, v and (smoothed) w at a point of the tet: a texture-space normal
+// n_t goes to object space as normalize(n_t.x grad_u + n_t.y grad_v + n_t.z grad_w) (DESIGN section 8).
+struct ShadingFrame {
+    glm::vec3 gu, gv, gw;
+    glm::vec3 normal(glm::vec3 nt) const {
+        glm::vec3 n = nt.x * gu + nt.y * gv + nt.z * gw;
+        float l2 = glm::dot(n, n);
+        return l2 > 1e-20f ? n / std::sqrt(l2) : glm::vec3(0.0f);
+    }
+};
+
+inline ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
+    const glm::vec3 l = ts.B * (pos - ts.x0);
+    glm::vec3 n = (1.0f - l.x - l.y - l.z) * ts.vn[0] + l.x * ts.vn[1] + l.y * ts.vn[2] + l.z * ts.vn[3];
+    const float len = glm::length(n);
+    const glm::vec3 gu(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv(ts.A[0].y, ts.A[1].y, ts.A[2].y);
+    const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
+    return {gu, gv, len > 0.0f ? ts.grad_w / len * n : gw_tet};
+}
+
+// Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
+inline glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 premul, float a, glm::vec3 nt,
+                glm::vec3 pos, glm::vec3 dir) {
+    if (s.unlit) return premul;
+    glm::vec3 spec(0.0f);
+    glm::vec3 light = shading::lighting(s, pos, frame.normal(nt), -dir, spec);
+    return premul * light + a * spec;
+}
+
+// False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1
+// only where it blends): every sample in it is then exactly zero.
+inline bool levels_maybe_occupied(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
+                           glm::vec3 hi) {
+    return box_maybe_occupied(L0, lo, hi) || (blend && box_maybe_occupied(L1, lo, hi));
+}
+// False when no cell of the box is dense on the levels a segment samples: opaque mode's search of
+// alpha8 finds no surface there.
+inline bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
+                        glm::vec3 hi) {
+    return box_maybe_dense(L0, lo, hi) || (blend && box_maybe_dense(L1, lo, hi));
+}
+
+// Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
+// mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
+// shades its hit with.
+inline glm::vec3 surface_texel(const CpuLevel& L0, const CpuLevel& L1, bool blend, float frac, glm::vec3 q,
+                        glm::vec3* normal) {
+    if (normal) *normal = glm::vec3(0.0f);
+    const TrilinearCell h0 = trilinear_cell(L0, q), h1 = blend ? trilinear_cell(L1, q) : h0;
+    if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return glm::vec3(0.0f);
+    glm::vec3 r = trilinear_surface8(L0, h0, normal);
+    if (blend) {
+        glm::vec3 n1;
+        r = glm::mix(r, trilinear_surface8(L1, h1, normal ? &n1 : nullptr), frac);
+        if (normal) *normal = glm::mix(*normal, n1, frac);
+    }
+    return r;
+}
+
+// Where one level's sample reads: a layered brick's layer table along w (texture fetches of fog and
+// other layered media stay in the L1 cache), else the trilinear cell. The same values either way.
+struct LevelFetch {
+    bool layered = false;
+    LayerCell lc{};
+    TrilinearCell cell{};
+    LevelFetch() = default;
+    LevelFetch(const CpuLevel& l, uint8_t brick, glm::vec3 p) : layered(brick == kBrickLayered) {
+        if (layered)
+            lc = layer_cell(l, p.z);
+        else
+            cell = trilinear_cell(l, p);
+    }
+    glm::vec4 rgba(const CpuLevel& l) const {
+        return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell);
+    }
+    glm::vec3 normal(const CpuLevel& l) const {
+        return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
+    }
+};
+
+// Three components of 8 samples, one array each (so that 8-lane code loads them whole).
+struct Lanes3 {
+    alignas(32) float x[8], y[8], z[8];
+    void set(int j, glm::vec3 v) { x[j] = v.x, y[j] = v.y, z[j] = v.z; }
+    glm::vec3 get(int j) const { return {x[j], y[j], z[j]}; }
+#if defined(__AVX__)
+    // Whether any lane is non-zero (after the loop that fills the lanes: no branch on each load).
+    bool any_nonzero() const {
+        const __m256 zero = _mm256_setzero_ps();
+        const __m256 nz = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(_mm256_load_ps(x), zero, _CMP_NEQ_UQ),
+                                                    _mm256_cmp_ps(_mm256_load_ps(y), zero, _CMP_NEQ_UQ)),
+                                       _mm256_cmp_ps(_mm256_load_ps(z), zero, _CMP_NEQ_UQ));
+        return _mm256_movemask_ps(nz) != 0;
+    }
+#endif
+};
+
+// One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
+// between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
+inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, const LevelFetch& f0,
+                        const LevelFetch& f1, float frac, bool lit, int j, float* at0, float* at1,
+                        Lanes3& col0, Lanes3& col1, Lanes3& nrm) {
+    const glm::vec4 c = f0.rgba(L0);
+    const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
+    if (c.w <= 0.0f && c1.w <= 0.0f) return false;
+    at0[j] = c.w, at1[j] = c1.w;
+    col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
+    if (lit) {
+        glm::vec3 nt = f0.normal(L0);
+        if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
+        nrm.set(j, nt);
+    }
+    return true;
+}
+
+}  // namespace
+}  // namespace meso::cpu

@@ -1,0 +1,252 @@
+// Semi-transparent packets: 8 pixels of a tile row through one tet in AVX2 lanes, the same segments,
+// samples, shading and compositing as march_segment on each.
+#include "render/cpu/packet.h"
+
+namespace meso::cpu {
+
+#if defined(MESO_SIMD8)
+namespace {
+
+using V = __m256;
+
+// One sample of each lane on both levels: texel alphas, colours and (lit) the normal mixed between
+// the levels; zero in the lanes not read.
+struct PacketTexels {
+    alignas(32) float at0[8], at1[8];
+    Lanes3 col0, col1, nrm;
+};
+
+// The layer table's sample of level l in the lanes `keep` (layered bricks: fog), by gathers from the
+// small table: alpha into a_out, colour into c_out, normal into n_out (when given).
+void layer8(const CpuLevel& l, const Bricks8& b, V keep, float* a_out, Lanes3& c_out, V* n_out) {
+    const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
+                  iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
+    const V tz = _mm256_load_ps(b.tz);
+    // Texel indices of the two layers in the tables (4 floats a colour, 3 a normal).
+    const __m256i c_lo = _mm256_slli_epi32(iz, 2), c_hi = _mm256_slli_epi32(iz1, 2);
+    auto lerp = [&](const float* base, __m256i lo_i, __m256i hi_i) {
+        const V lo = _mm256_i32gather_ps(base, lo_i, 4), hi = _mm256_i32gather_ps(base, hi_i, 4);
+        return _mm256_add_ps(lo, _mm256_mul_ps(tz, _mm256_sub_ps(hi, lo)));  // as layer_sse
+    };
+    const float* rgba = &l.layer_rgba.data()->x;
+    _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba + 3, c_lo, c_hi)));
+    float* out[3] = {c_out.x, c_out.y, c_out.z};
+    for (int c = 0; c < 3; ++c)  // a lerp between equal colours returns the colour
+        _mm256_store_ps(out[c], _mm256_and_ps(keep, l.layer_one_colour ? set8(rgba[c]) : lerp(rgba + c, c_lo, c_hi)));
+    if (n_out && l.layer_no_normals) {
+        for (int c = 0; c < 3; ++c) n_out[c] = _mm256_setzero_ps();
+    } else if (n_out) {
+        const float* nb = &l.layer_normals.data()->x;
+        const __m256i n_lo = _mm256_add_epi32(_mm256_slli_epi32(iz, 1), iz),
+                      n_hi = _mm256_add_epi32(_mm256_slli_epi32(iz1, 1), iz1);
+        for (int c = 0; c < 3; ++c) n_out[c] = _mm256_and_ps(keep, lerp(nb + c, n_lo, n_hi));
+    }
+}
+
+// The lanes `fetch`, all in layered bricks on the levels they read: the layer tables in 8 lanes.
+// Returns the lanes with a sample of some alpha.
+unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V frac, bool lit, const Bricks8& b0,
+                        const Bricks8& b1, unsigned fetch, PacketTexels& tx) {
+    const V keep = mask_of(fetch);
+    V n0[3], n1[3];
+    layer8(L0, b0, keep, tx.at0, tx.col0, lit ? n0 : nullptr);
+    if (blend) {
+        layer8(L1, b1, keep, tx.at1, tx.col1, lit ? n1 : nullptr);
+    } else {
+        _mm256_store_ps(tx.at1, _mm256_setzero_ps());
+        for (float* c : {tx.col1.x, tx.col1.y, tx.col1.z}) _mm256_store_ps(c, _mm256_setzero_ps());
+    }
+    const V has = _mm256_or_ps(_mm256_cmp_ps(_mm256_load_ps(tx.at0), _mm256_setzero_ps(), _CMP_GT_OQ),
+                               _mm256_cmp_ps(_mm256_load_ps(tx.at1), _mm256_setzero_ps(), _CMP_GT_OQ));
+    if (lit) {
+        float* dst[3] = {tx.nrm.x, tx.nrm.y, tx.nrm.z};
+        for (int c = 0; c < 3; ++c) {
+            V nt = n0[c];
+            if (blend)  // glm::mix: a (1 - t) + b t
+                nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(n1[c], frac));
+            _mm256_store_ps(dst[c], _mm256_and_ps(has, nt));
+        }
+    }
+    return fetch & bits_of(has);
+}
+
+// The lanes `fetch` one by one (mixed bricks: each lane's trilinear cell, or its layer cell where
+// layered). Returns the lanes with a sample of some alpha.
+unsigned fetch_cells8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float* fracs, bool lit,
+                      const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8], PacketTexels& tx) {
+    for (int k = 0; k < 8; ++k) {
+        tx.at0[k] = tx.at1[k] = 0.0f;
+        tx.col0.set(k, glm::vec3(0.0f)), tx.col1.set(k, glm::vec3(0.0f)), tx.nrm.set(k, glm::vec3(0.0f));
+    }
+    unsigned contrib = 0;
+    for (unsigned rest = fetch; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        const glm::vec3 p(ps[0][k], ps[1][k], ps[2][k]);
+        const LevelFetch f0 = lane_fetch(L0, b0, k, p), f1 = blend ? lane_fetch(L1, b1, k, p) : LevelFetch{};
+        if (read_sample(L0, L1, blend, f0, f1, fracs[k], lit, k, tx.at0, tx.at1, tx.col0, tx.col1, tx.nrm))
+            contrib |= 1u << k;
+    }
+    return contrib;
+}
+
+// Each lane's sample count (N, or more under a density floor: as march_segment), and the largest.
+V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
+    V n_lane = set8(float(s.samples));
+    if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed
+        const CpuLevel& L0 = *pk.L0;
+        const V vx = _mm256_mul_ps(pk.rays.ax, set8(float(L0.nx))), vy = _mm256_mul_ps(pk.rays.ay, set8(float(L0.ny))),
+                vz = _mm256_mul_ps(pk.rays.az, set8(float(L0.nz)));
+        const V voxels =
+            _mm256_mul_ps(len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
+        const V want =
+            _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)), set8(4096.0f));
+        n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(mask_of(pk.active), want));
+    }
+    alignas(32) float ns[8];
+    _mm256_store_ps(ns, n_lane);
+    n_max = 0;
+    for (int k = 0; k < 8; ++k)
+        if ((pk.active >> k) & 1u) n_max = std::max(n_max, int(ns[k]));
+    return n_lane;
+}
+
+// The packet's accumulators and what shading its samples needs: opacity correction, shading (the
+// lanes' frames made when a lane first needs one) and front-to-back compositing (shading::Accum).
+struct PacketComposite {
+    const RenderSettings& s;
+    const TetSetup& ts;
+    const Packet& pk;
+    glm::vec3 eye, k_unoriented;
+    bool unoriented_light, lit;
+    V e0, e1, frac;
+    V C[3] = {}, A = {};
+    glm::vec3 gu{0.0f}, gv{0.0f};
+    Lanes3 gw{};
+    unsigned framed = 0;
+    alignas(32) float tmids[8] = {};
+
+    // Shades the lanes `contrib` of one sample (at depths t_sample) and composites them; returns the
+    // lanes whose opacity now passes the termination threshold.
+    unsigned add(unsigned contrib, const PacketTexels& tx, V t_sample) {
+        const V a0 = shading::corrected_opacity8(_mm256_load_ps(tx.at0), e0);
+        V a = a0;
+        V pm[3] = {_mm256_mul_ps(_mm256_load_ps(tx.col0.x), a0), _mm256_mul_ps(_mm256_load_ps(tx.col0.y), a0),
+                   _mm256_mul_ps(_mm256_load_ps(tx.col0.z), a0)};
+        if (pk.pl.blend) {  // each level corrected with its own unit length, then blended
+            const V a1 = shading::corrected_opacity8(_mm256_load_ps(tx.at1), e1);
+            const float* c1[3] = {tx.col1.x, tx.col1.y, tx.col1.z};
+            for (int c = 0; c < 3; ++c)
+                pm[c] = _mm256_add_ps(pm[c],
+                                      _mm256_mul_ps(frac, _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(c1[c]), a1), pm[c])));
+            a = _mm256_add_ps(a, _mm256_mul_ps(frac, _mm256_sub_ps(a1, a)));
+        }
+        V out[3] = {pm[0], pm[1], pm[2]};
+        if (lit) shade(contrib, tx, pm, a, t_sample, out);
+        const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
+        const V w = _mm256_sub_ps(set8(1.0f), A);
+        for (int c = 0; c < 3; ++c) C[c] = _mm256_blendv_ps(C[c], _mm256_add_ps(C[c], _mm256_mul_ps(w, out[c])), add);
+        A = _mm256_blendv_ps(A, _mm256_add_ps(A, _mm256_mul_ps(w, a)), add);
+        return bits_of(_mm256_cmp_ps(A, set8(s.termination), _CMP_GT_OQ));
+    }
+
+    void shade(unsigned contrib, const PacketTexels& tx, const V* pm, V a, V t_sample, V* out) {
+        if (!tx.nrm.any_nonzero() && unoriented_light) {
+            for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
+            return;
+        }
+        const Lanes3& dir = pk.rays.dir;
+        for (unsigned need = contrib & ~framed; need; need &= need - 1) {
+            const int k = __builtin_ctz(need);
+            const ShadingFrame fr = shading_frame(ts, eye + tmids[k] * dir.get(k));
+            gu = fr.gu, gv = fr.gv;
+            gw.set(k, fr.gw);
+            framed |= 1u << k;
+        }
+        Lanes3 premul, lit_colour;
+        _mm256_store_ps(premul.x, pm[0]), _mm256_store_ps(premul.y, pm[1]), _mm256_store_ps(premul.z, pm[2]);
+        alignas(32) float av[8], tb[8];
+        _mm256_store_ps(av, a);
+        _mm256_store_ps(tb, t_sample);
+        shade8(s, gu, gv, gw, premul, av, tx.nrm, tb, eye, dir, lit_colour);
+        out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
+        out[2] = _mm256_load_ps(lit_colour.z);
+    }
+};
+
+}  // namespace
+#endif
+
+unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
+                                     TileCounters& counters) const {
+#if !defined(MESO_SIMD8)
+    (void)in, (void)t, (void)i0, (void)sc, (void)counters;
+    return lanes;
+#else
+    const RenderSettings& s = in.settings;
+    const TetSetup& ts = tets_[t];
+    const Packet pk = start_packet(in, *cache_, ts, sc, i0, lanes);
+    const unsigned active = pk.active;
+    if (!active) return pk.rejected;
+    const bool blend = pk.pl.blend, lit = !s.unlit;
+    const CpuLevel &L0 = *pk.L0, &L1 = *pk.L1;
+    counters.segments += uint64_t(__builtin_popcount(active));
+    // Sample count, step and first sample per lane.
+    const V len = _mm256_sub_ps(pk.rays.t_out, pk.rays.t_in);
+    int n_max;
+    const V n_lane = lane_samples(s, pk, len, n_max);
+    const V ds = _mm256_div_ps(len, n_lane);
+    const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay), sz = _mm256_mul_ps(ds, pk.rays.az);
+    const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, pk.rays.t_in);
+    V px = _mm256_fmadd_ps(t_first, pk.rays.ax, set8(ts.eye_tex.x)),
+      py = _mm256_fmadd_ps(t_first, pk.rays.ay, set8(ts.eye_tex.y)),
+      pz = _mm256_fmadd_ps(t_first, pk.rays.az, set8(ts.eye_tex.z));
+    V t_sample = t_first;
+    PacketComposite comp{s, ts, pk, in.camera.eye, k_unoriented_, unoriented_light_, lit,
+                         _mm256_div_ps(ds, set8(s.unit_length * L0.layer_length)),
+                         _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)), _mm256_load_ps(pk.pl.frac)};
+    _mm256_store_ps(comp.tmids, pk.t_mid);
+    {  // the accumulators, lane by lane
+        Lanes3 colour;
+        alignas(32) float alpha[8];
+        for (int k = 0; k < 8; ++k) {
+            const bool on = (active >> k) & 1u;
+            colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
+            alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
+        }
+        comp.C[0] = _mm256_load_ps(colour.x), comp.C[1] = _mm256_load_ps(colour.y), comp.C[2] = _mm256_load_ps(colour.z);
+        comp.A = _mm256_load_ps(alpha);
+    }
+    unsigned done = 0;
+    alignas(32) float ps[3][8];
+    PacketTexels tx;
+    for (int n = 0; n < n_max; ++n) {
+        const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
+        if (!live) break;
+        counters.samples += uint64_t(__builtin_popcount(live));
+        _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
+        Bricks8 b0, b1;
+        const unsigned fetch = live & level_bricks8(L0, L1, blend, ps, b0, b1);
+        const unsigned all_layered = blend ? b0.layered & b1.layered : b0.layered;
+        unsigned contrib = 0;
+        if (fetch && (fetch & ~all_layered) == 0)  // every lane that reads is in layered bricks (fog)
+            contrib = fetch_layered8(L0, L1, blend, comp.frac, lit, b0, b1, fetch, tx);
+        else if (fetch)
+            contrib = fetch_cells8(L0, L1, blend, pk.pl.frac, lit, b0, b1, fetch, ps, tx);
+        if (contrib) done |= live & comp.add(contrib, tx, t_sample);
+        px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
+        t_sample = _mm256_add_ps(t_sample, ds);
+    }
+    Lanes3 colour;
+    alignas(32) float alpha[8];
+    _mm256_store_ps(colour.x, comp.C[0]), _mm256_store_ps(colour.y, comp.C[1]), _mm256_store_ps(colour.z, comp.C[2]);
+    _mm256_store_ps(alpha, comp.A);
+    for (unsigned rest = active; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        sc.colour[i0 + size_t(k)] = colour.get(k);
+        sc.alpha[i0 + size_t(k)] = alpha[k];
+    }
+    return pk.rejected;
+#endif
+}
+
+}  // namespace meso::cpu

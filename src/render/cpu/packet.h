@@ -1,0 +1,171 @@
+// What both packet marches share (semi-transparent and opaque, 8 pixels of a tile row through one
+// tet): the rays' segments through the tet, the packet's mip levels, the lanes' reads of a level, and
+// the box test of the packet's segments.
+#pragma once
+#include "render/cpu/simd8.h"
+
+#if defined(MESO_SIMD8)
+namespace meso::cpu {
+// (Internal linkage, as when these lived in one file: each marching file inlines what it calls, as the
+// compiler chose when all of it was one translation unit.)
+namespace {
+
+// Lane k's read of level l for a packet: its layer cell from the 8-lane brick look-up where layered,
+// else its trilinear cell at p.
+inline LevelFetch lane_fetch(const CpuLevel& l, const Bricks8& b, int k, glm::vec3 p) {
+    LevelFetch f;
+    f.layered = (b.layered >> k) & 1u;
+    if (f.layered)
+        f.lc = b.layer(k);
+    else
+        f.cell = trilinear_cell(l, p);
+    return f;
+}
+
+// The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
+// counts as empty there); returns the lanes not empty on both.
+inline unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
+                       Bricks8& b0, Bricks8& b1) {
+    bricks8(L0, ps[0], ps[1], ps[2], b0);
+    if (blend)
+        bricks8(L1, ps[0], ps[1], ps[2], b1);
+    else
+        b1.empty = ~0u;
+    return ~(b0.empty & b1.empty) & 0xffu;
+}
+
+struct PacketRays {
+    Lanes3 dir;  // lanes outside the packet get a harmless (0, 0, 1)
+    V8 dx, dy, dz, t_in, t_out;
+    V8 ax, ay, az;           // the direction in texture space (A d)
+    unsigned hit = 0;        // lanes whose ray meets the tet: t_in < t_out, as tet_segment
+    unsigned near_miss = 0;  // lanes that miss by a hair, which tet_segment may see otherwise
+};
+inline PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t i0, unsigned lanes) {
+    PacketRays r;
+    // The lanes' directions and limits, whole from the tile's arrays (lanes off: not read).
+    const V8 on = mask_of(lanes);
+    const __m256i load = _mm256_castps_si256(on);
+    r.dx = _mm256_maskload_ps(sc.dir_x.data() + i0, load),
+    r.dy = _mm256_maskload_ps(sc.dir_y.data() + i0, load);
+    r.dz = _mm256_blendv_ps(set8(1.0f), _mm256_maskload_ps(sc.dir_z.data() + i0, load), on);
+    _mm256_store_ps(r.dir.x, r.dx), _mm256_store_ps(r.dir.y, r.dy), _mm256_store_ps(r.dir.z, r.dz);
+    V8 miss = _mm256_setzero_ps();
+    r.t_in = _mm256_setzero_ps(), r.t_out = _mm256_maskload_ps(sc.t_limit.data() + i0, load);
+    for (size_t f = 0; f < 4; ++f) {
+        const V8 den =
+            _mm256_fmadd_ps(set8(ts.n[f].z), r.dz,
+                            _mm256_fmadd_ps(set8(ts.n[f].y), r.dy, _mm256_mul_ps(set8(ts.n[f].x), r.dx)));
+        const V8 q = _mm256_div_ps(set8(ts.num[f]), den);
+        r.t_out = _mm256_blendv_ps(r.t_out, _mm256_min_ps(r.t_out, q),
+                                   _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ));
+        r.t_in = _mm256_blendv_ps(r.t_in, _mm256_max_ps(r.t_in, q),
+                                  _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ));
+        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
+    }
+    r.hit = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(r.t_in, r.t_out, _CMP_LT_OQ)));
+    r.near_miss =
+        lanes & ~r.hit & ~bits_of(miss) &
+        bits_of(_mm256_cmp_ps(_mm256_sub_ps(r.t_in, r.t_out),
+                              _mm256_mul_ps(set8(1e-5f), _mm256_add_ps(r.t_out, set8(1.0f))), _CMP_LE_OQ));
+    const glm::mat3& A = ts.A;
+    auto row = [&](int c) {
+        return _mm256_fmadd_ps(set8(A[2][c]), r.dz,
+                               _mm256_fmadd_ps(set8(A[1][c]), r.dy, _mm256_mul_ps(set8(A[0][c]), r.dx)));
+    };
+    r.ax = row(0), r.ay = row(1), r.az = row(2);
+    return r;
+}
+
+// The packet's levels (segment_lod per lane): the finer level k0 of its first active lane; lanes on
+// another leave `active` for `rejected` (they go one by one). frac is each lane's weight of level
+// k0 + 1, zero where march_segment would not blend.
+struct PacketLevels {
+    int k0 = 0;
+    bool blend = false;
+    alignas(32) float frac[8] = {};
+};
+inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t_mid, unsigned& active,
+                           unsigned& rejected) {
+    const RenderSettings& s = in.settings;
+    const int last = in.volume.level_count() - 1;
+    alignas(32) float lods[8];
+    if (s.mip_level >= 0) {
+        _mm256_store_ps(lods, set8(float(std::min(s.mip_level, last))));
+    } else {
+        const V8 footprint =
+            _mm256_mul_ps(_mm256_mul_ps(t_mid, set8(in.camera.pixel_angle())), set8(ts.lod_scale));
+        const V8 pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
+        const V8 l = _mm256_and_ps(
+            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
+                               set8(s.lod_bias)));
+        _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last))));
+    }
+    PacketLevels pl;
+    if (!active) return pl;
+    pl.k0 = int(lods[__builtin_ctz(active)]);
+    for (int k = 0; k < 8; ++k) {
+        if (!((active >> k) & 1u)) continue;
+        if (int(lods[k]) != pl.k0) {
+            rejected |= 1u << k, active &= ~(1u << k);
+            continue;
+        }
+        const float frac = lods[k] - float(pl.k0);
+        const bool b = frac > 1.0f / 256.0f && pl.k0 < last;
+        pl.frac[k] = b ? frac : 0.0f;  // a lane that does not blend mixes in nothing of the next level
+        pl.blend = pl.blend || b;
+    }
+    return pl;
+}
+
+// The set-up both packet marches share: the rays through the tet, the lanes that meet it on one finer
+// level, and that level and the next.
+struct Packet {
+    PacketRays rays;
+    PacketLevels pl;
+    V8 t_mid;
+    const CpuLevel* L0 = nullptr;
+    const CpuLevel* L1 = nullptr;
+    unsigned active = 0, rejected = 0;  // lanes the packet marches; lanes it leaves to march_segment
+};
+inline Packet start_packet(const FrameInput& in, const VolumeCache& cache, const TetSetup& ts, const TileScratch& sc,
+                    size_t i0, unsigned lanes) {
+    Packet pk;
+    pk.rays = packet_rays(ts, sc, i0, lanes);
+    pk.active = pk.rays.hit, pk.rejected = pk.rays.near_miss;
+    if (!pk.active) return pk;
+    pk.t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(pk.rays.t_in, pk.rays.t_out));
+    pk.pl = packet_levels(in, ts, pk.t_mid, pk.active, pk.rejected);
+    pk.L0 = &cache.levels[size_t(pk.pl.k0)];
+    pk.L1 = &cache.levels[size_t(pk.pl.blend ? pk.pl.k0 + 1 : pk.pl.k0)];
+    return pk;
+}
+
+// As march_segment's box test, for the union of the active lanes' segments (their ends, widened by
+// what the rounding of `steps` steps may move a sample): false when it holds only empty bricks, or
+// (`dense`, opaque mode's search) no dense cell.
+inline bool packet_may_hold(const Packet& pk, const TetSetup& ts, int steps, bool dense) {
+    if (!dense && !has_empty_bricks(*pk.L0) && !(pk.pl.blend && has_empty_bricks(*pk.L1))) return true;
+    alignas(32) float q[2][3][8];
+    const V8 ends[2] = {pk.rays.t_in, pk.rays.t_out};
+    for (int e = 0; e < 2; ++e) {
+        _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], pk.rays.ax, set8(ts.eye_tex.x)));
+        _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], pk.rays.ay, set8(ts.eye_tex.y)));
+        _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], pk.rays.az, set8(ts.eye_tex.z)));
+    }
+    glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
+    for (unsigned rest = pk.active; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        for (int e = 0; e < 2; ++e) {
+            const glm::vec3 v(q[e][0][k], q[e][1][k], q[e][2][k]);
+            lo = glm::min(lo, v), hi = glm::max(hi, v), reach = glm::max(reach, glm::abs(v));
+        }
+    }
+    const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f);
+    return dense ? levels_maybe_dense(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad)
+                 : levels_maybe_occupied(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad);
+}
+
+}  // namespace
+}  // namespace meso::cpu
+#endif

@@ -1,0 +1,272 @@
+// The CPU renderer's 8-lane (AVX2) building blocks: lane masks, the bricks of 8 sample points, the
+// trilinear alpha8 and dense-cell look-ups of 8 points, and Blinn-Phong for 8 samples (shade8).
+// Only with MESO_SIMD8; builds without AVX2 march one pixel at a time.
+#pragma once
+#include "render/cpu/march.h"
+
+#if defined(MESO_SIMD8)
+namespace meso::cpu {
+// (Internal linkage, as when these lived in one file: each marching file inlines what it calls, as the
+// compiler chose when all of it was one translation unit.)
+namespace {
+
+using V8 = __m256;
+inline V8 set8(float v) {
+    return _mm256_set1_ps(v);
+}
+inline V8 mask_of(unsigned bits) {  // lane k all ones where bit k is set
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    return _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+}
+inline unsigned bits_of(V8 m) {
+    return unsigned(_mm256_movemask_ps(m));
+}
+
+// The bricks of 8 sample points on one level and, for the layered ones, their layer cells: brick_at and
+// layer_cell on 8 lanes (a batch in fog then needs no per-sample set-up). Bit k of `layered` / `empty`
+// is lane k's brick kind.
+struct Bricks8 {
+    alignas(32) int iz[8], iz1[8];
+    alignas(32) float tz[8];
+    unsigned layered = 0, empty = 0;
+    LayerCell layer(int j) const { return {iz[j], iz1[j], tz[j]}; }
+};
+// Lanes a packet does not use may hold any coordinate (a ray nearly parallel to a face divides by almost
+// nothing): NaN and huge values become 2^20, so that every lane's texel index stays inside the level
+// (min and max return their second operand where the first is NaN; w is clamped to the layers anyway).
+inline __m256 finite_coordinate(__m256 u) {
+    return _mm256_max_ps(_mm256_min_ps(u, _mm256_set1_ps(1048576.0f)), _mm256_set1_ps(-1048576.0f));
+}
+
+// Voxel coordinate of the cell's lower corner along a wrapping axis of n voxels (as trilinear_cell).
+inline __m256i wrapped_corner8(const float* q, int n) {
+    const __m256 u = finite_coordinate(_mm256_load_ps(q));
+    const __m256 x = _mm256_sub_ps(
+        _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), _mm256_set1_ps(0.5f));
+    __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
+    const __m256i vn = _mm256_set1_epi32(n);
+    i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+    return _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+}
+// The cell's continuous coordinate along w, clamped (cell_z).
+inline __m256 clamped_z8(const float* q, int nz) {
+    return _mm256_min_ps(
+        _mm256_max_ps(
+            _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(q), _mm256_set1_ps(float(nz))), _mm256_set1_ps(0.5f)),
+            _mm256_setzero_ps()),
+        _mm256_set1_ps(float(nz - 1)));
+}
+
+inline void bricks8(const CpuLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
+    const __m256i ix = wrapped_corner8(px, l.nx), iy = wrapped_corner8(py, l.ny);
+    const __m256 z = clamped_z8(pz, l.nz);
+    const __m256 fz = _mm256_floor_ps(z);
+    const __m256i iz = _mm256_cvttps_epi32(fz);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out.iz), iz);
+    _mm256_store_si256(
+        reinterpret_cast<__m256i*>(out.iz1),
+        _mm256_min_epi32(_mm256_add_epi32(iz, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1)));
+    _mm256_store_ps(out.tz, _mm256_sub_ps(z, fz));
+    const __m256i b = _mm256_add_epi32(
+        _mm256_mullo_epi32(
+            _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iz, kBrickShift), _mm256_set1_epi32(l.by)),
+                             _mm256_srai_epi32(iy, kBrickShift)),
+            _mm256_set1_epi32(l.bx)),
+        _mm256_srai_epi32(ix, kBrickShift));
+    const __m256i kind =
+        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(l.occupied.data()), b, 1),
+                         _mm256_set1_epi32(0xff));
+    out.layered = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickLayered)))));
+    out.empty = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
+}
+
+// shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
+// operations as shade and shading::lighting.
+// Each lane has its own gradient of w (`gw`) and ray direction (`dir`): the 8 samples may be along one
+// ray or across 8 pixels.
+inline void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
+            const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, glm::vec3 eye,
+            const Lanes3& dir, Lanes3& out) {
+    struct V3 {
+        __m256 x, y, z;
+    };
+    auto set = [](glm::vec3 v) { return V3{_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)}; };
+    auto load = [](const Lanes3& v) {
+        return V3{_mm256_load_ps(v.x), _mm256_load_ps(v.y), _mm256_load_ps(v.z)};
+    };
+    auto dot = [](const V3& p, const V3& q) {
+        return _mm256_fmadd_ps(p.z, q.z, _mm256_fmadd_ps(p.y, q.y, _mm256_mul_ps(p.x, q.x)));
+    };
+    auto madd = [](const V3& acc, __m256 k, const V3& v, __m256 mask) {  // acc + k v where mask
+        return V3{_mm256_add_ps(acc.x, _mm256_and_ps(mask, _mm256_mul_ps(k, v.x))),
+                  _mm256_add_ps(acc.y, _mm256_and_ps(mask, _mm256_mul_ps(k, v.y))),
+                  _mm256_add_ps(acc.z, _mm256_and_ps(mask, _mm256_mul_ps(k, v.z)))};
+    };
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+    // Object-space unit normal (zero where the texture has no orientation).
+    const V3 tn = load(nt), gu = set(frame_gu), gv = set(frame_gv), gw = load(gw_lanes), dl = load(dir);
+    V3 n{_mm256_fmadd_ps(tn.z, gw.x, _mm256_fmadd_ps(tn.y, gv.x, _mm256_mul_ps(tn.x, gu.x))),
+         _mm256_fmadd_ps(tn.z, gw.y, _mm256_fmadd_ps(tn.y, gv.y, _mm256_mul_ps(tn.x, gu.y))),
+         _mm256_fmadd_ps(tn.z, gw.z, _mm256_fmadd_ps(tn.y, gv.z, _mm256_mul_ps(tn.x, gu.z)))};
+    const __m256 l2 = dot(n, n);
+    const __m256 has = _mm256_cmp_ps(l2, _mm256_set1_ps(1e-20f), _CMP_GT_OQ);
+    const __m256 inv_len = _mm256_div_ps(one, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
+    n = {_mm256_and_ps(has, _mm256_mul_ps(n.x, inv_len)), _mm256_and_ps(has, _mm256_mul_ps(n.y, inv_len)),
+         _mm256_and_ps(has, _mm256_mul_ps(n.z, inv_len))};
+    const __m256 oriented = _mm256_cmp_ps(dot(n, n), zero, _CMP_GT_OQ);
+    const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
+    V3 diffuse = set(s.ambient), spec{zero, zero, zero};
+    const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    for (const Light& l : s.lights) {
+        V3 to_light = set(l.vector), radiance = set(l.colour);
+        __m256 valid = all;
+        if (l.type == Light::Type::Point) {
+            const __m256 tt = _mm256_loadu_ps(t);
+            const V3 pos{_mm256_fmadd_ps(tt, dl.x, _mm256_set1_ps(eye.x)),
+                         _mm256_fmadd_ps(tt, dl.y, _mm256_set1_ps(eye.y)),
+                         _mm256_fmadd_ps(tt, dl.z, _mm256_set1_ps(eye.z))};
+            to_light = {_mm256_sub_ps(to_light.x, pos.x), _mm256_sub_ps(to_light.y, pos.y),
+                        _mm256_sub_ps(to_light.z, pos.z)};
+            const __m256 d2 = dot(to_light, to_light);
+            valid = _mm256_cmp_ps(d2, zero, _CMP_GT_OQ);
+            const __m256 safe = _mm256_blendv_ps(one, d2, valid),
+                         inv = _mm256_div_ps(one, _mm256_sqrt_ps(safe));
+            to_light = {_mm256_mul_ps(to_light.x, inv), _mm256_mul_ps(to_light.y, inv),
+                        _mm256_mul_ps(to_light.z, inv)};
+            radiance = {_mm256_div_ps(radiance.x, safe), _mm256_div_ps(radiance.y, safe),
+                        _mm256_div_ps(radiance.z, safe)};
+        }
+        // Unoriented samples take the light whole (an isotropic medium).
+        diffuse = madd(diffuse, one, radiance, _mm256_andnot_ps(oriented, valid));
+        const __m256 ndl = dot(n, to_light);
+        const __m256 lit =
+            _mm256_and_ps(_mm256_and_ps(oriented, valid), _mm256_cmp_ps(ndl, zero, _CMP_GT_OQ));
+        diffuse = madd(diffuse, ndl, radiance, lit);
+        if (!(s.specular > 0.0f)) continue;
+        const V3 h{_mm256_add_ps(to_light.x, view.x), _mm256_add_ps(to_light.y, view.y),
+                   _mm256_add_ps(to_light.z, view.z)};
+        const __m256 hl = dot(h, h), hl_ok = _mm256_cmp_ps(hl, zero, _CMP_GT_OQ);
+        const __m256 ndh = _mm256_div_ps(dot(n, h), _mm256_sqrt_ps(_mm256_blendv_ps(one, hl, hl_ok)));
+        const __m256 shiny = _mm256_and_ps(_mm256_and_ps(lit, hl_ok), _mm256_cmp_ps(ndh, zero, _CMP_GT_OQ));
+        const __m256 pw = shading::fast_exp2_8(_mm256_mul_ps(
+            _mm256_set1_ps(s.shininess), shading::fast_log2_8(_mm256_blendv_ps(one, ndh, shiny))));
+        spec = madd(spec, _mm256_mul_ps(_mm256_set1_ps(s.specular), pw), radiance, shiny);
+    }
+    const V3 pm = load(premul);
+    const __m256 av = _mm256_loadu_ps(a);
+    _mm256_store_ps(out.x, _mm256_fmadd_ps(av, spec.x, _mm256_mul_ps(pm.x, diffuse.x)));
+    _mm256_store_ps(out.y, _mm256_fmadd_ps(av, spec.y, _mm256_mul_ps(pm.y, diffuse.y)));
+    _mm256_store_ps(out.z, _mm256_fmadd_ps(av, spec.z, _mm256_mul_ps(pm.z, diffuse.z)));
+}
+
+// trilinear_alpha8 at 8 points (lanes outside `on_bits` give 0): the cell of each lane in 8 lanes, its
+// 8 corners by 32-bit gathers of the padded alpha8 bytes (or byte loads, for a few lanes).
+constexpr int kFewGatherLanes = 4;
+[[gnu::always_inline]] inline __m256 alpha8_8(const CpuLevel& l, const float* px, const float* py,
+                                              const float* pz, unsigned on_bits) {
+    const __m256 on = mask_of(on_bits);
+    using V = __m256;
+    using I = __m256i;
+    const V half = _mm256_set1_ps(0.5f);
+    auto axis = [&](const float* q, int n, V& t, I& i0, I& i1) {
+        const V u = finite_coordinate(_mm256_load_ps(q));
+        const V x = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), half);
+        const V fx = _mm256_floor_ps(x);
+        t = _mm256_sub_ps(x, fx);
+        I i = _mm256_cvttps_epi32(fx);
+        const I vn = _mm256_set1_epi32(n), one = _mm256_set1_epi32(1);
+        i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
+        i = _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
+        i0 = i;
+        const I next = _mm256_add_epi32(i, one);
+        i1 = _mm256_andnot_si256(_mm256_cmpeq_epi32(next, vn), next);  // wraps to 0
+    };
+    V tx, ty;
+    I x0, x1, y0, y1;
+    axis(px, l.nx, tx, x0, x1);
+    axis(py, l.ny, ty, y0, y1);
+    const V z = _mm256_min_ps(
+        _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(pz), _mm256_set1_ps(float(l.nz))), half),
+                      _mm256_setzero_ps()),
+        _mm256_set1_ps(float(l.nz - 1)));
+    const V fz = _mm256_floor_ps(z), tz = _mm256_sub_ps(z, fz);
+    const I z0 = _mm256_cvttps_epi32(fz),
+            z1 = _mm256_min_epi32(_mm256_add_epi32(z0, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1));
+    const I ny = _mm256_set1_epi32(l.ny), nx = _mm256_set1_epi32(l.nx);
+    auto row = [&](I zz, I yy) {
+        return _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(zz, ny), yy), nx);
+    };
+    const I keep = _mm256_castps_si256(on);
+    const int* base = reinterpret_cast<const int*>(l.alpha8.data());
+    const I byte = _mm256_set1_epi32(0xff);
+    // One 32-bit gather reads a row's two corners (x0 and the byte after it); where x wraps (x1 is not
+    // x0 + 1) a second, masked gather reads x1.
+    const I wraps =
+        _mm256_andnot_si256(_mm256_cmpeq_epi32(x1, _mm256_add_epi32(x0, _mm256_set1_epi32(1))), keep);
+    const bool any_wrap = !_mm256_testz_si256(wraps, wraps);
+    auto lerp = [](V a, V b, V t) { return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a))); };
+    auto pair = [&](I r) {  // lerp in x of the row's two corners
+        const I g = _mm256_i32gather_epi32(base, _mm256_and_si256(keep, _mm256_add_epi32(r, x0)), 1);
+        I hi = _mm256_and_si256(_mm256_srli_epi32(g, 8), byte);
+        if (any_wrap)
+            hi = _mm256_blendv_epi8(
+                hi,
+                _mm256_and_si256(_mm256_mask_i32gather_epi32(
+                                     hi, base, _mm256_and_si256(wraps, _mm256_add_epi32(r, x1)), wraps, 1),
+                                 byte),
+                wraps);
+        return lerp(_mm256_cvtepi32_ps(_mm256_and_si256(g, byte)), _mm256_cvtepi32_ps(hi), tx);
+    };
+    const I r00 = row(z0, y0), r10 = row(z0, y1), r01 = row(z1, y0), r11 = row(z1, y1);
+    V c00, c10, c01, c11;
+    if (__builtin_popcount(on_bits) <= kFewGatherLanes) {
+        // Few lanes: byte loads lane by lane cost less than gathers, which cost the same for one lane
+        // as for eight. The same bytes, the same lerps.
+        alignas(32) int xs[2][8], rs[4][8], b[2][4][8] = {};
+        _mm256_store_si256(reinterpret_cast<__m256i*>(xs[0]), x0);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(xs[1]), x1);
+        const I rows[4] = {r00, r10, r01, r11};
+        for (int j = 0; j < 4; ++j) _mm256_store_si256(reinterpret_cast<__m256i*>(rs[j]), rows[j]);
+        const uint8_t* bytes = l.alpha8.data();
+        for (unsigned rest = on_bits; rest; rest &= rest - 1) {
+            const int k = __builtin_ctz(rest);
+            for (int j = 0; j < 4; ++j)
+                b[0][j][k] = bytes[rs[j][k] + xs[0][k]], b[1][j][k] = bytes[rs[j][k] + xs[1][k]];
+        }
+        auto corners = [&](int j) {
+            return lerp(_mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(b[0][j]))),
+                        _mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(b[1][j]))), tx);
+        };
+        c00 = corners(0), c10 = corners(1), c01 = corners(2), c11 = corners(3);
+    } else {
+        c00 = pair(r00), c10 = pair(r10), c01 = pair(r01), c11 = pair(r11);
+    }
+    const V a = lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+    return _mm256_and_ps(on, _mm256_mul_ps(a, _mm256_set1_ps(1.0f / 255.0f)));
+}
+
+// dense_cell at 8 points: bit k set where lane k (of `on`) lies in a cell that can sample 0.5 or more.
+[[gnu::always_inline]] inline unsigned dense8(const CpuLevel& l, const float* px, const float* py,
+                                              const float* pz, unsigned on) {
+    using I = __m256i;
+    const I x0 = wrapped_corner8(px, l.nx), y0 = wrapped_corner8(py, l.ny);
+    const I z0 = _mm256_cvttps_epi32(_mm256_floor_ps(clamped_z8(pz, l.nz)));
+    // Every lane's index lies inside the level (finite_coordinate), so none is masked: the gather then
+    // waits on no earlier sample's result (the lanes still searching), and successive samples overlap.
+    const I i = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(z0, _mm256_set1_epi32(l.ny)), y0),
+                           _mm256_set1_epi32(l.nx)),
+        x0);
+    const I w = _mm256_i32gather_epi32(reinterpret_cast<const int*>(l.dense_cells.data()),
+                                       _mm256_srli_epi32(i, 5), 4);
+    const I bit = _mm256_and_si256(_mm256_srlv_epi32(w, _mm256_and_si256(i, _mm256_set1_epi32(31))),
+                                   _mm256_set1_epi32(1));
+    return on & bits_of(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1))));
+}
+
+}  // namespace
+}  // namespace meso::cpu
+#endif
