@@ -60,6 +60,7 @@ add_library(meso
   src/visibility/oracle.cpp
   src/render/camera.cpp
   src/render/framebuffer.cpp
+  src/render/shading.cpp
   src/render/cpu/texels.cpp
   src/render/cpu/tiled.cpp
   src/render/cpu/march_segment.cpp

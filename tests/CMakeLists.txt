@@ -5,6 +5,7 @@ add_executable(meso_tests
   shell_test.cpp
   volume_test.cpp
   cpu_texels_test.cpp
+  shading_test.cpp
   visibility_test.cpp
   render_test.cpp
   image_test.cpp
@@ -32,3 +33,17 @@ add_test(NAME Install.AProgramBuiltAgainstThePackageRendersAsTheCommand
                  -DMESO=$<TARGET_FILE:meso_cli> -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test
                  -DLINK_FLAGS=${consumer_link_flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
 set_tests_properties(Install.AProgramBuiltAgainstThePackageRendersAsTheCommand PROPERTIES TIMEOUT 300)
+
+# The shading maths shared with the OpenGL renderer's shaders compiles as GLSL 4.50 (glslang-tools,
+# installed by scripts/install-deps.sh).
+find_program(MESO_GLSLANG glslangValidator)
+if(MESO_GLSLANG)
+  add_test(NAME SharedShading.TheHeaderCompilesAsGlsl450
+           COMMAND ${CMAKE_COMMAND} -DVALIDATOR=${MESO_GLSLANG}
+                   -DHEADER=${PROJECT_SOURCE_DIR}/include/meso/shading_math.h
+                   -DMAIN=${CMAKE_CURRENT_SOURCE_DIR}/glsl/shading_math_main.frag
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/shading_math_test.frag
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/glsl/compile.cmake)
+else()
+  message(STATUS "meso: no glslangValidator; the test that shading_math.h compiles as GLSL is left out")
+endif()

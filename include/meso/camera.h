@@ -5,6 +5,7 @@
 #include <glm/vec3.hpp>
 
 #include "meso/mesh.h"
+#include "meso/shading_math.h"
 
 namespace meso {
 
@@ -22,12 +23,7 @@ struct Camera {
                           int height);
 
     // Unit direction of the ray through the centre of pixel (i, j), j counted down from the top.
-    glm::vec3 ray_dir(int i, int j) const {
-        float x = (2.0f * (float(i) + 0.5f) / float(width) - 1.0f) * aspect * k;
-        float y = (1.0f - 2.0f * (float(j) + 0.5f) / float(height)) * k;
-        glm::vec3 d = f + x * r + y * u;
-        return d * (1.0f / std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z));
-    }
+    glm::vec3 ray_dir(int i, int j) const { return shading::perspective_ray_dir(f, r, u, aspect, k, width, height, i, j); }
     // Angle subtended by one pixel at the image centre (for texture level of detail).
     float pixel_angle() const { return 2.0f * k / float(height); }
 };

@@ -24,40 +24,28 @@ inline bool vanishing(float t_in, float t_out) {
 
 // Level of detail of a tet segment: log2 of the level-0 voxels one pixel spans at depth t.
 inline float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
-    const int last = in.volume.level_count() - 1;
-    if (in.settings.mip_level >= 0) return float(std::min(in.settings.mip_level, last));
-    float footprint = t * in.camera.pixel_angle() * ts.lod_scale;
-    float l = footprint > 0.0f ? shading::fast_log2(footprint) + in.settings.lod_bias : 0.0f;
-    return std::clamp(l, 0.0f, float(last));
+    return shading::segment_lod(t, in.camera.pixel_angle(), ts.lod_scale, in.settings.lod_bias, in.settings.mip_level,
+                                in.volume.level_count() - 1);
 }
 
 // The object-space gradients of u, v and (smoothed) w at a point of the tet: a texture-space normal
 // n_t goes to object space as normalize(n_t.x grad_u + n_t.y grad_v + n_t.z grad_w) (DESIGN section 8).
 struct ShadingFrame {
     glm::vec3 gu, gv, gw;
-    glm::vec3 normal(glm::vec3 nt) const {
-        glm::vec3 n = nt.x * gu + nt.y * gv + nt.z * gw;
-        float l2 = glm::dot(n, n);
-        return l2 > 1e-20f ? n / std::sqrt(l2) : glm::vec3(0.0f);
-    }
+    glm::vec3 normal(glm::vec3 nt) const { return shading::object_normal(gu, gv, gw, nt); }
 };
 
 inline ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
-    const glm::vec3 l = ts.B * (pos - ts.x0);
-    glm::vec3 n = (1.0f - l.x - l.y - l.z) * ts.vn[0] + l.x * ts.vn[1] + l.y * ts.vn[2] + l.z * ts.vn[3];
-    const float len = glm::length(n);
     const glm::vec3 gu(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv(ts.A[0].y, ts.A[1].y, ts.A[2].y);
     const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
-    return {gu, gv, len > 0.0f ? ts.grad_w / len * n : gw_tet};
+    return {gu, gv, shading::smooth_grad_w(ts.B, ts.x0, ts.vn[0], ts.vn[1], ts.vn[2], ts.vn[3], ts.grad_w, gw_tet, pos)};
 }
 
 // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
-inline glm::vec3 shade(const RenderSettings& s, const ShadingFrame& frame, glm::vec3 premul, float a, glm::vec3 nt,
-                glm::vec3 pos, glm::vec3 dir) {
-    if (s.unlit) return premul;
-    glm::vec3 spec(0.0f);
-    glm::vec3 light = shading::lighting(s, pos, frame.normal(nt), -dir, spec);
-    return premul * light + a * spec;
+inline glm::vec3 shade(const shading::ShadeParams& p, const ShadingFrame& frame, glm::vec3 premul, float a,
+                       glm::vec3 nt, glm::vec3 pos, glm::vec3 dir) {
+    if (p.unlit) return premul;
+    return shading::shade_sample(p, premul, a, frame.normal(nt), pos, dir);
 }
 
 // False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1

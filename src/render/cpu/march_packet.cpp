@@ -114,6 +114,7 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
 // lanes' frames made when a lane first needs one) and front-to-back compositing (shading::Accum).
 struct PacketComposite {
     const RenderSettings& s;
+    const shading::ShadeParams& sp;
     const TetSetup& ts;
     const Packet& pk;
     glm::vec3 eye, k_unoriented;
@@ -167,7 +168,7 @@ struct PacketComposite {
         alignas(32) float av[8], tb[8];
         _mm256_store_ps(av, a);
         _mm256_store_ps(tb, t_sample);
-        shade8(s, gu, gv, gw, premul, av, tx.nrm, tb, eye, dir, lit_colour);
+        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, eye, dir, lit_colour);
         out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
         out[2] = _mm256_load_ps(lit_colour.z);
     }
@@ -201,7 +202,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
       py = _mm256_fmadd_ps(t_first, pk.rays.ay, set8(ts.eye_tex.y)),
       pz = _mm256_fmadd_ps(t_first, pk.rays.az, set8(ts.eye_tex.z));
     V t_sample = t_first;
-    PacketComposite comp{s, ts, pk, in.camera.eye, k_unoriented_, unoriented_light_, lit,
+    PacketComposite comp{s, shade_params_, ts, pk, in.camera.eye, k_unoriented_, unoriented_light_, lit,
                          _mm256_div_ps(ds, set8(s.unit_length * L0.layer_length)),
                          _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)), _mm256_load_ps(pk.pl.frac)};
     _mm256_store_ps(comp.tmids, pk.t_mid);

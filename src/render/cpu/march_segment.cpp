@@ -11,6 +11,7 @@ namespace {
 // and the reads each mode makes of the two levels.
 struct Segment {
     const FrameInput& in;
+    const shading::ShadeParams& sp;
     const TetSetup& ts;
     glm::vec3 d, eye, ad;  // the ray's direction, origin, and the direction in texture space (A d)
     float t_in, t_out;
@@ -109,7 +110,7 @@ void surface_hit(Segment& sg, float t0, float a0, float t1, float a1, size_t i, 
     sc.t_limit[i] = t_hit;
     sc.base_hit[i] = 0;
     if (sg.lit) sg.need_frame();
-    sc.colour[i] = shade(sg.in.settings, sg.frame, ch, 1.0f, nh, sg.eye + t_hit * sg.d, sg.d);
+    sc.colour[i] = shade(sg.sp, sg.frame, ch, 1.0f, nh, sg.eye + t_hit * sg.d, sg.d);
     sc.alpha[i] = 1.0f;
 }
 
@@ -153,25 +154,23 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         sg.cells_at(sg.p, cell0, cell1);
         glm::vec4 c = fetch_rgba(L0, cell0), c1(0.0f);
         if (sg.blend) c1 = fetch_rgba(L1, cell1);
-        glm::vec3 e = trilinear(L0.emission, cell0) * sg.e0;
-        if (sg.blend) e = glm::mix(e, trilinear(L1.emission, cell1) * sg.e1, sg.frac);
-        acc.colour += (1.0f - acc.alpha) * e;
+        const float frac = sg.blend ? sg.frac : 0.0f;
+        const glm::vec3 e = shading::blend_emission(trilinear(L0.emission, cell0), sg.e0,
+                                                    sg.blend ? trilinear(L1.emission, cell1) : glm::vec3(0.0f), sg.e1, frac);
+        const glm::vec4 emitted = shading::add_emission(glm::vec4(acc.colour, acc.alpha), e);
+        acc.colour = glm::vec3(emitted);
         if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
         glm::vec3 nt(0.0f);
         if (sg.lit) {
             nt = trilinear_normals(L0, cell0);
             if (sg.blend) nt = glm::mix(nt, trilinear_normals(L1, cell1), sg.frac);
         }
-        float a = shading::corrected_opacity(c.w, sg.e0);
-        glm::vec3 premul = glm::vec3(c) * a;
-        if (sg.blend) {
-            float a1 = shading::corrected_opacity(c1.w, sg.e1);
-            premul = glm::mix(premul, glm::vec3(c1) * a1, sg.frac);
-            a = glm::mix(a, a1, sg.frac);
-        }
+        const glm::vec4 pa = shading::blend_levels(c, sg.e0, c1, sg.e1, frac);  // the two-level mip rule
+        const glm::vec3 premul(pa);
+        const float a = pa.w;
         if (a <= 0.0f) continue;
         if (sg.lit) sg.need_frame();
-        acc.add(shade(s, sg.frame, premul, a, nt, sg.eye + t_sample * sg.d, sg.d), a);
+        acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.eye + t_sample * sg.d, sg.d), a);
         if (acc.alpha > s.termination) break;
     }
     sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
@@ -254,7 +253,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
                 for (int j = 0; j < Batch::kSize; ++j) gw.set(j, sg.frame.gw), dir.set(j, sg.d);
                 have_lanes = true;
             }
-            shade8(s, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, sg.eye, dir, lit_colour);
+            shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, sg.eye, dir, lit_colour);
         }
 #else
         if (sg.lit) sg.need_frame();
@@ -265,7 +264,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 #if defined(MESO_SIMD8)
             const glm::vec3 colour = sg.lit ? lit_colour.get(j) : b.premul.get(j);
 #else
-            const glm::vec3 colour = shade(s, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
+            const glm::vec3 colour = shade(sg.sp, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
                                            sg.eye + b.tb[j] * sg.d, sg.d);
 #endif
             acc.add(colour, b.a[j]);
@@ -286,7 +285,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     if (s.opaque && vanishing(t_in, t_out)) return;
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir(i);
-    Segment sg{in, ts, d, in.camera.eye, ts.A * d, t_in, t_out};
+    Segment sg{in, shade_params_, ts, d, in.camera.eye, ts.A * d, t_in, t_out};
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

@@ -86,7 +86,7 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
 // operations as shade and shading::lighting.
 // Each lane has its own gradient of w (`gw`) and ray direction (`dir`): the 8 samples may be along one
 // ray or across 8 pixels.
-inline void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
+inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
             const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, glm::vec3 eye,
             const Lanes3& dir, Lanes3& out) {
     struct V3 {
@@ -119,10 +119,11 @@ inline void shade8(const RenderSettings& s, glm::vec3 frame_gu, glm::vec3 frame_
     const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
     V3 diffuse = set(s.ambient), spec{zero, zero, zero};
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
-    for (const Light& l : s.lights) {
+    for (int li = 0; li < s.light_count; ++li) {
+        const shading::ShadeLight& l = s.lights[li];
         V3 to_light = set(l.vector), radiance = set(l.colour);
         __m256 valid = all;
-        if (l.type == Light::Type::Point) {
+        if (l.type > 0.5f) {  // point
             const __m256 tt = _mm256_loadu_ps(t);
             const V3 pos{_mm256_fmadd_ps(tt, dl.x, _mm256_set1_ps(eye.x)),
                          _mm256_fmadd_ps(tt, dl.y, _mm256_set1_ps(eye.y)),

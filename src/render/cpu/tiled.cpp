@@ -62,6 +62,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     const VolumeLevel& l0 = in.volume.base();
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     tets_.resize(T);
+    shade_params_ = shading::shade_params(s);
     k_unoriented_ = s.ambient, unoriented_light_ = true;
     for (const Light& l : s.lights) {
         unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
@@ -158,9 +159,9 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
                 const glm::vec3 d = sc.dir(i);
                 glm::vec3 c = s.base_colour;
                 if (!s.unlit) {
-                    glm::vec3 spec(0.0f);
-                    c = c * shading::lighting(s, in.camera.eye + sc.t_limit[i] * d, sc.base_normal[i], -d, spec) +
-                        spec;
+                    const shading::LightTerms t =
+                        shading::blinn_phong(shade_params_, in.camera.eye + sc.t_limit[i] * d, sc.base_normal[i], -d);
+                    c = c * t.diffuse + t.specular;
                 }
                 acc.add(c, 1.0f);
             }

@@ -118,16 +118,8 @@ struct TileCounters {
 
 // Entry and exit of the ray e + t d through a tet, clipped to [0, t_limit]; false when it misses.
 inline bool tet_segment(const TetSetup& ts, glm::vec3 d, float t_limit, float& t_in, float& t_out) {
-    t_in = 0.0f, t_out = t_limit;
-    for (size_t f = 0; f < 4; ++f) {
-        const float den = glm::dot(ts.n[f], d), num = ts.num[f];
-        if (den > 0.0f)
-            t_out = std::min(t_out, num / den);
-        else if (den < 0.0f)
-            t_in = std::max(t_in, num / den);
-        else if (num < 0.0f)
-            return false;
-    }
+    const glm::vec2 r = shading::tet_segment(ts.n.data(), ts.num.data(), d, t_limit);
+    t_in = r.x, t_out = r.y;
     return t_in < t_out;
 }
 
@@ -219,6 +211,7 @@ class TiledRenderer : public Renderer {
 
     std::vector<TetSetup> tets_;
     std::shared_ptr<const VolumeCache> cache_;  // the frame's volume, as the marches read it
+    shading::ShadeParams shade_params_{};       // the frame's lights, as the shared shading maths reads them
     // shade8's light for samples without orientation, the same for all when every light is
     // directional (`unoriented_light`): the ambient plus each light whole, summed in shade8's order.
     // Set per frame.

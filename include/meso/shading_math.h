@@ -1,0 +1,265 @@
+// The maths both renderers share (DESIGN sections 5-9), in one header that compiles as C++ (the CPU
+// renderer calls it) and as GLSL 4.50 (the OpenGL renderer's shaders include it), the way NanoVDB's
+// PNanoVDB.h serves C, HLSL and GLSL: plain functions over vec3 / vec4 and float, results returned (no
+// references), a fixed-size light array, nothing from std::. The CPU renderer's 8-lane AVX2 versions
+// (render/shading.h, render/cpu/simd8.h) are tested lane by lane against these.
+//
+// The one rule a port most easily gets wrong is here as blend_levels: where a segment's level of
+// detail falls between mip levels k and k+1, each level's texel is opacity-corrected with ITS OWN
+// unit length (L_k = L0 layer_length_k: the exponents e_k = ds / L_k differ by the factor the pyramid's
+// depth halves), and only then are the corrected opacities and premultiplied colours blended. Blending
+// the texels first (a hardware-filtered alpha between levels) and correcting once gives a uniform
+// medium a transmittance that depends on the level, which the exact closed form forbids
+// (Integration.EveryMipLevelGivesTheSameTransmittance).
+#ifndef MESO_SHADING_MATH_H
+#define MESO_SHADING_MATH_H
+
+#define MESO_MAX_LIGHTS 16
+
+#ifdef __cplusplus
+#include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+namespace meso::shading {
+
+using vec2 = glm::vec2;
+using vec3 = glm::vec3;
+using vec4 = glm::vec4;
+using mat3 = glm::mat3;
+using glm::dot;
+using std::floor;
+using std::sqrt;
+inline float max(float a, float b) {  // GLSL's max and min (std's differ on NaN order)
+    return a > b ? a : b;
+}
+inline float min(float a, float b) {
+    return a < b ? a : b;
+}
+inline float clamp(float x, float lo, float hi) {
+    return min(max(x, lo), hi);
+}
+
+// log2 and exp2 without libm calls (they were a quarter of the CPU's frame): log2 through atanh's
+// series on a mantissa in [sqrt(1/2), sqrt(2)), relative error below 1e-7; exp2 by a degree-6
+// polynomial on the fraction taken in [-1/2, 1/2] (relative error below 2e-7; on [0, 1) it was 1.5e-5,
+// which for thin media is most of a sample's opacity: Shading.OpacityCorrectionMatchesThePowerLaw...).
+// GLSL uses its own log2 and exp2.
+inline float fast_log2(float x) {  // x > 0, finite
+    uint32_t bits;
+    std::memcpy(&bits, &x, 4);
+    int e = int((bits >> 23) & 0xff) - 127;
+    bits = (bits & 0x007fffffu) | 0x3f800000u;  // mantissa in [1, 2)
+    float m;
+    std::memcpy(&m, &bits, 4);
+    if (m > 1.41421356f) m *= 0.5f, ++e;
+    const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
+    const float ln =
+        2.0f * s * (1.0f + s2 * (1.0f / 3.0f + s2 * (1.0f / 5.0f + s2 * (1.0f / 7.0f + s2 * (1.0f / 9.0f)))));
+    return float(e) + ln * 1.44269504f;
+}
+inline float fast_exp2(float y) {  // y <= 0
+    if (y < -125.0f) return 0.0f;
+    const float n = std::floor(y + 0.5f), f = y - n;  // f in [-1/2, 1/2]: the polynomial is good there
+    const float p =
+        1.0f +
+        f * (0.69314718f +
+             f * (0.24022651f + f * (0.05550411f + f * (0.00961813f + f * (0.00133336f + f * 0.00015469f)))));
+    uint32_t bits;
+    std::memcpy(&bits, &p, 4);
+    bits += uint32_t(int32_t(n)) << 23;
+    float r;
+    std::memcpy(&r, &bits, 4);
+    return r;
+}
+#define MESO_FN inline
+#define MESO_LOG2(x) fast_log2(x)
+#define MESO_EXP2(x) fast_exp2(x)
+#define MESO_ARRAY4(T, name) const T name[4]
+#define MESO_IN(T) const T&
+#else  // GLSL 4.50
+#define MESO_FN
+#define MESO_LOG2(x) log2(x)
+#define MESO_EXP2(x) exp2(x)
+#define MESO_ARRAY4(T, name) T name[4]
+#define MESO_IN(T) T
+#endif
+
+// A light as the shaders read it (std430: 32 bytes). vector: unit, towards the light (directional)
+// or its position (point); type 0 directional, 1 point; colour: radiance (a point light's falls off as
+// 1 / distance^2).
+struct ShadeLight {
+    vec3 vector;
+    float type;
+    vec3 colour;
+    float pad;
+};
+// What Blinn-Phong needs (std430: the lights at offset 32).
+struct ShadeParams {
+    vec3 ambient;
+    float specular;
+    float shininess;
+    int light_count;  // at most MESO_MAX_LIGHTS
+    int unlit;        // 1: emission-absorption only, colour = albedo
+    int pad;
+    ShadeLight lights[MESO_MAX_LIGHTS];
+};
+
+// The direction of the perspective ray through the centre of pixel (i, j), j counted down from the top
+// (DESIGN section 9): f, r, u the camera's basis, aspect = W / H, k = tan(fov / 2).
+MESO_FN vec3 perspective_ray_dir(vec3 f, vec3 r, vec3 u, float aspect, float k, int width, int height, int i, int j) {
+    float x = (2.0f * (float(i) + 0.5f) / float(width) - 1.0f) * aspect * k;
+    float y = (1.0f - 2.0f * (float(j) + 0.5f) / float(height)) * k;
+    vec3 d = f + x * r + y * u;
+    return d * (1.0f / sqrt(d.x * d.x + d.y * d.y + d.z * d.z));
+}
+
+// The ray e + t d through a tet given by its 4 outward face planes n_f . x = d_f, as n_f and
+// num_f = d_f - n_f . e (DESIGN section 5), clipped to [0, t_limit]: (t_in, t_out), a hit only where
+// t_in < t_out.
+MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, float t_limit) {
+    float t_in = 0.0f, t_out = t_limit;
+    for (int f = 0; f < 4; ++f) {
+        const float den = dot(n[f], d);
+        if (den > 0.0f)
+            t_out = min(t_out, num[f] / den);
+        else if (den < 0.0f)
+            t_in = max(t_in, num[f] / den);
+        else if (num[f] < 0.0f)
+            return vec2(0.0f, -1.0f);  // parallel to a face, outside it
+    }
+    return vec2(t_in, t_out);
+}
+
+// Level of detail of a segment: log2 of the level-0 voxels one pixel spans at depth t (pixel_angle:
+// the angle a pixel subtends; lod_scale: level-0 voxels (u, v) per object unit across the screen, per
+// tet), clamped to the pyramid's levels 0..last; mip_level >= 0 forces that level.
+MESO_FN float segment_lod(float t, float pixel_angle, float lod_scale, float lod_bias, int mip_level, int last) {
+    if (mip_level >= 0) return float(mip_level < last ? mip_level : last);
+    float footprint = t * pixel_angle * lod_scale;
+    float l = footprint > 0.0f ? MESO_LOG2(footprint) + lod_bias : 0.0f;
+    return clamp(l, 0.0f, float(last));
+}
+
+// Opacity of a sample of length ds from a texel alpha a_t that holds for a path of length L:
+// a = 1 - (1 - a_t)^(ds / L), exponent = ds / L (DESIGN section 6).
+MESO_FN float corrected_opacity(float a_t, float exponent) {
+    if (a_t <= 0.0f) return 0.0f;
+    if (a_t >= 1.0f) return 1.0f;
+    return 1.0f - MESO_EXP2(exponent * MESO_LOG2(1.0f - a_t));
+}
+
+// The two-level mip rule (see the top of this file): texel0 and texel1 (straight colour, alpha) of
+// levels k and k+1 at the sample, each corrected with its exponent ds / L_k, blended by frac (the
+// weight of level k+1; 0 where the segment reads one level). Returns (premultiplied colour, opacity).
+MESO_FN vec4 blend_levels(vec4 texel0, float exponent0, vec4 texel1, float exponent1, float frac) {
+    float a = corrected_opacity(texel0.w, exponent0);
+    vec3 premul = vec3(texel0.x, texel0.y, texel0.z) * a;
+    if (frac > 0.0f) {
+        const float a1 = corrected_opacity(texel1.w, exponent1);
+        premul = premul + frac * (vec3(texel1.x, texel1.y, texel1.z) * a1 - premul);
+        a = a + frac * (a1 - a);
+    }
+    return vec4(premul.x, premul.y, premul.z, a);
+}
+
+// Emission of a sample (glow): each level's emitted radiance times its exponent, blended as above.
+MESO_FN vec3 blend_emission(vec3 emission0, float exponent0, vec3 emission1, float exponent1, float frac) {
+    vec3 e = emission0 * exponent0;
+    if (frac > 0.0f) e = e + frac * (emission1 * exponent1 - e);
+    return e;
+}
+
+// Front to back compositing of a premultiplied colour and its opacity onto acc = (colour, alpha) (the
+// paper's blend factors (1 - a_dst, 1)).
+MESO_FN vec4 composite(vec4 acc, vec3 premul, float a) {
+    const float w = 1.0f - acc.w;
+    return vec4(acc.x + w * premul.x, acc.y + w * premul.y, acc.z + w * premul.z, acc.w + w * a);
+}
+// Emission adds (1 - A) e to the colour without changing the opacity.
+MESO_FN vec4 add_emission(vec4 acc, vec3 e) {
+    const float w = 1.0f - acc.w;
+    return vec4(acc.x + w * e.x, acc.y + w * e.y, acc.z + w * e.z, acc.w);
+}
+
+// The smoothed gradient of w at pos inside a tet (the paper's per-vertex frame): the length of the
+// tet's own gradient of w (grad_w, faceted) along the normals of its 4 corners interpolated by the
+// barycentric coordinates B (pos - x0) of pos; the tet's own gradient gw_tet where they cancel.
+MESO_FN vec3 smooth_grad_w(mat3 B, vec3 x0, vec3 vn0, vec3 vn1, vec3 vn2, vec3 vn3, float grad_w, vec3 gw_tet,
+                           vec3 pos) {
+    const vec3 l = B * (pos - x0);
+    const vec3 n = (1.0f - l.x - l.y - l.z) * vn0 + l.x * vn1 + l.y * vn2 + l.z * vn3;
+    const float len = sqrt(dot(n, n));
+    return len > 0.0f ? grad_w / len * n : gw_tet;
+}
+
+// A texture-space normal n_t in object space: normalize(n_t.x grad u + n_t.y grad v + n_t.z grad w)
+// (DESIGN section 8); zero where the texture has no orientation there.
+MESO_FN vec3 object_normal(vec3 gu, vec3 gv, vec3 gw, vec3 nt) {
+    const vec3 n = nt.x * gu + nt.y * gv + nt.z * gw;
+    const float l2 = dot(n, n);
+    return l2 > 1e-20f ? n / sqrt(l2) : vec3(0.0f);
+}
+
+// Blinn-Phong at pos with unit normal n (zero: no orientation, lit as an isotropic medium: each light
+// whole, no specular), viewed along view (unit, from the point towards the eye). Returns the factor that
+// multiplies the albedo (xyz of diffuse) and the specular radiance.
+struct LightTerms {
+    vec3 diffuse;
+    vec3 specular;
+};
+MESO_FN LightTerms blinn_phong(MESO_IN(ShadeParams) p, vec3 pos, vec3 n, vec3 view) {
+    LightTerms t;
+    t.diffuse = p.ambient;
+    t.specular = vec3(0.0f);
+    const bool oriented = dot(n, n) > 0.0f;
+    for (int i = 0; i < p.light_count; ++i) {
+        vec3 to_light = p.lights[i].vector, radiance = p.lights[i].colour;
+        if (p.lights[i].type > 0.5f) {  // point
+            to_light = p.lights[i].vector - pos;
+            const float d2 = dot(to_light, to_light);
+            if (!(d2 > 0.0f)) continue;
+            to_light = to_light * (1.0f / sqrt(d2));
+            radiance = radiance / d2;
+        }
+        if (!oriented) {
+            t.diffuse = t.diffuse + radiance;
+            continue;
+        }
+        const float ndl = dot(n, to_light);
+        if (ndl <= 0.0f) continue;
+        t.diffuse = t.diffuse + ndl * radiance;
+        const vec3 h = to_light + view;
+        const float hl = dot(h, h);
+        if (hl > 0.0f && p.specular > 0.0f) {
+            const float ndh = dot(n, h) / sqrt(hl);
+            if (ndh > 0.0f) t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
+        }
+    }
+    return t;
+}
+
+// The lit premultiplied colour of a sample of opacity a: premultiplied albedo times the light, plus
+// the specular scaled by a (unlit: the albedo). n: the object-space normal (object_normal); dir: the
+// ray's unit direction.
+MESO_FN vec3 shade_sample(MESO_IN(ShadeParams) p, vec3 premul, float a, vec3 n, vec3 pos, vec3 dir) {
+    if (p.unlit != 0) return premul;
+    const LightTerms t = blinn_phong(p, pos, n, -dir);
+    return premul * t.diffuse + a * t.specular;
+}
+
+#ifdef __cplusplus
+}  // namespace meso::shading
+#endif
+#undef MESO_FN
+#undef MESO_LOG2
+#undef MESO_EXP2
+#undef MESO_ARRAY4
+#undef MESO_IN
+#endif

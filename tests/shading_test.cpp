@@ -1,0 +1,116 @@
+// The shared shading maths (meso/shading_math.h) against closed forms, and the CPU renderer's 8-lane
+// versions of it against it, lane by lane.
+#include <gtest/gtest.h>
+#include <glm/geometric.hpp>
+
+#include <cmath>
+#include <random>
+
+#include "meso/error.h"
+#include "meso/render.h"
+#include "meso/shading_math.h"
+#include "render/cpu/simd8.h"
+#include "render/shading.h"
+
+using namespace meso;
+
+TEST(SharedShading, EachLevelIsCorrectedWithItsOwnUnitLengthBeforeTheBlend) {
+    // A uniform medium of extinction sigma: level k's texel alpha holds for L_k = L0 2^k. A sample of
+    // length ds then has opacity 1 - exp(-sigma ds) from either level and from any blend of the two.
+    const float sigma = 3.0f, L0 = 0.05f, ds = 0.013f;
+    for (int k = 0; k < 5; ++k) {
+        const float Lk = L0 * float(1 << k), Lk1 = 2.0f * Lk;
+        const glm::vec4 t0(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk)), t1(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk1));
+        for (float frac : {0.0f, 0.25f, 0.5f, 0.9f}) {
+            const glm::vec4 s = shading::blend_levels(t0, ds / Lk, t1, ds / Lk1, frac);
+            EXPECT_NEAR(s.w, 1.0f - std::exp(-sigma * ds), 2e-6f) << k << " " << frac;
+            EXPECT_NEAR(s.y, 0.8f * s.w, 2e-6f);
+            // The rule a port gets wrong: blending the texels first, then correcting once. It is off.
+            const float a_t = t0.w + frac * (t1.w - t0.w), L = Lk + frac * (Lk1 - Lk);
+            if (frac > 0.0f && frac < 1.0f) {
+                EXPECT_GT(std::abs(shading::corrected_opacity(a_t, ds / L) - s.w), 1e-4f) << k << " " << frac;
+            }
+        }
+    }
+}
+
+TEST(SharedShading, CompositingAndEmissionFollowTheBlendEquation) {
+    glm::vec4 acc(0.0f);
+    acc = shading::composite(acc, glm::vec3(0.25f), 0.5f);
+    acc = shading::add_emission(acc, glm::vec3(1.0f));  // (1 - A) e, A unchanged
+    acc = shading::composite(acc, glm::vec3(0.4f), 0.5f);
+    EXPECT_FLOAT_EQ(acc.w, 0.75f);
+    EXPECT_FLOAT_EQ(acc.x, 0.25f + 0.5f * 1.0f + 0.5f * 0.4f);
+}
+
+TEST(SharedShading, TetSegmentMatchesTheClosedFormOfAUnitCornerTet) {
+    // The tet x, y, z >= 0, x + y + z <= 1, and a ray from (0.2, 0.2, -1) along +z: in at z = 0, out at
+    // x + y + z = 1, i.e. t = 1 and t = 1.6.
+    const glm::vec3 e(0.2f, 0.2f, -1.0f), d(0.0f, 0.0f, 1.0f);
+    const glm::vec3 n[4] = {{-1, 0, 0}, {0, -1, 0}, {0, 0, -1}, glm::normalize(glm::vec3(1.0f))};
+    const float dist[4] = {0.0f, 0.0f, 0.0f, 1.0f / std::sqrt(3.0f)};
+    float num[4];
+    for (int f = 0; f < 4; ++f) num[f] = dist[f] - glm::dot(n[f], e);
+    const glm::vec2 s = shading::tet_segment(n, num, d, 1e30f);
+    EXPECT_NEAR(s.x, 1.0f, 1e-6f);
+    EXPECT_NEAR(s.y, 1.6f, 1e-6f);
+    EXPECT_FALSE(shading::tet_segment(n, num, d, 0.5f).x < shading::tet_segment(n, num, d, 0.5f).y);  // its limit
+    const glm::vec3 beside(2.0f, 0.2f, -1.0f);
+    for (int f = 0; f < 4; ++f) num[f] = dist[f] - glm::dot(n[f], beside);
+    const glm::vec2 miss = shading::tet_segment(n, num, d, 1e30f);
+    EXPECT_FALSE(miss.x < miss.y);  // x = 2 is outside the tet along the whole ray
+}
+
+#if defined(MESO_SIMD8)
+TEST(SharedShading, TheEightLaneLog2AndExp2FollowTheScalarOnes) {
+    std::mt19937 rng(1);
+    std::uniform_real_distribution<float> x(1e-6f, 1.0f), y(-130.0f, 0.0f);
+    for (int i = 0; i < 2000; ++i) {
+        alignas(32) float in[8], out[8], yin[8], yout[8];
+        for (int k = 0; k < 8; ++k) in[k] = x(rng), yin[k] = y(rng);
+        _mm256_store_ps(out, shading::fast_log2_8(_mm256_load_ps(in)));
+        _mm256_store_ps(yout, shading::fast_exp2_8(_mm256_load_ps(yin)));
+        for (int k = 0; k < 8; ++k) {
+            ASSERT_NEAR(out[k], shading::fast_log2(in[k]), 2e-6f * std::max(1.0f, std::abs(out[k]))) << in[k];
+            ASSERT_NEAR(yout[k], shading::fast_exp2(yin[k]), 1e-6f * shading::fast_exp2(yin[k]) + 1e-38f) << yin[k];
+        }
+    }
+}
+
+TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
+    // shade8 (normals from the frame's gradients, per-lane depths and directions, directional and point
+    // lights, unoriented samples) against object_normal + shade_sample on each lane.
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f), pos(0.0f, 1.0f);
+    RenderSettings s;
+    s.lights = {make_light(Light::Type::Directional, {0.3f, 0.8f, 0.5f}, {1.0f, 0.9f, 0.8f}),
+                make_light(Light::Type::Point, {1.5f, 2.0f, 1.0f}, {2.0f, 2.0f, 2.5f})};
+    const shading::ShadeParams p = shading::shade_params(s);
+    for (int round = 0; round < 500; ++round) {
+        const glm::vec3 gu(u(rng), u(rng), u(rng)), gv(u(rng), u(rng), u(rng)), eye(u(rng), u(rng), 3.0f);
+        cpu::Lanes3 gw, premul, nt, dir, out;
+        alignas(32) float a[8], t[8];
+        for (int k = 0; k < 8; ++k) {
+            gw.set(k, glm::vec3(u(rng), u(rng), u(rng)));
+            premul.set(k, glm::vec3(pos(rng), pos(rng), pos(rng)));
+            nt.set(k, k == 3 ? glm::vec3(0.0f) : glm::vec3(u(rng), u(rng), u(rng)));  // lane 3: no orientation
+            dir.set(k, glm::normalize(glm::vec3(u(rng), u(rng), -1.0f)));
+            a[k] = pos(rng), t[k] = 1.0f + 2.0f * pos(rng);
+        }
+        cpu::shade8(p, gu, gv, gw, premul, a, nt, t, eye, dir, out);
+        for (int k = 0; k < 8; ++k) {
+            const glm::vec3 n = shading::object_normal(gu, gv, gw.get(k), nt.get(k));
+            const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n, eye + t[k] * dir.get(k), dir.get(k));
+            for (int c = 0; c < 3; ++c) ASSERT_NEAR(out.get(k)[c], want[c], 2e-5f * std::max(1.0f, std::abs(want[c]))) << k;
+        }
+    }
+}
+#endif
+
+TEST(SharedShading, MoreLightsThanTheShadersHoldAreRefused) {
+    RenderSettings s;
+    s.lights.assign(MESO_MAX_LIGHTS + 1, Light{});
+    EXPECT_THROW(shading::shade_params(s), Error);
+    s.lights.resize(MESO_MAX_LIGHTS);
+    EXPECT_EQ(shading::shade_params(s).light_count, MESO_MAX_LIGHTS);
+}
