@@ -58,7 +58,7 @@ add_library(meso
   src/volume/procedural.cpp
   src/visibility/sxmpvo.cpp
   src/visibility/oracle.cpp
-  src/render/camera.cpp
+  src/view/camera.cpp
   src/render/framebuffer.cpp
   src/render/shading.cpp
   src/render/cpu/texels.cpp

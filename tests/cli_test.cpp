@@ -220,7 +220,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                          "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
                          "--samples-per-voxel", "-o", "--output"})},
         {"shell", with({"-o", "--output"})},
-        {"sort", with({"--sort", "--check", "-o", "--output"})},
+        {"sort", with({"--sort", "--ortho", "--ortho-height", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench", {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
                    "--no-reference", "--threads", "--min-samples-per-voxel"}},
@@ -324,4 +324,15 @@ TEST(Cli, FailedRunLeavesAnExistingOutputUntouched) {
     size_t files = 0;
     for (auto& e : std::filesystem::directory_iterator(dir.path)) files += e.is_regular_file();
     EXPECT_EQ(files, 1u);
+}
+
+TEST(Cli, SortTakesOrthographicViewsAndRenderRefusesThemCleanly) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("sort --mesh torus:segments=24:sides=12 --ortho --width 64 --height 48 --check -o " +
+                               (dir / "o.json"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find(", 0 violating"), std::string::npos) << r.out;
+    const std::string scene = dir / "ortho.json";
+    std::ofstream(scene) << R"J({"camera": {"ortho_height": 2.5}, "width": 32, "height": 32})J";
+    expect_clean_failure("render " + scene, {"camera", "orthographic"}, dir / "out.png");
 }

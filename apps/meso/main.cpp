@@ -159,6 +159,11 @@ int main(int argc, char** argv) {
     CLI::App* sort = app.add_subcommand("sort", "Compute the visibility order and write it as JSON");
     add_scene_options(sort, scene, threads, verbose);
     add_sort_option(sort, scene);
+    sort->add_flag("--ortho", scene.ortho,
+                   "Orthographic view along the camera's direction (a directional light's view; the renderers "
+                   "do not draw these yet)");
+    sort->add_option("--ortho-height", scene.ortho_height,
+                     "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
     sort->add_flag("--check", check, "Check the order with the per-ray oracle");
     sort->add_option("-o,--output", output, "Output .json")->default_str("order.json");
 

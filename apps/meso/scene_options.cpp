@@ -52,6 +52,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"camera/target", "--target"},
     {"camera/up", "--up"},
     {"camera/fov", "--fov"},
+    {"camera/ortho_height", "--ortho-height"},
     {"sort", "--sort"},
     {"samples", "--samples"},
     {"min_samples_per_voxel", "--min-samples-per-voxel"},
@@ -113,6 +114,8 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--target")) d.view.target = vec3_flag(f.target, "--target");
     if (f.has("--up")) d.view.up = vec3_flag(f.up, "--up");
     if (f.has("--fov")) d.view.fov_degrees = f.fov;
+    if (f.has("--ortho")) d.view.orthographic = true;
+    if (f.has("--ortho-height")) d.view.orthographic = true, d.view.ortho_height = f.ortho_height;
 
     RenderSettings& r = d.render;
     if (f.has("--sort")) d.sort = from_flag("--sort", [&] { return parse_sort_method(f.sort); });

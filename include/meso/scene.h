@@ -29,6 +29,11 @@ struct ViewDescription {
     std::optional<glm::vec3> eye, target;
     glm::vec3 up{0.0f, 1.0f, 0.0f};
     float fov_degrees = 40.0f;  // vertical
+    // An orthographic view (DESIGN section 9) instead, ortho_height object units tall (none: the
+    // framed bounding sphere's diameter). The visibility stage and its oracle take such views; the
+    // CPU renderers do not draw them yet.
+    bool orthographic = false;
+    std::optional<float> ortho_height;
 };
 
 // What the paper reports for a scene (Table 1), for benchmarks.

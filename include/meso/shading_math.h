@@ -120,6 +120,15 @@ MESO_FN vec3 perspective_ray_dir(vec3 f, vec3 r, vec3 u, float aspect, float k, 
     return d * (1.0f / sqrt(d.x * d.x + d.y * d.y + d.z * d.z));
 }
 
+// The origin of the orthographic ray through the centre of pixel (i, j) (its direction is f): on the
+// plane through the eye, ortho_height the image's height in object units.
+MESO_FN vec3 orthographic_ray_origin(vec3 eye, vec3 r, vec3 u, float aspect, float ortho_height, int width, int height,
+                                     int i, int j) {
+    float x = (2.0f * (float(i) + 0.5f) / float(width) - 1.0f) * aspect * (0.5f * ortho_height);
+    float y = (1.0f - 2.0f * (float(j) + 0.5f) / float(height)) * (0.5f * ortho_height);
+    return eye + x * r + y * u;
+}
+
 // The ray e + t d through a tet given by its 4 outward face planes n_f . x = d_f, as n_f and
 // num_f = d_f - n_f . e (DESIGN section 5), clipped to [0, t_limit]: (t_in, t_out), a hit only where
 // t_in < t_out.

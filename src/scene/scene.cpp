@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <algorithm>
 #include <cstdio>
 
 #include "meso/error.h"
@@ -91,6 +92,13 @@ void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& s
 Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
     const Camera framed = frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width,
                                        v.height);
+    if (v.orthographic) {
+        // The sphere fits the narrower side of the image, as the perspective framing does.
+        const float aspect = float(v.width) / float(v.height);
+        const float fit = 2.04f * std::max(shell_bounds.radius, 1e-6f) / std::min(aspect, 1.0f);
+        return Camera::orthographic(v.eye ? *v.eye : framed.eye, v.target ? *v.target : shell_bounds.centre, v.up,
+                                    v.ortho_height ? *v.ortho_height : fit, v.width, v.height);
+    }
     if (!v.eye && !v.target) {
         if (v.up == glm::vec3(0.0f, 1.0f, 0.0f)) return framed;
         return Camera::look_at(framed.eye, framed.target, v.up, v.fov_degrees, v.width, v.height);

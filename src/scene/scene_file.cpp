@@ -130,11 +130,16 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("height")) d.view.height = rd.integer(j["height"], "/height");
     if (j.contains("camera")) {
         const json& c = j["camera"];
-        rd.keys(c, "/camera", {"eye", "target", "up", "fov"});
+        rd.keys(c, "/camera", {"eye", "target", "up", "fov", "ortho", "ortho_height"});
         if (c.contains("eye")) d.view.eye = rd.vec3(c["eye"], "/camera/eye");
         if (c.contains("target")) d.view.target = rd.vec3(c["target"], "/camera/target");
         if (c.contains("up")) d.view.up = rd.vec3(c["up"], "/camera/up");
         if (c.contains("fov")) d.view.fov_degrees = float(rd.number(c["fov"], "/camera/fov"));
+        if (c.contains("ortho")) d.view.orthographic = rd.boolean(c["ortho"], "/camera/ortho");
+        if (c.contains("ortho_height")) {
+            d.view.orthographic = true;
+            d.view.ortho_height = float(rd.number(c["ortho_height"], "/camera/ortho_height"));
+        }
     }
     if (j.contains("lights")) {
         const json& ls = j["lights"];

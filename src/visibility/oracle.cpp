@@ -10,7 +10,7 @@
 #include "core/parallel.h"
 #include "meso/error.h"
 #include "meso/visibility.h"
-#include "render/binning.h"
+#include "view/binning.h"
 
 namespace meso {
 
@@ -57,7 +57,6 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
         std::vector<OrderCheck::Overlap> first_overlaps;
     };
     tbb::enumerable_thread_specific<Local> locals;
-    const glm::dvec3 eye(cam.eye);
     parallel_for(size_t(bins.tile_count()), [&](size_t tile) {
         Local& L = locals.local();
         L.hits.resize(size_t(kTileSize) * kTileSize);
@@ -65,7 +64,7 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
         const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
         for_each_binned_pixel(bins, tile, tr, [&](uint32_t t, int x, int y, size_t i) {
             double t_in, t_out;
-            exact_tet_segment(s.planes[t], eye, glm::dvec3(cam.ray_dir(x, y)), t_in, t_out);
+            exact_tet_segment(s.planes[t], glm::dvec3(cam.ray_origin(x, y)), glm::dvec3(cam.ray_dir(x, y)), t_in, t_out);
             // Segments of no length (a ray along an edge) draw nothing and have no order.
             if (t_out - t_in > 1e-6 * std::max(1.0, t_out))
                 L.hits[i].push_back({t_in, t_out, position[t], t});

@@ -12,7 +12,7 @@
 #include "core/parallel.h"
 #include "meso/error.h"
 #include "meso/visibility.h"
-#include "render/binning.h"
+#include "view/binning.h"
 
 namespace meso {
 
@@ -107,7 +107,11 @@ struct VisibilitySorter::Impl {
     TraversalScratch traversal_scratch;
     // A-buffer
     struct FaceSetup {
-        glm::vec3 c0, c1, c2;  // edge normals through the eye
+        // The ray's side of each edge is e_i = k_i - o . c_i + d . c'_i, o the ray's origin less the eye:
+        // perspective, c'_i the edge's plane through the eye and the rest zero; orthographic (d = f for
+        // every ray), k_i = f . (a x b) and c_i = f x (a - b) for the edge's corners a, b less the eye.
+        glm::vec3 c0, c1, c2;
+        float k0 = 0.0f, k1 = 0.0f, k2 = 0.0f;
         glm::vec3 n;
         float num;  // d - n . eye
         uint32_t tet;
@@ -129,14 +133,16 @@ struct VisibilitySorter::Impl {
     struct Scratch {
         std::vector<Fragment> fragments, sorted;
         std::vector<uint32_t> start, cursor;
-        std::array<glm::vec3, kTileSize * kTileSize> dir;
+        std::array<glm::vec3, kTileSize * kTileSize> dir, origin;  // origin: less the eye
     };
     tbb::enumerable_thread_specific<Scratch> scratch;
     std::vector<std::vector<uint64_t>> tile_edges;
     std::vector<size_t> tile_fragments;
     std::vector<uint64_t> edges;
 
-    void compute_mpvo(const Shell& s, glm::dvec3 eye) {
+    // eye: the eye (w = 1) or, for an orthographic view, the direction -f towards the viewer (w = 0: the
+    // eye at infinity), in homogeneous coordinates.
+    void compute_mpvo(const Shell& s, glm::dvec3 eye, double w) {
         const size_t T = s.tet_count();
         mpvo_mask.assign(T, 0);
         parallel_for(
@@ -147,8 +153,8 @@ struct VisibilitySorter::Impl {
                     if (s.neighbours[t][f] < 0) continue;
                     const Plane& p = s.planes[t][f];
                     double ne = glm::dot(glm::dvec3(p.n), eye);
-                    double side = ne - double(p.d);
-                    double eps = 1e-6 * (std::abs(ne) + std::abs(double(p.d)) + 1e-30);
+                    double side = ne - w * double(p.d);
+                    double eps = 1e-6 * (std::abs(ne) + w * std::abs(double(p.d)) + 1e-30);
                     // The eye inside this tet's half-space: this tet hides its neighbour.
                     if (side < -eps) mask |= uint8_t(1u << f);
                 }
@@ -159,6 +165,7 @@ struct VisibilitySorter::Impl {
 
     void compute_abuffer(const Shell& s, const Camera& cam) {
         const glm::vec3 e = cam.eye;
+        const bool ortho = cam.is_orthographic();
         const size_t F = s.boundary.size();
         faces.resize(F);
         bin_items(bins, cam, F, nullptr, [&](size_t i, PixelRect& rect) {
@@ -167,8 +174,16 @@ struct VisibilitySorter::Impl {
             for (int c = 0; c < 3; ++c) p[c] = s.vertex(bf.tet, (bf.face + 1 + c) % 4);
             glm::vec3 a = p[0] - e, b = p[1] - e, c = p[2] - e;
             const Plane& pl = s.planes[bf.tet][bf.face];
-            faces[i] = {
-                glm::cross(a, b), glm::cross(b, c), glm::cross(c, a), pl.n, pl.d - glm::dot(pl.n, e), bf.tet};
+            FaceSetup& fs = faces[i];
+            fs.n = pl.n, fs.num = pl.d - glm::dot(pl.n, e), fs.tet = bf.tet;
+            if (ortho) {
+                const glm::vec3 f = cam.f;
+                fs.c0 = glm::cross(f, a - b), fs.c1 = glm::cross(f, b - c), fs.c2 = glm::cross(f, c - a);
+                fs.k0 = glm::dot(f, glm::cross(a, b)), fs.k1 = glm::dot(f, glm::cross(b, c)),
+                fs.k2 = glm::dot(f, glm::cross(c, a));
+            } else {
+                fs.c0 = glm::cross(a, b), fs.c1 = glm::cross(b, c), fs.c2 = glm::cross(c, a);
+            }
             return pixel_rect(cam, p, 3, rect);
         });
         const int tiles = bins.tile_count();
@@ -183,17 +198,27 @@ struct VisibilitySorter::Impl {
             const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
             const int tw = tr.x1 - tr.x0 + 1, th = tr.y1 - tr.y0 + 1;
             for (int y = 0; y < th; ++y)
-                for (int x = 0; x < tw; ++x) sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
+                for (int x = 0; x < tw; ++x) {
+                    sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
+                    sc.origin[size_t(y * tw + x)] = cam.ray_origin(tr.x0 + x, tr.y0 + y) - e;
+                }
             for_each_binned_pixel(bins, tile, tr, [&](uint32_t face, int, int, size_t local) {
                 const FaceSetup& fs = faces[face];
                 const glm::vec3 d = sc.dir[local];
-                const float e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
+                float e0, e1, e2, num = fs.num;
+                if (ortho) {
+                    const glm::vec3 o = sc.origin[local];
+                    e0 = fs.k0 - glm::dot(o, fs.c0), e1 = fs.k1 - glm::dot(o, fs.c1), e2 = fs.k2 - glm::dot(o, fs.c2);
+                    num -= glm::dot(fs.n, o);
+                } else {
+                    e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
+                }
                 const bool inside = (e0 >= 0 && e1 >= 0 && e2 >= 0) || (e0 <= 0 && e1 <= 0 && e2 <= 0);
                 if (!inside || (e0 == 0 && e1 == 0 && e2 == 0)) return;
                 const float den = glm::dot(fs.n, d);
                 if (den == 0.0f) return;
-                const float t = fs.num / den;
-                if (!(t > 0.0f)) return;  // clipped at the eye
+                const float t = num / den;
+                if (!(t > 0.0f)) return;  // clipped at the eye (its plane)
                 frags.push_back({uint32_t(local), t, fs.tet, den > 0.0f ? 1u : 0u});
             });
             tile_fragments[tile] = frags.size();
@@ -254,14 +279,17 @@ struct VisibilitySorter::Impl {
         result.stats.mpvo_edges = mpvo;
     }
 
-    void centroid_depths(const Shell& s, glm::vec3 eye) {
+    // Depths of the tets' centroids: squared distances from the eye, or (orthographic) along f.
+    void centroid_depths(const Shell& s, const Camera& cam) {
+        const glm::vec3 eye = cam.eye;
+        const bool ortho = cam.is_orthographic();
         depth.resize(s.tet_count());
         parallel_for(
             s.tet_count(),
             [&](size_t t) {
                 glm::vec3 c = 0.25f * (s.vertex(uint32_t(t), 0) + s.vertex(uint32_t(t), 1) +
                                        s.vertex(uint32_t(t), 2) + s.vertex(uint32_t(t), 3));
-                depth[t] = glm::dot(c - eye, c - eye);
+                depth[t] = ortho ? glm::dot(c - eye, cam.f) : glm::dot(c - eye, c - eye);
             },
             1024);
     }
@@ -286,14 +314,17 @@ const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam,
     const size_t T = s.tet_count();
     auto t0 = clock::now();
     if (method == SortMethod::Centroid) {
-        m.centroid_depths(s, cam.eye);
+        m.centroid_depths(s, cam);
         m.result.back_to_front.resize(T);
         for (size_t t = 0; t < T; ++t) m.result.back_to_front[t] = uint32_t(t);
         m.farthest_first(m.result.back_to_front);
         st.ms_total = st.ms_traverse = ms(t0, clock::now());
         return m.result;
     }
-    m.compute_mpvo(s, glm::dvec3(cam.eye));
+    if (cam.is_orthographic())
+        m.compute_mpvo(s, -glm::dvec3(cam.f), 0.0);  // the eye at infinity, towards the viewer
+    else
+        m.compute_mpvo(s, glm::dvec3(cam.eye), 1.0);
     auto t1 = clock::now();
     st.ms_mpvo = ms(t0, t1);
     const bool sx = method == SortMethod::Sxmpvo;
@@ -305,7 +336,7 @@ const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam,
     for (size_t t = 0; t < T; ++t)
         if (m.indegree[t] == 0) m.roots.push_back(uint32_t(t));
     if (!sx) {
-        m.centroid_depths(s, cam.eye);
+        m.centroid_depths(s, cam);
         m.farthest_first(m.roots);
     }
     traverse_into(T, m.offsets, m.targets, m.roots, m.traversal, m.traversal_scratch);

@@ -43,12 +43,9 @@ ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin
     ScreenHull h;
     zmin = INFINITY, zmax = -INFINITY;
     for (int c = 0; c < 4; ++c) {  // as pixel_rect projects them
-        const glm::vec3 q = p[std::min(c, n - 1)] - cam.eye;
-        const float z = glm::dot(q, cam.f);
-        zmin = std::min(zmin, z), zmax = std::max(zmax, z);
-        h.sx[size_t(c)] =
-            (glm::dot(q, cam.r) / (z * cam.aspect * cam.k) + 1.0f) * 0.5f * float(cam.width) - 0.5f;
-        h.sy[size_t(c)] = (1.0f - glm::dot(q, cam.u) / (z * cam.k)) * 0.5f * float(cam.height) - 0.5f;
+        const ScreenPoint s = project(cam, p[std::min(c, n - 1)]);
+        zmin = std::min(zmin, s.z), zmax = std::max(zmax, s.z);
+        h.sx[size_t(c)] = s.x, h.sy[size_t(c)] = s.y;
     }
     h.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
     return h;
@@ -174,6 +171,9 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
     if (in.volume.levels.empty()) throw Error("texture", "has no levels");
+    if (cam.is_orthographic())
+        throw Error("camera", "is orthographic: the CPU renderers draw perspective views only (so far); "
+                              "meso sort --ortho sorts and checks orthographic views");
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
         throw Error("unit_length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");

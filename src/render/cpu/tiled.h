@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "meso/render.h"
-#include "render/binning.h"
+#include "view/binning.h"
 #include "render/cpu/texels.h"
 #include "render/shading.h"
 

@@ -50,6 +50,15 @@ Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_
     return c;
 }
 
+Camera Camera::orthographic(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float ortho_height, int width,
+                            int height) {
+    if (!(ortho_height > 0.0f && std::isfinite(ortho_height))) throw Error("camera/ortho_height", "must be positive");
+    Camera c = look_at(eye, target, up, 40.0f, width, height);  // the basis and its checks
+    c.ortho_height = ortho_height;
+    c.fov_degrees = 0.0f, c.k = 0.0f;  // no field of view
+    return c;
+}
+
 Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width, int height) {
     check_image(fov_degrees, width, height);
     const glm::vec3 diagonal = glm::normalize(glm::vec3(0.55f, 0.45f, 1.0f));
@@ -64,25 +73,21 @@ Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width
 
 bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& rect) {
     float zmax = -INFINITY, zmin = INFINITY;
-    float z[8], x[8], y[8];
+    ScreenPoint s[8];
     for (int i = 0; i < count; ++i) {
-        glm::vec3 q = points[i] - c.eye;
-        z[i] = glm::dot(q, c.f), x[i] = glm::dot(q, c.r), y[i] = glm::dot(q, c.u);
-        zmax = std::max(zmax, z[i]), zmin = std::min(zmin, z[i]);
+        s[i] = project(c, points[i]);
+        zmax = std::max(zmax, s[i].z), zmin = std::min(zmin, s[i].z);
     }
-    if (!(zmax > 0.0f)) return false;  // wholly behind the eye: no ray with t > 0 reaches it
-    if (zmin <= 1e-4f * zmax) {
+    if (!(zmax > 0.0f)) return false;  // wholly behind the eye('s plane): no ray with t > 0 reaches it
+    // A perspective view of points near or behind the eye's plane: they may cover any pixel.
+    if (!c.is_orthographic() && zmin <= 1e-4f * zmax) {
         rect = {0, 0, c.width - 1, c.height - 1};
         return true;
     }
     float px0 = INFINITY, px1 = -INFINITY, py0 = INFINITY, py1 = -INFINITY;
-    for (int i = 0; i < count; ++i) {
-        // Inverse of ray_dir: pixel centre i + 0.5 = (x / (z a k) + 1) W / 2, j + 0.5 = (1 - y / (z k)) H
-        // / 2.
-        float px = (x[i] / (z[i] * c.aspect * c.k) + 1.0f) * 0.5f * float(c.width) - 0.5f;
-        float py = (1.0f - y[i] / (z[i] * c.k)) * 0.5f * float(c.height) - 0.5f;
-        px0 = std::min(px0, px), px1 = std::max(px1, px), py0 = std::min(py0, py), py1 = std::max(py1, py);
-    }
+    for (int i = 0; i < count; ++i)
+        px0 = std::min(px0, s[i].x), px1 = std::max(px1, s[i].x), py0 = std::min(py0, s[i].y),
+        py1 = std::max(py1, s[i].y);
     // Pixel centres (integers in these coordinates) inside the projected box, with a margin of 1/64 pixel
     // for rounding; the exact test happens per pixel.
     if (px1 < -1.0f || py1 < -1.0f || px0 > float(c.width) || py0 > float(c.height)) return false;
