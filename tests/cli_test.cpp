@@ -209,7 +209,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {"-h",         "--help",   "--help-all",      "scene",      "--mesh",
                                             "--texture",  "--thickness", "--unit-length", "--tiling",  "--fit-thickness",
                                             "--uv",       "--width",  "--height",        "--eye",      "--target",
-                                            "--up",       "--fov",    "--threads",       "-v",         "--verbose"};
+                                            "--up",       "--fov",    "--ortho",         "--ortho-height",
+                                            "--threads",  "-v",       "--verbose"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());
@@ -220,7 +221,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                          "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
                          "--samples-per-voxel", "-o", "--output"})},
         {"shell", with({"-o", "--output"})},
-        {"sort", with({"--sort", "--ortho", "--ortho-height", "--check", "-o", "--output"})},
+        {"sort", with({"--sort", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench", {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
                    "--no-reference", "--threads", "--min-samples-per-voxel"}},
@@ -326,7 +327,7 @@ TEST(Cli, FailedRunLeavesAnExistingOutputUntouched) {
     EXPECT_EQ(files, 1u);
 }
 
-TEST(Cli, SortTakesOrthographicViewsAndRenderRefusesThemCleanly) {
+TEST(Cli, SortAndRenderTakeOrthographicViews) {
     meso::test::TempDir dir;
     CommandResult r = run_meso("sort --mesh torus:segments=24:sides=12 --ortho --width 64 --height 48 --check -o " +
                                (dir / "o.json"));
@@ -334,5 +335,8 @@ TEST(Cli, SortTakesOrthographicViewsAndRenderRefusesThemCleanly) {
     EXPECT_NE(r.out.find(", 0 violating"), std::string::npos) << r.out;
     const std::string scene = dir / "ortho.json";
     std::ofstream(scene) << R"J({"camera": {"ortho_height": 2.5}, "width": 32, "height": 32})J";
-    expect_clean_failure("render " + scene, {"camera", "orthographic"}, dir / "out.png");
+    r = run_meso("render " + scene + " --texture fur:res=16:depth=8 -o " + (dir / "o.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_TRUE(std::filesystem::exists(dir / "o.png"));
+    expect_clean_failure("render --ortho-height -1", {"--ortho-height", "positive"}, dir / "x.png");
 }

@@ -70,7 +70,7 @@ std::vector<Camera> slab_views() {
 // The path length of pixel (x, y)'s ray between the planes y = h and y = 0, when it enters and leaves
 // through the slab's top and bottom well inside its edges (|x|, |z| < 0.9).
 bool slab_path(const Camera& cam, int x, int y, double h, double& length) {
-    glm::dvec3 d(cam.ray_dir(x, y)), e(cam.eye);
+    glm::dvec3 d(cam.ray_dir(x, y)), e(cam.ray_origin(x, y));
     double t_top = (h - e.y) / d.y, t_base = -e.y / d.y;
     glm::dvec3 a = e + t_top * d, b = e + t_base * d;
     length = t_base - t_top;
@@ -98,6 +98,38 @@ TEST(Integration, UniformSlabMatchesBeerLambertAtSeveralAngles) {
     for (const Camera& cam : slab_views()) {
         Framebuffer fb = render(slab.shell, slab.volume, cam, unlit_settings(slab.h / 8, 10));
         EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u);
+    }
+}
+
+TEST(Integration, UniformSlabMatchesBeerLambertInOrthographicViews) {
+    // Parallel rays from the eye's plane (a directional light's view): every pixel sees the slab at the
+    // same angle, through the packets and one pixel at a time, and through the exact reference.
+    Slab slab(2.0);
+    for (const Camera& persp : slab_views()) {
+        const Camera cam = Camera::orthographic(persp.eye, persp.target, persp.up, 2.6f, 96, 80);
+        for (bool packets : {true, false}) {
+            RenderSettings st = unlit_settings(slab.h / 8, 10);
+            st.packets = packets;
+            const Framebuffer fb = render(slab.shell, slab.volume, cam, st);
+            EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 400u);
+            // The rays that pass beside the slab (from their own origins) see only the background.
+            size_t beside = 0;
+            for (int y = 0; y < fb.height; ++y)
+                for (int x = 0; x < fb.width; ++x) {
+                    const glm::dvec3 o(cam.ray_origin(x, y)), d(cam.ray_dir(x, y));
+                    const glm::dvec3 a = o + ((slab.h - o.y) / d.y) * d, b = o - (o.y / d.y) * d;
+                    // Both ends of its path between the planes y = h and y = 0 on one side of the square.
+                    const bool out = (a.x > 1.05 && b.x > 1.05) || (a.x < -1.05 && b.x < -1.05) ||
+                                     (a.z > 1.05 && b.z > 1.05) || (a.z < -1.05 && b.z < -1.05);
+                    if (!out) continue;
+                    EXPECT_EQ(fb.at(x, y).x, 0.0f) << x << "," << y;
+                    ++beside;
+                }
+            EXPECT_GT(beside, 100u);
+        }
+        Framebuffer ref;
+        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)}, ref);
+        EXPECT_GT(expect_beer_lambert(ref, cam, slab.h, slab.sigma), 400u);
     }
 }
 
@@ -458,6 +490,37 @@ TEST(Reference, MatchesBeerLambertOnTheSlab) {
         make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)},
                                           fb);
         EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u);
+    }
+}
+
+TEST(Reference, OrthographicViewsConvergeToTheReferenceAndPacketsToThePerPixelMarch) {
+    // Fur on a sphere and rocks on a torus (opaque) seen along parallel rays: the sorted renderer
+    // against the exact per-pixel order, and its 8-lane packets (each lane from its own origin)
+    // against one pixel at a time.
+    for (const bool opaque : {false, true}) {
+        FurScene scene(opaque ? make_torus(1.0f, 0.35f, 24, 12) : make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+        scene.camera = Camera::orthographic({0.6f, 2.9f, 2.8f}, {0, 0, 0}, {0, 1, 0}, 2.6f, 80, 80);
+        if (opaque) {
+            TextureContext ctx;
+            ctx.thickness = 0.12f;
+            scene.volume = make_texture("rocks:res=64:depth=16:count=12", ctx);
+            scene.settings.opaque = true;
+        }
+        scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}});
+        const Framebuffer ref = scene.reference();
+        EXPECT_GT(psnr(scene.cpu(64), ref), opaque ? 40.0 : 38.0) << (opaque ? "rocks" : "fur");
+        Framebuffer lanes = scene.cpu(12);
+        scene.settings.packets = false;
+        Framebuffer single = scene.cpu(12);
+        double sum2 = 0.0;
+        size_t covered = 0;
+        for (size_t i = 0; i < lanes.pixels.size(); ++i) {
+            const glm::vec4 d = lanes.pixels[i] - single.pixels[i];
+            sum2 += double(glm::dot(d, d));
+            covered += single.pixels[i] != single.pixels[0];
+        }
+        EXPECT_LT(std::sqrt(sum2 / double(lanes.pixels.size())), opaque ? 1e-3 : 1e-5);
+        EXPECT_GT(covered, 2000u);
     }
 }
 

@@ -88,7 +88,7 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
     const shading::ShadeParams p = shading::shade_params(s);
     for (int round = 0; round < 500; ++round) {
         const glm::vec3 gu(u(rng), u(rng), u(rng)), gv(u(rng), u(rng), u(rng)), eye(u(rng), u(rng), 3.0f);
-        cpu::Lanes3 gw, premul, nt, dir, out;
+        cpu::Lanes3 gw, premul, nt, dir, origin, out;  // origins per lane, as an orthographic view's
         alignas(32) float a[8], t[8];
         for (int k = 0; k < 8; ++k) {
             gw.set(k, glm::vec3(u(rng), u(rng), u(rng)));
@@ -96,11 +96,12 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
             nt.set(k, k == 3 ? glm::vec3(0.0f) : glm::vec3(u(rng), u(rng), u(rng)));  // lane 3: no orientation
             dir.set(k, glm::normalize(glm::vec3(u(rng), u(rng), -1.0f)));
             a[k] = pos(rng), t[k] = 1.0f + 2.0f * pos(rng);
+            origin.set(k, eye + 0.3f * glm::vec3(u(rng), u(rng), 0.0f));
         }
-        cpu::shade8(p, gu, gv, gw, premul, a, nt, t, eye, dir, out);
+        cpu::shade8(p, gu, gv, gw, premul, a, nt, t, origin, dir, out);
         for (int k = 0; k < 8; ++k) {
             const glm::vec3 n = shading::object_normal(gu, gv, gw.get(k), nt.get(k));
-            const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n, eye + t[k] * dir.get(k), dir.get(k));
+            const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n, origin.get(k) + t[k] * dir.get(k), dir.get(k));
             for (int c = 0; c < 3; ++c) ASSERT_NEAR(out.get(k)[c], want[c], 2e-5f * std::max(1.0f, std::abs(want[c]))) << k;
         }
     }

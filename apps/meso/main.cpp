@@ -51,6 +51,10 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
     app->add_option("--target", o.target, "Point looked at X,Y,Z (default: the mesh's centre)");
     app->add_option("--up", o.up, "Up vector X,Y,Z")->capture_default_str();
     app->add_option("--fov", o.fov, "Vertical field of view, degrees")->capture_default_str();
+    app->add_flag("--ortho", o.ortho,
+                  "Orthographic camera: parallel rays along the view direction (a directional light's view)");
+    app->add_option("--ortho-height", o.ortho_height,
+                    "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
     app->add_option("--threads", threads, "Worker threads (default: all cores); the image does not depend on it");
     app->add_flag("-v,--verbose", verbose, "Say more");
 }
@@ -159,11 +163,6 @@ int main(int argc, char** argv) {
     CLI::App* sort = app.add_subcommand("sort", "Compute the visibility order and write it as JSON");
     add_scene_options(sort, scene, threads, verbose);
     add_sort_option(sort, scene);
-    sort->add_flag("--ortho", scene.ortho,
-                   "Orthographic view along the camera's direction (a directional light's view; the renderers "
-                   "do not draw these yet)");
-    sort->add_option("--ortho-height", scene.ortho_height,
-                     "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
     sort->add_flag("--check", check, "Check the order with the per-ray oracle");
     sort->add_option("-o,--output", output, "Output .json")->default_str("order.json");
 

@@ -8,9 +8,6 @@ namespace meso::app {
 
 int run_render(const SceneDescription& description, const RenderFlags& flags) {
     image_format_for(flags.output);  // refuse an unknown extension before any work
-    if (description.view.orthographic)
-        throw Error("camera", "is orthographic: the CPU renderers draw perspective views only (so far); "
-                              "meso sort --ortho sorts and checks orthographic views");
     auto renderer = flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_cpu_renderer();
     const Scene sc = build_scene(description);
     print_notes(sc, false, flags.verbose);

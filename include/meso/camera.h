@@ -44,6 +44,8 @@ struct Camera {
     }
     // Angle subtended by one pixel at the image centre (perspective; for texture level of detail).
     float pixel_angle() const { return 2.0f * k / float(height); }
+    // The object length a pixel spans at depth t along its ray (texture level of detail).
+    float pixel_size(float t) const { return is_orthographic() ? ortho_height / float(height) : t * pixel_angle(); }
 };
 
 // A point on the pixel grid: pixel coordinates with pixel centres at integers (the inverse of ray_dir

@@ -30,8 +30,7 @@ struct ViewDescription {
     glm::vec3 up{0.0f, 1.0f, 0.0f};
     float fov_degrees = 40.0f;  // vertical
     // An orthographic view (DESIGN section 9) instead, ortho_height object units tall (none: the
-    // framed bounding sphere's diameter). The visibility stage and its oracle take such views; the
-    // CPU renderers do not draw them yet.
+    // framed bounding sphere's diameter).
     bool orthographic = false;
     std::optional<float> ortho_height;
 };

@@ -146,12 +146,14 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
     return vec2(t_in, t_out);
 }
 
-// Level of detail of a segment: log2 of the level-0 voxels one pixel spans at depth t (pixel_angle:
-// the angle a pixel subtends; lod_scale: level-0 voxels (u, v) per object unit across the screen, per
-// tet), clamped to the pyramid's levels 0..last; mip_level >= 0 forces that level.
-MESO_FN float segment_lod(float t, float pixel_angle, float lod_scale, float lod_bias, int mip_level, int last) {
+// Level of detail of a segment: log2 of the level-0 voxels one pixel spans there (pixel_size: the
+// object length a pixel spans at the segment, t times the angle a pixel subtends in a perspective view,
+// the image height over its pixels in an orthographic one; lod_scale: level-0 voxels (u, v) per object
+// unit across the screen, per tet), clamped to the pyramid's levels 0..last; mip_level >= 0 forces that
+// level.
+MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, int mip_level, int last) {
     if (mip_level >= 0) return float(mip_level < last ? mip_level : last);
-    float footprint = t * pixel_angle * lod_scale;
+    float footprint = pixel_size * lod_scale;
     float l = footprint > 0.0f ? MESO_LOG2(footprint) + lod_bias : 0.0f;
     return clamp(l, 0.0f, float(last));
 }

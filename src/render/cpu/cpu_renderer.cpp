@@ -56,7 +56,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
         }
         auto one_pixel = [&](uint32_t t, size_t i) {
             float t_in, t_out;
-            if (cpu::tet_segment(tets_[t], sc.dir(i), sc.t_limit[i], t_in, t_out))
+            if (cpu::pixel_segment(tets_[t], sc, i, t_in, t_out))
                 march_segment(in, t, i, t_in, t_out, s.samples, sc, counters);
         };
         // Runs of up to 8 pixels of a row through each tet in 8 lanes where the packets can take them,

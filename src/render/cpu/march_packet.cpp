@@ -117,7 +117,7 @@ struct PacketComposite {
     const shading::ShadeParams& sp;
     const TetSetup& ts;
     const Packet& pk;
-    glm::vec3 eye, k_unoriented;
+    glm::vec3 k_unoriented;
     bool unoriented_light, lit;
     V e0, e1, frac;
     V C[3] = {}, A = {};
@@ -158,7 +158,7 @@ struct PacketComposite {
         const Lanes3& dir = pk.rays.dir;
         for (unsigned need = contrib & ~framed; need; need &= need - 1) {
             const int k = __builtin_ctz(need);
-            const ShadingFrame fr = shading_frame(ts, eye + tmids[k] * dir.get(k));
+            const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tmids[k] * dir.get(k));
             gu = fr.gu, gv = fr.gv;
             gw.set(k, fr.gw);
             framed |= 1u << k;
@@ -168,7 +168,7 @@ struct PacketComposite {
         alignas(32) float av[8], tb[8];
         _mm256_store_ps(av, a);
         _mm256_store_ps(tb, t_sample);
-        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, eye, dir, lit_colour);
+        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, pk.rays.origin, dir, lit_colour);
         out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
         out[2] = _mm256_load_ps(lit_colour.z);
     }
@@ -198,11 +198,11 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     const V ds = _mm256_div_ps(len, n_lane);
     const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay), sz = _mm256_mul_ps(ds, pk.rays.az);
     const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, pk.rays.t_in);
-    V px = _mm256_fmadd_ps(t_first, pk.rays.ax, set8(ts.eye_tex.x)),
-      py = _mm256_fmadd_ps(t_first, pk.rays.ay, set8(ts.eye_tex.y)),
-      pz = _mm256_fmadd_ps(t_first, pk.rays.az, set8(ts.eye_tex.z));
+    V px = _mm256_fmadd_ps(t_first, pk.rays.ax, pk.rays.ox),
+      py = _mm256_fmadd_ps(t_first, pk.rays.ay, pk.rays.oy),
+      pz = _mm256_fmadd_ps(t_first, pk.rays.az, pk.rays.oz);
     V t_sample = t_first;
-    PacketComposite comp{s, shade_params_, ts, pk, in.camera.eye, k_unoriented_, unoriented_light_, lit,
+    PacketComposite comp{s, shade_params_, ts, pk, k_unoriented_, unoriented_light_, lit,
                          _mm256_div_ps(ds, set8(s.unit_length * L0.layer_length)),
                          _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)), _mm256_load_ps(pk.pl.frac)};
     _mm256_store_ps(comp.tmids, pk.t_mid);

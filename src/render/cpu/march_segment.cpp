@@ -13,7 +13,8 @@ struct Segment {
     const FrameInput& in;
     const shading::ShadeParams& sp;
     const TetSetup& ts;
-    glm::vec3 d, eye, ad;  // the ray's direction, origin, and the direction in texture space (A d)
+    glm::vec3 d, origin, ad;  // the ray's direction, origin, and the direction in texture space (A d)
+    glm::vec3 origin_tex;     // the origin in texture space
     float t_in, t_out;
     float frac = 0.0f;  // weight of L1 where the segment blends two levels
     bool blend = false;
@@ -30,7 +31,7 @@ struct Segment {
     bool have_frame = false;
 
     const ShadingFrame& need_frame() {
-        if (!have_frame) frame = shading_frame(ts, eye + (0.5f * (t_in + t_out)) * d), have_frame = true;
+        if (!have_frame) frame = shading_frame(ts, origin + (0.5f * (t_in + t_out)) * d), have_frame = true;
         return frame;
     }
     // Both levels' bricks are empty at q: the sample there is exactly zero (no cell needed).
@@ -45,7 +46,7 @@ struct Segment {
         return blend ? glm::mix(a, trilinear_alpha8(*L1, h1), frac) : a;
     }
     float fetch_alpha(float t) const {
-        const glm::vec3 q = ts.eye_tex + t * ad;
+        const glm::vec3 q = origin_tex + t * ad;
         if (empty_at(q)) return 0.0f;
         TrilinearCell h0, h1{};
         cells_at(q, h0, h1);
@@ -72,11 +73,11 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
     sg.N = N;
     sg.ds = (sg.t_out - sg.t_in) / float(N);
     sg.step = sg.ds * sg.ad;
-    sg.p = sg.ts.eye_tex + (sg.t_in + 0.5f * sg.ds) * sg.ad;
+    sg.p = sg.origin_tex + (sg.t_in + 0.5f * sg.ds) * sg.ad;
     // Every point the segment may sample lies between its ends, give or take the rounding of N steps:
     // when no brick in that box holds anything, every sample is exactly zero; in opaque mode's search of
     // alpha8, when none holds a dense cell, no sample is a surface.
-    const glm::vec3 q0 = sg.ts.eye_tex + sg.t_in * sg.ad, q1 = sg.ts.eye_tex + sg.t_out * sg.ad;
+    const glm::vec3 q0 = sg.origin_tex + sg.t_in * sg.ad, q1 = sg.origin_tex + sg.t_out * sg.ad;
     const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(sg.step) + 1.0f;
     const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
     const glm::vec3 lo = glm::min(q0, q1) - pad, hi = glm::max(q0, q1) + pad;
@@ -106,11 +107,11 @@ void surface_hit(Segment& sg, float t0, float a0, float t1, float a1, size_t i, 
     }
     glm::vec3 nh(0.0f);
     const glm::vec3 ch =
-        surface_texel(*sg.L0, *sg.L1, sg.blend, sg.frac, sg.ts.eye_tex + t_hit * sg.ad, sg.lit ? &nh : nullptr);
+        surface_texel(*sg.L0, *sg.L1, sg.blend, sg.frac, sg.origin_tex + t_hit * sg.ad, sg.lit ? &nh : nullptr);
     sc.t_limit[i] = t_hit;
     sc.base_hit[i] = 0;
     if (sg.lit) sg.need_frame();
-    sc.colour[i] = shade(sg.sp, sg.frame, ch, 1.0f, nh, sg.eye + t_hit * sg.d, sg.d);
+    sc.colour[i] = shade(sg.sp, sg.frame, ch, 1.0f, nh, sg.origin + t_hit * sg.d, sg.d);
     sc.alpha[i] = 1.0f;
 }
 
@@ -170,7 +171,7 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         const float a = pa.w;
         if (a <= 0.0f) continue;
         if (sg.lit) sg.need_frame();
-        acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.eye + t_sample * sg.d, sg.d), a);
+        acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.origin + t_sample * sg.d, sg.d), a);
         if (acc.alpha > s.termination) break;
     }
     sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
@@ -234,7 +235,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
     shading::Accum acc{sc.colour[i], sc.alpha[i]};
     float t_sample = sg.t_in + 0.5f * sg.ds;
     Batch b;
-    [[maybe_unused]] Lanes3 lit_colour, gw, dir;
+    [[maybe_unused]] Lanes3 lit_colour, gw, dir, origin;
     [[maybe_unused]] bool have_lanes = false;
     for (int n0 = 0; n0 < sg.N; n0 += Batch::kSize) {
         if (!b.read(sg, n0, t_sample, counters)) continue;
@@ -250,10 +251,10 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         } else if (sg.lit) {
             if (!have_lanes) {  // the segment's frame and ray in every lane, once
                 sg.need_frame();
-                for (int j = 0; j < Batch::kSize; ++j) gw.set(j, sg.frame.gw), dir.set(j, sg.d);
+                for (int j = 0; j < Batch::kSize; ++j) gw.set(j, sg.frame.gw), dir.set(j, sg.d), origin.set(j, sg.origin);
                 have_lanes = true;
             }
-            shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, sg.eye, dir, lit_colour);
+            shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, origin, dir, lit_colour);
         }
 #else
         if (sg.lit) sg.need_frame();
@@ -265,7 +266,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
             const glm::vec3 colour = sg.lit ? lit_colour.get(j) : b.premul.get(j);
 #else
             const glm::vec3 colour = shade(sg.sp, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
-                                           sg.eye + b.tb[j] * sg.d, sg.d);
+                                           sg.origin + b.tb[j] * sg.d, sg.d);
 #endif
             acc.add(colour, b.a[j]);
             if (acc.alpha > s.termination) {
@@ -285,7 +286,9 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     if (s.opaque && vanishing(t_in, t_out)) return;
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir(i);
-    Segment sg{in, shade_params_, ts, d, in.camera.eye, ts.A * d, t_in, t_out};
+    const glm::vec3 off = sc.off(i);
+    Segment sg{in, shade_params_, ts, d, in.camera.eye + off, ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
+               t_in, t_out};
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

@@ -39,9 +39,9 @@ struct OpaqueSearch {
         return a;
     }
     void at_t(V tt) {  // the positions of depth tt, for alpha_at
-        _mm256_store_ps(ps[0], _mm256_fmadd_ps(tt, pk.rays.ax, set8(ts.eye_tex.x)));
-        _mm256_store_ps(ps[1], _mm256_fmadd_ps(tt, pk.rays.ay, set8(ts.eye_tex.y)));
-        _mm256_store_ps(ps[2], _mm256_fmadd_ps(tt, pk.rays.az, set8(ts.eye_tex.z)));
+        _mm256_store_ps(ps[0], _mm256_fmadd_ps(tt, pk.rays.ax, pk.rays.ox));
+        _mm256_store_ps(ps[1], _mm256_fmadd_ps(tt, pk.rays.ay, pk.rays.oy));
+        _mm256_store_ps(ps[2], _mm256_fmadd_ps(tt, pk.rays.az, pk.rays.oz));
     }
     // Only lanes in a dense cell of a level they read can reach 0.5 (dense8); the others' alpha is read
     // only once a lane hits, as the alpha of the sample before its hit.
@@ -54,9 +54,9 @@ struct OpaqueSearch {
         const V half = set8(0.5f);
         const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay), sz = _mm256_mul_ps(ds, pk.rays.az);
         const V t_first = _mm256_fmadd_ps(half, ds, pk.rays.t_in);
-        V px = _mm256_fmadd_ps(t_first, pk.rays.ax, set8(ts.eye_tex.x)),
-          py = _mm256_fmadd_ps(t_first, pk.rays.ay, set8(ts.eye_tex.y)),
-          pz = _mm256_fmadd_ps(t_first, pk.rays.az, set8(ts.eye_tex.z));
+        V px = _mm256_fmadd_ps(t_first, pk.rays.ax, pk.rays.ox),
+          py = _mm256_fmadd_ps(t_first, pk.rays.ay, pk.rays.oy),
+          pz = _mm256_fmadd_ps(t_first, pk.rays.az, pk.rays.oz);
         alignas(32) float prev[3][8];  // the previous sample's points
         t0 = pk.rays.t_in, a0 = _mm256_setzero_ps(), t1 = pk.rays.t_in, a1 = _mm256_setzero_ps();
         V t_sample = t_first;
@@ -131,9 +131,9 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetS
     alignas(32) float th[8], tm_[8], one[8];
     _mm256_store_ps(th, t_hit), _mm256_store_ps(tm_, pk.t_mid), _mm256_store_ps(one, set8(1.0f));
     alignas(32) float qx[8], qy[8], qz[8];
-    _mm256_store_ps(qx, _mm256_fmadd_ps(t_hit, pk.rays.ax, set8(ts.eye_tex.x)));
-    _mm256_store_ps(qy, _mm256_fmadd_ps(t_hit, pk.rays.ay, set8(ts.eye_tex.y)));
-    _mm256_store_ps(qz, _mm256_fmadd_ps(t_hit, pk.rays.az, set8(ts.eye_tex.z)));
+    _mm256_store_ps(qx, _mm256_fmadd_ps(t_hit, pk.rays.ax, pk.rays.ox));
+    _mm256_store_ps(qy, _mm256_fmadd_ps(t_hit, pk.rays.ay, pk.rays.oy));
+    _mm256_store_ps(qz, _mm256_fmadd_ps(t_hit, pk.rays.az, pk.rays.oz));
     const bool lit = !s.unlit;
     Lanes3 colour{}, nrm{}, gw{}, shaded;
     glm::vec3 gu(0.0f), gv(0.0f);
@@ -145,12 +145,12 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetS
                                     lit ? &nt : nullptr));
         if (lit) nrm.set(k, nt);
         if (lit) {
-            const ShadingFrame fr = shading_frame(ts, in.camera.eye + tm_[k] * dir.get(k));
+            const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tm_[k] * dir.get(k));
             gu = fr.gu, gv = fr.gv;
             gw.set(k, fr.gw);
         }
     }
-    if (lit) shade8(sp, gu, gv, gw, colour, one, nrm, th, in.camera.eye, dir, shaded);
+    if (lit) shade8(sp, gu, gv, gw, colour, one, nrm, th, pk.rays.origin, dir, shaded);
     for (unsigned rest = found; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);
         const size_t i = i0 + size_t(k);

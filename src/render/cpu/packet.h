@@ -35,13 +35,15 @@ inline unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend
 }
 
 struct PacketRays {
-    Lanes3 dir;  // lanes outside the packet get a harmless (0, 0, 1)
+    Lanes3 dir;     // lanes outside the packet get a harmless (0, 0, 1)
+    Lanes3 origin;  // the rays' origins: the eye, or (orthographic) each pixel's
     V8 dx, dy, dz, t_in, t_out;
     V8 ax, ay, az;           // the direction in texture space (A d)
+    V8 ox, oy, oz;           // the origin in texture space
     unsigned hit = 0;        // lanes whose ray meets the tet: t_in < t_out, as tet_segment
     unsigned near_miss = 0;  // lanes that miss by a hair, which tet_segment may see otherwise
 };
-inline PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t i0, unsigned lanes) {
+inline PacketRays packet_rays(const TetSetup& ts, glm::vec3 eye, const TileScratch& sc, size_t i0, unsigned lanes) {
     PacketRays r;
     // The lanes' directions and limits, whole from the tile's arrays (lanes off: not read).
     const V8 on = mask_of(lanes);
@@ -50,18 +52,36 @@ inline PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t 
     r.dy = _mm256_maskload_ps(sc.dir_y.data() + i0, load);
     r.dz = _mm256_blendv_ps(set8(1.0f), _mm256_maskload_ps(sc.dir_z.data() + i0, load), on);
     _mm256_store_ps(r.dir.x, r.dx), _mm256_store_ps(r.dir.y, r.dy), _mm256_store_ps(r.dir.z, r.dz);
+    // An orthographic view's origins: the eye plus each pixel's offset (lanes off: the eye).
+    V8 offx = _mm256_setzero_ps(), offy = offx, offz = offx;
+    if (sc.ortho)
+        offx = _mm256_maskload_ps(sc.off_x.data() + i0, load), offy = _mm256_maskload_ps(sc.off_y.data() + i0, load),
+        offz = _mm256_maskload_ps(sc.off_z.data() + i0, load);
+    _mm256_store_ps(r.origin.x, _mm256_add_ps(set8(eye.x), offx));
+    _mm256_store_ps(r.origin.y, _mm256_add_ps(set8(eye.y), offy));
+    _mm256_store_ps(r.origin.z, _mm256_add_ps(set8(eye.z), offz));
     V8 miss = _mm256_setzero_ps();
     r.t_in = _mm256_setzero_ps(), r.t_out = _mm256_maskload_ps(sc.t_limit.data() + i0, load);
     for (size_t f = 0; f < 4; ++f) {
         const V8 den =
             _mm256_fmadd_ps(set8(ts.n[f].z), r.dz,
                             _mm256_fmadd_ps(set8(ts.n[f].y), r.dy, _mm256_mul_ps(set8(ts.n[f].x), r.dx)));
-        const V8 q = _mm256_div_ps(set8(ts.num[f]), den);
+        // num - n . offset: each lane's ray from its own origin (as pixel_segment)
+        V8 num = set8(ts.num[f]);
+        if (sc.ortho) {
+            num = _mm256_sub_ps(num, _mm256_fmadd_ps(set8(ts.n[f].z), offz,
+                                                     _mm256_fmadd_ps(set8(ts.n[f].y), offy,
+                                                                     _mm256_mul_ps(set8(ts.n[f].x), offx))));
+            miss = _mm256_or_ps(miss, _mm256_and_ps(_mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ),
+                                                    _mm256_cmp_ps(num, _mm256_setzero_ps(), _CMP_LT_OQ)));
+        }
+        const V8 q = _mm256_div_ps(num, den);
         r.t_out = _mm256_blendv_ps(r.t_out, _mm256_min_ps(r.t_out, q),
                                    _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_GT_OQ));
         r.t_in = _mm256_blendv_ps(r.t_in, _mm256_max_ps(r.t_in, q),
                                   _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_LT_OQ));
-        if (ts.num[f] < 0.0f) miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
+        if (!sc.ortho && ts.num[f] < 0.0f)
+            miss = _mm256_or_ps(miss, _mm256_cmp_ps(den, _mm256_setzero_ps(), _CMP_EQ_OQ));
     }
     r.hit = lanes & bits_of(_mm256_andnot_ps(miss, _mm256_cmp_ps(r.t_in, r.t_out, _CMP_LT_OQ)));
     r.near_miss =
@@ -74,6 +94,16 @@ inline PacketRays packet_rays(const TetSetup& ts, const TileScratch& sc, size_t 
                                _mm256_fmadd_ps(set8(A[1][c]), r.dy, _mm256_mul_ps(set8(A[0][c]), r.dx)));
     };
     r.ax = row(0), r.ay = row(1), r.az = row(2);
+    if (sc.ortho) {
+        auto origin = [&](int c) {
+            return _mm256_add_ps(set8(ts.eye_tex[c]),
+                                 _mm256_fmadd_ps(set8(A[2][c]), offz,
+                                                 _mm256_fmadd_ps(set8(A[1][c]), offy, _mm256_mul_ps(set8(A[0][c]), offx))));
+        };
+        r.ox = origin(0), r.oy = origin(1), r.oz = origin(2);
+    } else {
+        r.ox = set8(ts.eye_tex.x), r.oy = set8(ts.eye_tex.y), r.oz = set8(ts.eye_tex.z);
+    }
     return r;
 }
 
@@ -94,7 +124,9 @@ inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t
         _mm256_store_ps(lods, set8(float(std::min(s.mip_level, last))));
     } else {
         const V8 footprint =
-            _mm256_mul_ps(_mm256_mul_ps(t_mid, set8(in.camera.pixel_angle())), set8(ts.lod_scale));
+            _mm256_mul_ps(in.camera.is_orthographic() ? set8(in.camera.pixel_size(0.0f))
+                                                      : _mm256_mul_ps(t_mid, set8(in.camera.pixel_angle())),
+                          set8(ts.lod_scale));
         const V8 pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
         const V8 l = _mm256_and_ps(
             pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
@@ -131,7 +163,7 @@ struct Packet {
 inline Packet start_packet(const FrameInput& in, const VolumeCache& cache, const TetSetup& ts, const TileScratch& sc,
                     size_t i0, unsigned lanes) {
     Packet pk;
-    pk.rays = packet_rays(ts, sc, i0, lanes);
+    pk.rays = packet_rays(ts, in.camera.eye, sc, i0, lanes);
     pk.active = pk.rays.hit, pk.rejected = pk.rays.near_miss;
     if (!pk.active) return pk;
     pk.t_mid = _mm256_mul_ps(set8(0.5f), _mm256_add_ps(pk.rays.t_in, pk.rays.t_out));
@@ -149,9 +181,9 @@ inline bool packet_may_hold(const Packet& pk, const TetSetup& ts, int steps, boo
     alignas(32) float q[2][3][8];
     const V8 ends[2] = {pk.rays.t_in, pk.rays.t_out};
     for (int e = 0; e < 2; ++e) {
-        _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], pk.rays.ax, set8(ts.eye_tex.x)));
-        _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], pk.rays.ay, set8(ts.eye_tex.y)));
-        _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], pk.rays.az, set8(ts.eye_tex.z)));
+        _mm256_store_ps(q[e][0], _mm256_fmadd_ps(ends[e], pk.rays.ax, pk.rays.ox));
+        _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], pk.rays.ay, pk.rays.oy));
+        _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], pk.rays.az, pk.rays.oz));
     }
     glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
     for (unsigned rest = pk.active; rest; rest &= rest - 1) {

@@ -83,11 +83,11 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
 }
 
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
-// operations as shade and shading::lighting.
-// Each lane has its own gradient of w (`gw`) and ray direction (`dir`): the 8 samples may be along one
-// ray or across 8 pixels.
+// operations as shading::object_normal and shading::shade_sample (SharedShading.ShadeEight...).
+// Each lane has its own gradient of w (`gw`), ray origin and direction (`origin`, `dir`): the 8 samples
+// may be along one ray or across 8 pixels.
 inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
-            const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, glm::vec3 eye,
+            const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, const Lanes3& origin,
             const Lanes3& dir, Lanes3& out) {
     struct V3 {
         __m256 x, y, z;
@@ -125,9 +125,9 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
         __m256 valid = all;
         if (l.type > 0.5f) {  // point
             const __m256 tt = _mm256_loadu_ps(t);
-            const V3 pos{_mm256_fmadd_ps(tt, dl.x, _mm256_set1_ps(eye.x)),
-                         _mm256_fmadd_ps(tt, dl.y, _mm256_set1_ps(eye.y)),
-                         _mm256_fmadd_ps(tt, dl.z, _mm256_set1_ps(eye.z))};
+            const V3 pos{_mm256_fmadd_ps(tt, dl.x, _mm256_load_ps(origin.x)),
+                         _mm256_fmadd_ps(tt, dl.y, _mm256_load_ps(origin.y)),
+                         _mm256_fmadd_ps(tt, dl.z, _mm256_load_ps(origin.z))};
             to_light = {_mm256_sub_ps(to_light.x, pos.x), _mm256_sub_ps(to_light.y, pos.y),
                         _mm256_sub_ps(to_light.z, pos.z)};
             const __m256 d2 = dot(to_light, to_light);

@@ -47,7 +47,8 @@ ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin
         zmin = std::min(zmin, s.z), zmax = std::max(zmax, s.z);
         h.sx[size_t(c)] = s.x, h.sy[size_t(c)] = s.y;
     }
-    h.projected = zmax > 0.0f && zmin > 1e-4f * zmax;
+    // (An orthographic projection holds at any depth; a perspective one only well in front of the eye.)
+    h.projected = zmax > 0.0f && (cam.is_orthographic() || zmin > 1e-4f * zmax);
     return h;
 }
 
@@ -90,11 +91,16 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
 
 void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const {
     const int tw = tr.x1 - tr.x0 + 1;
+    sc.ortho = cam.is_orthographic();
     for (int y = tr.y0; y <= tr.y1; ++y)
         for (int x = tr.x0; x <= tr.x1; ++x) {
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
             const glm::vec3 d = cam.ray_dir(x, y);
             sc.dir_x[i] = d.x, sc.dir_y[i] = d.y, sc.dir_z[i] = d.z;
+            if (sc.ortho) {
+                const glm::vec3 off = cam.ray_origin(x, y) - cam.eye;
+                sc.off_x[i] = off.x, sc.off_y[i] = off.y, sc.off_z[i] = off.z;
+            }
             sc.depth_per_t[i] = glm::dot(d, cam.f);
             sc.colour[i] = glm::vec3(0.0f);
             sc.alpha[i] = 0.0f;
@@ -113,9 +119,10 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
         const float det = glm::dot(bs.e1, p);
         if (det == 0.0f) return;
         const float inv = 1.0f / det;
-        const float u = glm::dot(bs.v0_to_eye, p) * inv;
+        const glm::vec3 v0_to_origin = sc.ortho ? bs.v0_to_eye + sc.off(i) : bs.v0_to_eye;
+        const float u = glm::dot(v0_to_origin, p) * inv;
         if (u < 0.0f || u > 1.0f) return;
-        const glm::vec3 q = glm::cross(bs.v0_to_eye, bs.e1);
+        const glm::vec3 q = glm::cross(v0_to_origin, bs.e1);
         const float v = glm::dot(d, q) * inv;
         if (v < 0.0f || u + v > 1.0f) return;
         const float t = glm::dot(bs.e2, q) * inv;
@@ -157,7 +164,7 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
                 glm::vec3 c = s.base_colour;
                 if (!s.unlit) {
                     const shading::LightTerms t =
-                        shading::blinn_phong(shade_params_, in.camera.eye + sc.t_limit[i] * d, sc.base_normal[i], -d);
+                        shading::blinn_phong(shade_params_, in.camera.eye + sc.off(i) + sc.t_limit[i] * d, sc.base_normal[i], -d);
                     c = c * t.diffuse + t.specular;
                 }
                 acc.add(c, 1.0f);
@@ -171,9 +178,6 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
     if (in.volume.levels.empty()) throw Error("texture", "has no levels");
-    if (cam.is_orthographic())
-        throw Error("camera", "is orthographic: the CPU renderers draw perspective views only (so far); "
-                              "meso sort --ortho sorts and checks orthographic views");
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
         throw Error("unit_length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");

@@ -102,6 +102,11 @@ struct TileScratch {
     // Each pixel's ray direction, a component an array (packets load 8 at once).
     std::array<float, kTilePixels> dir_x, dir_y, dir_z;
     glm::vec3 dir(size_t i) const { return {dir_x[i], dir_y[i], dir_z[i]}; }
+    // An orthographic view's rays start on the eye's plane: each pixel's origin less the eye (zero, and
+    // not read, in a perspective view).
+    bool ortho = false;
+    std::array<float, kTilePixels> off_x, off_y, off_z;
+    glm::vec3 off(size_t i) const { return ortho ? glm::vec3(off_x[i], off_y[i], off_z[i]) : glm::vec3(0.0f); }
     std::array<glm::vec3, kTilePixels> colour, base_normal;
     std::array<float, kTilePixels> alpha, t_limit;
     std::array<float, kTilePixels> depth_per_t;  // dir . f: the view depth of the ray's t = 1
@@ -119,6 +124,16 @@ struct TileCounters {
 // Entry and exit of the ray e + t d through a tet, clipped to [0, t_limit]; false when it misses.
 inline bool tet_segment(const TetSetup& ts, glm::vec3 d, float t_limit, float& t_in, float& t_out) {
     const glm::vec2 r = shading::tet_segment(ts.n.data(), ts.num.data(), d, t_limit);
+    t_in = r.x, t_out = r.y;
+    return t_in < t_out;
+}
+// The same for pixel i of a tile, from its own origin in an orthographic view.
+inline bool pixel_segment(const TetSetup& ts, const TileScratch& sc, size_t i, float& t_in, float& t_out) {
+    if (!sc.ortho) return tet_segment(ts, sc.dir(i), sc.t_limit[i], t_in, t_out);
+    const glm::vec3 off = sc.off(i);
+    const float num[4] = {ts.num[0] - glm::dot(ts.n[0], off), ts.num[1] - glm::dot(ts.n[1], off),
+                          ts.num[2] - glm::dot(ts.n[2], off), ts.num[3] - glm::dot(ts.n[3], off)};
+    const glm::vec2 r = shading::tet_segment(ts.n.data(), num, sc.dir(i), sc.t_limit[i]);
     t_in = r.x, t_out = r.y;
     return t_in < t_out;
 }
@@ -191,7 +206,7 @@ class TiledRenderer : public Renderer {
             if (mask && !mask[i]) return;
             ++counters.tests;
             float t_in, t_out;
-            if (tet_segment(tets_[t], sc.dir(i), sc.t_limit[i], t_in, t_out))
+            if (pixel_segment(tets_[t], sc, i, t_in, t_out))
                 hits[i].push_back({t_in, t_out, t});
         });
         for (size_t i = 0; i < hits.size(); ++i) {
