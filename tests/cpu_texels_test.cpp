@@ -10,6 +10,7 @@
 
 #include "meso/error.h"
 #include "meso/volume.h"
+#include "render/cpu/simd8.h"
 #include "render/cpu/texels.h"
 
 using namespace meso;
@@ -272,3 +273,50 @@ TEST(CpuTexels, AVolumeWithoutItsPyramidIsRefusedNotRead) {
     build_mip_pyramid(v = make_volume(4, 4, 4, "built"));
     EXPECT_NO_THROW(build_volume_cache(v));
 }
+
+#if defined(MESO_SIMD8)
+TEST(CpuTexels, EightLaneLookUpsMatchTheScalarOnesLaneByLane) {
+    // bricks8, dense8 and alpha8_8 (gathers, and byte loads for few lanes) against brick_at,
+    // dense_cell and trilinear_alpha8 on each lane, at points across tile edges and past both ends of w,
+    // with some lanes off.
+    for (const char* spec : {"rocks:res=64:depth=16:count=6", "trees:res=32:depth=16:count=2:fog=20"}) {
+        const Volume v = gen(spec);
+        const auto cache = build_volume_cache(v);
+        std::mt19937 rng(13);
+        std::uniform_real_distribution<float> u(-3.0f, 3.0f), w(-0.2f, 1.2f);
+        std::uniform_int_distribution<unsigned> bits(1, 255);
+        for (const CpuLevel& l : cache->levels) {
+            for (int round = 0; round < 400; ++round) {
+                alignas(32) float px[8], py[8], pz[8];
+                for (int k = 0; k < 8; ++k) px[k] = u(rng), py[k] = u(rng), pz[k] = w(rng);
+                const unsigned on = round % 3 ? bits(rng) : 0xffu;
+                Bricks8 b;
+                bricks8(l, px, py, pz, b);
+                const unsigned dense = dense8(l, px, py, pz, on);
+                alignas(32) float a[8];
+                _mm256_store_ps(a, alpha8_8(l, px, py, pz, on));
+                for (int k = 0; k < 8; ++k) {
+                    const glm::vec3 p(px[k], py[k], pz[k]);
+                    const uint8_t kind = brick_at(l, p);
+                    ASSERT_EQ((b.empty >> k) & 1u, kind == kBrickEmpty ? 1u : 0u) << spec;
+                    ASSERT_EQ((b.layered >> k) & 1u, kind == kBrickLayered ? 1u : 0u) << spec;
+                    if (kind == kBrickLayered) {
+                        const LayerCell lc = layer_cell(l, p.z);
+                        ASSERT_EQ(b.iz[k], lc.iz);
+                        ASSERT_EQ(b.iz1[k], lc.iz1);
+                        ASSERT_EQ(b.tz[k], lc.tz);
+                    }
+                    if (!((on >> k) & 1u)) {
+                        ASSERT_EQ((dense >> k) & 1u, 0u);
+                        ASSERT_EQ(a[k], 0.0f);
+                        continue;
+                    }
+                    const TrilinearCell c = trilinear_cell(l, p);
+                    ASSERT_EQ((dense >> k) & 1u, dense_cell(l, c.i000) ? 1u : 0u) << spec;
+                    ASSERT_NEAR(a[k], trilinear_alpha8(l, c), 1e-6f) << spec;
+                }
+            }
+        }
+    }
+}
+#endif
