@@ -154,7 +154,11 @@ struct VisibilitySorter::Impl {
                     const Plane& p = s.planes[t][f];
                     double ne = glm::dot(glm::dvec3(p.n), eye);
                     double side = ne - w * double(p.d);
-                    double eps = 1e-6 * (std::abs(ne) + w * std::abs(double(p.d)) + 1e-30);
+                    // No relation within a relative 1e-6 of the face's plane: from the eye at a point, of
+                    // the terms' size; from the eye at infinity, of the unit normal (an angle of 1e-6
+                    // radians from parallel), or the rounding of the two tets' copies of the face's
+                    // normal decides, and may close a cycle.
+                    double eps = w > 0.0 ? 1e-6 * (std::abs(ne) + std::abs(double(p.d)) + 1e-30) : 1e-6;
                     // The eye inside this tet's half-space: this tet hides its neighbour.
                     if (side < -eps) mask |= uint8_t(1u << f);
                 }
