@@ -8,6 +8,7 @@
 #include <random>
 
 #include <cmath>
+#include <memory>
 
 #include "meso/camera.h"
 #include "meso/mesh.h"
@@ -15,6 +16,7 @@
 #include "meso/shell.h"
 #include "meso/visibility.h"
 #include "meso/volume.h"
+#include "render/cpu/packet.h"
 #include "render/cpu/tiled.h"
 #include "render/shading.h"
 #include "test_util.h"
@@ -357,6 +359,56 @@ TEST(Render, OpaquePacketsFindAndShadeTheSurfacesThePerPixelMarchFinds) {
         }
     }
 }
+
+#if defined(MESO_SIMD8)
+TEST(Render, PacketRaysAreThePixelSegmentsLaneByLane) {
+    // packet_rays (8 pixels' segments through a tet in AVX2 lanes, each from its own origin in an
+    // orthographic view) against pixel_segment on each lane: the same hits and ends, except lanes the
+    // packet flags as missing by a hair (it hands those to the one-pixel march).
+    ShellOptions o;
+    o.thickness = 0.15f;
+    const Shell shell = build_shell(make_uv_sphere(1.0f, 16, 8), o);
+    for (const Camera& cam : {Camera::look_at({0.3f, 0.8f, 3.0f}, {0, 0, 0}, {0, 1, 0}, 50.0f, 64, 48),
+                              Camera::orthographic({0.3f, 0.8f, 3.0f}, {0, 0, 0}, {0, 1, 0}, 2.5f, 64, 48)}) {
+        auto sc = std::make_unique<cpu::TileScratch>();
+        sc->ortho = cam.is_orthographic();
+        size_t lanes_hit = 0;
+        for (uint32_t t = 0; t < uint32_t(shell.tet_count()); t += 3) {
+            const cpu::TetSetup ts = cpu::tet_setup(shell, cam, t, glm::vec3(32.0f));
+            for (int y = 0; y < cam.height; y += 5)
+                for (int x0 = 0; x0 + 8 <= cam.width; x0 += 8) {
+                    for (int k = 0; k < 8; ++k) {
+                        const glm::vec3 d = cam.ray_dir(x0 + k, y), off = cam.ray_origin(x0 + k, y) - cam.eye;
+                        sc->dir_x[size_t(k)] = d.x, sc->dir_y[size_t(k)] = d.y, sc->dir_z[size_t(k)] = d.z;
+                        sc->off_x[size_t(k)] = off.x, sc->off_y[size_t(k)] = off.y, sc->off_z[size_t(k)] = off.z;
+                        sc->t_limit[size_t(k)] = k == 5 ? 3.0f : INFINITY;  // one lane with a limit
+                    }
+                    const unsigned lanes = 0xffu & ~(1u << (x0 % 7));  // one lane off
+                    const cpu::PacketRays r = cpu::packet_rays(ts, cam.eye, *sc, 0, lanes);
+                    alignas(32) float t_in[8], t_out[8];
+                    _mm256_store_ps(t_in, r.t_in), _mm256_store_ps(t_out, r.t_out);
+                    for (int k = 0; k < 8; ++k) {
+                        if (!((lanes >> k) & 1u)) {
+                            ASSERT_EQ((r.hit >> k) & 1u, 0u);
+                            continue;
+                        }
+                        if ((r.near_miss >> k) & 1u) continue;
+                        float a, b;
+                        const bool hit = cpu::pixel_segment(ts, *sc, size_t(k), a, b);
+                        ASSERT_EQ((r.hit >> k) & 1u, hit ? 1u : 0u) << "tet " << t << " pixel " << x0 + k << "," << y;
+                        if (!hit) continue;
+                        ++lanes_hit;
+                        ASSERT_NEAR(t_in[k], a, 1e-5f * (1.0f + b));
+                        ASSERT_NEAR(t_out[k], b, 1e-5f * (1.0f + b));
+                        const glm::vec3 origin = r.origin.get(k);
+                        EXPECT_NEAR(glm::distance(origin, cam.ray_origin(x0 + k, y)), 0.0f, 1e-5f);
+                    }
+                }
+        }
+        EXPECT_GT(lanes_hit, 500u);
+    }
+}
+#endif
 
 TEST(Render, RowSpansHoldEveryPixelWhoseRayMeetsTheTet) {
     // Against the exact ray test: every pixel whose ray meets a tet lies in its row's projected span, for
