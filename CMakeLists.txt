@@ -47,6 +47,7 @@ add_library(meso
   src/core/params.cpp
   src/core/atomic_file.cpp
   src/mesh/mesh.cpp
+  src/mesh/orient.cpp
   src/mesh/generators.cpp
   src/mesh/load.cpp
   src/mesh/ply.cpp

@@ -6,10 +6,12 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <random>
 #include <set>
 
 #include "meso/error.h"
 #include "meso/mesh.h"
+#include "meso/scene.h"
 #include "test_util.h"
 
 using namespace meso;
@@ -283,4 +285,90 @@ TEST(MeshLoading, EveryPrefixOfABinaryPlyFailsCleanlyOrLoads) {
             EXPECT_EQ(e.input(), path);
         }
     }
+}
+
+namespace {
+// Every edge two triangles share is run in opposite directions by them (positions welded).
+bool consistently_wound(const TriangleMesh& m) {
+    std::map<std::pair<std::array<float, 3>, std::array<float, 3>>, int> runs;
+    auto key = [&](uint32_t i) { return std::array<float, 3>{m.positions[i].x, m.positions[i].y, m.positions[i].z}; };
+    for (size_t t = 0; t < m.triangle_count(); ++t)
+        for (int e = 0; e < 3; ++e) ++runs[{key(m.indices[3 * t + size_t(e)]), key(m.indices[3 * t + size_t(e + 1) % 3])}];
+    for (const auto& run : runs)
+        if (run.second > 1) return false;
+    return true;
+}
+void reverse_triangle(TriangleMesh& m, size_t t) {
+    std::swap(m.indices[3 * t + 1], m.indices[3 * t + 2]);
+}
+}  // namespace
+
+TEST(Orientation, ClosedPartsAreWoundOutwardByTheirVolume) {
+    // A uv sphere (seam and pole vertices duplicated, welded by position) wound inward, a torus with a
+    // random third of its triangles reversed, and the two as one mesh with only the sphere inward.
+    TriangleMesh sphere = make_uv_sphere(1.0f, 24, 12);
+    const double volume = signed_volume(sphere);
+    ASSERT_GT(volume, 4.0);
+    for (size_t t = 0; t < sphere.triangle_count(); ++t) reverse_triangle(sphere, t);
+    Orientation r = orient_outward(sphere);
+    EXPECT_EQ(r.reversed_triangles, sphere.triangle_count());
+    EXPECT_EQ(r.parts, 1u);
+    EXPECT_NEAR(signed_volume(sphere), volume, 1e-9);
+    EXPECT_TRUE(consistently_wound(sphere));
+
+    TriangleMesh torus = make_torus(1.0f, 0.35f, 32, 16);
+    std::mt19937 rng(4);
+    size_t reversed = 0;
+    for (size_t t = 0; t < torus.triangle_count(); ++t)
+        if (rng() % 3 == 0) reverse_triangle(torus, t), ++reversed;
+    ASSERT_FALSE(consistently_wound(torus));
+    r = orient_outward(torus);
+    EXPECT_EQ(r.reversed_triangles, reversed);
+    EXPECT_TRUE(consistently_wound(torus));
+    EXPECT_GT(signed_volume(torus), 0.0);
+
+    TriangleMesh both = make_uv_sphere(1.0f, 16, 8), outward = make_icosphere(0.5f, 2);
+    for (size_t t = 0; t < both.triangle_count(); ++t) reverse_triangle(both, t);
+    const uint32_t base = uint32_t(both.positions.size());
+    for (auto& p : outward.positions) both.positions.push_back(p + glm::vec3(3.0f, 0.0f, 0.0f));
+    for (uint32_t i : outward.indices) both.indices.push_back(base + i);
+    both.uvs.clear(), both.normals.clear();
+    r = orient_outward(both);
+    EXPECT_EQ(r.parts, 2u);
+    EXPECT_EQ(r.parts_changed, 1u);
+    EXPECT_EQ(r.reversed_triangles, make_uv_sphere(1.0f, 16, 8).triangle_count());
+}
+
+TEST(Orientation, OpenPartsKeepTheWindingOfMostOfTheirArea) {
+    TriangleMesh plane = make_plane(2.0f, 6);
+    const TriangleMesh original = plane;
+    for (size_t t = 0; t < plane.triangle_count(); t += 4) reverse_triangle(plane, t);  // a quarter
+    const Orientation r = orient_outward(plane);
+    EXPECT_EQ(r.reversed_triangles, (plane.triangle_count() + 3) / 4);
+    EXPECT_EQ(plane.indices, original.indices);  // back to the file's majority: the original
+    // Generated meshes are wound outward already: nothing changes.
+    for (const char* spec : {"sphere", "torus", "vase", "crease", "teapot", "cylinder"}) {
+        TriangleMesh m = make_mesh(spec);
+        EXPECT_EQ(orient_outward(m).reversed_triangles, 0u) << spec;
+    }
+}
+
+TEST(Orientation, AnInwardFileGrowsItsShellOutward) {
+    // OFF/Wuson.off (assimp-testmodels) is wound inward: its default shell grew into the body and the fur
+    // never showed (0 segments rendered). Built as a scene now, it is turned and its fur rendered.
+    const std::string path = std::string(meso::test::models()) + "/OFF/Wuson.off";
+    TriangleMesh m = make_mesh(path);
+    EXPECT_GT(orient_outward(m).reversed_triangles, m.triangle_count() / 2);
+    EXPECT_GT(signed_volume(m), 0.0);
+    SceneDescription d;
+    d.mesh = path;
+    d.texture = "fur:res=16:depth=8";
+    d.view.width = 64, d.view.height = 64;
+    const Scene scene = build_scene(d);
+    bool told = false;
+    for (const SceneNote& n : scene.notes) told = told || n.text.find("faced inward") != std::string::npos;
+    EXPECT_TRUE(told);
+    VisibilitySorter sorter;
+    Framebuffer fb;
+    EXPECT_GT(render_frame(scene, sorter, *make_cpu_renderer(), fb).stats.segments, 2000u);
 }

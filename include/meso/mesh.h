@@ -49,6 +49,14 @@ const char* to_string(UvMode mode);
 // triangle straddling the wrap-around seam gets u values on one side of it (no smeared strip).
 void generate_uv(TriangleMesh& mesh, UvMode mode);
 
+// Winds every part of the mesh (connected across edges two triangles share, vertices welded by
+// position) consistently, and outward: a closed part so that it encloses a positive volume, an open
+// one as most of its area is wound in the file. Returns what it reversed.
+struct Orientation {
+    size_t parts = 0, parts_changed = 0, reversed_triangles = 0;
+};
+Orientation orient_outward(TriangleMesh& mesh);
+
 // Checks the mesh for non-finite values and out-of-range indices; throws Error naming `what`.
 void validate(const TriangleMesh& mesh, const std::string& what);
 

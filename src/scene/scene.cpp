@@ -143,6 +143,14 @@ Scene build_scene(const SceneDescription& d) {
     check_settings(d.render);
 
     sc.mesh = make_mesh(d.mesh);
+    // The shell grows along the normals the winding gives: wind every part outward first.
+    const Orientation turned = orient_outward(sc.mesh);
+    if (turned.reversed_triangles)
+        sc.notes.push_back({SceneNote::Kind::Summary,
+                            strf("mesh %s: %zu of %zu triangles faced inward (%zu of %zu parts); reversed them so "
+                                 "that the shell grows outward",
+                                 d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(),
+                                 turned.parts_changed, turned.parts)});
     if (d.uv) {
         generate_uv(sc.mesh, *d.uv);
     } else if (!sc.mesh.has_uv()) {
