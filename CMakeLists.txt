@@ -98,7 +98,8 @@ add_executable(meso_cli
   apps/meso/sort.cpp
 )
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
-target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
+target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes"
+                                           MESO_VERSION="${PROJECT_VERSION}")
 target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
 

@@ -226,6 +226,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"bench", {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
                    "--no-reference", "--threads", "--min-samples-per-voxel"}},
         {"gallery", {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns"}},
+        {"help", {"-h", "--help", "--help-all", "subcommand"}},
     };
     CommandResult top = run_meso("--help");
     EXPECT_EQ(top.code, 0);
@@ -339,4 +340,31 @@ TEST(Cli, SortAndRenderTakeOrthographicViews) {
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_TRUE(std::filesystem::exists(dir / "o.png"));
     expect_clean_failure("render --ortho-height -1", {"--ortho-height", "positive"}, dir / "x.png");
+}
+
+TEST(Cli, VersionAndHelpSubcommandAnswerAsRendererUsersExpect) {
+    CommandResult r = run_meso("--version");
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_EQ(r.out.rfind("meso ", 0), 0u) << r.out;
+    r = run_meso("help render");
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("--samples-per-voxel"), std::string::npos) << r.out;
+    r = run_meso("help");
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("gallery"), std::string::npos) << r.out;
+    r = run_meso("help frobnicate");
+    EXPECT_NE(r.code, 0);
+    EXPECT_NE(r.out.find("meso: frobnicate: no such subcommand"), std::string::npos) << r.out;
+}
+
+TEST(Cli, SpecsAndOutputFoldersAreCheckedBeforeTheMeshIsBuilt) {
+    meso::test::TempDir dir;
+    // A slow mesh (the teapot's fitted shell takes a while); the errors must come first and say what.
+    const std::string teapot = "render --mesh teapot:triangles=20000 ";
+    expect_clean_failure(teapot + "--texture furr", {"furr", "no texture generator named 'furr'"}, dir / "a.png");
+    expect_clean_failure(teapot + "--texture fur:densty=0.3", {"densty"}, dir / "a.png");
+    CommandResult r = run_meso(teapot + "-o " + (dir / "no/such/x.png"));
+    EXPECT_NE(r.code, 0);
+    EXPECT_NE(r.out.find("no such folder"), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find("shell:"), std::string::npos) << "the shell was built first:\n" << r.out;
 }

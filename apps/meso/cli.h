@@ -56,6 +56,8 @@ SceneDescription describe_scene(const SceneFlags& flags, Origins& origins);
 // verbose).
 void print_notes(const Scene& scene, bool quiet, bool verbose);
 void warn(const std::string& text);
+// An output path whose folder exists (checked before any work; the file is written at the end).
+void check_output_folder(const std::string& path);
 
 struct RenderFlags {
     bool reference = false;

@@ -112,6 +112,7 @@ int main(int argc, char** argv) {
         "(Dufort, Leblanc & Poulin, VMV 2005)."};
     app.require_subcommand(1, 1);
     app.set_help_all_flag("--help-all", "Help for every subcommand");
+    app.set_version_flag("--version", std::string("meso ") + MESO_VERSION);
 
     SceneFlags scene = default_scene_flags();
     int threads = 0;
@@ -160,6 +161,10 @@ int main(int argc, char** argv) {
     add_scene_options(shell, scene, threads, verbose);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
 
+    std::string help_name;
+    CLI::App* help = app.add_subcommand("help", "Describe the options of a subcommand (meso help render)");
+    help->add_option("subcommand", help_name, "The subcommand (default: all of them)");
+
     CLI::App* sort = app.add_subcommand("sort", "Compute the visibility order and write it as JSON");
     add_scene_options(sort, scene, threads, verbose);
     add_sort_option(sort, scene);
@@ -191,6 +196,22 @@ int main(int argc, char** argv) {
                 if (sub == shell) return run_shell(d, output.empty() ? "shell.vtu" : output, verbose);
                 return run_sort(d, check, output.empty() ? "order.json" : output, verbose);
             }
+        if (help->parsed()) {
+            // (App::help() on a parsed app describes the subcommand it parsed: help itself.)
+            auto describe = [&](CLI::App* which, const std::string& name) {
+                std::printf("%s", app.get_formatter()->make_help(which, name, CLI::AppFormatMode::Normal).c_str());
+            };
+            if (help_name.empty()) {
+                describe(&app, argv[0]);
+                return 0;
+            }
+            for (CLI::App* sub : app.get_subcommands({}))
+                if (sub->get_name() == help_name) {
+                    describe(sub, std::string(argv[0]) + " " + help_name);
+                    return 0;
+                }
+            throw Error(help_name, "no such subcommand (see meso --help)");
+        }
         if (compare->parsed()) return run_compare(compare_flags);
         if (bench->parsed()) return run_bench(bench_flags);
         if (gallery->parsed()) return run_gallery(gallery_flags);

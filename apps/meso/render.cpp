@@ -7,7 +7,8 @@
 namespace meso::app {
 
 int run_render(const SceneDescription& description, const RenderFlags& flags) {
-    image_format_for(flags.output);  // refuse an unknown extension before any work
+    image_format_for(flags.output);  // refuse an unknown extension or folder before any work
+    check_output_folder(flags.output);
     auto renderer = flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_cpu_renderer();
     const Scene sc = build_scene(description);
     print_notes(sc, false, flags.verbose);

@@ -138,6 +138,13 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     return d;
 }
 
+void check_output_folder(const std::string& path) {
+    namespace fs = std::filesystem;
+    const fs::path folder = fs::path(path).parent_path();
+    std::error_code ec;
+    if (!folder.empty() && !fs::is_directory(folder, ec)) throw Error(path, "no such folder: " + folder.string());
+}
+
 void warn(const std::string& text) {
     std::fprintf(stderr, "meso: warning: %s\n", text.c_str());
 }

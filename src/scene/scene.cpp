@@ -141,6 +141,7 @@ Scene build_scene(const SceneDescription& d) {
     if (d.unit_length && !(*d.unit_length > 0.0f && std::isfinite(*d.unit_length)))
         throw Error("unit_length", "must be positive");
     check_settings(d.render);
+    check_texture_spec(d.texture);  // before the mesh and shell, which may take seconds
 
     sc.mesh = make_mesh(d.mesh);
     // The shell grows along the normals the winding gives: wind every part outward first.

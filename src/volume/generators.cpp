@@ -151,6 +151,16 @@ Volume generate_texture(const Params& p, const TextureContext& ctx) {
                               "; texture files are not supported yet)");
 }
 
+void check_texture_spec(const std::string& spec) {
+    const Params p = Params::parse(spec);
+    for (const auto& g : generators())
+        if (p.name() == g.name) return p.check_keys(g.params);
+    std::string list;
+    for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
+    throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
+                              "; texture files are not supported yet)");
+}
+
 Volume make_texture(const std::string& spec, const TextureContext& ctx) {
     return generate_texture(Params::parse(spec), ctx);
 }
