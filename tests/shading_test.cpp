@@ -20,7 +20,8 @@ TEST(SharedShading, EachLevelIsCorrectedWithItsOwnUnitLengthBeforeTheBlend) {
     const float sigma = 3.0f, L0 = 0.05f, ds = 0.013f;
     for (int k = 0; k < 5; ++k) {
         const float Lk = L0 * float(1 << k), Lk1 = 2.0f * Lk;
-        const glm::vec4 t0(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk)), t1(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk1));
+        const glm::vec4 t0(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk)),
+            t1(0.2f, 0.8f, 0.3f, 1.0f - std::exp(-sigma * Lk1));
         for (float frac : {0.0f, 0.25f, 0.5f, 0.9f}) {
             const glm::vec4 s = shading::blend_levels(t0, ds / Lk, t1, ds / Lk1, frac);
             EXPECT_NEAR(s.w, 1.0f - std::exp(-sigma * ds), 2e-6f) << k << " " << frac;
@@ -54,7 +55,8 @@ TEST(SharedShading, TetSegmentMatchesTheClosedFormOfAUnitCornerTet) {
     const glm::vec2 s = shading::tet_segment(n, num, d, 1e30f);
     EXPECT_NEAR(s.x, 1.0f, 1e-6f);
     EXPECT_NEAR(s.y, 1.6f, 1e-6f);
-    EXPECT_FALSE(shading::tet_segment(n, num, d, 0.5f).x < shading::tet_segment(n, num, d, 0.5f).y);  // its limit
+    EXPECT_FALSE(shading::tet_segment(n, num, d, 0.5f).x <
+                 shading::tet_segment(n, num, d, 0.5f).y);  // its limit
     const glm::vec3 beside(2.0f, 0.2f, -1.0f);
     for (int f = 0; f < 4; ++f) num[f] = dist[f] - glm::dot(n[f], beside);
     const glm::vec2 miss = shading::tet_segment(n, num, d, 1e30f);
@@ -72,7 +74,8 @@ TEST(SharedShading, TheEightLaneLog2AndExp2FollowTheScalarOnes) {
         _mm256_store_ps(yout, shading::fast_exp2_8(_mm256_load_ps(yin)));
         for (int k = 0; k < 8; ++k) {
             ASSERT_NEAR(out[k], shading::fast_log2(in[k]), 2e-6f * std::max(1.0f, std::abs(out[k]))) << in[k];
-            ASSERT_NEAR(yout[k], shading::fast_exp2(yin[k]), 1e-6f * shading::fast_exp2(yin[k]) + 1e-38f) << yin[k];
+            ASSERT_NEAR(yout[k], shading::fast_exp2(yin[k]), 1e-6f * shading::fast_exp2(yin[k]) + 1e-38f)
+                << yin[k];
         }
     }
 }
@@ -93,7 +96,8 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
         for (int k = 0; k < 8; ++k) {
             gw.set(k, glm::vec3(u(rng), u(rng), u(rng)));
             premul.set(k, glm::vec3(pos(rng), pos(rng), pos(rng)));
-            nt.set(k, k == 3 ? glm::vec3(0.0f) : glm::vec3(u(rng), u(rng), u(rng)));  // lane 3: no orientation
+            nt.set(k,
+                   k == 3 ? glm::vec3(0.0f) : glm::vec3(u(rng), u(rng), u(rng)));  // lane 3: no orientation
             dir.set(k, glm::normalize(glm::vec3(u(rng), u(rng), -1.0f)));
             a[k] = pos(rng), t[k] = 1.0f + 2.0f * pos(rng);
             origin.set(k, eye + 0.3f * glm::vec3(u(rng), u(rng), 0.0f));
@@ -101,8 +105,10 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
         cpu::shade8(p, gu, gv, gw, premul, a, nt, t, origin, dir, out);
         for (int k = 0; k < 8; ++k) {
             const glm::vec3 n = shading::object_normal(gu, gv, gw.get(k), nt.get(k));
-            const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n, origin.get(k) + t[k] * dir.get(k), dir.get(k));
-            for (int c = 0; c < 3; ++c) ASSERT_NEAR(out.get(k)[c], want[c], 2e-5f * std::max(1.0f, std::abs(want[c]))) << k;
+            const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n,
+                                                         origin.get(k) + t[k] * dir.get(k), dir.get(k));
+            for (int c = 0; c < 3; ++c)
+                ASSERT_NEAR(out.get(k)[c], want[c], 2e-5f * std::max(1.0f, std::abs(want[c]))) << k;
         }
     }
 }

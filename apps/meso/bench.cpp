@@ -1,7 +1,7 @@
 // meso bench: the paper's Table 1 on this machine: each scene rendered K times after a warm-up, median
 // stage times, fps against the paper's, PSNR against the exact reference, the oracle's order errors.
-#include <nlohmann/json.hpp>
 #include <unistd.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -47,11 +47,12 @@ int run_bench(const BenchFlags& bo) {
         Framebuffer fb;
         std::vector<double> shell_ms, sort_ms, render_ms;
         uint64_t samples_taken = 0;
-        for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
+        for (int k = 0; k <= bo.repeat; ++k) {                  // frame 0 warms up
             const double ms_shell = update_scene_geometry(sc);  // nothing precomputed
             const FrameResult frame = render_frame(sc, sorter, *renderer, fb);
             if (k == 0) continue;
-            shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms), render_ms.push_back(frame.stats.ms);
+            shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms),
+                render_ms.push_back(frame.stats.ms);
             samples_taken = frame.stats.samples;
         }
         double psnr = NAN;

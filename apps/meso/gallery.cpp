@@ -27,7 +27,8 @@ int run_gallery(const GalleryFlags& g) {
         Framebuffer fb;
         render_frame(sc, sorter, *make_cpu_renderer(), fb);
         write_image(fb, (fs::path(g.dir) / (name + ".png")).string());
-        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(), ms_since(t0));
+        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(),
+                    ms_since(t0));
         std::fflush(stdout);
         images.push_back(std::move(fb));
     }

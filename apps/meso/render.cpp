@@ -18,9 +18,10 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
     if (frame.order) {
         std::printf("meso: %s\n", sort_summary(frame.order->stats, sc.description.sort).c_str());
         if (frame.order->stats.cycles)
-            warn(strf("%zu visibility cycles among %zu tets; the pixels they cover are drawn in exact "
-                      "per-pixel order",
-                      frame.order->stats.cycles, frame.order->stats.cycle_tets.size()));
+            warn(
+                strf("%zu visibility cycles among %zu tets; the pixels they cover are drawn in exact "
+                     "per-pixel order",
+                     frame.order->stats.cycles, frame.order->stats.cycle_tets.size()));
     }
     const RenderStats& rs = frame.stats;
     write_image(fb, flags.output);

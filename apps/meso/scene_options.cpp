@@ -132,7 +132,8 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--base-color")) r.base_colour = vec3_flag(f.base_color, "--base-color");
     if (f.has("--light")) {
         r.lights.clear();
-        for (const auto& l : f.lights) r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
+        for (const auto& l : f.lights)
+            r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
     }
     if (f.has("--mip-level")) r.mip_level = std::max(-1, f.mip_level);
     return d;
@@ -142,7 +143,8 @@ void check_output_folder(const std::string& path) {
     namespace fs = std::filesystem;
     const fs::path folder = fs::path(path).parent_path();
     std::error_code ec;
-    if (!folder.empty() && !fs::is_directory(folder, ec)) throw Error(path, "no such folder: " + folder.string());
+    if (!folder.empty() && !fs::is_directory(folder, ec))
+        throw Error(path, "no such folder: " + folder.string());
 }
 
 void warn(const std::string& text) {
@@ -153,7 +155,8 @@ void print_notes(const Scene& scene, bool quiet, bool verbose) {
     for (const SceneNote& n : scene.notes) {
         if (n.kind == SceneNote::Kind::Warning && !quiet)
             warn(n.text);
-        else if ((n.kind == SceneNote::Kind::Summary && !quiet) || (n.kind == SceneNote::Kind::Detail && verbose))
+        else if ((n.kind == SceneNote::Kind::Summary && !quiet) ||
+                 (n.kind == SceneNote::Kind::Detail && verbose))
             std::printf("meso: %s\n", n.text.c_str());
     }
 }

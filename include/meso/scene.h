@@ -47,12 +47,12 @@ struct PaperFigures {
 RenderSettings default_scene_settings();
 
 struct SceneDescription {
-    std::string name;                          // for reports (meso bench's table)
-    std::string mesh = "sphere:segments=96";   // generator spec or mesh file (make_mesh)
-    std::optional<UvMode> uv;                  // generated uv; none: the file's (spherical if it has none)
-    std::string texture = "fur";               // texture generator spec (make_texture)
-    std::optional<float> thickness;            // none: a fraction of the bounding radius, refitted
-    std::optional<float> unit_length;          // L0; none: thickness / texture depth
+    std::string name;                         // for reports (meso bench's table)
+    std::string mesh = "sphere:segments=96";  // generator spec or mesh file (make_mesh)
+    std::optional<UvMode> uv;                 // generated uv; none: the file's (spherical if it has none)
+    std::string texture = "fur";              // texture generator spec (make_texture)
+    std::optional<float> thickness;           // none: a fraction of the bounding radius, refitted
+    std::optional<float> unit_length;         // L0; none: thickness / texture depth
     glm::vec2 tiling{12.0f, 6.0f};
     bool fit_thickness = false;
     ViewDescription view;

@@ -113,7 +113,8 @@ struct ShadeParams {
 
 // The direction of the perspective ray through the centre of pixel (i, j), j counted down from the top
 // (DESIGN section 9): f, r, u the camera's basis, aspect = W / H, k = tan(fov / 2).
-MESO_FN vec3 perspective_ray_dir(vec3 f, vec3 r, vec3 u, float aspect, float k, int width, int height, int i, int j) {
+MESO_FN vec3 perspective_ray_dir(vec3 f, vec3 r, vec3 u, float aspect, float k, int width, int height, int i,
+                                 int j) {
     float x = (2.0f * (float(i) + 0.5f) / float(width) - 1.0f) * aspect * k;
     float y = (1.0f - 2.0f * (float(j) + 0.5f) / float(height)) * k;
     vec3 d = f + x * r + y * u;
@@ -122,8 +123,8 @@ MESO_FN vec3 perspective_ray_dir(vec3 f, vec3 r, vec3 u, float aspect, float k, 
 
 // The origin of the orthographic ray through the centre of pixel (i, j) (its direction is f): on the
 // plane through the eye, ortho_height the image's height in object units.
-MESO_FN vec3 orthographic_ray_origin(vec3 eye, vec3 r, vec3 u, float aspect, float ortho_height, int width, int height,
-                                     int i, int j) {
+MESO_FN vec3 orthographic_ray_origin(vec3 eye, vec3 r, vec3 u, float aspect, float ortho_height, int width,
+                                     int height, int i, int j) {
     float x = (2.0f * (float(i) + 0.5f) / float(width) - 1.0f) * aspect * (0.5f * ortho_height);
     float y = (1.0f - 2.0f * (float(j) + 0.5f) / float(height)) * (0.5f * ortho_height);
     return eye + x * r + y * u;
@@ -250,7 +251,8 @@ MESO_FN LightTerms blinn_phong(MESO_IN(ShadeParams) p, vec3 pos, vec3 n, vec3 vi
         const float hl = dot(h, h);
         if (hl > 0.0f && p.specular > 0.0f) {
             const float ndh = dot(n, h) / sqrt(hl);
-            if (ndh > 0.0f) t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
+            if (ndh > 0.0f)
+                t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
         }
     }
     return t;

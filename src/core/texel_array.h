@@ -29,5 +29,4 @@ inline void fill_texels(std::vector<T>& v, size_t n, const T& value) {
     v.assign(n, value);
 }
 
-
 }  // namespace meso

@@ -96,8 +96,8 @@ Orientation orient_outward(TriangleMesh& mesh) {
         }
         double volume = 0.0, area_kept = 0.0, area_reversed = 0.0;
         for (uint32_t t : part) {
-            const glm::dvec3 p0(mesh.positions[mesh.indices[3 * t]]), p1(mesh.positions[mesh.indices[3 * t + 1]]),
-                p2(mesh.positions[mesh.indices[3 * t + 2]]);
+            const glm::dvec3 p0(mesh.positions[mesh.indices[3 * t]]),
+                p1(mesh.positions[mesh.indices[3 * t + 1]]), p2(mesh.positions[mesh.indices[3 * t + 2]]);
             const double v = glm::dot(p0, glm::cross(p1, p2));
             volume += flip[t] ? -v : v;
             (flip[t] ? area_reversed : area_kept) += glm::length(glm::cross(p1 - p0, p2 - p0));

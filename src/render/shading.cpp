@@ -15,7 +15,8 @@ static_assert(offsetof(ShadeParams, specular) == 12 && offsetof(ShadeParams, shi
 
 ShadeParams shade_params(const RenderSettings& s) {
     if (s.lights.size() > MESO_MAX_LIGHTS)
-        throw Error("lights", std::to_string(s.lights.size()) + " lights (at most " + std::to_string(MESO_MAX_LIGHTS) + ")");
+        throw Error("lights", std::to_string(s.lights.size()) + " lights (at most " +
+                                  std::to_string(MESO_MAX_LIGHTS) + ")");
     ShadeParams p{};
     p.ambient = s.ambient;
     p.specular = s.specular;

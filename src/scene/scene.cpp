@@ -4,9 +4,9 @@
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <algorithm>
 #include <cstdio>
 
 #include "meso/error.h"
@@ -90,14 +90,14 @@ void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& s
 }
 
 Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
-    const Camera framed = frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width,
-                                       v.height);
+    const Camera framed =
+        frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width, v.height);
     if (v.orthographic) {
         // The sphere fits the narrower side of the image, as the perspective framing does.
         const float aspect = float(v.width) / float(v.height);
         const float fit = 2.04f * std::max(shell_bounds.radius, 1e-6f) / std::min(aspect, 1.0f);
-        return Camera::orthographic(v.eye ? *v.eye : framed.eye, v.target ? *v.target : shell_bounds.centre, v.up,
-                                    v.ortho_height ? *v.ortho_height : fit, v.width, v.height);
+        return Camera::orthographic(v.eye ? *v.eye : framed.eye, v.target ? *v.target : shell_bounds.centre,
+                                    v.up, v.ortho_height ? *v.ortho_height : fit, v.width, v.height);
     }
     if (!v.eye && !v.target) {
         if (v.up == glm::vec3(0.0f, 1.0f, 0.0f)) return framed;
@@ -112,7 +112,8 @@ void check_settings(const RenderSettings& s) {
     if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
         throw Error("min_samples_per_voxel", "must be in [0, 64]");
     if (s.lights.size() > MESO_MAX_LIGHTS)
-        throw Error("lights", std::to_string(s.lights.size()) + " lights (at most " + std::to_string(MESO_MAX_LIGHTS) + ")");
+        throw Error("lights", std::to_string(s.lights.size()) + " lights (at most " +
+                                  std::to_string(MESO_MAX_LIGHTS) + ")");
     if (!(s.background.w >= 0.0f && s.background.w <= 1.0f))
         throw Error("background", "alpha must be in [0, 1]");
 }
@@ -147,11 +148,12 @@ Scene build_scene(const SceneDescription& d) {
     // The shell grows along the normals the winding gives: wind every part outward first.
     const Orientation turned = orient_outward(sc.mesh);
     if (turned.reversed_triangles)
-        sc.notes.push_back({SceneNote::Kind::Summary,
-                            strf("mesh %s: %zu of %zu triangles faced inward (%zu of %zu parts); reversed them so "
-                                 "that the shell grows outward",
-                                 d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(),
-                                 turned.parts_changed, turned.parts)});
+        sc.notes.push_back(
+            {SceneNote::Kind::Summary,
+             strf("mesh %s: %zu of %zu triangles faced inward (%zu of %zu parts); reversed them so "
+                  "that the shell grows outward",
+                  d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(), turned.parts_changed,
+                  turned.parts)});
     if (d.uv) {
         generate_uv(sc.mesh, *d.uv);
     } else if (!sc.mesh.has_uv()) {

@@ -24,8 +24,8 @@ inline bool vanishing(float t_in, float t_out) {
 
 // Level of detail of a tet segment: log2 of the level-0 voxels one pixel spans at depth t.
 inline float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
-    return shading::segment_lod(in.camera.pixel_size(t), ts.lod_scale, in.settings.lod_bias, in.settings.mip_level,
-                                in.volume.level_count() - 1);
+    return shading::segment_lod(in.camera.pixel_size(t), ts.lod_scale, in.settings.lod_bias,
+                                in.settings.mip_level, in.volume.level_count() - 1);
 }
 
 // The object-space gradients of u, v and (smoothed) w at a point of the tet: a texture-space normal
@@ -38,7 +38,9 @@ struct ShadingFrame {
 inline ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
     const glm::vec3 gu(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv(ts.A[0].y, ts.A[1].y, ts.A[2].y);
     const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
-    return {gu, gv, shading::smooth_grad_w(ts.B, ts.x0, ts.vn[0], ts.vn[1], ts.vn[2], ts.vn[3], ts.grad_w, gw_tet, pos)};
+    return {
+        gu, gv,
+        shading::smooth_grad_w(ts.B, ts.x0, ts.vn[0], ts.vn[1], ts.vn[2], ts.vn[3], ts.grad_w, gw_tet, pos)};
 }
 
 // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
@@ -51,13 +53,13 @@ inline glm::vec3 shade(const shading::ShadeParams& p, const ShadingFrame& frame,
 // False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1
 // only where it blends): every sample in it is then exactly zero.
 inline bool levels_maybe_occupied(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
-                           glm::vec3 hi) {
+                                  glm::vec3 hi) {
     return box_maybe_occupied(L0, lo, hi) || (blend && box_maybe_occupied(L1, lo, hi));
 }
 // False when no cell of the box is dense on the levels a segment samples: opaque mode's search of
 // alpha8 finds no surface there.
 inline bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blend, glm::vec3 lo,
-                        glm::vec3 hi) {
+                               glm::vec3 hi) {
     return box_maybe_dense(L0, lo, hi) || (blend && box_maybe_dense(L1, lo, hi));
 }
 
@@ -65,7 +67,7 @@ inline bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blen
 // mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
 // shades its hit with.
 inline glm::vec3 surface_texel(const CpuLevel& L0, const CpuLevel& L1, bool blend, float frac, glm::vec3 q,
-                        glm::vec3* normal) {
+                               glm::vec3* normal) {
     if (normal) *normal = glm::vec3(0.0f);
     const TrilinearCell h0 = trilinear_cell(L0, q), h1 = blend ? trilinear_cell(L1, q) : h0;
     if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return glm::vec3(0.0f);
@@ -91,9 +93,7 @@ struct LevelFetch {
         else
             cell = trilinear_cell(l, p);
     }
-    glm::vec4 rgba(const CpuLevel& l) const {
-        return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell);
-    }
+    glm::vec4 rgba(const CpuLevel& l) const { return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell); }
     glm::vec3 normal(const CpuLevel& l) const {
         return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
     }

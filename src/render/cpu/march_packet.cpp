@@ -32,7 +32,8 @@ void layer8(const CpuLevel& l, const Bricks8& b, V keep, float* a_out, Lanes3& c
     _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba + 3, c_lo, c_hi)));
     float* out[3] = {c_out.x, c_out.y, c_out.z};
     for (int c = 0; c < 3; ++c)  // a lerp between equal colours returns the colour
-        _mm256_store_ps(out[c], _mm256_and_ps(keep, l.layer_one_colour ? set8(rgba[c]) : lerp(rgba + c, c_lo, c_hi)));
+        _mm256_store_ps(out[c],
+                        _mm256_and_ps(keep, l.layer_one_colour ? set8(rgba[c]) : lerp(rgba + c, c_lo, c_hi)));
     if (n_out && l.layer_no_normals) {
         for (int c = 0; c < 3; ++c) n_out[c] = _mm256_setzero_ps();
     } else if (n_out) {
@@ -45,8 +46,8 @@ void layer8(const CpuLevel& l, const Bricks8& b, V keep, float* a_out, Lanes3& c
 
 // The lanes `fetch`, all in layered bricks on the levels they read: the layer tables in 8 lanes.
 // Returns the lanes with a sample of some alpha.
-unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V frac, bool lit, const Bricks8& b0,
-                        const Bricks8& b1, unsigned fetch, PacketTexels& tx) {
+unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V frac, bool lit,
+                        const Bricks8& b0, const Bricks8& b1, unsigned fetch, PacketTexels& tx) {
     const V keep = mask_of(fetch);
     V n0[3], n1[3];
     layer8(L0, b0, keep, tx.at0, tx.col0, lit ? n0 : nullptr);
@@ -63,7 +64,8 @@ unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V fr
         for (int c = 0; c < 3; ++c) {
             V nt = n0[c];
             if (blend)  // glm::mix: a (1 - t) + b t
-                nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set8(1.0f), frac)), _mm256_mul_ps(n1[c], frac));
+                nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set8(1.0f), frac)),
+                                   _mm256_mul_ps(n1[c], frac));
             _mm256_store_ps(dst[c], _mm256_and_ps(has, nt));
         }
     }
@@ -73,7 +75,8 @@ unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V fr
 // The lanes `fetch` one by one (mixed bricks: each lane's trilinear cell, or its layer cell where
 // layered). Returns the lanes with a sample of some alpha.
 unsigned fetch_cells8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float* fracs, bool lit,
-                      const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8], PacketTexels& tx) {
+                      const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8],
+                      PacketTexels& tx) {
     for (int k = 0; k < 8; ++k) {
         tx.at0[k] = tx.at1[k] = 0.0f;
         tx.col0.set(k, glm::vec3(0.0f)), tx.col1.set(k, glm::vec3(0.0f)), tx.nrm.set(k, glm::vec3(0.0f));
@@ -94,12 +97,13 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
     V n_lane = set8(float(s.samples));
     if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed
         const CpuLevel& L0 = *pk.L0;
-        const V vx = _mm256_mul_ps(pk.rays.ax, set8(float(L0.nx))), vy = _mm256_mul_ps(pk.rays.ay, set8(float(L0.ny))),
+        const V vx = _mm256_mul_ps(pk.rays.ax, set8(float(L0.nx))),
+                vy = _mm256_mul_ps(pk.rays.ay, set8(float(L0.ny))),
                 vz = _mm256_mul_ps(pk.rays.az, set8(float(L0.nz)));
-        const V voxels =
-            _mm256_mul_ps(len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
-        const V want =
-            _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)), set8(4096.0f));
+        const V voxels = _mm256_mul_ps(
+            len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
+        const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)),
+                                     set8(4096.0f));
         n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(mask_of(pk.active), want));
     }
     alignas(32) float ns[8];
@@ -137,15 +141,17 @@ struct PacketComposite {
             const V a1 = shading::corrected_opacity8(_mm256_load_ps(tx.at1), e1);
             const float* c1[3] = {tx.col1.x, tx.col1.y, tx.col1.z};
             for (int c = 0; c < 3; ++c)
-                pm[c] = _mm256_add_ps(pm[c],
-                                      _mm256_mul_ps(frac, _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(c1[c]), a1), pm[c])));
+                pm[c] = _mm256_add_ps(
+                    pm[c],
+                    _mm256_mul_ps(frac, _mm256_sub_ps(_mm256_mul_ps(_mm256_load_ps(c1[c]), a1), pm[c])));
             a = _mm256_add_ps(a, _mm256_mul_ps(frac, _mm256_sub_ps(a1, a)));
         }
         V out[3] = {pm[0], pm[1], pm[2]};
         if (lit) shade(contrib, tx, pm, a, t_sample, out);
         const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
         const V w = _mm256_sub_ps(set8(1.0f), A);
-        for (int c = 0; c < 3; ++c) C[c] = _mm256_blendv_ps(C[c], _mm256_add_ps(C[c], _mm256_mul_ps(w, out[c])), add);
+        for (int c = 0; c < 3; ++c)
+            C[c] = _mm256_blendv_ps(C[c], _mm256_add_ps(C[c], _mm256_mul_ps(w, out[c])), add);
         A = _mm256_blendv_ps(A, _mm256_add_ps(A, _mm256_mul_ps(w, a)), add);
         return bits_of(_mm256_cmp_ps(A, set8(s.termination), _CMP_GT_OQ));
     }
@@ -177,8 +183,8 @@ struct PacketComposite {
 }  // namespace
 #endif
 
-unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
-                                     TileCounters& counters) const {
+unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
+                                     TileScratch& sc, TileCounters& counters) const {
 #if !defined(MESO_SIMD8)
     (void)in, (void)t, (void)i0, (void)sc, (void)counters;
     return lanes;
@@ -196,15 +202,23 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     int n_max;
     const V n_lane = lane_samples(s, pk, len, n_max);
     const V ds = _mm256_div_ps(len, n_lane);
-    const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay), sz = _mm256_mul_ps(ds, pk.rays.az);
+    const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay),
+            sz = _mm256_mul_ps(ds, pk.rays.az);
     const V t_first = _mm256_fmadd_ps(set8(0.5f), ds, pk.rays.t_in);
     V px = _mm256_fmadd_ps(t_first, pk.rays.ax, pk.rays.ox),
       py = _mm256_fmadd_ps(t_first, pk.rays.ay, pk.rays.oy),
       pz = _mm256_fmadd_ps(t_first, pk.rays.az, pk.rays.oz);
     V t_sample = t_first;
-    PacketComposite comp{s, shade_params_, ts, pk, k_unoriented_, unoriented_light_, lit,
+    PacketComposite comp{s,
+                         shade_params_,
+                         ts,
+                         pk,
+                         k_unoriented_,
+                         unoriented_light_,
+                         lit,
                          _mm256_div_ps(ds, set8(s.unit_length * L0.layer_length)),
-                         _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)), _mm256_load_ps(pk.pl.frac)};
+                         _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)),
+                         _mm256_load_ps(pk.pl.frac)};
     _mm256_store_ps(comp.tmids, pk.t_mid);
     {  // the accumulators, lane by lane
         Lanes3 colour;
@@ -214,7 +228,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
             alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
         }
-        comp.C[0] = _mm256_load_ps(colour.x), comp.C[1] = _mm256_load_ps(colour.y), comp.C[2] = _mm256_load_ps(colour.z);
+        comp.C[0] = _mm256_load_ps(colour.x), comp.C[1] = _mm256_load_ps(colour.y),
+        comp.C[2] = _mm256_load_ps(colour.z);
         comp.A = _mm256_load_ps(alpha);
     }
     unsigned done = 0;
@@ -239,7 +254,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     }
     Lanes3 colour;
     alignas(32) float alpha[8];
-    _mm256_store_ps(colour.x, comp.C[0]), _mm256_store_ps(colour.y, comp.C[1]), _mm256_store_ps(colour.z, comp.C[2]);
+    _mm256_store_ps(colour.x, comp.C[0]), _mm256_store_ps(colour.y, comp.C[1]),
+        _mm256_store_ps(colour.z, comp.C[2]);
     _mm256_store_ps(alpha, comp.A);
     for (unsigned rest = active; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);

@@ -21,7 +21,7 @@ struct Segment {
     const CpuLevel* L0 = nullptr;
     const CpuLevel* L1 = nullptr;
     int N = 0;
-    float ds = 0.0f;            // the step along the ray
+    float ds = 0.0f;                // the step along the ray
     glm::vec3 step{0.0f}, p{0.0f};  // the step in texture space, the first sample
     float e0 = 0.0f, e1 = 0.0f;     // ds over each level's unit length: opacity correction's exponents
     bool lit = false;
@@ -35,7 +35,9 @@ struct Segment {
         return frame;
     }
     // Both levels' bricks are empty at q: the sample there is exactly zero (no cell needed).
-    bool empty_at(glm::vec3 q) const { return !maybe_occupied_at(*L0, q) && !(blend && maybe_occupied_at(*L1, q)); }
+    bool empty_at(glm::vec3 q) const {
+        return !maybe_occupied_at(*L0, q) && !(blend && maybe_occupied_at(*L1, q));
+    }
     void cells_at(glm::vec3 q, TrilinearCell& h0, TrilinearCell& h1) const {
         h0 = trilinear_cell(*L0, q);
         if (blend) h1 = trilinear_cell(*L1, q);
@@ -81,7 +83,8 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
     const glm::vec3 reach = glm::max(glm::abs(q0), glm::abs(q1)) + glm::abs(sg.step) + 1.0f;
     const glm::vec3 pad = reach * (float(N + 8) * 2.4e-7f);
     const glm::vec3 lo = glm::min(q0, q1) - pad, hi = glm::max(q0, q1) + pad;
-    if (s.opaque ? !levels_maybe_dense(L0, L1, sg.blend, lo, hi) : !levels_maybe_occupied(L0, L1, sg.blend, lo, hi))
+    if (s.opaque ? !levels_maybe_dense(L0, L1, sg.blend, lo, hi)
+                 : !levels_maybe_occupied(L0, L1, sg.blend, lo, hi))
         return false;
     sg.e0 = sg.ds / (s.unit_length * L0.layer_length), sg.e1 = sg.ds / (s.unit_length * L1.layer_length);
     sg.lit = !s.unlit;
@@ -106,8 +109,8 @@ void surface_hit(Segment& sg, float t0, float a0, float t1, float a1, size_t i, 
         t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
     }
     glm::vec3 nh(0.0f);
-    const glm::vec3 ch =
-        surface_texel(*sg.L0, *sg.L1, sg.blend, sg.frac, sg.origin_tex + t_hit * sg.ad, sg.lit ? &nh : nullptr);
+    const glm::vec3 ch = surface_texel(*sg.L0, *sg.L1, sg.blend, sg.frac, sg.origin_tex + t_hit * sg.ad,
+                                       sg.lit ? &nh : nullptr);
     sc.t_limit[i] = t_hit;
     sc.base_hit[i] = 0;
     if (sg.lit) sg.need_frame();
@@ -139,7 +142,8 @@ void find_surface(Segment& sg, size_t i, TileScratch& sc, TileCounters& counters
     // The surface may also lie between the last sample and the segment's exit.
     const float a_exit = sg.fetch_alpha(sg.t_out);
     if (a_exit >= 0.5f)
-        surface_hit(sg, sg.t_in + (float(sg.N) - 0.5f) * sg.ds, std::max(prev_alpha, 0.0f), sg.t_out, a_exit, i, sc);
+        surface_hit(sg, sg.t_in + (float(sg.N) - 0.5f) * sg.ds, std::max(prev_alpha, 0.0f), sg.t_out, a_exit,
+                    i, sc);
 }
 
 // Semi-transparent with glow: one sample at a time, emission (1 - A) e ds / L_k added without opacity.
@@ -156,8 +160,9 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         glm::vec4 c = fetch_rgba(L0, cell0), c1(0.0f);
         if (sg.blend) c1 = fetch_rgba(L1, cell1);
         const float frac = sg.blend ? sg.frac : 0.0f;
-        const glm::vec3 e = shading::blend_emission(trilinear(L0.emission, cell0), sg.e0,
-                                                    sg.blend ? trilinear(L1.emission, cell1) : glm::vec3(0.0f), sg.e1, frac);
+        const glm::vec3 e =
+            shading::blend_emission(trilinear(L0.emission, cell0), sg.e0,
+                                    sg.blend ? trilinear(L1.emission, cell1) : glm::vec3(0.0f), sg.e1, frac);
         const glm::vec4 emitted = shading::add_emission(glm::vec4(acc.colour, acc.alpha), e);
         acc.colour = glm::vec3(emitted);
         if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
@@ -202,7 +207,8 @@ struct Batch {
             if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
             LevelFetch f0(L0, b0, sg.p), f1;
             if (sg.blend) f1 = LevelFetch(L1, b1, sg.p);
-            if (!read_sample(L0, L1, sg.blend, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1, nrm)) continue;
+            if (!read_sample(L0, L1, sg.blend, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1, nrm))
+                continue;
             any = true;
         }
         return any;
@@ -245,13 +251,15 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
             // No sample has an orientation and every light is directional: shade8's light is the same
             // factor for all (ambient plus each light whole, no specular).
             for (int j = 0; j < Batch::kSize; ++j) {
-                lit_colour.x[j] = b.premul.x[j] * k_unoriented.x, lit_colour.y[j] = b.premul.y[j] * k_unoriented.y;
+                lit_colour.x[j] = b.premul.x[j] * k_unoriented.x,
+                lit_colour.y[j] = b.premul.y[j] * k_unoriented.y;
                 lit_colour.z[j] = b.premul.z[j] * k_unoriented.z;
             }
         } else if (sg.lit) {
             if (!have_lanes) {  // the segment's frame and ray in every lane, once
                 sg.need_frame();
-                for (int j = 0; j < Batch::kSize; ++j) gw.set(j, sg.frame.gw), dir.set(j, sg.d), origin.set(j, sg.origin);
+                for (int j = 0; j < Batch::kSize; ++j)
+                    gw.set(j, sg.frame.gw), dir.set(j, sg.d), origin.set(j, sg.origin);
                 have_lanes = true;
             }
             shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, origin, dir, lit_colour);
@@ -265,8 +273,9 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 #if defined(MESO_SIMD8)
             const glm::vec3 colour = sg.lit ? lit_colour.get(j) : b.premul.get(j);
 #else
-            const glm::vec3 colour = shade(sg.sp, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
-                                           sg.origin + b.tb[j] * sg.d, sg.d);
+            const glm::vec3 colour =
+                shade(sg.sp, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
+                      sg.origin + b.tb[j] * sg.d, sg.d);
 #endif
             acc.add(colour, b.a[j]);
             if (acc.alpha > s.termination) {
@@ -287,8 +296,15 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir(i);
     const glm::vec3 off = sc.off(i);
-    Segment sg{in, shade_params_, ts, d, in.camera.eye + off, ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
-               t_in, t_out};
+    Segment sg{in,
+               shade_params_,
+               ts,
+               d,
+               in.camera.eye + off,
+               ts.A * d,
+               sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
+               t_in,
+               t_out};
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

@@ -23,7 +23,12 @@ struct OpaqueSearch {
     unsigned found = 0, from_entry = 0;
 
     OpaqueSearch(const TetSetup& ts_, const Packet& pk_, int N)
-        : ts(ts_), pk(pk_), L0(*pk_.L0), L1(*pk_.L1), blend(pk_.pl.blend), frac(_mm256_load_ps(pk_.pl.frac)),
+        : ts(ts_),
+          pk(pk_),
+          L0(*pk_.L0),
+          L1(*pk_.L1),
+          blend(pk_.pl.blend),
+          frac(_mm256_load_ps(pk_.pl.frac)),
           ds(_mm256_div_ps(_mm256_sub_ps(pk_.rays.t_out, pk_.rays.t_in), set8(float(N)))) {}
 
     // The alpha march_segment searches (alpha8 of both levels mixed), at 8 points (ps unless given).
@@ -46,13 +51,15 @@ struct OpaqueSearch {
     // Only lanes in a dense cell of a level they read can reach 0.5 (dense8); the others' alpha is read
     // only once a lane hits, as the alpha of the sample before its hit.
     unsigned may_hit(unsigned on_bits) const {
-        return dense8(L0, ps[0], ps[1], ps[2], on_bits) | (blend ? dense8(L1, ps[0], ps[1], ps[2], on_bits) : 0u);
+        return dense8(L0, ps[0], ps[1], ps[2], on_bits) |
+               (blend ? dense8(L1, ps[0], ps[1], ps[2], on_bits) : 0u);
     }
 
     // The N samples of the lanes `active`, then (for the lanes still searching) the exit.
     void search(unsigned active, int N) {
         const V half = set8(0.5f);
-        const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay), sz = _mm256_mul_ps(ds, pk.rays.az);
+        const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay),
+                sz = _mm256_mul_ps(ds, pk.rays.az);
         const V t_first = _mm256_fmadd_ps(half, ds, pk.rays.t_in);
         V px = _mm256_fmadd_ps(t_first, pk.rays.ax, pk.rays.ox),
           py = _mm256_fmadd_ps(t_first, pk.rays.ay, pk.rays.oy),
@@ -117,8 +124,9 @@ struct OpaqueSearch {
             t1 = _mm256_blendv_ps(t1, tm, up), a1 = _mm256_blendv_ps(a1, am, up);
             t0 = _mm256_blendv_ps(t0, tm, down), a0 = _mm256_blendv_ps(a0, am, down);
         }
-        const V lerped = _mm256_add_ps(t0, _mm256_div_ps(_mm256_mul_ps(_mm256_sub_ps(t1, t0), _mm256_sub_ps(half, a0)),
-                                                         _mm256_max_ps(_mm256_sub_ps(a1, a0), set8(1e-12f))));
+        const V lerped =
+            _mm256_add_ps(t0, _mm256_div_ps(_mm256_mul_ps(_mm256_sub_ps(t1, t0), _mm256_sub_ps(half, a0)),
+                                            _mm256_max_ps(_mm256_sub_ps(a1, a0), set8(1e-12f))));
         return _mm256_blendv_ps(t0, lerped, mask_of(halving));
     }
 };
@@ -141,8 +149,8 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetS
     for (unsigned rest = found; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);
         glm::vec3 nt;
-        colour.set(k, surface_texel(*pk.L0, *pk.L1, pk.pl.blend, pk.pl.frac[k], glm::vec3(qx[k], qy[k], qz[k]),
-                                    lit ? &nt : nullptr));
+        colour.set(k, surface_texel(*pk.L0, *pk.L1, pk.pl.blend, pk.pl.frac[k],
+                                    glm::vec3(qx[k], qy[k], qz[k]), lit ? &nt : nullptr));
         if (lit) nrm.set(k, nt);
         if (lit) {
             const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tm_[k] * dir.get(k));
@@ -164,8 +172,8 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetS
 }  // namespace
 #endif
 
-unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes, TileScratch& sc,
-                                      TileCounters& counters) const {
+unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i0, unsigned lanes,
+                                      TileScratch& sc, TileCounters& counters) const {
 #if !defined(MESO_SIMD8)
     (void)in, (void)t, (void)i0, (void)sc, (void)counters;
     return lanes;
@@ -175,8 +183,9 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const Packet pk = start_packet(in, *cache_, ts, sc, i0, lanes);
     const PacketRays& rays = pk.rays;
     // (vanishing, in 8 lanes: those lanes find nothing)
-    const unsigned active = pk.active & ~bits_of(_mm256_cmp_ps(_mm256_sub_ps(rays.t_out, rays.t_in),
-                                                               _mm256_mul_ps(set8(kVanishing), rays.t_out), _CMP_LE_OQ));
+    const unsigned active =
+        pk.active & ~bits_of(_mm256_cmp_ps(_mm256_sub_ps(rays.t_out, rays.t_in),
+                                           _mm256_mul_ps(set8(kVanishing), rays.t_out), _CMP_LE_OQ));
     const unsigned scalar = pk.rejected;
     if (!active) return scalar;
     if (s.min_samples_per_voxel > 0.0f) return scalar | active;

@@ -25,7 +25,7 @@ inline LevelFetch lane_fetch(const CpuLevel& l, const Bricks8& b, int k, glm::ve
 // The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
 // counts as empty there); returns the lanes not empty on both.
 inline unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
-                       Bricks8& b0, Bricks8& b1) {
+                              Bricks8& b0, Bricks8& b1) {
     bricks8(L0, ps[0], ps[1], ps[2], b0);
     if (blend)
         bricks8(L1, ps[0], ps[1], ps[2], b1);
@@ -43,7 +43,8 @@ struct PacketRays {
     unsigned hit = 0;        // lanes whose ray meets the tet: t_in < t_out, as tet_segment
     unsigned near_miss = 0;  // lanes that miss by a hair, which tet_segment may see otherwise
 };
-inline PacketRays packet_rays(const TetSetup& ts, glm::vec3 eye, const TileScratch& sc, size_t i0, unsigned lanes) {
+inline PacketRays packet_rays(const TetSetup& ts, glm::vec3 eye, const TileScratch& sc, size_t i0,
+                              unsigned lanes) {
     PacketRays r;
     // The lanes' directions and limits, whole from the tile's arrays (lanes off: not read).
     const V8 on = mask_of(lanes);
@@ -55,7 +56,8 @@ inline PacketRays packet_rays(const TetSetup& ts, glm::vec3 eye, const TileScrat
     // An orthographic view's origins: the eye plus each pixel's offset (lanes off: the eye).
     V8 offx = _mm256_setzero_ps(), offy = offx, offz = offx;
     if (sc.ortho)
-        offx = _mm256_maskload_ps(sc.off_x.data() + i0, load), offy = _mm256_maskload_ps(sc.off_y.data() + i0, load),
+        offx = _mm256_maskload_ps(sc.off_x.data() + i0, load),
+        offy = _mm256_maskload_ps(sc.off_y.data() + i0, load),
         offz = _mm256_maskload_ps(sc.off_z.data() + i0, load);
     _mm256_store_ps(r.origin.x, _mm256_add_ps(set8(eye.x), offx));
     _mm256_store_ps(r.origin.y, _mm256_add_ps(set8(eye.y), offy));
@@ -96,9 +98,10 @@ inline PacketRays packet_rays(const TetSetup& ts, glm::vec3 eye, const TileScrat
     r.ax = row(0), r.ay = row(1), r.az = row(2);
     if (sc.ortho) {
         auto origin = [&](int c) {
-            return _mm256_add_ps(set8(ts.eye_tex[c]),
-                                 _mm256_fmadd_ps(set8(A[2][c]), offz,
-                                                 _mm256_fmadd_ps(set8(A[1][c]), offy, _mm256_mul_ps(set8(A[0][c]), offx))));
+            return _mm256_add_ps(
+                set8(ts.eye_tex[c]),
+                _mm256_fmadd_ps(set8(A[2][c]), offz,
+                                _mm256_fmadd_ps(set8(A[1][c]), offy, _mm256_mul_ps(set8(A[0][c]), offx))));
         };
         r.ox = origin(0), r.oy = origin(1), r.oz = origin(2);
     } else {
@@ -116,7 +119,7 @@ struct PacketLevels {
     alignas(32) float frac[8] = {};
 };
 inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t_mid, unsigned& active,
-                           unsigned& rejected) {
+                                  unsigned& rejected) {
     const RenderSettings& s = in.settings;
     const int last = in.volume.level_count() - 1;
     alignas(32) float lods[8];
@@ -160,8 +163,8 @@ struct Packet {
     const CpuLevel* L1 = nullptr;
     unsigned active = 0, rejected = 0;  // lanes the packet marches; lanes it leaves to march_segment
 };
-inline Packet start_packet(const FrameInput& in, const VolumeCache& cache, const TetSetup& ts, const TileScratch& sc,
-                    size_t i0, unsigned lanes) {
+inline Packet start_packet(const FrameInput& in, const VolumeCache& cache, const TetSetup& ts,
+                           const TileScratch& sc, size_t i0, unsigned lanes) {
     Packet pk;
     pk.rays = packet_rays(ts, in.camera.eye, sc, i0, lanes);
     pk.active = pk.rays.hit, pk.rejected = pk.rays.near_miss;

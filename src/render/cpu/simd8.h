@@ -86,9 +86,9 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
 // operations as shading::object_normal and shading::shade_sample (SharedShading.ShadeEight...).
 // Each lane has its own gradient of w (`gw`), ray origin and direction (`origin`, `dir`): the 8 samples
 // may be along one ray or across 8 pixels.
-inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv, const Lanes3& gw_lanes,
-            const Lanes3& premul, const float* a, const Lanes3& nt, const float* t, const Lanes3& origin,
-            const Lanes3& dir, Lanes3& out) {
+inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv,
+                   const Lanes3& gw_lanes, const Lanes3& premul, const float* a, const Lanes3& nt,
+                   const float* t, const Lanes3& origin, const Lanes3& dir, Lanes3& out) {
     struct V3 {
         __m256 x, y, z;
     };

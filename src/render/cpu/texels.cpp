@@ -130,7 +130,8 @@ void compute_8bit_copies(CpuLevel& l) {
         l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
     compute_dense_cells(l);
     fill_texels(l.surface8, l.voxel_count(), uint64_t(0));
-    for (size_t i = 0; i < l.surface8.size(); ++i) l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
+    for (size_t i = 0; i < l.surface8.size(); ++i)
+        l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
 }
 
 }  // namespace
@@ -140,8 +141,9 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
         const VolumeLevel& l = volume.levels[k];
         const std::string level = "texture level " + std::to_string(k);
         if (l.nx <= 0 || l.ny <= 0 || l.nz <= 0 || l.rgba.size() != l.voxel_count())
-            throw Error(level, "holds " + std::to_string(l.rgba.size()) + " texels for " + std::to_string(l.nx) + "x" +
-                                   std::to_string(l.ny) + "x" + std::to_string(l.nz));
+            throw Error(level, "holds " + std::to_string(l.rgba.size()) + " texels for " +
+                                   std::to_string(l.nx) + "x" + std::to_string(l.ny) + "x" +
+                                   std::to_string(l.nz));
         if (l.normals.size() <= l.voxel_count())
             throw Error(level, "has no normals (build_mip_pyramid makes them, and the mip levels)");
         if (!l.emission.empty() && l.emission.size() != l.voxel_count())
@@ -152,10 +154,13 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
     cache->levels.reserve(volume.levels.size());
     for (const VolumeLevel& l : volume.levels) cache->levels.emplace_back(l);
     // Levels are independent: one task each (the first, the largest, bounds the time).
-    parallel_for(cache->levels.size(), [&](size_t k) {
-        compute_occupancy(cache->levels[k]);
-        compute_8bit_copies(cache->levels[k]);
-    }, 1);
+    parallel_for(
+        cache->levels.size(),
+        [&](size_t k) {
+            compute_occupancy(cache->levels[k]);
+            compute_8bit_copies(cache->levels[k]);
+        },
+        1);
     return cache;
 }
 
@@ -168,7 +173,8 @@ std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume) {
     static std::map<Key, std::weak_ptr<const VolumeCache>> shared;
     const Key key{volume.revision, volume.levels.data()};
     std::lock_guard<std::mutex> lock(mutex);
-    for (auto it = shared.begin(); it != shared.end();) it = it->second.expired() ? shared.erase(it) : std::next(it);
+    for (auto it = shared.begin(); it != shared.end();)
+        it = it->second.expired() ? shared.erase(it) : std::next(it);
     if (auto found = shared[key].lock()) return found;
     std::shared_ptr<const VolumeCache> built = build_volume_cache(volume);
     shared[key] = built;

@@ -25,7 +25,6 @@ constexpr uint8_t kBrickEmpty = 0, kBrickMixed = 1, kBrickLayered = 2;
 // Bytes past the last brick in VolumeLevel::occupied, so that 8 bricks can be read as 32-bit gathers.
 constexpr size_t kBrickPadding = 3;
 
-
 // One level of the pyramid as the CPU renderer reads it: the public level's texels (by reference) and
 // the caches built from them. Converts to the VolumeLevel, so that trilinear_cell and cell_z take it.
 struct CpuLevel {
@@ -71,10 +70,15 @@ struct CpuLevel {
     // each line is a read from memory.
     std::vector<uint64_t> surface8;
 
-
     explicit CpuLevel(const VolumeLevel& l)
-        : texels(l), nx(l.nx), ny(l.ny), nz(l.nz), layer_length(l.layer_length), rgba(l.rgba),
-          normals(l.normals), emission(l.emission) {}
+        : texels(l),
+          nx(l.nx),
+          ny(l.ny),
+          nz(l.nz),
+          layer_length(l.layer_length),
+          rgba(l.rgba),
+          normals(l.normals),
+          emission(l.emission) {}
     operator const VolumeLevel&() const { return texels; }
     size_t index(int x, int y, int z) const { return texels.index(x, y, z); }
     size_t voxel_count() const { return texels.voxel_count(); }
@@ -190,8 +194,7 @@ inline bool box_maybe_dense(const CpuLevel& l, glm::vec3 lo, glm::vec3 hi) {
     return l.dense_sum.empty() || (l.dense_sum.back() > 0 && box_any_brick(l, l.dense_sum, lo, hi));
 }
 // Whether any brick counted by the summed table `sum` holds a cell whose lower corner lies in the box.
-inline bool box_any_brick(const CpuLevel& l, const std::vector<uint32_t>& sum, glm::vec3 lo,
-                          glm::vec3 hi) {
+inline bool box_any_brick(const CpuLevel& l, const std::vector<uint32_t>& sum, glm::vec3 lo, glm::vec3 hi) {
     constexpr double pad = 1e-3;  // voxels: the cell's own arithmetic is in floats
     // Lower corners along one axis: unwrapped voxel range, then the brick ranges it wraps onto.
     struct Range {
@@ -328,6 +331,5 @@ inline float trilinear_alpha8(const CpuLevel& l, const TrilinearCell& c) {
                 c11 = lerp(float(p[c.dz + c.dy]), float(p[c.dz + c.dy + c.dx1]), c.tx);
     return lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz) * (1.0f / 255.0f);
 }
-
 
 }  // namespace meso::cpu
