@@ -208,7 +208,7 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {"-h",         "--help",   "--help-all",      "scene",      "--mesh",
                                             "--texture",  "--thickness", "--unit-length", "--tiling",  "--fit-thickness",
-                                            "--uv",       "--width",  "--height",        "--eye",      "--target",
+                                            "--uv",       "--width",  "--height",        "--eye",      "--target", "--orbit",
                                             "--up",       "--fov",    "--ortho",         "--ortho-height",
                                             "--threads",  "-v",       "--verbose"};
     auto with = [&](std::vector<std::string> more) {
@@ -367,4 +367,20 @@ TEST(Cli, SpecsAndOutputFoldersAreCheckedBeforeTheMeshIsBuilt) {
     EXPECT_NE(r.code, 0);
     EXPECT_NE(r.out.find("no such folder"), std::string::npos) << r.out;
     EXPECT_EQ(r.out.find("shell:"), std::string::npos) << "the shell was built first:\n" << r.out;
+}
+
+TEST(Cli, OrbitAndTheChosenCameraAsAReadyLine) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("render " + small + " --orbit 30,20 -v -o " + (dir / "o.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    const size_t at = r.out.find("meso: camera: --eye ");
+    ASSERT_NE(at, std::string::npos) << r.out;
+    // The printed line, given back, renders the same image.
+    const std::string line = r.out.substr(at + 14, r.out.find('\n', at) - at - 14);
+    r = run_meso("render " + small + " " + line + " -o " + (dir / "p.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = run_meso("compare " + (dir / "o.png") + " " + (dir / "p.png"));
+    EXPECT_NE(r.out.find("identical"), std::string::npos) << r.out;
+    expect_clean_failure("render --orbit 0,95", {"--orbit", "elevation"}, dir / "x.png");
+    expect_clean_failure("render --orbit 10,10 --eye 1,2,3", {"--orbit", "not both"}, dir / "x.png");
 }

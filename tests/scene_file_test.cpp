@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <glm/geometric.hpp>
+
+#include <cmath>
 #include <fstream>
 
 #include "meso/error.h"
@@ -94,4 +97,33 @@ TEST(SceneFile, RelativeMeshPathsAreRelativeToTheSceneFile) {
     std::ofstream(dir / "m.obj") << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
     SceneDescription p = parse(dir, R"J({"mesh": "m.obj"})J");
     EXPECT_EQ(p.mesh, dir / "m.obj");
+}
+
+TEST(Scene, AnOrbitPlacesTheEyeAroundTheTarget) {
+    // Against the closed form: azimuth about +y from +z towards +x, elevation above the horizon, the
+    // framing's distance unless given; an orbit and an eye together are refused.
+    SceneDescription d;
+    d.mesh = "sphere:segments=12:rings=6";
+    d.texture = "fur:res=8:depth=4";
+    d.view.width = d.view.height = 32;
+    const Scene framed = build_scene(d);
+    const float dist = glm::length(framed.camera.eye - framed.camera.target);
+    struct Case {
+        glm::vec3 orbit, direction;
+        float distance;
+    };
+    const float s = std::sqrt(0.5f);
+    for (const Case& c : {Case{{0, 0, 0}, {0, 0, 1}, dist}, Case{{90, 0, 0}, {1, 0, 0}, dist},
+                          Case{{180, 45, 3}, {0, s, -s}, 3.0f}, Case{{-90, -30, 2}, {-0.866025f, -0.5f, 0}, 2.0f}}) {
+        d.view.orbit = c.orbit;
+        const Scene sc = build_scene(d);
+        const glm::vec3 want = sc.camera.target + c.distance * c.direction;
+        for (int k = 0; k < 3; ++k) EXPECT_NEAR(sc.camera.eye[k], want[k], 1e-4f) << c.orbit.x << "," << c.orbit.y;
+        EXPECT_EQ(sc.camera.target, framed.camera.target);
+    }
+    d.view.eye = glm::vec3(0, 0, 5);
+    EXPECT_THROW(build_scene(d), Error);
+    d.view.eye.reset();
+    d.view.orbit = glm::vec3(0, 90, 0);
+    EXPECT_THROW(build_scene(d), Error);
 }

@@ -18,7 +18,7 @@ namespace meso::app {
 // the command line: they override the scene file, whose values override the defaults.
 struct SceneFlags {
     std::string scene_file;
-    std::string mesh, texture, uv, tiling, eye, target, up;
+    std::string mesh, texture, uv, tiling, eye, target, up, orbit;
     float thickness = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
     bool ortho = false;
     int width = 0, height = 0;
@@ -53,7 +53,7 @@ class Origins {
 SceneDescription describe_scene(const SceneFlags& flags, Origins& origins);
 
 // Prints what building the scene found (warnings always; the summary unless quiet; details when
-// verbose).
+// verbose, with the camera as a ready --eye --target --up --fov line).
 void print_notes(const Scene& scene, bool quiet, bool verbose);
 void warn(const std::string& text);
 // An output path whose folder exists (checked before any work; the file is written at the end).

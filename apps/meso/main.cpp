@@ -49,6 +49,10 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
     app->add_option("--target", o.target, "Point looked at X,Y,Z (default: the mesh's centre)");
+    app->add_option("--orbit", o.orbit,
+                    "Camera around the target instead of --eye: AZ,EL[,DIST] in degrees (azimuth about the up "
+                    "axis, 0 towards +z, 90 towards +x; elevation above the horizon) and mesh units (default: "
+                    "the framing's distance)");
     app->add_option("--up", o.up, "Up vector X,Y,Z")->capture_default_str();
     app->add_option("--fov", o.fov, "Vertical field of view, degrees")->capture_default_str();
     app->add_flag("--ortho", o.ortho,

@@ -53,6 +53,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"camera/up", "--up"},
     {"camera/fov", "--fov"},
     {"camera/ortho_height", "--ortho-height"},
+    {"camera/orbit", "--orbit"},
     {"sort", "--sort"},
     {"samples", "--samples"},
     {"min_samples_per_voxel", "--min-samples-per-voxel"},
@@ -114,6 +115,13 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--target")) d.view.target = vec3_flag(f.target, "--target");
     if (f.has("--up")) d.view.up = vec3_flag(f.up, "--up");
     if (f.has("--fov")) d.view.fov_degrees = f.fov;
+    if (f.has("--orbit")) {
+        const std::string& t = f.orbit;
+        const size_t commas = size_t(std::count(t.begin(), t.end(), ','));
+        const auto v = parse_numbers(t, commas == 2 ? 3 : 2, "--orbit");
+        d.view.orbit = glm::vec3(float(v[0]), float(v[1]), v.size() == 3 ? float(v[2]) : 0.0f);
+        if (!f.has("--eye")) d.view.eye.reset();  // an orbit replaces a scene file's eye
+    }
     if (f.has("--ortho")) d.view.orthographic = true;
     if (f.has("--ortho-height")) d.view.orthographic = true, d.view.ortho_height = f.ortho_height;
 
@@ -152,6 +160,15 @@ void warn(const std::string& text) {
 }
 
 void print_notes(const Scene& scene, bool quiet, bool verbose) {
+    if (verbose) {
+        const Camera& c = scene.camera;
+        // Nine digits: a float read back from them is the same float, so the line renders the same image.
+        std::printf("meso: camera: --eye %.9g,%.9g,%.9g --target %.9g,%.9g,%.9g --up %.9g,%.9g,%.9g %s\n",
+                    double(c.eye.x), double(c.eye.y), double(c.eye.z), double(c.target.x), double(c.target.y),
+                    double(c.target.z), double(c.up.x), double(c.up.y), double(c.up.z),
+                    c.is_orthographic() ? strf("--ortho-height %.9g", double(c.ortho_height)).c_str()
+                                        : strf("--fov %.9g", double(c.fov_degrees)).c_str());
+    }
     for (const SceneNote& n : scene.notes) {
         if (n.kind == SceneNote::Kind::Warning && !quiet)
             warn(n.text);

@@ -33,6 +33,10 @@ struct ViewDescription {
     // framed bounding sphere's diameter).
     bool orthographic = false;
     std::optional<float> ortho_height;
+    // Around the target instead of an eye: azimuth and elevation in degrees (azimuth about the up axis,
+    // 0 along the direction closest to +z, 90 towards +x; elevation above the plane normal to up) and a
+    // distance (<= 0: the framing's). Refused together with an eye.
+    std::optional<glm::vec3> orbit;
 };
 
 // What the paper reports for a scene (Table 1), for benchmarks.

@@ -3,6 +3,7 @@
 #include "meso/scene.h"
 
 #include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -89,9 +90,32 @@ void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& s
               sc.ms_shell));
 }
 
+// The eye of an orbit (ViewDescription::orbit) around target, at the framing distance by default.
+glm::vec3 orbit_eye(const ViewDescription& v, glm::vec3 target, float framing_distance) {
+    const glm::vec3 o = *v.orbit;
+    if (!(std::abs(o.y) < 90.0f)) throw Error("camera/orbit", "elevation must be in (-90, 90) degrees");
+    if (!(std::abs(o.x) <= 1e6f) || !(std::abs(o.z) < 1e30f)) throw Error("camera/orbit", "must be finite");
+    const float up_len = glm::length(v.up);
+    if (!(up_len > 0.0f)) throw Error("camera/up", "must not be zero");
+    const glm::vec3 u = v.up / up_len;
+    const glm::vec3 ref = std::abs(u.z) < 0.9f ? glm::vec3(0.0f, 0.0f, 1.0f) : glm::vec3(1.0f, 0.0f, 0.0f);
+    const glm::vec3 f0 = glm::normalize(ref - glm::dot(ref, u) * u), r0 = glm::cross(u, f0);
+    const float az = glm::radians(o.x), el = glm::radians(o.y);
+    const float dist = o.z > 0.0f ? o.z : framing_distance;
+    return target + dist * (std::cos(el) * (std::sin(az) * r0 + std::cos(az) * f0) + std::sin(el) * u);
+}
+
 Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
     const Camera framed =
         frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width, v.height);
+    if (v.orbit) {
+        if (v.eye) throw Error("camera/orbit", "give an eye or an orbit, not both");
+        ViewDescription w = v;
+        const glm::vec3 target = v.target ? *v.target : shell_bounds.centre;
+        w.eye = orbit_eye(v, target, glm::length(framed.eye - framed.target));
+        w.target = target, w.orbit.reset();
+        return scene_camera(w, shell_bounds);
+    }
     if (v.orthographic) {
         // The sphere fits the narrower side of the image, as the perspective framing does.
         const float aspect = float(v.width) / float(v.height);

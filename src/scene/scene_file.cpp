@@ -130,11 +130,18 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("height")) d.view.height = rd.integer(j["height"], "/height");
     if (j.contains("camera")) {
         const json& c = j["camera"];
-        rd.keys(c, "/camera", {"eye", "target", "up", "fov", "ortho", "ortho_height"});
+        rd.keys(c, "/camera", {"eye", "target", "up", "fov", "ortho", "ortho_height", "orbit"});
         if (c.contains("eye")) d.view.eye = rd.vec3(c["eye"], "/camera/eye");
         if (c.contains("target")) d.view.target = rd.vec3(c["target"], "/camera/target");
         if (c.contains("up")) d.view.up = rd.vec3(c["up"], "/camera/up");
         if (c.contains("fov")) d.view.fov_degrees = float(rd.number(c["fov"], "/camera/fov"));
+        if (c.contains("orbit")) {
+            const json& o = c["orbit"];
+            if (!o.is_array() || (o.size() != 2 && o.size() != 3))
+                rd.fail("/camera/orbit", "expected [azimuth, elevation] or [azimuth, elevation, distance]");
+            const auto v = rd.numbers(o, o.size(), "/camera/orbit");
+            d.view.orbit = glm::vec3(v[0], v[1], o.size() == 3 ? v[2] : 0.0f);
+        }
         if (c.contains("ortho")) d.view.orthographic = rd.boolean(c["ortho"], "/camera/ortho");
         if (c.contains("ortho_height")) {
             d.view.orthographic = true;
