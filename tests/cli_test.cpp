@@ -383,4 +383,10 @@ TEST(Cli, OrbitAndTheChosenCameraAsAReadyLine) {
     EXPECT_NE(r.out.find("identical"), std::string::npos) << r.out;
     expect_clean_failure("render --orbit 0,95", {"--orbit", "elevation"}, dir / "x.png");
     expect_clean_failure("render --orbit 10,10 --eye 1,2,3", {"--orbit", "not both"}, dir / "x.png");
+    // One given over a scene file's other replaces it.
+    const std::string scene = dir / "orbit.json";
+    std::ofstream(scene) << R"J({"camera": {"orbit": [40, 10]}, "width": 32, "height": 24})J";
+    r = run_meso("render " + scene + " --texture fur:res=16:depth=8 --eye 0,1,4 -v -o " + (dir / "q.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("--eye 0,1,4 "), std::string::npos) << r.out;
 }

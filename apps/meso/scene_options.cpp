@@ -111,7 +111,10 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--fit-thickness")) d.fit_thickness = true;
     if (f.has("--width")) d.view.width = f.width;
     if (f.has("--height")) d.view.height = f.height;
-    if (f.has("--eye")) d.view.eye = vec3_flag(f.eye, "--eye");
+    if (f.has("--eye")) {
+        d.view.eye = vec3_flag(f.eye, "--eye");
+        if (!f.has("--orbit")) d.view.orbit.reset();  // an eye replaces a scene file's orbit
+    }
     if (f.has("--target")) d.view.target = vec3_flag(f.target, "--target");
     if (f.has("--up")) d.view.up = vec3_flag(f.up, "--up");
     if (f.has("--fov")) d.view.fov_degrees = f.fov;

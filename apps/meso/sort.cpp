@@ -22,6 +22,7 @@ int run_sort(const SceneDescription& description, bool check, const std::string&
                    {"target", {cam.target.x, cam.target.y, cam.target.z}},
                    {"up", {cam.up.x, cam.up.y, cam.up.z}},
                    {"fov", cam.fov_degrees}};
+    if (cam.is_orthographic()) j["camera"]["ortho_height"] = cam.ortho_height;
     j["width"] = cam.width;
     j["height"] = cam.height;
     j["method"] = to_string(method);
