@@ -197,7 +197,8 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
                                 lines[i + 1].find_first_not_of(' ') != std::string::npos);
         for (size_t a = 0; a < names.size();) {
             const size_t comma = names.find(',', a);
-            out.push_back({names.substr(a, comma == std::string::npos ? std::string::npos : comma - a), described});
+            out.push_back(
+                {names.substr(a, comma == std::string::npos ? std::string::npos : comma - a), described});
             a = comma == std::string::npos ? names.size() : comma + 1;
         }
     }
@@ -206,25 +207,27 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 }  // namespace
 
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
-    const std::vector<std::string> scene = {"-h",         "--help",   "--help-all",      "scene",      "--mesh",
-                                            "--texture",  "--thickness", "--unit-length", "--tiling",  "--fit-thickness",
-                                            "--uv",       "--width",  "--height",        "--eye",      "--target", "--orbit",
-                                            "--up",       "--fov",    "--ortho",         "--ortho-height",
-                                            "--threads",  "-v",       "--verbose"};
+    const std::vector<std::string> scene = {
+        "-h",        "--help",      "--help-all",    "scene",    "--mesh",
+        "--texture", "--thickness", "--unit-length", "--tiling", "--fit-thickness",
+        "--uv",      "--width",     "--height",      "--eye",    "--target",
+        "--orbit",   "--up",        "--fov",         "--ortho",  "--ortho-height",
+        "--threads", "-v",          "--verbose"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());
         return all;
     };
     const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
-        {"render", with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background",
-                         "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
-                         "--samples-per-voxel", "-o", "--output"})},
+        {"render", with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit",
+                         "--background", "--base-color", "--no-base", "--no-packets", "--light",
+                         "--mip-level", "--reference", "--samples-per-voxel", "-o", "--output"})},
         {"shell", with({"-o", "--output"})},
         {"sort", with({"--sort", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
-        {"bench", {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
-                   "--no-reference", "--threads", "--min-samples-per-voxel"}},
+        {"bench",
+         {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
+          "--no-reference", "--threads", "--min-samples-per-voxel"}},
         {"gallery", {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
     };
@@ -242,7 +245,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
             EXPECT_TRUE(e.described) << sub << " " << e.name << " has no description";
         }
         // Exactly the expected options, by their exact names: none missing, none unlisted here.
-        EXPECT_EQ(names, std::set<std::string>(options.begin(), options.end())) << sub << " --help:\n" << r.out;
+        EXPECT_EQ(names, std::set<std::string>(options.begin(), options.end())) << sub << " --help:\n"
+                                                                                << r.out;
     }
 }
 
@@ -295,7 +299,8 @@ TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {
     expect_clean_failure("render --width 0", {"meso: --width: must be positive"}, out);
     expect_clean_failure("render --height -3", {"meso: --height: must be positive"}, out);
     expect_clean_failure("render --fov 0", {"meso: --fov: must be in (0, 180)"}, out);
-    expect_clean_failure("render --eye 1,1,1 --target 1,1,1", {"meso: --eye: coincides with the target"}, out);
+    expect_clean_failure("render --eye 1,1,1 --target 1,1,1", {"meso: --eye: coincides with the target"},
+                         out);
     expect_clean_failure("render --up 0,0,0", {"meso: --up:"}, out);
     expect_clean_failure("render --unit-length -1", {"meso: --unit-length: must be positive"}, out);
     expect_clean_failure("render --light dir:0,0,0", {"meso: --light: direction must not be zero"}, out);
@@ -330,8 +335,9 @@ TEST(Cli, FailedRunLeavesAnExistingOutputUntouched) {
 
 TEST(Cli, SortAndRenderTakeOrthographicViews) {
     meso::test::TempDir dir;
-    CommandResult r = run_meso("sort --mesh torus:segments=24:sides=12 --ortho --width 64 --height 48 --check -o " +
-                               (dir / "o.json"));
+    CommandResult r =
+        run_meso("sort --mesh torus:segments=24:sides=12 --ortho --width 64 --height 48 --check -o " +
+                 (dir / "o.json"));
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find(", 0 violating"), std::string::npos) << r.out;
     const std::string scene = dir / "ortho.json";
@@ -361,7 +367,8 @@ TEST(Cli, SpecsAndOutputFoldersAreCheckedBeforeTheMeshIsBuilt) {
     meso::test::TempDir dir;
     // A slow mesh (the teapot's fitted shell takes a while); the errors must come first and say what.
     const std::string teapot = "render --mesh teapot:triangles=20000 ";
-    expect_clean_failure(teapot + "--texture furr", {"furr", "no texture generator named 'furr'"}, dir / "a.png");
+    expect_clean_failure(teapot + "--texture furr", {"furr", "no texture generator named 'furr'"},
+                         dir / "a.png");
     expect_clean_failure(teapot + "--texture fur:densty=0.3", {"densty"}, dir / "a.png");
     CommandResult r = run_meso(teapot + "-o " + (dir / "no/such/x.png"));
     EXPECT_NE(r.code, 0);

@@ -11,7 +11,7 @@
 #include <cstdio>
 
 #include "meso/error.h"
-#include "meso/shading_math.h"
+#include "render/shading.h"
 
 namespace meso {
 
@@ -135,9 +135,7 @@ void check_settings(const RenderSettings& s) {
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
     if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
         throw Error("min_samples_per_voxel", "must be in [0, 64]");
-    if (s.lights.size() > MESO_MAX_LIGHTS)
-        throw Error("lights", std::to_string(s.lights.size()) + " lights (at most " +
-                                  std::to_string(MESO_MAX_LIGHTS) + ")");
+    shading::shade_params(s);  // the lights the shaders hold (at most MESO_MAX_LIGHTS)
     if (!(s.background.w >= 0.0f && s.background.w <= 1.0f))
         throw Error("background", "alpha must be in [0, 1]");
 }

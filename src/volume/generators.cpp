@@ -137,28 +137,29 @@ std::vector<ParamInfo> texture_generator_params(const std::string& name) {
     return {};
 }
 
-Volume generate_texture(const Params& p, const TextureContext& ctx) {
-    for (const auto& g : generators()) {
-        if (p.name() != g.name) continue;
-        p.check_keys(g.params);
-        Volume v = g.make(p, ctx);
-        build_mip_pyramid(v);
-        return v;
-    }
+namespace {
+// The spec's generator, its keys checked; throws Error listing the generators when there is none.
+const Generator& generator_for(const Params& p) {
+    for (const auto& g : generators())
+        if (p.name() == g.name) {
+            p.check_keys(g.params);
+            return g;
+        }
     std::string list;
     for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
     throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
                               "; texture files are not supported yet)");
 }
+}  // namespace
+
+Volume generate_texture(const Params& p, const TextureContext& ctx) {
+    Volume v = generator_for(p).make(p, ctx);
+    build_mip_pyramid(v);
+    return v;
+}
 
 void check_texture_spec(const std::string& spec) {
-    const Params p = Params::parse(spec);
-    for (const auto& g : generators())
-        if (p.name() == g.name) return p.check_keys(g.params);
-    std::string list;
-    for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
-    throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
-                              "; texture files are not supported yet)");
+    generator_for(Params::parse(spec));
 }
 
 Volume make_texture(const std::string& spec, const TextureContext& ctx) {
