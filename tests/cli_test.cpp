@@ -92,7 +92,7 @@ TEST(Cli, AnyRealMeshRendersWithNoOptions) {
                                "/PLY/Wuson.ply -o " + (dir / "w.png"));
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("fitted where the shell would fold"), std::string::npos) << r.out;
-    EXPECT_NE(r.out.find("shell thinned at"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("shell thinned over"), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("warning: "), std::string::npos) << r.out;
     EXPECT_TRUE(std::filesystem::exists(dir / "w.png"));
 }

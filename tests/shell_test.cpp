@@ -277,3 +277,71 @@ TEST(Shell, FitThicknessKeepsSheetsThatFaceEachOtherApart) {
     EXPECT_EQ(stacked.stats.thinned_vertices, 0u);
     EXPECT_EQ(stacked.stats.intersecting_tet_pairs, 0u);
 }
+
+namespace {
+// Appends `part` to `mesh` (as another part: no shared vertices).
+void append(TriangleMesh& mesh, const TriangleMesh& part) {
+    const uint32_t base = uint32_t(mesh.vertex_count());
+    mesh.positions.insert(mesh.positions.end(), part.positions.begin(), part.positions.end());
+    mesh.uvs.insert(mesh.uvs.end(), part.uvs.begin(), part.uvs.end());
+    for (uint32_t i : part.indices) mesh.indices.push_back(base + i);
+}
+}  // namespace
+
+TEST(Shell, FitThicknessDoesNotFlattenWhereTheMeshCrossesItself) {
+    // Two plates crossing at right angles (as parts of real files cross): their shells meet along the
+    // crossing whatever the thickness. They are thinned only in the corners, where each runs into the
+    // other's, not flattened along the plates; the crossing itself is reported.
+    TriangleMesh x = make_plane(2.0f, 8), upright = make_plane(2.0f, 8);
+    for (auto& p : upright.positions) p = glm::vec3(p.x, p.z, 0.013f);  // the xy plane, facing +z or -z
+    append(x, upright);
+    compute_normals(x);
+    ShellOptions o;
+    o.thickness = 0.1f;
+    o.fit_thickness = true;
+    const Shell s = build_shell(x, o);
+    const uint32_t N = s.base_vertex_count;
+    size_t far = 0, far_full = 0;
+    for (uint32_t v = 0; v < N; ++v) {
+        const glm::vec3 p = s.vertices[v];
+        const float to_crossing = std::hypot(p.y, p.z - 0.013f);
+        if (to_crossing > 0.3f) ++far, far_full += glm::length(s.vertices[v + N] - p) > 0.999f * o.thickness;
+    }
+    EXPECT_GT(far, 100u);
+    EXPECT_EQ(far_full, far);
+    EXPECT_GT(s.stats.thinned_vertices, 0u);
+    EXPECT_LT(s.stats.thinned_area_fraction, 0.35f);
+    EXPECT_GT(s.stats.intersecting_tet_pairs, 0u);
+    EXPECT_EQ(check_shell(s).non_positive_volumes, 0u);
+}
+
+TEST(Shell, FitThicknessLeavesASurfaceWholeWhereAPartIsBuriedInIt) {
+    // A small sphere pushed halfway into a big one (a leg in a body): the small one's buried half is
+    // thinned where its shell would cross the big surface from below, the big sphere keeps its full
+    // thickness away from the junction, and the thinned share of the area is reported.
+    TriangleMesh body = make_icosphere(1.0f, 3), leg = make_icosphere(0.3f, 2);
+    for (auto& p : leg.positions) p += glm::vec3(0.0f, 1.0f, 0.0f);
+    leg.uvs.clear(), body.uvs.clear();
+    append(body, leg);
+    compute_normals(body);
+    ShellOptions o;
+    o.thickness = 0.08f;
+    o.fit_thickness = true;
+    const Shell s = build_shell(body, o);
+    EXPECT_EQ(check_shell(s).non_positive_volumes, 0u);
+    const uint32_t N = s.base_vertex_count;
+    size_t far_full = 0, far = 0;
+    for (uint32_t v = 0; v < N; ++v) {
+        const glm::vec3 p = s.vertices[v];
+        const float height = glm::length(s.vertices[v + N] - p);
+        const bool on_body = std::abs(glm::length(p) - 1.0f) < 1e-3f;
+        if (on_body && glm::length(p - glm::vec3(0, 1, 0)) > 0.3f + 3.0f * o.thickness)
+            ++far, far_full += height > 0.999f * o.thickness;
+    }
+    EXPECT_GT(far, 100u);
+    EXPECT_EQ(far_full, far);
+    EXPECT_GT(s.stats.thinned_area_fraction, 0.0f);
+    EXPECT_LT(s.stats.thinned_area_fraction, 0.2f);
+    EXPECT_GT(s.stats.thinned_mean_scale, 0.0f);
+    EXPECT_LT(s.stats.thinned_mean_scale, 1.0f);
+}

@@ -41,7 +41,8 @@ struct ShellOptions {
     // Where the shell would fold (too thick for a tight concavity) or run into another sheet of the
     // mesh (a lid in its rim, a spout near the body), thin it there, tapering, until no tet is inverted
     // and no two tets without a common vertex intersect, instead of failing; the thickness stays as
-    // asked everywhere else.
+    // asked everywhere else. A prism that folds even at the thinnest fit is left out (build_shell, with
+    // a warning); an update (update_shell_geometry) that folds throws, as the topology is fixed.
     bool fit_thickness = false;
 };
 
@@ -51,7 +52,10 @@ struct ShellStats {
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
     size_t thinned_vertices = 0;        // with fit_thickness: welded vertices whose thickness was reduced
     float min_thickness_scale = 1.0f;   // the smallest fraction of the asked thickness kept
-    size_t intersecting_tet_pairs = 0;  // with fit_thickness: pairs left intersecting (sheets that touch)
+    float thinned_area_fraction = 0.0f;  // of the base area, at the thinned vertices
+    float thinned_mean_scale = 1.0f;     // the fraction of the thickness kept there, area-weighted
+    size_t intersecting_tet_pairs = 0;   // with fit_thickness: pairs left intersecting (sheets that touch)
+    size_t folded_dropped = 0;           // with fit_thickness: triangles left out, folded at the thinnest
 };
 
 struct Shell {

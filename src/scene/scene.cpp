@@ -72,17 +72,18 @@ std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, 
 void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& sc) {
     auto note = [&](SceneNote::Kind k, std::string text) { sc.notes.push_back({k, std::move(text)}); };
     for (const auto& w : sc.shell.warnings) note(SceneNote::Kind::Warning, d.mesh + ": " + w);
-    if (sc.shell.stats.thinned_vertices)
+    const ShellStats& st = sc.shell.stats;
+    if (st.thinned_vertices)
         note(SceneNote::Kind::Summary,
-             strf("shell thinned at %zu of %u vertices where it would fold or run into another sheet "
-                  "(down to %.0f%% of the thickness)",
-                  sc.shell.stats.thinned_vertices, sc.shell.base_vertex_count,
-                  100.0 * double(sc.shell.stats.min_thickness_scale)));
-    if (sc.shell.stats.intersecting_tet_pairs)
+             strf("shell thinned over %.1f%% of the area, where it would fold or run into another sheet "
+                  "(there to %.0f%% of the thickness on average, %.1f%% at least; %zu of %u vertices)",
+                  100.0 * double(st.thinned_area_fraction), 100.0 * double(st.thinned_mean_scale),
+                  100.0 * double(st.min_thickness_scale), st.thinned_vertices, sc.shell.base_vertex_count));
+    if (st.intersecting_tet_pairs)
         note(SceneNote::Kind::Warning,
-             d.mesh + ": " + std::to_string(sc.shell.stats.intersecting_tet_pairs) +
-                 " pairs of tets still intersect at the thinnest shell: the mesh intersects itself there, "
-                 "and no visibility order is exact where they overlap");
+             d.mesh + ": " + std::to_string(st.intersecting_tet_pairs) +
+                 " pairs of tets intersect where the mesh's own surfaces meet or cross (no thickness "
+                 "parts them); the visibility order is approximate where they overlap");
     note(SceneNote::Kind::Summary,
          strf("mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)",
               d.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(),

@@ -144,7 +144,74 @@ bool tets_intersect(const dvec3 (&a)[4], const dvec3 (&b)[4], double eps) {
     return true;
 }
 
+// Separating axis test over a set of axes for two point sets.
+template <int A, int B>
+bool separated_along(const dvec3& axis, const dvec3 (&a)[A], const dvec3 (&b)[B], double eps) {
+    const double len = glm::length(axis);
+    if (!(len > 1e-300)) return false;
+    double a0 = std::numeric_limits<double>::max(), a1 = -a0, b0 = a0, b1 = -a0;
+    for (int i = 0; i < A; ++i)
+        a0 = std::min(a0, glm::dot(a[i], axis)), a1 = std::max(a1, glm::dot(a[i], axis));
+    for (int i = 0; i < B; ++i)
+        b0 = std::min(b0, glm::dot(b[i], axis)), b1 = std::max(b1, glm::dot(b[i], axis));
+    return a1 < b0 - eps * len || b1 < a0 - eps * len;
+}
+
 }  // namespace
+
+bool triangles_touch(const dvec3 (&a)[3], const dvec3 (&b)[3], double eps) {
+    const dvec3 ea[3] = {a[1] - a[0], a[2] - a[1], a[0] - a[2]},
+                eb[3] = {b[1] - b[0], b[2] - b[1], b[0] - b[2]};
+    const dvec3 na = glm::cross(ea[0], ea[1]), nb = glm::cross(eb[0], eb[1]);
+    if (separated_along(na, a, b, eps) || separated_along(nb, a, b, eps)) return false;
+    for (const dvec3& e : ea)
+        for (const dvec3& g : eb)
+            if (separated_along(glm::cross(e, g), a, b, eps)) return false;
+    // Coplanar (or parallel-edged) pairs: the in-plane edge normals.
+    for (const dvec3& e : ea)
+        if (separated_along(glm::cross(na, e), a, b, eps)) return false;
+    for (const dvec3& g : eb)
+        if (separated_along(glm::cross(nb, g), a, b, eps)) return false;
+    return true;
+}
+
+Parts find_parts(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>& triangles) {
+    // Union-find over triangles joined at shared edges (edges found by sorting their vertex pairs).
+    const size_t T = triangles.size();
+    std::vector<uint32_t> root(T);
+    for (uint32_t t = 0; t < T; ++t) root[t] = t;
+    auto find = [&](uint32_t x) {
+        while (root[x] != x) x = root[x] = root[root[x]];
+        return x;
+    };
+    std::vector<std::pair<uint64_t, uint32_t>> edges;
+    edges.reserve(3 * T);
+    for (uint32_t t = 0; t < T; ++t)
+        for (int k = 0; k < 3; ++k) {
+            const uint64_t a = triangles[t][size_t(k)], b = triangles[t][size_t((k + 1) % 3)];
+            edges.push_back({std::min(a, b) * uint64_t(vertex_count) + std::max(a, b), t});
+        }
+    std::sort(edges.begin(), edges.end());
+    std::vector<char> open_edge_root(T, 0);  // marked on a triangle of each part with a bad edge
+    for (size_t i = 0; i < edges.size();) {
+        size_t j = i;
+        while (j < edges.size() && edges[j].first == edges[i].first) ++j;
+        for (size_t k = i + 1; k < j; ++k) root[find(edges[k].second)] = find(edges[i].second);
+        if (j - i != 2) open_edge_root[edges[i].second] = 1;
+        i = j;
+    }
+    Parts p;
+    p.of_triangle.resize(T);
+    std::vector<uint32_t> label(T, UINT32_MAX);
+    for (uint32_t t = 0; t < T; ++t) {
+        const uint32_t r = find(t);
+        if (label[r] == UINT32_MAX) label[r] = uint32_t(p.closed.size()), p.closed.push_back(1);
+        p.of_triangle[t] = label[r];
+    }
+    for (uint32_t t = 0; t < T; ++t)
+        if (open_edge_root[t]) p.closed[p.of_triangle[t]] = 0;
+    return p;
+}
 
 std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
                                                              const std::vector<char>* changed) {
@@ -245,9 +312,12 @@ void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges&
 
 std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
                                     const std::vector<glm::vec3>& directions,
-                                    const std::vector<std::array<uint32_t, 3>>& triangles,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles, const Parts& parts,
                                     const VertexEdges& edges, const std::vector<float>& wanted, float floor) {
     const size_t n = positions.size();
+    std::vector<uint32_t> part_of_vertex(n, UINT32_MAX);
+    for (size_t t = 0; t < triangles.size(); ++t)
+        for (uint32_t v : triangles[t]) part_of_vertex[v] = parts.of_triangle[t];
     std::vector<Box> boxes(triangles.size());
     for (size_t t = 0; t < triangles.size(); ++t)
         for (uint32_t v : triangles[t]) boxes[t].add(dvec3(positions[v]));
@@ -269,6 +339,8 @@ std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
                       const double hit = ray_triangle(o, d, a, b, c);
                       if (!(hit < reach)) return;
                       const bool facing = glm::dot(glm::cross(b - a, c - a), d) < 0.0;
+                      const uint32_t p = parts.of_triangle[t];
+                      if (!facing && p != part_of_vertex[v]) return;  // buried
                       limit[v] = std::min(limit[v], (facing ? kShareFacing : kShareAway) * hit);
                   });
     }

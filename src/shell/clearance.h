@@ -26,10 +26,24 @@ VertexEdges vertex_edges(size_t vertex_count, const std::vector<std::array<uint3
 // shell's outer surface tapers instead of stepping. Lids over rims, a spout near a body, a sheet
 // folding back over itself: each is found here, without any tet being built. Never below
 // floor * wanted[v].
+//
+// A ray that first meets the back of a triangle of another closed part starts inside that part: the
+// vertex is buried in it (a leg pushed into a body, an eye set in a head), its shell is hidden there,
+// and thinning it would only flatten the visible surface around it through the taper. Such hits are
+// ignored.
+struct Parts {
+    std::vector<uint32_t> of_triangle;  // part of each triangle: connected across shared edges
+    std::vector<char> closed;           // per part: every edge shared by exactly two of its triangles
+};
+Parts find_parts(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>& triangles);
+
 std::vector<float> clearance_limits(const std::vector<glm::vec3>& positions,
                                     const std::vector<glm::vec3>& directions,
-                                    const std::vector<std::array<uint32_t, 3>>& triangles,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles, const Parts& parts,
                                     const VertexEdges& edges, const std::vector<float>& wanted, float floor);
+
+// Whether two triangles intersect or come within eps of each other (separating axis test).
+bool triangles_touch(const glm::dvec3 (&a)[3], const glm::dvec3 (&b)[3], double eps);
 
 // Lowers thickness[v] to at most thickness[u] + 0.5 |u - v| along every edge (u, v).
 void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges& edges,

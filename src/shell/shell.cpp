@@ -212,7 +212,8 @@ void welded_inputs(const Shell& s, const std::vector<glm::vec3>& mesh_positions,
     for (float x : h) check_thickness(x);
 }
 
-constexpr float kMinThicknessScale = 0.01f;  // fit_thickness thins the shell down to 1% at most
+constexpr float kMinThicknessScale = 0.01f;  // fit_thickness thins the shell down to 1% for clearance
+constexpr float kMinFoldScale = 0.001f;      // and to 0.1% where it would fold
 constexpr int kThinningRounds = 60;
 
 void throw_if_folded(size_t bad, const Shell& s, const ShellOptions& o) {
@@ -220,6 +221,182 @@ void throw_if_folded(size_t bad, const Shell& s, const ShellOptions& o) {
     throw Error("shell", "folded: " + std::to_string(bad) + " of " + std::to_string(s.tets.size()) +
                              " tets have zero or negative volume (thickness " + std::to_string(o.thickness) +
                              " is too large for the mesh's curvature, or its normals are inconsistent)");
+}
+
+// The geometry for new base positions; with fit_thickness, thinned where it must be. A fold left at
+// the thinnest fit throws, or with `folded_out` is returned there (its tets) for the caller to drop.
+void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& options,
+                  std::vector<uint32_t>* folded_out) {
+    if (folded_out) folded_out->clear();
+    check_thickness(options.thickness);
+    if (mesh_positions.size() != s.weld.size())
+        throw Error("shell", "position count does not match the mesh the shell was built from");
+    std::vector<glm::vec3> base;
+    std::vector<float> h;
+    welded_inputs(s, mesh_positions, options, base, h);
+    set_normals(s, base);
+    if (!options.fit_thickness) {
+        s.fitted_heights.clear();
+        place_vertices(s, base, h);
+        throw_if_folded(compute_planes_and_maps(s), s, options);
+        return;
+    }
+    // Thin the shell first where it would run into another part of the mesh (clearance.h), then, round
+    // by round, at the vertices of tets that still fold or intersect another sheet: each keeps 70% of
+    // its thickness per round, and the result is tapered so that no thin spot sits next to a thick one
+    // (a steep step folds the shell over the thin vertex). A fold may thin down to kMinFoldScale (at a
+    // small enough height every prism whose offset directions point above it unfolds); an intersection
+    // down to kMinThicknessScale, and not at all where the two prisms' base triangles touch: there the
+    // mesh itself intersects (parts pushed into each other), no thickness separates them, and thinning
+    // would only flatten the detail around them.
+    // The fit depends only on the base positions and the thickness asked: an update that changes
+    // neither (a static mesh re-rendered) keeps the last fit.
+    if (!s.fitted_heights.empty() && s.fitted_base == base && s.fitted_thickness == h) {
+        place_vertices(s, base, s.fitted_heights);
+        compute_planes_and_maps(s);
+        return;
+    }
+    const VertexEdges edges = vertex_edges(h.size(), s.base_triangles);
+    const Parts parts = find_parts(h.size(), s.base_triangles);
+    const std::vector<glm::vec3> directions(s.normals.begin(), s.normals.begin() + ptrdiff_t(h.size()));
+    std::vector<float> H =
+        clearance_limits(base, directions, s.base_triangles, parts, edges, h, kMinThicknessScale);
+    double mean_h = 0.0;
+    for (float x : h) mean_h += double(x) / double(h.size());
+    // Which of two intersecting tets to thin: none where the prisms' base triangles touch (the mesh
+    // intersects itself there; no thickness parts them); only the one whose base lies behind the
+    // other's, turned the same way (under a lid's rim, a leg pushed into a body: the other sheet keeps
+    // its detail); both where sheets face each other across a gap or meet at an angle (a spout by a
+    // body). Bit 1: thin a, bit 2: thin b.
+    auto which_to_thin = [&](uint32_t a, uint32_t b) {
+        glm::dvec3 ta[3], tb[3];
+        for (int c = 0; c < 3; ++c)
+            ta[c] = base[s.base_triangles[s.prism[a]][size_t(c)]],
+            tb[c] = base[s.base_triangles[s.prism[b]][size_t(c)]];
+        if (triangles_touch(ta, tb, double(kMinThicknessScale) * mean_h)) return 0;
+        const glm::dvec3 na = glm::normalize(glm::cross(ta[1] - ta[0], ta[2] - ta[0]));
+        const glm::dvec3 nb = glm::normalize(glm::cross(tb[1] - tb[0], tb[2] - tb[0]));
+        if (glm::dot(na, nb) > 0.3) {
+            const double a_over_b = glm::dot(nb, (ta[0] + ta[1] + ta[2]) / 3.0 - tb[0]);
+            const double b_over_a = glm::dot(na, (tb[0] + tb[1] + tb[2]) / 3.0 - ta[0]);
+            if (a_over_b < 0.0 && b_over_a >= 0.0) return 1;
+            if (b_over_a < 0.0 && a_over_b >= 0.0) return 2;
+        }
+        return 3;
+    };
+    std::vector<uint32_t> bad;
+    std::vector<char> flagged(h.size()), changed(h.size());
+    std::vector<float> before;
+    std::vector<std::pair<uint32_t, uint32_t>> stuck, pairs;  // pairs left, and pairs thinning cannot part
+    bool checked = false;                                     // for intersections, once in full
+    for (int round = 0;; ++round) {
+        place_vertices(s, base, H);
+        bad.clear();
+        const size_t folded = compute_planes_and_maps(s, &bad);
+        std::fill(flagged.begin(), flagged.end(), 0);
+        for (uint32_t t : bad)
+            for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 2;
+        pairs.clear();
+        if (folded == 0) {
+            // After the first check, only tets on vertices that moved since the last one can newly
+            // intersect, and every pair left from it involves one (it was thinned).
+            for (auto pair : intersecting_tets(s, checked ? &changed : nullptr)) {
+                const int thin = which_to_thin(pair.first, pair.second);
+                if (thin == 0) {
+                    stuck.push_back(pair);
+                    continue;
+                }
+                pairs.push_back(pair);
+                for (int side = 0; side < 2; ++side)
+                    if (thin & (1 << side))
+                        for (uint32_t v : s.tets[side ? pair.second : pair.first])
+                            flagged[v % s.base_vertex_count] |= 1;
+            }
+            checked = true;
+            if (pairs.empty()) break;
+            std::fill(changed.begin(), changed.end(), 0);  // changes since this check
+        }
+        bool thinner = false;
+        before = H;
+        for (size_t v = 0; v < h.size(); ++v) {
+            if (!flagged[v]) continue;
+            const float floor = (flagged[v] & 2) ? kMinFoldScale : kMinThicknessScale;
+            const float k = std::max(floor * h[v], 0.7f * H[v]);
+            if (k < H[v]) H[v] = k, thinner = true;
+        }
+        if (!thinner || round == kThinningRounds) {
+            if (folded && folded_out) {
+                *folded_out = bad;
+                return;
+            }
+            throw_if_folded(folded, s, options);
+            break;
+        }
+        taper_thickness(base, edges, H);
+        for (size_t v = 0; v < h.size(); ++v) changed[v] |= H[v] != before[v];
+    }
+    pairs.insert(pairs.end(), stuck.begin(), stuck.end());
+    std::sort(pairs.begin(), pairs.end());
+    s.stats.intersecting_tet_pairs = size_t(std::unique(pairs.begin(), pairs.end()) - pairs.begin());
+    s.fitted_base = base;
+    s.fitted_thickness = h;
+    s.fitted_heights = H;
+    // What was thinned, by count and by area (a third of each triangle's area to each of its vertices).
+    std::vector<double> area(h.size(), 0.0);
+    for (const auto& t : s.base_triangles) {
+        const double a = 0.5 * glm::length(glm::cross(glm::dvec3(base[t[1]]) - glm::dvec3(base[t[0]]),
+                                                      glm::dvec3(base[t[2]]) - glm::dvec3(base[t[0]])));
+        for (uint32_t v : t) area[v] += a / 3.0;
+    }
+    double total = 0.0, thinned = 0.0, kept = 0.0;
+    s.stats.thinned_vertices = 0;
+    s.stats.min_thickness_scale = 1.0f;
+    for (size_t v = 0; v < h.size(); ++v) {
+        const float k = std::min(1.0f, H[v] / h[v]);
+        total += area[v];
+        if (k < 0.999f) ++s.stats.thinned_vertices, thinned += area[v], kept += area[v] * double(k);
+        s.stats.min_thickness_scale = std::min(s.stats.min_thickness_scale, k);
+    }
+    s.stats.thinned_area_fraction = total > 0.0 ? float(thinned / total) : 0.0f;
+    s.stats.thinned_mean_scale = thinned > 0.0 ? float(kept / thinned) : 1.0f;
+}
+
+// The three tets of every base triangle's prism (corners: the mesh vertices of each triangle, for uv),
+// then adjacency and boundary.
+void make_prisms(Shell& s, const TriangleMesh& mesh, const std::vector<std::array<uint32_t, 3>>& corners,
+                 glm::vec2 tile) {
+    const uint32_t N = s.base_vertex_count;
+    s.tets.clear(), s.uvw.clear(), s.prism.clear();
+    // Conforming split (Dompierre et al. 1999): i < j < k, tets (i,j,k,k'), (i,j,j',k'), (i,i',j',k').
+    for (size_t t = 0; t < s.base_triangles.size(); ++t) {
+        std::array<uint32_t, 3> w = s.base_triangles[t];
+        std::array<uint32_t, 3> c = corners[t];
+        bool odd = false;  // parity of the sort: an odd permutation mirrors the mesh's winding
+        for (int pass = 0; pass < 2; ++pass)
+            for (int q = 0; q < 2 - pass; ++q)
+                if (w[q] > w[q + 1]) std::swap(w[q], w[q + 1]), std::swap(c[q], c[q + 1]), odd = !odd;
+        auto tex = [&](int local, float height) {
+            glm::vec2 uv = mesh.has_uv() ? mesh.uvs[c[local]] : glm::vec2(0.0f);
+            return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
+        };
+        const uint32_t i = w[0], j = w[1], k = w[2];
+        const std::array<std::array<uint32_t, 4>, 3> split = {
+            {{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
+        const std::array<std::array<glm::vec3, 4>, 3> coords = {
+            {{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
+             {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
+             {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
+        const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
+        for (int q = 0; q < 3; ++q) {
+            auto tet = split[q];
+            auto uvw = coords[q];
+            if (negative[q]) std::swap(tet[0], tet[1]), std::swap(uvw[0], uvw[1]);
+            s.tets.push_back(tet);
+            s.uvw.push_back(uvw);
+            s.prism.push_back(uint32_t(t));
+        }
+    }
+    finalize_topology(s);
 }
 
 }  // namespace
@@ -312,119 +489,42 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     }
     s.stats.triangles = s.base_triangles.size();
 
-    // Conforming split (Dompierre et al. 1999): i < j < k, tets (i,j,k,k'), (i,j,j',k'), (i,i',j',k').
-    const glm::vec2 tile = options.tiling;
-    for (size_t t = 0; t < s.base_triangles.size(); ++t) {
-        std::array<uint32_t, 3> w = s.base_triangles[t];
-        std::array<uint32_t, 3> c = corners[t];
-        bool odd = false;  // parity of the sort: an odd permutation mirrors the mesh's winding
-        for (int pass = 0; pass < 2; ++pass)
-            for (int q = 0; q < 2 - pass; ++q)
-                if (w[q] > w[q + 1]) std::swap(w[q], w[q + 1]), std::swap(c[q], c[q + 1]), odd = !odd;
-        auto tex = [&](int local, float height) {
-            glm::vec2 uv = mesh.has_uv() ? mesh.uvs[c[local]] : glm::vec2(0.0f);
-            return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
-        };
-        const uint32_t i = w[0], j = w[1], k = w[2];
-        const std::array<std::array<uint32_t, 4>, 3> split = {
-            {{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
-        const std::array<std::array<glm::vec3, 4>, 3> coords = {
-            {{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
-             {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
-             {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
-        const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
-        for (int q = 0; q < 3; ++q) {
-            auto tet = split[q];
-            auto uvw = coords[q];
-            if (negative[q]) std::swap(tet[0], tet[1]), std::swap(uvw[0], uvw[1]);
-            s.tets.push_back(tet);
-            s.uvw.push_back(uvw);
-            s.prism.push_back(uint32_t(t));
-        }
-    }
-    finalize_topology(s);
+    make_prisms(s, mesh, corners, options.tiling);
     if (s.stats.nonmanifold_faces)
         s.warnings.push_back(std::to_string(s.stats.nonmanifold_faces) +
                              " shell faces lie on non-manifold edges; they are treated as boundary faces");
-    update_shell_geometry(s, mesh.positions, options);
+    // A prism that folds even at the thinnest fitted shell (an offset direction almost in its plane,
+    // where sharp creases meet) is left out rather than failing the shell: its neighbours' faces
+    // become boundary faces there.
+    std::vector<uint32_t> folded;
+    for (int pass = 0;; ++pass) {
+        fit_geometry(s, mesh.positions, options, options.fit_thickness ? &folded : nullptr);
+        if (folded.empty()) break;
+        if (pass == 4) throw_if_folded(folded.size(), s, options);
+        std::vector<char> drop(s.base_triangles.size(), 0);
+        for (uint32_t t : folded) drop[s.prism[t]] = 1;
+        size_t kept = 0;
+        for (size_t t = 0; t < s.base_triangles.size(); ++t) {
+            if (drop[t]) continue;
+            s.base_triangles[kept] = s.base_triangles[t];
+            corners[kept++] = corners[t];
+        }
+        s.stats.folded_dropped += s.base_triangles.size() - kept;
+        s.base_triangles.resize(kept), corners.resize(kept);
+        if (kept == 0) throw_if_folded(folded.size(), s, options);
+        s.stats.triangles = kept;
+        s.fitted_heights.clear();
+        make_prisms(s, mesh, corners, options.tiling);
+    }
+    if (s.stats.folded_dropped)
+        s.warnings.push_back("left out " + std::to_string(s.stats.folded_dropped) +
+                             " triangles whose prisms folded even at the thinnest fitted shell");
     return s;
 }
 
 void update_shell_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions,
                            const ShellOptions& options) {
-    check_thickness(options.thickness);
-    if (mesh_positions.size() != s.weld.size())
-        throw Error("shell", "position count does not match the mesh the shell was built from");
-    std::vector<glm::vec3> base;
-    std::vector<float> h;
-    welded_inputs(s, mesh_positions, options, base, h);
-    set_normals(s, base);
-    if (!options.fit_thickness) {
-        s.fitted_heights.clear();
-        place_vertices(s, base, h);
-        throw_if_folded(compute_planes_and_maps(s), s, options);
-        return;
-    }
-    // Thin the shell first where it would run into another part of the mesh (clearance.h), then, round
-    // by round, at the vertices of tets that still fold or intersect another sheet: each keeps 70% of
-    // its thickness per round, never less than kMinThicknessScale, and the result is tapered so that
-    // no thin spot sits next to a thick one (a steep step folds the shell over the thin vertex).
-    // The fit depends only on the base positions and the thickness asked: an update that changes
-    // neither (a static mesh re-rendered) keeps the last fit.
-    if (!s.fitted_heights.empty() && s.fitted_base == base && s.fitted_thickness == h) {
-        place_vertices(s, base, s.fitted_heights);
-        compute_planes_and_maps(s);
-        return;
-    }
-    const VertexEdges edges = vertex_edges(h.size(), s.base_triangles);
-    const std::vector<glm::vec3> directions(s.normals.begin(), s.normals.begin() + ptrdiff_t(h.size()));
-    std::vector<float> H = clearance_limits(base, directions, s.base_triangles, edges, h, kMinThicknessScale);
-    std::vector<uint32_t> bad;
-    std::vector<char> flagged(h.size()), changed(h.size());
-    std::vector<float> before;
-    bool checked = false;  // for intersections, once in full
-    s.stats.intersecting_tet_pairs = 0;
-    for (int round = 0;; ++round) {
-        place_vertices(s, base, H);
-        bad.clear();
-        const size_t folded = compute_planes_and_maps(s, &bad);
-        size_t pairs = 0;
-        if (folded == 0) {
-            // After the first check, only tets on vertices that moved since the last one can newly
-            // intersect, and every pair left from it involves one (it was thinned).
-            for (auto [a, b] : intersecting_tets(s, checked ? &changed : nullptr))
-                bad.push_back(a), bad.push_back(b), ++pairs;
-            checked = true;
-            if (pairs == 0) break;
-            std::fill(changed.begin(), changed.end(), 0);  // changes since this check
-        }
-        bool thinner = false;
-        std::fill(flagged.begin(), flagged.end(), 0);
-        for (uint32_t t : bad)
-            for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 1;
-        before = H;
-        for (size_t v = 0; v < h.size(); ++v) {
-            const float k = std::max(kMinThicknessScale * h[v], 0.7f * H[v]);
-            if (flagged[v] && k < H[v]) H[v] = k, thinner = true;
-        }
-        if (!thinner || round == kThinningRounds) {
-            throw_if_folded(folded, s, options);
-            s.stats.intersecting_tet_pairs = pairs;  // sheets that touch: no thickness separates them
-            break;
-        }
-        taper_thickness(base, edges, H);
-        for (size_t v = 0; v < h.size(); ++v) changed[v] |= H[v] != before[v];
-    }
-    s.fitted_base = base;
-    s.fitted_thickness = h;
-    s.fitted_heights = H;
-    s.stats.thinned_vertices = 0;
-    s.stats.min_thickness_scale = 1.0f;
-    for (size_t v = 0; v < h.size(); ++v) {
-        const float k = std::min(1.0f, H[v] / h[v]);
-        s.stats.thinned_vertices += k < 1.0f;
-        s.stats.min_thickness_scale = std::min(s.stats.min_thickness_scale, k);
-    }
+    fit_geometry(s, mesh_positions, options, nullptr);
 }
 
 Shell make_tet_shell(const std::vector<glm::vec3>& vertices, const std::vector<std::array<uint32_t, 4>>& tets,
