@@ -48,6 +48,7 @@ add_library(meso
   src/core/atomic_file.cpp
   src/mesh/mesh.cpp
   src/mesh/orient.cpp
+  src/mesh/uv.cpp
   src/mesh/generators.cpp
   src/mesh/load.cpp
   src/mesh/ply.cpp

@@ -372,3 +372,63 @@ TEST(Orientation, AnInwardFileGrowsItsShellOutward) {
     Framebuffer fb;
     EXPECT_GT(render_frame(scene, sorter, *make_cpu_renderer(), fb).stats.segments, 2000u);
 }
+
+TEST(Uv, StretchOfTheUvSphereAndOfAMapInObjectUnits) {
+    // The uv sphere's map squeezes u towards the poles: under the default scene's 12 x 6 tiling its
+    // density spread (90th over 10th percentile, area-weighted) and mean anisotropy are what the issue
+    // measured, 1.45 and 1.53.
+    const UvStretch sphere = measure_uv(make_uv_sphere(1.0f, 96, 48), {12.0f, 6.0f});
+    ASSERT_TRUE(sphere.measured);
+    EXPECT_NEAR(sphere.density_spread, 1.45f, 0.08f);
+    EXPECT_NEAR(sphere.anisotropy, 1.53f, 0.08f);
+    // A plane whose uv is its own xz in object units has no stretch at all; scaled 3 x 1, anisotropy 3.
+    TriangleMesh plane = make_plane(2.0f, 4);
+    for (size_t v = 0; v < plane.vertex_count(); ++v) plane.uvs[v] = {plane.positions[v].x, plane.positions[v].z};
+    UvStretch flat = measure_uv(plane);
+    EXPECT_NEAR(flat.density_spread, 1.0f, 1e-5f);
+    EXPECT_NEAR(flat.anisotropy, 1.0f, 1e-5f);
+    EXPECT_NEAR(flat.texels_per_unit, 1.0f, 1e-5f);
+    for (auto& uv : plane.uvs) uv.x *= 3.0f;
+    flat = measure_uv(plane);
+    EXPECT_NEAR(flat.anisotropy, 3.0f, 1e-4f);
+    EXPECT_NEAR(flat.texels_per_unit, std::sqrt(3.0f), 1e-4f);
+    // No uv: nothing measured.
+    plane.uvs.clear();
+    EXPECT_FALSE(measure_uv(plane).measured);
+}
+
+TEST(Uv, ChartsOfAnAtlasAreRescaledToOneDensity) {
+    // Two plates side by side, one mapped at 10 texels per unit and the other at 1: the spread of their
+    // densities is 10 before and 1 after; each chart keeps its shape (no anisotropy).
+    TriangleMesh a = make_plane(1.0f, 2), b = make_plane(1.0f, 2);
+    for (size_t v = 0; v < a.vertex_count(); ++v) a.uvs[v] = 10.0f * glm::vec2(a.positions[v].x, a.positions[v].z);
+    for (size_t v = 0; v < b.vertex_count(); ++v) {
+        b.positions[v].x += 3.0f;
+        b.uvs[v] = glm::vec2(b.positions[v].x, b.positions[v].z);
+    }
+    const uint32_t base = uint32_t(a.vertex_count());
+    a.positions.insert(a.positions.end(), b.positions.begin(), b.positions.end());
+    a.uvs.insert(a.uvs.end(), b.uvs.begin(), b.uvs.end());
+    for (uint32_t i : b.indices) a.indices.push_back(base + i);
+    EXPECT_GT(measure_uv(a).density_spread, 9.0f);
+    EXPECT_EQ(normalize_uv_density(a), 2u);
+    const UvStretch after = measure_uv(a);
+    EXPECT_NEAR(after.density_spread, 1.0f, 1e-4f);
+    EXPECT_NEAR(after.anisotropy, 1.0f, 1e-4f);
+    EXPECT_NEAR(after.texels_per_unit, 1.0f, 1e-4f);
+}
+
+TEST(Uv, AnAutoAtlasHasLowStretchOnACurvedMesh) {
+    // The torus curves both ways; the atlas's charts keep the stretch under 1.25 and the density within
+    // a few percent, in object units, and every triangle keeps its position.
+    TriangleMesh torus = make_torus(1.0f, 0.35f, 48, 24);
+    const size_t triangles = torus.triangle_count();
+    const size_t charts = generate_uv_atlas(torus);
+    EXPECT_GT(charts, 4u);
+    EXPECT_LT(charts, triangles / 10);
+    EXPECT_EQ(torus.triangle_count(), triangles);
+    const UvStretch s = measure_uv(torus);
+    EXPECT_LT(s.anisotropy, 1.25f);
+    EXPECT_LT(s.density_spread, 1.15f);
+    EXPECT_NEAR(s.texels_per_unit, 1.0f, 0.1f);
+}

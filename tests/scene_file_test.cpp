@@ -39,7 +39,7 @@ TEST(SceneFile, SetsEveryOptionItNames) {
     EXPECT_EQ(p.mesh, "plane:cells=4");
     EXPECT_EQ(p.texture, "trees");
     EXPECT_FLOAT_EQ(*p.thickness, 0.4f);
-    EXPECT_EQ(p.tiling, glm::vec2(2.0f, 3.0f));
+    EXPECT_EQ(*p.tiling, glm::vec2(2.0f, 3.0f));
     EXPECT_EQ(p.view.width, 320);
     EXPECT_EQ(p.view.height, 200);
     EXPECT_EQ(*p.view.eye, glm::vec3(1.0f, 2.0f, 3.0f));
@@ -126,4 +126,69 @@ TEST(Scene, AnOrbitPlacesTheEyeAroundTheTarget) {
     d.view.eye.reset();
     d.view.orbit = glm::vec3(0, 90, 0);
     EXPECT_THROW(build_scene(d), Error);
+}
+
+namespace {
+SceneDescription file_scene(const std::string& model) {
+    SceneDescription d;
+    d.mesh = std::string(test::models()) + "/" + model;
+    d.texture = "fur:res=8:depth=4";
+    d.view.width = d.view.height = 16;
+    return d;
+}
+bool has_note(const Scene& sc, const std::string& text) {
+    for (const auto& n : sc.notes)
+        if (n.text.find(text) != std::string::npos) return true;
+    return false;
+}
+}  // namespace
+
+TEST(Scene, AStretchedFileUvIsReplacedByAnAtlasOfOneDensity) {
+    // The three meshes: their own uv measures far beyond 2.5 (duck 70.9 and 14.5 under the
+    // 12 x 6 tiling); with default options the texture coordinates the shell uses measure at most 2.5
+    // in density spread and in anisotropy, in object units, and the command says why it replaced them.
+    for (const char* model : {"Collada/duck.dae", "PLY/Wuson.ply", "OBJ/spider.obj"}) {
+        const Scene sc = build_scene(file_scene(model));
+        EXPECT_TRUE(has_note(sc, "too stretched")) << model;
+        EXPECT_EQ(sc.uv_source.rfind("auto", 0), 0u) << model;
+        EXPECT_GT(sc.tile_size, 0.0f);
+        const UvStretch st = measure_uv(sc.mesh, sc.tiling * sc.tile_size);
+        ASSERT_TRUE(st.measured);
+        EXPECT_LE(st.density_spread, 2.5f) << model;
+        EXPECT_LE(st.anisotropy, 2.5f) << model;
+        EXPECT_NEAR(st.texels_per_unit, 1.0f, 0.1f) << model;
+        EXPECT_FLOAT_EQ(sc.uv_stretch.anisotropy, st.anisotropy);
+    }
+}
+
+TEST(Scene, AUsableFileUvIsRescaledAndTilesByLength) {
+    // BoxTextured.glb's uv is an atlas of the cube's faces: kept, rescaled to object units, and a tile
+    // spans sqrt(area / 72) by default or --tile-size; a generator mesh still counts 12 x 6 repeats.
+    SceneDescription d = file_scene("glTF2/BoxTextured-glTF-Binary/BoxTextured.glb");
+    Scene sc = build_scene(d);
+    EXPECT_EQ(sc.uv_source.rfind("file's", 0), 0u) << sc.uv_source;
+    double area = 0.0;
+    for (size_t t = 0; t < sc.mesh.triangle_count(); ++t) {
+        const glm::vec3 a = sc.mesh.positions[sc.mesh.indices[3 * t]];
+        area += 0.5 * glm::length(glm::cross(sc.mesh.positions[sc.mesh.indices[3 * t + 1]] - a,
+                                             sc.mesh.positions[sc.mesh.indices[3 * t + 2]] - a));
+    }
+    EXPECT_NEAR(sc.tile_size, std::sqrt(area / 72.0), 1e-4);
+    EXPECT_NEAR(sc.tiling.x, 1.0f / sc.tile_size, 1e-3f);
+    EXPECT_NEAR(sc.shell_options.thickness, kThicknessPerTile * sc.tile_size, 1e-5f);
+    EXPECT_NEAR(measure_uv(sc.mesh).texels_per_unit, 1.0f, 1e-3f);
+    d.tile_size = 0.25f;
+    sc = build_scene(d);
+    EXPECT_FLOAT_EQ(sc.tiling.x, 4.0f);
+    EXPECT_FLOAT_EQ(sc.tiling.y, 4.0f);
+    d.tile_size = -1.0f;
+    EXPECT_THROW(build_scene(d), Error);
+
+    SceneDescription g;
+    g.mesh = "sphere:segments=12:rings=6";
+    g.texture = "fur:res=8:depth=4";
+    g.view.width = g.view.height = 16;
+    sc = build_scene(g);
+    EXPECT_EQ(sc.tiling, kDefaultTiling);
+    EXPECT_EQ(sc.tile_size, 0.0f);
 }

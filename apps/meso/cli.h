@@ -19,7 +19,7 @@ namespace meso::app {
 struct SceneFlags {
     std::string scene_file;
     std::string mesh, texture, uv, tiling, eye, target, up, orbit;
-    float thickness = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
+    float thickness = 0.0f, tile_size = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
     bool ortho = false;
     int width = 0, height = 0;
     bool fit_thickness = false;

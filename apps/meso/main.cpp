@@ -33,18 +33,26 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
         ->capture_default_str();
     app->add_option("--thickness", o.thickness,
                     "Shell height along the vertex normals, in mesh units "
-                    "(default: 5% of the mesh's bounding radius, 12% for the default fur sphere, "
-                    "fitted where the shell would fold as with --fit-thickness)");
+                    "(default: 0.2 of the tile size where uv is in mesh units, else 5% of the mesh's "
+                    "bounding radius, 12% for the default fur sphere; fitted where the shell would fold as "
+                    "with --fit-thickness)");
     app->add_option("--unit-length", o.unit_length,
                     "L0: object length that level-0 texel alpha refers to (default: thickness / texture "
                     "depth)");
-    app->add_option("--tiling", o.tiling, "Texture repeats across u,v")->capture_default_str();
+    app->add_option("--tiling", o.tiling,
+                    "Texture repeats across u,v of the uv (the default for generator meshes and --uv "
+                    "spherical|cylindrical|planar; given with a file's uv, counts repeats over it as is)")
+        ->capture_default_str();
+    app->add_option("--tile-size", o.tile_size,
+                    "Surface length one texture tile spans, in mesh units, where uv is in mesh units (a "
+                    "file's uv rescaled chart by chart, or --uv auto); default: the mesh's area over 72 tiles");
     app->add_flag("--fit-thickness", o.fit_thickness,
                   "Where the shell would fold, thin it locally instead of failing (the thickness stays as "
                   "asked elsewhere)");
     app->add_option("--uv", o.uv,
-                    "Generate uv: spherical, cylindrical or planar (default: the file's uv; spherical when "
-                    "it has none)");
+                    "Generate uv: auto (an atlas of near-planar charts, in mesh units), spherical, "
+                    "cylindrical or planar (default: the file's uv at one density, auto where it has none or "
+                    "it is too stretched; a generator's own uv)");
     app->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");

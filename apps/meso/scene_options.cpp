@@ -46,6 +46,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"thickness", "--thickness"},
     {"unit_length", "--unit-length"},
     {"tiling", "--tiling"},
+    {"tile_size", "--tile-size"},
     {"width", "--width"},
     {"height", "--height"},
     {"camera/eye", "--eye"},
@@ -69,7 +70,7 @@ SceneFlags default_scene_flags() {
     const SceneDescription d;
     SceneFlags f;
     f.mesh = d.mesh, f.texture = d.texture;
-    f.tiling = numbers_text({d.tiling.x, d.tiling.y});
+    f.tiling = numbers_text({kDefaultTiling.x, kDefaultTiling.y});
     f.up = numbers_text({d.view.up.x, d.view.up.y, d.view.up.z});
     f.fov = d.view.fov_degrees, f.width = d.view.width, f.height = d.view.height;
     f.sort = to_string(d.sort);
@@ -108,6 +109,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
         const auto t = parse_numbers(f.tiling, 2, "--tiling");
         d.tiling = glm::vec2(float(t[0]), float(t[1]));
     }
+    if (f.has("--tile-size")) d.tile_size = f.tile_size;
     if (f.has("--fit-thickness")) d.fit_thickness = true;
     if (f.has("--width")) d.view.width = f.width;
     if (f.has("--height")) d.view.height = f.height;

@@ -41,13 +41,41 @@ std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positio
 // Angle-weighted vertex normals over the mesh's own indexing (no welding); +y where undefined.
 void compute_normals(TriangleMesh& mesh);
 
-enum class UvMode { Spherical, Cylindrical, Planar };
+// Auto: an atlas of near-planar charts (generate_uv_atlas), in object units.
+enum class UvMode { Spherical, Cylindrical, Planar, Auto };
 UvMode parse_uv_mode(const std::string& text);  // throws Error listing the valid names
 const char* to_string(UvMode mode);
 
 // Replaces the uvs with generated ones. The result has one vertex per triangle corner so that a
 // triangle straddling the wrap-around seam gets u values on one side of it (no smeared strip).
 void generate_uv(TriangleMesh& mesh, UvMode mode);
+
+// How far a uv map (scaled by the tiling: the texture coordinates a shell uses) is from one texel
+// density (over the triangles, area-weighted): the spread of the
+// density sqrt(uv area / surface area) as its 90th over 10th percentile, and the mean anisotropy (the
+// larger over the smaller singular value of the map from uv to the surface). A map in object units
+// with no stretch measures 1 and 1. Degenerate uv triangles (zero uv area over a surface) count as
+// kDegenerateAnisotropy and a density of zero.
+struct UvStretch {
+    static constexpr double kDegenerateAnisotropy = 100.0;
+    bool measured = false;  // false: no uv, or no triangle with an area
+    float density_spread = 1.0f, anisotropy = 1.0f;
+    float degenerate_fraction = 0.0f;  // of the area
+    float texels_per_unit = 1.0f;      // the median density: uv units per object unit
+};
+UvStretch measure_uv(const TriangleMesh& mesh, glm::vec2 tiling = {1.0f, 1.0f});  // of uv * tiling
+
+// Rescales each chart of the mesh's uv (triangles joined across edges whose ends share position and
+// uv) so that its uv area equals its surface area: uv in object units, one density across charts
+// (an atlas packs its charts at whatever scale fits). Vertices charts share at a corner are split.
+// Returns the number of charts.
+size_t normalize_uv_density(TriangleMesh& mesh);
+
+// Replaces the uv with an atlas of near-planar charts: grown over edge neighbours from the largest
+// triangles, each takes the triangles within 37 degrees of its seed's normal and projects them onto
+// the seed's plane (stretch at most 1.25, in object units), v along `up` as seen in that plane. A
+// tiling texture needs no packing: charts may overlap in uv. Returns the number of charts.
+size_t generate_uv_atlas(TriangleMesh& mesh, glm::vec3 up = {0.0f, 1.0f, 0.0f});
 
 // Winds every part of the mesh (connected across edges two triangles share, vertices welded by
 // position) consistently, and outward: a closed part so that it encloses a positive volume, an open
@@ -91,6 +119,8 @@ TriangleMesh load_mesh(const std::string& path);
 
 // A generator spec or a file path, as given to --mesh.
 TriangleMesh make_mesh(const std::string& spec_or_path);
+// Whether make_mesh takes it as a generator spec (a generator's name, and no such file).
+bool is_mesh_generator_spec(const std::string& spec_or_path);
 
 // Writes a Wavefront OBJ (positions, uvs, normals), through a temporary file and rename.
 void save_obj(const TriangleMesh& mesh, const std::string& path);

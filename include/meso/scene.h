@@ -39,6 +39,11 @@ struct ViewDescription {
     std::optional<glm::vec3> orbit;
 };
 
+constexpr glm::vec2 kDefaultTiling{12.0f, 6.0f};
+constexpr float kDefaultTiles = 72.0f;    // as many as the 12 x 6 of the default sphere
+constexpr float kMaxUvStretch = 2.5f;     // density spread or mean anisotropy beyond which a uv is unusable
+constexpr float kThicknessPerTile = 0.2f;  // default shell height over the tile size, in object units
+
 // What the paper reports for a scene (Table 1), for benchmarks.
 struct PaperFigures {
     int triangles = 0;  // the paper's count: base triangles x 3 tets x 4 faces
@@ -53,11 +58,17 @@ RenderSettings default_scene_settings();
 struct SceneDescription {
     std::string name;                         // for reports (meso bench's table)
     std::string mesh = "sphere:segments=96";  // generator spec or mesh file (make_mesh)
-    std::optional<UvMode> uv;                 // generated uv; none: the file's (spherical if it has none)
+    // The texture mapping (DESIGN section 15, "A tile the same size everywhere"). A mesh file's own uv
+    // is rescaled chart by chart to object units and used if its stretch is acceptable (kMaxUvStretch),
+    // else replaced by an atlas (UvMode::Auto); in object units, a tile spans tile_size (none: from
+    // the mesh's area, kDefaultTiles tiles over it). Counting repeats instead (tiling) is what a
+    // generator mesh's uv, a generated spherical/cylindrical/planar uv, or a given tiling gets.
+    std::optional<UvMode> uv;                 // generated uv; none: as above
+    std::optional<float> tile_size;           // object units per tile, where uv is in object units
+    std::optional<glm::vec2> tiling;          // repeats across u, v; none: kDefaultTiling where counted
     std::string texture = "fur";              // texture generator spec (make_texture)
-    std::optional<float> thickness;           // none: a fraction of the bounding radius, refitted
+    std::optional<float> thickness;           // none: from the tile or the bounding radius, refitted
     std::optional<float> unit_length;         // L0; none: thickness / texture depth
-    glm::vec2 tiling{12.0f, 6.0f};
     bool fit_thickness = false;
     ViewDescription view;
     RenderSettings render = default_scene_settings();  // lights empty: the default key light
@@ -91,6 +102,12 @@ struct Scene {
     RenderSettings settings;  // the description's, with L0 and the default key light filled in
     std::vector<SceneNote> notes;
     double ms_shell = 0.0;  // building the shell
+    // The texture mapping used: counted repeats (tiling), or object units with a tile size; how the uv
+    // came about ("file", "file, rescaled", "auto", "spherical", ...), and its stretch under the tiling.
+    glm::vec2 tiling{1.0f};
+    float tile_size = 0.0f;  // 0: counted repeats
+    std::string uv_source;
+    UvStretch uv_stretch;
 };
 
 // Builds the mesh, shell, texture, camera and settings. A default thickness that folds the shell is

@@ -92,13 +92,18 @@ static TriangleMesh finish_loaded(TriangleMesh out, const std::string& path) {
     return out;
 }
 
-TriangleMesh make_mesh(const std::string& spec_or_path) {
-    namespace fs = std::filesystem;
+bool is_mesh_generator_spec(const std::string& spec_or_path) {
     std::error_code ec;
     const std::string name = spec_or_path.substr(0, spec_or_path.find(':'));
     bool is_generator = false;
     for (auto& g : mesh_generator_names()) is_generator = is_generator || g == name;
-    if (is_generator && !fs::exists(spec_or_path, ec)) {
+    return is_generator && !std::filesystem::exists(spec_or_path, ec);
+}
+
+TriangleMesh make_mesh(const std::string& spec_or_path) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (is_mesh_generator_spec(spec_or_path)) {
         TriangleMesh m = generate_mesh(Params::parse(spec_or_path));
         validate(m, spec_or_path);
         return m;

@@ -61,7 +61,8 @@ UvMode parse_uv_mode(const std::string& text) {
     if (text == "spherical") return UvMode::Spherical;
     if (text == "cylindrical") return UvMode::Cylindrical;
     if (text == "planar") return UvMode::Planar;
-    throw Error("uv", "unknown mode '" + text + "' (valid: spherical, cylindrical, planar)");
+    if (text == "auto") return UvMode::Auto;
+    throw Error("uv", "unknown mode '" + text + "' (valid: auto, spherical, cylindrical, planar)");
 }
 
 const char* to_string(UvMode mode) {
@@ -72,11 +73,17 @@ const char* to_string(UvMode mode) {
             return "cylindrical";
         case UvMode::Planar:
             return "planar";
+        case UvMode::Auto:
+            return "auto";
     }
     return "?";
 }
 
 void generate_uv(TriangleMesh& mesh, UvMode mode) {
+    if (mode == UvMode::Auto) {
+        generate_uv_atlas(mesh);
+        return;
+    }
     const Bounds b = compute_bounds(mesh.positions);
     const glm::vec3 ext = b.hi - b.lo;
     const float two_pi = glm::two_pi<float>();
@@ -125,6 +132,8 @@ void generate_uv(TriangleMesh& mesh, UvMode mode) {
                     angular[c] = true;
                     break;
                 }
+                case UvMode::Auto:
+                    break;  // generate_uv_atlas, above
             }
         }
         if (mode != UvMode::Planar) {

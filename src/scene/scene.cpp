@@ -34,9 +34,11 @@ std::string strf(const char* format, Args... args) {
 // how the thickness was chosen.
 std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, Scene& sc) {
     const float fraction = d.default_mesh() ? 0.12f : 0.05f;
-    float h = d.thickness ? *d.thickness : fraction * bounds.radius;
+    const bool per_tile = sc.tile_size > 0.0f;
+    const float first = per_tile ? kThicknessPerTile * sc.tile_size : fraction * bounds.radius;
+    float h = d.thickness ? *d.thickness : first;
     sc.shell_options.thickness = h;
-    sc.shell_options.tiling = d.tiling;
+    sc.shell_options.tiling = sc.tiling;
     sc.shell_options.fit_thickness = d.fit_thickness;
     // A default thickness that folds the shell in a tight concavity is thinned there (fit_thickness),
     // and halved only if even that fails; a thickness the user asked for is never changed without
@@ -54,18 +56,21 @@ std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, 
             }
             if (!sc.shell_options.fit_thickness) {
                 sc.shell_options.fit_thickness = true;
-                reduced = strf(" (%g%% of the bounding radius, fitted where the shell would fold)",
-                               double(fraction) * 100.0);
+                reduced = per_tile ? strf(" (%g of the tile, fitted where the shell would fold)",
+                                          double(kThicknessPerTile))
+                                   : strf(" (%g%% of the bounding radius, fitted where the shell would fold)",
+                                          double(fraction) * 100.0);
                 continue;
             }
             reduced = strf(" (reduced from %g, where even the fitted shell folded)",
-                           double(fraction * bounds.radius));  // only a default thickness gets here
+                           double(first));  // only a default thickness gets here
             h *= 0.5f;
             sc.shell_options.thickness = h;
         }
     }
     if (d.thickness) return "";
     if (!reduced.empty()) return reduced;
+    if (per_tile) return strf(" (%g of the tile)", double(kThicknessPerTile));
     return d.default_mesh() ? " (default scene: 12% of the radius)" : " (5% of the bounding radius)";
 }
 
@@ -84,11 +89,17 @@ void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& s
              d.mesh + ": " + std::to_string(st.intersecting_tet_pairs) +
                  " pairs of tets intersect where the mesh's own surfaces meet or cross (no thickness "
                  "parts them); the visibility order is approximate where they overlap");
+    const std::string mapping =
+        sc.tile_size > 0.0f ? strf("tile %g%s", double(sc.tile_size), d.tile_size ? "" : " (area / 72)")
+                            : strf("tiling %gx%g", double(sc.tiling.x), double(sc.tiling.y));
+    const std::string stretch =
+        sc.uv_stretch.measured ? strf("; uv %s: density spread %.2f, anisotropy %.2f", sc.uv_source.c_str(),
+                                      double(sc.uv_stretch.density_spread), double(sc.uv_stretch.anisotropy))
+                               : "";
     note(SceneNote::Kind::Summary,
-         strf("mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, tiling %gx%g (%.1f ms)",
-              d.mesh.c_str(), sc.shell.stats.triangles, sc.shell.tet_count(),
-              double(sc.shell_options.thickness), how.c_str(), double(d.tiling.x), double(d.tiling.y),
-              sc.ms_shell));
+         strf("mesh %s: %zu triangles -> shell: %zu tets, thickness %g%s, %s%s (%.1f ms)", d.mesh.c_str(),
+              sc.shell.stats.triangles, sc.shell.tet_count(), double(sc.shell_options.thickness), how.c_str(),
+              mapping.c_str(), stretch.c_str(), sc.ms_shell));
 }
 
 // The eye of an orbit (ViewDescription::orbit) around target, at the framing distance by default.
@@ -132,6 +143,69 @@ Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
                            v.fov_degrees, v.width, v.height);
 }
 
+// The texture mapping (SceneDescription's rules): fills sc.tiling, tile_size, uv_source, uv_stretch.
+void choose_mapping(const SceneDescription& d, Scene& sc) {
+    auto note = [&](SceneNote::Kind k, std::string text) { sc.notes.push_back({k, std::move(text)}); };
+    const bool generator = is_mesh_generator_spec(d.mesh);
+    const bool counted = (d.uv && *d.uv != UvMode::Auto) ||
+                         (!d.uv && !d.tile_size && (generator || (d.tiling && sc.mesh.has_uv())));
+    if (counted) {
+        if (d.uv) {
+            generate_uv(sc.mesh, *d.uv);
+            sc.uv_source = to_string(*d.uv);
+        } else if (!sc.mesh.has_uv()) {
+            generate_uv(sc.mesh, UvMode::Spherical);
+            sc.uv_source = "spherical";
+            note(SceneNote::Kind::Detail, d.mesh + " has no uv; generated spherical uv");
+        } else {
+            sc.uv_source = generator ? "generator's" : "file's";
+        }
+        sc.tiling = d.tiling ? *d.tiling : kDefaultTiling;
+        sc.uv_stretch = measure_uv(sc.mesh, sc.tiling);
+        return;
+    }
+    // In object units: the file's (or generator's) uv rescaled chart by chart if it is usable, else
+    // an atlas.
+    bool atlas = d.uv == UvMode::Auto;
+    if (!atlas && !sc.mesh.has_uv()) {
+        atlas = true;
+        note(SceneNote::Kind::Summary, "mesh " + d.mesh + " has no uv: generated an atlas (--uv auto)");
+    }
+    if (!atlas) {
+        TriangleMesh rescaled = sc.mesh;
+        const size_t charts = normalize_uv_density(rescaled);
+        const UvStretch st = measure_uv(rescaled);
+        if (st.density_spread <= kMaxUvStretch && st.anisotropy <= kMaxUvStretch &&
+            st.degenerate_fraction < 0.01f) {
+            sc.mesh = std::move(rescaled);
+            sc.uv_source = charts > 1 ? strf("file's, %zu charts at one density", charts) : "file's";
+            sc.uv_stretch = st;
+        } else {
+            atlas = true;
+            note(SceneNote::Kind::Summary,
+                 strf("mesh %s: its uv is too stretched for a texture (density spread %.1f, anisotropy %.1f, "
+                      "%.0f%% of the area degenerate; at most %g): generated an atlas instead (--uv auto)",
+                      d.mesh.c_str(), double(st.density_spread), double(st.anisotropy),
+                      100.0 * double(st.degenerate_fraction), double(kMaxUvStretch)));
+        }
+    }
+    if (atlas) {
+        const size_t charts = generate_uv_atlas(sc.mesh, d.view.up);
+        sc.uv_source = strf("auto, %zu charts", charts);
+        sc.uv_stretch = measure_uv(sc.mesh);
+    }
+    double area = 0.0;
+    for (size_t t = 0; t < sc.mesh.triangle_count(); ++t) {
+        const glm::dvec3 a(sc.mesh.positions[sc.mesh.indices[3 * t]]);
+        area += 0.5 * glm::length(glm::cross(glm::dvec3(sc.mesh.positions[sc.mesh.indices[3 * t + 1]]) - a,
+                                             glm::dvec3(sc.mesh.positions[sc.mesh.indices[3 * t + 2]]) - a));
+    }
+    sc.tile_size = d.tile_size ? *d.tile_size : float(std::sqrt(area / double(kDefaultTiles)));
+    if (!(sc.tile_size > 0.0f) || !std::isfinite(sc.tile_size))
+        throw Error(d.mesh, "no usable triangle (no surface area)");
+    sc.tiling = glm::vec2(d.tiling ? *d.tiling : glm::vec2(1.0f)) / sc.tile_size;
+}
+
 void check_settings(const RenderSettings& s) {
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
     if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
@@ -160,8 +234,11 @@ Light default_key_light(const Camera& camera) {
 Scene build_scene(const SceneDescription& d) {
     Scene sc;
     sc.description = d;
-    for (float t : {d.tiling.x, d.tiling.y})
-        if (!(std::abs(t) <= 1e6f)) throw Error("tiling", "out of range");
+    if (d.tiling)
+        for (float t : {d.tiling->x, d.tiling->y})
+            if (!(std::abs(t) <= 1e6f) || t == 0.0f) throw Error("tiling", "must be non-zero and finite");
+    if (d.tile_size && !(*d.tile_size > 0.0f && *d.tile_size < 1e30f))
+        throw Error("tile_size", "must be a positive number");
     if (d.unit_length && !(*d.unit_length > 0.0f && std::isfinite(*d.unit_length)))
         throw Error("unit_length", "must be positive");
     check_settings(d.render);
@@ -177,12 +254,7 @@ Scene build_scene(const SceneDescription& d) {
                   "that the shell grows outward",
                   d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(), turned.parts_changed,
                   turned.parts)});
-    if (d.uv) {
-        generate_uv(sc.mesh, *d.uv);
-    } else if (!sc.mesh.has_uv()) {
-        generate_uv(sc.mesh, UvMode::Spherical);
-        sc.notes.push_back({SceneNote::Kind::Detail, d.mesh + " has no uv; generated spherical uv"});
-    }
+    choose_mapping(d, sc);
     const auto t0 = Clock::now();
     const std::string how = build_shell_policy(d, compute_bounds(sc.mesh.positions), sc);
     sc.ms_shell = ms_since(t0);

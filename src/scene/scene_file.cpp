@@ -101,7 +101,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "opaque",      "unlit",
                     "background",  "base_color",
                     "draw_base",   "mip_level",
-                    "paper",       "min_samples_per_voxel"});
+                    "paper",       "min_samples_per_voxel",
+                    "tile_size"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -126,6 +127,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         const auto t = rd.numbers(j["tiling"], 2, "/tiling");
         d.tiling = glm::vec2(t[0], t[1]);
     }
+    if (j.contains("tile_size")) d.tile_size = float(rd.number(j["tile_size"], "/tile_size"));
     if (j.contains("width")) d.view.width = rd.integer(j["width"], "/width");
     if (j.contains("height")) d.view.height = rd.integer(j["height"], "/height");
     if (j.contains("camera")) {

@@ -11,6 +11,7 @@
 #include <unordered_map>
 
 #include "clearance.h"
+#include "core/position_key.h"
 #include "meso/error.h"
 
 namespace meso {
@@ -20,25 +21,6 @@ double tet_volume(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c,
 }
 
 namespace {
-
-struct PositionKey {
-    uint32_t x, y, z;
-    bool operator==(const PositionKey& o) const { return x == o.x && y == o.y && z == o.z; }
-};
-struct PositionHash {
-    size_t operator()(const PositionKey& k) const {
-        uint64_t h = k.x * 0x9E3779B97F4A7C15ull;
-        h ^= (k.y + 0x7F4A7C15ull + (h << 6) + (h >> 2)) * 0xC2B2AE3D27D4EB4Full;
-        h ^= (k.z + 0x165667B19E3779F9ull + (h << 6) + (h >> 2)) * 0x94D049BB133111EBull;
-        return size_t(h ^ (h >> 31));
-    }
-};
-uint32_t float_bits(float f) {
-    if (f == 0.0f) f = 0.0f;  // -0 welds with +0
-    uint32_t u;
-    std::memcpy(&u, &f, 4);
-    return u;
-}
 
 // Angle-weighted normals of the welded base vertices over the kept triangles.
 std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
@@ -414,7 +396,7 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     s.weld.resize(mesh.vertex_count());
     for (size_t v = 0; v < mesh.vertex_count(); ++v) {
         const glm::vec3& p = mesh.positions[v];
-        PositionKey k{float_bits(p.x), float_bits(p.y), float_bits(p.z)};
+        const PositionKey k = PositionKey::of(p);
         auto [it, inserted] = index.emplace(k, uint32_t(index.size()));
         s.weld[v] = it->second;
     }
