@@ -95,6 +95,7 @@ add_executable(meso_cli
   apps/meso/compare.cpp
   apps/meso/bench.cpp
   apps/meso/gallery.cpp
+  apps/meso/generators.cpp
   apps/meso/shell.cpp
   apps/meso/sort.cpp
 )

@@ -25,12 +25,12 @@ test: build
 # The same suite on the scalar paths (no -march=native: no AVX2 packets) and under ASan + UBSan,
 # each in a build folder of its own; CI runs both after `make test`.
 test-scalar: deps
-	@cmake -S . -B build-scalar -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_NATIVE=OFF -DMESO_BUILD_BENCH=OFF >/dev/null
+	@cmake -S . -B build-scalar -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_NATIVE=OFF -DMESO_BUILD_BENCH=OFF -DMESO_MODEL_SWEEP=OFF >/dev/null
 	@cmake --build build-scalar -j $(JOBS)
 	ctest --test-dir build-scalar --output-on-failure -j $(JOBS)
 
 test-sanitize: deps
-	@cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_SANITIZE=ON -DMESO_BUILD_BENCH=OFF >/dev/null
+	@cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_SANITIZE=ON -DMESO_BUILD_BENCH=OFF -DMESO_MODEL_SWEEP=OFF >/dev/null
 	@cmake --build build-sanitize -j $(JOBS)
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
 	  ctest --test-dir build-sanitize --output-on-failure -j $(JOBS)

@@ -47,3 +47,13 @@ if(MESO_GLSLANG)
 else()
   message(STATUS "meso: no glslangValidator; the test that shading_math.h compiles as GLSL is left out")
 endif()
+
+# Every model file of assimp-testmodels renders or fails with a clear error: none crashes or hangs
+# (about two minutes on two cores; left out of the scalar and sanitizer builds, which run the same
+# loader code on the files the unit tests pick).
+option(MESO_MODEL_SWEEP "Render every model file of assimp-testmodels in the test suite" ON)
+if(MESO_MODEL_SWEEP)
+  add_test(NAME Models.EveryFileOfAssimpTestmodelsRendersOrFailsCleanly
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/model_sweep.sh $<TARGET_FILE:meso_cli> /usr/share/assimp/models 309)
+  set_tests_properties(Models.EveryFileOfAssimpTestmodelsRendersOrFailsCleanly PROPERTIES TIMEOUT 1200)
+endif()

@@ -209,7 +209,7 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {
         "-h",        "--help",      "--help-all",    "scene",    "--mesh",
-        "--texture", "--thickness", "--unit-length", "--tiling", "--tile-size", "--fit-thickness",
+        "--texture", "--thickness", "--unit-length", "--tiling", "--tile-size", "--max-memory", "--fit-thickness",
         "--uv",      "--width",     "--height",      "--eye",    "--target",
         "--orbit",   "--up",        "--fov",         "--ortho",  "--ortho-height",
         "--threads", "-v",          "--verbose"};

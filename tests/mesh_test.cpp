@@ -432,3 +432,56 @@ TEST(Uv, AnAutoAtlasHasLowStretchOnACurvedMesh) {
     EXPECT_LT(s.density_spread, 1.15f);
     EXPECT_NEAR(s.texels_per_unit, 1.0f, 0.1f);
 }
+
+TEST(MeshLoading, FilesTheImporterCrashedOnLoadOrFailCleanly) {
+    // OpenGEX/camera.ogex and collada.ogex made assimp's PretransformVertices assert (exit 134) and the
+    // RAW files crash it (exit 139): the node tree is now walked here, and the import runs in a child
+    // process, so whatever the importer does, the caller gets a mesh or an Error.
+    const std::string base = test::models();
+    for (const char* f : {"/OpenGEX/camera.ogex", "/OpenGEX/collada.ogex", "/RAW/WithColor.raw",
+                          "/RAW/WithTexture.raw"}) {
+        try {
+            const TriangleMesh m = load_mesh(base + f);
+            EXPECT_GT(m.triangle_count(), 0u) << f;
+            validate(m, f);
+        } catch (const Error& e) {
+            EXPECT_EQ(e.input(), base + f);
+        }
+    }
+}
+
+TEST(MeshLoading, DeclaredCountsBeyondTheFileSizeAreRefusedBeforeLoading) {
+    // 309 bytes claiming 353,535,235,358 vertices: refused at once, naming the counts.
+    const std::string f = std::string(test::models()) + "/invalid/OutOfMemory.off";
+    try {
+        load_mesh(f);
+        ADD_FAILURE() << "loaded";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), f);
+        EXPECT_NE(e.problem().find("353535235358 vertices"), std::string::npos) << e.problem();
+    }
+}
+
+#if !defined(__SANITIZE_ADDRESS__)  // ASan reserves more address space than any budget: no cap there
+TEST(MeshLoading, AnImportBeyondTheMemoryBudgetIsAnError) {
+    // The child's address space capped at 1 MiB: the import cannot allocate and the caller gets an
+    // Error naming the file (the budget, or the importer's failure), and keeps running.
+    LoadOptions tight;
+    tight.max_memory = size_t(1) << 20;
+    const std::string f = std::string(test::models()) + "/Collada/duck.dae";
+    EXPECT_THROW(load_mesh(f, tight), Error);
+    EXPECT_GT(load_mesh(f).triangle_count(), 0u);  // and with the default budget it loads
+}
+#endif
+
+TEST(MeshLoading, TheIsolatedImportReturnsWhatAnImportInProcessDoes) {
+    // The mesh that comes back through the pipe is the one the importer built, bit for bit.
+    const std::string f = std::string(test::models()) + "/Collada/duck.dae";
+    LoadOptions here;
+    here.isolate = false;
+    const TriangleMesh a = load_mesh(f), b = load_mesh(f, here);
+    EXPECT_EQ(a.positions, b.positions);
+    EXPECT_EQ(a.normals, b.normals);
+    EXPECT_EQ(a.uvs, b.uvs);
+    EXPECT_EQ(a.indices, b.indices);
+}

@@ -19,7 +19,7 @@ namespace meso::app {
 struct SceneFlags {
     std::string scene_file;
     std::string mesh, texture, uv, tiling, eye, target, up, orbit;
-    float thickness = 0.0f, tile_size = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
+    float thickness = 0.0f, tile_size = 0.0f, max_memory_mib = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
     bool ortho = false;
     int width = 0, height = 0;
     bool fit_thickness = false;
@@ -87,6 +87,8 @@ int run_sort(const SceneDescription& scene, bool check, const std::string& outpu
 int run_compare(const CompareFlags& flags);
 int run_bench(const BenchFlags& flags);
 int run_gallery(const GalleryFlags& flags);
+int run_textures(const std::string& name);
+int run_meshes(const std::string& name, bool formats);
 
 // Shared helpers.
 using Clock = std::chrono::steady_clock;

@@ -25,11 +25,12 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
                     "its values");
     app->add_option("--mesh", o.mesh,
                     "Base mesh: a generator spec (" + names(mesh_generator_names()) +
-                        "; e.g. sphere:segments=64) or a mesh file (OBJ, PLY, STL, glTF/GLB, Collada, ...)")
+                        "; e.g. sphere:segments=64; their keys: meso meshes) or a mesh file (OBJ, PLY, STL, glTF/GLB, "
+                        "Collada, ...: meso meshes --formats)")
         ->capture_default_str();
     app->add_option("--texture", o.texture,
                     "3D texture generator spec NAME[:key=value...]; generators: " +
-                        names(texture_generator_names()) + " (their keys: README, Textures)")
+                        names(texture_generator_names()) + " (their keys: meso textures)")
         ->capture_default_str();
     app->add_option("--thickness", o.thickness,
                     "Shell height along the vertex normals, in mesh units "
@@ -53,6 +54,9 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
                     "Generate uv: auto (an atlas of near-planar charts, in mesh units), spherical, "
                     "cylindrical or planar (default: the file's uv at one density, auto where it has none or "
                     "it is too stretched; a generator's own uv)");
+    app->add_option("--max-memory", o.max_memory_mib,
+                    "Memory a mesh file's import may take, MiB (default: half the machine's); the importer "
+                    "runs in a child process, so a malformed file costs an error, never the command");
     app->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
@@ -173,6 +177,16 @@ int main(int argc, char** argv) {
     add_scene_options(shell, scene, threads, verbose);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
 
+    std::string generator_name;
+    bool formats = false;
+    CLI::App* textures =
+        app.add_subcommand("textures", "List the texture generators with every key's default, range and meaning");
+    textures->add_option("name", generator_name, "Only this generator");
+    CLI::App* meshes = app.add_subcommand(
+        "meshes", "List the mesh generators with every key's default, range and meaning, and the file formats");
+    meshes->add_option("name", generator_name, "Only this generator");
+    meshes->add_flag("--formats", formats, "Only the mesh file extensions, one per line");
+
     std::string help_name;
     CLI::App* help = app.add_subcommand("help", "Describe the options of a subcommand (meso help render)");
     help->add_option("subcommand", help_name, "The subcommand (default: all of them)");
@@ -224,6 +238,8 @@ int main(int argc, char** argv) {
                 }
             throw Error(help_name, "no such subcommand (see meso --help)");
         }
+        if (textures->parsed()) return run_textures(generator_name);
+        if (meshes->parsed()) return run_meshes(generator_name, formats);
         if (compare->parsed()) return run_compare(compare_flags);
         if (bench->parsed()) return run_bench(bench_flags);
         if (gallery->parsed()) return run_gallery(gallery_flags);

@@ -110,6 +110,11 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
         d.tiling = glm::vec2(float(t[0]), float(t[1]));
     }
     if (f.has("--tile-size")) d.tile_size = f.tile_size;
+    if (f.has("--max-memory")) {
+        if (!(f.max_memory_mib >= 16.0f && f.max_memory_mib < 1e9f))
+            throw Error("--max-memory", "must be at least 16 (MiB), got " + strf("%g", double(f.max_memory_mib)));
+        d.max_memory = size_t(double(f.max_memory_mib) * 1048576.0);
+    }
     if (f.has("--fit-thickness")) d.fit_thickness = true;
     if (f.has("--width")) d.view.width = f.width;
     if (f.has("--height")) d.view.height = f.height;

@@ -93,6 +93,10 @@ void validate(const TriangleMesh& mesh, const std::string& what);
 TriangleMesh generate_mesh(const Params& params);
 std::vector<std::string> mesh_generator_names();
 std::vector<ParamInfo> mesh_generator_params(const std::string& name);
+// The keys with their ranges (meso meshes).
+std::vector<ParamDoc> mesh_generator_docs(const std::string& name);
+// The file extensions the loader reads ("obj", "ply", ...).
+std::vector<std::string> mesh_file_extensions();
 
 TriangleMesh make_uv_sphere(float radius, int segments, int rings);
 TriangleMesh make_icosphere(float radius, int subdivisions);
@@ -112,13 +116,23 @@ TriangleMesh make_creased_cylinder(float radius, float height, float depth, int 
 // seamless); v along them, at one texel density.
 TriangleMesh make_teapot(float height, int triangles, float clearance);
 
+// How files are loaded. A third-party importer can crash, assert or allocate without bound on a
+// malformed file; isolated, it runs in a child process whose address space is capped at max_memory
+// bytes, and any of those becomes an Error.
+struct LoadOptions {
+    bool isolate = true;
+    size_t max_memory = default_max_memory();
+    static size_t default_max_memory();
+};
+
 // Loads every mesh of a file (OBJ, PLY, STL, glTF/GLB, Collada, ... through assimp), node transforms
 // applied, triangulated, merged. Throws Error("path", problem) on a missing, unreadable or malformed
-// file, or one with no triangle.
-TriangleMesh load_mesh(const std::string& path);
+// file, one with no triangle, one that declares more than its size can hold, or one the importer
+// crashes on or cannot load within the memory budget.
+TriangleMesh load_mesh(const std::string& path, const LoadOptions& options = {});
 
 // A generator spec or a file path, as given to --mesh.
-TriangleMesh make_mesh(const std::string& spec_or_path);
+TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options = {});
 // Whether make_mesh takes it as a generator spec (a generator's name, and no such file).
 bool is_mesh_generator_spec(const std::string& spec_or_path);
 

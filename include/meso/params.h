@@ -12,6 +12,35 @@ struct ParamInfo {
     std::string key, default_value, help;
 };
 
+// The range a generator's getter accepted for a key, as recorded by ParamRangeRecorder.
+struct ParamRange {
+    double lo = 0.0, hi = 0.0;
+    enum class Kind { Number, Integer, Triple } kind = Kind::Number;
+    std::string text() const;  // "[1, 8192], integer"
+};
+
+// While one is alive, the typed getters of Params record on this thread the range of every key they
+// read: running a generator once under it documents its keys' ranges from the code that checks them.
+class ParamRangeRecorder {
+  public:
+    ParamRangeRecorder();
+    ~ParamRangeRecorder();
+    ParamRangeRecorder(const ParamRangeRecorder&) = delete;
+    ParamRangeRecorder& operator=(const ParamRangeRecorder&) = delete;
+    std::map<std::string, ParamRange> ranges;
+    // The keys with the ranges recorded for them.
+    std::vector<struct ParamDoc> document(const std::vector<ParamInfo>& keys) const;
+
+  private:
+    ParamRangeRecorder* previous_;
+};
+
+// One key of a generator for listings (meso textures, meso meshes): ParamInfo and its range.
+struct ParamDoc {
+    ParamInfo info;
+    std::string range;  // empty where the generator did not read the key with the sample spec
+};
+
 // A parsed specification. Generators read values with the typed getters; `check_keys` rejects keys the
 // generator does not know, listing the valid ones. Values are validated (finite, in range) on read.
 class Params {

@@ -70,6 +70,7 @@ struct SceneDescription {
     std::optional<float> thickness;           // none: from the tile or the bounding radius, refitted
     std::optional<float> unit_length;         // L0; none: thickness / texture depth
     bool fit_thickness = false;
+    size_t max_memory = 0;  // bytes a mesh file's import may take (LoadOptions); 0: half the machine's
     ViewDescription view;
     RenderSettings render = default_scene_settings();  // lights empty: the default key light
     SortMethod sort = SortMethod::Sxmpvo;

@@ -124,6 +124,8 @@ struct TextureContext {
 Volume generate_texture(const Params& params, const TextureContext& context);
 std::vector<std::string> texture_generator_names();
 std::vector<ParamInfo> texture_generator_params(const std::string& name);
+// The keys with their ranges (meso textures).
+std::vector<ParamDoc> texture_generator_docs(const std::string& name);
 Volume make_texture(const std::string& spec, const TextureContext& context);
 // The spec's generator name and keys, checked without generating (what make_texture would refuse
 // first; values are checked when it generates).

@@ -76,7 +76,38 @@ void Params::check_keys(const std::vector<ParamInfo>& known) const {
     }
 }
 
+namespace {
+thread_local ParamRangeRecorder* g_recorder = nullptr;
+void record(const std::string& key, double lo, double hi, ParamRange::Kind kind) {
+    if (g_recorder) g_recorder->ranges[key] = {lo, hi, kind};
+}
+}  // namespace
+
+ParamRangeRecorder::ParamRangeRecorder() : previous_(g_recorder) {
+    g_recorder = this;
+}
+ParamRangeRecorder::~ParamRangeRecorder() {
+    g_recorder = previous_;
+}
+
+std::vector<ParamDoc> ParamRangeRecorder::document(const std::vector<ParamInfo>& keys) const {
+    std::vector<ParamDoc> docs;
+    for (const auto& k : keys) {
+        auto it = ranges.find(k.key);
+        docs.push_back({k, it == ranges.end() ? "" : it->second.text()});
+    }
+    return docs;
+}
+
+std::string ParamRange::text() const {
+    std::string out = range_text(lo, hi);
+    if (kind == Kind::Integer) out += ", integer";
+    if (kind == Kind::Triple) out += ", each of 3";
+    return out;
+}
+
 double Params::get_double(const std::string& key, double def, double lo, double hi) const {
+    record(key, lo, hi, ParamRange::Kind::Number);
     auto it = values_.find(key);
     if (it == values_.end()) return def;
     double v = to_double(it->second, spec_ + ": " + key);
@@ -85,6 +116,7 @@ double Params::get_double(const std::string& key, double def, double lo, double 
 }
 
 int Params::get_int(const std::string& key, int def, int lo, int hi) const {
+    record(key, lo, hi, ParamRange::Kind::Integer);
     auto it = values_.find(key);
     if (it == values_.end()) return def;
     double v = to_double(it->second, spec_ + ": " + key);
@@ -100,6 +132,7 @@ std::string Params::get_string(const std::string& key) const {
 }
 
 glm::vec3 Params::get_vec3(const std::string& key, glm::vec3 def, float lo, float hi) const {
+    record(key, lo, hi, ParamRange::Kind::Triple);
     auto it = values_.find(key);
     if (it == values_.end()) return def;
     auto v = parse_numbers(it->second, 3, spec_ + ": " + key);

@@ -207,6 +207,16 @@ std::vector<ParamInfo> mesh_generator_params(const std::string& name) {
     return {};
 }
 
+std::vector<ParamDoc> mesh_generator_docs(const std::string& name) {
+    const std::vector<ParamInfo> keys = mesh_generator_params(name);
+    ParamRangeRecorder recorder;
+    try {
+        generate_mesh(Params::parse(name));  // at its defaults, to record what it checks
+    } catch (const Error&) {
+    }
+    return recorder.document(keys);
+}
+
 TriangleMesh generate_mesh(const Params& p) {
     const std::string& n = p.name();
     auto known = mesh_generator_params(n);

@@ -244,7 +244,9 @@ Scene build_scene(const SceneDescription& d) {
     check_settings(d.render);
     check_texture_spec(d.texture);  // before the mesh and shell, which may take seconds
 
-    sc.mesh = make_mesh(d.mesh);
+    LoadOptions load;
+    if (d.max_memory) load.max_memory = d.max_memory;
+    sc.mesh = make_mesh(d.mesh, load);
     // The shell grows along the normals the winding gives: wind every part outward first.
     const Orientation turned = orient_outward(sc.mesh);
     if (turned.reversed_triangles)

@@ -162,6 +162,24 @@ void check_texture_spec(const std::string& spec) {
     generator_for(Params::parse(spec));
 }
 
+std::vector<ParamDoc> texture_generator_docs(const std::string& name) {
+    const std::vector<ParamInfo> keys = texture_generator_params(name);
+    ParamRangeRecorder recorder;
+    // Generated once at a few voxels (the ranges do not depend on the size), to record what it checks.
+    std::string spec = name;
+    for (const auto& k : keys)
+        if (k.key == "res" || (k.key == "size" && name == "uniform"))
+            spec += ":" + k.key + "=4";
+        else if (k.key == "depth")
+            spec += ":depth=4";
+    try {
+        generate_texture(Params::parse(spec), TextureContext{});
+    } catch (const Error&) {
+        // a generator that refuses the small sample documents no ranges
+    }
+    return recorder.document(keys);
+}
+
 Volume make_texture(const std::string& spec, const TextureContext& ctx) {
     return generate_texture(Params::parse(spec), ctx);
 }
