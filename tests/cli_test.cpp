@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -11,6 +12,7 @@
 #include <set>
 #include <sstream>
 
+#include "meso/image.h"
 #include "test_util.h"
 
 namespace {
@@ -208,20 +210,21 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {
-        "-h",        "--help",      "--help-all",    "scene",    "--mesh",
-        "--texture", "--thickness", "--unit-length", "--tiling", "--tile-size", "--max-memory", "--fit-thickness",
-        "--uv",      "--width",     "--height",      "--eye",    "--target",
-        "--orbit",   "--up",        "--fov",         "--ortho",  "--ortho-height",
-        "--threads", "-v",          "--verbose"};
+        "-h",           "--help",          "--help-all",    "scene",    "--mesh",
+        "--texture",    "--thickness",     "--unit-length", "--tiling", "--tile-size",
+        "--max-memory", "--fit-thickness", "--uv",          "--width",  "--height",
+        "--eye",        "--target",        "--orbit",       "--up",     "--fov",
+        "--ortho",      "--ortho-height",  "--threads",     "-v",       "--verbose"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());
         return all;
     };
     const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
-        {"render", with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit",
-                         "--background", "--base-color", "--no-base", "--no-packets", "--light",
-                         "--mip-level", "--reference", "--samples-per-voxel", "-o", "--output"})},
+        {"render",
+         with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background",
+               "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
+               "--samples-per-voxel", "-o", "--output", "--quality", "--spp", "--turntable"})},
         {"shell", with({"-o", "--output"})},
         {"sort", with({"--sort", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
@@ -289,15 +292,15 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --light spot:1,2,3", {"--light", "spot"}, out);
     expect_clean_failure("render --eye 1,2", {"--eye"}, out);
     expect_clean_failure("render --sort bubble", {"--sort", "sxmpvo"}, out);
-    expect_clean_failure("render " + small, {"out.bmp", "unknown image format"}, dir / "out.bmp");
+    expect_clean_failure("render " + small, {"out.bmp", "unknown format"}, dir / "out.bmp");
 }
 
 TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {
     meso::test::TempDir dir;
     const std::string out = dir / "out.png";
     // The library names a value by its scene-file key; the command names the option that carried it.
-    expect_clean_failure("render --width 0", {"meso: --width: must be positive"}, out);
-    expect_clean_failure("render --height -3", {"meso: --height: must be positive"}, out);
+    expect_clean_failure("render --width 0", {"meso: --width: must be a positive integer, got 0"}, out);
+    expect_clean_failure("render --height -3", {"meso: --height: must be a positive integer, got -3"}, out);
     expect_clean_failure("render --fov 0", {"meso: --fov: must be in (0, 180)"}, out);
     expect_clean_failure("render --eye 1,1,1 --target 1,1,1", {"meso: --eye: coincides with the target"},
                          out);
@@ -396,4 +399,82 @@ TEST(Cli, OrbitAndTheChosenCameraAsAReadyLine) {
     r = run_meso("render " + scene + " --texture fur:res=16:depth=8 --eye 0,1,4 -v -o " + (dir / "q.png"));
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("--eye 0,1,4 "), std::string::npos) << r.out;
+}
+
+TEST(Cli, ATurntableWritesNumberedFramesAroundTheTarget) {
+    // Four frames 90 degrees apart: numbered from the pattern, each a full image; the frame a quarter
+    // turn on is the view from --orbit 90,EL of the first (same distance, same light rig).
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("render " + small + " --turntable 4 -o " + (dir / "t_%03d.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (int k = 0; k < 4; ++k) {
+        char name[32];
+        std::snprintf(name, sizeof name, "t_%03d.png", k);
+        EXPECT_TRUE(std::filesystem::exists(dir / name)) << name;
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "t_004.png"));
+    EXPECT_NE(r.out.find("frame 4/4"), std::string::npos) << r.out;
+    const meso::Framebuffer a = meso::read_image(dir / "t_000.png"), b = meso::read_image(dir / "t_001.png");
+    EXPECT_LT(meso::compare_images(a, b).psnr, 60.0);  // the view moved
+    // A pattern without --turntable names the one frame 0; --turntable without one is refused.
+    ASSERT_EQ(run_meso("render " + small + " -o " + (dir / "one_%d.jpg")).code, 0);
+    EXPECT_TRUE(std::filesystem::exists(dir / "one_0.jpg"));
+    expect_clean_failure("render " + small + " --turntable 3", {"--turntable", "frame number"},
+                         dir / "x.png");
+    expect_clean_failure("render " + small, {"%d"}, dir / "x_%s.png");
+    expect_clean_failure("render " + small + " --quality 0", {"--quality"}, dir / "x.jpg");
+}
+
+TEST(Cli, ValuesAreCheckedBeforeTheMeshIsLoadedAndNameTheirFlag) {
+    // Each of these was found only after loading the mesh and building its shell (15 s on the
+    // engine). The mesh named here does not exist: an error about the value, not the missing file,
+    // shows that the value was checked first.
+    meso::test::TempDir dir;
+    const std::string engine = "--mesh " + (dir / "missing.glb");
+    struct Case {
+        std::string args;
+        std::vector<std::string> fragments;
+    };
+    for (const Case& c : std::vector<Case>{
+             {"--texture furr", {"furr", "no texture generator"}},
+             {"--texture fur:density=2", {"density=2", "[0, 1]"}},
+             {"--width 0", {"--width", "positive integer, got 0"}},
+             {"--height 1.5", {"--height", "integer", "1.5"}},
+             {"--fov 0", {"--fov", "(0, 180)"}},
+             {"--mip-level 99", {"--mip-level", "99"}},
+             {"--spp 3", {"--spp", "square"}},
+             {"--background white", {"--background", "white"}},
+             {"--sort foo", {"--sort", "foo"}},
+             {"--tile-size -1", {"--tile-size"}},
+             {"--thickness 0", {"--thickness"}},
+             {"--orbit 0,95", {"--orbit", "elevation"}},
+         }) {
+        CommandResult r = run_meso("render " + engine + " " + c.args + " -o " + (dir / "x.png"));
+        EXPECT_EQ(r.out.find("missing.glb"), std::string::npos) << c.args << ": the mesh came first\n"
+                                                                << r.out;
+        expect_clean_failure("render " + engine + " " + c.args, c.fragments, dir / "x.png");
+    }
+    expect_clean_failure("render " + engine, {"no such folder"}, dir / "nodir/x.png");
+    expect_clean_failure("shell " + engine, {".vtu", ".txt"}, dir / "shell.txt");
+    expect_clean_failure("render " + engine, {"missing.glb", "no such file"},
+                         dir / "x.png");  // the oracle's premise
+}
+
+TEST(Cli, ListsEveryGeneratorKeyWithItsRange) {
+    CommandResult r = run_meso("textures fur");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("density"), std::string::npos);
+    EXPECT_NE(r.out.find("[0, 1]"), std::string::npos) << r.out;
+    r = run_meso("meshes");
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* s : {"sphere", "torus", "teapot", "segments", "[3, 4096], integer", "obj", "glb"})
+        EXPECT_NE(r.out.find(s), std::string::npos) << s << "\n" << r.out;
+    r = run_meso("textures nosuch");
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find("generators: "), std::string::npos);
+    // The README's nested spec: a statue of a thin torus (the mesh spec takes the rest of the spec).
+    meso::test::TempDir dir;
+    r = run_meso("render --width 32 --height 32 --texture statue:res=32:mesh=torus:minor=0.2 -o " +
+                 (dir / "s.png"));
+    EXPECT_EQ(r.code, 0) << r.out;
 }

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 
@@ -40,6 +42,29 @@ TEST(ImageIo, PngRoundTripsWithinQuantisation) {
     ASSERT_EQ(r.height, fb.height);
     for (size_t i = 0; i < fb.pixels.size(); ++i)
         for (int c = 0; c < 4; ++c) EXPECT_NEAR(r.pixels[i][c], fb.pixels[i][c], 0.01f);
+}
+
+TEST(ImageIo, JpegStoresTheImageOverBlackWithinItsCompression) {
+    // A smooth gradient survives quality 95 within a few 8-bit steps on average (a little more at the
+    // corners of its 8 x 8 blocks); JPEG has no alpha, so a pixel is its premultiplied colour over black.
+    test::TempDir dir;
+    Framebuffer fb = gradient();
+    write_image(fb, dir / "a.jpg", ImageWriteOptions{95});
+    const Framebuffer r = read_image(dir / "a.jpg");
+    ASSERT_EQ(r.width, fb.width);
+    ASSERT_EQ(r.height, fb.height);
+    double worst = 0.0, sum = 0.0;
+    for (size_t i = 0; i < fb.pixels.size(); ++i)
+        for (int c = 0; c < 3; ++c) {
+            const double e =
+                std::abs(double(linear_to_srgb(r.pixels[i][c])) - double(linear_to_srgb(fb.pixels[i][c])));
+            worst = std::max(worst, e), sum += e;
+        }
+    EXPECT_LT(sum / double(3 * fb.pixels.size()), 2.0 / 255.0);
+    EXPECT_LT(worst, 16.0 / 255.0);
+    for (const auto& p : r.pixels) EXPECT_EQ(p.w, 1.0f);
+    EXPECT_THROW(write_image(fb, dir / "b.jpg", ImageWriteOptions{0}), Error);
+    EXPECT_FALSE(std::filesystem::exists(dir / "b.jpg"));
 }
 
 TEST(ImageIo, SrgbCurveIsTheStandardOne) {

@@ -291,9 +291,12 @@ namespace {
 // Every edge two triangles share is run in opposite directions by them (positions welded).
 bool consistently_wound(const TriangleMesh& m) {
     std::map<std::pair<std::array<float, 3>, std::array<float, 3>>, int> runs;
-    auto key = [&](uint32_t i) { return std::array<float, 3>{m.positions[i].x, m.positions[i].y, m.positions[i].z}; };
+    auto key = [&](uint32_t i) {
+        return std::array<float, 3>{m.positions[i].x, m.positions[i].y, m.positions[i].z};
+    };
     for (size_t t = 0; t < m.triangle_count(); ++t)
-        for (int e = 0; e < 3; ++e) ++runs[{key(m.indices[3 * t + size_t(e)]), key(m.indices[3 * t + size_t(e + 1) % 3])}];
+        for (int e = 0; e < 3; ++e)
+            ++runs[{key(m.indices[3 * t + size_t(e)]), key(m.indices[3 * t + size_t(e + 1) % 3])}];
     for (const auto& run : runs)
         if (run.second > 1) return false;
     return true;
@@ -383,7 +386,8 @@ TEST(Uv, StretchOfTheUvSphereAndOfAMapInObjectUnits) {
     EXPECT_NEAR(sphere.anisotropy, 1.53f, 0.08f);
     // A plane whose uv is its own xz in object units has no stretch at all; scaled 3 x 1, anisotropy 3.
     TriangleMesh plane = make_plane(2.0f, 4);
-    for (size_t v = 0; v < plane.vertex_count(); ++v) plane.uvs[v] = {plane.positions[v].x, plane.positions[v].z};
+    for (size_t v = 0; v < plane.vertex_count(); ++v)
+        plane.uvs[v] = {plane.positions[v].x, plane.positions[v].z};
     UvStretch flat = measure_uv(plane);
     EXPECT_NEAR(flat.density_spread, 1.0f, 1e-5f);
     EXPECT_NEAR(flat.anisotropy, 1.0f, 1e-5f);
@@ -401,7 +405,8 @@ TEST(Uv, ChartsOfAnAtlasAreRescaledToOneDensity) {
     // Two plates side by side, one mapped at 10 texels per unit and the other at 1: the spread of their
     // densities is 10 before and 1 after; each chart keeps its shape (no anisotropy).
     TriangleMesh a = make_plane(1.0f, 2), b = make_plane(1.0f, 2);
-    for (size_t v = 0; v < a.vertex_count(); ++v) a.uvs[v] = 10.0f * glm::vec2(a.positions[v].x, a.positions[v].z);
+    for (size_t v = 0; v < a.vertex_count(); ++v)
+        a.uvs[v] = 10.0f * glm::vec2(a.positions[v].x, a.positions[v].z);
     for (size_t v = 0; v < b.vertex_count(); ++v) {
         b.positions[v].x += 3.0f;
         b.uvs[v] = glm::vec2(b.positions[v].x, b.positions[v].z);
@@ -438,8 +443,8 @@ TEST(MeshLoading, FilesTheImporterCrashedOnLoadOrFailCleanly) {
     // RAW files crash it (exit 139): the node tree is now walked here, and the import runs in a child
     // process, so whatever the importer does, the caller gets a mesh or an Error.
     const std::string base = test::models();
-    for (const char* f : {"/OpenGEX/camera.ogex", "/OpenGEX/collada.ogex", "/RAW/WithColor.raw",
-                          "/RAW/WithTexture.raw"}) {
+    for (const char* f :
+         {"/OpenGEX/camera.ogex", "/OpenGEX/collada.ogex", "/RAW/WithColor.raw", "/RAW/WithTexture.raw"}) {
         try {
             const TriangleMesh m = load_mesh(base + f);
             EXPECT_GT(m.triangle_count(), 0u) << f;

@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "meso/error.h"
+#include "meso/image.h"
 #include "meso/scene.h"
 #include "test_util.h"
 
@@ -86,7 +87,8 @@ TEST(SceneFile, BadValuesNameTheirJsonPath) {
     EXPECT_NE(error_of(dir, R"J({"lights": [{"type": "dir", "direction": [0, 0, 0]}]})J")
                   .find("/lights/0: direction must not be zero"),
               std::string::npos);
-    EXPECT_NE(error_of(dir, R"J({"sort": "bubble"})J").find("/sort: unknown method 'bubble'"), std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"sort": "bubble"})J").find("/sort: unknown method 'bubble'"),
+              std::string::npos);
     EXPECT_NE(error_of(dir, R"J({"uv": "cubic"})J").find("/uv: unknown mode 'cubic'"), std::string::npos);
     SceneDescription d;
     EXPECT_THROW(read_scene_file(dir / "none.json", d), Error);
@@ -113,12 +115,14 @@ TEST(Scene, AnOrbitPlacesTheEyeAroundTheTarget) {
         float distance;
     };
     const float s = std::sqrt(0.5f);
-    for (const Case& c : {Case{{0, 0, 0}, {0, 0, 1}, dist}, Case{{90, 0, 0}, {1, 0, 0}, dist},
-                          Case{{180, 45, 3}, {0, s, -s}, 3.0f}, Case{{-90, -30, 2}, {-0.866025f, -0.5f, 0}, 2.0f}}) {
+    for (const Case& c :
+         {Case{{0, 0, 0}, {0, 0, 1}, dist}, Case{{90, 0, 0}, {1, 0, 0}, dist},
+          Case{{180, 45, 3}, {0, s, -s}, 3.0f}, Case{{-90, -30, 2}, {-0.866025f, -0.5f, 0}, 2.0f}}) {
         d.view.orbit = c.orbit;
         const Scene sc = build_scene(d);
         const glm::vec3 want = sc.camera.target + c.distance * c.direction;
-        for (int k = 0; k < 3; ++k) EXPECT_NEAR(sc.camera.eye[k], want[k], 1e-4f) << c.orbit.x << "," << c.orbit.y;
+        for (int k = 0; k < 3; ++k)
+            EXPECT_NEAR(sc.camera.eye[k], want[k], 1e-4f) << c.orbit.x << "," << c.orbit.y;
         EXPECT_EQ(sc.camera.target, framed.camera.target);
     }
     d.view.eye = glm::vec3(0, 0, 5);
@@ -191,4 +195,39 @@ TEST(Scene, AUsableFileUvIsRescaledAndTilesByLength) {
     sc = build_scene(g);
     EXPECT_EQ(sc.tiling, kDefaultTiling);
     EXPECT_EQ(sc.tile_size, 0.0f);
+}
+
+TEST(Scene, MoreRaysPerPixelConvergeToASixteenRayReference) {
+    // Silhouettes of a torus and its base alias at one ray per pixel: against the exact reference at 16
+    // rays per pixel (its own stratified grid), the CPU renderer's PSNR rises with the ray count, and a
+    // count that is not a square is refused.
+    SceneDescription d;
+    d.mesh = "torus:segments=24:sides=12";
+    d.texture = "uniform:sigma=30:size=8";
+    d.view.width = d.view.height = 40;
+    d.render.samples = 32;
+    const Scene sc = build_scene(d);
+    VisibilitySorter sorter;
+    auto reference = make_reference_renderer(8.0f);
+    auto cpu = make_cpu_renderer();
+    RenderSettings s = sc.settings;
+    s.spp = 16;
+    Framebuffer ref;
+    render_frame(sc, s, sorter, *reference, ref);
+    ASSERT_EQ(ref.width, 40);
+    double last = 0.0;
+    for (int spp : {1, 4, 16}) {
+        s.spp = spp;
+        Framebuffer img;
+        render_frame(sc, s, sorter, *cpu, img);
+        ASSERT_EQ(img.width, 40);
+        const double p = compare_images(img, ref).psnr;
+        std::printf("spp %d: PSNR %.1f dB\n", spp, p);
+        EXPECT_GT(p, last + 3.0) << spp;
+        last = p;
+    }
+    EXPECT_GT(last, 35.0);
+    s.spp = 3;
+    Framebuffer img;
+    EXPECT_THROW(render_frame(sc, s, sorter, *cpu, img), Error);
 }

@@ -24,7 +24,7 @@ struct SceneFlags {
     int width = 0, height = 0;
     bool fit_thickness = false;
     std::string sort;
-    int samples = 0;
+    int samples = 0, spp = 1;
     float min_samples_per_voxel = 0.0f;
     bool opaque = false, unlit = false, no_base = false, no_packets = false;
     std::string background, base_color;
@@ -56,13 +56,20 @@ SceneDescription describe_scene(const SceneFlags& flags, Origins& origins);
 // verbose, with the camera as a ready --eye --target --up --fov line).
 void print_notes(const Scene& scene, bool quiet, bool verbose);
 void warn(const std::string& text);
-// An output path whose folder exists (checked before any work; the file is written at the end).
-void check_output_folder(const std::string& path);
+// An output path whose folder exists and whose extension is one of `extensions` (checked before any
+// work; the file is written at the end).
+void check_output(const std::string& path, const std::vector<std::string>& extensions);
+// An -o path with a printf frame number ("frame_%04d.png": %d with an optional 0 flag and width, %%
+// for a percent sign): whether it has one, and the path of frame k. Throws Error on any other %.
+bool has_frame_pattern(const std::string& path);
+std::string frame_path(const std::string& pattern, int frame);
 
 struct RenderFlags {
     bool reference = false;
     float samples_per_voxel = 8.0f;
     std::string output = "meso.png";
+    int quality = 90;    // JPEG
+    int turntable = 0;   // frames around the target; 0: one image
     bool verbose = false;
 };
 struct BenchFlags {

@@ -23,10 +23,11 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
     app->add_option("scene", o.scene_file,
                     "Scene file (.json, docs/scene-format.md); options given on the command line override "
                     "its values");
-    app->add_option("--mesh", o.mesh,
-                    "Base mesh: a generator spec (" + names(mesh_generator_names()) +
-                        "; e.g. sphere:segments=64; their keys: meso meshes) or a mesh file (OBJ, PLY, STL, glTF/GLB, "
-                        "Collada, ...: meso meshes --formats)")
+    app->add_option(
+           "--mesh", o.mesh,
+           "Base mesh: a generator spec (" + names(mesh_generator_names()) +
+               "; e.g. sphere:segments=64; their keys: meso meshes) or a mesh file (OBJ, PLY, STL, glTF/GLB, "
+               "Collada, ...: meso meshes --formats)")
         ->capture_default_str();
     app->add_option("--texture", o.texture,
                     "3D texture generator spec NAME[:key=value...]; generators: " +
@@ -44,9 +45,10 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
                     "Texture repeats across u,v of the uv (the default for generator meshes and --uv "
                     "spherical|cylindrical|planar; given with a file's uv, counts repeats over it as is)")
         ->capture_default_str();
-    app->add_option("--tile-size", o.tile_size,
-                    "Surface length one texture tile spans, in mesh units, where uv is in mesh units (a "
-                    "file's uv rescaled chart by chart, or --uv auto); default: the mesh's area over 72 tiles");
+    app->add_option(
+        "--tile-size", o.tile_size,
+        "Surface length one texture tile spans, in mesh units, where uv is in mesh units (a "
+        "file's uv rescaled chart by chart, or --uv auto); default: the mesh's area over 72 tiles");
     app->add_flag("--fit-thickness", o.fit_thickness,
                   "Where the shell would fold, thin it locally instead of failing (the thickness stays as "
                   "asked elsewhere)");
@@ -61,17 +63,20 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
     app->add_option("--target", o.target, "Point looked at X,Y,Z (default: the mesh's centre)");
-    app->add_option("--orbit", o.orbit,
-                    "Camera around the target instead of --eye: AZ,EL[,DIST] in degrees (azimuth about the up "
-                    "axis, 0 towards +z, 90 towards +x; elevation above the horizon) and mesh units (default: "
-                    "the framing's distance)");
+    app->add_option(
+        "--orbit", o.orbit,
+        "Camera around the target instead of --eye: AZ,EL[,DIST] in degrees (azimuth about the up "
+        "axis, 0 towards +z, 90 towards +x; elevation above the horizon) and mesh units (default: "
+        "the framing's distance)");
     app->add_option("--up", o.up, "Up vector X,Y,Z")->capture_default_str();
     app->add_option("--fov", o.fov, "Vertical field of view, degrees")->capture_default_str();
     app->add_flag("--ortho", o.ortho,
                   "Orthographic camera: parallel rays along the view direction (a directional light's view)");
-    app->add_option("--ortho-height", o.ortho_height,
-                    "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
-    app->add_option("--threads", threads, "Worker threads (default: all cores); the image does not depend on it");
+    app->add_option(
+        "--ortho-height", o.ortho_height,
+        "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
+    app->add_option("--threads", threads,
+                    "Worker threads (default: all cores); the image does not depend on it");
     app->add_flag("-v,--verbose", verbose, "Say more");
 }
 
@@ -100,14 +105,28 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
     render->add_option("--light", o.lights,
                        "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; repeatable "
                        "(default: a key light over the viewer's shoulder)");
-    render->add_option("--mip-level", o.mip_level, "Force one mip level (default: chosen from the screen footprint)");
+    render->add_option("--mip-level", o.mip_level,
+                       "Force one mip level (default: chosen from the screen footprint)");
     render->add_flag("--reference", rf.reference,
                      "Exact reference renderer: per-pixel exact depth order, --samples-per-voxel samples per "
                      "voxel (slow)");
     render->add_option("--samples-per-voxel", rf.samples_per_voxel, "Sample density of --reference")
         ->capture_default_str();
-    render->add_option("-o,--output", rf.output, "Output image (.png: 8-bit sRGB; .exr: linear float RGBA)")
+    render
+        ->add_option(
+            "-o,--output", rf.output,
+            "Output image (.png: 8-bit sRGB; .jpg: 8-bit sRGB, no alpha; .exr: linear float RGBA); a "
+            "printf frame number (frame_%04d.png) numbers a sequence")
         ->capture_default_str();
+    render->add_option("--quality", rf.quality, "JPEG quality, 1-100")->capture_default_str();
+    render
+        ->add_option("--spp", o.spp,
+                     "Rays per pixel on a stratified k x k grid, box-filtered (1, 4, 9, 16, ...; the "
+                     "reference too): silhouettes without aliasing")
+        ->capture_default_str();
+    render->add_option("--turntable", rf.turntable,
+                       "Render N frames around the target (the camera and default light orbit together about "
+                       "the up axis); -o takes a frame number, e.g. -o turn_%03d.png");
 }
 
 // The long names of the options given on a subcommand's command line.
@@ -117,6 +136,24 @@ std::set<std::string> given_options(const CLI::App* app) {
         if (opt->count() > 0)
             for (const auto& n : opt->get_lnames()) out.insert("--" + n);
     return out;
+}
+
+// CLI11's message, or for a value of the wrong type ("Could not convert: --height = 1.5") one that
+// names the option and says what it takes.
+std::string parse_error_text(CLI::App& app, const CLI::ParseError& e) {
+    const std::string what = e.what(), prefix = "Could not convert: ";
+    if (what.rfind(prefix, 0) != 0) return what;
+    const std::string rest = what.substr(prefix.size());
+    const size_t eq = rest.find(" = ");
+    if (eq == std::string::npos) return what;
+    const std::string name = rest.substr(0, eq), value = rest.substr(eq + 3);
+    std::string type;
+    for (CLI::App* sub : app.get_subcommands({}))
+        if (const CLI::Option* o = sub->get_option_no_throw(name)) type = o->get_type_name();
+    const std::string wants = type == "INT"     ? "an integer"
+                              : type == "FLOAT" ? "a number"
+                                                : "a value of its type";
+    return name + ": expected " + wants + ", got '" + value + "'";
 }
 
 }  // namespace
@@ -137,13 +174,16 @@ int main(int argc, char** argv) {
 
     RenderFlags render_flags;
     CLI::App* render = app.add_subcommand(
-        "render", "Render an image (PNG or EXR, by extension); with no options, a fur sphere at 512x512");
+        "render",
+        "Render an image (PNG, JPEG or EXR, by extension) or a turntable; with no options, a fur "
+        "sphere at 512x512");
     add_scene_options(render, scene, threads, verbose);
     add_sort_option(render, scene);
     add_render_options(render, scene, render_flags);
 
     CompareFlags compare_flags;
-    CLI::App* compare = app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
+    CLI::App* compare =
+        app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
     compare->add_option("A", compare_flags.a, "First image")->required();
     compare->add_option("B", compare_flags.b, "Second image")->required();
     compare->add_option("--diff", compare_flags.diff, "Write |A - B| times --diff-scale to this image");
@@ -173,17 +213,19 @@ int main(int argc, char** argv) {
     gallery->add_option("--columns", gallery_flags.columns, "Images per row of the contact sheet")
         ->capture_default_str();
 
-    CLI::App* shell = app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
+    CLI::App* shell =
+        app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
     add_scene_options(shell, scene, threads, verbose);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
 
     std::string generator_name;
     bool formats = false;
-    CLI::App* textures =
-        app.add_subcommand("textures", "List the texture generators with every key's default, range and meaning");
+    CLI::App* textures = app.add_subcommand(
+        "textures", "List the texture generators with every key's default, range and meaning");
     textures->add_option("name", generator_name, "Only this generator");
     CLI::App* meshes = app.add_subcommand(
-        "meshes", "List the mesh generators with every key's default, range and meaning, and the file formats");
+        "meshes",
+        "List the mesh generators with every key's default, range and meaning, and the file formats");
     meshes->add_option("name", generator_name, "Only this generator");
     meshes->add_flag("--formats", formats, "Only the mesh file extensions, one per line");
 
@@ -201,7 +243,7 @@ int main(int argc, char** argv) {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
         if (e.get_exit_code() == 0) return app.exit(e);
-        std::fprintf(stderr, "meso: %s\n", e.what());
+        std::fprintf(stderr, "meso: %s\n", parse_error_text(app, e).c_str());
         if (argc <= 1) std::fprintf(stderr, "meso: try 'meso render' or 'meso --help'\n");
         return 2;
     }
@@ -225,7 +267,8 @@ int main(int argc, char** argv) {
         if (help->parsed()) {
             // (App::help() on a parsed app describes the subcommand it parsed: help itself.)
             auto describe = [&](CLI::App* which, const std::string& name) {
-                std::printf("%s", app.get_formatter()->make_help(which, name, CLI::AppFormatMode::Normal).c_str());
+                std::printf("%s",
+                            app.get_formatter()->make_help(which, name, CLI::AppFormatMode::Normal).c_str());
             };
             if (help_name.empty()) {
                 describe(&app, argv[0]);

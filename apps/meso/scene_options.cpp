@@ -3,6 +3,7 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdarg>
 #include <cstdio>
 #include <filesystem>
@@ -57,6 +58,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"camera/orbit", "--orbit"},
     {"sort", "--sort"},
     {"samples", "--samples"},
+    {"spp", "--spp"},
     {"min_samples_per_voxel", "--min-samples-per-voxel"},
     {"background", "--background"},
     {"base_color", "--base-color"},
@@ -74,6 +76,7 @@ SceneFlags default_scene_flags() {
     f.up = numbers_text({d.view.up.x, d.view.up.y, d.view.up.z});
     f.fov = d.view.fov_degrees, f.width = d.view.width, f.height = d.view.height;
     f.sort = to_string(d.sort);
+    f.spp = d.render.spp;
     f.samples = d.render.samples, f.min_samples_per_voxel = d.render.min_samples_per_voxel;
     const glm::vec4 bg = d.render.background;
     f.background = numbers_text({bg.x, bg.y, bg.z, bg.w});
@@ -112,7 +115,8 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--tile-size")) d.tile_size = f.tile_size;
     if (f.has("--max-memory")) {
         if (!(f.max_memory_mib >= 16.0f && f.max_memory_mib < 1e9f))
-            throw Error("--max-memory", "must be at least 16 (MiB), got " + strf("%g", double(f.max_memory_mib)));
+            throw Error("--max-memory",
+                        "must be at least 16 (MiB), got " + strf("%g", double(f.max_memory_mib)));
         d.max_memory = size_t(double(f.max_memory_mib) * 1048576.0);
     }
     if (f.has("--fit-thickness")) d.fit_thickness = true;
@@ -138,6 +142,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     RenderSettings& r = d.render;
     if (f.has("--sort")) d.sort = from_flag("--sort", [&] { return parse_sort_method(f.sort); });
     if (f.has("--samples")) r.samples = f.samples;
+    if (f.has("--spp")) r.spp = f.spp;
     if (f.has("--min-samples-per-voxel")) r.min_samples_per_voxel = f.min_samples_per_voxel;
     if (f.has("--opaque")) r.opaque = true;
     if (f.has("--unlit")) r.unlit = true;
@@ -157,12 +162,68 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     return d;
 }
 
-void check_output_folder(const std::string& path) {
+void check_output(const std::string& path, const std::vector<std::string>& extensions) {
     namespace fs = std::filesystem;
     const fs::path folder = fs::path(path).parent_path();
     std::error_code ec;
     if (!folder.empty() && !fs::is_directory(folder, ec))
         throw Error(path, "no such folder: " + folder.string());
+    std::string ext = fs::path(path).extension().string();
+    for (auto& ch : ext) ch = char(std::tolower((unsigned char)ch));
+    std::string list;
+    for (const auto& e : extensions) {
+        if (ext == e) return;
+        list += (list.empty() ? "" : ", ") + e;
+    }
+    throw Error(path, "unknown format '" + ext + "' for this output (valid: " + list + ")");
+}
+
+namespace {
+// The frame-number conversions of a pattern: calls out(literal) and number(zero_pad, width) in order.
+template <typename Literal, typename Number>
+void scan_pattern(const std::string& p, Literal literal, Number number) {
+    for (size_t i = 0; i < p.size(); ++i) {
+        if (p[i] != '%') {
+            literal(p[i]);
+            continue;
+        }
+        if (i + 1 < p.size() && p[i + 1] == '%') {
+            literal('%'), ++i;
+            continue;
+        }
+        size_t j = i + 1;
+        const bool zero = j < p.size() && p[j] == '0';
+        if (zero) ++j;
+        int width = 0;
+        while (j < p.size() && std::isdigit((unsigned char)p[j]) && width < 100)
+            width = width * 10 + (p[j++] - '0');
+        if (j >= p.size() || p[j] != 'd')
+            throw Error(p, "a % in an output path must be a frame number (%d, %04d) or %%");
+        number(zero, width);
+        i = j;
+    }
+}
+}  // namespace
+
+bool has_frame_pattern(const std::string& path) {
+    int numbers = 0;
+    scan_pattern(
+        path, [](char) {}, [&](bool, int) { ++numbers; });
+    if (numbers > 1)
+        throw Error(path, "an output path takes one frame number, not " + std::to_string(numbers));
+    return numbers == 1;
+}
+
+std::string frame_path(const std::string& pattern, int frame) {
+    std::string out;
+    scan_pattern(
+        pattern, [&](char c) { out += c; },
+        [&](bool zero, int width) {
+            std::string digits = std::to_string(frame);
+            if (int(digits.size()) < width) digits.insert(0, size_t(width) - digits.size(), zero ? '0' : ' ');
+            out += digits;
+        });
+    return out;
 }
 
 void warn(const std::string& text) {

@@ -7,7 +7,7 @@
 namespace meso::app {
 
 int run_shell(const SceneDescription& description, const std::string& output, bool verbose) {
-    check_output_folder(output);
+    check_output(output, {".vtu"});
     const Scene sc = build_scene(description);
     print_notes(sc, false, verbose);
     ShellCheck c = check_shell(sc.shell);

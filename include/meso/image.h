@@ -1,6 +1,6 @@
-// Image files: PNG (8-bit sRGB, straight alpha) and OpenEXR (linear float RGBA, premultiplied), chosen
-// by the file extension. Writers go through a temporary file: an existing file is replaced only by a
-// complete new one.
+// Image files: PNG (8-bit sRGB, straight alpha), JPEG (8-bit sRGB) and OpenEXR (linear float RGBA,
+// premultiplied), chosen by the file extension. Writers go through a temporary file: an existing file
+// is replaced only by a complete new one.
 #pragma once
 #include <string>
 
@@ -8,11 +8,15 @@
 
 namespace meso {
 
-enum class ImageFormat { Png, Exr };
-// From the extension (.png, .exr, any case); throws Error naming the path otherwise.
+enum class ImageFormat { Png, Exr, Jpeg };
+// From the extension (.png, .exr, .jpg or .jpeg, any case); throws Error naming the path otherwise.
 ImageFormat image_format_for(const std::string& path);
 
-void write_image(const Framebuffer& image, const std::string& path);
+struct ImageWriteOptions {
+    int jpeg_quality = 90;  // 1..100
+};
+// JPEG has no alpha: it stores the image over black (8-bit sRGB).
+void write_image(const Framebuffer& image, const std::string& path, const ImageWriteOptions& options = {});
 Framebuffer read_image(const std::string& path);  // PNG: sRGB decoded to linear, alpha premultiplied
 
 // Difference of two images of the same size over R, G, B (the stored linear premultiplied values):

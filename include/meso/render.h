@@ -48,6 +48,10 @@ struct RenderSettings {
     // The CPU renderer marches runs of 8 pixels through a tet in 8 SIMD lanes where it can (semi-
     // transparent, no glow, AVX2); false: one pixel at a time. The same image within float rounding.
     bool packets = true;
+    // Rays per pixel (1, 4, 9, 16, ...: a square): render_frame draws the view at sqrt(spp) times the
+    // resolution, so each pixel gets a stratified sqrt(spp) x sqrt(spp) grid of rays (sorted and
+    // shaded as any frame's), and averages each block (a box filter), so silhouettes do not alias.
+    int spp = 1;
 };
 
 // Linear RGBA, premultiplied by alpha; alpha = 1 - transmittance when the background is transparent.

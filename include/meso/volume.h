@@ -127,8 +127,13 @@ std::vector<ParamInfo> texture_generator_params(const std::string& name);
 // The keys with their ranges (meso textures).
 std::vector<ParamDoc> texture_generator_docs(const std::string& name);
 Volume make_texture(const std::string& spec, const TextureContext& context);
-// The spec's generator name and keys, checked without generating (what make_texture would refuse
-// first; values are checked when it generates).
-void check_texture_spec(const std::string& spec);
+// The size a spec generates, and its mip pyramid's level count.
+struct TextureShape {
+    int nx = 0, ny = 0, nz = 0;
+    int level_count() const;
+};
+// The spec's generator name, keys and values checked without generating (everything make_texture
+// would refuse, in milliseconds): the generator runs up to its volume's allocation.
+TextureShape check_texture_spec(const std::string& spec);
 
 }  // namespace meso

@@ -59,6 +59,12 @@ Params Params::parse(const std::string& spec) {
         std::string key = part.substr(0, eq);
         if (p.values_.count(key)) throw Error(spec, "key '" + key + "' given twice");
         p.values_[key] = part.substr(eq + 1);
+        if (key == "mesh") {
+            // A mesh spec is itself NAME:key=value...: it takes the rest of the spec (so it goes last).
+            std::string rest;
+            if (std::getline(in, rest, '\0')) p.values_[key] += ":" + rest;
+            break;
+        }
     }
     if (p.name_.empty()) throw Error(spec.empty() ? "(empty)" : spec, "missing generator name");
     return p;

@@ -36,13 +36,27 @@ ImageFormat image_format_for(const std::string& path) {
                    [](unsigned char c) { return char(std::tolower(c)); });
     if (ext == ".png") return ImageFormat::Png;
     if (ext == ".exr") return ImageFormat::Exr;
-    throw Error(path, "unknown image format '" + ext + "' (valid: .png, .exr)");
+    if (ext == ".jpg" || ext == ".jpeg") return ImageFormat::Jpeg;
+    throw Error(path, "unknown image format '" + ext + "' (valid: .png, .exr, .jpg)");
 }
 
-void write_image(const Framebuffer& img, const std::string& path) {
+void write_image(const Framebuffer& img, const std::string& path, const ImageWriteOptions& options) {
     const ImageFormat format = image_format_for(path);
     if (img.width <= 0 || img.height <= 0) throw Error(path, "image is empty");
+    if (options.jpeg_quality < 1 || options.jpeg_quality > 100)
+        throw Error("quality", "must be in [1, 100], got " + std::to_string(options.jpeg_quality));
     write_atomically(path, [&](const std::string& tmp) {
+        if (format == ImageFormat::Jpeg) {
+            // No alpha in JPEG: the premultiplied colour is the image over black.
+            std::vector<unsigned char> bytes(size_t(img.width) * size_t(img.height) * 3);
+            for (size_t i = 0; i < img.pixels.size(); ++i)
+                for (int c = 0; c < 3; ++c)
+                    bytes[3 * i + size_t(c)] =
+                        (unsigned char)std::lround(255.0f * linear_to_srgb(img.pixels[i][c]));
+            if (!stbi_write_jpg(tmp.c_str(), img.width, img.height, 3, bytes.data(), options.jpeg_quality))
+                throw Error(path, "cannot write JPEG");
+            return;
+        }
         if (format == ImageFormat::Png) {
             std::vector<unsigned char> bytes(size_t(img.width) * size_t(img.height) * 4);
             for (size_t i = 0; i < img.pixels.size(); ++i) {
@@ -114,8 +128,8 @@ Framebuffer read_image(const std::string& path) {
     std::error_code ec;
     if (!std::filesystem::exists(path, ec)) throw Error(path, "no such file");
     Framebuffer img;
-    if (format == ImageFormat::Png) {
-        {
+    if (format == ImageFormat::Png || format == ImageFormat::Jpeg) {
+        if (format == ImageFormat::Png) {
             // stb_image decodes a truncated PNG without complaint: insist on the closing IEND chunk.
             std::ifstream in(path, std::ios::binary | std::ios::ate);
             const std::streamoff size = in.tellg();
@@ -126,7 +140,10 @@ Framebuffer read_image(const std::string& path) {
         }
         int w = 0, h = 0, n = 0;
         unsigned char* data = stbi_load(path.c_str(), &w, &h, &n, 4);
-        if (!data) throw Error(path, std::string("cannot read PNG: ") + stbi_failure_reason());
+        if (!data)
+            throw Error(path,
+                        std::string(format == ImageFormat::Png ? "cannot read PNG: " : "cannot read JPEG: ") +
+                            stbi_failure_reason());
         img.resize(w, h);
         for (size_t i = 0; i < img.pixels.size(); ++i) {
             float a = float(data[4 * i + 3]) / 255.0f;

@@ -206,7 +206,41 @@ void choose_mapping(const SceneDescription& d, Scene& sc) {
     sc.tiling = glm::vec2(d.tiling ? *d.tiling : glm::vec2(1.0f)) / sc.tile_size;
 }
 
+// Everything about the view that can be checked before the mesh is known.
+void check_view(const ViewDescription& v) {
+    // A camera of this size and field of view (its own checks, named by key).
+    (void)Camera::look_at(glm::vec3(0, 0, 1), glm::vec3(0.0f), glm::vec3(0, 1, 0), v.fov_degrees, v.width,
+                          v.height);
+    auto finite3 = [](glm::vec3 x) { return std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.z); };
+    if (v.eye && !finite3(*v.eye)) throw Error("camera/eye", "must be finite");
+    if (v.target && !finite3(*v.target)) throw Error("camera/target", "must be finite");
+    if (!finite3(v.up) || !(glm::length(v.up) > 0.0f))
+        throw Error("camera/up", "must be finite and not zero");
+    if (v.eye && v.target && *v.eye == *v.target) throw Error("camera/eye", "coincides with the target");
+    if (v.orbit) {
+        if (v.eye) throw Error("camera/orbit", "give an eye or an orbit, not both");
+        if (!(std::abs(v.orbit->y) < 90.0f))
+            throw Error("camera/orbit", "elevation must be in (-90, 90) degrees");
+        if (!finite3(*v.orbit)) throw Error("camera/orbit", "must be finite");
+    }
+    if (v.ortho_height && !(*v.ortho_height > 0.0f && std::isfinite(*v.ortho_height)))
+        throw Error("camera/ortho_height", "must be positive");
+}
+
+// sqrt(spp) when spp is a square in [1, 256], else 0.
+int spp_side(int spp) {
+    for (int k = 1; k <= 16; ++k)
+        if (k * k == spp) return k;
+    return 0;
+}
+
 void check_settings(const RenderSettings& s) {
+    if (spp_side(s.spp) == 0)
+        throw Error("spp", "must be a square in [1, 256] (1, 4, 9, 16, ...: a k x k grid), got " +
+                               std::to_string(s.spp));
+    if (s.mip_level < -1)
+        throw Error("mip_level",
+                    "must be -1 (chosen per segment) or a level, got " + std::to_string(s.mip_level));
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
     if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
         throw Error("min_samples_per_voxel", "must be in [0, 64]");
@@ -242,7 +276,14 @@ Scene build_scene(const SceneDescription& d) {
     if (d.unit_length && !(*d.unit_length > 0.0f && std::isfinite(*d.unit_length)))
         throw Error("unit_length", "must be positive");
     check_settings(d.render);
-    check_texture_spec(d.texture);  // before the mesh and shell, which may take seconds
+    check_view(d.view);
+    if (d.thickness && !(*d.thickness > 0.0f && std::isfinite(*d.thickness)))
+        throw Error("thickness", "must be a positive number, got " + strf("%g", double(*d.thickness)));
+    // The texture's keys and values, before the mesh and shell, which may take seconds.
+    const TextureShape shape = check_texture_spec(d.texture);
+    if (d.render.mip_level >= shape.level_count())
+        throw Error("mip_level", strf("must be below %d (the texture's mip levels), got %d",
+                                      shape.level_count(), d.render.mip_level));
 
     LoadOptions load;
     if (d.max_memory) load.max_memory = d.max_memory;
@@ -290,15 +331,41 @@ FrameResult render_frame(const Scene& sc, VisibilitySorter& sorter, Renderer& re
 
 FrameResult render_frame(const Scene& sc, const RenderSettings& settings, VisibilitySorter& sorter,
                          Renderer& renderer, Framebuffer& out) {
+    const int side = spp_side(settings.spp);
+    if (side == 0) check_settings(settings);  // throws, naming spp
+    // With spp > 1, the view at side times the resolution, then each side x side block averaged.
+    const Camera& c = sc.camera;
+    const int W = c.width * side, H = c.height * side;
+    if (W > kMaxImageSide || H > kMaxImageSide || long(W) * long(H) > kMaxImagePixels)
+        throw Error("spp", strf("%d rays per pixel of a %dx%d image make %dx%d, beyond the largest image",
+                                settings.spp, c.width, c.height, W, H));
+    const Camera fine = side == 1 ? c
+                        : c.is_orthographic()
+                            ? Camera::orthographic(c.eye, c.target, c.up, c.ortho_height, W, H)
+                            : Camera::look_at(c.eye, c.target, c.up, c.fov_degrees, W, H);
     FrameResult f;
     std::span<const uint32_t> order, exact;
     if (renderer.needs_order(settings)) {
         const auto t0 = Clock::now();
-        f.order = &sorter.sort(sc.shell, sc.camera, sc.description.sort);
+        f.order = &sorter.sort(sc.shell, fine, sc.description.sort);
         f.sort_ms = ms_since(t0);
         order = f.order->back_to_front, exact = f.order->stats.cycle_tets;
     }
-    f.stats = renderer.render({sc.shell, sc.volume, sc.camera, order, settings, exact}, out);
+    if (side == 1) {
+        f.stats = renderer.render({sc.shell, sc.volume, c, order, settings, exact}, out);
+        return f;
+    }
+    Framebuffer big;
+    f.stats = renderer.render({sc.shell, sc.volume, fine, order, settings, exact}, big);
+    out.resize(c.width, c.height);
+    const float weight = 1.0f / float(side * side);
+    for (int y = 0; y < c.height; ++y)
+        for (int x = 0; x < c.width; ++x) {
+            glm::vec4 sum(0.0f);
+            for (int b = 0; b < side; ++b)
+                for (int a = 0; a < side; ++a) sum += big.at(x * side + a, y * side + b);
+            out.at(x, y) = sum * weight;
+        }
     return f;
 }
 

@@ -102,7 +102,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "background",  "base_color",
                     "draw_base",   "mip_level",
                     "paper",       "min_samples_per_voxel",
-                    "tile_size"});
+                    "tile_size",   "spp"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -176,6 +176,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         }
     }
     if (j.contains("samples")) r.samples = rd.integer(j["samples"], "/samples");
+    if (j.contains("spp")) r.spp = rd.integer(j["spp"], "/spp");
     if (j.contains("min_samples_per_voxel"))
         r.min_samples_per_voxel = float(rd.number(j["min_samples_per_voxel"], "/min_samples_per_voxel"));
     if (j.contains("sort")) {

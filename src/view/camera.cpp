@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "meso/error.h"
 
@@ -17,9 +18,15 @@ bool finite(glm::vec3 v) {
 }
 // The field of view and image size every camera needs, checked before anything is derived from them.
 void check_image(float fov_degrees, int width, int height) {
-    if (!(fov_degrees > 0.0f && fov_degrees < 180.0f)) throw Error("camera/fov", "must be in (0, 180) degrees");
-    if (width <= 0) throw Error("width", "must be positive");
-    if (height <= 0) throw Error("height", "must be positive");
+    if (!(fov_degrees > 0.0f && fov_degrees < 180.0f))
+        throw Error(
+            "camera/fov", "must be in (0, 180) degrees, got " + [&] {
+                char text[32];
+                std::snprintf(text, sizeof text, "%g", double(fov_degrees));
+                return std::string(text);
+            }());
+    if (width <= 0) throw Error("width", "must be a positive integer, got " + std::to_string(width));
+    if (height <= 0) throw Error("height", "must be a positive integer, got " + std::to_string(height));
     if (width > kMaxImageSide || height > kMaxImageSide || long(width) * long(height) > kMaxImagePixels)
         throw Error("width/height", std::to_string(width) + "x" + std::to_string(height) +
                                         " is too large (at most " + std::to_string(kMaxImageSide) +
@@ -52,7 +59,8 @@ Camera Camera::look_at(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float fov_
 
 Camera Camera::orthographic(glm::vec3 eye, glm::vec3 target, glm::vec3 up, float ortho_height, int width,
                             int height) {
-    if (!(ortho_height > 0.0f && std::isfinite(ortho_height))) throw Error("camera/ortho_height", "must be positive");
+    if (!(ortho_height > 0.0f && std::isfinite(ortho_height)))
+        throw Error("camera/ortho_height", "must be positive");
     Camera c = look_at(eye, target, up, 40.0f, width, height);  // the basis and its checks
     c.ortho_height = ortho_height;
     c.fov_degrees = 0.0f, c.k = 0.0f;  // no field of view

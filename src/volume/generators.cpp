@@ -1,5 +1,7 @@
 // The registry of texture generators: names, keys with their defaults and meanings, and dispatch. The
 // generators themselves are in procedural.cpp.
+#include <functional>
+
 #include "meso/error.h"
 #include "meso/volume.h"
 #include "volume/procedural.h"
@@ -99,7 +101,8 @@ const std::vector<Generator>& generators() {
          {{"res", "128", "voxels across u and v"},
           {"depth", "32", "voxels across the shell"},
           {"mesh", "torus:major=1:minor=0.45",
-           "the mesh to voxelise: a generator spec or a file (closed meshes work best)"},
+           "the mesh to voxelise: a generator spec or a file (closed meshes work best); goes last, as "
+           "it takes the rest of the spec"},
           {"fill", "0.8", "fraction of the tile the shape spans"},
           {"color", "0.62,0.5,0.34", "bronze"}}},
         {"glow",
@@ -158,8 +161,12 @@ Volume generate_texture(const Params& p, const TextureContext& ctx) {
     return v;
 }
 
-void check_texture_spec(const std::string& spec) {
-    generator_for(Params::parse(spec));
+TextureShape check_texture_values(const std::function<void()>& generate);  // volume.cpp
+
+TextureShape check_texture_spec(const std::string& spec) {
+    const Params p = Params::parse(spec);
+    const Generator& g = generator_for(p);
+    return check_texture_values([&] { g.make(p, TextureContext{}); });
 }
 
 std::vector<ParamDoc> texture_generator_docs(const std::string& name) {

@@ -10,11 +10,41 @@
 #include "meso/error.h"
 #include "meso/volume.h"
 
+#include <functional>
+
 namespace meso {
 
 uint64_t next_volume_revision() {
     static std::atomic<uint64_t> last{0};
     return ++last;
+}
+
+namespace {
+// check_texture_spec runs a generator up to its first allocation: every generator reads and checks all
+// of its keys before it makes its volume.
+thread_local TextureShape* g_check_only = nullptr;
+struct CheckOnlyStop {};
+}  // namespace
+
+int TextureShape::level_count() const {
+    int n = 1;
+    for (int x = nx, y = ny, z = nz; x > 1 || y > 1 || z > 1; ++n)
+        x = std::max(1, x / 2), y = std::max(1, y / 2), z = std::max(1, z / 2);
+    return n;
+}
+
+TextureShape check_texture_values(const std::function<void()>& generate) {
+    TextureShape shape;
+    g_check_only = &shape;
+    try {
+        generate();
+    } catch (const CheckOnlyStop&) {
+    } catch (...) {
+        g_check_only = nullptr;
+        throw;
+    }
+    g_check_only = nullptr;
+    return shape;
 }
 
 Volume make_volume(int nx, int ny, int nz, const std::string& what) {
@@ -26,6 +56,10 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what) {
         throw Error(what, "texture of " + std::to_string(nx) + "x" + std::to_string(ny) + "x" +
                               std::to_string(nz) + " voxels is too large (at most " +
                               std::to_string(kMaxVoxels) + " voxels)");
+    if (g_check_only) {
+        *g_check_only = {nx, ny, nz};
+        throw CheckOnlyStop{};
+    }
     Volume v;
     v.revision = next_volume_revision();
     VolumeLevel l;
