@@ -210,11 +210,11 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {
-        "-h",           "--help",          "--help-all",    "scene",    "--mesh",
-        "--texture",    "--thickness",     "--unit-length", "--tiling", "--tile-size",
-        "--max-memory", "--fit-thickness", "--uv",          "--width",  "--height",
-        "--eye",        "--target",        "--orbit",       "--up",     "--fov",
-        "--ortho",      "--ortho-height",  "--threads",     "-v",       "--verbose"};
+        "-h",          "--help",        "--help-all", "scene",          "--mesh",       "--texture",
+        "--thickness", "--unit-length", "--tiling",   "--tile-size",    "--max-memory", "--fit-thickness",
+        "--uv",        "--width",       "--height",   "--eye",          "--target",     "--orbit",
+        "--up",        "--fov",         "--ortho",    "--ortho-height", "--threads",    "-v",
+        "--verbose",   "--up-axis"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());
@@ -225,7 +225,13 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
          with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background",
                "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
                "--samples-per-voxel", "-o", "--output", "--quality", "--spp", "--turntable"})},
-        {"shell", with({"-o", "--output"})},
+        // The shell depends on neither the camera nor the texture: their options are not listed.
+        {"shell",
+         {"-h", "--help", "--help-all", "scene", "--mesh", "--thickness", "--tiling", "--tile-size",
+          "--max-memory", "--up-axis", "--fit-thickness", "--uv", "--threads", "-v", "--verbose", "-o",
+          "--output"}},
+        {"textures", {"-h", "--help", "--help-all", "name"}},
+        {"meshes", {"-h", "--help", "--help-all", "name", "--formats"}},
         {"sort", with({"--sort", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",

@@ -130,7 +130,8 @@ TEST(Integration, UniformSlabMatchesBeerLambertInOrthographicViews) {
             EXPECT_GT(beside, 100u);
         }
         Framebuffer ref;
-        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)}, ref);
+        make_reference_renderer()->render({slab.shell, slab.volume, cam, {}, unlit_settings(slab.h / 8, 10)},
+                                          ref);
         EXPECT_GT(expect_beer_lambert(ref, cam, slab.h, slab.sigma), 400u);
     }
 }
@@ -380,7 +381,8 @@ TEST(Render, PacketRaysAreThePixelSegmentsLaneByLane) {
                     for (int k = 0; k < 8; ++k) {
                         const glm::vec3 d = cam.ray_dir(x0 + k, y), off = cam.ray_origin(x0 + k, y) - cam.eye;
                         sc->dir_x[size_t(k)] = d.x, sc->dir_y[size_t(k)] = d.y, sc->dir_z[size_t(k)] = d.z;
-                        sc->off_x[size_t(k)] = off.x, sc->off_y[size_t(k)] = off.y, sc->off_z[size_t(k)] = off.z;
+                        sc->off_x[size_t(k)] = off.x, sc->off_y[size_t(k)] = off.y,
+                        sc->off_z[size_t(k)] = off.z;
                         sc->t_limit[size_t(k)] = k == 5 ? 3.0f : INFINITY;  // one lane with a limit
                     }
                     const unsigned lanes = 0xffu & ~(1u << (x0 % 7));  // one lane off
@@ -395,7 +397,8 @@ TEST(Render, PacketRaysAreThePixelSegmentsLaneByLane) {
                         if ((r.near_miss >> k) & 1u) continue;
                         float a, b;
                         const bool hit = cpu::pixel_segment(ts, *sc, size_t(k), a, b);
-                        ASSERT_EQ((r.hit >> k) & 1u, hit ? 1u : 0u) << "tet " << t << " pixel " << x0 + k << "," << y;
+                        ASSERT_EQ((r.hit >> k) & 1u, hit ? 1u : 0u)
+                            << "tet " << t << " pixel " << x0 + k << "," << y;
                         if (!hit) continue;
                         ++lanes_hit;
                         ASSERT_NEAR(t_in[k], a, 1e-5f * (1.0f + b));
@@ -550,7 +553,8 @@ TEST(Reference, OrthographicViewsConvergeToTheReferenceAndPacketsToThePerPixelMa
     // against the exact per-pixel order, and its 8-lane packets (each lane from its own origin)
     // against one pixel at a time.
     for (const bool opaque : {false, true}) {
-        FurScene scene(opaque ? make_torus(1.0f, 0.35f, 24, 12) : make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+        FurScene scene(opaque ? make_torus(1.0f, 0.35f, 24, 12) : make_uv_sphere(1.0f, 24, 12),
+                       {0.6f, 0.9f, 2.8f});
         scene.camera = Camera::orthographic({0.6f, 2.9f, 2.8f}, {0, 0, 0}, {0, 1, 0}, 2.6f, 80, 80);
         if (opaque) {
             TextureContext ctx;

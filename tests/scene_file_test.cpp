@@ -231,3 +231,28 @@ TEST(Scene, MoreRaysPerPixelConvergeToASixteenRayReference) {
     Framebuffer img;
     EXPECT_THROW(render_frame(sc, s, sorter, *cpu, img), Error);
 }
+
+TEST(Scene, AZUpFileStandsUpAndFacesTheDefaultView) {
+    // BLEND/HUMAN.blend is a standing figure in Blender's Z-up frame: by the .blend convention it is
+    // turned Y-up (tallest along y), and --up-axis y keeps it lying along z.
+    auto extent = [](const Scene& sc) {
+        const Bounds b = compute_bounds(sc.mesh.positions);
+        return b.hi - b.lo;
+    };
+    SceneDescription d = file_scene("BLEND/HUMAN.blend");
+    const Scene turned = build_scene(d);
+    EXPECT_TRUE(has_note(turned, "Z-up"));
+    glm::vec3 e = extent(turned);
+    EXPECT_GT(e.y, 1.5f * std::max(e.x, e.z));
+    d.up_axis = SceneDescription::UpAxis::Y;
+    e = extent(build_scene(d));
+    EXPECT_GT(e.z, 1.5f * std::max(e.x, e.y));
+    // A Y-up generator mesh turned by --up-axis z: a cylinder along y comes out along -z turned y.
+    SceneDescription g;
+    g.mesh = "cylinder:radius=0.2:height=4";
+    g.texture = "fur:res=8:depth=4";
+    g.view.width = g.view.height = 16;
+    g.up_axis = SceneDescription::UpAxis::Z;
+    e = extent(build_scene(g));
+    EXPECT_GT(e.z, 4.0f * e.y);
+}

@@ -85,12 +85,13 @@ std::vector<Camera> ortho_views(unsigned seed, int count) {
     return cams;
 }
 
-void expect_exact_on_all_views(const Shell& s, bool torus, float h,
-                               size_t min_covered = 50u * 96u * 80u / 4u, bool orthographic = false) {
+void expect_exact_on_all_views(const Shell& s, bool torus, float h, size_t min_covered = 50u * 96u * 80u / 4u,
+                               bool orthographic = false) {
     VisibilitySorter sorter;
     size_t covered = 0, centroid_violations = 0, views_with_centroid_errors = 0, cycles = 0;
     int v = 0;
-    for (const Camera& cam : orthographic ? ortho_views(torus ? 11u : 5u, 50) : views(torus, h, torus ? 7u : 3u)) {
+    for (const Camera& cam :
+         orthographic ? ortho_views(torus ? 11u : 5u, 50) : views(torus, h, torus ? 7u : 3u)) {
         const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
         ASSERT_EQ(o.back_to_front.size(), s.tet_count());
         OrderCheck c = check_order(s, cam, o.back_to_front);
@@ -143,12 +144,15 @@ TEST(Sxmpvo, NoOrderViolationsInOrthographicViewsOfSphereTorusAndTeapot) {
     // The view direction replaces the eye in the MPVO relations and the A-buffer's rays are parallel
     // (DESIGN section 9); the oracle intersects the same parallel rays. Centroid sort (by depth along
     // the view axis) must still fail there, or the oracle would not be seeing the orthographic rays.
-    expect_exact_on_all_views(shell_of(make_uv_sphere(1.0f, 32, 16), 0.08f), false, 0.08f, 50u * 96u * 80u / 4u, true);
-    expect_exact_on_all_views(shell_of(make_torus(1.0f, 0.35f, 32, 16), 0.06f), true, 0.06f, 50u * 96u * 80u / 8u, true);
+    expect_exact_on_all_views(shell_of(make_uv_sphere(1.0f, 32, 16), 0.08f), false, 0.08f,
+                              50u * 96u * 80u / 4u, true);
+    expect_exact_on_all_views(shell_of(make_torus(1.0f, 0.35f, 32, 16), 0.06f), true, 0.06f,
+                              50u * 96u * 80u / 8u, true);
     ShellOptions o;
     o.thickness = 0.05f;
     o.fit_thickness = true;
-    expect_exact_on_all_views(build_shell(make_teapot(1.2f, 2142, 0.1f), o), false, 0.05f, 50u * 96u * 80u / 8u, true);
+    expect_exact_on_all_views(build_shell(make_teapot(1.2f, 2142, 0.1f), o), false, 0.05f,
+                              50u * 96u * 80u / 8u, true);
 }
 
 TEST(Camera, OrthographicRaysAreParallelAndProjectBackOntoTheirPixels) {
@@ -158,14 +162,15 @@ TEST(Camera, OrthographicRaysAreParallelAndProjectBackOntoTheirPixels) {
             EXPECT_EQ(c.ray_dir(i, j), c.f);
             const glm::vec3 o = c.ray_origin(i, j);
             EXPECT_NEAR(glm::dot(o - c.eye, c.f), 0.0f, 1e-5f);  // on the eye's plane
-            const ScreenPoint p = project(c, o + 3.0f * c.f);     // any depth projects onto the pixel
+            const ScreenPoint p = project(c, o + 3.0f * c.f);    // any depth projects onto the pixel
             EXPECT_NEAR(p.x, float(i), 1e-3f);
             EXPECT_NEAR(p.y, float(j), 1e-3f);
             EXPECT_NEAR(p.z, 3.0f, 1e-4f);
         }
     // The image spans ortho_height vertically and aspect times that across.
     EXPECT_NEAR(glm::length(c.ray_origin(0, 0) - c.ray_origin(0, 47)), 2.0f * 47.0f / 48.0f, 1e-4f);
-    EXPECT_NEAR(glm::length(c.ray_origin(0, 0) - c.ray_origin(63, 0)), 2.0f * (64.0f / 48.0f) * 63.0f / 64.0f, 1e-4f);
+    EXPECT_NEAR(glm::length(c.ray_origin(0, 0) - c.ray_origin(63, 0)), 2.0f * (64.0f / 48.0f) * 63.0f / 64.0f,
+                1e-4f);
     const Camera p = Camera::look_at({1, 2, 5}, {0, 0, 0}, {0, 1, 0}, 40.0f, 64, 48);
     const ScreenPoint q = project(p, p.eye + 4.0f * p.ray_dir(10, 20));
     EXPECT_NEAR(q.x, 10.0f, 1e-3f);

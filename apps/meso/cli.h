@@ -18,7 +18,7 @@ namespace meso::app {
 // the command line: they override the scene file, whose values override the defaults.
 struct SceneFlags {
     std::string scene_file;
-    std::string mesh, texture, uv, tiling, eye, target, up, orbit;
+    std::string mesh, texture, uv, tiling, eye, target, up, orbit, up_axis;
     float thickness = 0.0f, tile_size = 0.0f, max_memory_mib = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
     bool ortho = false;
     int width = 0, height = 0;

@@ -19,46 +19,14 @@ std::string names(const std::vector<std::string>& list) {
     return out;
 }
 
-void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose) {
-    app->add_option("scene", o.scene_file,
-                    "Scene file (.json, docs/scene-format.md); options given on the command line override "
-                    "its values");
-    app->add_option(
-           "--mesh", o.mesh,
-           "Base mesh: a generator spec (" + names(mesh_generator_names()) +
-               "; e.g. sphere:segments=64; their keys: meso meshes) or a mesh file (OBJ, PLY, STL, glTF/GLB, "
-               "Collada, ...: meso meshes --formats)")
-        ->capture_default_str();
+void add_view_options(CLI::App* app, SceneFlags& o) {
     app->add_option("--texture", o.texture,
                     "3D texture generator spec NAME[:key=value...]; generators: " +
                         names(texture_generator_names()) + " (their keys: meso textures)")
         ->capture_default_str();
-    app->add_option("--thickness", o.thickness,
-                    "Shell height along the vertex normals, in mesh units "
-                    "(default: 0.2 of the tile size where uv is in mesh units, else 5% of the mesh's "
-                    "bounding radius, 12% for the default fur sphere; fitted where the shell would fold as "
-                    "with --fit-thickness)");
     app->add_option("--unit-length", o.unit_length,
                     "L0: object length that level-0 texel alpha refers to (default: thickness / texture "
                     "depth)");
-    app->add_option("--tiling", o.tiling,
-                    "Texture repeats across u,v of the uv (the default for generator meshes and --uv "
-                    "spherical|cylindrical|planar; given with a file's uv, counts repeats over it as is)")
-        ->capture_default_str();
-    app->add_option(
-        "--tile-size", o.tile_size,
-        "Surface length one texture tile spans, in mesh units, where uv is in mesh units (a "
-        "file's uv rescaled chart by chart, or --uv auto); default: the mesh's area over 72 tiles");
-    app->add_flag("--fit-thickness", o.fit_thickness,
-                  "Where the shell would fold, thin it locally instead of failing (the thickness stays as "
-                  "asked elsewhere)");
-    app->add_option("--uv", o.uv,
-                    "Generate uv: auto (an atlas of near-planar charts, in mesh units), spherical, "
-                    "cylindrical or planar (default: the file's uv at one density, auto where it has none or "
-                    "it is too stretched; a generator's own uv)");
-    app->add_option("--max-memory", o.max_memory_mib,
-                    "Memory a mesh file's import may take, MiB (default: half the machine's); the importer "
-                    "runs in a child process, so a malformed file costs an error, never the command");
     app->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
     app->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
     app->add_option("--eye", o.eye, "Camera position X,Y,Z (default: frames the mesh)");
@@ -75,6 +43,49 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
     app->add_option(
         "--ortho-height", o.ortho_height,
         "Height of the orthographic view in mesh units (default: fits the mesh); implies --ortho");
+}
+
+// The options of a scene; with_view: the texture's and the camera's too (not for the shell, which
+// depends on neither).
+void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose, bool with_view = true) {
+    app->add_option("scene", o.scene_file,
+                    "Scene file (.json, docs/scene-format.md); options given on the command line override "
+                    "its values");
+    app->add_option(
+           "--mesh", o.mesh,
+           "Base mesh: a generator spec (" + names(mesh_generator_names()) +
+               "; e.g. sphere:segments=64; their keys: meso meshes) or a mesh file (OBJ, PLY, STL, glTF/GLB, "
+               "Collada, ...: meso meshes --formats)")
+        ->capture_default_str();
+    app->add_option("--thickness", o.thickness,
+                    "Shell height along the vertex normals, in mesh units "
+                    "(default: 0.2 of the tile size where uv is in mesh units, else 5% of the mesh's "
+                    "bounding radius, 12% for the default fur sphere; fitted where the shell would fold as "
+                    "with --fit-thickness)");
+    app->add_option("--tiling", o.tiling,
+                    "Texture repeats across u,v of the uv (the default for generator meshes and --uv "
+                    "spherical|cylindrical|planar; given with a file's uv, counts repeats over it as is)")
+        ->capture_default_str();
+    app->add_option(
+        "--tile-size", o.tile_size,
+        "Surface length one texture tile spans, in mesh units, where uv is in mesh units (a "
+        "file's uv rescaled chart by chart, or --uv auto); default: the mesh's area over 72 tiles");
+    app->add_flag("--fit-thickness", o.fit_thickness,
+                  "Where the shell would fold, thin it locally instead of failing (the thickness stays as "
+                  "asked elsewhere)");
+    app->add_option("--uv", o.uv,
+                    "Generate uv: auto (an atlas of near-planar charts, in mesh units), spherical, "
+                    "cylindrical or planar (default: the file's uv at one density, auto where it has none or "
+                    "it is too stretched; a generator's own uv)");
+    app->add_option("--up-axis", o.up_axis,
+                    "The mesh's up axis: y, z (turned y-up so it stands and faces the default view) or auto "
+                    "(the file's metadata, else its format's convention: .blend, .stl, .3ds, .3mf, .ifc are "
+                    "z-up)")
+        ->default_str("auto");
+    app->add_option("--max-memory", o.max_memory_mib,
+                    "Memory a mesh file's import may take, MiB (default: half the machine's); the importer "
+                    "runs in a child process, so a malformed file costs an error, never the command");
+    if (with_view) add_view_options(app, o);
     app->add_option("--threads", threads,
                     "Worker threads (default: all cores); the image does not depend on it");
     app->add_flag("-v,--verbose", verbose, "Say more");
@@ -215,7 +226,7 @@ int main(int argc, char** argv) {
 
     CLI::App* shell =
         app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
-    add_scene_options(shell, scene, threads, verbose);
+    add_scene_options(shell, scene, threads, verbose, false);
     shell->add_option("-o,--output", output, "Output .vtu")->default_str("shell.vtu");
 
     std::string generator_name;

@@ -48,6 +48,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"unit_length", "--unit-length"},
     {"tiling", "--tiling"},
     {"tile_size", "--tile-size"},
+    {"up_axis", "--up-axis"},
     {"width", "--width"},
     {"height", "--height"},
     {"camera/eye", "--eye"},
@@ -113,6 +114,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
         d.tiling = glm::vec2(float(t[0]), float(t[1]));
     }
     if (f.has("--tile-size")) d.tile_size = f.tile_size;
+    if (f.has("--up-axis")) d.up_axis = from_flag("--up-axis", [&] { return parse_up_axis(f.up_axis); });
     if (f.has("--max-memory")) {
         if (!(f.max_memory_mib >= 16.0f && f.max_memory_mib < 1e9f))
             throw Error("--max-memory",

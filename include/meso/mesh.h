@@ -129,10 +129,21 @@ struct LoadOptions {
 // applied, triangulated, merged. Throws Error("path", problem) on a missing, unreadable or malformed
 // file, one with no triangle, one that declares more than its size can hold, or one the importer
 // crashes on or cannot load within the memory budget.
-TriangleMesh load_mesh(const std::string& path, const LoadOptions& options = {});
+// What a file says about itself: its up axis ('y' or 'z'), from its metadata where it has one (FBX),
+// else by its format's convention (Blender, STL, 3DS, 3MF, AMF, IFC, OpenGEX, DXF: z), else y.
+struct MeshFileInfo {
+    char up_axis = 'y';
+    std::string up_axis_source;  // "the file's metadata", "the convention of .blend files", "the default"
+};
+TriangleMesh load_mesh(const std::string& path, const LoadOptions& options = {}, MeshFileInfo* info = nullptr);
+
+// Turns a Z-up mesh Y-up ((x, y, z) -> (x, z, -y): a right-handed quarter turn about x, so that a
+// Z-up file's front, -y, faces +z, where the default view looks from).
+void z_up_to_y_up(TriangleMesh& mesh);
 
 // A generator spec or a file path, as given to --mesh.
-TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options = {});
+TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options = {},
+                       MeshFileInfo* info = nullptr);  // info: files only
 // Whether make_mesh takes it as a generator spec (a generator's name, and no such file).
 bool is_mesh_generator_spec(const std::string& spec_or_path);
 

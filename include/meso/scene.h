@@ -71,6 +71,9 @@ struct SceneDescription {
     std::optional<float> unit_length;         // L0; none: thickness / texture depth
     bool fit_thickness = false;
     size_t max_memory = 0;  // bytes a mesh file's import may take (LoadOptions); 0: half the machine's
+    // The mesh's up axis: a Z-up mesh is turned Y-up (z_up_to_y_up) before anything else, so that it
+    // stands up and faces the default view. Auto: what the file says (MeshFileInfo); y for generators.
+    enum class UpAxis { Auto, Y, Z } up_axis = UpAxis::Auto;
     ViewDescription view;
     RenderSettings render = default_scene_settings();  // lights empty: the default key light
     SortMethod sort = SortMethod::Sxmpvo;
@@ -79,6 +82,9 @@ struct SceneDescription {
     // The default scene (the default mesh) is a fur sphere, with a deeper default shell.
     bool default_mesh() const { return mesh == SceneDescription{}.mesh; }
 };
+
+// "auto", "y" or "z"; throws Error("up_axis", ...) otherwise.
+SceneDescription::UpAxis parse_up_axis(const std::string& text);
 
 // Reads a scene file onto `description` (only the keys it has; a relative mesh path is relative to the
 // file's folder). Throws Error naming the file and the JSON path of a bad value

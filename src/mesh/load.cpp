@@ -103,7 +103,17 @@ void gather(const aiScene* scene, const aiNode* node, const aiMatrix4x4& parent,
         gather(scene, node->mChildren[c], world, out, all_uv, all_normals, depth + 1, path);
 }
 
-TriangleMesh import_with_assimp(const std::string& path) {
+// The up axis a file's metadata declares (FBX: UpAxis 1 or 2 with UpAxisSign): 'y', 'z' or 0.
+char metadata_up_axis(const aiScene* scene) {
+    if (!scene->mMetaData) return 0;
+    int32_t axis = -1, sign = 1;
+    if (!scene->mMetaData->Get("UpAxis", axis)) return 0;
+    scene->mMetaData->Get("UpAxisSign", sign);
+    if (sign < 0) return 0;  // a downward axis: leave it to the caller
+    return axis == 1 ? 'y' : axis == 2 ? 'z' : 0;
+}
+
+TriangleMesh import_with_assimp(const std::string& path, char* up_axis = nullptr) {
     Assimp::Importer importer;
     // Points and lines are dropped; we keep triangles only. Identical vertices are joined so that the
     // file's own indexing survives, but the shell welds by position anyway.
@@ -130,6 +140,7 @@ TriangleMesh import_with_assimp(const std::string& path) {
     }
     if (!all_uv) out.uvs.clear();  // a part without uv: none is usable as one map
     if (!all_normals) out.normals.clear();
+    if (up_axis) *up_axis = metadata_up_axis(scene);
     return out;
 }
 
@@ -152,14 +163,14 @@ bool write_vector(int fd, const std::vector<T>& v) {
     return write_all(fd, &n, sizeof n) && write_all(fd, v.data(), n * sizeof(T));
 }
 
-TriangleMesh import_isolated(const std::string& path, size_t max_memory) {
+TriangleMesh import_isolated(const std::string& path, size_t max_memory, char* up_axis) {
     int fds[2];
-    if (::pipe(fds) != 0) return import_with_assimp(path);  // no pipe: import here
+    if (::pipe(fds) != 0) return import_with_assimp(path, up_axis);  // no pipe: import here
     std::fflush(nullptr);
     const pid_t pid = ::fork();
     if (pid < 0) {
         ::close(fds[0]), ::close(fds[1]);
-        return import_with_assimp(path);
+        return import_with_assimp(path, up_axis);
     }
     if (pid == 0) {
         ::close(fds[0]);
@@ -172,8 +183,9 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory) {
         uint8_t status = 0;
         std::string message;
         TriangleMesh m;
+        char up = 0;
         try {
-            m = import_with_assimp(path);
+            m = import_with_assimp(path, &up);
         } catch (const Error& e) {
             status = 1, message = e.problem();
         } catch (const std::bad_alloc&) {
@@ -181,7 +193,7 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory) {
         } catch (const std::exception& e) {
             status = 1, message = e.what();
         }
-        bool ok = write_all(fds[1], &status, 1) &&
+        bool ok = write_all(fds[1], &status, 1) && write_all(fds[1], &up, 1) &&
                   write_vector(fds[1], std::vector<char>(message.begin(), message.end()));
         if (status == 0)
             ok = ok && write_vector(fds[1], m.positions) && write_vector(fds[1], m.normals) &&
@@ -222,6 +234,9 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory) {
     };
     uint8_t status = 0;
     take(&status, 1);
+    char up = 0;
+    take(&up, 1);
+    if (up_axis) *up_axis = up;
     std::vector<char> message;
     take_vector(message);
     if (status == 2)
@@ -257,7 +272,18 @@ size_t LoadOptions::default_max_memory() {
     return size_t(double(pages) * double(page) * 0.5);
 }
 
-TriangleMesh load_mesh(const std::string& path, const LoadOptions& options) {
+namespace {
+// Formats whose files are Z-up by their tools' convention (Blender, 3ds Max, STL and 3MF/AMF from CAD
+// and printing, IFC buildings, OpenGEX by default), when the file says nothing.
+bool z_up_by_convention(const std::string& ext) {
+    for (const char* e :
+         {".blend", ".stl", ".3ds", ".ase", ".max", ".3mf", ".amf", ".ifc", ".ifczip", ".ogex", ".dxf"})
+        if (ext == e) return true;
+    return false;
+}
+}  // namespace
+
+TriangleMesh load_mesh(const std::string& path, const LoadOptions& options, MeshFileInfo* info) {
     namespace fs = std::filesystem;
     std::error_code ec;
     if (!fs::exists(path, ec)) throw Error(path, "no such file");
@@ -270,12 +296,20 @@ TriangleMesh load_mesh(const std::string& path, const LoadOptions& options) {
     TriangleMesh out;
     std::string ext = fs::path(path).extension().string();
     for (auto& ch : ext) ch = char(std::tolower((unsigned char)ch));
+    char up = 0;
     if (ext == ".ply") {
         out = read_ply(path);
-        return finish_loaded(std::move(out), path);
+    } else {
+        if (ext == ".off") check_off_counts(path);
+        out =
+            options.isolate ? import_isolated(path, options.max_memory, &up) : import_with_assimp(path, &up);
     }
-    if (ext == ".off") check_off_counts(path);
-    out = options.isolate ? import_isolated(path, options.max_memory) : import_with_assimp(path);
+    if (info) {
+        info->up_axis = up ? up : z_up_by_convention(ext) ? 'z' : 'y';
+        info->up_axis_source = up                        ? "the file's metadata"
+                               : z_up_by_convention(ext) ? "the convention of " + ext + " files"
+                                                         : "the default";
+    }
     return finish_loaded(std::move(out), path);
 }
 
@@ -303,7 +337,7 @@ bool is_mesh_generator_spec(const std::string& spec_or_path) {
     return is_generator && !std::filesystem::exists(spec_or_path, ec);
 }
 
-TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options) {
+TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options, MeshFileInfo* info) {
     namespace fs = std::filesystem;
     std::error_code ec;
     if (is_mesh_generator_spec(spec_or_path)) {
@@ -313,7 +347,7 @@ TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& optio
     }
     if (fs::exists(spec_or_path, ec) || spec_or_path.find('/') != std::string::npos ||
         spec_or_path.find('.') != std::string::npos)
-        return load_mesh(spec_or_path, options);
+        return load_mesh(spec_or_path, options, info);
     return generate_mesh(Params::parse(spec_or_path));  // throws: unknown generator, listing the valid ones
 }
 

@@ -79,6 +79,11 @@ const char* to_string(UvMode mode) {
     return "?";
 }
 
+void z_up_to_y_up(TriangleMesh& mesh) {
+    for (auto& p : mesh.positions) p = glm::vec3(p.x, p.z, -p.y);
+    for (auto& n : mesh.normals) n = glm::vec3(n.x, n.z, -n.y);
+}
+
 void generate_uv(TriangleMesh& mesh, UvMode mode) {
     if (mode == UvMode::Auto) {
         generate_uv_atlas(mesh);

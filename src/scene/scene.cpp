@@ -287,7 +287,19 @@ Scene build_scene(const SceneDescription& d) {
 
     LoadOptions load;
     if (d.max_memory) load.max_memory = d.max_memory;
-    sc.mesh = make_mesh(d.mesh, load);
+    MeshFileInfo info;
+    sc.mesh = make_mesh(d.mesh, load, &info);
+    const bool file = !is_mesh_generator_spec(d.mesh);
+    const bool z_up = d.up_axis == SceneDescription::UpAxis::Z ||
+                      (d.up_axis == SceneDescription::UpAxis::Auto && file && info.up_axis == 'z');
+    if (z_up) {
+        z_up_to_y_up(sc.mesh);
+        sc.notes.push_back({SceneNote::Kind::Summary,
+                            "mesh " + d.mesh + ": Z-up" +
+                                (d.up_axis == SceneDescription::UpAxis::Z ? std::string(" (--up-axis z)")
+                                                                          : " by " + info.up_axis_source) +
+                                ": turned Y-up (--up-axis y keeps it as it is)"});
+    }
     // The shell grows along the normals the winding gives: wind every part outward first.
     const Orientation turned = orient_outward(sc.mesh);
     if (turned.reversed_triangles)

@@ -76,6 +76,13 @@ struct Reader {
 
 }  // namespace
 
+SceneDescription::UpAxis parse_up_axis(const std::string& text) {
+    if (text == "auto") return SceneDescription::UpAxis::Auto;
+    if (text == "y") return SceneDescription::UpAxis::Y;
+    if (text == "z") return SceneDescription::UpAxis::Z;
+    throw Error("up_axis", "unknown axis '" + text + "' (valid: auto, y, z)");
+}
+
 void read_scene_file(const std::string& path, SceneDescription& d) {
     std::ifstream in(path);
     if (!in) throw Error(path, std::filesystem::exists(path) ? "cannot open for reading" : "no such file");
@@ -102,7 +109,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "background",  "base_color",
                     "draw_base",   "mip_level",
                     "paper",       "min_samples_per_voxel",
-                    "tile_size",   "spp"});
+                    "tile_size",   "spp",
+                    "up_axis"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -126,6 +134,10 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("tiling")) {
         const auto t = rd.numbers(j["tiling"], 2, "/tiling");
         d.tiling = glm::vec2(t[0], t[1]);
+    }
+    if (j.contains("up_axis")) {
+        const std::string a = rd.string(j["up_axis"], "/up_axis");
+        d.up_axis = rd.parsed("/up_axis", [&] { return parse_up_axis(a); });
     }
     if (j.contains("tile_size")) d.tile_size = float(rd.number(j["tile_size"], "/tile_size"));
     if (j.contains("width")) d.view.width = rd.integer(j["width"], "/width");
@@ -171,7 +183,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             } else {
                 rd.fail(where + "/type", "expected \"dir\" or \"point\"");
             }
-            const glm::vec3 colour = l.contains("color") ? rd.vec3(l["color"], where + "/color") : glm::vec3(1.0f);
+            const glm::vec3 colour =
+                l.contains("color") ? rd.vec3(l["color"], where + "/color") : glm::vec3(1.0f);
             r.lights.push_back(rd.parsed(where, [&] { return make_light(kind, v, colour); }));
         }
     }
