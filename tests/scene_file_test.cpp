@@ -2,6 +2,7 @@
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -255,4 +256,19 @@ TEST(Scene, AZUpFileStandsUpAndFacesTheDefaultView) {
     g.up_axis = SceneDescription::UpAxis::Z;
     e = extent(build_scene(g));
     EXPECT_GT(e.z, 4.0f * e.y);
+}
+
+TEST(Scene, LongStagesReportProgressToTheCaller) {
+    // Loading, mapping, each round of the shell's fit and the texture: reported as they start, in
+    // order, through the caller's callback (the library prints nothing itself).
+    std::vector<std::string> stages;
+    const Scene sc =
+        build_scene(file_scene("PLY/Wuson.ply"), [&](const std::string& stage, float, const std::string&) {
+            if (stages.empty() || stages.back() != stage) stages.push_back(stage);
+        });
+    ASSERT_GE(stages.size(), 4u);
+    EXPECT_EQ(stages.front().rfind("loading ", 0), 0u);
+    EXPECT_NE(std::find(stages.begin(), stages.end(), "fitting the shell"), stages.end());
+    EXPECT_EQ(stages.back(), "generating the texture");
+    EXPECT_FALSE(sc.shell_options.progress);  // not kept past the call
 }

@@ -55,6 +55,10 @@ SceneDescription describe_scene(const SceneFlags& flags, Origins& origins);
 // Prints what building the scene found (warnings always; the summary unless quiet; details when
 // verbose, with the camera as a ready --eye --target --up --fov line).
 void print_notes(const Scene& scene, bool quiet, bool verbose);
+// Progress on a terminal (stderr, one line overwritten in place, at most ten times a second; nothing
+// when stderr is not a terminal). end_progress() clears the line before the next report.
+Progress terminal_progress();
+void end_progress();
 void warn(const std::string& text);
 // An output path whose folder exists and whose extension is one of `extensions` (checked before any
 // work; the file is written at the end).

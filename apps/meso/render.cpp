@@ -42,7 +42,7 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
     if (flags.quality < 1 || flags.quality > 100)
         throw Error("--quality", "must be in [1, 100], got " + std::to_string(flags.quality));
     auto renderer = flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_cpu_renderer();
-    Scene sc = build_scene(description);
+    Scene sc = build_scene(description, terminal_progress());
     print_notes(sc, false, flags.verbose);
     VisibilitySorter sorter;
     Framebuffer fb;

@@ -7,6 +7,9 @@
 #include <cstdarg>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
+
+#include <unistd.h>
 #include <sstream>
 
 #include "cli.h"
@@ -228,11 +231,42 @@ std::string frame_path(const std::string& pattern, int frame) {
     return out;
 }
 
+namespace {
+bool g_progress_shown = false;
+}
+
+Progress terminal_progress() {
+    if (!::isatty(2)) return {};
+    auto last = std::make_shared<Clock::time_point>();
+    auto last_stage = std::make_shared<std::string>();
+    return [last, last_stage](const std::string& stage, float fraction, const std::string& detail) {
+        const auto now = Clock::now();
+        if (stage == *last_stage && now - *last < std::chrono::milliseconds(100)) return;
+        *last = now, *last_stage = stage;
+        std::string line = "meso: " + stage + "...";
+        if (fraction >= 0.0f) line += strf(" %.0f%%", 100.0 * double(fraction));
+        if (!detail.empty()) line += " " + detail;
+        if (line.size() > 100) line.resize(100);
+        std::fprintf(stderr, "\r%-100s", line.c_str());
+        std::fflush(stderr);
+        g_progress_shown = true;
+    };
+}
+
+void end_progress() {
+    if (!g_progress_shown) return;
+    std::fprintf(stderr, "\r%-100s\r", "");
+    std::fflush(stderr);
+    g_progress_shown = false;
+}
+
 void warn(const std::string& text) {
+    end_progress();
     std::fprintf(stderr, "meso: warning: %s\n", text.c_str());
 }
 
 void print_notes(const Scene& scene, bool quiet, bool verbose) {
+    end_progress();
     if (verbose) {
         const Camera& c = scene.camera;
         // Nine digits: a float read back from them is the same float, so the line renders the same image.

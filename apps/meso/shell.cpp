@@ -8,7 +8,7 @@ namespace meso::app {
 
 int run_shell(const SceneDescription& description, const std::string& output, bool verbose) {
     check_output(output, {".vtu"});
-    const Scene sc = build_scene(description);
+    const Scene sc = build_scene(description, terminal_progress());
     print_notes(sc, false, verbose);
     ShellCheck c = check_shell(sc.shell);
     write_vtu(sc.shell, output);

@@ -10,7 +10,7 @@ namespace meso::app {
 
 int run_sort(const SceneDescription& description, bool check, const std::string& output, bool verbose) {
     check_output(output, {".json"});
-    const Scene sc = build_scene(description);
+    const Scene sc = build_scene(description, terminal_progress());
     print_notes(sc, false, verbose);
     const SortMethod method = sc.description.sort;
     VisibilitySorter sorter;

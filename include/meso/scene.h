@@ -15,6 +15,7 @@
 
 #include "meso/camera.h"
 #include "meso/mesh.h"
+#include "meso/progress.h"
 #include "meso/render.h"
 #include "meso/shell.h"
 #include "meso/visibility.h"
@@ -120,7 +121,7 @@ struct Scene {
 // Builds the mesh, shell, texture, camera and settings. A default thickness that folds the shell is
 // fitted where it would fold, and halved (up to 6 times) only if even that folds; a thickness that was
 // asked for is never changed without fit_thickness: its fold is an error.
-Scene build_scene(const SceneDescription& description);
+Scene build_scene(const SceneDescription& description, const Progress& progress = {});
 
 // Recomputes the shell's positions, planes and maps from the mesh (nothing precomputed: what a
 // deforming mesh needs every frame). Returns the milliseconds it took.

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "meso/mesh.h"
+#include "meso/progress.h"
 
 namespace meso {
 
@@ -44,6 +45,7 @@ struct ShellOptions {
     // asked everywhere else. A prism that folds even at the thinnest fit is left out (build_shell, with
     // a warning); an update (update_shell_geometry) that folds throws, as the topology is fixed.
     bool fit_thickness = false;
+    Progress progress;  // optional: each round of the fit
 };
 
 struct ShellStats {

@@ -265,7 +265,7 @@ Light default_key_light(const Camera& camera) {
     return key;
 }
 
-Scene build_scene(const SceneDescription& d) {
+Scene build_scene(const SceneDescription& d, const Progress& progress) {
     Scene sc;
     sc.description = d;
     if (d.tiling)
@@ -288,6 +288,7 @@ Scene build_scene(const SceneDescription& d) {
     LoadOptions load;
     if (d.max_memory) load.max_memory = d.max_memory;
     MeshFileInfo info;
+    if (progress) progress("loading " + d.mesh, -1.0f, "");
     sc.mesh = make_mesh(d.mesh, load, &info);
     const bool file = !is_mesh_generator_spec(d.mesh);
     const bool z_up = d.up_axis == SceneDescription::UpAxis::Z ||
@@ -309,12 +310,16 @@ Scene build_scene(const SceneDescription& d) {
                   "that the shell grows outward",
                   d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(), turned.parts_changed,
                   turned.parts)});
+    if (progress) progress("mapping the texture", -1.0f, "");
     choose_mapping(d, sc);
+    sc.shell_options.progress = progress;
     const auto t0 = Clock::now();
     const std::string how = build_shell_policy(d, compute_bounds(sc.mesh.positions), sc);
     sc.ms_shell = ms_since(t0);
     add_shell_notes(d, how, sc);
 
+    sc.shell_options.progress = nullptr;  // the scene outlives the caller's callback
+    if (progress) progress("generating the texture", -1.0f, "");
     TextureContext tc;
     tc.thickness = sc.shell_options.thickness;
     tc.unit_length = d.unit_length ? *d.unit_length : 0.0f;

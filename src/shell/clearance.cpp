@@ -213,8 +213,34 @@ Parts find_parts(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>
     return p;
 }
 
-std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
-                                                             const std::vector<char>* changed) {
+bool tet_pair_intersects(const Shell& s, uint32_t a, uint32_t b, double eps) {
+    const uint32_t N = s.base_vertex_count;
+    // Neighbours touch along faces and edges; their folds are found apart.
+    for (uint32_t va : s.tets[a])
+        for (uint32_t vb : s.tets[b])
+            if ((va >= N ? va - N : va) == (vb >= N ? vb - N : vb)) return false;
+    // Cheap rejection first: all of b outside one face plane of a (or a of b).
+    auto outside_a_face = [&](uint32_t x, uint32_t y) {
+        for (const Plane& p : s.planes[x]) {
+            bool all = true;
+            for (uint32_t v : s.tets[y]) all &= double(glm::dot(p.n, s.vertices[v])) - double(p.d) >= -eps;
+            if (all) return true;
+        }
+        return false;
+    };
+    if (outside_a_face(a, b) || outside_a_face(b, a)) return false;
+    dvec3 pa[4], pb[4];
+    for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c), pb[c] = s.vertex(b, c);
+    return tets_intersect(pa, pb, eps);
+}
+
+struct TetHierarchy {
+    Bvh bvh;
+};
+
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s, const std::vector<char>* changed,
+                                                             const std::unordered_set<uint64_t>* skip,
+                                                             std::shared_ptr<const TetHierarchy>* hierarchy) {
     const size_t n = s.tets.size();
     const uint32_t N = s.base_vertex_count;
     std::vector<Box> boxes(n);
@@ -230,16 +256,23 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
     }
     std::vector<std::pair<uint32_t, uint32_t>> pairs;
     if (n == 0) return pairs;
-    const Bvh bvh(boxes);
-    // Cheap rejection first: all of b outside one face plane of a (or a of b).
-    auto outside_a_face = [&](uint32_t a, uint32_t b, double eps) {
-        for (const Plane& p : s.planes[a]) {
-            bool all = true;
-            for (uint32_t v : s.tets[b]) all &= double(glm::dot(p.n, s.vertices[v])) - double(p.d) >= -eps;
-            if (all) return true;
-        }
-        return false;
-    };
+    std::vector<char> in_skip(skip ? n : 0, 0);  // tets of a pair in skip: most candidates need no look-up
+    if (skip)
+        for (uint64_t key : *skip) in_skip[key >> 32] = in_skip[key & 0xffffffffu] = 1;
+    std::shared_ptr<const TetHierarchy> own;
+    if (!hierarchy || !*hierarchy) {
+        // Kept for later calls, the boxes also hold the base of each offset vertex: a thinner shell's
+        // tet lies within them (its offset vertices slide towards their bases).
+        std::vector<Box> grown = boxes;
+        if (hierarchy)
+            for (size_t t = 0; t < n; ++t)
+                for (uint32_t v : s.tets[t])
+                    if (v >= N) grown[t].add(dvec3(s.vertices[v - N]));
+        own = std::make_shared<const TetHierarchy>(TetHierarchy{Bvh(grown)});
+        if (hierarchy) *hierarchy = own;
+    }
+    const Bvh& bvh = (hierarchy ? *hierarchy : own)->bvh;
+    const double eps = 1e-7 * size;
     tbb::enumerable_thread_specific<std::vector<std::pair<uint32_t, uint32_t>>> found;
     parallel_for(
         n,
@@ -247,20 +280,14 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s,
             const uint32_t a = uint32_t(index);
             if (!moved[a]) return;
             auto& out = found.local();
-            dvec3 pa[4];
-            for (int c = 0; c < 4; ++c) pa[c] = s.vertex(a, c);
             bvh.visit([&](const Box& box) { return boxes_overlap(box, boxes[a]); },
                       [&](uint32_t b) {
                           // Each pair once: from its smaller tet, or from the one that moved.
                           if (b == a || (moved[b] && b < a) || !boxes_overlap(boxes[a], boxes[b])) return;
-                          // Neighbours touch along faces and edges; their folds are found apart.
-                          for (uint32_t va : s.tets[a])
-                              for (uint32_t vb : s.tets[b])
-                                  if (va % N == vb % N) return;
-                          if (outside_a_face(a, b, 1e-7 * size) || outside_a_face(b, a, 1e-7 * size)) return;
-                          dvec3 pb[4];
-                          for (int c = 0; c < 4; ++c) pb[c] = s.vertex(b, c);
-                          if (tets_intersect(pa, pb, 1e-7 * size))
+                          if (skip && in_skip[a] && in_skip[b] &&
+                              skip->count(uint64_t(std::min(a, b)) << 32 | std::max(a, b)))
+                              return;
+                          if (tet_pair_intersects(s, a, b, eps))
                               out.push_back({std::min(a, b), std::max(a, b)});
                       });
         },

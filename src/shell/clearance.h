@@ -3,6 +3,8 @@
 #include <array>
 #include <cstdint>
 #include <glm/vec3.hpp>
+#include <memory>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
@@ -52,7 +54,16 @@ void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges&
 // Pairs of tets (a < b) that share no base vertex and whose interiors intersect (separating axis test
 // over face normals and edge pairs): where two sheets of a shell run into each other. With `changed`
 // (per base vertex), only pairs with a tet on a changed vertex: the others are as they were.
-std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& shell,
-                                                             const std::vector<char>* changed = nullptr);
+// Whether tets a and b, sharing no base vertex, intersect (within eps, object units).
+bool tet_pair_intersects(const Shell& shell, uint32_t a, uint32_t b, double eps);
+
+// Pairs in `skip` (key a << 32 | b, a < b) are not tested (known to intersect, not to be thinned).
+// With `hierarchy`, the tets' bounding volume hierarchy is built on the first call and reused by the
+// next ones: valid while every tet only shrinks towards its base (a fit that only thins).
+struct TetHierarchy;
+std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(
+    const Shell& shell, const std::vector<char>* changed = nullptr,
+    const std::unordered_set<uint64_t>* skip = nullptr,
+    std::shared_ptr<const TetHierarchy>* hierarchy = nullptr);
 
 }  // namespace meso

@@ -206,9 +206,10 @@ void throw_if_folded(size_t bad, const Shell& s, const ShellOptions& o) {
 }
 
 // The geometry for new base positions; with fit_thickness, thinned where it must be. A fold left at
-// the thinnest fit throws, or with `folded_out` is returned there (its tets) for the caller to drop.
+// the thinnest fit throws, or with `folded_out` is returned there (its tets) for the caller to drop,
+// with the heights reached in `restart`: a fit of the shell without those prisms starts from them.
 void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const ShellOptions& options,
-                  std::vector<uint32_t>* folded_out) {
+                  std::vector<uint32_t>* folded_out, std::vector<float>* restart = nullptr) {
     if (folded_out) folded_out->clear();
     check_thickness(options.thickness);
     if (mesh_positions.size() != s.weld.size())
@@ -242,7 +243,9 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
     const Parts parts = find_parts(h.size(), s.base_triangles);
     const std::vector<glm::vec3> directions(s.normals.begin(), s.normals.begin() + ptrdiff_t(h.size()));
     std::vector<float> H =
-        clearance_limits(base, directions, s.base_triangles, parts, edges, h, kMinThicknessScale);
+        restart && restart->size() == h.size()
+            ? *restart
+            : clearance_limits(base, directions, s.base_triangles, parts, edges, h, kMinThicknessScale);
     double mean_h = 0.0;
     for (float x : h) mean_h += double(x) / double(h.size());
     // Which of two intersecting tets to thin: none where the prisms' base triangles touch (the mesh
@@ -270,8 +273,19 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
     std::vector<char> flagged(h.size()), changed(h.size());
     std::vector<float> before;
     std::vector<std::pair<uint32_t, uint32_t>> stuck, pairs;  // pairs left, and pairs thinning cannot part
+    std::unordered_set<uint64_t> stuck_set;                   // the latter, not tested again
+    std::shared_ptr<const TetHierarchy> hierarchy;            // the tets only shrink from here on
     bool checked = false;                                     // for intersections, once in full
+    // Thinning only shrinks prisms, so after a check the pairs that can still intersect are those of
+    // prisms that did: the next rounds test just their tets, and a check over the hierarchy (of the
+    // tets that changed since the last one) confirms the end.
+    std::vector<std::pair<uint32_t, uint32_t>> candidates;  // prism pairs
+    double eps = 0.0;
     for (int round = 0;; ++round) {
+        if (options.progress)
+            options.progress(
+                "fitting the shell", -1.0f,
+                "round " + std::to_string(round + 1) + " (" + std::to_string(s.tets.size()) + " tets)");
         place_vertices(s, base, H);
         bad.clear();
         const size_t folded = compute_planes_and_maps(s, &bad);
@@ -280,12 +294,33 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
             for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 2;
         pairs.clear();
         if (folded == 0) {
-            // After the first check, only tets on vertices that moved since the last one can newly
-            // intersect, and every pair left from it involves one (it was thinned).
-            for (auto pair : intersecting_tets(s, checked ? &changed : nullptr)) {
+            std::vector<std::pair<uint32_t, uint32_t>> found;
+            const bool incremental = !candidates.empty();
+            if (incremental) {
+                for (auto [pa, pb] : candidates)
+                    for (uint32_t a = 3 * pa; a < 3 * pa + 3; ++a)
+                        for (uint32_t b = 3 * pb; b < 3 * pb + 3; ++b) {
+                            const auto key = std::minmax(a, b);
+                            if (stuck_set.count(uint64_t(key.first) << 32 | key.second)) continue;
+                            if (tet_pair_intersects(s, a, b, eps)) found.push_back({key.first, key.second});
+                        }
+            } else {
+                // After the first check, only tets on vertices that moved since the last one can newly
+                // intersect, and every pair left from it involves one (it was thinned).
+                found = intersecting_tets(s, checked ? &changed : nullptr, &stuck_set, &hierarchy);
+                if (!checked)
+                    for (size_t t = 0; t < s.tets.size(); ++t)
+                        for (int c = 1; c < 4; ++c)
+                            eps = std::max(eps, 1e-7 * double(glm::length(s.vertex(uint32_t(t), c) -
+                                                                          s.vertex(uint32_t(t), 0))));
+                checked = true;
+                std::fill(changed.begin(), changed.end(), 0);  // changes since this check
+            }
+            for (auto pair : found) {
                 const int thin = which_to_thin(pair.first, pair.second);
                 if (thin == 0) {
                     stuck.push_back(pair);
+                    stuck_set.insert(uint64_t(pair.first) << 32 | pair.second);
                     continue;
                 }
                 pairs.push_back(pair);
@@ -294,21 +329,27 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
                         for (uint32_t v : s.tets[side ? pair.second : pair.first])
                             flagged[v % s.base_vertex_count] |= 1;
             }
-            checked = true;
-            if (pairs.empty()) break;
-            std::fill(changed.begin(), changed.end(), 0);  // changes since this check
+            candidates.clear();
+            for (auto [a, b] : pairs) candidates.push_back({s.prism[a], s.prism[b]});
+            std::sort(candidates.begin(), candidates.end());
+            candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+            if (pairs.empty()) {
+                if (!incremental) break;
+                continue;  // confirm over the hierarchy
+            }
         }
         bool thinner = false;
         before = H;
         for (size_t v = 0; v < h.size(); ++v) {
             if (!flagged[v]) continue;
             const float floor = (flagged[v] & 2) ? kMinFoldScale : kMinThicknessScale;
-            const float k = std::max(floor * h[v], 0.7f * H[v]);
+            const float k = std::max(floor * h[v], ((flagged[v] & 2) ? 0.7f : 0.5f) * H[v]);
             if (k < H[v]) H[v] = k, thinner = true;
         }
         if (!thinner || round == kThinningRounds) {
             if (folded && folded_out) {
                 *folded_out = bad;
+                if (restart) *restart = H;
                 return;
             }
             throw_if_folded(folded, s, options);
@@ -479,8 +520,9 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     // where sharp creases meet) is left out rather than failing the shell: its neighbours' faces
     // become boundary faces there.
     std::vector<uint32_t> folded;
+    std::vector<float> restart;
     for (int pass = 0;; ++pass) {
-        fit_geometry(s, mesh.positions, options, options.fit_thickness ? &folded : nullptr);
+        fit_geometry(s, mesh.positions, options, options.fit_thickness ? &folded : nullptr, &restart);
         if (folded.empty()) break;
         if (pass == 4) throw_if_folded(folded.size(), s, options);
         std::vector<char> drop(s.base_triangles.size(), 0);
