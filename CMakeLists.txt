@@ -49,6 +49,7 @@ add_library(meso
   src/mesh/mesh.cpp
   src/mesh/orient.cpp
   src/mesh/uv.cpp
+  src/mesh/refine.cpp
   src/mesh/generators.cpp
   src/mesh/load.cpp
   src/mesh/ply.cpp

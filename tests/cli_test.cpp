@@ -237,7 +237,9 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"bench",
          {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
           "--no-reference", "--threads", "--min-samples-per-voxel"}},
-        {"gallery", {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns"}},
+        {"gallery",
+         {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
+          "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
     };
     CommandResult top = run_meso("--help");

@@ -12,6 +12,7 @@
 #include "meso/error.h"
 #include "meso/mesh.h"
 #include "meso/scene.h"
+#include "meso/shell.h"
 #include "test_util.h"
 
 using namespace meso;
@@ -489,4 +490,42 @@ TEST(MeshLoading, TheIsolatedImportReturnsWhatAnImportInProcessDoes) {
     EXPECT_EQ(a.normals, b.normals);
     EXPECT_EQ(a.uvs, b.uvs);
     EXPECT_EQ(a.indices, b.indices);
+}
+
+TEST(Refine, SplitsLongEdgesWithoutCracksOrChangingTheSurface) {
+    // An icosphere's edges split until none is longer than 0.2: the surface area is the same (the
+    // splits lie in the triangles' planes), every edge is short enough, and the result is still closed
+    // (every edge has two triangles: no T-junction), which its shell shows as no side faces.
+    TriangleMesh m = make_icosphere(1.0f, 1);
+    auto area = [](const TriangleMesh& x) {
+        double a = 0.0;
+        for (size_t t = 0; t < x.triangle_count(); ++t) {
+            const glm::vec3 p = x.positions[x.indices[3 * t]];
+            a += 0.5 * glm::length(glm::cross(x.positions[x.indices[3 * t + 1]] - p,
+                                              x.positions[x.indices[3 * t + 2]] - p));
+        }
+        return a;
+    };
+    const double before = area(m);
+    const size_t triangles = m.triangle_count();
+    EXPECT_GT(refine_long_edges(m, 0.2f, 1000000), 0u);
+    EXPECT_GT(m.triangle_count(), 4 * triangles);
+    EXPECT_NEAR(area(m), before, 1e-4 * before);
+    for (size_t t = 0; t < m.triangle_count(); ++t)
+        for (int k = 0; k < 3; ++k)
+            EXPECT_LE(
+                glm::length(m.positions[m.indices[3 * t + k]] - m.positions[m.indices[3 * t + (k + 1) % 3]]),
+                0.2f + 1e-6f);
+    validate(m, "refined");
+    compute_normals(m);
+    ShellOptions o;
+    o.thickness = 0.02f;
+    const Shell s = build_shell(m, o);
+    size_t sides = 0;
+    for (const auto& f : s.boundary) sides += f.kind == FaceKind::Side;
+    EXPECT_EQ(sides, 0u);
+    // A budget of triangles stops it.
+    TriangleMesh capped = make_icosphere(1.0f, 1);
+    refine_long_edges(capped, 0.01f, 500);
+    EXPECT_LE(capped.triangle_count(), 500u);
 }

@@ -84,6 +84,7 @@ struct BenchFlags {
     float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
 };
 struct GalleryFlags {
+    std::vector<std::string> scenes, meshes, textures;
     std::string dir;
     int width = 256, height = 256, columns = 4;
 };

@@ -14,20 +14,43 @@ int run_gallery(const GalleryFlags& g) {
     if (g.columns < 1 || g.columns > 64) throw Error("--columns", "must be in [1, 64]");
     fs::create_directories(g.dir, ec);
     if (!fs::is_directory(g.dir, ec)) throw Error(g.dir, "cannot create the directory");
-    const std::vector<std::string> files = project_scenes("");
+    // The scenes: files, or every mesh with every texture (default options otherwise).
+    struct Item {
+        std::string file, mesh, texture, name;
+    };
+    std::vector<Item> items;
+    if (!g.meshes.empty()) {
+        const std::vector<std::string> textures =
+            g.textures.empty() ? std::vector<std::string>{"fur"} : g.textures;
+        for (const auto& m : g.meshes)
+            for (const auto& t : textures) {
+                check_texture_spec(t);  // before any mesh is loaded
+                std::string name = fs::path(m).stem().string() + "-" + t.substr(0, t.find(':'));
+                items.push_back({"", m, t, name});
+            }
+    } else {
+        if (!g.textures.empty()) throw Error("--textures", "needs --meshes");
+        for (const auto& f : g.scenes.empty() ? project_scenes("") : g.scenes)
+            items.push_back({f, "", "", fs::path(f).stem().string()});
+    }
     std::vector<Framebuffer> images;
-    for (size_t f = 0; f < files.size(); ++f) {
+    for (size_t f = 0; f < items.size(); ++f) {
         SceneDescription d;
-        read_scene_file(files[f], d);
+        if (!items[f].file.empty()) {
+            read_scene_file(items[f].file, d);
+        } else {
+            d.mesh = items[f].mesh, d.texture = items[f].texture;
+        }
         d.view.width = g.width, d.view.height = g.height;
-        const std::string name = fs::path(files[f]).stem().string();
+        const std::string& name = items[f].name;
         auto t0 = Clock::now();
-        const Scene sc = build_scene(d);
+        const Scene sc = build_scene(d, terminal_progress());
+        end_progress();
         VisibilitySorter sorter;
         Framebuffer fb;
         render_frame(sc, sorter, *make_cpu_renderer(), fb);
         write_image(fb, (fs::path(g.dir) / (name + ".png")).string());
-        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, files.size(), name.c_str(),
+        std::printf("meso: gallery [%zu/%zu] %s (%.0f ms)\n", f + 1, items.size(), name.c_str(),
                     ms_since(t0));
         std::fflush(stdout);
         images.push_back(std::move(fb));

@@ -217,8 +217,15 @@ int main(int argc, char** argv) {
                       "Override every scene's floor on the sample density (0: the paper's fixed N)");
 
     GalleryFlags gallery_flags;
-    CLI::App* gallery = app.add_subcommand("gallery", "Render every scene of scenes/ and a contact sheet");
+    CLI::App* gallery = app.add_subcommand(
+        "gallery",
+        "Render every scene of scenes/ (or the given scenes, or meshes x textures) and a contact sheet");
     gallery->add_option("-o,--output", gallery_flags.dir, "Output directory")->required();
+    gallery->add_option("--scenes", gallery_flags.scenes, "Scene files (default: every scene of scenes/)");
+    gallery->add_option("--meshes", gallery_flags.meshes,
+                        "Instead of scene files: these meshes (files or generator specs), default options");
+    gallery->add_option("--textures", gallery_flags.textures,
+                        "With --meshes: each mesh with each of these textures (default: fur)");
     gallery->add_option("--width", gallery_flags.width, "Width of each image")->capture_default_str();
     gallery->add_option("--height", gallery_flags.height, "Height of each image")->capture_default_str();
     gallery->add_option("--columns", gallery_flags.columns, "Images per row of the contact sheet")

@@ -77,6 +77,13 @@ size_t normalize_uv_density(TriangleMesh& mesh);
 // tiling texture needs no packing: charts may overlap in uv. Returns the number of charts.
 size_t generate_uv_atlas(TriangleMesh& mesh, glm::vec3 up = {0.0f, 1.0f, 0.0f});
 
+// Splits every edge longer than max_edge at its midpoint (a triangle into 2, 3 or 4, conforming: an
+// edge is split from both sides at the same point), pass after pass, while the triangle count stays
+// under max_triangles. The surface is unchanged; uv and normals interpolate. Returns the vertices
+// added. A fitted shell varies its thickness per vertex: on long edges it would thin a whole large
+// triangle for a conflict at one corner.
+size_t refine_long_edges(TriangleMesh& mesh, float max_edge, size_t max_triangles);
+
 // Winds every part of the mesh (connected across edges two triangles share, vertices welded by
 // position) consistently, and outward: a closed part so that it encloses a positive volume, an open
 // one as most of its area is wound in the file. Returns what it reversed.

@@ -30,6 +30,19 @@ std::string strf(const char* format, Args... args) {
     return buffer;
 }
 
+// Before a fit of the default thickness: edges longer than twice the thickness are split, so that the
+// fitted thickness (per vertex, tapering at a slope of one half) can thin around a conflict and keep
+// the rest of a large triangle (a ground plane of two triangles, a wall) at full thickness. A mesh
+// with a thickness asked for keeps its triangles (the paper's scenes keep their counts).
+void refine_for_fit(Scene& sc, float h) {
+    const size_t before = sc.mesh.triangle_count();
+    const size_t added = refine_long_edges(sc.mesh, 2.0f * h, std::max<size_t>(4 * before, 200000));
+    if (added)
+        sc.notes.push_back({SceneNote::Kind::Detail,
+                            strf("mesh %s: split its long edges for the fitted shell: %zu -> %zu triangles",
+                                 sc.description.mesh.c_str(), before, sc.mesh.triangle_count())});
+}
+
 // The shell with today's thickness policy; fills sc.shell, sc.shell_options and the summary's note on
 // how the thickness was chosen.
 std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, Scene& sc) {
@@ -40,6 +53,7 @@ std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, 
     sc.shell_options.thickness = h;
     sc.shell_options.tiling = sc.tiling;
     sc.shell_options.fit_thickness = d.fit_thickness;
+    if (sc.shell_options.fit_thickness && !d.thickness) refine_for_fit(sc, h);
     // A default thickness that folds the shell in a tight concavity is thinned there (fit_thickness),
     // and halved only if even that fails; a thickness the user asked for is never changed without
     // fit_thickness: that fold is an error.
@@ -56,6 +70,7 @@ std::string build_shell_policy(const SceneDescription& d, const Bounds& bounds, 
             }
             if (!sc.shell_options.fit_thickness) {
                 sc.shell_options.fit_thickness = true;
+                refine_for_fit(sc, h);  // only a default thickness gets here
                 reduced = per_tile ? strf(" (%g of the tile, fitted where the shell would fold)",
                                           double(kThicknessPerTile))
                                    : strf(" (%g%% of the bounding radius, fitted where the shell would fold)",

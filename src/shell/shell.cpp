@@ -264,6 +264,9 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
         if (glm::dot(na, nb) > 0.3) {
             const double a_over_b = glm::dot(nb, (ta[0] + ta[1] + ta[2]) / 3.0 - tb[0]);
             const double b_over_a = glm::dot(na, (tb[0] + tb[1] + tb[2]) / 3.0 - ta[0]);
+            // Layers closer than half the shell (a decal on a surface, continents on a globe, as
+            // coarse as the mesh is) cannot be told apart, nor parted: both shells stay.
+            if (std::abs(a_over_b) < 0.5 * mean_h && std::abs(b_over_a) < 0.5 * mean_h) return 0;
             if (a_over_b < 0.0 && b_over_a >= 0.0) return 1;
             if (b_over_a < 0.0 && a_over_b >= 0.0) return 2;
         }
