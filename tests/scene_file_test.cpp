@@ -164,6 +164,12 @@ TEST(Scene, AStretchedFileUvIsReplacedByAnAtlasOfOneDensity) {
         EXPECT_NEAR(st.texels_per_unit, 1.0f, 0.1f) << model;
         EXPECT_FLOAT_EQ(sc.uv_stretch.anisotropy, st.anisotropy);
     }
+    // 3DS/fels.3ds has no uv (its rocks were stretched by the spherical fallback): an atlas, said so.
+    const Scene rock = build_scene(file_scene("3DS/fels.3ds"));
+    EXPECT_TRUE(has_note(rock, "has no uv")) << rock.uv_source;
+    EXPECT_EQ(rock.uv_source.rfind("auto", 0), 0u);
+    EXPECT_LE(rock.uv_stretch.anisotropy, 1.25f);
+    EXPECT_LE(rock.uv_stretch.density_spread, 1.25f);
 }
 
 TEST(Scene, AUsableFileUvIsRescaledAndTilesByLength) {
