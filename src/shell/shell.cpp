@@ -11,6 +11,7 @@
 #include <unordered_map>
 
 #include "clearance.h"
+#include "core/parallel.h"
 #include "core/position_key.h"
 #include "meso/error.h"
 
@@ -120,38 +121,59 @@ void finalize_topology(Shell& s) {
     s.stats.tets = T;
 }
 
-// Planes and maps from the current vertices; counts tets of non-positive volume.
-size_t compute_planes_and_maps(Shell& s, std::vector<uint32_t>* bad_tets = nullptr) {
+// Planes and maps from the current vertices; counts tets of non-positive volume (listed in bad_tets,
+// in order). With `dirty` (per base vertex), only tets with a dirty vertex are recomputed and `folded`
+// (per tet, kept by the caller) holds every tet's state; without, all are.
+size_t compute_planes_and_maps(Shell& s, std::vector<uint32_t>* bad_tets = nullptr,
+                               const std::vector<char>* dirty = nullptr,
+                               std::vector<char>* folded = nullptr) {
     const size_t T = s.tets.size();
+    const uint32_t N = s.base_vertex_count;
     s.planes.resize(T);
     s.maps.resize(T);
+    std::vector<char> own;
+    if (!folded || folded->size() != T) {
+        dirty = nullptr;  // no earlier state: all of them
+        if (!folded) folded = &own;
+        folded->assign(T, 0);
+    }
+    parallel_for(
+        T,
+        [&](size_t t) {
+            if (dirty) {
+                bool any = false;
+                for (uint32_t v : s.tets[t]) any |= (*dirty)[v >= N ? v - N : v] != 0;
+                if (!any) return;
+            }
+            glm::dvec3 p[4];
+            for (int c = 0; c < 4; ++c) p[c] = glm::dvec3(s.vertices[s.tets[t][c]]);
+            (*folded)[t] = !(tet_volume(p[0], p[1], p[2], p[3]) > 0.0);
+            for (int f = 0; f < 4; ++f) {
+                const glm::dvec3& a = p[(f + 1) % 4];
+                const glm::dvec3& b = p[(f + 2) % 4];
+                const glm::dvec3& c = p[(f + 3) % 4];
+                glm::dvec3 n = glm::cross(b - a, c - a);
+                double len = glm::length(n);
+                n = len > 0.0 ? n / len : glm::dvec3(0.0);
+                if (glm::dot(n, p[f] - a) > 0.0) n = -n;  // the opposite vertex is inside
+                s.planes[t][f] = {glm::vec3(n), float(glm::dot(n, (a + b + c) / 3.0))};
+            }
+            // M: solve [u1-u0, u2-u0, u3-u0] = A [x1-x0, x2-x0, x3-x0].
+            glm::dmat3 P, U;
+            for (int c = 0; c < 3; ++c) {
+                P[c] = p[c + 1] - p[0];
+                U[c] = glm::dvec3(s.uvw[t][c + 1]) - glm::dvec3(s.uvw[t][0]);
+            }
+            glm::dmat3 A = std::abs(glm::determinant(P)) > 0.0 ? U * glm::inverse(P) : glm::dmat3(0.0);
+            s.maps[t] = {glm::mat3(A), glm::vec3(glm::dvec3(s.uvw[t][0]) - A * p[0])};
+        },
+        1024);
     size_t bad = 0;
-    for (size_t t = 0; t < T; ++t) {
-        glm::dvec3 p[4];
-        for (int c = 0; c < 4; ++c) p[c] = glm::dvec3(s.vertices[s.tets[t][c]]);
-        if (!(tet_volume(p[0], p[1], p[2], p[3]) > 0.0)) {
+    for (size_t t = 0; t < T; ++t)
+        if ((*folded)[t]) {
             ++bad;
             if (bad_tets) bad_tets->push_back(uint32_t(t));
         }
-        for (int f = 0; f < 4; ++f) {
-            const glm::dvec3& a = p[(f + 1) % 4];
-            const glm::dvec3& b = p[(f + 2) % 4];
-            const glm::dvec3& c = p[(f + 3) % 4];
-            glm::dvec3 n = glm::cross(b - a, c - a);
-            double len = glm::length(n);
-            n = len > 0.0 ? n / len : glm::dvec3(0.0);
-            if (glm::dot(n, p[f] - a) > 0.0) n = -n;  // the opposite vertex is inside
-            s.planes[t][f] = {glm::vec3(n), float(glm::dot(n, (a + b + c) / 3.0))};
-        }
-        // M: solve [u1-u0, u2-u0, u3-u0] = A [x1-x0, x2-x0, x3-x0].
-        glm::dmat3 P, U;
-        for (int c = 0; c < 3; ++c) {
-            P[c] = p[c + 1] - p[0];
-            U[c] = glm::dvec3(s.uvw[t][c + 1]) - glm::dvec3(s.uvw[t][0]);
-        }
-        glm::dmat3 A = std::abs(glm::determinant(P)) > 0.0 ? U * glm::inverse(P) : glm::dmat3(0.0);
-        s.maps[t] = {glm::mat3(A), glm::vec3(glm::dvec3(s.uvw[t][0]) - A * p[0])};
-    }
     return bad;
 }
 
@@ -282,7 +304,8 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
     // Thinning only shrinks prisms, so after a check the pairs that can still intersect are those of
     // prisms that did: the next rounds test just their tets, and a check over the hierarchy (of the
     // tets that changed since the last one) confirms the end.
-    std::vector<std::pair<uint32_t, uint32_t>> candidates;  // prism pairs
+    std::vector<std::pair<uint32_t, uint32_t>> candidates;   // prism pairs
+    std::vector<char> tet_folded, moved_since(h.size(), 0);  // planes: only tets on moved vertices
     double eps = 0.0;
     for (int round = 0;; ++round) {
         if (options.progress)
@@ -291,7 +314,8 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
                 "round " + std::to_string(round + 1) + " (" + std::to_string(s.tets.size()) + " tets)");
         place_vertices(s, base, H);
         bad.clear();
-        const size_t folded = compute_planes_and_maps(s, &bad);
+        const size_t folded = compute_planes_and_maps(s, &bad, round ? &moved_since : nullptr, &tet_folded);
+        std::fill(moved_since.begin(), moved_since.end(), 0);
         std::fill(flagged.begin(), flagged.end(), 0);
         for (uint32_t t : bad)
             for (uint32_t v : s.tets[t]) flagged[v % s.base_vertex_count] = 2;
@@ -359,7 +383,10 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
             break;
         }
         taper_thickness(base, edges, H);
-        for (size_t v = 0; v < h.size(); ++v) changed[v] |= H[v] != before[v];
+        for (size_t v = 0; v < h.size(); ++v) {
+            const char moved = H[v] != before[v];
+            changed[v] |= moved, moved_since[v] |= moved;
+        }
     }
     pairs.insert(pairs.end(), stuck.begin(), stuck.end());
     std::sort(pairs.begin(), pairs.end());
