@@ -221,6 +221,7 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory, char* u
     size_t at = 0;
     auto take = [&](void* dst, size_t n) {
         if (bytes.size() - at < n) throw Error(path, "the importer stopped before returning the mesh");
+        if (n == 0) return;  // an empty vector's data() may be null
         std::memcpy(dst, bytes.data() + at, n);
         at += n;
     };
