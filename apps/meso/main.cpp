@@ -194,7 +194,7 @@ int main(int argc, char** argv) {
 
     CompareFlags compare_flags;
     CLI::App* compare =
-        app.add_subcommand("compare", "Compare two images (PNG or EXR): PSNR, RMSE, max error");
+        app.add_subcommand("compare", "Compare two images (PNG, JPEG or EXR): PSNR, RMSE, max error");
     compare->add_option("A", compare_flags.a, "First image")->required();
     compare->add_option("B", compare_flags.b, "Second image")->required();
     compare->add_option("--diff", compare_flags.diff, "Write |A - B| times --diff-scale to this image");
