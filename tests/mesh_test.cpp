@@ -3,6 +3,7 @@
 #include <glm/gtc/constants.hpp>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -528,4 +529,32 @@ TEST(Refine, SplitsLongEdgesWithoutCracksOrChangingTheSurface) {
     TriangleMesh capped = make_icosphere(1.0f, 1);
     refine_long_edges(capped, 0.01f, 500);
     EXPECT_LE(capped.triangle_count(), 500u);
+}
+
+TEST(MeshLoading, AnImportPastItsProcessorTimeIsStoppedWithAnError) {
+    // The child's processor time capped at one second: an import that runs longer (an importer looping
+    // on a malformed file) is stopped, not waited for. Here: a million-triangle ASCII OBJ, which takes
+    // assimp several seconds; on a machine that parses it within the second, it must come back whole.
+    test::TempDir dir;
+    {
+        std::ofstream out(dir / "big.obj");
+        const int n = 700;  // n x n grid: about a million triangles of text
+        for (int j = 0; j < n; ++j)
+            for (int i = 0; i < n; ++i) out << "v " << i << " " << j << " 0\n";
+        for (int j = 0; j + 1 < n; ++j)
+            for (int i = 0; i + 1 < n; ++i) {
+                const int a = j * n + i + 1;
+                out << "f " << a << " " << a + 1 << " " << a + n << "\nf " << a + 1 << " " << a + n + 1 << " "
+                    << a + n << "\n";
+            }
+    }
+    LoadOptions quick;
+    quick.max_seconds = 1;
+    try {
+        const TriangleMesh m = load_mesh(dir / "big.obj", quick);
+        // A machine fast enough to parse it in a second: then it must be whole.
+        EXPECT_EQ(m.triangle_count(), size_t(2 * 699 * 699));
+    } catch (const Error& e) {
+        EXPECT_NE(e.problem().find("processor time"), std::string::npos) << e.problem();
+    }
 }

@@ -123,12 +123,13 @@ TriangleMesh make_creased_cylinder(float radius, float height, float depth, int 
 // seamless); v along them, at one texel density.
 TriangleMesh make_teapot(float height, int triangles, float clearance);
 
-// How files are loaded. A third-party importer can crash, assert or allocate without bound on a
+// How files are loaded. A third-party importer can crash, assert, loop or allocate without bound on a
 // malformed file; isolated, it runs in a child process whose address space is capped at max_memory
-// bytes, and any of those becomes an Error.
+// bytes and its processor time at max_seconds, and any of those becomes an Error.
 struct LoadOptions {
     bool isolate = true;
     size_t max_memory = default_max_memory();
+    int max_seconds = 600;
     static size_t default_max_memory();
 };
 

@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -163,7 +164,7 @@ bool write_vector(int fd, const std::vector<T>& v) {
     return write_all(fd, &n, sizeof n) && write_all(fd, v.data(), n * sizeof(T));
 }
 
-TriangleMesh import_isolated(const std::string& path, size_t max_memory, char* up_axis) {
+TriangleMesh import_isolated(const std::string& path, size_t max_memory, int max_seconds, char* up_axis) {
     int fds[2];
     if (::pipe(fds) != 0) return import_with_assimp(path, up_axis);  // no pipe: import here
     std::fflush(nullptr);
@@ -174,6 +175,10 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory, char* u
     }
     if (pid == 0) {
         ::close(fds[0]);
+        if (max_seconds > 0) {  // an importer that loops forever is stopped (SIGXCPU), not waited for
+            rlimit limit{rlim_t(max_seconds), rlim_t(max_seconds) + 5};  // SIGXCPU, then SIGKILL
+            ::setrlimit(RLIMIT_CPU, &limit);
+        }
 #if !defined(__SANITIZE_ADDRESS__)
         if (max_memory) {
             rlimit limit{rlim_t(max_memory), rlim_t(max_memory)};
@@ -214,6 +219,9 @@ TriangleMesh import_isolated(const std::string& path, size_t max_memory, char* u
     int wstatus = 0;
     while (::waitpid(pid, &wstatus, 0) < 0 && errno == EINTR) {
     }
+    if (WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGXCPU)
+        throw Error(path, "the importer ran past " + std::to_string(max_seconds) +
+                              " s of processor time reading this file; it is malformed or too large");
     if (WIFSIGNALED(wstatus))
         throw Error(path, "the importer crashed reading this file (" +
                               std::string(strsignal(WTERMSIG(wstatus))) +
@@ -302,8 +310,8 @@ TriangleMesh load_mesh(const std::string& path, const LoadOptions& options, Mesh
         out = read_ply(path);
     } else {
         if (ext == ".off") check_off_counts(path);
-        out =
-            options.isolate ? import_isolated(path, options.max_memory, &up) : import_with_assimp(path, &up);
+        out = options.isolate ? import_isolated(path, options.max_memory, options.max_seconds, &up)
+                              : import_with_assimp(path, &up);
     }
     if (info) {
         info->up_axis = up ? up : z_up_by_convention(ext) ? 'z' : 'y';
