@@ -498,20 +498,11 @@ TEST(Refine, SplitsLongEdgesWithoutCracksOrChangingTheSurface) {
     // splits lie in the triangles' planes), every edge is short enough, and the result is still closed
     // (every edge has two triangles: no T-junction), which its shell shows as no side faces.
     TriangleMesh m = make_icosphere(1.0f, 1);
-    auto area = [](const TriangleMesh& x) {
-        double a = 0.0;
-        for (size_t t = 0; t < x.triangle_count(); ++t) {
-            const glm::vec3 p = x.positions[x.indices[3 * t]];
-            a += 0.5 * glm::length(glm::cross(x.positions[x.indices[3 * t + 1]] - p,
-                                              x.positions[x.indices[3 * t + 2]] - p));
-        }
-        return a;
-    };
-    const double before = area(m);
+    const double before = surface_area(m);
     const size_t triangles = m.triangle_count();
     EXPECT_GT(refine_long_edges(m, 0.2f, 1000000), 0u);
     EXPECT_GT(m.triangle_count(), 4 * triangles);
-    EXPECT_NEAR(area(m), before, 1e-4 * before);
+    EXPECT_NEAR(surface_area(m), before, 1e-4 * before);
     for (size_t t = 0; t < m.triangle_count(); ++t)
         for (int k = 0; k < 3; ++k)
             EXPECT_LE(

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 
 #include "meso/error.h"
@@ -214,6 +215,23 @@ TEST(Shell, FitThicknessThinsOnlyWhereTheShellWouldFold) {
 }
 
 namespace {
+// Appends `part` to `mesh` (as another part: no shared vertices).
+void append(TriangleMesh& mesh, const TriangleMesh& part) {
+    const uint32_t base = uint32_t(mesh.vertex_count());
+    mesh.positions.insert(mesh.positions.end(), part.positions.begin(), part.positions.end());
+    mesh.uvs.insert(mesh.uvs.end(), part.uvs.begin(), part.uvs.end());
+    for (uint32_t i : part.indices) mesh.indices.push_back(base + i);
+}
+
+// Of the base vertices where `far` holds, how many there are and how many kept the full thickness h.
+std::pair<size_t, size_t> full_where(const Shell& s, float h, const std::function<bool(glm::vec3)>& far) {
+    const uint32_t N = s.base_vertex_count;
+    size_t count = 0, full = 0;
+    for (uint32_t v = 0; v < N; ++v)
+        if (far(s.vertices[v])) ++count, full += glm::length(s.vertices[v + N] - s.vertices[v]) > 0.999f * h;
+    return {count, full};
+}
+
 // Two parallel 2 x 2 plates 0.1 apart: the upper one facing down towards the lower (facing = true),
 // or up, away from it.
 TriangleMesh two_plates(bool facing) {
@@ -222,10 +240,7 @@ TriangleMesh two_plates(bool facing) {
     if (facing)
         for (size_t t = 0; t < upper.triangle_count(); ++t)
             std::swap(upper.indices[3 * t + 1], upper.indices[3 * t + 2]);
-    const uint32_t base = uint32_t(lower.vertex_count());
-    lower.positions.insert(lower.positions.end(), upper.positions.begin(), upper.positions.end());
-    lower.uvs.insert(lower.uvs.end(), upper.uvs.begin(), upper.uvs.end());
-    for (uint32_t i : upper.indices) lower.indices.push_back(base + i);
+    append(lower, upper);
     compute_normals(lower);
     return lower;
 }
@@ -278,16 +293,6 @@ TEST(Shell, FitThicknessKeepsSheetsThatFaceEachOtherApart) {
     EXPECT_EQ(stacked.stats.intersecting_tet_pairs, 0u);
 }
 
-namespace {
-// Appends `part` to `mesh` (as another part: no shared vertices).
-void append(TriangleMesh& mesh, const TriangleMesh& part) {
-    const uint32_t base = uint32_t(mesh.vertex_count());
-    mesh.positions.insert(mesh.positions.end(), part.positions.begin(), part.positions.end());
-    mesh.uvs.insert(mesh.uvs.end(), part.uvs.begin(), part.uvs.end());
-    for (uint32_t i : part.indices) mesh.indices.push_back(base + i);
-}
-}  // namespace
-
 TEST(Shell, FitThicknessDoesNotFlattenWhereTheMeshCrossesItself) {
     // Two plates crossing at right angles (as parts of real files cross): their shells meet along the
     // crossing whatever the thickness. They are thinned only in the corners, where each runs into the
@@ -300,13 +305,8 @@ TEST(Shell, FitThicknessDoesNotFlattenWhereTheMeshCrossesItself) {
     o.thickness = 0.1f;
     o.fit_thickness = true;
     const Shell s = build_shell(x, o);
-    const uint32_t N = s.base_vertex_count;
-    size_t far = 0, far_full = 0;
-    for (uint32_t v = 0; v < N; ++v) {
-        const glm::vec3 p = s.vertices[v];
-        const float to_crossing = std::hypot(p.y, p.z - 0.013f);
-        if (to_crossing > 0.3f) ++far, far_full += glm::length(s.vertices[v + N] - p) > 0.999f * o.thickness;
-    }
+    const auto [far, far_full] =
+        full_where(s, o.thickness, [](glm::vec3 p) { return std::hypot(p.y, p.z - 0.013f) > 0.3f; });
     EXPECT_GT(far, 100u);
     EXPECT_EQ(far_full, far);
     EXPECT_GT(s.stats.thinned_vertices, 0u);
@@ -316,9 +316,10 @@ TEST(Shell, FitThicknessDoesNotFlattenWhereTheMeshCrossesItself) {
 }
 
 TEST(Shell, FitThicknessLeavesASurfaceWholeWhereAPartIsBuriedInIt) {
-    // A small sphere pushed halfway into a big one (a leg in a body): the small one's buried half is
-    // thinned where its shell would cross the big surface from below, the big sphere keeps its full
-    // thickness away from the junction, and the thinned share of the area is reported.
+    // A small sphere pushed halfway into a big one (a leg in a body): thinning stays near the junction
+    // (the big sphere keeps its full thickness three thicknesses away from it), and the thinned share
+    // of the area and the fraction kept there are reported. Which of two stacked sheets thins is the
+    // next test's.
     TriangleMesh body = make_icosphere(1.0f, 3), leg = make_icosphere(0.3f, 2);
     for (auto& p : leg.positions) p += glm::vec3(0.0f, 1.0f, 0.0f);
     leg.uvs.clear(), body.uvs.clear();
@@ -329,19 +330,34 @@ TEST(Shell, FitThicknessLeavesASurfaceWholeWhereAPartIsBuriedInIt) {
     o.fit_thickness = true;
     const Shell s = build_shell(body, o);
     EXPECT_EQ(check_shell(s).non_positive_volumes, 0u);
-    const uint32_t N = s.base_vertex_count;
-    size_t far_full = 0, far = 0;
-    for (uint32_t v = 0; v < N; ++v) {
-        const glm::vec3 p = s.vertices[v];
-        const float height = glm::length(s.vertices[v + N] - p);
+    const auto [far, far_full] = full_where(s, o.thickness, [&](glm::vec3 p) {
         const bool on_body = std::abs(glm::length(p) - 1.0f) < 1e-3f;
-        if (on_body && glm::length(p - glm::vec3(0, 1, 0)) > 0.3f + 3.0f * o.thickness)
-            ++far, far_full += height > 0.999f * o.thickness;
-    }
+        return on_body && glm::length(p - glm::vec3(0, 1, 0)) > 0.3f + 3.0f * o.thickness;
+    });
     EXPECT_GT(far, 100u);
     EXPECT_EQ(far_full, far);
     EXPECT_GT(s.stats.thinned_area_fraction, 0.0f);
     EXPECT_LT(s.stats.thinned_area_fraction, 0.2f);
     EXPECT_GT(s.stats.thinned_mean_scale, 0.0f);
     EXPECT_LT(s.stats.thinned_mean_scale, 1.0f);
+}
+
+TEST(Shell, FitThicknessThinsOnlyTheSheetUnderAnother) {
+    // Two plates 0.1 apart, both facing up (a lid over a rim), under a shell of 0.15: the lower one's
+    // shell would push through the upper plate, so it alone is thinned, below the gap; the upper one,
+    // whose shell grows away into free space, keeps its full thickness everywhere.
+    ShellOptions o;
+    o.thickness = 0.15f;
+    o.fit_thickness = true;
+    const Shell s = build_shell(two_plates(false), o);
+    const auto [upper, upper_full] = full_where(s, o.thickness, [](glm::vec3 p) { return p.y > 0.05f; });
+    EXPECT_GT(upper, 0u);
+    EXPECT_EQ(upper_full, upper);
+    const uint32_t N = s.base_vertex_count;
+    for (uint32_t v = 0; v < N; ++v) {
+        if (s.vertices[v].y < 0.05f) {
+            EXPECT_LT(s.vertices[v + N].y, 0.1f) << v;
+        }
+    }
+    EXPECT_EQ(s.stats.intersecting_tet_pairs, 0u);
 }

@@ -33,6 +33,9 @@ struct Bounds {
 };
 Bounds compute_bounds(const std::vector<glm::vec3>& positions);
 
+// Sum of the triangles' areas, in double.
+double surface_area(const TriangleMesh& mesh);
+
 // Angle-weighted vertex normals of indexed triangles (3 indices each); zero for a vertex no usable
 // triangle touches.
 std::vector<glm::vec3> angle_weighted_normals(std::span<const glm::vec3> positions,

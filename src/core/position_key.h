@@ -3,6 +3,9 @@
 #include <cstdint>
 #include <cstring>
 #include <glm/vec3.hpp>
+#include <span>
+#include <unordered_map>
+#include <vector>
 
 namespace meso {
 
@@ -26,5 +29,18 @@ struct PositionHash {
         return size_t(h ^ (h >> 31));
     }
 };
+
+// The welded index of every point (0, 1, ... in order of first occurrence): equal positions, equal
+// index. How the shell, the orientation, the uv charts and the edge splitter all weld.
+inline std::vector<uint32_t> weld_by_position(std::span<const glm::vec3> positions,
+                                              uint32_t* count = nullptr) {
+    std::unordered_map<PositionKey, uint32_t, PositionHash> ids;
+    ids.reserve(positions.size());
+    std::vector<uint32_t> weld(positions.size());
+    for (size_t v = 0; v < positions.size(); ++v)
+        weld[v] = ids.emplace(PositionKey::of(positions[v]), uint32_t(ids.size())).first->second;
+    if (count) *count = uint32_t(ids.size());
+    return weld;
+}
 
 }  // namespace meso

@@ -79,6 +79,16 @@ const char* to_string(UvMode mode) {
     return "?";
 }
 
+double surface_area(const TriangleMesh& m) {
+    double area = 0.0;
+    for (size_t t = 0; t < m.triangle_count(); ++t) {
+        const glm::dvec3 a(m.positions[m.indices[3 * t]]);
+        area += 0.5 * glm::length(glm::cross(glm::dvec3(m.positions[m.indices[3 * t + 1]]) - a,
+                                             glm::dvec3(m.positions[m.indices[3 * t + 2]]) - a));
+    }
+    return area;
+}
+
 void z_up_to_y_up(TriangleMesh& mesh) {
     for (auto& p : mesh.positions) p = glm::vec3(p.x, p.z, -p.y);
     for (auto& n : mesh.normals) n = glm::vec3(n.x, n.z, -n.y);

@@ -4,41 +4,13 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
-#include <cstring>
 #include <unordered_map>
 #include <utility>
 
+#include "core/position_key.h"
 #include "meso/mesh.h"
 
 namespace meso {
-
-namespace {
-
-// Vertices welded by exact position (as the shell welds them; -0 and +0 alike).
-std::vector<uint32_t> weld_by_position(const std::vector<glm::vec3>& positions) {
-    struct Key {
-        uint32_t b[3];
-        bool operator==(const Key& o) const { return b[0] == o.b[0] && b[1] == o.b[1] && b[2] == o.b[2]; }
-    };
-    struct Hash {
-        size_t operator()(const Key& k) const {
-            return size_t(k.b[0]) * 73856093u ^ size_t(k.b[1]) * 19349663u ^ size_t(k.b[2]) * 83492791u;
-        }
-    };
-    std::unordered_map<Key, uint32_t, Hash> ids;
-    std::vector<uint32_t> weld(positions.size());
-    for (size_t v = 0; v < positions.size(); ++v) {
-        Key k;
-        for (int c = 0; c < 3; ++c) {
-            const float f = positions[v][c] == 0.0f ? 0.0f : positions[v][c];
-            std::memcpy(&k.b[c], &f, 4);
-        }
-        weld[v] = ids.emplace(k, uint32_t(ids.size())).first->second;
-    }
-    return weld;
-}
-
-}  // namespace
 
 Orientation orient_outward(TriangleMesh& mesh) {
     Orientation r;

@@ -16,10 +16,7 @@ size_t refine_long_edges(TriangleMesh& m, float max_edge, size_t max_triangles) 
     size_t added = 0;
     for (int pass = 0; pass < 12; ++pass) {
         // Welded ids, so that both sides of a uv or normal seam split an edge at the same point.
-        std::unordered_map<PositionKey, uint32_t, PositionHash> ids;
-        std::vector<uint32_t> weld(m.vertex_count());
-        for (size_t v = 0; v < m.vertex_count(); ++v)
-            weld[v] = ids.emplace(PositionKey::of(m.positions[v]), uint32_t(ids.size())).first->second;
+        const std::vector<uint32_t> weld = weld_by_position(m.positions);
         const size_t T = m.triangle_count();
         auto long_edge = [&](uint32_t a, uint32_t b) {
             const glm::vec3 d = m.positions[b] - m.positions[a];

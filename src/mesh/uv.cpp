@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <unordered_map>
 
 #include "core/position_key.h"
@@ -18,17 +17,12 @@ namespace {
 
 // Welded index of every vertex: by position alone, or by position and uv (a uv seam splits).
 std::vector<uint32_t> weld(const TriangleMesh& m, bool with_uv) {
-    std::unordered_map<PositionKey, uint32_t, PositionHash> by_position;
+    std::vector<uint32_t> out = weld_by_position(m.positions);
+    if (!with_uv) return out;
     std::unordered_map<PositionKey, uint32_t, PositionHash> by_uv;  // (welded position, uv bits) -> index
-    std::vector<uint32_t> out(m.vertex_count());
     for (size_t v = 0; v < m.vertex_count(); ++v) {
-        const glm::vec3& p = m.positions[v];
-        auto [it, fresh] = by_position.emplace(PositionKey::of(p), uint32_t(by_position.size()));
-        out[v] = it->second;
-        if (!with_uv) continue;
-        const PositionKey key{it->second, PositionKey::bits(m.uvs[v].x), PositionKey::bits(m.uvs[v].y)};
-        auto [jt, fresh2] = by_uv.emplace(key, uint32_t(by_uv.size()));
-        out[v] = jt->second;
+        const PositionKey key{out[v], PositionKey::bits(m.uvs[v].x), PositionKey::bits(m.uvs[v].y)};
+        out[v] = by_uv.emplace(key, uint32_t(by_uv.size())).first->second;
     }
     return out;
 }

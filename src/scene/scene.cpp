@@ -119,12 +119,8 @@ void add_shell_notes(const SceneDescription& d, const std::string& how, Scene& s
 
 // The eye of an orbit (ViewDescription::orbit) around target, at the framing distance by default.
 glm::vec3 orbit_eye(const ViewDescription& v, glm::vec3 target, float framing_distance) {
-    const glm::vec3 o = *v.orbit;
-    if (!(std::abs(o.y) < 90.0f)) throw Error("camera/orbit", "elevation must be in (-90, 90) degrees");
-    if (!(std::abs(o.x) <= 1e6f) || !(std::abs(o.z) < 1e30f)) throw Error("camera/orbit", "must be finite");
-    const float up_len = glm::length(v.up);
-    if (!(up_len > 0.0f)) throw Error("camera/up", "must not be zero");
-    const glm::vec3 u = v.up / up_len;
+    const glm::vec3 o = *v.orbit;  // checked by check_view
+    const glm::vec3 u = glm::normalize(v.up);
     const glm::vec3 ref = std::abs(u.z) < 0.9f ? glm::vec3(0.0f, 0.0f, 1.0f) : glm::vec3(1.0f, 0.0f, 0.0f);
     const glm::vec3 f0 = glm::normalize(ref - glm::dot(ref, u) * u), r0 = glm::cross(u, f0);
     const float az = glm::radians(o.x), el = glm::radians(o.y);
@@ -136,7 +132,6 @@ Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
     const Camera framed =
         frame_sphere(shell_bounds.centre, shell_bounds.radius, v.fov_degrees, v.width, v.height);
     if (v.orbit) {
-        if (v.eye) throw Error("camera/orbit", "give an eye or an orbit, not both");
         ViewDescription w = v;
         const glm::vec3 target = v.target ? *v.target : shell_bounds.centre;
         w.eye = orbit_eye(v, target, glm::length(framed.eye - framed.target));
@@ -159,9 +154,8 @@ Camera scene_camera(const ViewDescription& v, const Bounds& shell_bounds) {
 }
 
 // The texture mapping (SceneDescription's rules): fills sc.tiling, tile_size, uv_source, uv_stretch.
-void choose_mapping(const SceneDescription& d, Scene& sc) {
+void choose_mapping(const SceneDescription& d, bool generator, Scene& sc) {
     auto note = [&](SceneNote::Kind k, std::string text) { sc.notes.push_back({k, std::move(text)}); };
-    const bool generator = is_mesh_generator_spec(d.mesh);
     const bool counted = (d.uv && *d.uv != UvMode::Auto) ||
                          (!d.uv && !d.tile_size && (generator || (d.tiling && sc.mesh.has_uv())));
     if (counted) {
@@ -209,13 +203,8 @@ void choose_mapping(const SceneDescription& d, Scene& sc) {
         sc.uv_source = strf("auto, %zu charts", charts);
         sc.uv_stretch = measure_uv(sc.mesh);
     }
-    double area = 0.0;
-    for (size_t t = 0; t < sc.mesh.triangle_count(); ++t) {
-        const glm::dvec3 a(sc.mesh.positions[sc.mesh.indices[3 * t]]);
-        area += 0.5 * glm::length(glm::cross(glm::dvec3(sc.mesh.positions[sc.mesh.indices[3 * t + 1]]) - a,
-                                             glm::dvec3(sc.mesh.positions[sc.mesh.indices[3 * t + 2]]) - a));
-    }
-    sc.tile_size = d.tile_size ? *d.tile_size : float(std::sqrt(area / double(kDefaultTiles)));
+    sc.tile_size =
+        d.tile_size ? *d.tile_size : float(std::sqrt(surface_area(sc.mesh) / double(kDefaultTiles)));
     if (!(sc.tile_size > 0.0f) || !std::isfinite(sc.tile_size))
         throw Error(d.mesh, "no usable triangle (no surface area)");
     sc.tiling = glm::vec2(d.tiling ? *d.tiling : glm::vec2(1.0f)) / sc.tile_size;
@@ -236,7 +225,8 @@ void check_view(const ViewDescription& v) {
         if (v.eye) throw Error("camera/orbit", "give an eye or an orbit, not both");
         if (!(std::abs(v.orbit->y) < 90.0f))
             throw Error("camera/orbit", "elevation must be in (-90, 90) degrees");
-        if (!finite3(*v.orbit)) throw Error("camera/orbit", "must be finite");
+        if (!finite3(*v.orbit) || !(std::abs(v.orbit->x) <= 1e6f))
+            throw Error("camera/orbit", "must be finite");
     }
     if (v.ortho_height && !(*v.ortho_height > 0.0f && std::isfinite(*v.ortho_height)))
         throw Error("camera/ortho_height", "must be positive");
@@ -326,7 +316,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                   d.mesh.c_str(), turned.reversed_triangles, sc.mesh.triangle_count(), turned.parts_changed,
                   turned.parts)});
     if (progress) progress("mapping the texture", -1.0f, "");
-    choose_mapping(d, sc);
+    choose_mapping(d, !file, sc);
     sc.shell_options.progress = progress;
     const auto t0 = Clock::now();
     const std::string how = build_shell_policy(d, compute_bounds(sc.mesh.positions), sc);

@@ -121,18 +121,23 @@ bool boxes_overlap(const Box& a, const Box& b) {
            b.lo.z <= a.hi.z;
 }
 
+// Whether the projections of two point sets onto `axis` are apart by more than `margin` (object
+// units; a negative margin: they may overlap by that much and still count as apart).
+template <int A, int B>
+bool separated_along(const dvec3& axis, const dvec3 (&a)[A], const dvec3 (&b)[B], double margin) {
+    const double len = glm::length(axis);
+    if (!(len > 1e-300)) return false;
+    double a0 = std::numeric_limits<double>::max(), a1 = -a0, b0 = a0, b1 = -a0;
+    for (int i = 0; i < A; ++i)
+        a0 = std::min(a0, glm::dot(a[i], axis)), a1 = std::max(a1, glm::dot(a[i], axis));
+    for (int i = 0; i < B; ++i)
+        b0 = std::min(b0, glm::dot(b[i], axis)), b1 = std::max(b1, glm::dot(b[i], axis));
+    return a1 < b0 - margin * len || b1 < a0 - margin * len;
+}
+
 // Separating axis test for two tetrahedra; touching (within `eps` along an axis) counts as apart.
 bool tets_intersect(const dvec3 (&a)[4], const dvec3 (&b)[4], double eps) {
-    auto separated = [&](const dvec3& axis) {
-        const double len = glm::length(axis);
-        if (!(len > 1e-300)) return false;
-        double a0 = std::numeric_limits<double>::max(), a1 = -a0, b0 = a0, b1 = -a0;
-        for (int i = 0; i < 4; ++i) {
-            const double pa = glm::dot(a[i], axis), pb = glm::dot(b[i], axis);
-            a0 = std::min(a0, pa), a1 = std::max(a1, pa), b0 = std::min(b0, pb), b1 = std::max(b1, pb);
-        }
-        return a1 <= b0 + eps * len || b1 <= a0 + eps * len;
-    };
+    auto separated = [&](const dvec3& axis) { return separated_along(axis, a, b, -eps); };
     static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}};
     static constexpr int kEdge[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
     for (const auto* t : {&a, &b})
@@ -142,19 +147,6 @@ bool tets_intersect(const dvec3 (&a)[4], const dvec3 (&b)[4], double eps) {
         for (const auto& g : kEdge)
             if (separated(glm::cross(a[e[1]] - a[e[0]], b[g[1]] - b[g[0]]))) return false;
     return true;
-}
-
-// Separating axis test over a set of axes for two point sets.
-template <int A, int B>
-bool separated_along(const dvec3& axis, const dvec3 (&a)[A], const dvec3 (&b)[B], double eps) {
-    const double len = glm::length(axis);
-    if (!(len > 1e-300)) return false;
-    double a0 = std::numeric_limits<double>::max(), a1 = -a0, b0 = a0, b1 = -a0;
-    for (int i = 0; i < A; ++i)
-        a0 = std::min(a0, glm::dot(a[i], axis)), a1 = std::max(a1, glm::dot(a[i], axis));
-    for (int i = 0; i < B; ++i)
-        b0 = std::min(b0, glm::dot(b[i], axis)), b1 = std::max(b1, glm::dot(b[i], axis));
-    return a1 < b0 - eps * len || b1 < a0 - eps * len;
 }
 
 }  // namespace
@@ -192,25 +184,27 @@ Parts find_parts(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>
             edges.push_back({std::min(a, b) * uint64_t(vertex_count) + std::max(a, b), t});
         }
     std::sort(edges.begin(), edges.end());
-    std::vector<char> open_edge_root(T, 0);  // marked on a triangle of each part with a bad edge
-    for (size_t i = 0; i < edges.size();) {
-        size_t j = i;
-        while (j < edges.size() && edges[j].first == edges[i].first) ++j;
-        for (size_t k = i + 1; k < j; ++k) root[find(edges[k].second)] = find(edges[i].second);
-        if (j - i != 2) open_edge_root[edges[i].second] = 1;
-        i = j;
-    }
+    for (size_t k = 1; k < edges.size(); ++k)  // the triangles of one edge are adjacent once sorted
+        if (edges[k].first == edges[k - 1].first) root[find(edges[k].second)] = find(edges[k - 1].second);
     Parts p;
     p.of_triangle.resize(T);
     std::vector<uint32_t> label(T, UINT32_MAX);
     for (uint32_t t = 0; t < T; ++t) {
         const uint32_t r = find(t);
-        if (label[r] == UINT32_MAX) label[r] = uint32_t(p.closed.size()), p.closed.push_back(1);
+        if (label[r] == UINT32_MAX) label[r] = p.count++;
         p.of_triangle[t] = label[r];
     }
-    for (uint32_t t = 0; t < T; ++t)
-        if (open_edge_root[t]) p.closed[p.of_triangle[t]] = 0;
     return p;
+}
+
+double intersection_tolerance(const Shell& s) {
+    double size = 0.0;
+    for (uint32_t t = 0; t < s.tets.size(); ++t) {
+        Box box;
+        for (int c = 0; c < 4; ++c) box.add(dvec3(s.vertex(t, c)));
+        size = std::max(size, glm::length(box.hi - box.lo));
+    }
+    return 1e-7 * size;
 }
 
 bool tet_pair_intersects(const Shell& s, uint32_t a, uint32_t b, double eps) {
@@ -244,11 +238,9 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s, con
     const size_t n = s.tets.size();
     const uint32_t N = s.base_vertex_count;
     std::vector<Box> boxes(n);
-    double size = 0.0;
     std::vector<char> moved(n, 1);  // tets with a vertex in `changed`
     for (size_t t = 0; t < n; ++t) {
         for (int c = 0; c < 4; ++c) boxes[t].add(dvec3(s.vertex(uint32_t(t), c)));
-        size = std::max(size, glm::length(boxes[t].hi - boxes[t].lo));
         if (changed) {
             moved[t] = 0;
             for (uint32_t v : s.tets[t]) moved[t] |= (*changed)[v % N];
@@ -272,7 +264,7 @@ std::vector<std::pair<uint32_t, uint32_t>> intersecting_tets(const Shell& s, con
         if (hierarchy) *hierarchy = own;
     }
     const Bvh& bvh = (hierarchy ? *hierarchy : own)->bvh;
-    const double eps = 1e-7 * size;
+    const double eps = intersection_tolerance(s);
     tbb::enumerable_thread_specific<std::vector<std::pair<uint32_t, uint32_t>>> found;
     parallel_for(
         n,

@@ -29,13 +29,13 @@ VertexEdges vertex_edges(size_t vertex_count, const std::vector<std::array<uint3
 // folding back over itself: each is found here, without any tet being built. Never below
 // floor * wanted[v].
 //
-// A ray that first meets the back of a triangle of another closed part starts inside that part: the
-// vertex is buried in it (a leg pushed into a body, an eye set in a head), its shell is hidden there,
-// and thinning it would only flatten the visible surface around it through the taper. Such hits are
-// ignored.
+// A ray that first meets the back of a triangle of another part starts behind that part's surface:
+// the vertex is buried in it (a leg pushed into a body, an eye set in a head), its shell is hidden
+// there, and thinning it would only flatten the visible surface around it through the taper. Such
+// hits are ignored.
 struct Parts {
     std::vector<uint32_t> of_triangle;  // part of each triangle: connected across shared edges
-    std::vector<char> closed;           // per part: every edge shared by exactly two of its triangles
+    uint32_t count = 0;
 };
 Parts find_parts(size_t vertex_count, const std::vector<std::array<uint32_t, 3>>& triangles);
 
@@ -54,6 +54,9 @@ void taper_thickness(const std::vector<glm::vec3>& positions, const VertexEdges&
 // Pairs of tets (a < b) that share no base vertex and whose interiors intersect (separating axis test
 // over face normals and edge pairs): where two sheets of a shell run into each other. With `changed`
 // (per base vertex), only pairs with a tet on a changed vertex: the others are as they were.
+// The tolerance of the tests below for this shell: 1e-7 of its largest tet.
+double intersection_tolerance(const Shell& shell);
+
 // Whether tets a and b, sharing no base vertex, intersect (within eps, object units).
 bool tet_pair_intersects(const Shell& shell, uint32_t a, uint32_t b, double eps);
 

@@ -297,10 +297,10 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
     std::vector<uint32_t> bad;
     std::vector<char> flagged(h.size()), changed(h.size());
     std::vector<float> before;
-    std::vector<std::pair<uint32_t, uint32_t>> stuck, pairs;  // pairs left, and pairs thinning cannot part
-    std::unordered_set<uint64_t> stuck_set;                   // the latter, not tested again
-    std::shared_ptr<const TetHierarchy> hierarchy;            // the tets only shrink from here on
-    bool checked = false;                                     // for intersections, once in full
+    std::vector<std::pair<uint32_t, uint32_t>> pairs;  // pairs left to part
+    std::unordered_set<uint64_t> stuck;                // pairs thinning cannot part, not tested again
+    std::shared_ptr<const TetHierarchy> hierarchy;     // the tets only shrink from here on
+    bool checked = false;                              // for intersections, once in full
     // Thinning only shrinks prisms, so after a check the pairs that can still intersect are those of
     // prisms that did: the next rounds test just their tets, and a check over the hierarchy (of the
     // tets that changed since the last one) confirms the end.
@@ -328,26 +328,21 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
                     for (uint32_t a = 3 * pa; a < 3 * pa + 3; ++a)
                         for (uint32_t b = 3 * pb; b < 3 * pb + 3; ++b) {
                             const auto key = std::minmax(a, b);
-                            if (stuck_set.count(uint64_t(key.first) << 32 | key.second)) continue;
+                            if (stuck.count(uint64_t(key.first) << 32 | key.second)) continue;
                             if (tet_pair_intersects(s, a, b, eps)) found.push_back({key.first, key.second});
                         }
             } else {
                 // After the first check, only tets on vertices that moved since the last one can newly
                 // intersect, and every pair left from it involves one (it was thinned).
-                found = intersecting_tets(s, checked ? &changed : nullptr, &stuck_set, &hierarchy);
-                if (!checked)
-                    for (size_t t = 0; t < s.tets.size(); ++t)
-                        for (int c = 1; c < 4; ++c)
-                            eps = std::max(eps, 1e-7 * double(glm::length(s.vertex(uint32_t(t), c) -
-                                                                          s.vertex(uint32_t(t), 0))));
+                found = intersecting_tets(s, checked ? &changed : nullptr, &stuck, &hierarchy);
+                if (!checked) eps = intersection_tolerance(s);  // the tets only shrink from here
                 checked = true;
                 std::fill(changed.begin(), changed.end(), 0);  // changes since this check
             }
             for (auto pair : found) {
                 const int thin = which_to_thin(pair.first, pair.second);
                 if (thin == 0) {
-                    stuck.push_back(pair);
-                    stuck_set.insert(uint64_t(pair.first) << 32 | pair.second);
+                    stuck.insert(uint64_t(pair.first) << 32 | pair.second);
                     continue;
                 }
                 pairs.push_back(pair);
@@ -388,9 +383,8 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
             changed[v] |= moved, moved_since[v] |= moved;
         }
     }
-    pairs.insert(pairs.end(), stuck.begin(), stuck.end());
-    std::sort(pairs.begin(), pairs.end());
-    s.stats.intersecting_tet_pairs = size_t(std::unique(pairs.begin(), pairs.end()) - pairs.begin());
+    // Pairs left are disjoint from the stuck ones (those are never tested again).
+    s.stats.intersecting_tet_pairs = pairs.size() + stuck.size();
     s.fitted_base = base;
     s.fitted_thickness = h;
     s.fitted_heights = H;
@@ -462,16 +456,7 @@ Shell build_shell(const TriangleMesh& mesh, const ShellOptions& options) {
     s.stats.input_triangles = mesh.triangle_count();
 
     // Weld by exact position: the welded index drives the split rule and the adjacency.
-    std::unordered_map<PositionKey, uint32_t, PositionHash> index;
-    index.reserve(mesh.vertex_count());
-    s.weld.resize(mesh.vertex_count());
-    for (size_t v = 0; v < mesh.vertex_count(); ++v) {
-        const glm::vec3& p = mesh.positions[v];
-        const PositionKey k = PositionKey::of(p);
-        auto [it, inserted] = index.emplace(k, uint32_t(index.size()));
-        s.weld[v] = it->second;
-    }
-    s.base_vertex_count = uint32_t(index.size());
+    s.weld = weld_by_position(mesh.positions, &s.base_vertex_count);
     const uint32_t N = s.base_vertex_count;
     // Number the welded vertices in lexicographic order of position, so that the split diagonals, and
     // with them the whole shell, do not depend on how a file happens to order its vertices.
