@@ -64,6 +64,7 @@ add_library(meso
   src/view/camera.cpp
   src/render/framebuffer.cpp
   src/render/shading.cpp
+  src/render/shadow.cpp
   src/render/cpu/texels.cpp
   src/render/cpu/tiled.cpp
   src/render/cpu/march_segment.cpp

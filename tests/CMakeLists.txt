@@ -8,6 +8,7 @@ add_executable(meso_tests
   shading_test.cpp
   visibility_test.cpp
   render_test.cpp
+  shadow_test.cpp
   image_test.cpp
   cli_test.cpp
   scene_file_test.cpp

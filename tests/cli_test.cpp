@@ -221,10 +221,32 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         return all;
     };
     const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
-        {"render",
-         with({"--sort", "--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background",
-               "--base-color", "--no-base", "--no-packets", "--light", "--mip-level", "--reference",
-               "--samples-per-voxel", "-o", "--output", "--quality", "--spp", "--turntable"})},
+        {"render", with({"--sort",
+                         "--samples",
+                         "--min-samples-per-voxel",
+                         "--opaque",
+                         "--unlit",
+                         "--background",
+                         "--base-color",
+                         "--no-base",
+                         "--no-packets",
+                         "--light",
+                         "--mip-level",
+                         "--reference",
+                         "--samples-per-voxel",
+                         "-o",
+                         "--output",
+                         "--quality",
+                         "--spp",
+                         "--turntable",
+                         "--shadows",
+                         "--shadow-res",
+                         "--object",
+                         "--base-texture",
+                         "--time",
+                         "--frames",
+                         "--fps",
+                         "--video"})},
         // The shell depends on neither the camera nor the texture: their options are not listed.
         {"shell",
          {"-h", "--help", "--help-all", "scene", "--mesh", "--thickness", "--tiling", "--tile-size",
@@ -421,7 +443,7 @@ TEST(Cli, ATurntableWritesNumberedFramesAroundTheTarget) {
         EXPECT_TRUE(std::filesystem::exists(dir / name)) << name;
     }
     EXPECT_FALSE(std::filesystem::exists(dir / "t_004.png"));
-    EXPECT_NE(r.out.find("frame 4/4"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("(4/4)"), std::string::npos) << r.out;
     const meso::Framebuffer a = meso::read_image(dir / "t_000.png"), b = meso::read_image(dir / "t_001.png");
     EXPECT_LT(meso::compare_images(a, b).psnr, 60.0);  // the view moved
     // A pattern without --turntable names the one frame 0; --turntable without one is refused.

@@ -102,7 +102,7 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
             a[k] = pos(rng), t[k] = 1.0f + 2.0f * pos(rng);
             origin.set(k, eye + 0.3f * glm::vec3(u(rng), u(rng), 0.0f));
         }
-        cpu::shade8(p, gu, gv, gw, premul, a, nt, t, origin, dir, out);
+        cpu::shade8(p, gu, gv, gw, premul, a, nt, t, origin, dir, out, shading::LightShadows{}, false);
         for (int k = 0; k < 8; ++k) {
             const glm::vec3 n = shading::object_normal(gu, gv, gw.get(k), nt.get(k));
             const glm::vec3 want = shading::shade_sample(p, premul.get(k), a[k], n,

@@ -19,7 +19,8 @@ namespace meso::app {
 struct SceneFlags {
     std::string scene_file;
     std::string mesh, texture, uv, tiling, eye, target, up, orbit, up_axis;
-    float thickness = 0.0f, tile_size = 0.0f, max_memory_mib = 0.0f, unit_length = 0.0f, fov = 0.0f, ortho_height = 0.0f;
+    float thickness = 0.0f, tile_size = 0.0f, max_memory_mib = 0.0f, unit_length = 0.0f, fov = 0.0f,
+          ortho_height = 0.0f;
     bool ortho = false;
     int width = 0, height = 0;
     bool fit_thickness = false;
@@ -30,6 +31,10 @@ struct SceneFlags {
     std::string background, base_color;
     std::vector<std::string> lights;
     int mip_level = -1;
+    std::string shadows, base_texture;
+    int shadow_res = 0;
+    std::vector<std::string> objects;
+    float time = 0.0f;
     std::set<std::string> given;
     bool has(const std::string& flag) const { return given.count(flag) != 0; }
 };
@@ -74,6 +79,9 @@ struct RenderFlags {
     std::string output = "meso.png";
     int quality = 90;    // JPEG
     int turntable = 0;   // frames around the target; 0: one image
+    std::string frames;  // "A:B[:STEP]": frames of the scene's animation
+    float fps = 24.0f;
+    std::string video;  // an mp4 of the sequence, by ffmpeg
     bool verbose = false;
 };
 struct BenchFlags {

@@ -116,6 +116,32 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
     render->add_option("--light", o.lights,
                        "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; repeatable "
                        "(default: a key light over the viewer's shoulder)");
+    render
+        ->add_option("--shadows", o.shadows,
+                     "Shadow maps: auto (transmittance for a semi-transparent texture, depth for an opaque "
+                     "one), none, depth (the paper's: where the opacity from the light reaches 1/2) or "
+                     "transmittance (graded, Beer-Lambert through the medium); a light's own with "
+                     "--light dir:X,Y,Z:MODE")
+        ->default_str("auto");
+    render->add_option("--shadow-res", o.shadow_res,
+                       "Shadow map texels per side (default: half the image's larger side, in [128, 2048])");
+    render->add_option(
+        "--object", o.objects,
+        "An opaque mesh in the scene (a file or generator spec, in the mesh's coordinates; "
+        "'ground': a plane under the shell); it hides what is behind it and casts and receives "
+        "shadows; repeatable");
+    render->add_option(
+        "--base-texture", o.base_texture,
+        "Colour of the base from an image (PNG, JPEG, EXR) by its uv, or 'earth' (a procedural "
+        "Earth: continents, oceans, ice caps)");
+    render->add_option("--time", o.time, "Render the scene's animation at this time, in seconds");
+    render->add_option(
+        "--frames", rf.frames,
+        "Render frames A to B (every STEP) of the animation, frame k at time k / --fps; -o takes "
+        "a frame number (-o out_%04d.png); each frame is independent (split a range over a farm)");
+    render->add_option("--fps", rf.fps, "Frames per second of --frames and --video")->capture_default_str();
+    render->add_option("--video", rf.video,
+                       "Also encode the frames as an H.264 mp4 with ffmpeg (installed by the set-up)");
     render->add_option("--mip-level", o.mip_level,
                        "Force one mip level (default: chosen from the screen footprint)");
     render->add_flag("--reference", rf.reference,

@@ -68,6 +68,11 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"base_color", "--base-color"},
     {"mip_level", "--mip-level"},
     {"lights", "--light"},
+    {"shadows", "--shadows"},
+    {"shadows/resolution", "--shadow-res"},
+    {"base_texture", "--base-texture"},
+    {"objects", "--object"},
+    {"time", "--time"},
 };
 
 }  // namespace
@@ -164,6 +169,14 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
             r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
     }
     if (f.has("--mip-level")) r.mip_level = std::max(-1, f.mip_level);
+    if (f.has("--shadows"))
+        r.shadows.mode = from_flag("--shadows", [&] { return parse_shadow_mode(f.shadows); });
+    if (f.has("--shadow-res")) r.shadows.resolution = f.shadow_res;
+    from_flag("--shadow-res", [&] { return check_shadow_settings(r.shadows), 0; });
+    if (f.has("--base-texture")) d.base_texture = f.base_texture;
+    if (f.has("--object"))
+        for (const std::string& m : f.objects) d.objects.push_back({m});
+    if (f.has("--time")) d.time = f.time;
     return d;
 }
 

@@ -5,11 +5,13 @@
 #include <glm/vec3.hpp>
 #include <glm/vec4.hpp>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "meso/camera.h"
+#include "meso/shadow.h"
 #include "meso/shell.h"
 #include "meso/volume.h"
 
@@ -18,14 +20,39 @@ namespace meso {
 struct Light {
     enum class Type { Directional, Point } type = Type::Directional;
     glm::vec3 vector{0.37139f, 0.74278f,
-                     0.55709f};  // unit, towards the light (directional); position (point)
-    glm::vec3 colour{1.0f};      // radiance; a point light's falls off as 1 / distance^2
+                     0.55709f};         // unit, towards the light (directional); position (point)
+    glm::vec3 colour{1.0f};             // radiance; a point light's falls off as 1 / distance^2
+    std::optional<ShadowMode> shadows;  // this light's shadow mode; none: RenderSettings::shadows.mode
 };
 // A light from its type, direction (towards the light; normalised here) or position, and colour;
 // throws Error("light", ...) on a zero direction, a negative colour or a non-finite value.
 Light make_light(Light::Type type, glm::vec3 vector, glm::vec3 colour);
 // "dir:X,Y,Z[:R,G,B]" or "point:X,Y,Z[:R,G,B]"; throws Error("light", ...) saying what is wrong.
 Light parse_light(const std::string& text);
+
+// A colour image on an opaque surface (linear RGB, row by row from the top, wrapping, read
+// bilinearly): mapped by the surface's uv, or by direction from a centre (Spherical: longitude along u
+// from +x towards -z, latitude along v from the north pole +y), as the procedural Earth is.
+struct SurfaceTexture {
+    int width = 0, height = 0;
+    std::vector<glm::vec3> texels;
+    enum class Mapping { Uv, Spherical } mapping = Mapping::Uv;
+    glm::vec3 centre{0.0f};
+    glm::vec2 uv_scale{1.0f};  // Uv: the uv read is the surface's times this
+    glm::vec3 lookup(glm::vec2 uv, glm::vec3 position) const;
+};
+
+// An opaque triangle mesh drawn with the shell (DESIGN section 8): no texture volume, the same
+// lighting and shadows; it clips the shell's segments at its depth (visual masking) and casts and
+// receives shadows.
+struct OpaqueObject {
+    std::string name;
+    std::vector<glm::vec3> positions, normals;      // per vertex
+    std::vector<glm::vec2> uvs;                     // per vertex, or empty
+    std::vector<uint32_t> indices;                  // 3 per triangle
+    glm::vec3 colour{0.6f};                         // albedo
+    std::shared_ptr<const SurfaceTexture> texture;  // the albedo instead, where given
+};
 
 struct RenderSettings {
     int samples = 10;  // N samples per tet segment (DESIGN section 6)
@@ -40,6 +67,10 @@ struct RenderSettings {
     float specular = 0.2f, shininess = 32.0f;
     bool draw_base = true;  // the base surface, opaque, under the shell
     glm::vec3 base_colour{0.3f, 0.22f, 0.15f};
+    // The base's albedo instead of base_colour where given (Uv mapping: the shell's base texture
+    // coordinates over the tiling, uv_scale).
+    std::shared_ptr<const SurfaceTexture> base_texture;
+    ShadowSettings shadows;
     glm::vec4 background{0.0f, 0.0f, 0.0f, 0.0f};  // straight colour and alpha
     float unit_length = 0.0f;                      // L0 in object units (required > 0)
     int mip_level = -1;  // -1: chosen per segment from the screen footprint; k: force level k
@@ -82,6 +113,8 @@ struct FrameInput {
     // Tets on visibility cycles (SortStats::cycle_tets): the CPU renderer draws the pixels they may cover
     // in the exact per-pixel order instead.
     std::span<const uint32_t> exact_tets = {};
+    std::span<const OpaqueObject> objects = {};  // drawn with the base, clipping the shell
+    std::span<const ShadowMap> shadows = {};     // the lights' maps (render_shadow_maps)
 };
 
 class Renderer {
@@ -93,7 +126,22 @@ class Renderer {
     virtual bool needs_order(const RenderSettings& settings) const { return !settings.opaque; }
     // Throws Error on inconsistent input (order of the wrong size, L0 not positive...).
     virtual RenderStats render(const FrameInput& input, Framebuffer& out) = 0;
+    // One view of a shadow map: input.camera is the light's view, input.settings the pass's (unlit);
+    // fills out.texels and, with `transmittance`, the optical-depth layers (ShadowSettings::layers).
+    // Returns the milliseconds of one-time work in it (a texture's caches, as RenderStats::ms_first_use).
+    // Throws Error("shadows", ...) where a renderer draws none.
+    virtual double render_shadow_view(const FrameInput& input, bool transmittance, ShadowView& out);
 };
+
+// The shadow mode light `light` of these settings gets (its own, else the settings'; Auto resolved by
+// the texture's kind: transmittance when semi-transparent, depth when opaque; None when unlit).
+ShadowMode shadow_mode(const RenderSettings& settings, size_t light);
+
+// The frame's shadow maps, one per light whose mode is not None, rendered by `renderer` from each
+// light: a directional light's orthographic view fitted to the bounds of the shell and the objects; a
+// point light's perspective view of them, or a cube of six where the light is inside their bounds.
+// `frame_side`: the frame's larger side, for the default resolution.
+std::vector<ShadowMap> render_shadow_maps(const FrameInput& frame, int frame_side, Renderer& renderer);
 
 // Tiled, multithreaded (oneTBB) CPU renderer. Same image whatever the thread count.
 std::unique_ptr<Renderer> make_cpu_renderer();

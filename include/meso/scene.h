@@ -7,8 +7,10 @@
 // Errors about a described value name it by its scene-file key ("thickness", "camera/eye", "samples",
 // "lights/0"), so that a caller can say which option or file carried it.
 #pragma once
+#include <array>
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,8 +43,8 @@ struct ViewDescription {
 };
 
 constexpr glm::vec2 kDefaultTiling{12.0f, 6.0f};
-constexpr float kDefaultTiles = 72.0f;    // as many as the 12 x 6 of the default sphere
-constexpr float kMaxUvStretch = 2.5f;     // density spread or mean anisotropy beyond which a uv is unusable
+constexpr float kDefaultTiles = 72.0f;     // as many as the 12 x 6 of the default sphere
+constexpr float kMaxUvStretch = 2.5f;      // density spread or mean anisotropy beyond which a uv is unusable
 constexpr float kThicknessPerTile = 0.2f;  // default shell height over the tile size, in object units
 
 // What the paper reports for a scene (Table 1), for benchmarks.
@@ -52,6 +54,47 @@ struct PaperFigures {
     double fps = 0.0;
     std::string texture;
 };
+
+// An opaque object of the scene (drawn with the shell, no texture volume): a mesh file or generator
+// spec, or "ground": a plane under the shell, four times its bounding radius across, just below its
+// lowest point. Placed by scale, then rotation (degrees about x, then y, then z), then translation.
+struct ObjectDescription {
+    std::string mesh;
+    glm::vec3 scale{1.0f}, rotate{0.0f}, translate{0.0f};
+    glm::vec3 colour{0.6f};
+    std::string texture;  // a colour image (PNG, JPEG, EXR) mapped by the mesh's uv; "" none
+};
+
+// What a scene does over time (paper plates B and F; docs/scene-format.md, "animation"). Nothing is
+// precomputed: each frame deforms the rest mesh, sets the thickness and texture, updates the shell.
+struct AnimationDescription {
+    float duration = 0.0f;  // seconds of a sequence (`--frames` default range); 0: a still scene
+    enum class Deform { None, Wave, Breathe, Bend } deform = Deform::None;
+    // Wave: a bulge along the normals, amplitude * sin(2 pi (s / wavelength - t / period)) with s the
+    // position along `axis` (a wave running along a tube); Breathe: positions scaled about the centre
+    // by 1 + amplitude * sin(2 pi t / period); Bend: the mesh bent about `axis` through its centre, up
+    // to `amplitude` radians at its ends along the longest extent, times sin(2 pi t / period).
+    float amplitude = 0.0f, wavelength = 1.0f, period = 2.0f;
+    glm::vec3 axis{0.0f, 1.0f, 0.0f};
+    // The shell's height times 1 + thickness_amplitude * sin(2 pi t / thickness_period).
+    float thickness_amplitude = 0.0f, thickness_period = 2.0f;
+    glm::vec2 drift{0.0f};  // the texture's uv moves by drift * t (tiles per second)
+    // The top of the shell's uv offset along u by sway * sin(2 pi t / sway_period) tiles: strands lean
+    // back and forth (the texture's map sheared, the volume unchanged).
+    float sway = 0.0f, sway_period = 2.0f;
+    // A numeric key of the texture spec animated: value = rate * t + mean + amplitude * sin(2 pi t /
+    // period); the volume is regenerated each frame (clouds:phase evolves the clouds).
+    struct TextureKey {
+        std::string key;
+        float rate = 0.0f, mean = 0.0f, amplitude = 0.0f, period = 2.0f;
+    };
+    std::vector<TextureKey> texture_keys;
+    bool animated() const {
+        return deform != Deform::None || thickness_amplitude != 0.0f || drift != glm::vec2(0.0f) ||
+               sway != 0.0f || !texture_keys.empty();
+    }
+};
+AnimationDescription::Deform parse_deform(const std::string& text);  // throws Error("animation/deform")
 
 // The render settings a scene starts from: RenderSettings' with the command's background and base.
 RenderSettings default_scene_settings();
@@ -64,17 +107,25 @@ struct SceneDescription {
     // else replaced by an atlas (UvMode::Auto); in object units, a tile spans tile_size (none: from
     // the mesh's area, kDefaultTiles tiles over it). Counting repeats instead (tiling) is what a
     // generator mesh's uv, a generated spherical/cylindrical/planar uv, or a given tiling gets.
-    std::optional<UvMode> uv;                 // generated uv; none: as above
-    std::optional<float> tile_size;           // object units per tile, where uv is in object units
-    std::optional<glm::vec2> tiling;          // repeats across u, v; none: kDefaultTiling where counted
-    std::string texture = "fur";              // texture generator spec (make_texture)
-    std::optional<float> thickness;           // none: from the tile or the bounding radius, refitted
-    std::optional<float> unit_length;         // L0; none: thickness / texture depth
+    std::optional<UvMode> uv;          // generated uv; none: as above
+    std::optional<float> tile_size;    // object units per tile, where uv is in object units
+    std::optional<glm::vec2> tiling;   // repeats across u, v; none: kDefaultTiling where counted
+    std::string texture = "fur";       // texture generator spec (make_texture)
+    std::optional<float> thickness;    // none: from the tile or the bounding radius, refitted
+    std::optional<float> unit_length;  // L0; none: thickness / texture depth
     bool fit_thickness = false;
     size_t max_memory = 0;  // bytes a mesh file's import may take (LoadOptions); 0: half the machine's
     // The mesh's up axis: a Z-up mesh is turned Y-up (z_up_to_y_up) before anything else, so that it
     // stands up and faces the default view. Auto: what the file says (MeshFileInfo); y for generators.
     enum class UpAxis { Auto, Y, Z } up_axis = UpAxis::Auto;
+    // A mesh given in memory instead of `mesh` (a program's own, or a deformed one), used as a file's.
+    std::shared_ptr<const TriangleMesh> mesh_data;
+    std::vector<ObjectDescription> objects;
+    // The base's albedo: "" (base_color), a colour image mapped by the base's uv, or "earth[:seed=N]",
+    // a procedural Earth (continents from noise, oceans, ice caps) mapped by direction from the centre.
+    std::string base_texture;
+    AnimationDescription animation;
+    float time = 0.0f;  // seconds: the pose build_scene gives the scene (pose_scene changes it)
     ViewDescription view;
     RenderSettings render = default_scene_settings();  // lights empty: the default key light
     SortMethod sort = SortMethod::Sxmpvo;
@@ -106,6 +157,7 @@ struct Scene {
     ShellOptions shell_options;  // as built: a refitted default thickness is what was used
     Shell shell;
     Volume volume;
+    std::vector<OpaqueObject> objects;  // other opaque meshes, in the shell's coordinates
     Camera camera;
     RenderSettings settings;  // the description's, with L0 and the default key light filled in
     std::vector<SceneNote> notes;
@@ -114,6 +166,12 @@ struct Scene {
     // came about ("file", "file, rescaled", "auto", "spherical", ...), and its stretch under the tiling.
     glm::vec2 tiling{1.0f};
     float tile_size = 0.0f;  // 0: counted repeats
+    // The rest pose animation starts from: the mesh's positions, the tets' texture coordinates.
+    std::vector<glm::vec3> rest_positions;
+    std::vector<std::array<glm::vec3, 4>> rest_uvw;
+    float rest_thickness = 0.0f;
+    std::vector<float> rest_vertex_thickness;
+    float time = 0.0f;  // the pose's
     std::string uv_source;
     UvStretch uv_stretch;
 };
@@ -130,11 +188,24 @@ double update_scene_geometry(Scene& scene);
 // The default key light: over the viewer's right shoulder, whatever the mesh.
 Light default_key_light(const Camera& camera);
 
+// Poses the scene at `time` seconds (its description's animation): the mesh deformed from its rest
+// positions, the thickness and texture mapping set, the shell updated (refitted where the fit asks),
+// the volume regenerated where a texture key moves. Deterministic: the same time gives the same scene,
+// whatever was posed before. Returns the milliseconds it took.
+double pose_scene(Scene& scene, float time);
+// The rest mesh's positions deformed to `time` by `animation` (what pose_scene applies).
+std::vector<glm::vec3> deform_positions(const AnimationDescription& animation, const TriangleMesh& rest,
+                                        float time);
+// The procedural Earth as an equirectangular colour image (width x width / 2).
+SurfaceTexture make_earth_texture(int width, uint64_t seed);
+
 // One frame: the visibility order when the renderer needs one (Renderer::needs_order), then the
 // render, with the tets on visibility cycles drawn in exact per-pixel order.
 struct FrameResult {
     const VisibilityOrder* order = nullptr;  // owned by the sorter; null when none was needed
     double sort_ms = 0.0;
+    double shadow_ms = 0.0;  // rendering the shadow maps
+    size_t shadow_maps = 0;
     RenderStats stats;
 };
 FrameResult render_frame(const Scene& scene, VisibilitySorter& sorter, Renderer& renderer, Framebuffer& out);

@@ -82,12 +82,14 @@ inline float fast_exp2(float y) {  // y <= 0
 #define MESO_LOG2(x) fast_log2(x)
 #define MESO_EXP2(x) fast_exp2(x)
 #define MESO_ARRAY4(T, name) const T name[4]
+#define MESO_LIGHT_ARRAY(T, name) const T name[MESO_MAX_LIGHTS]
 #define MESO_IN(T) const T&
 #else  // GLSL 4.50
 #define MESO_FN
 #define MESO_LOG2(x) log2(x)
 #define MESO_EXP2(x) exp2(x)
 #define MESO_ARRAY4(T, name) T name[4]
+#define MESO_LIGHT_ARRAY(T, name) T name[MESO_MAX_LIGHTS]
 #define MESO_IN(T) T
 #endif
 
@@ -226,35 +228,52 @@ struct LightTerms {
     vec3 diffuse;
     vec3 specular;
 };
+// The unit direction from pos towards light l, and the square of its distance in w (1 for a directional
+// light: the radiance there is colour / w); w = 0 where pos is at a point light.
+MESO_FN vec4 light_direction(MESO_IN(ShadeLight) l, vec3 pos) {
+    if (l.type < 0.5f) return vec4(l.vector.x, l.vector.y, l.vector.z, 1.0f);
+    vec3 to_light = l.vector - pos;
+    const float d2 = dot(to_light, to_light);
+    if (!(d2 > 0.0f)) return vec4(0.0f);
+    to_light = to_light * (1.0f / sqrt(d2));
+    return vec4(to_light.x, to_light.y, to_light.z, d2);
+}
+// Light l's share of t at pos: its radiance times `visibility` (the share a shadow map lets through).
+MESO_FN LightTerms add_light(LightTerms t, MESO_IN(ShadeParams) p, MESO_IN(ShadeLight) l, vec3 pos, vec3 n,
+                             vec3 view, float visibility) {
+    const vec4 ld = light_direction(l, pos);
+    if (!(ld.w > 0.0f) || !(visibility > 0.0f)) return t;
+    const vec3 to_light = vec3(ld.x, ld.y, ld.z), radiance = (l.colour / ld.w) * visibility;
+    if (!(dot(n, n) > 0.0f)) {
+        t.diffuse = t.diffuse + radiance;
+        return t;
+    }
+    const float ndl = dot(n, to_light);
+    if (ndl <= 0.0f) return t;
+    t.diffuse = t.diffuse + ndl * radiance;
+    const vec3 h = to_light + view;
+    const float hl = dot(h, h);
+    if (hl > 0.0f && p.specular > 0.0f) {
+        const float ndh = dot(n, h) / sqrt(hl);
+        if (ndh > 0.0f)
+            t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
+    }
+    return t;
+}
 MESO_FN LightTerms blinn_phong(MESO_IN(ShadeParams) p, vec3 pos, vec3 n, vec3 view) {
     LightTerms t;
     t.diffuse = p.ambient;
     t.specular = vec3(0.0f);
-    const bool oriented = dot(n, n) > 0.0f;
-    for (int i = 0; i < p.light_count; ++i) {
-        vec3 to_light = p.lights[i].vector, radiance = p.lights[i].colour;
-        if (p.lights[i].type > 0.5f) {  // point
-            to_light = p.lights[i].vector - pos;
-            const float d2 = dot(to_light, to_light);
-            if (!(d2 > 0.0f)) continue;
-            to_light = to_light * (1.0f / sqrt(d2));
-            radiance = radiance / d2;
-        }
-        if (!oriented) {
-            t.diffuse = t.diffuse + radiance;
-            continue;
-        }
-        const float ndl = dot(n, to_light);
-        if (ndl <= 0.0f) continue;
-        t.diffuse = t.diffuse + ndl * radiance;
-        const vec3 h = to_light + view;
-        const float hl = dot(h, h);
-        if (hl > 0.0f && p.specular > 0.0f) {
-            const float ndh = dot(n, h) / sqrt(hl);
-            if (ndh > 0.0f)
-                t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
-        }
-    }
+    for (int i = 0; i < p.light_count; ++i) t = add_light(t, p, p.lights[i], pos, n, view, 1.0f);
+    return t;
+}
+// The same with each light's visibility from its shadow map (1 where it has none).
+MESO_FN LightTerms blinn_phong_shadowed(MESO_IN(ShadeParams) p, vec3 pos, vec3 n, vec3 view,
+                                        MESO_LIGHT_ARRAY(float, visibility)) {
+    LightTerms t;
+    t.diffuse = p.ambient;
+    t.specular = vec3(0.0f);
+    for (int i = 0; i < p.light_count; ++i) t = add_light(t, p, p.lights[i], pos, n, view, visibility[i]);
     return t;
 }
 
@@ -266,6 +285,12 @@ MESO_FN vec3 shade_sample(MESO_IN(ShadeParams) p, vec3 premul, float a, vec3 n, 
     const LightTerms t = blinn_phong(p, pos, n, -dir);
     return premul * t.diffuse + a * t.specular;
 }
+MESO_FN vec3 shade_sample_shadowed(MESO_IN(ShadeParams) p, vec3 premul, float a, vec3 n, vec3 pos, vec3 dir,
+                                   MESO_LIGHT_ARRAY(float, visibility)) {
+    if (p.unlit != 0) return premul;
+    const LightTerms t = blinn_phong_shadowed(p, pos, n, -dir, visibility);
+    return premul * t.diffuse + a * t.specular;
+}
 
 #ifdef __cplusplus
 }  // namespace meso::shading
@@ -274,5 +299,6 @@ MESO_FN vec3 shade_sample(MESO_IN(ShadeParams) p, vec3 premul, float a, vec3 n, 
 #undef MESO_LOG2
 #undef MESO_EXP2
 #undef MESO_ARRAY4
+#undef MESO_LIGHT_ARRAY
 #undef MESO_IN
 #endif

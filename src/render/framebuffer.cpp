@@ -1,5 +1,6 @@
 #include <glm/geometric.hpp>
 
+#include <cctype>
 #include <cmath>
 
 #include "meso/error.h"
@@ -33,7 +34,8 @@ Light make_light(Light::Type type, glm::vec3 vector, glm::vec3 colour) {
 Light parse_light(const std::string& text) {
     auto colon = text.find(':');
     if (colon == std::string::npos)
-        throw Error("light", "expected dir:X,Y,Z[:R,G,B] or point:X,Y,Z[:R,G,B], got '" + text + "'");
+        throw Error("light", "expected dir:X,Y,Z[:R,G,B][:SHADOWS] or point:X,Y,Z[:R,G,B][:SHADOWS], got '" +
+                                 text + "'");
     std::string kind = text.substr(0, colon), rest = text.substr(colon + 1);
     Light::Type type;
     if (kind == "dir")
@@ -45,6 +47,14 @@ Light parse_light(const std::string& text) {
     std::string vec = rest, col;
     auto c2 = rest.find(':');
     if (c2 != std::string::npos) vec = rest.substr(0, c2), col = rest.substr(c2 + 1);
+    // A last field that is a shadow mode: this light's own (dir:0,1,0:depth, dir:0,1,0:1,1,1:none).
+    std::optional<ShadowMode> shadows;
+    const size_t c3 = col.rfind(':');
+    const std::string last = c3 == std::string::npos ? col : col.substr(c3 + 1);
+    if (!last.empty() && std::isalpha((unsigned char)last[0])) {
+        shadows = parse_shadow_mode(last);
+        col = c3 == std::string::npos ? "" : col.substr(0, c3);
+    }
     try {
         auto v = parse_numbers(vec, 3, "light");
         glm::vec3 colour(1.0f);
@@ -52,7 +62,9 @@ Light parse_light(const std::string& text) {
             auto c = parse_numbers(col, 3, "light");
             colour = glm::vec3(float(c[0]), float(c[1]), float(c[2]));
         }
-        return make_light(type, glm::vec3(float(v[0]), float(v[1]), float(v[2])), colour);
+        Light l = make_light(type, glm::vec3(float(v[0]), float(v[1]), float(v[2])), colour);
+        l.shadows = shadows;
+        return l;
     } catch (const Error& e) {
         throw Error("light", e.problem() + " in '" + text + "'");
     }

@@ -30,4 +30,14 @@ ShadeParams shade_params(const RenderSettings& s) {
     return p;
 }
 
+LightShadows light_shadows(std::span<const ShadowMap> maps, size_t light_count) {
+    LightShadows r;
+    for (const ShadowMap& m : maps)
+        if (m.light >= 0 && size_t(m.light) < light_count && m.light < MESO_MAX_LIGHTS) {
+            r.map[m.light] = &m;
+            r.any = true;
+        }
+    return r;
+}
+
 }  // namespace meso::shading

@@ -15,6 +15,7 @@
 
 #include "meso/render.h"
 #include "meso/shading_math.h"
+#include "meso/shadow.h"
 
 namespace meso::shading {
 
@@ -92,6 +93,25 @@ struct Accum {
         colour = glm::vec3(r), alpha = r.w;
     }
 };
+
+// The frame's shadow maps by light (null: none), as the shading reads them.
+struct LightShadows {
+    const ShadowMap* map[MESO_MAX_LIGHTS] = {};
+    bool any = false;
+    // Each light's visibility at pos into vis[0 .. light_count) (ShadowMap::visibility; 1 without a map).
+    void visibility(const ShadeParams& p, glm::vec3 pos, glm::vec3 n, bool surface, float* vis) const {
+        for (int li = 0; li < p.light_count; ++li) {
+            const ShadowMap* m = map[li];
+            if (!m) {
+                vis[li] = 1.0f;
+                continue;
+            }
+            const glm::vec4 ld = light_direction(p.lights[li], pos);
+            vis[li] = ld.w > 0.0f ? m->visibility(pos, n, glm::vec3(ld), surface) : 1.0f;
+        }
+    }
+};
+LightShadows light_shadows(std::span<const ShadowMap> maps, size_t light_count);
 
 // The shaders' light parameters from the settings (at most MESO_MAX_LIGHTS lights; throws Error
 // otherwise).

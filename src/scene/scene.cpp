@@ -9,9 +9,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 
+#include "core/parallel.h"
 #include "meso/error.h"
+#include "meso/image.h"
 #include "render/shading.h"
+#include "volume/procedural.h"
 
 namespace meso {
 
@@ -254,7 +258,262 @@ void check_settings(const RenderSettings& s) {
         throw Error("background", "alpha must be in [0, 1]");
 }
 
+constexpr float kTwoPi = 6.28318531f;
+
+// A texture spec with `key` set to `value` (replacing the spec's own).
+std::string with_key(const std::string& spec, const std::string& key, float value) {
+    std::string out;
+    size_t start = 0;
+    bool first = true;
+    while (start <= spec.size()) {
+        const size_t end = std::min(spec.find(':', start), spec.size());
+        const std::string token = spec.substr(start, end - start);
+        if (first || token.rfind(key + "=", 0) != 0) out += (first ? "" : ":") + token;
+        first = false;
+        start = end + 1;
+    }
+    return out + ":" + key + "=" + strf("%.9g", double(value));
+}
+
+std::string animated_texture(const SceneDescription& d, float time) {
+    std::string spec = d.texture;
+    for (const auto& k : d.animation.texture_keys)
+        spec =
+            with_key(spec, k.key, k.rate * time + k.mean + k.amplitude * std::sin(kTwoPi * time / k.period));
+    return spec;
+}
+
+SurfaceTexture image_texture(const std::string& path) {
+    const Framebuffer img = read_image(path);
+    SurfaceTexture t;
+    t.width = img.width, t.height = img.height;
+    t.texels.resize(img.pixels.size());
+    for (size_t i = 0; i < img.pixels.size(); ++i) {
+        const glm::vec4 p = img.pixels[i];
+        t.texels[i] = p.w > 0.0f ? glm::vec3(p) / p.w : glm::vec3(0.0f);  // straight colour
+    }
+    return t;
+}
+
+// "earth" or "earth:seed=N" (the base texture's procedural Earth); false for anything else.
+bool earth_spec(const std::string& spec, uint64_t& seed) {
+    if (spec == "earth") return seed = 1, true;
+    if (spec.rfind("earth:", 0) != 0) return false;
+    const Params p = Params::parse(spec);
+    p.check_keys({{"seed", "1", "random seed"}});
+    seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
+    return true;
+}
+
+// The scene's objects (ObjectDescription), each a mesh placed in the shell's coordinates.
+void build_objects(const SceneDescription& d, const LoadOptions& load, Scene& sc) {
+    const Bounds b = compute_bounds(sc.shell.vertices);
+    for (size_t i = 0; i < d.objects.size(); ++i) {
+        const ObjectDescription& od = d.objects[i];
+        const std::string key = "objects/" + std::to_string(i);
+        OpaqueObject o;
+        o.name = od.mesh;
+        o.colour = od.colour;
+        TriangleMesh m;
+        if (od.mesh == "ground") {
+            m = make_plane(4.0f * b.radius, 8);
+            for (glm::vec3& p : m.positions)
+                p += glm::vec3(b.centre.x, b.lo.y - 1e-3f * b.radius, b.centre.z);
+        } else {
+            try {
+                m = make_mesh(od.mesh, load);
+            } catch (const Error& e) {
+                throw Error(key + "/mesh", e.input() == od.mesh ? e.problem() : e.what());
+            }
+        }
+        compute_normals(m);
+        const glm::vec3 r = glm::radians(od.rotate);
+        auto rot = [&](glm::vec3 v) {
+            v = {v.x, std::cos(r.x) * v.y - std::sin(r.x) * v.z, std::sin(r.x) * v.y + std::cos(r.x) * v.z};
+            v = {std::cos(r.y) * v.x + std::sin(r.y) * v.z, v.y, -std::sin(r.y) * v.x + std::cos(r.y) * v.z};
+            return glm::vec3(std::cos(r.z) * v.x - std::sin(r.z) * v.y,
+                             std::sin(r.z) * v.x + std::cos(r.z) * v.y, v.z);
+        };
+        for (glm::vec3& p : m.positions) p = rot(p * od.scale) + od.translate;
+        for (glm::vec3& n : m.normals) {
+            const glm::vec3 q = rot(n / od.scale);
+            n = glm::length(q) > 0.0f ? glm::normalize(q) : n;
+        }
+        o.positions = std::move(m.positions), o.normals = std::move(m.normals), o.uvs = std::move(m.uvs);
+        o.indices = std::move(m.indices);
+        if (!od.texture.empty()) {
+            if (o.uvs.empty()) throw Error(key + "/texture", od.mesh + " has no uv to map a texture by");
+            try {
+                o.texture = std::make_shared<SurfaceTexture>(image_texture(od.texture));
+            } catch (const Error& e) {
+                throw Error(key + "/texture", e.what());
+            }
+        }
+        sc.objects.push_back(std::move(o));
+    }
+}
+
 }  // namespace
+
+AnimationDescription::Deform parse_deform(const std::string& text) {
+    if (text == "none") return AnimationDescription::Deform::None;
+    if (text == "wave") return AnimationDescription::Deform::Wave;
+    if (text == "breathe") return AnimationDescription::Deform::Breathe;
+    if (text == "bend") return AnimationDescription::Deform::Bend;
+    throw Error("animation/deform", "unknown deformation '" + text + "' (none, wave, breathe, bend)");
+}
+
+SurfaceTexture make_earth_texture(int width, uint64_t seed) {
+    SurfaceTexture t;
+    t.width = width, t.height = width / 2;
+    t.mapping = SurfaceTexture::Mapping::Spherical;
+    t.texels.resize(size_t(t.width) * size_t(t.height));
+    // Value noise in a box around the unit sphere (the lattice's period is never reached).
+    const procedural::PeriodicNoise noise(64, 64, 64, seed), detail(64, 64, 64, seed + 7);
+    const glm::vec3 deep(0.02f, 0.07f, 0.22f), shallow(0.05f, 0.22f, 0.42f), lowland(0.16f, 0.33f, 0.09f),
+        desert(0.58f, 0.48f, 0.3f), mountain(0.3f, 0.27f, 0.2f), ice(0.86f, 0.9f, 0.95f);
+    parallel_for(size_t(t.height), [&](size_t row) {
+        const float lat = 3.14159265f * (0.5f - (float(row) + 0.5f) / float(t.height));  // +pi/2 at the top
+        for (int x = 0; x < t.width; ++x) {
+            const float lon = kTwoPi * (float(x) + 0.5f) / float(t.width);
+            // u = atan2(-z, x) / 2 pi (SurfaceTexture's Spherical mapping)
+            const glm::vec3 d(std::cos(lat) * std::cos(lon), std::sin(lat), -std::cos(lat) * std::sin(lon));
+            const glm::vec3 q = 24.0f + 2.6f * d;                  // continents a few thousand km across
+            const float h = noise.fbm(q.x, q.y, q.z, 7) - 0.565f;  // elevation about sea level 0: most is sea
+            const glm::vec3 qd = 24.0f + 5.0f * d;
+            const float dry = detail.fbm(qd.x, qd.y, qd.z, 4);
+            const float polar = std::abs(d.y);
+            glm::vec3 c;
+            if (h < 0.0f) {
+                c = glm::mix(shallow, deep, std::clamp(-h * 10.0f, 0.0f, 1.0f));
+            } else {
+                const float e = std::clamp((h - 0.07f) * 6.0f, 0.0f, 0.8f);
+                // Deserts away from the equator's rain belt and the poles, where the detail noise is dry.
+                const float belt = 1.0f - std::abs(polar - 0.4f) * 3.0f;
+                const glm::vec3 land = glm::mix(
+                    lowland, desert, std::clamp((dry - 0.55f) * 6.0f * std::max(belt, 0.0f), 0.0f, 1.0f));
+                c = glm::mix(land, mountain, e);
+            }
+            const float ice_line = 0.93f - 0.05f * (detail.at(qd.x * 2.0f, qd.y * 2.0f, qd.z * 2.0f) - 0.5f) -
+                                   (h > 0.0f ? 0.05f : 0.0f);
+            if (polar > ice_line) c = ice;
+            t.texels[row * size_t(t.width) + size_t(x)] = c;
+        }
+    });
+    return t;
+}
+
+std::vector<glm::vec3> deform_positions(const AnimationDescription& a, const TriangleMesh& rest, float time) {
+    std::vector<glm::vec3> p = rest.positions;
+    if (a.deform == AnimationDescription::Deform::None || a.amplitude == 0.0f) return p;
+    const Bounds b = compute_bounds(rest.positions);
+    const float phase = kTwoPi * time / a.period;
+    const glm::vec3 axis = glm::normalize(a.axis);
+    switch (a.deform) {
+        case AnimationDescription::Deform::None:
+            break;
+        case AnimationDescription::Deform::Breathe:
+            for (glm::vec3& q : p) q = b.centre + (q - b.centre) * (1.0f + a.amplitude * std::sin(phase));
+            break;
+        case AnimationDescription::Deform::Wave: {
+            // Along the normals of the welded surface (duplicates along a seam move together).
+            const std::vector<glm::vec3> n = angle_weighted_normals(rest.positions, rest.indices);
+            std::vector<glm::vec3> welded = n;
+            {
+                std::vector<uint32_t> order(p.size());
+                for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+                auto less = [&](uint32_t x, uint32_t y) {
+                    const glm::vec3 &u = rest.positions[x], &v = rest.positions[y];
+                    return u.x != v.x ? u.x < v.x : u.y != v.y ? u.y < v.y : u.z < v.z;
+                };
+                std::sort(order.begin(), order.end(),
+                          [&](uint32_t x, uint32_t y) { return less(x, y) || (!less(y, x) && x < y); });
+                for (size_t i = 0; i < order.size();) {
+                    size_t j = i;
+                    glm::vec3 sum(0.0f);
+                    while (j < order.size() && rest.positions[order[j]] == rest.positions[order[i]])
+                        sum += n[order[j++]];
+                    const float l = glm::length(sum);
+                    for (size_t k = i; k < j; ++k) welded[order[k]] = l > 0.0f ? sum / l : glm::vec3(0.0f);
+                    i = j;
+                }
+            }
+            for (size_t i = 0; i < p.size(); ++i) {
+                const float s = glm::dot(rest.positions[i] - b.centre, axis);
+                p[i] += welded[i] * (a.amplitude * std::sin(kTwoPi * s / a.wavelength - phase));
+            }
+            break;
+        }
+        case AnimationDescription::Deform::Bend: {
+            // Along the box's longest extent across the axis; bent towards n = axis x e.
+            glm::vec3 e(0.0f);
+            float best = -1.0f;
+            for (int k = 0; k < 3; ++k) {
+                glm::vec3 unit(0.0f);
+                unit[k] = 1.0f;
+                const glm::vec3 across = unit - glm::dot(unit, axis) * axis;
+                const float ext = (b.hi[k] - b.lo[k]) * glm::length(across);
+                if (ext > best && glm::length(across) > 1e-3f) best = ext, e = glm::normalize(across);
+            }
+            const glm::vec3 n = glm::cross(axis, e);
+            const float half = 0.5f * std::max(best, 1e-6f);
+            const float kappa =
+                a.amplitude * std::sin(phase) / half;  // curvature: the end turns by amplitude
+            if (std::abs(kappa) < 1e-9f) break;
+            const float R = 1.0f / kappa;
+            for (glm::vec3& q : p) {
+                const glm::vec3 r = q - b.centre;
+                const float x = glm::dot(r, e), y = glm::dot(r, n), z = glm::dot(r, axis);
+                const float phi = kappa * x;
+                q = b.centre + z * axis + (R - y) * std::sin(phi) * e + (R - (R - y) * std::cos(phi)) * n;
+            }
+            break;
+        }
+    }
+    return p;
+}
+
+namespace {
+
+TextureContext texture_context(const SceneDescription& d, float thickness) {
+    TextureContext tc;
+    tc.thickness = thickness;
+    tc.unit_length = d.unit_length ? *d.unit_length : 0.0f;
+    return tc;
+}
+
+// The mesh, thickness and texture mapping at `time` (pose_scene without the volume).
+void pose_geometry(Scene& sc, float time) {
+    const AnimationDescription& a = sc.description.animation;
+    TriangleMesh rest = sc.mesh;
+    rest.positions = sc.rest_positions;
+    sc.mesh.positions = deform_positions(a, rest, time);
+    const float k = 1.0f + a.thickness_amplitude * std::sin(kTwoPi * time / a.thickness_period);
+    sc.shell_options.thickness = sc.rest_thickness * k;
+    sc.shell_options.vertex_thickness = sc.rest_vertex_thickness;
+    for (float& h : sc.shell_options.vertex_thickness) h *= k;
+    const glm::vec2 drift = a.drift * time;
+    const float sway = a.sway * std::sin(kTwoPi * time / a.sway_period);
+    sc.shell.uvw = sc.rest_uvw;
+    for (auto& tet : sc.shell.uvw)
+        for (glm::vec3& c : tet) c += glm::vec3(drift.x + sway * c.z, drift.y, 0.0f);
+    update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);
+}
+
+}  // namespace
+
+double pose_scene(Scene& sc, float time) {
+    const auto t0 = Clock::now();
+    const AnimationDescription& a = sc.description.animation;
+    if (!std::isfinite(time)) throw Error("time", "must be finite");
+    sc.time = time;
+    if (!a.animated()) return ms_since(t0);
+    pose_geometry(sc, time);
+    if (!a.texture_keys.empty())
+        sc.volume = make_texture(animated_texture(sc.description, time),
+                                 texture_context(sc.description, sc.rest_thickness));
+    return ms_since(t0);
+}
 
 RenderSettings default_scene_settings() {
     RenderSettings s;
@@ -290,11 +549,37 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
         throw Error("mip_level", strf("must be below %d (the texture's mip levels), got %d",
                                       shape.level_count(), d.render.mip_level));
 
+    const AnimationDescription& anim = d.animation;
+    if (!(anim.duration >= 0.0f && anim.duration < 1e7f)) throw Error("animation/duration", "must be >= 0");
+    for (const float period : {anim.period, anim.thickness_period, anim.sway_period})
+        if (!(period > 0.0f && std::isfinite(period))) throw Error("animation", "periods must be positive");
+    if (!(anim.wavelength > 0.0f && std::isfinite(anim.wavelength)))
+        throw Error("animation/wavelength", "must be positive");
+    if (!(glm::length(anim.axis) > 0.0f)) throw Error("animation/axis", "must not be zero");
+    if (!(std::abs(anim.thickness_amplitude) < 1.0f))
+        throw Error("animation/thickness_amplitude", "must be in (-1, 1): the shell keeps a height");
+    for (const auto& k : anim.texture_keys) {
+        if (!(k.period > 0.0f)) throw Error("animation/texture_keys", "periods must be positive");
+        (void)check_texture_spec(with_key(d.texture, k.key, k.mean));  // a key the texture has
+    }
+    if (!std::isfinite(d.time)) throw Error("time", "must be finite");
+    uint64_t earth_seed = 0;
+    const bool earth = earth_spec(d.base_texture, earth_seed);
+    if (!d.base_texture.empty() && !earth && !std::filesystem::exists(d.base_texture))
+        throw Error(d.base_texture, "no such file (base_texture: a PNG, JPEG or EXR image, or earth)");
+    for (size_t i = 0; i < d.objects.size(); ++i)
+        if (d.objects[i].mesh.empty()) throw Error("objects/" + std::to_string(i) + "/mesh", "is empty");
+
     LoadOptions load;
     if (d.max_memory) load.max_memory = d.max_memory;
     MeshFileInfo info;
-    if (progress) progress("loading " + d.mesh, -1.0f, "");
-    sc.mesh = make_mesh(d.mesh, load, &info);
+    if (d.mesh_data) {
+        validate(*d.mesh_data, d.mesh);
+        sc.mesh = *d.mesh_data;
+    } else {
+        if (progress) progress("loading " + d.mesh, -1.0f, "");
+        sc.mesh = make_mesh(d.mesh, load, &info);
+    }
     const bool file = !is_mesh_generator_spec(d.mesh);
     const bool z_up = d.up_axis == SceneDescription::UpAxis::Z ||
                       (d.up_axis == SceneDescription::UpAxis::Auto && file && info.up_axis == 'z');
@@ -324,17 +609,36 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     add_shell_notes(d, how, sc);
 
     sc.shell_options.progress = nullptr;  // the scene outlives the caller's callback
+    sc.rest_positions = sc.mesh.positions;
+    sc.rest_uvw = sc.shell.uvw;
+    sc.rest_thickness = sc.shell_options.thickness;
+    sc.rest_vertex_thickness = sc.shell_options.vertex_thickness;
+    if (!d.objects.empty()) {
+        if (progress) progress("loading the objects", -1.0f, "");
+        build_objects(d, load, sc);
+    }
     if (progress) progress("generating the texture", -1.0f, "");
-    TextureContext tc;
-    tc.thickness = sc.shell_options.thickness;
-    tc.unit_length = d.unit_length ? *d.unit_length : 0.0f;
-    sc.volume = make_texture(d.texture, tc);
+    sc.volume = make_texture(anim.texture_keys.empty() ? d.texture : animated_texture(d, d.time),
+                             texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
     sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
 
     sc.settings = d.render;
     sc.settings.unit_length = d.unit_length ? *d.unit_length : sc.shell_options.thickness / float(l0.nz);
     if (sc.settings.lights.empty()) sc.settings.lights.push_back(default_key_light(sc.camera));
+    if (!d.base_texture.empty()) {
+        SurfaceTexture t;
+        if (earth) {
+            t = make_earth_texture(2048, earth_seed);
+            t.centre = compute_bounds(sc.mesh.positions).centre;
+        } else {
+            t = image_texture(d.base_texture);
+            t.uv_scale = 1.0f / sc.tiling;
+        }
+        sc.settings.base_texture = std::make_shared<SurfaceTexture>(std::move(t));
+    }
+    sc.time = d.time;
+    if (anim.animated()) pose_geometry(sc, d.time);  // the texture is made for d.time already
     sc.notes.push_back({SceneNote::Kind::Detail,
                         strf("texture %s: %dx%dx%d, %d mip levels, L0 %g", d.texture.c_str(), l0.nx, l0.ny,
                              l0.nz, sc.volume.level_count(), double(sc.settings.unit_length))});
@@ -366,6 +670,14 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
                             ? Camera::orthographic(c.eye, c.target, c.up, c.ortho_height, W, H)
                             : Camera::look_at(c.eye, c.target, c.up, c.fov_degrees, W, H);
     FrameResult f;
+    // The lights' shadow maps, from the same shell, texture, objects and renderer.
+    const auto ts = Clock::now();
+    const std::vector<ShadowMap> shadows = render_shadow_maps(
+        {sc.shell, sc.volume, c, {}, settings, {}, sc.objects, {}}, std::max(c.width, c.height), renderer);
+    double once = 0.0;
+    for (const ShadowMap& m : shadows) once += m.ms_first_use;
+    f.shadow_ms = shadows.empty() ? 0.0 : ms_since(ts) - once;
+    f.shadow_maps = shadows.size();
     std::span<const uint32_t> order, exact;
     if (renderer.needs_order(settings)) {
         const auto t0 = Clock::now();
@@ -374,11 +686,13 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
         order = f.order->back_to_front, exact = f.order->stats.cycle_tets;
     }
     if (side == 1) {
-        f.stats = renderer.render({sc.shell, sc.volume, c, order, settings, exact}, out);
+        f.stats = renderer.render({sc.shell, sc.volume, c, order, settings, exact, sc.objects, shadows}, out);
+        f.stats.ms_first_use += once;
         return f;
     }
     Framebuffer big;
-    f.stats = renderer.render({sc.shell, sc.volume, fine, order, settings, exact}, big);
+    f.stats = renderer.render({sc.shell, sc.volume, fine, order, settings, exact, sc.objects, shadows}, big);
+    f.stats.ms_first_use += once;
     out.resize(c.width, c.height);
     const float weight = 1.0f / float(side * side);
     for (int y = 0; y < c.height; ++y)

@@ -74,6 +74,17 @@ struct Reader {
     }
 };
 
+// A relative file path that exists next to the scene file is taken from there.
+std::string relative_to(const std::string& scene_path, const std::string& value) {
+    namespace fs = std::filesystem;
+    const fs::path candidate = fs::path(scene_path).parent_path() / value;
+    std::error_code ec;
+    if (!value.empty() && !fs::path(value).is_absolute() && fs::exists(candidate, ec) &&
+        fs::is_regular_file(candidate, ec))
+        return candidate.string();
+    return value;
+}
+
 }  // namespace
 
 SceneDescription::UpAxis parse_up_axis(const std::string& text) {
@@ -110,18 +121,14 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "draw_base",   "mip_level",
                     "paper",       "min_samples_per_voxel",
                     "tile_size",   "spp",
-                    "up_axis"});
+                    "up_axis",     "shadows",
+                    "objects",     "base_texture",
+                    "animation",   "time"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
-        d.mesh = rd.string(j["mesh"], "/mesh");
         // A relative file path is relative to the scene file's folder.
-        namespace fs = std::filesystem;
-        fs::path candidate = fs::path(path).parent_path() / d.mesh;
-        std::error_code ec;
-        if (!fs::path(d.mesh).is_absolute() && fs::exists(candidate, ec) &&
-            fs::is_regular_file(candidate, ec))
-            d.mesh = candidate.string();
+        d.mesh = relative_to(path, rd.string(j["mesh"], "/mesh"));
     }
     if (j.contains("uv")) {
         const std::string uv = rd.string(j["uv"], "/uv");
@@ -169,7 +176,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         for (size_t i = 0; i < ls.size(); ++i) {
             const std::string where = "/lights/" + std::to_string(i);
             const json& l = ls[i];
-            rd.keys(l, where, {"type", "direction", "position", "color"});
+            rd.keys(l, where, {"type", "direction", "position", "color", "shadows"});
             const std::string type = l.contains("type") ? rd.string(l["type"], where + "/type") : "";
             Light::Type kind = Light::Type::Directional;
             glm::vec3 v;
@@ -186,6 +193,10 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             const glm::vec3 colour =
                 l.contains("color") ? rd.vec3(l["color"], where + "/color") : glm::vec3(1.0f);
             r.lights.push_back(rd.parsed(where, [&] { return make_light(kind, v, colour); }));
+            if (l.contains("shadows")) {
+                const std::string m = rd.string(l["shadows"], where + "/shadows");
+                r.lights.back().shadows = rd.parsed(where + "/shadows", [&] { return parse_shadow_mode(m); });
+            }
         }
     }
     if (j.contains("samples")) r.samples = rd.integer(j["samples"], "/samples");
@@ -205,6 +216,104 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("base_color")) r.base_colour = rd.vec3(j["base_color"], "/base_color");
     if (j.contains("draw_base")) r.draw_base = rd.boolean(j["draw_base"], "/draw_base");
     if (j.contains("mip_level")) r.mip_level = std::max(-1, rd.integer(j["mip_level"], "/mip_level"));
+    if (j.contains("shadows")) {
+        const json& sh = j["shadows"];
+        ShadowSettings& ss = r.shadows;
+        if (sh.is_string()) {
+            const std::string m = rd.string(sh, "/shadows");
+            ss.mode = rd.parsed("/shadows", [&] { return parse_shadow_mode(m); });
+        } else {
+            rd.keys(sh, "/shadows", {"mode", "resolution", "threshold", "bias", "slope_bias", "layers"});
+            if (sh.contains("mode")) {
+                const std::string m = rd.string(sh["mode"], "/shadows/mode");
+                ss.mode = rd.parsed("/shadows/mode", [&] { return parse_shadow_mode(m); });
+            }
+            if (sh.contains("resolution"))
+                ss.resolution = rd.integer(sh["resolution"], "/shadows/resolution");
+            if (sh.contains("threshold"))
+                ss.threshold = float(rd.number(sh["threshold"], "/shadows/threshold"));
+            if (sh.contains("bias")) ss.bias = float(rd.number(sh["bias"], "/shadows/bias"));
+            if (sh.contains("slope_bias"))
+                ss.slope_bias = float(rd.number(sh["slope_bias"], "/shadows/slope_bias"));
+            if (sh.contains("layers")) ss.layers = rd.integer(sh["layers"], "/shadows/layers");
+        }
+        rd.parsed("/shadows", [&] { return check_shadow_settings(ss), 0; });
+    }
+    if (j.contains("base_texture")) {
+        d.base_texture = rd.string(j["base_texture"], "/base_texture");
+        d.base_texture = relative_to(path, d.base_texture);
+    }
+    if (j.contains("objects")) {
+        const json& os = j["objects"];
+        if (!os.is_array()) rd.fail("/objects", "expected an array of objects");
+        d.objects.clear();
+        for (size_t i = 0; i < os.size(); ++i) {
+            const std::string where = "/objects/" + std::to_string(i);
+            const json& o = os[i];
+            ObjectDescription od;
+            if (o.is_string()) {
+                od.mesh = relative_to(path, rd.string(o, where));
+            } else {
+                rd.keys(o, where, {"mesh", "scale", "rotate", "translate", "color", "texture"});
+                if (!o.contains("mesh")) rd.fail(where, "an object needs a mesh");
+                od.mesh = relative_to(path, rd.string(o["mesh"], where + "/mesh"));
+                if (o.contains("scale")) {
+                    if (o["scale"].is_number())
+                        od.scale = glm::vec3(float(rd.number(o["scale"], where + "/scale")));
+                    else
+                        od.scale = rd.vec3(o["scale"], where + "/scale");
+                    if (!(od.scale.x > 0.0f && od.scale.y > 0.0f && od.scale.z > 0.0f))
+                        rd.fail(where + "/scale", "must be positive");
+                }
+                if (o.contains("rotate")) od.rotate = rd.vec3(o["rotate"], where + "/rotate");
+                if (o.contains("translate")) od.translate = rd.vec3(o["translate"], where + "/translate");
+                if (o.contains("color")) od.colour = rd.vec3(o["color"], where + "/color");
+                if (o.contains("texture"))
+                    od.texture = relative_to(path, rd.string(o["texture"], where + "/texture"));
+            }
+            d.objects.push_back(od);
+        }
+    }
+    if (j.contains("time")) d.time = float(rd.number(j["time"], "/time"));
+    if (j.contains("animation")) {
+        const json& a = j["animation"];
+        AnimationDescription& an = d.animation;
+        rd.keys(a, "/animation",
+                {"duration", "deform", "amplitude", "wavelength", "period", "axis", "thickness_amplitude",
+                 "thickness_period", "drift", "sway", "sway_period", "texture_keys"});
+        auto num = [&](const char* key, float& out) {
+            if (a.contains(key)) out = float(rd.number(a[key], std::string("/animation/") + key));
+        };
+        num("duration", an.duration);
+        if (a.contains("deform")) {
+            const std::string k = rd.string(a["deform"], "/animation/deform");
+            an.deform = rd.parsed("/animation/deform", [&] { return parse_deform(k); });
+        }
+        num("amplitude", an.amplitude), num("wavelength", an.wavelength), num("period", an.period);
+        if (a.contains("axis")) an.axis = rd.vec3(a["axis"], "/animation/axis");
+        num("thickness_amplitude", an.thickness_amplitude), num("thickness_period", an.thickness_period);
+        if (a.contains("drift")) {
+            const auto v = rd.numbers(a["drift"], 2, "/animation/drift");
+            an.drift = glm::vec2(v[0], v[1]);
+        }
+        num("sway", an.sway), num("sway_period", an.sway_period);
+        if (a.contains("texture_keys")) {
+            const json& ks = a["texture_keys"];
+            if (!ks.is_array()) rd.fail("/animation/texture_keys", "expected an array");
+            for (size_t i = 0; i < ks.size(); ++i) {
+                const std::string where = "/animation/texture_keys/" + std::to_string(i);
+                rd.keys(ks[i], where, {"key", "rate", "mean", "amplitude", "period"});
+                AnimationDescription::TextureKey k;
+                if (!ks[i].contains("key")) rd.fail(where, "needs a key");
+                k.key = rd.string(ks[i]["key"], where + "/key");
+                for (auto [name, out] :
+                     {std::pair{"rate", &k.rate}, std::pair{"mean", &k.mean},
+                      std::pair{"amplitude", &k.amplitude}, std::pair{"period", &k.period}})
+                    if (ks[i].contains(name)) *out = float(rd.number(ks[i][name], where + "/" + name));
+                an.texture_keys.push_back(k);
+            }
+        }
+    }
     if (j.contains("paper")) {
         const json& p = j["paper"];
         PaperFigures& paper = d.paper;

@@ -50,6 +50,8 @@ const std::vector<Generator>& generators() {
           {"top", "0.85", "top of the cloud layer"},
           {"color", "1,1,1", "colour of the cloud tops"},
           {"shade", "0.62,0.65,0.72", "colour of the cloud bottoms"},
+          {"phase", "0",
+           "offset of the noise along its third axis, in noise cells (animate it: evolving clouds)"},
           {"seed", "1", "random seed"}}},
         {"ellipsoids",
          procedural::ellipsoids,

@@ -25,7 +25,9 @@ float PeriodicNoise::lattice(int x, int y, int z) const {
     x %= px_, y %= py_;
     if (x < 0) x += px_;
     if (y < 0) y += py_;
-    z = std::clamp(z, 0, pz_);
+    // Past its layers the lattice repeats every pz + 1 (a phase that slides clouds through it);
+    // inside them, as it always was.
+    if (z < 0 || z > pz_) z = ((z % (pz_ + 1)) + pz_ + 1) % (pz_ + 1);
     return v_[(size_t(z) * size_t(py_) + size_t(y)) * size_t(px_) + size_t(x)];
 }
 
@@ -185,6 +187,8 @@ Volume clouds(const Params& p, const TextureContext&) {
     const glm::vec3 white = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
     const glm::vec3 shade = p.get_vec3("shade", glm::vec3(0.62f, 0.65f, 0.72f), 0.0f, 1.0f);
     const uint64_t seed = uint64_t(p.get_int("seed", 1, 0, 1 << 30));
+    // The noise field slides through its third axis (periodic) as phase grows: clouds that evolve.
+    const float phase = float(p.get_double("phase", 0.0, -1e6, 1e6));
     const int zcells = std::max(2, int(std::lround(float(scale) * float(s.depth) / float(s.res) * 4.0f)));
     PeriodicNoise noise(scale, scale, zcells << octaves, seed);
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
@@ -193,9 +197,10 @@ Volume clouds(const Params& p, const TextureContext&) {
     for (int z = 0; z < l.nz; ++z)
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x)
-                n[l.index(x, y, z)] = noise.fbm(float(scale) * (float(x) + 0.5f) / float(l.nx),
-                                                float(scale) * (float(y) + 0.5f) / float(l.ny),
-                                                float(zcells) * (float(z) + 0.5f) / float(l.nz), octaves);
+                n[l.index(x, y, z)] =
+                    noise.fbm(float(scale) * (float(x) + 0.5f) / float(l.nx),
+                              float(scale) * (float(y) + 0.5f) / float(l.ny),
+                              float(zcells) * (float(z) + 0.5f) / float(l.nz) + phase, octaves);
     // The threshold is the noise's (1 - coverage) quantile in the middle of the layer, so that
     // `coverage` is the cloudy fraction there, whatever the noise's distribution.
     const int zmid = std::clamp(int(0.5f * (bottom + top) * float(l.nz)), 0, l.nz - 1);

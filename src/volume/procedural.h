@@ -26,7 +26,8 @@ struct Rng {  // splitmix64: the same numbers on every platform and standard lib
 };
 
 // Value noise on a lattice that repeats every (px, py) cells in x and y (so textures tile) and clamps
-// in z; smooth (quintic) interpolation; values in [0, 1].
+// in z up to its pz layers, beyond which it repeats every pz + 1; smooth (quintic) interpolation;
+// values in [0, 1].
 class PeriodicNoise {
   public:
     PeriodicNoise(int px, int py, int pz, uint64_t seed);

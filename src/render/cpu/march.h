@@ -44,10 +44,17 @@ inline ShadingFrame shading_frame(const TetSetup& ts, glm::vec3 pos) {
 }
 
 // Lit premultiplied colour of a sample of opacity a (premultiplied albedo in, specular scaled by a).
+// With shadow maps, each light's share at pos first (`surface`: an opaque hit, filtered and biased as a
+// surface; else a sample in a medium).
 inline glm::vec3 shade(const shading::ShadeParams& p, const ShadingFrame& frame, glm::vec3 premul, float a,
-                       glm::vec3 nt, glm::vec3 pos, glm::vec3 dir) {
+                       glm::vec3 nt, glm::vec3 pos, glm::vec3 dir, const shading::LightShadows& shadows,
+                       bool surface) {
     if (p.unlit) return premul;
-    return shading::shade_sample(p, premul, a, frame.normal(nt), pos, dir);
+    const glm::vec3 n = frame.normal(nt);
+    if (!shadows.any) return shading::shade_sample(p, premul, a, n, pos, dir);
+    float vis[MESO_MAX_LIGHTS];
+    shadows.visibility(p, pos, n, surface, vis);
+    return shading::shade_sample_shadowed(p, premul, a, n, pos, dir, vis);
 }
 
 // False when the texture-space box [lo, hi] holds only empty bricks on the levels a segment samples (L1

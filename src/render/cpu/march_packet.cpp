@@ -119,6 +119,7 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
 struct PacketComposite {
     const RenderSettings& s;
     const shading::ShadeParams& sp;
+    const shading::LightShadows& shadows;
     const TetSetup& ts;
     const Packet& pk;
     glm::vec3 k_unoriented;
@@ -174,7 +175,7 @@ struct PacketComposite {
         alignas(32) float av[8], tb[8];
         _mm256_store_ps(av, a);
         _mm256_store_ps(tb, t_sample);
-        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, pk.rays.origin, dir, lit_colour);
+        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, pk.rays.origin, dir, lit_colour, shadows, false);
         out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
         out[2] = _mm256_load_ps(lit_colour.z);
     }
@@ -211,6 +212,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     V t_sample = t_first;
     PacketComposite comp{s,
                          shade_params_,
+                         shadows_,
                          ts,
                          pk,
                          k_unoriented_,

@@ -12,6 +12,7 @@ namespace {
 struct Segment {
     const FrameInput& in;
     const shading::ShadeParams& sp;
+    const shading::LightShadows& shadows;
     const TetSetup& ts;
     glm::vec3 d, origin, ad;  // the ray's direction, origin, and the direction in texture space (A d)
     glm::vec3 origin_tex;     // the origin in texture space
@@ -114,7 +115,7 @@ void surface_hit(Segment& sg, float t0, float a0, float t1, float a1, size_t i, 
     sc.t_limit[i] = t_hit;
     sc.base_hit[i] = 0;
     if (sg.lit) sg.need_frame();
-    sc.colour[i] = shade(sg.sp, sg.frame, ch, 1.0f, nh, sg.origin + t_hit * sg.d, sg.d);
+    sc.colour[i] = shade(sg.sp, sg.frame, ch, 1.0f, nh, sg.origin + t_hit * sg.d, sg.d, sg.shadows, true);
     sc.alpha[i] = 1.0f;
 }
 
@@ -176,7 +177,8 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         const float a = pa.w;
         if (a <= 0.0f) continue;
         if (sg.lit) sg.need_frame();
-        acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.origin + t_sample * sg.d, sg.d), a);
+        acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.origin + t_sample * sg.d, sg.d, sg.shadows, false),
+                a);
         if (acc.alpha > s.termination) break;
     }
     sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
@@ -262,7 +264,8 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
                     gw.set(j, sg.frame.gw), dir.set(j, sg.d), origin.set(j, sg.origin);
                 have_lanes = true;
             }
-            shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, origin, dir, lit_colour);
+            shade8(sg.sp, sg.frame.gu, sg.frame.gv, gw, b.premul, b.a, b.nrm, b.tb, origin, dir, lit_colour,
+                   sg.shadows, false);
         }
 #else
         if (sg.lit) sg.need_frame();
@@ -275,7 +278,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 #else
             const glm::vec3 colour =
                 shade(sg.sp, sg.frame, b.premul.get(j), b.a[j], sg.lit ? b.nrm.get(j) : glm::vec3(0.0f),
-                      sg.origin + b.tb[j] * sg.d, sg.d);
+                      sg.origin + b.tb[j] * sg.d, sg.d, sg.shadows, false);
 #endif
             acc.add(colour, b.a[j]);
             if (acc.alpha > s.termination) {
@@ -289,6 +292,35 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 
 }  // namespace
 
+void TiledRenderer::march_optical(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
+                                  TileScratch& sc, TileCounters& counters, OpticalDepth& od) const {
+    const TetSetup& ts = tets_[t];
+    const glm::vec3 d = sc.dir(i);
+    const glm::vec3 off = sc.off(i);
+    Segment sg{in,       shade_params_,
+               shadows_, ts,
+               d,        in.camera.eye + off,
+               ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
+               t_in,     t_out};
+    ++counters.segments;
+    if (!start_segment(sg, *cache_, N)) {
+        counters.samples += uint64_t(sg.N);
+        return;
+    }
+    sg.lit = false;  // opacity only
+    float t_sample = sg.t_in + 0.5f * sg.ds;
+    Batch b;
+    for (int n0 = 0; n0 < sg.N && !od.done(); n0 += Batch::kSize) {
+        const float t_first = t_sample;
+        if (!b.read(sg, n0, t_sample, counters)) continue;
+        b.correct(sg);
+        for (int j = 0; j < b.m; ++j) {
+            const float tc = t_first + float(j) * sg.ds;  // the sample's interval is tc -+ ds / 2
+            od.add(tc - 0.5f * sg.ds, tc + 0.5f * sg.ds, b.a[j]);
+        }
+    }
+}
+
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
                                   TileScratch& sc, TileCounters& counters) const {
     const RenderSettings& s = in.settings;
@@ -296,15 +328,11 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
     const TetSetup& ts = tets_[t];
     const glm::vec3 d = sc.dir(i);
     const glm::vec3 off = sc.off(i);
-    Segment sg{in,
-               shade_params_,
-               ts,
-               d,
-               in.camera.eye + off,
-               ts.A * d,
-               sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
-               t_in,
-               t_out};
+    Segment sg{in,       shade_params_,
+               shadows_, ts,
+               d,        in.camera.eye + off,
+               ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
+               t_in,     t_out};
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

@@ -133,8 +133,8 @@ struct OpaqueSearch {
 
 // Shading at the hits (depths t_hit of the lanes `found`): colour and normal of the cell there (one lane
 // at a time), the lanes' frames, Blinn-Phong in 8 lanes; the pixels become opaque at that depth.
-void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetSetup& ts, const Packet& pk,
-                unsigned found, V t_hit, size_t i0, TileScratch& sc) {
+void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const shading::LightShadows& shadows,
+                const TetSetup& ts, const Packet& pk, unsigned found, V t_hit, size_t i0, TileScratch& sc) {
     const RenderSettings& s = in.settings;
     alignas(32) float th[8], tm_[8], one[8];
     _mm256_store_ps(th, t_hit), _mm256_store_ps(tm_, pk.t_mid), _mm256_store_ps(one, set8(1.0f));
@@ -158,7 +158,7 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const TetS
             gw.set(k, fr.gw);
         }
     }
-    if (lit) shade8(sp, gu, gv, gw, colour, one, nrm, th, pk.rays.origin, dir, shaded);
+    if (lit) shade8(sp, gu, gv, gw, colour, one, nrm, th, pk.rays.origin, dir, shaded, shadows, true);
     for (unsigned rest = found; rest; rest &= rest - 1) {
         const int k = __builtin_ctz(rest);
         const size_t i = i0 + size_t(k);
@@ -197,7 +197,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     os.search(active, N);
     if (!os.found) return scalar;
     const V t_hit = os.bisect();
-    shade_hits(in, shade_params_, ts, pk, os.found, t_hit, i0, sc);
+    shade_hits(in, shade_params_, shadows_, ts, pk, os.found, t_hit, i0, sc);
     return scalar;
 #endif
 }

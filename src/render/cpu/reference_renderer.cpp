@@ -21,14 +21,19 @@ class ReferenceRenderer final : public cpu::TiledRenderer {
   protected:
     const uint32_t* tet_sequence(const FrameInput&) override { return nullptr; }
 
-    void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
-                    cpu::TileCounters& counters) override {
+    // Level-0 voxels crossed along the ray, times the samples wanted per voxel.
+    int segment_samples(const FrameInput& in, const cpu::TileScratch& sc, uint32_t t, size_t i, float t_in,
+                        float t_out) const override {
         const VolumeLevel& l0 = in.volume.base();
         const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
-        // Level-0 voxels crossed along the ray, times the samples wanted per voxel.
+        const float voxels = (t_out - t_in) * glm::length(res * (tets_[t].A * sc.dir(i)));
+        return int(std::clamp(std::ceil(samples_per_voxel_ * voxels), 1.0f, 4096.0f));
+    }
+
+    void march_tile(const FrameInput& in, size_t tile, const PixelRect& tr, cpu::TileScratch& sc,
+                    cpu::TileCounters& counters) override {
         march_exact(in, tile, tr, sc, counters, nullptr, [&](uint32_t t, size_t i, float t_in, float t_out) {
-            const float voxels = (t_out - t_in) * glm::length(res * (tets_[t].A * sc.dir(i)));
-            return int(std::clamp(std::ceil(samples_per_voxel_ * voxels), 1.0f, 4096.0f));
+            return segment_samples(in, sc, t, i, t_in, t_out);
         });
     }
 

@@ -82,13 +82,91 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
         _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
 }
 
+// ShadowMap::visibility of 8 samples in a medium (bilinear, no slope bias) on an orthographic view (a
+// directional light's map), the same operations in 8 lanes with gathers; false where the map is not
+// one orthographic view (the caller goes lane by lane).
+inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 pz, __m256& out) {
+    if (m.views.size() != 1 || !m.views[0].camera.is_orthographic()) return false;
+    const ShadowView& v = m.views[0];
+    const Camera& c = v.camera;
+    // project(): pixel coordinates and depth as affine functions of the point.
+    const float W = float(c.width), H = float(c.height);
+    const float sx = 0.5f * W / (c.aspect * 0.5f * c.ortho_height), sy = 0.5f * H / (0.5f * c.ortho_height);
+    const glm::vec3 e = c.eye;
+    auto dot8 = [&](glm::vec3 a) {
+        return _mm256_fmadd_ps(
+            _mm256_sub_ps(pz, _mm256_set1_ps(e.z)), _mm256_set1_ps(a.z),
+            _mm256_fmadd_ps(_mm256_sub_ps(py, _mm256_set1_ps(e.y)), _mm256_set1_ps(a.y),
+                            _mm256_mul_ps(_mm256_sub_ps(px, _mm256_set1_ps(e.x)), _mm256_set1_ps(a.x))));
+    };
+    const __m256 x = _mm256_fmadd_ps(dot8(c.r), _mm256_set1_ps(sx), _mm256_set1_ps(0.5f * W - 0.5f));
+    const __m256 y = _mm256_fnmadd_ps(dot8(c.u), _mm256_set1_ps(sy), _mm256_set1_ps(0.5f * H - 0.5f));
+    const __m256 t = dot8(c.f), t_open = _mm256_sub_ps(t, _mm256_set1_ps(c.ortho_height / H * m.bias));
+    const __m256 big = _mm256_set1_ps(1e6f);
+    const __m256 xc = _mm256_min_ps(_mm256_max_ps(x, _mm256_sub_ps(_mm256_setzero_ps(), big)), big),
+                 yc = _mm256_min_ps(_mm256_max_ps(y, _mm256_sub_ps(_mm256_setzero_ps(), big)), big);
+    const __m256 fx0 = _mm256_floor_ps(xc), fy0 = _mm256_floor_ps(yc);
+    const __m256 fx = _mm256_sub_ps(xc, fx0), fy = _mm256_sub_ps(yc, fy0);
+    const __m256i x0 = _mm256_cvttps_epi32(fx0), y0 = _mm256_cvttps_epi32(fy0);
+    const __m256i one = _mm256_set1_epi32(1), zero = _mm256_setzero_si256();
+    const __m256i wmax = _mm256_set1_epi32(c.width - 1), hmax = _mm256_set1_epi32(c.height - 1);
+    auto clampi = [&](__m256i i, __m256i hi) { return _mm256_min_epi32(_mm256_max_epi32(i, zero), hi); };
+    const __m256i xa = clampi(x0, wmax), xb = clampi(_mm256_add_epi32(x0, one), wmax);
+    const __m256i ya = clampi(y0, hmax), yb = clampi(_mm256_add_epi32(y0, one), hmax);
+    const float* base = reinterpret_cast<const float*>(v.texels.data());
+    const float* layers = v.layer_data.data();
+    const int L = v.layers;
+    __m256 open = _mm256_setzero_ps(), tau = _mm256_setzero_ps();
+    auto add = [&](__m256i xi, __m256i yi, __m256 w) {
+        const __m256i k =
+            _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(c.width)), xi), 1);
+        const __m256 opaque = _mm256_i32gather_ps(base, k, 4);
+        const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
+        open = _mm256_fmadd_ps(w, o, open);
+        if (L == 0) return;
+        const __m256i rec =
+            _mm256_i32gather_epi32(reinterpret_cast<const int*>(base), _mm256_add_epi32(k, one), 4);
+        const __m256 has = _mm256_and_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(rec, _mm256_set1_epi32(-1))),
+                                         _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
+        if (_mm256_movemask_ps(has) == 0) return;
+        const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
+        const __m256 r0 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, r, has, 4);
+        const __m256 r1 =
+            _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, _mm256_add_epi32(r, one), has, 4);
+        const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
+        const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
+        const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));
+        const __m256 fc = _mm256_min_ps(_mm256_max_ps(f, _mm256_setzero_ps()), _mm256_set1_ps(float(L - 1)));
+        __m256i l = _mm256_cvttps_epi32(_mm256_floor_ps(fc));
+        l = _mm256_min_epi32(l, _mm256_set1_epi32(L - 2));
+        const __m256 lf = _mm256_sub_ps(fc, _mm256_cvtepi32_ps(l));
+        const __m256i at = _mm256_add_epi32(_mm256_add_epi32(r, _mm256_set1_epi32(2)), l);
+        const __m256 a = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, at, inside, 4);
+        const __m256 b =
+            _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, _mm256_add_epi32(at, one), inside, 4);
+        // past the last layer lf is 1 (l = L - 2): b, the last layer, as texel_depth gives.
+        const __m256 d = _mm256_blendv_ps(_mm256_fmadd_ps(lf, _mm256_sub_ps(b, a), a), b, past);
+        tau = _mm256_fmadd_ps(_mm256_mul_ps(w, o), _mm256_and_ps(inside, d), tau);
+    };
+    const __m256 onef = _mm256_set1_ps(1.0f);
+    const __m256 gx = _mm256_sub_ps(onef, fx), gy = _mm256_sub_ps(onef, fy);
+    add(xa, ya, _mm256_mul_ps(gx, gy)), add(xb, ya, _mm256_mul_ps(fx, gy));
+    add(xa, yb, _mm256_mul_ps(gx, fy)), add(xb, yb, _mm256_mul_ps(fx, fy));
+    const __m256 some = _mm256_cmp_ps(open, _mm256_setzero_ps(), _CMP_GT_OQ);
+    const __m256 mean = _mm256_div_ps(tau, _mm256_blendv_ps(onef, open, some));
+    const __m256 e2 = shading::fast_exp2_8(_mm256_mul_ps(_mm256_set1_ps(-1.44269504f), mean));
+    out = _mm256_and_ps(some, _mm256_mul_ps(open, e2));
+    return true;
+}
+
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
 // operations as shading::object_normal and shading::shade_sample (SharedShading.ShadeEight...).
 // Each lane has its own gradient of w (`gw`), ray origin and direction (`origin`, `dir`): the 8 samples
 // may be along one ray or across 8 pixels.
 inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv,
                    const Lanes3& gw_lanes, const Lanes3& premul, const float* a, const Lanes3& nt,
-                   const float* t, const Lanes3& origin, const Lanes3& dir, Lanes3& out) {
+                   const float* t, const Lanes3& origin, const Lanes3& dir, Lanes3& out,
+                   const shading::LightShadows& shadows, bool surface) {
     struct V3 {
         __m256 x, y, z;
     };
@@ -119,9 +197,38 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
     const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
     V3 diffuse = set(s.ambient), spec{zero, zero, zero};
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    // With shadow maps: each light's visibility per lane (LightShadows::visibility, lane by lane).
+    alignas(32) float vis[MESO_MAX_LIGHTS][8];
+    if (shadows.any) {
+        const __m256 tt = _mm256_loadu_ps(t);
+        const __m256 px = _mm256_fmadd_ps(tt, dl.x, _mm256_load_ps(origin.x)),
+                     py = _mm256_fmadd_ps(tt, dl.y, _mm256_load_ps(origin.y)),
+                     pz = _mm256_fmadd_ps(tt, dl.z, _mm256_load_ps(origin.z));
+        unsigned scalar = 0;  // lights whose maps go lane by lane
+        for (int li = 0; li < s.light_count; ++li) {
+            __m256 v8;
+            if (!shadows.map[li]) continue;
+            if (!surface && medium_visibility8(*shadows.map[li], px, py, pz, v8))
+                _mm256_store_ps(vis[li], v8);
+            else
+                scalar |= 1u << li;
+        }
+        if (scalar) {
+            alignas(32) float nx[8], ny[8], nz[8];
+            _mm256_store_ps(nx, n.x), _mm256_store_ps(ny, n.y), _mm256_store_ps(nz, n.z);
+            for (int j = 0; j < 8; ++j) {
+                float v[MESO_MAX_LIGHTS];
+                shadows.visibility(s, origin.get(j) + t[j] * dir.get(j), glm::vec3(nx[j], ny[j], nz[j]),
+                                   surface, v);
+                for (int li = 0; li < s.light_count; ++li)
+                    if ((scalar >> li) & 1u) vis[li][j] = v[li];
+            }
+        }
+    }
     for (int li = 0; li < s.light_count; ++li) {
         const shading::ShadeLight& l = s.lights[li];
         V3 to_light = set(l.vector), radiance = set(l.colour);
+        const bool shadowed = shadows.any && shadows.map[li];
         __m256 valid = all;
         if (l.type > 0.5f) {  // point
             const __m256 tt = _mm256_loadu_ps(t);
@@ -138,6 +245,11 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
                         _mm256_mul_ps(to_light.z, inv)};
             radiance = {_mm256_div_ps(radiance.x, safe), _mm256_div_ps(radiance.y, safe),
                         _mm256_div_ps(radiance.z, safe)};
+        }
+        if (shadowed) {
+            const __m256 v = _mm256_load_ps(vis[li]);
+            radiance = {_mm256_mul_ps(radiance.x, v), _mm256_mul_ps(radiance.y, v),
+                        _mm256_mul_ps(radiance.z, v)};
         }
         // Unoriented samples take the light whole (an isotropic medium).
         diffuse = madd(diffuse, one, radiance, _mm256_andnot_ps(oriented, valid));

@@ -52,7 +52,7 @@ ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin
     return h;
 }
 
-void TiledRenderer::prepare_frame(const FrameInput& in) {
+void TiledRenderer::prepare_frame(const FrameInput& in, bool ordered) {
     const Shell& shell = in.shell;
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
@@ -61,30 +61,62 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     tets_.resize(T);
     shade_params_ = shading::shade_params(s);
-    k_unoriented_ = s.ambient, unoriented_light_ = true;
+    shadows_ = shading::light_shadows(in.shadows, s.lights.size());
+    k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
     for (const Light& l : s.lights) {
         unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
         k_unoriented_ += l.colour;
     }
-    bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
+    bin_items(tet_bins_, cam, T, ordered ? tet_sequence(in) : nullptr, [&](size_t t, PixelRect& rect) {
         tets_[t] = tet_setup(shell, cam, uint32_t(t), res);
         glm::vec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
         return pixel_rect(cam, p, 4, rect);
     });
+    // The opaque surfaces: the base's triangles, then each object's.
     const size_t B = s.draw_base ? shell.base_triangles.size() : 0;
-    base_.resize(B);
-    bin_items(base_bins_, cam, B, nullptr, [&](size_t b, PixelRect& rect) {
-        const auto& tri = shell.base_triangles[b];
-        glm::vec3 p[3] = {shell.vertices[tri[0]], shell.vertices[tri[1]], shell.vertices[tri[2]]};
+    size_t total = B;
+    std::vector<size_t> first(in.objects.size());
+    for (size_t o = 0; o < in.objects.size(); ++o)
+        first[o] = total, total += in.objects[o].indices.size() / 3;
+    base_.resize(total);
+    surface_object_.resize(total);
+    const bool base_uv = B && s.base_texture && s.base_texture->mapping == SurfaceTexture::Mapping::Uv;
+    bool any_uv = base_uv;
+    for (const OpaqueObject& o : in.objects) any_uv = any_uv || (o.texture && !o.uvs.empty());
+    surface_uv_.assign(any_uv ? total : 0, {});
+    if (base_uv)  // the base corners' texture coordinates, from the tets over them (w = 0)
+        for (size_t t = 0; t < T; ++t) {
+            const auto& tri = shell.base_triangles[shell.prism[t]];
+            for (int c = 0; c < 4; ++c)
+                for (int k = 0; k < 3; ++k)
+                    if (shell.tets[t][size_t(c)] == tri[size_t(k)])
+                        surface_uv_[shell.prism[t]][size_t(k)] =
+                            glm::vec2(shell.uvw[t][size_t(c)]) * s.base_texture->uv_scale;
+        }
+    bin_items(base_bins_, cam, total, nullptr, [&](size_t b, PixelRect& rect) {
+        glm::vec3 p[3], n[3];
+        if (b < B) {
+            surface_object_[b] = -1;
+            const auto& tri = shell.base_triangles[b];
+            for (int k = 0; k < 3; ++k)
+                p[k] = shell.vertices[tri[size_t(k)]], n[k] = shell.normals[tri[size_t(k)]];
+        } else {
+            const size_t o = size_t(std::upper_bound(first.begin(), first.end(), b) - first.begin()) - 1;
+            const OpaqueObject& obj = in.objects[o];
+            surface_object_[b] = int32_t(o);
+            const size_t f = b - first[o];
+            for (int k = 0; k < 3; ++k) {
+                const uint32_t v = obj.indices[3 * f + size_t(k)];
+                p[k] = obj.positions[v];
+                n[k] = obj.normals.empty() ? glm::vec3(0.0f) : obj.normals[v];
+                if (obj.texture && !obj.uvs.empty()) surface_uv_[b][size_t(k)] = obj.uvs[v];
+            }
+            if (obj.normals.empty()) n[0] = n[1] = n[2] = glm::cross(p[1] - p[0], p[2] - p[0]);
+        }
         float zmin, zmax;
-        base_[b] = {cam.eye - p[0],
-                    p[1] - p[0],
-                    p[2] - p[0],
-                    shell.normals[tri[0]],
-                    shell.normals[tri[1]],
-                    shell.normals[tri[2]],
-                    screen_hull(cam, p, 3, zmin, zmax)};
+        base_[b] = {
+            cam.eye - p[0], p[1] - p[0], p[2] - p[0], n[0], n[1], n[2], screen_hull(cam, p, 3, zmin, zmax)};
         return pixel_rect(cam, p, 3, rect);
     });
 }
@@ -129,6 +161,8 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
         if (!(t > 0.0f) || t >= sc.t_limit[i]) return;
         sc.t_limit[i] = t;
         sc.base_hit[i] = 1;
+        sc.surface[i] = b;
+        sc.bary[i] = glm::vec2(u, v);
         glm::vec3 n = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
         if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
         float l2 = glm::dot(n, n);
@@ -149,6 +183,34 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
         sc.far_depth = std::max(sc.far_depth, sc.base_hit[i] ? sc.limit_depth(i) : INFINITY);
 }
 
+glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {
+    const RenderSettings& s = in.settings;
+    const uint32_t b = sc.surface[i];
+    const int32_t o = surface_object_[b];
+    const glm::vec3 d = sc.dir(i), pos = in.camera.eye + sc.off(i) + sc.t_limit[i] * d;
+    const SurfaceTexture* tex = o < 0 ? s.base_texture.get() : in.objects[size_t(o)].texture.get();
+    glm::vec3 albedo = o < 0 ? s.base_colour : in.objects[size_t(o)].colour;
+    if (tex) {
+        glm::vec2 uv(0.0f);
+        if (!surface_uv_.empty()) {
+            const auto& c = surface_uv_[b];
+            uv = (1.0f - sc.bary[i].x - sc.bary[i].y) * c[0] + sc.bary[i].x * c[1] + sc.bary[i].y * c[2];
+        }
+        albedo = tex->lookup(uv, pos);
+    }
+    if (s.unlit) return albedo;
+    const glm::vec3 n = sc.base_normal[i];
+    shading::LightTerms t;
+    if (shadows_.any) {
+        float vis[MESO_MAX_LIGHTS];
+        shadows_.visibility(shade_params_, pos, n, true, vis);
+        t = shading::blinn_phong_shadowed(shade_params_, pos, n, -d, vis);
+    } else {
+        t = shading::blinn_phong(shade_params_, pos, n, -d);
+    }
+    return albedo * t.diffuse + t.specular;
+}
+
 void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc,
                                 TileCounters& counters, Framebuffer& out) const {
     const RenderSettings& s = in.settings;
@@ -159,39 +221,41 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
             shading::Accum acc{sc.colour[i], sc.alpha[i]};
             if (acc.alpha > 0.0f) ++counters.covered;
-            if (sc.base_hit[i]) {
-                const glm::vec3 d = sc.dir(i);
-                glm::vec3 c = s.base_colour;
-                if (!s.unlit) {
-                    const shading::LightTerms t =
-                        shading::blinn_phong(shade_params_, in.camera.eye + sc.off(i) + sc.t_limit[i] * d, sc.base_normal[i], -d);
-                    c = c * t.diffuse + t.specular;
-                }
-                acc.add(c, 1.0f);
-            }
+            if (sc.base_hit[i]) acc.add(surface_colour(in, sc, i), 1.0f);
             acc.add(bg, s.background.w);
             out.at(x, y) = glm::vec4(acc.colour, acc.alpha);
         }
 }
 
-RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
-    const Camera& cam = in.camera;
+double TiledRenderer::begin_frame(const FrameInput& in) {
     const RenderSettings& s = in.settings;
     if (in.volume.levels.empty()) throw Error("texture", "has no levels");
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
         throw Error("unit_length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
-    double first_use_ms = 0.0;
+    for (const OpaqueObject& o : in.objects) {
+        if (o.indices.size() % 3 != 0 || (!o.normals.empty() && o.normals.size() != o.positions.size()) ||
+            (!o.uvs.empty() && o.uvs.size() != o.positions.size()))
+            throw Error("objects", o.name + ": inconsistent arrays");
+        for (uint32_t v : o.indices)
+            if (v >= o.positions.size()) throw Error("objects", o.name + ": an index past the vertices");
+    }
     // The caches of this volume's texels, built when a renderer first draws it (texels.h).
     if (!cache_ || cache_->revision != in.volume.revision || in.volume.revision == 0 ||
         &cache_->levels.front().texels != &in.volume.levels.front()) {
         const auto t0 = std::chrono::steady_clock::now();
         cache_ = volume_cache(in.volume);
-        first_use_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     }
+    return 0.0;
+}
+
+RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
+    const Camera& cam = in.camera;
+    const double first_use_ms = begin_frame(in);
     const auto start = std::chrono::steady_clock::now();
     out.resize(cam.width, cam.height);
-    prepare_frame(in);
+    prepare_frame(in, true);
     std::atomic<uint64_t> segments{0}, samples{0}, covered{0}, tests{0};
     parallel_for(size_t(tet_bins_.tile_count()), [&](size_t tile) {
         TileScratch& sc = scratch_.local();
@@ -214,6 +278,96 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     st.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     st.ms_first_use = first_use_ms;
     return st;
+}
+
+double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) {
+    const Camera& cam = in.camera;
+    const RenderSettings& s = in.settings;
+    const double first_use_ms = begin_frame(in);
+    prepare_frame(in, false);
+    const int W = cam.width, H = cam.height, L = s.shadows.layers;
+    out.camera = cam;
+    out.layers = transmittance ? L : 0;
+    out.texels.assign(size_t(W) * size_t(H), ShadowTexel{});
+    // Depth mode's stop: the optical depth where the accumulated opacity reaches the threshold.
+    const float tau_threshold = -std::log1p(-std::min(s.shadows.threshold, 0.999999f));
+    const size_t tiles = size_t(tet_bins_.tile_count());
+    std::vector<std::vector<float>> records(tiles);  // each tile's, moved into layer_data below
+    parallel_for(tiles, [&](size_t tile) {
+        TileScratch& sc = scratch_.local();
+        TileCounters counters;
+        const PixelRect tr = tet_bins_.tile_rect(int(tile), W, H);
+        const int tw = tr.x1 - tr.x0 + 1;
+        start_tile(cam, tr, sc);
+        raster_base(tile, tr, sc);
+        auto texel = [&](size_t i) {
+            const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
+            return size_t(y) * size_t(W) + size_t(x);
+        };
+        if (s.opaque) {  // an opaque texture stops the ray at its hit, as the base does
+            march_exact(in, tile, tr, sc, counters, nullptr, [&](uint32_t t, size_t i, float a, float b) {
+                return segment_samples(in, sc, t, i, a, b);
+            });
+            for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i)
+                if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[texel(i)].opaque = sc.t_limit[i];
+            return;
+        }
+        auto& hits = sorted_hits(tile, tr, sc, counters, nullptr);
+        OpticalDepth& od = optical_.local();
+        std::vector<float>& rec = records[tile];
+        for (size_t i = 0; i < hits.size(); ++i) {
+            const size_t k = texel(i);
+            if (i >= size_t(tw) * size_t(tr.y1 - tr.y0 + 1)) break;
+            if (sc.base_hit[i]) out.texels[k].opaque = sc.t_limit[i];
+            od.clear();
+            for (const Hit& hit : hits[i]) {
+                if (hit.t_in >= sc.t_limit[i] || od.done()) break;
+                const float t_out = std::min(hit.t_out, sc.t_limit[i]);
+                march_optical(in, hit.tet, i, hit.t_in, t_out,
+                              segment_samples(in, sc, hit.tet, i, hit.t_in, t_out), sc, counters, od);
+            }
+            if (od.nodes.empty()) continue;
+            if (!transmittance) {  // the paper's depth: where the opacity first reaches the threshold
+                for (size_t n = 1; n < od.nodes.size(); ++n)
+                    if (od.nodes[n].y >= tau_threshold) {
+                        const glm::vec2 a = od.nodes[n - 1], b = od.nodes[n];
+                        const float f = b.y > a.y ? (tau_threshold - a.y) / (b.y - a.y) : 1.0f;
+                        out.texels[k].opaque = std::min(out.texels[k].opaque, a.x + f * (b.x - a.x));
+                        break;
+                    }
+                continue;
+            }
+            // L layers evenly from the first node to the last, tau linear between nodes.
+            const float t0 = od.nodes.front().x,
+                        t1 = std::max(od.nodes.back().x, t0 * (1.0f + 1e-6f) + 1e-12f);
+            const float spacing = (t1 - t0) / float(L - 1);
+            out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
+            rec.push_back(t0);
+            rec.push_back(1.0f / spacing);
+            size_t n = 1;
+            for (int l = 0; l < L; ++l) {
+                const float t = l == L - 1 ? t1 : t0 + float(l) * spacing;
+                while (n + 1 < od.nodes.size() && od.nodes[n].x < t) ++n;
+                const glm::vec2 a = od.nodes[n - 1], b = od.nodes[n];
+                const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
+                rec.push_back(l == L - 1 ? od.nodes.back().y : a.y + f * (b.y - a.y));
+            }
+        }
+    });
+    if (!transmittance) return first_use_ms;
+    std::vector<size_t> base(tiles + 1, 0);
+    for (size_t t = 0; t < tiles; ++t) base[t + 1] = base[t] + records[t].size();
+    out.layer_data.resize(base[tiles]);
+    parallel_for(tiles, [&](size_t tile) {
+        std::copy(records[tile].begin(), records[tile].end(), out.layer_data.begin() + ptrdiff_t(base[tile]));
+        const PixelRect tr = tet_bins_.tile_rect(int(tile), W, H);
+        for (int y = tr.y0; y <= tr.y1; ++y)
+            for (int x = tr.x0; x <= tr.x1; ++x) {
+                int32_t& r = out.texels[size_t(y) * size_t(W) + size_t(x)].record;
+                if (r >= 0) r += int32_t(base[tile]);
+            }
+    });
+    return first_use_ms;
 }
 
 }  // namespace meso::cpu

@@ -15,9 +15,9 @@
 #include <vector>
 
 #include "meso/render.h"
-#include "view/binning.h"
 #include "render/cpu/texels.h"
 #include "render/shading.h"
+#include "view/binning.h"
 
 namespace meso::cpu {
 
@@ -106,7 +106,9 @@ struct TileScratch {
     // not read, in a perspective view).
     bool ortho = false;
     std::array<float, kTilePixels> off_x, off_y, off_z;
-    glm::vec3 off(size_t i) const { return ortho ? glm::vec3(off_x[i], off_y[i], off_z[i]) : glm::vec3(0.0f); }
+    glm::vec3 off(size_t i) const {
+        return ortho ? glm::vec3(off_x[i], off_y[i], off_z[i]) : glm::vec3(0.0f);
+    }
     std::array<glm::vec3, kTilePixels> colour, base_normal;
     std::array<float, kTilePixels> alpha, t_limit;
     std::array<float, kTilePixels> depth_per_t;  // dir . f: the view depth of the ray's t = 1
@@ -114,7 +116,27 @@ struct TileScratch {
     // base): a tet whose z_near lies past it is behind every pixel of the tile.
     float far_depth = INFINITY;
     float limit_depth(size_t i) const { return t_limit[i] * depth_per_t[i]; }
-    std::array<uint8_t, kTilePixels> base_hit;
+    std::array<uint8_t, kTilePixels> base_hit;  // an opaque surface (the base, an object) ends the ray
+    std::array<uint32_t, kTilePixels> surface;  // which surface triangle, where base_hit
+    std::array<glm::vec2, kTilePixels> bary;    // and where on it (barycentric u, v)
+};
+
+// A light ray's optical depth, sample by sample (the light pass of a shadow map): nodes (t, tau) of a
+// piecewise-linear tau(t), one where each absorbing sample's interval starts (if it does not continue
+// the last) and one where it ends.
+struct OpticalDepth {
+    // The march stops here: transmittance below 1e-3, as a frame's rays stop at an opacity of 0.999.
+    static constexpr float kStop = 7.0f;
+    std::vector<glm::vec2> nodes;
+    float tau = 0.0f;
+    void clear() { nodes.clear(), tau = 0.0f; }
+    bool done() const { return tau >= kStop; }
+    void add(float t0, float t1, float a) {
+        if (!(a > 0.0f)) return;
+        if (nodes.empty() || nodes.back().x < t0) nodes.push_back({t0, tau});
+        tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
+        nodes.push_back({t1, tau});
+    }
 };
 
 struct TileCounters {
@@ -141,6 +163,9 @@ inline bool pixel_segment(const TetSetup& ts, const TileScratch& sc, size_t i, f
 class TiledRenderer : public Renderer {
   public:
     RenderStats render(const FrameInput& in, Framebuffer& out) final;
+    // The light pass: every pixel's ray through the binned tets in exact per-pixel order (no global
+    // sort), the opaque surfaces first; in transmittance mode the optical depth of every sample.
+    double render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) final;
 
   protected:
     // The tets in the order each tile should list them (nullptr: index order).
@@ -148,6 +173,16 @@ class TiledRenderer : public Renderer {
     // Composites the shell into the tile's pixels (scratch holds rays, base depth and the accumulators).
     virtual void march_tile(const FrameInput& in, size_t tile, const PixelRect& rect, TileScratch& sc,
                             TileCounters& counters) = 0;
+
+    // The sample count of pixel i's segment [t_in, t_out] through tet t (the CPU renderer: N; the
+    // exact reference: by the voxels crossed).
+    virtual int segment_samples(const FrameInput& in, const TileScratch&, uint32_t, size_t, float,
+                                float) const {
+        return in.settings.samples;
+    }
+    // The light pass's march of a segment: each sample's corrected opacity added to `od` (no shading).
+    void march_optical(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
+                       TileScratch& sc, TileCounters& counters, OpticalDepth& od) const;
 
     // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
@@ -196,9 +231,13 @@ class TiledRenderer : public Renderer {
     // The exact per-pixel order: for the tile's pixels with mask[i] set (all when mask is null), the ray
     // meets every binned tet, the segments are sorted by entry depth and sampled front to back;
     // samples(tet, pixel, t_in, t_out) gives each segment's sample count.
-    template <typename Samples>
-    void march_exact(const FrameInput& in, size_t tile, const PixelRect& tr, TileScratch& sc,
-                     TileCounters& counters, const uint8_t* mask, Samples samples) {
+    struct Hit {
+        float t_in, t_out;
+        uint32_t tet;
+    };
+    // Every binned tet's segment on each pixel's ray (mask: only where set), sorted by entry.
+    std::vector<std::vector<Hit>>& sorted_hits(size_t tile, const PixelRect& tr, TileScratch& sc,
+                                               TileCounters& counters, const uint8_t* mask) {
         auto& hits = hits_.local();
         hits.resize(size_t(kTilePixels));
         for (auto& h : hits) h.clear();
@@ -206,15 +245,21 @@ class TiledRenderer : public Renderer {
             if (mask && !mask[i]) return;
             ++counters.tests;
             float t_in, t_out;
-            if (pixel_segment(tets_[t], sc, i, t_in, t_out))
-                hits[i].push_back({t_in, t_out, t});
+            if (pixel_segment(tets_[t], sc, i, t_in, t_out)) hits[i].push_back({t_in, t_out, t});
         });
-        for (size_t i = 0; i < hits.size(); ++i) {
-            auto& h = hits[i];
+        for (auto& h : hits)
             std::sort(h.begin(), h.end(), [](const Hit& a, const Hit& b) {
                 return a.t_in != b.t_in ? a.t_in < b.t_in : a.tet < b.tet;
             });
-            for (const Hit& hit : h) {
+        return hits;
+    }
+
+    template <typename Samples>
+    void march_exact(const FrameInput& in, size_t tile, const PixelRect& tr, TileScratch& sc,
+                     TileCounters& counters, const uint8_t* mask, Samples samples) {
+        auto& hits = sorted_hits(tile, tr, sc, counters, mask);
+        for (size_t i = 0; i < hits.size(); ++i) {
+            for (const Hit& hit : hits[i]) {
                 if (in.settings.opaque ? hit.t_in >= sc.t_limit[i] : sc.alpha[i] > in.settings.termination)
                     break;
                 const float t_out = std::min(hit.t_out, sc.t_limit[i]);
@@ -227,6 +272,7 @@ class TiledRenderer : public Renderer {
     std::vector<TetSetup> tets_;
     std::shared_ptr<const VolumeCache> cache_;  // the frame's volume, as the marches read it
     shading::ShadeParams shade_params_{};       // the frame's lights, as the shared shading maths reads them
+    shading::LightShadows shadows_;             // the frame's shadow maps by light
     // shade8's light for samples without orientation, the same for all when every light is
     // directional (`unoriented_light`): the ambient plus each light whole, summed in shade8's order.
     // Set per frame.
@@ -235,22 +281,28 @@ class TiledRenderer : public Renderer {
     TileBins tet_bins_;
 
   private:
-    // The frame's set-up: each tet's and base triangle's per-frame data, binned to tiles.
-    void prepare_frame(const FrameInput& in);
+    // Checks the input, and builds the caches of a texture drawn for the first time (their time).
+    double begin_frame(const FrameInput& in);
+    // The frame's set-up: each tet's and surface triangle's per-frame data, binned to tiles (tets in
+    // tet_sequence's order where `ordered`).
+    void prepare_frame(const FrameInput& in, bool ordered);
     // A tile's rays, cleared accumulators and limits.
     void start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const;
     // The base surface's depth and normal per pixel (the limit that clips the shell), and far_depth.
     void raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const;
+    // The lit colour of pixel i's opaque surface (the base or an object).
+    glm::vec3 surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const;
     // The tile's pixels: the shell's colour over the lit base, over the background.
     void finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc, TileCounters& counters,
                      Framebuffer& out) const;
 
-    struct Hit {
-        float t_in, t_out;
-        uint32_t tet;
-    };
     tbb::enumerable_thread_specific<std::vector<std::vector<Hit>>> hits_;
+    tbb::enumerable_thread_specific<OpticalDepth> optical_;
+    // The opaque surfaces: the base's triangles (where drawn), then each object's. Per triangle: which
+    // (-1: the base, else the object's index) and its corners' uv (where a texture reads them).
     std::vector<BaseSetup> base_;
+    std::vector<int32_t> surface_object_;
+    std::vector<std::array<glm::vec2, 3>> surface_uv_;
     TileBins base_bins_;
     tbb::enumerable_thread_specific<TileScratch> scratch_;
 };

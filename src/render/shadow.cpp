@@ -1,0 +1,232 @@
+// Shadow maps: their views fitted to the scene, their look-up with percentage-closer filtering and a
+// slope-scaled bias, and the colour textures of opaque surfaces.
+#include "meso/shadow.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "meso/error.h"
+#include "meso/render.h"
+#include "meso/shading_math.h"
+
+namespace meso {
+
+ShadowMode parse_shadow_mode(const std::string& text) {
+    if (text == "auto") return ShadowMode::Auto;
+    if (text == "none") return ShadowMode::None;
+    if (text == "depth") return ShadowMode::Depth;
+    if (text == "transmittance") return ShadowMode::Transmittance;
+    throw Error("shadows", "unknown mode '" + text + "' (auto, none, depth or transmittance)");
+}
+
+const char* to_string(ShadowMode mode) {
+    switch (mode) {
+        case ShadowMode::Auto:
+            return "auto";
+        case ShadowMode::None:
+            return "none";
+        case ShadowMode::Depth:
+            return "depth";
+        case ShadowMode::Transmittance:
+            return "transmittance";
+    }
+    return "?";
+}
+
+void check_shadow_settings(const ShadowSettings& s) {
+    if (s.resolution != 0 && (s.resolution < 16 || s.resolution > 8192))
+        throw Error("shadows/resolution",
+                    "must be 0 (from the frame) or in [16, 8192], got " + std::to_string(s.resolution));
+    if (!(s.threshold > 0.0f && s.threshold < 1.0f)) throw Error("shadows/threshold", "must be in (0, 1)");
+    if (!(s.bias >= 0.0f && s.bias <= 100.0f)) throw Error("shadows/bias", "must be in [0, 100] texels");
+    if (!(s.slope_bias >= 0.0f && s.slope_bias <= 100.0f))
+        throw Error("shadows/slope_bias", "must be in [0, 100] texels");
+    if (s.layers < 2 || s.layers > 64)
+        throw Error("shadows/layers", "must be in [2, 64], got " + std::to_string(s.layers));
+}
+
+float ShadowView::texel_transmittance(int x, int y, float t) const {
+    float open, tau;
+    texel_depth(x, y, t, t, open, tau);
+    return open * std::exp(-tau);
+}
+
+float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, bool surface) const {
+    size_t face = 0;
+    if (views.size() == 6) {  // the cube's face: the axis p lies farthest along, from the light
+        const glm::vec3 q = p - light_position, a = glm::abs(q);
+        face = a.x >= a.y && a.x >= a.z ? (q.x >= 0.0f ? 0 : 1)
+               : a.y >= a.z             ? (q.y >= 0.0f ? 2 : 3)
+                                        : (q.z >= 0.0f ? 4 : 5);
+    }
+    const ShadowView& v = views[face];
+    const Camera& c = v.camera;
+    const ScreenPoint s = project(c, p);
+    if (!c.is_orthographic() && !(s.z > 0.0f)) return 1.0f;
+    if (!std::isfinite(s.x) || !std::isfinite(s.y)) return 1.0f;
+    const float t = c.is_orthographic() ? s.z : glm::length(p - c.eye);
+    const float texel = c.is_orthographic() ? c.ortho_height / float(c.height) : t * c.pixel_angle();
+    float b = bias;
+    // A surface's taps compare at its own plane's depth there: t changes by gx, gy per texel across
+    // (clamped at grazing angles), so a tilted surface is not shadowed by its own depths nearby.
+    float gx = 0.0f, gy = 0.0f;
+    if (surface && glm::dot(normal, normal) > 0.0f) {
+        const float cs = std::clamp(std::abs(glm::dot(normal, to_light)), 0.1f, 1.0f);
+        b += slope_bias * std::sqrt(1.0f - cs * cs) / cs;
+        const glm::vec3 rd = c.is_orthographic() ? c.f : glm::normalize(p - c.eye);
+        float nf = glm::dot(normal, rd);
+        nf = nf >= 0.0f ? std::max(nf, 0.1f) : std::min(nf, -0.1f);
+        gx = -texel * glm::dot(normal, c.r) / nf, gy = texel * glm::dot(normal, c.u) / nf;
+    }
+    const float t_open = t - texel * b;
+    // Far outside the view: nothing of the scene there (the views hold all of it).
+    if (std::abs(s.x) > 1e6f || std::abs(s.y) > 1e6f) return 1.0f;
+    float open = 0.0f, tau = 0.0f;
+    auto add = [&](int x, int y, float w) {
+        const float dt = (float(x) - s.x) * gx + (float(y) - s.y) * gy;
+        float o, d;
+        v.texel_depth(x, y, t_open + dt, t + dt, o, d);
+        open += w * o, tau += w * o * d;
+    };
+    if (!surface) {  // bilinear
+        const int x0 = int(std::floor(s.x)), y0 = int(std::floor(s.y));
+        const float fx = s.x - float(x0), fy = s.y - float(y0);
+        add(x0, y0, (1.0f - fx) * (1.0f - fy)), add(x0 + 1, y0, fx * (1.0f - fy));
+        add(x0, y0 + 1, (1.0f - fx) * fy), add(x0 + 1, y0 + 1, fx * fy);
+    } else {
+        // 3 x 3 texels weighted by a quadratic B-spline (a box of one texel convolved with the bilinear
+        // tent): smooth as the point moves, as percentage-closer filtering should be.
+        const int xc = int(std::lround(s.x)), yc = int(std::lround(s.y));
+        const float dx = s.x - float(xc), dy = s.y - float(yc);
+        const float wx[3] = {0.5f * (0.5f - dx) * (0.5f - dx), 0.75f - dx * dx,
+                             0.5f * (0.5f + dx) * (0.5f + dx)};
+        const float wy[3] = {0.5f * (0.5f - dy) * (0.5f - dy), 0.75f - dy * dy,
+                             0.5f * (0.5f + dy) * (0.5f + dy)};
+        for (int j = 0; j < 3; ++j)
+            for (int i = 0; i < 3; ++i) add(xc - 1 + i, yc - 1 + j, wx[i] * wy[j]);
+    }
+    if (!(open > 0.0f)) return 0.0f;
+    return tau > 0.0f ? open * shading::fast_exp2(-1.44269504f * tau / open) : open;
+}
+
+glm::vec3 SurfaceTexture::lookup(glm::vec2 uv, glm::vec3 position) const {
+    if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return glm::vec3(0.0f);
+    float x, y;
+    bool wrap_y = true;
+    if (mapping == Mapping::Spherical) {
+        const glm::vec3 q = position - centre;
+        const float l = glm::length(q);
+        const glm::vec3 d = l > 0.0f ? q / l : glm::vec3(0.0f, 1.0f, 0.0f);
+        const float u = std::atan2(-d.z, d.x) * (0.5f / 3.14159265f);
+        x = (u - std::floor(u)) * float(width) - 0.5f;
+        y = std::acos(std::clamp(d.y, -1.0f, 1.0f)) * (1.0f / 3.14159265f) * float(height) - 0.5f;
+        wrap_y = false;
+    } else {
+        const glm::vec2 q = uv * uv_scale;
+        x = (q.x - std::floor(q.x)) * float(width) - 0.5f;
+        y = (1.0f - (q.y - std::floor(q.y))) * float(height) - 0.5f;  // v up, rows down
+    }
+    const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+    const float fx = x - float(x0), fy = y - float(y0);
+    auto at = [&](int i, int j) {
+        i = ((i % width) + width) % width;
+        j = wrap_y ? ((j % height) + height) % height : std::clamp(j, 0, height - 1);
+        return texels[size_t(j) * size_t(width) + size_t(i)];
+    };
+    return (1.0f - fy) * ((1.0f - fx) * at(x0, y0) + fx * at(x0 + 1, y0)) +
+           fy * ((1.0f - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
+}
+
+double Renderer::render_shadow_view(const FrameInput&, bool, ShadowView&) {
+    throw Error("shadows", std::string("the ") + name() + " renderer draws no shadow maps");
+}
+
+ShadowMode shadow_mode(const RenderSettings& s, size_t light) {
+    if (s.unlit) return ShadowMode::None;
+    ShadowMode m =
+        light < s.lights.size() && s.lights[light].shadows ? *s.lights[light].shadows : s.shadows.mode;
+    if (m == ShadowMode::Auto) m = s.opaque ? ShadowMode::Depth : ShadowMode::Transmittance;
+    return m;
+}
+
+std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, Renderer& renderer) {
+    const RenderSettings& s = f.settings;
+    std::vector<ShadowMap> maps;
+    if (s.unlit || s.lights.empty()) return maps;
+    check_shadow_settings(s.shadows);
+    bool any = false;
+    for (size_t l = 0; l < s.lights.size(); ++l) any = any || shadow_mode(s, l) != ShadowMode::None;
+    if (!any) return maps;
+    // The bounds of everything that casts or receives: the shell and the objects.
+    glm::vec3 lo(INFINITY), hi(-INFINITY);
+    auto grow = [&](const std::vector<glm::vec3>& ps) {
+        for (const glm::vec3& p : ps) lo = glm::min(lo, p), hi = glm::max(hi, p);
+    };
+    grow(f.shell.vertices);
+    for (const OpaqueObject& o : f.objects) grow(o.positions);
+    if (!(lo.x <= hi.x)) return maps;
+    const glm::vec3 centre = 0.5f * (lo + hi);
+    float radius = 0.0f;
+    auto reach = [&](const std::vector<glm::vec3>& ps) {
+        for (const glm::vec3& p : ps) radius = std::max(radius, glm::length(p - centre));
+    };
+    reach(f.shell.vertices);
+    for (const OpaqueObject& o : f.objects) reach(o.positions);
+    radius = std::max(radius * 1.02f, 1e-6f * (1.0f + glm::length(centre)));
+    const int res = s.shadows.resolution ? s.shadows.resolution : std::clamp(frame_side / 2, 128, 2048);
+
+    RenderSettings pass = s;  // opacity only
+    pass.unlit = true;
+    pass.lights.clear();
+    pass.spp = 1;
+    auto up_for = [](glm::vec3 dir) {
+        return std::abs(dir.y) < 0.9f ? glm::vec3(0.0f, 1.0f, 0.0f) : glm::vec3(0.0f, 0.0f, 1.0f);
+    };
+    for (size_t li = 0; li < s.lights.size(); ++li) {
+        const ShadowMode mode = shadow_mode(s, li);
+        if (mode == ShadowMode::None) continue;
+        const Light& l = s.lights[li];
+        ShadowMap m;
+        m.light = int(li);
+        m.mode = mode;
+        m.bias = s.shadows.bias, m.slope_bias = s.shadows.slope_bias;
+        std::vector<Camera> cams;
+        if (l.type == Light::Type::Directional) {
+            const glm::vec3 d = glm::normalize(l.vector);
+            cams.push_back(
+                Camera::orthographic(centre + 2.0f * radius * d, centre, up_for(d), 2.0f * radius, res, res));
+        } else {
+            m.point = true;
+            m.light_position = l.vector;
+            const float dist = glm::length(l.vector - centre);
+            if (dist >
+                1.3f * radius) {  // outside: one view of the bounds (a field of view under 100 degrees)
+                const float fov = 2.0f * std::asin(radius / dist) * (180.0f / 3.14159265f) * 1.04f;
+                const glm::vec3 d = glm::normalize(centre - l.vector);
+                cams.push_back(Camera::look_at(l.vector, centre, up_for(d), fov, res, res));
+            } else {  // inside or near: a cube, each face a little wider than 90 degrees for the filter
+                const float fov = 2.0f * std::atan(1.0f + 4.0f / float(res)) * (180.0f / 3.14159265f);
+                const glm::vec3 axes[6] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
+                                           {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};
+                for (const glm::vec3& a : axes)
+                    cams.push_back(Camera::look_at(l.vector, l.vector + a, up_for(a), fov, res, res));
+            }
+        }
+        const auto t0 = std::chrono::steady_clock::now();
+        double once = 0.0;
+        for (const Camera& cam : cams) {
+            ShadowView v;
+            const FrameInput in{f.shell, f.volume, cam, {}, pass, {}, f.objects, {}};
+            once += renderer.render_shadow_view(in, mode == ShadowMode::Transmittance, v);
+            m.views.push_back(std::move(v));
+        }
+        m.ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() - once;
+        m.ms_first_use = once;
+        maps.push_back(std::move(m));
+    }
+    return maps;
+}
+
+}  // namespace meso

@@ -1,0 +1,416 @@
+// Shadows, other objects and animation, against independent oracles: Beer-Lambert through a slab, the
+// projected area of an occluder, the silhouette of an object in front of a shell, the shadowless image
+// where nothing occludes, and the same frame reached by two paths.
+#include <gtest/gtest.h>
+
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <memory>
+
+#include "meso/error.h"
+#include "meso/image.h"
+#include "meso/scene.h"
+#include "test_util.h"
+
+namespace meso {
+namespace {
+
+Framebuffer render(const SceneDescription& d, FrameResult* result = nullptr) {
+    Scene sc = build_scene(d);
+    VisibilitySorter sorter;
+    auto r = make_cpu_renderer();
+    Framebuffer fb;
+    const FrameResult f = render_frame(sc, sorter, *r, fb);
+    if (result) *result = f;
+    return fb;
+}
+
+// A 2 x 2 plane seen straight from above (orthographic), its shell the texture given, one directional
+// light at `theta` degrees from the vertical in the x-y plane, no specular.
+SceneDescription slab_scene(const std::string& texture, float thickness, float theta, ShadowMode mode,
+                            glm::vec3 light_colour = glm::vec3(1.0f)) {
+    SceneDescription d;
+    d.mesh = "plane:size=2:cells=8";
+    d.texture = texture;
+    d.thickness = thickness;
+    d.tiling = glm::vec2(1.0f);
+    d.view.width = d.view.height = 96;
+    d.view.eye = glm::vec3(0.0f, 5.0f, 0.0f);
+    d.view.target = glm::vec3(0.0f);
+    d.view.up = glm::vec3(0.0f, 0.0f, -1.0f);
+    d.view.orthographic = true;
+    d.view.ortho_height = 2.4f;
+    RenderSettings& r = d.render;
+    r.specular = 0.0f;
+    r.ambient = glm::vec3(0.2f);
+    r.base_colour = glm::vec3(0.5f);
+    r.background = glm::vec4(0.0f, 0.0f, 0.0f, 1.0f);
+    const float t = glm::radians(theta);
+    r.lights = {make_light(Light::Type::Directional, {std::sin(t), std::cos(t), 0.0f}, light_colour)};
+    r.shadows.mode = mode;
+    return d;
+}
+
+// Pixels of the image whose centres see the plane's middle, |x|, |z| < half (the view spans 2.4 units).
+template <typename F>
+void middle_pixels(const Framebuffer& fb, float half, F f) {
+    for (int y = 0; y < fb.height; ++y)
+        for (int x = 0; x < fb.width; ++x) {
+            const float px = ((float(x) + 0.5f) / float(fb.width) - 0.5f) * 2.4f,
+                        pz = ((float(y) + 0.5f) / float(fb.height) - 0.5f) * 2.4f;
+            if (std::abs(px) < half && std::abs(pz) < half) f(x, y);
+        }
+}
+
+TEST(Shadows, TransmittanceThroughASlabFollowsBeerLambert) {
+    // A black absorbing slab (colour 0, sigma s, height H) over a grey base: the share of the light's
+    // direct term that reaches the base is exp(-s H / cos theta); depth mode makes it 0 or 1.
+    const float H = 0.2f;
+    for (const float s : {2.0f, 6.0f})
+        for (const float theta : {0.0f, 30.0f, 60.0f}) {
+            const std::string tex = "uniform:color=0,0,0:sigma=" + std::to_string(s);
+            const Framebuffer lit = render(slab_scene(tex, H, theta, ShadowMode::Transmittance));
+            const Framebuffer none = render(slab_scene(tex, H, theta, ShadowMode::None));
+            const Framebuffer ambient = render(slab_scene(tex, H, theta, ShadowMode::None, glm::vec3(0.0f)));
+            const Framebuffer depth = render(slab_scene(tex, H, theta, ShadowMode::Depth));
+            const double want = std::exp(-double(s) * H / std::cos(glm::radians(double(theta))));
+            double sum = 0.0, worst = 0.0;
+            int n = 0;
+            // Away from the edges, where the light enters through the slab's side.
+            middle_pixels(lit, 0.5f, [&](int x, int y) {
+                const double direct = double(none.at(x, y).x - ambient.at(x, y).x);
+                const double ratio = double(lit.at(x, y).x - ambient.at(x, y).x) / direct;
+                const double d_ratio = double(depth.at(x, y).x - ambient.at(x, y).x) / direct;
+                sum += ratio, ++n;
+                worst = std::max(worst, std::abs(ratio - want) / want);
+                EXPECT_NEAR(d_ratio, want < 0.5 ? 0.0 : 1.0, 1e-3)
+                    << "depth mode, s " << s << ", theta " << theta;
+            });
+            ASSERT_GT(n, 500);
+            EXPECT_LT(worst, 0.02) << "s " << s << ", theta " << theta << ": want " << want << ", mean "
+                                   << sum / n;
+        }
+}
+
+TEST(Shadows, AnOccludersShadowHasItsProjectedAreaAndChangesNothingElse) {
+    // A 0.4 x 0.4 opaque square 1 unit over the plane, the light 30 degrees from the vertical (from +x):
+    // its shadow is the square moved by tan 30 towards -x, of the same area, away from the square itself.
+    const std::string empty = "uniform:sigma=0";
+    for (const ShadowMode mode : {ShadowMode::Depth, ShadowMode::Transmittance}) {
+        SceneDescription d = slab_scene(empty, 0.1f, 30.0f, mode);
+        d.view.width = d.view.height = 240;
+        ObjectDescription square;
+        square.mesh = "plane:size=0.4:cells=1";
+        square.translate = glm::vec3(0.0f, 1.0f, 0.0f);
+        d.objects = {square};
+        const Framebuffer with = render(d);
+        d.render.shadows.mode = ShadowMode::None;
+        const Framebuffer without = render(d);
+        const float pixel = 2.4f / 240.0f, shift = std::tan(glm::radians(30.0f));
+        int shadowed = 0, changed_elsewhere = 0;
+        for (int y = 0; y < 240; ++y)
+            for (int x = 0; x < 240; ++x) {
+                const float px = ((float(x) + 0.5f) / 240.0f - 0.5f) * 2.4f,
+                            pz = ((float(y) + 0.5f) / 240.0f - 0.5f) * 2.4f;
+                const float dir = without.at(x, y).x, here = with.at(x, y).x;
+                // Half of the light's direct term (0.5 x cos 30) gone: in the shadow.
+                if (dir - here > 0.25f * std::cos(glm::radians(30.0f))) ++shadowed;
+                // Far from the square and from its shadow's edges, nothing changes.
+                const float margin = 4.0f * pixel;
+                const bool near_square = std::abs(px) < 0.2f + margin && std::abs(pz) < 0.2f + margin;
+                const bool near_shadow = std::abs(px + shift) < 0.2f + margin && std::abs(pz) < 0.2f + margin;
+                if (!near_square && !near_shadow && std::abs(dir - here) > 1e-6f) ++changed_elsewhere;
+            }
+        const float area = float(shadowed) * pixel * pixel;
+        EXPECT_NEAR(area, 0.16f, 0.16f * 0.03f) << to_string(mode);
+        EXPECT_EQ(changed_elsewhere, 0) << to_string(mode);
+    }
+}
+
+TEST(Shadows, ALitSurfaceDoesNotShadowItself) {
+    // Shadow acne: where nothing occludes, a plane lit at any angle renders as without shadows.
+    for (const float theta : {0.0f, 45.0f, 70.0f, 80.0f}) {
+        SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, theta, ShadowMode::Depth);
+        d.view.orthographic = false;
+        d.view.eye = glm::vec3(1.6f, 1.2f, 2.0f);
+        d.view.up = glm::vec3(0.0f, 1.0f, 0.0f);
+        d.render.specular = 0.2f;
+        const Framebuffer on = render(d);
+        d.render.shadows.mode = ShadowMode::Transmittance;
+        const Framebuffer trans = render(d);
+        d.render.shadows.mode = ShadowMode::None;
+        const Framebuffer off = render(d);
+        const ImageDifference a = compare_images(on, off), b = compare_images(trans, off);
+        EXPECT_LT(a.max_error, 1e-5) << "depth, theta " << theta;
+        EXPECT_LT(b.max_error, 1e-5) << "transmittance, theta " << theta;
+    }
+}
+
+TEST(Shadows, AnObjectInFrontOfTheShellHidesExactlyWhatItCovers) {
+    // Visual masking: a square between the camera and a fur sphere. Outside its silhouette the image
+    // is the one without it; inside, the square's own flat colour, opaque.
+    SceneDescription d;
+    d.mesh = "sphere:segments=48";
+    d.texture = "fur:res=32:depth=16";
+    d.view.width = d.view.height = 96;
+    d.view.eye = glm::vec3(0.0f, 0.0f, 4.0f);
+    d.view.target = glm::vec3(0.0f);
+    d.render.specular = 0.0f;
+    d.render.shadows.mode = ShadowMode::None;
+    const Framebuffer without = render(d);
+    ObjectDescription square;
+    square.mesh = "plane:size=0.6:cells=1";
+    square.rotate = glm::vec3(90.0f, 0.0f, 0.0f);  // facing +z
+    square.translate = glm::vec3(0.3f, 0.2f, 1.6f);
+    d.objects = {square};
+    const Scene sc = build_scene(d);
+    Framebuffer with;
+    {
+        VisibilitySorter sorter;
+        auto r = make_cpu_renderer();
+        render_frame(sc, sorter, *r, with);
+    }
+    // The square's corners on the screen: the silhouette is the axis-aligned box between them.
+    float x0 = 1e9f, x1 = -1e9f, y0 = 1e9f, y1 = -1e9f;
+    for (const glm::vec3& p : sc.objects[0].positions) {
+        const ScreenPoint s = project(sc.camera, p);
+        x0 = std::min(x0, s.x), x1 = std::max(x1, s.x), y0 = std::min(y0, s.y), y1 = std::max(y1, s.y);
+    }
+    int inside = 0, outside = 0;
+    glm::vec4 first(-1.0f);
+    for (int y = 0; y < 96; ++y)
+        for (int x = 0; x < 96; ++x) {
+            const float fx = float(x), fy = float(y);
+            if (fx > x0 + 1 && fx < x1 - 1 && fy > y0 + 1 && fy < y1 - 1) {
+                ++inside;
+                const glm::vec4 c = with.at(x, y);
+                if (first.w < 0.0f) first = c;
+                EXPECT_FLOAT_EQ(c.w, 1.0f);
+                EXPECT_NEAR(c.x, first.x, 1e-5f);
+            } else if (fx < x0 - 1 || fx > x1 + 1 || fy < y0 - 1 || fy > y1 + 1) {
+                ++outside;
+                EXPECT_LT(glm::length(with.at(x, y) - without.at(x, y)), 1e-5f) << x << "," << y;
+            }
+        }
+    EXPECT_GT(inside, 200);
+    EXPECT_GT(outside, 5000);
+    // The square hides part of the fur (what it covers was not its colour).
+    int hidden = 0;
+    for (int y = int(y0) + 2; y < int(y1) - 1; ++y)
+        for (int x = int(x0) + 2; x < int(x1) - 1; ++x)
+            if (glm::length(without.at(x, y) - with.at(x, y)) > 1e-3f) ++hidden;
+    EXPECT_GT(hidden, inside / 2);
+}
+
+TEST(Shadows, APointLightInsideTheSceneCastsThroughACube) {
+    // A point light under an opaque square over the plane's middle: the cube map's downward face lights
+    // the plane, with the square's shadow nowhere (the light is below it); above it, the square casts.
+    SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::Depth);
+    ObjectDescription square;
+    square.mesh = "plane:size=0.4:cells=1";
+    square.translate = glm::vec3(0.0f, 0.6f, 0.0f);
+    d.objects = {square};
+    d.render.lights = {make_light(Light::Type::Point, {0.0f, 0.3f, 0.0f}, glm::vec3(0.3f))};
+    const Framebuffer below = render(d);
+    d.render.shadows.mode = ShadowMode::None;
+    const Framebuffer below_none = render(d);
+    // The plane around the square (the camera sees the square in the middle): lit as without shadows.
+    int n = 0;
+    for (int y = 0; y < 96; ++y)
+        for (int x = 0; x < 96; ++x) {
+            const float px = ((float(x) + 0.5f) / 96.0f - 0.5f) * 2.4f,
+                        pz = ((float(y) + 0.5f) / 96.0f - 0.5f) * 2.4f;
+            if (std::abs(px) < 0.3f && std::abs(pz) < 0.3f) continue;
+            if (std::abs(px) > 0.95f || std::abs(pz) > 0.95f) continue;
+            ++n;
+            EXPECT_NEAR(below.at(x, y).x, below_none.at(x, y).x, 1e-5f) << x << "," << y;
+        }
+    EXPECT_GT(n, 3000);
+    d.render.lights = {make_light(Light::Type::Point, {0.0f, 1.2f, 0.0f}, glm::vec3(1.0f))};
+    d.render.shadows.mode = ShadowMode::Depth;
+    const Framebuffer above = render(d);
+    d.render.shadows.mode = ShadowMode::None;
+    const Framebuffer above_none = render(d);
+    // Under the square's shadow, seen at the edge of the square: x in 0.25 .. 0.35 of the plane (the
+    // shadow spans 0.4 x 2 = 0.8 wide there), darker than without shadows.
+    int dark = 0;
+    middle_pixels(above, 0.38f, [&](int x, int y) {
+        const float px = ((float(x) + 0.5f) / 96.0f - 0.5f) * 2.4f;
+        if (std::abs(px) > 0.25f && above.at(x, y).x < above_none.at(x, y).x - 0.05f) ++dark;
+    });
+    EXPECT_GT(dark, 50);
+}
+
+TEST(Shadows, ModesAndBadValuesAreNamed) {
+    EXPECT_EQ(parse_shadow_mode("depth"), ShadowMode::Depth);
+    EXPECT_EQ(parse_shadow_mode("transmittance"), ShadowMode::Transmittance);
+    EXPECT_THROW(parse_shadow_mode("soft"), Error);
+    const Light l = parse_light("dir:0,1,0:1,1,1:none");
+    ASSERT_TRUE(l.shadows.has_value());
+    EXPECT_EQ(*l.shadows, ShadowMode::None);
+    EXPECT_EQ(parse_light("point:0,2,0:depth").shadows, ShadowMode::Depth);
+    EXPECT_FALSE(parse_light("dir:0,1,0").shadows.has_value());
+    RenderSettings s;
+    s.lights = {l, parse_light("dir:1,1,0")};
+    EXPECT_EQ(shadow_mode(s, 0), ShadowMode::None);
+    EXPECT_EQ(shadow_mode(s, 1), ShadowMode::Transmittance);
+    s.opaque = true;
+    EXPECT_EQ(shadow_mode(s, 1), ShadowMode::Depth);
+    ShadowSettings bad;
+    bad.layers = 1;
+    try {
+        check_shadow_settings(bad);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), "shadows/layers");
+    }
+}
+
+// --- Animation ---
+
+SceneDescription tube_wave() {
+    SceneDescription d;
+    d.mesh = "cylinder:radius=0.5:height=3:segments=32:rings=24";
+    d.texture = "fur:res=32:depth=16";
+    d.thickness = 0.12f;
+    d.tiling = glm::vec2(8.0f, 12.0f);
+    d.view.width = d.view.height = 80;
+    d.view.eye = glm::vec3(2.5f, 1.0f, 3.5f);
+    d.view.target = glm::vec3(0.0f);
+    d.animation.duration = 2.0f;
+    d.animation.deform = AnimationDescription::Deform::Wave;
+    d.animation.amplitude = 0.12f;
+    d.animation.wavelength = 1.5f;
+    d.animation.period = 1.0f;
+    d.animation.sway = 0.2f;
+    return d;
+}
+
+TEST(Animation, AFrameIsTheStillAtItsTimeAndTheDeformedMeshRendersTheSame) {
+    const SceneDescription d = tube_wave();
+    const float t = 0.4f;
+    // Path 1: built at rest, posed at t.
+    Scene posed = build_scene(d);
+    pose_scene(posed, 0.9f);  // any pose before does not matter
+    pose_scene(posed, t);
+    Framebuffer a, b, c;
+    VisibilitySorter sorter;
+    auto r = make_cpu_renderer();
+    render_frame(posed, sorter, *r, a);
+    // Path 2: built at time t.
+    SceneDescription at = d;
+    at.time = t;
+    const Scene still = build_scene(at);
+    render_frame(still, sorter, *r, b);
+    EXPECT_EQ(compare_images(a, b).max_error, 0.0f);
+    // Path 3: a still scene whose mesh a program deforms through the library (deform_positions, then
+    // update_scene_geometry), no animation of its own; the sway only shears the texture, so it is left
+    // out of this comparison.
+    SceneDescription swayless = d;
+    swayless.animation.sway = 0.0f;
+    Scene moving = build_scene(swayless);
+    pose_scene(moving, t);
+    render_frame(moving, sorter, *r, a);
+    SceneDescription plain = swayless;
+    plain.animation = AnimationDescription{};
+    Scene program = build_scene(plain);
+    program.mesh.positions = deform_positions(swayless.animation, program.mesh, t);
+    update_scene_geometry(program);
+    render_frame(program, sorter, *r, c);
+    EXPECT_EQ(compare_images(a, c).max_error, 0.0f);
+    // Path 4: the deformed mesh given as a mesh of its own. The shell numbers its welded vertices by
+    // position and splits prisms by that numbering, so a mesh built deformed splits some prisms along
+    // the other diagonal: the same surface, texture mapped a little differently inside those prisms.
+    SceneDescription deformed = plain;
+    auto mesh = std::make_shared<TriangleMesh>(make_mesh(d.mesh));
+    mesh->positions = deform_positions(d.animation, *mesh, t);
+    deformed.mesh_data = mesh;
+    Framebuffer e;
+    render_frame(build_scene(deformed), sorter, *r, e);
+    EXPECT_GT(compare_images(a, e).psnr, 40.0);
+    // And the frame moved: not the rest pose.
+    Scene rest = build_scene(d);
+    Framebuffer r0;
+    pose_scene(rest, 0.0f);
+    render_frame(rest, sorter, *r, r0);
+    EXPECT_GT(compare_images(a, r0).rmse, 1e-3f);
+}
+
+TEST(Animation, DeformationsMoveTheMeshAsDescribed) {
+    const TriangleMesh sphere = make_mesh("sphere:segments=16");
+    AnimationDescription a;
+    a.deform = AnimationDescription::Deform::Breathe;
+    a.amplitude = 0.1f;
+    a.period = 2.0f;
+    const auto p = deform_positions(a, sphere, 0.5f);  // a quarter period: the largest
+    for (size_t i = 0; i < p.size(); ++i) EXPECT_NEAR(glm::length(p[i]), 1.1f, 1e-5f);
+    // A bend keeps the length along the bent extent (an arc of the same length) and the axis.
+    const TriangleMesh plane = make_mesh("plane:size=2:cells=8");
+    a.deform = AnimationDescription::Deform::Bend;
+    a.axis = glm::vec3(0.0f, 0.0f, 1.0f);
+    a.amplitude = 0.8f;
+    const auto q = deform_positions(a, plane, 0.5f);
+    for (size_t i = 0; i < q.size(); ++i) {
+        EXPECT_NEAR(q[i].z, plane.positions[i].z, 1e-5f);
+        // Every point lies on the circle of radius R about the bend's centre (0, R).
+        const float R = 1.0f / 0.8f;
+        EXPECT_NEAR(glm::length(glm::vec2(q[i].x, q[i].y - R)), R, 1e-4f);
+    }
+    a.deform = AnimationDescription::Deform::Wave;
+    a.axis = glm::vec3(0.0f, 1.0f, 0.0f);
+    a.amplitude = 0.1f;
+    a.wavelength = 1.0f;
+    a.period = 1.0f;
+    const TriangleMesh tube = make_mesh("cylinder:radius=1:height=2:segments=16:rings=8");
+    const auto w = deform_positions(a, tube, 0.25f);
+    for (size_t i = 0; i < w.size(); ++i) {
+        const float s = tube.positions[i].y;
+        const float want = 1.0f + 0.1f * std::sin(6.2831853f * (s - 0.25f));
+        EXPECT_NEAR(glm::length(glm::vec2(w[i].x, w[i].z)), want, 1e-4f);
+    }
+}
+
+TEST(Animation, TextureKeysAndThicknessMoveAndBadKeysAreNamed) {
+    SceneDescription d;
+    d.mesh = "sphere:segments=24";
+    d.texture = "clouds:res=32:depth=8";
+    d.view.width = d.view.height = 48;
+    d.animation.texture_keys = {{"phase", 2.0f, 0.0f, 0.0f, 2.0f}};
+    d.animation.thickness_amplitude = 0.3f;
+    d.animation.thickness_period = 4.0f;
+    Scene sc = build_scene(d);
+    const float h0 = sc.shell_options.thickness;
+    pose_scene(sc, 1.0f);
+    EXPECT_NEAR(sc.shell_options.thickness, h0 * 1.3f, 1e-5f);
+    const Volume v1 = sc.volume;
+    pose_scene(sc, 1.5f);
+    EXPECT_NE(v1.levels[0].rgba, sc.volume.levels[0].rgba);  // evolved
+    d.animation.texture_keys = {{"nonsense", 1.0f, 0.0f, 0.0f, 2.0f}};
+    EXPECT_THROW(build_scene(d), Error);
+    d.animation.texture_keys.clear();
+    d.animation.thickness_amplitude = 1.5f;
+    try {
+        build_scene(d);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), "animation/thickness_amplitude");
+    }
+}
+
+TEST(Animation, TheAnimatedScenesOfTheProjectRenderFrames) {
+    int animated = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(MESO_SCENES_DIR)) {
+        SceneDescription d;
+        read_scene_file(entry.path().string(), d);
+        if (!d.animation.animated()) continue;
+        ++animated;
+        EXPECT_GT(d.animation.duration, 0.0f) << entry.path();
+    }
+    EXPECT_GE(animated, 3);
+}
+
+}  // namespace
+}  // namespace meso
