@@ -54,8 +54,9 @@ void check_shadow_settings(const ShadowSettings& s);
 struct ShadowTexel {
     float opaque = INFINITY;  // t of the first opaque stop, infinity where none
     // Transmittance mode: -1 where no medium absorbs along the texel's ray, else the offset into
-    // `layer_data` of its record: start t, 1 / spacing, then `layers` optical depths.
+    // `layer_data` of its `layers` optical depths, at start + l / inv_spacing (l = 0 .. layers - 1).
     int32_t record = -1;
+    float start = 0.0f, inv_spacing = 0.0f;
 };
 struct ShadowView {
     Camera camera;
@@ -74,10 +75,9 @@ struct ShadowView {
         tau = 0.0f;
         open = t_open > k.opaque ? 0.0f : 1.0f;
         if (k.record < 0 || open == 0.0f) return;
-        const float* r = layer_data.data() + k.record;
-        const float f = (t - r[0]) * r[1];
+        const float f = (t - k.start) * k.inv_spacing;
         if (!(f > 0.0f)) return;
-        const float* layer = r + 2;
+        const float* layer = layer_data.data() + k.record;
         if (f >= float(layers - 1)) {
             tau = layer[layers - 1];
             return;

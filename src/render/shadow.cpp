@@ -9,6 +9,7 @@
 #include "meso/error.h"
 #include "meso/render.h"
 #include "meso/shading_math.h"
+#include "meso/visibility.h"
 
 namespace meso {
 
@@ -176,6 +177,7 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     radius = std::max(radius * 1.02f, 1e-6f * (1.0f + glm::length(centre)));
     const int res = s.shadows.resolution ? s.shadows.resolution : std::clamp(frame_side / 2, 128, 2048);
 
+    VisibilitySorter sorter;
     RenderSettings pass = s;  // opacity only
     pass.unlit = true;
     pass.lights.clear();
@@ -217,7 +219,13 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
         double once = 0.0;
         for (const Camera& cam : cams) {
             ShadowView v;
-            const FrameInput in{f.shell, f.volume, cam, {}, pass, {}, f.objects, {}};
+            // The light's own visibility order, where the renderer marches in one.
+            std::span<const uint32_t> order, exact;
+            if (renderer.needs_order(pass)) {
+                const VisibilityOrder& o = sorter.sort(f.shell, cam, SortMethod::Sxmpvo);
+                order = o.back_to_front, exact = o.stats.cycle_tets;
+            }
+            const FrameInput in{f.shell, f.volume, cam, order, pass, exact, f.objects, {}};
             once += renderer.render_shadow_view(in, mode == ShadowMode::Transmittance, v);
             m.views.push_back(std::move(v));
         }

@@ -133,6 +133,8 @@ struct PacketComposite {
 
     // Shades the lanes `contrib` of one sample (at depths t_sample) and composites them; returns the
     // lanes whose opacity now passes the termination threshold.
+    V last_a;  // the opacities of the last add, per lane
+
     unsigned add(unsigned contrib, const PacketTexels& tx, V t_sample) {
         const V a0 = shading::corrected_opacity8(_mm256_load_ps(tx.at0), e0);
         V a = a0;
@@ -148,6 +150,7 @@ struct PacketComposite {
             a = _mm256_add_ps(a, _mm256_mul_ps(frac, _mm256_sub_ps(a1, a)));
         }
         V out[3] = {pm[0], pm[1], pm[2]};
+        last_a = a;
         if (lit) shade(contrib, tx, pm, a, t_sample, out);
         const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
         const V w = _mm256_sub_ps(set8(1.0f), A);
@@ -250,7 +253,18 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             contrib = fetch_layered8(L0, L1, blend, comp.frac, lit, b0, b1, fetch, tx);
         else if (fetch)
             contrib = fetch_cells8(L0, L1, blend, pk.pl.frac, lit, b0, b1, fetch, ps, tx);
-        if (contrib) done |= live & comp.add(contrib, tx, t_sample);
+        if (contrib) {
+            done |= live & comp.add(contrib, tx, t_sample);
+            if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth
+                alignas(32) float a[8], tc[8], h[8];
+                _mm256_store_ps(a, comp.last_a), _mm256_store_ps(tc, t_sample);
+                _mm256_store_ps(h, _mm256_mul_ps(set8(0.5f), ds));
+                for (unsigned rest = contrib; rest; rest &= rest - 1) {
+                    const int k = __builtin_ctz(rest);
+                    sc.capture[i0 + size_t(k)].add(tc[k] - h[k], tc[k] + h[k], a[k]);
+                }
+            }
+        }
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);
     }

@@ -281,6 +281,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
                       sg.origin + b.tb[j] * sg.d, sg.d, sg.shadows, false);
 #endif
             acc.add(colour, b.a[j]);
+            if (sc.capture) sc.capture[i].add(b.tb[j] - 0.5f * sg.ds, b.tb[j] + 0.5f * sg.ds, b.a[j]);
             if (acc.alpha > s.termination) {
                 sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
                 return;
@@ -291,35 +292,6 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 }
 
 }  // namespace
-
-void TiledRenderer::march_optical(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                                  TileScratch& sc, TileCounters& counters, OpticalDepth& od) const {
-    const TetSetup& ts = tets_[t];
-    const glm::vec3 d = sc.dir(i);
-    const glm::vec3 off = sc.off(i);
-    Segment sg{in,       shade_params_,
-               shadows_, ts,
-               d,        in.camera.eye + off,
-               ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
-               t_in,     t_out};
-    ++counters.segments;
-    if (!start_segment(sg, *cache_, N)) {
-        counters.samples += uint64_t(sg.N);
-        return;
-    }
-    sg.lit = false;  // opacity only
-    float t_sample = sg.t_in + 0.5f * sg.ds;
-    Batch b;
-    for (int n0 = 0; n0 < sg.N && !od.done(); n0 += Batch::kSize) {
-        const float t_first = t_sample;
-        if (!b.read(sg, n0, t_sample, counters)) continue;
-        b.correct(sg);
-        for (int j = 0; j < b.m; ++j) {
-            const float tc = t_first + float(j) * sg.ds;  // the sample's interval is tc -+ ds / 2
-            od.add(tc - 0.5f * sg.ds, tc + 0.5f * sg.ds, b.a[j]);
-        }
-    }
-}
 
 void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
                                   TileScratch& sc, TileCounters& counters) const {

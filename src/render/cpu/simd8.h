@@ -118,8 +118,9 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
     const int L = v.layers;
     __m256 open = _mm256_setzero_ps(), tau = _mm256_setzero_ps();
     auto add = [&](__m256i xi, __m256i yi, __m256 w) {
+        static_assert(sizeof(ShadowTexel) == 16);
         const __m256i k =
-            _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(c.width)), xi), 1);
+            _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(c.width)), xi), 2);
         const __m256 opaque = _mm256_i32gather_ps(base, k, 4);
         const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
         open = _mm256_fmadd_ps(w, o, open);
@@ -130,9 +131,10 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
                                          _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
         if (_mm256_movemask_ps(has) == 0) return;
         const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
-        const __m256 r0 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, r, has, 4);
-        const __m256 r1 =
-            _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, _mm256_add_epi32(r, one), has, 4);
+        const __m256 r0 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base,
+                                                   _mm256_add_epi32(k, _mm256_set1_epi32(2)), has, 4);
+        const __m256 r1 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base,
+                                                   _mm256_add_epi32(k, _mm256_set1_epi32(3)), has, 4);
         const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
         const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
         const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));
@@ -140,7 +142,7 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
         __m256i l = _mm256_cvttps_epi32(_mm256_floor_ps(fc));
         l = _mm256_min_epi32(l, _mm256_set1_epi32(L - 2));
         const __m256 lf = _mm256_sub_ps(fc, _mm256_cvtepi32_ps(l));
-        const __m256i at = _mm256_add_epi32(_mm256_add_epi32(r, _mm256_set1_epi32(2)), l);
+        const __m256i at = _mm256_add_epi32(r, l);
         const __m256 a = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, at, inside, 4);
         const __m256 b =
             _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, _mm256_add_epi32(at, one), inside, 4);

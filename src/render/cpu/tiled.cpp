@@ -284,7 +284,7 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
     const double first_use_ms = begin_frame(in);
-    prepare_frame(in, false);
+    prepare_frame(in, true);
     const int W = cam.width, H = cam.height, L = s.shadows.layers;
     out.camera = cam;
     out.layers = transmittance ? L : 0;
@@ -298,39 +298,27 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
         TileCounters counters;
         const PixelRect tr = tet_bins_.tile_rect(int(tile), W, H);
         const int tw = tr.x1 - tr.x0 + 1;
+        const size_t n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1);
         start_tile(cam, tr, sc);
         raster_base(tile, tr, sc);
-        auto texel = [&](size_t i) {
-            const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
-            return size_t(y) * size_t(W) + size_t(x);
-        };
-        if (s.opaque) {  // an opaque texture stops the ray at its hit, as the base does
-            march_exact(in, tile, tr, sc, counters, nullptr, [&](uint32_t t, size_t i, float a, float b) {
-                return segment_samples(in, sc, t, i, a, b);
-            });
-            for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i)
-                if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[texel(i)].opaque = sc.t_limit[i];
-            return;
-        }
-        auto& hits = sorted_hits(tile, tr, sc, counters, nullptr);
-        OpticalDepth& od = optical_.local();
+        std::vector<OpticalDepth>& od = optical_.local();
+        od.resize(size_t(kTilePixels));
+        for (size_t i = 0; i < n; ++i) od[i].clear();
+        sc.capture = s.opaque ? nullptr : od.data();
+        march_tile(in, tile, tr, sc, counters);
+        sc.capture = nullptr;
         std::vector<float>& rec = records[tile];
-        for (size_t i = 0; i < hits.size(); ++i) {
-            const size_t k = texel(i);
-            if (i >= size_t(tw) * size_t(tr.y1 - tr.y0 + 1)) break;
-            if (sc.base_hit[i]) out.texels[k].opaque = sc.t_limit[i];
-            od.clear();
-            for (const Hit& hit : hits[i]) {
-                if (hit.t_in >= sc.t_limit[i] || od.done()) break;
-                const float t_out = std::min(hit.t_out, sc.t_limit[i]);
-                march_optical(in, hit.tet, i, hit.t_in, t_out,
-                              segment_samples(in, sc, hit.tet, i, hit.t_in, t_out), sc, counters, od);
-            }
-            if (od.nodes.empty()) continue;
+        for (size_t i = 0; i < n; ++i) {
+            const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
+            const size_t k = size_t(y) * size_t(W) + size_t(x);
+            // The base, an object or (opaque mode) the texture's surface stops the light.
+            if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[k].opaque = sc.t_limit[i];
+            const std::vector<glm::vec2>& nodes = od[i].nodes;
+            if (nodes.empty()) continue;
             if (!transmittance) {  // the paper's depth: where the opacity first reaches the threshold
-                for (size_t n = 1; n < od.nodes.size(); ++n)
-                    if (od.nodes[n].y >= tau_threshold) {
-                        const glm::vec2 a = od.nodes[n - 1], b = od.nodes[n];
+                for (size_t m = 1; m < nodes.size(); ++m)
+                    if (nodes[m].y >= tau_threshold) {
+                        const glm::vec2 a = nodes[m - 1], b = nodes[m];
                         const float f = b.y > a.y ? (tau_threshold - a.y) / (b.y - a.y) : 1.0f;
                         out.texels[k].opaque = std::min(out.texels[k].opaque, a.x + f * (b.x - a.x));
                         break;
@@ -338,19 +326,17 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
                 continue;
             }
             // L layers evenly from the first node to the last, tau linear between nodes.
-            const float t0 = od.nodes.front().x,
-                        t1 = std::max(od.nodes.back().x, t0 * (1.0f + 1e-6f) + 1e-12f);
+            const float t0 = nodes.front().x, t1 = std::max(nodes.back().x, t0 * (1.0f + 1e-6f) + 1e-12f);
             const float spacing = (t1 - t0) / float(L - 1);
             out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
-            rec.push_back(t0);
-            rec.push_back(1.0f / spacing);
-            size_t n = 1;
+            out.texels[k].start = t0, out.texels[k].inv_spacing = 1.0f / spacing;
+            size_t m = 1;
             for (int l = 0; l < L; ++l) {
                 const float t = l == L - 1 ? t1 : t0 + float(l) * spacing;
-                while (n + 1 < od.nodes.size() && od.nodes[n].x < t) ++n;
-                const glm::vec2 a = od.nodes[n - 1], b = od.nodes[n];
+                while (m + 1 < nodes.size() && nodes[m].x < t) ++m;
+                const glm::vec2 a = nodes[m - 1], b = nodes[m];
                 const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
-                rec.push_back(l == L - 1 ? od.nodes.back().y : a.y + f * (b.y - a.y));
+                rec.push_back(l == L - 1 ? nodes.back().y : a.y + f * (b.y - a.y));
             }
         }
     });

@@ -98,6 +98,24 @@ struct BaseSetup {
     ScreenHull hull;              // its corners on the screen
 };
 
+// A light ray's optical depth, sample by sample (the light pass of a shadow map): nodes (t, tau) of a
+// piecewise-linear tau(t), one where each absorbing sample's interval starts (if it does not continue
+// the last) and one where it ends.
+struct OpticalDepth {
+    // The march stops here: transmittance below 1e-3, as a frame's rays stop at an opacity of 0.999.
+    static constexpr float kStop = 7.0f;
+    std::vector<glm::vec2> nodes;
+    float tau = 0.0f;
+    void clear() { nodes.clear(), tau = 0.0f; }
+    bool done() const { return tau >= kStop; }
+    void add(float t0, float t1, float a) {
+        if (!(a > 0.0f)) return;
+        if (nodes.empty() || nodes.back().x < t0) nodes.push_back({t0, tau});
+        tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
+        nodes.push_back({t1, tau});
+    }
+};
+
 struct TileScratch {
     // Each pixel's ray direction, a component an array (packets load 8 at once).
     std::array<float, kTilePixels> dir_x, dir_y, dir_z;
@@ -119,24 +137,9 @@ struct TileScratch {
     std::array<uint8_t, kTilePixels> base_hit;  // an opaque surface (the base, an object) ends the ray
     std::array<uint32_t, kTilePixels> surface;  // which surface triangle, where base_hit
     std::array<glm::vec2, kTilePixels> bary;    // and where on it (barycentric u, v)
-};
-
-// A light ray's optical depth, sample by sample (the light pass of a shadow map): nodes (t, tau) of a
-// piecewise-linear tau(t), one where each absorbing sample's interval starts (if it does not continue
-// the last) and one where it ends.
-struct OpticalDepth {
-    // The march stops here: transmittance below 1e-3, as a frame's rays stop at an opacity of 0.999.
-    static constexpr float kStop = 7.0f;
-    std::vector<glm::vec2> nodes;
-    float tau = 0.0f;
-    void clear() { nodes.clear(), tau = 0.0f; }
-    bool done() const { return tau >= kStop; }
-    void add(float t0, float t1, float a) {
-        if (!(a > 0.0f)) return;
-        if (nodes.empty() || nodes.back().x < t0) nodes.push_back({t0, tau});
-        tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
-        nodes.push_back({t1, tau});
-    }
+    // The light pass of a shadow map: each pixel's samples' opacities, as the marches composite them
+    // (null in a frame).
+    OpticalDepth* capture = nullptr;
 };
 
 struct TileCounters {
@@ -163,8 +166,8 @@ inline bool pixel_segment(const TetSetup& ts, const TileScratch& sc, size_t i, f
 class TiledRenderer : public Renderer {
   public:
     RenderStats render(const FrameInput& in, Framebuffer& out) final;
-    // The light pass: every pixel's ray through the binned tets in exact per-pixel order (no global
-    // sort), the opaque surfaces first; in transmittance mode the optical depth of every sample.
+    // The light pass: the frame's own march (march_tile, in the order the input gives), unlit, the
+    // opaque surfaces first, with every sample's opacity captured on the way (TileScratch::capture).
     double render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) final;
 
   protected:
@@ -180,10 +183,6 @@ class TiledRenderer : public Renderer {
                                 float) const {
         return in.settings.samples;
     }
-    // The light pass's march of a segment: each sample's corrected opacity added to `od` (no shading).
-    void march_optical(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
-                       TileScratch& sc, TileCounters& counters, OpticalDepth& od) const;
-
     // Samples [t_in, t_out] of pixel i's ray through tet t with N samples; transparent mode composites
     // into the accumulators, opaque mode stops at the first sample with a_t >= 0.5.
     void march_segment(const FrameInput& in, uint32_t t, size_t i, float t_in, float t_out, int N,
@@ -297,7 +296,7 @@ class TiledRenderer : public Renderer {
                      Framebuffer& out) const;
 
     tbb::enumerable_thread_specific<std::vector<std::vector<Hit>>> hits_;
-    tbb::enumerable_thread_specific<OpticalDepth> optical_;
+    tbb::enumerable_thread_specific<std::vector<OpticalDepth>> optical_;
     // The opaque surfaces: the base's triangles (where drawn), then each object's. Per triangle: which
     // (-1: the base, else the object's index) and its corners' uv (where a texture reads them).
     std::vector<BaseSetup> base_;
