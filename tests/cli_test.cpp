@@ -258,7 +258,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",
          {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
-          "--no-reference", "--threads", "--min-samples-per-voxel"}},
+          "--no-reference", "--threads", "--min-samples-per-voxel", "--shadows"}},
         {"gallery",
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
@@ -507,4 +507,88 @@ TEST(Cli, ListsEveryGeneratorKeyWithItsRange) {
     r = run_meso("render --width 32 --height 32 --texture statue:res=32:mesh=torus:minor=0.2 -o " +
                  (dir / "s.png"));
     EXPECT_EQ(r.code, 0) << r.out;
+}
+
+TEST(Cli, FramesOfAnAnimationAreTheStillsAtTheirTimes) {
+    // Frame k of --frames is --time k / fps, pixel for pixel; a frame rendered again is the same; a
+    // range with a step numbers the files by frame.
+    meso::test::TempDir dir;
+    const std::string scene = std::string(MESO_SCENES_DIR) + "/anim-tube-wave.json --width 48 --height 40";
+    CommandResult r = run_meso("render " + scene + " --frames 2:6:2 --fps 12 -o " + (dir / "f_%02d.exr"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("3 frames"), std::string::npos) << r.out;
+    for (const char* name : {"f_02.exr", "f_04.exr", "f_06.exr"})
+        EXPECT_TRUE(std::filesystem::exists(dir / name));
+    EXPECT_FALSE(std::filesystem::exists(dir / "f_03.exr"));
+    ASSERT_EQ(run_meso("render " + scene + " --time 0.333333333 -o " + (dir / "still.exr")).code, 0);
+    const meso::Framebuffer f4 = meso::read_image(dir / "f_04.exr"),
+                            still = meso::read_image(dir / "still.exr");
+    EXPECT_TRUE(meso::compare_images(f4, still).identical);
+    ASSERT_EQ(run_meso("render " + scene + " --frames 4:4 --fps 12 -o " + (dir / "g_%02d.exr")).code, 0);
+    EXPECT_TRUE(meso::compare_images(f4, meso::read_image(dir / "g_04.exr")).identical);
+    // The wave moves: frames differ.
+    EXPECT_FALSE(meso::compare_images(f4, meso::read_image(dir / "f_02.exr")).identical);
+    expect_clean_failure("render " + scene + " --frames 5:2", {"--frames", "A <= B"}, dir / "x_%02d.png");
+    expect_clean_failure("render " + scene + " --frames 1:x", {"--frames"}, dir / "x_%02d.png");
+    expect_clean_failure("render " + scene + " --frames 0:3", {"--frames", "frame number"}, dir / "x.png");
+    expect_clean_failure("render " + scene + " --frames 0:3 --fps 0", {"--fps"}, dir / "x_%02d.png");
+    expect_clean_failure("render " + scene + " --frames 0:3 --turntable 4", {"--frames", "--turntable"},
+                         dir / "x_%02d.png");
+    expect_clean_failure("render " + scene + " --video " + (dir / "v.mp4"), {"--video", "sequence"},
+                         dir / "x_%02d.png");
+    expect_clean_failure("render " + scene + " --frames 0:1 --video " + (dir / "v.avi"), {"v.avi", ".mp4"},
+                         dir / "x_%02d.png");
+}
+
+TEST(Cli, VideoEncodesTheSequenceOrSaysFfmpegIsMissing) {
+    meso::test::TempDir dir;
+    const std::string scene = std::string(MESO_SCENES_DIR) + "/anim-tube-wave.json --width 48 --height 40";
+    // Without ffmpeg on the PATH: a clear error before any frame, no video.
+    {
+        const std::string cmd = "env PATH=/nonexistent " + std::string(MESO_EXE) + " render " + scene +
+                                " --frames 0:2 --video " + (dir / "v.mp4") + " 2>&1";
+        FILE* p = popen(cmd.c_str(), "r");
+        std::string out;
+        std::array<char, 4096> buf;
+        size_t n;
+        while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+        const int status = pclose(p);
+        EXPECT_NE(WEXITSTATUS(status), 0) << out;
+        EXPECT_NE(out.find("ffmpeg is not installed"), std::string::npos) << out;
+        EXPECT_FALSE(std::filesystem::exists(dir / "v.mp4"));
+    }
+    if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0) GTEST_SKIP() << "no ffmpeg here";
+    CommandResult r = run_meso("render " + scene + " --frames 0:5 --video " + (dir / "v.mp4"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_GT(std::filesystem::file_size(dir / "v.mp4"), 1000u);
+    // No frames left behind where -o names no sequence, and no temporary folder.
+    for (const auto& e : std::filesystem::directory_iterator(dir.path))
+        EXPECT_EQ(e.path().filename(), "v.mp4") << e.path();
+}
+
+TEST(Cli, ShadowsObjectsAndTheBaseTextureAreOptions) {
+    meso::test::TempDir dir;
+    // An object in front hides part of the image; shadows change it; each mode runs.
+    ASSERT_EQ(run_meso("render " + small + " --shadows none -o " + (dir / "a.exr")).code, 0);
+    ASSERT_EQ(run_meso("render " + small + " --shadows none --object ground -o " + (dir / "b.exr")).code, 0);
+    const meso::Framebuffer a = meso::read_image(dir / "a.exr"), b = meso::read_image(dir / "b.exr");
+    EXPECT_FALSE(meso::compare_images(a, b).identical);
+    for (const char* mode : {"depth", "transmittance", "auto"}) {
+        CommandResult r = run_meso("render " + small + " --object ground --shadows " + mode + " -o " +
+                                   (dir / (std::string(mode) + ".png")));
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_NE(r.out.find("shadow map"), std::string::npos) << r.out;
+    }
+    ASSERT_EQ(run_meso("render " + small + " --base-texture earth -o " + (dir / "e.png")).code, 0);
+    // An image as the base's colour, by the sphere's uv.
+    ASSERT_EQ(
+        run_meso("render " + small + " --base-texture " + (dir / "e.png") + " -o " + (dir / "f.png")).code,
+        0);
+    expect_clean_failure("render " + small + " --shadows soft", {"--shadows", "soft"}, dir / "x.png");
+    expect_clean_failure("render " + small + " --shadow-res 4", {"--shadow-res"}, dir / "x.png");
+    expect_clean_failure("render " + small + " --object " + (dir / "missing.obj"), {"missing.obj"},
+                         dir / "x.png");
+    expect_clean_failure("render " + small + " --base-texture " + (dir / "missing.png"), {"missing.png"},
+                         dir / "x.png");
+    expect_clean_failure("render " + small + " --light dir:0,1,0:blurry", {"light", "blurry"}, dir / "x.png");
 }

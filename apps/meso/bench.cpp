@@ -21,6 +21,10 @@ double median(std::vector<double> v) {
     return v.empty() ? 0.0 : v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
+const char* shadow_mode_of(const RenderSettings& s, size_t light) {
+    return to_string(shadow_mode(s, light));
+}
+
 }  // namespace
 
 int run_bench(const BenchFlags& bo) {
@@ -28,10 +32,21 @@ int run_bench(const BenchFlags& bo) {
     if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json")
         throw Error(bo.json, "expected a .json file");
     if (bo.min_samples_per_voxel > 64.0f) throw Error("--min-samples-per-voxel", "must be in [0, 64]");
+    ShadowMode shadow_mode;
+    try {
+        shadow_mode = parse_shadow_mode(bo.shadows);
+    } catch (const Error& e) {
+        throw Error("--shadows", e.problem());
+    }
+    const bool shadows = shadow_mode != ShadowMode::None;
     const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
     nlohmann::json rows = nlohmann::json::array();
-    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s\n", "scene", "triangles", "texture", "N",
+    std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s", "scene", "triangles", "texture", "N",
                 "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB", "order errors");
+    // With --shadows: the same frame with the lights' maps, alternated with the plain one (this machine
+    // is noisy): the maps' time, the shadowed render's, and what both add to the plain frame.
+    if (shadows) std::printf(" %7s %8s %9s %6s %7s", "modes", "map ms", "lit ms", "+%", "fps");
+    std::printf("\n");
     for (size_t f = 0; f < files.size(); ++f) {
         SceneDescription d;
         read_scene_file(files[f], d);
@@ -41,15 +56,29 @@ int run_bench(const BenchFlags& bo) {
         const bool tty = ::isatty(::fileno(stderr));
         if (tty) std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), name.c_str());
         Scene sc = build_scene(d);
-        const RenderSettings& settings = sc.settings;
+        RenderSettings settings = sc.settings, lit = sc.settings;
+        settings.shadows.mode = ShadowMode::None;
+        lit.shadows.mode = shadow_mode;
+        const bool animated = d.animation.animated();
         VisibilitySorter sorter;
         auto renderer = make_cpu_renderer();
         Framebuffer fb;
-        std::vector<double> shell_ms, sort_ms, render_ms;
+        std::vector<double> shell_ms, sort_ms, render_ms, map_ms, lit_ms;
         uint64_t samples_taken = 0;
-        for (int k = 0; k <= bo.repeat; ++k) {                  // frame 0 warms up
-            const double ms_shell = update_scene_geometry(sc);  // nothing precomputed
-            const FrameResult frame = render_frame(sc, sorter, *renderer, fb);
+        std::string modes;
+        for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
+            // Nothing precomputed: an animated scene posed at its frame's time (24 fps), else the
+            // shell recomputed from the mesh as it stands.
+            const double ms_shell = animated ? pose_scene(sc, float(k) / 24.0f) : update_scene_geometry(sc);
+            const FrameResult frame = render_frame(sc, settings, sorter, *renderer, fb);
+            if (shadows) {
+                Framebuffer shadowed;
+                const FrameResult f2 = render_frame(sc, lit, sorter, *renderer, shadowed);
+                if (k > 0) map_ms.push_back(f2.shadow_ms), lit_ms.push_back(f2.stats.ms);
+                modes.clear();
+                for (size_t l = 0; l < lit.lights.size(); ++l)
+                    modes += std::string(modes.empty() ? "" : ",") + (shadow_mode_of(lit, l));
+            }
             if (k == 0) continue;
             shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms),
                 render_ms.push_back(frame.stats.ms);
@@ -79,9 +108,14 @@ int run_bench(const BenchFlags& bo) {
         const std::string n_text =
             std::to_string(settings.samples) + (settings.min_samples_per_voxel > 0.0f ? "+" : "");
         const PaperFigures& paper = d.paper;
-        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s\n", name.c_str(),
+        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s", name.c_str(),
                     triangles, tex.c_str(), n_text.c_str(), sh, so_, re, fps, paper.fps,
                     paper.fps > 0 ? fps / paper.fps : NAN, psnr, order_errors.c_str());
+        const double mp = median(map_ms), li = median(lit_ms);
+        const double added = 100.0 * (mp + li - re) / (sh + so_ + re),
+                     fps_lit = 1000.0 / (sh + so_ + mp + li);
+        if (shadows) std::printf(" %7s %8.1f %9.1f %5.0f%% %7.2f", modes.c_str(), mp, li, added, fps_lit);
+        std::printf("\n");
         std::fflush(stdout);
         rows.push_back({{"scene", name},
                         {"file", files[f]},
@@ -99,6 +133,12 @@ int run_bench(const BenchFlags& bo) {
                         {"psnr_db", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json()},
                         {"order_violating_pixels", oc.violating_pixels},
                         {"order_overlap_pixels", oc.overlap_pixels},
+                        {"shadows", shadows ? nlohmann::json({{"modes", modes},
+                                                              {"map_ms", mp},
+                                                              {"render_ms", li},
+                                                              {"added_percent", added},
+                                                              {"fps", fps_lit}})
+                                            : nlohmann::json()},
                         {"width", bo.width},
                         {"height", bo.height},
                         {"repeat", bo.repeat}});

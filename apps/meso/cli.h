@@ -90,6 +90,7 @@ struct BenchFlags {
     std::string json;
     bool reference = true;
     float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
+    std::string shadows = "none";  // the main table without; a mode: its cost per frame beside it
 };
 struct GalleryFlags {
     std::vector<std::string> scenes, meshes, textures;

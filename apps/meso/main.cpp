@@ -241,6 +241,11 @@ int main(int argc, char** argv) {
     bench->add_option("--threads", threads, "Worker threads (default: all cores)");
     bench->add_option("--min-samples-per-voxel", bench_flags.min_samples_per_voxel,
                       "Override every scene's floor on the sample density (0: the paper's fixed N)");
+    bench
+        ->add_option("--shadows", bench_flags.shadows,
+                     "Also time each frame with shadow maps of this mode (auto, depth, transmittance): the "
+                     "maps, the shadowed render and what they add; the main columns stay without")
+        ->capture_default_str();
 
     GalleryFlags gallery_flags;
     CLI::App* gallery = app.add_subcommand(

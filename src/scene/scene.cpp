@@ -320,11 +320,7 @@ void build_objects(const SceneDescription& d, const LoadOptions& load, Scene& sc
             for (glm::vec3& p : m.positions)
                 p += glm::vec3(b.centre.x, b.lo.y - 1e-3f * b.radius, b.centre.z);
         } else {
-            try {
-                m = make_mesh(od.mesh, load);
-            } catch (const Error& e) {
-                throw Error(key + "/mesh", e.input() == od.mesh ? e.problem() : e.what());
-            }
+            m = make_mesh(od.mesh, load);  // its errors name the file
         }
         compute_normals(m);
         const glm::vec3 r = glm::radians(od.rotate);

@@ -123,7 +123,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "tile_size",   "spp",
                     "up_axis",     "shadows",
                     "objects",     "base_texture",
-                    "animation",   "time"});
+                    "animation",   "time",
+                    "ambient"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -238,6 +239,14 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             if (sh.contains("layers")) ss.layers = rd.integer(sh["layers"], "/shadows/layers");
         }
         rd.parsed("/shadows", [&] { return check_shadow_settings(ss), 0; });
+    }
+    if (j.contains("ambient")) {
+        if (j["ambient"].is_number())
+            r.ambient = glm::vec3(float(rd.number(j["ambient"], "/ambient")));
+        else
+            r.ambient = rd.vec3(j["ambient"], "/ambient");
+        if (!(r.ambient.x >= 0.0f && r.ambient.y >= 0.0f && r.ambient.z >= 0.0f))
+            rd.fail("/ambient", "must not be negative");
     }
     if (j.contains("base_texture")) {
         d.base_texture = rd.string(j["base_texture"], "/base_texture");
