@@ -124,7 +124,7 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
                      "--light dir:X,Y,Z:MODE")
         ->default_str("auto");
     render->add_option("--shadow-res", o.shadow_res,
-                       "Shadow map texels per side (default: half the image's larger side, in [128, 2048])");
+                       "Shadow map texels per side (default: half the image's larger side, in [256, 2048])");
     render->add_option(
         "--object", o.objects,
         "An opaque mesh in the scene (a file or generator spec, in the mesh's coordinates; "

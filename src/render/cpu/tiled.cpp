@@ -325,8 +325,13 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
                     }
                 continue;
             }
-            // L layers evenly from the first node to the last, tau linear between nodes.
-            const float t0 = nodes.front().x, t1 = std::max(nodes.back().x, t0 * (1.0f + 1e-6f) + 1e-12f);
+            // L layers evenly from the first node to where tau comes within 0.01 of its last value (a
+            // long faint tail past it would only spread the layers), tau linear between nodes; past
+            // the range, the last value (exact to 1% of transmittance).
+            const float tau_end = nodes.back().y;
+            size_t last = nodes.size() - 1;
+            while (last > 0 && nodes[last - 1].y >= tau_end - 0.01f) --last;
+            const float t0 = nodes.front().x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
             const float spacing = (t1 - t0) / float(L - 1);
             out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
             out.texels[k].start = t0, out.texels[k].inv_spacing = 1.0f / spacing;
@@ -336,7 +341,7 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
                 while (m + 1 < nodes.size() && nodes[m].x < t) ++m;
                 const glm::vec2 a = nodes[m - 1], b = nodes[m];
                 const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
-                rec.push_back(l == L - 1 ? nodes.back().y : a.y + f * (b.y - a.y));
+                rec.push_back(l == L - 1 ? tau_end : a.y + f * (b.y - a.y));
             }
         }
     });
