@@ -14,8 +14,8 @@
 
 namespace meso::procedural {
 
-PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed)
-    : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)) {
+PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed, bool wrap_z)
+    : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)), wrap_z_(wrap_z) {
     Rng rng(seed);
     v_.resize(size_t(px_) * size_t(py_) * size_t(pz_ + 1));
     for (float& x : v_) x = rng.uniform();
@@ -25,9 +25,10 @@ float PeriodicNoise::lattice(int x, int y, int z) const {
     x %= px_, y %= py_;
     if (x < 0) x += px_;
     if (y < 0) y += py_;
-    // Past its layers the lattice repeats every pz + 1 (a phase that slides clouds through it);
-    // inside them, as it always was.
-    if (z < 0 || z > pz_) z = ((z % (pz_ + 1)) + pz_ + 1) % (pz_ + 1);
+    if (wrap_z_)
+        z = ((z % (pz_ + 1)) + pz_ + 1) % (pz_ + 1);
+    else
+        z = std::clamp(z, 0, pz_);
     return v_[(size_t(z) * size_t(py_) + size_t(y)) * size_t(px_) + size_t(x)];
 }
 
@@ -190,7 +191,7 @@ Volume clouds(const Params& p, const TextureContext&) {
     // The noise field slides through its third axis (periodic) as phase grows: clouds that evolve.
     const float phase = float(p.get_double("phase", 0.0, -1e6, 1e6));
     const int zcells = std::max(2, int(std::lround(float(scale) * float(s.depth) / float(s.res) * 4.0f)));
-    PeriodicNoise noise(scale, scale, zcells << octaves, seed);
+    PeriodicNoise noise(scale, scale, zcells << octaves, seed, /*wrap_z=*/true);
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
     VolumeLevel& l = v.levels[0];
     std::vector<float> n(l.voxel_count());

@@ -26,17 +26,18 @@ struct Rng {  // splitmix64: the same numbers on every platform and standard lib
 };
 
 // Value noise on a lattice that repeats every (px, py) cells in x and y (so textures tile) and clamps
-// in z up to its pz layers, beyond which it repeats every pz + 1; smooth (quintic) interpolation;
-// values in [0, 1].
+// in z past its pz layers, or (wrap_z) repeats every pz + 1 (a phase can slide the clouds through it);
+// smooth (quintic) interpolation; values in [0, 1].
 class PeriodicNoise {
   public:
-    PeriodicNoise(int px, int py, int pz, uint64_t seed);
+    PeriodicNoise(int px, int py, int pz, uint64_t seed, bool wrap_z = false);
     float at(float x, float y, float z) const;  // lattice units
     // Fractal sum of `octaves` octaves, each twice the frequency and half the amplitude; in [0, 1].
     float fbm(float x, float y, float z, int octaves) const;
 
   private:
     int px_, py_, pz_;
+    bool wrap_z_;
     std::vector<float> v_;
     float lattice(int x, int y, int z) const;
 };
