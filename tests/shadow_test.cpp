@@ -414,3 +414,64 @@ TEST(Animation, TheAnimatedScenesOfTheProjectRenderFrames) {
 
 }  // namespace
 }  // namespace meso
+
+namespace meso {
+namespace {
+
+TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
+    // A 64 x 4 image, red then green, on the plane's uv (one repeat): where u < 1/2 red, else green,
+    // lit as the base colour would be (but within a texel of the halves' edges, where it is blended).
+    test::TempDir dir;
+    Framebuffer img;
+    img.resize(64, 4);
+    for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < 64; ++x) img.at(x, y) = x < 32 ? glm::vec4(1, 0, 0, 1) : glm::vec4(0, 1, 0, 1);
+    write_image(img, dir / "rg.exr");
+    SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
+    d.base_texture = dir / "rg.exr";
+    const Framebuffer fb = render(d);
+    d.base_texture.clear();
+    d.render.base_colour = glm::vec3(1.0f);
+    const Framebuffer white = render(d);
+    int left = 0, right = 0;
+    const TriangleMesh plane = make_mesh("plane:size=2:cells=8");
+    // Which way u runs across the plane (the generator's uv): from the mesh itself.
+    float u_at_neg_x = 0.0f, u_at_pos_x = 0.0f;
+    for (size_t i = 0; i < plane.positions.size(); ++i) {
+        if (plane.positions[i].x < -0.99f) u_at_neg_x = plane.uvs[i].x;
+        if (plane.positions[i].x > 0.99f) u_at_pos_x = plane.uvs[i].x;
+    }
+    ASSERT_NE(u_at_neg_x, u_at_pos_x);
+    middle_pixels(fb, 0.8f, [&](int x, int y) {
+        const float px = ((float(x) + 0.5f) / float(fb.width) - 0.5f) * 2.4f;
+        const float u = u_at_neg_x + (px + 1.0f) * 0.5f * (u_at_pos_x - u_at_neg_x);
+        if (std::abs(u - 0.5f) < 0.04f || u < 0.04f || u > 0.96f) return;  // the bilinear blends
+        const glm::vec4 c = fb.at(x, y), w = white.at(x, y);
+        const bool red = u < 0.5f;
+        EXPECT_NEAR(c.x, red ? w.x : 0.0f, 1e-3f) << x << "," << y;
+        EXPECT_NEAR(c.y, red ? 0.0f : w.y, 1e-3f) << x << "," << y;
+        (red ? left : right)++;
+    });
+    EXPECT_GT(left, 300);
+    EXPECT_GT(right, 300);
+    // The Earth: by direction from the centre, so the same point of the sphere takes the same colour
+    // whatever the mesh's resolution and uv.
+    const SurfaceTexture earth = make_earth_texture(256, 1);
+    EXPECT_EQ(earth.mapping, SurfaceTexture::Mapping::Spherical);
+    EXPECT_EQ(earth.texels.size(), size_t(256 * 128));
+    const glm::vec3 north = earth.lookup({}, {0.0f, 1.0f, 0.0f}),
+                    pole2 = earth.lookup({}, {0.0f, 2.5f, 0.0f});
+    EXPECT_EQ(north, pole2);
+    EXPECT_GT(north.z, 0.8f);  // ice at the pole
+    int blue = 0;
+    for (int i = 0; i < 200; ++i) {
+        const float a = 0.0314f * float(i);
+        const glm::vec3 c = earth.lookup({}, {std::cos(a), 0.1f * std::sin(3.0f * a), std::sin(a)});
+        blue += c.z > c.x && c.z > c.y;
+    }
+    EXPECT_GT(blue, 60);   // oceans ...
+    EXPECT_LT(blue, 180);  // ... and continents along the equator
+}
+
+}  // namespace
+}  // namespace meso

@@ -123,8 +123,9 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
                      "transmittance (graded, Beer-Lambert through the medium); a light's own with "
                      "--light dir:X,Y,Z:MODE")
         ->default_str("auto");
-    render->add_option("--shadow-res", o.shadow_res,
-                       "Shadow map texels per side (default: half the image's larger side, in [256, 2048])");
+    render->add_option(
+        "--shadow-res", o.shadow_res,
+        "Shadow map texels per side, at most 4096 (default: half the image's larger side, in [256, 2048])");
     render->add_option(
         "--object", o.objects,
         "An opaque mesh in the scene (a file or generator spec, in the mesh's coordinates; "
@@ -212,8 +213,8 @@ int main(int argc, char** argv) {
     RenderFlags render_flags;
     CLI::App* render = app.add_subcommand(
         "render",
-        "Render an image (PNG, JPEG or EXR, by extension) or a turntable; with no options, a fur "
-        "sphere at 512x512");
+        "Render an image (PNG, JPEG or EXR, by extension), a turntable, or frames of a scene's animation "
+        "and their video; with no options, a fur sphere at 512x512");
     add_scene_options(render, scene, threads, verbose);
     add_sort_option(render, scene);
     add_render_options(render, scene, render_flags);

@@ -36,9 +36,9 @@ const char* to_string(ShadowMode mode) {
 }
 
 void check_shadow_settings(const ShadowSettings& s) {
-    if (s.resolution != 0 && (s.resolution < 16 || s.resolution > 8192))
+    if (s.resolution != 0 && (s.resolution < 16 || s.resolution > 4096))
         throw Error("shadows/resolution",
-                    "must be 0 (from the frame) or in [16, 8192], got " + std::to_string(s.resolution));
+                    "must be 0 (from the frame) or in [16, 4096], got " + std::to_string(s.resolution));
     if (!(s.threshold > 0.0f && s.threshold < 1.0f)) throw Error("shadows/threshold", "must be in (0, 1)");
     if (!(s.bias >= 0.0f && s.bias <= 100.0f)) throw Error("shadows/bias", "must be in [0, 100] texels");
     if (!(s.slope_bias >= 0.0f && s.slope_bias <= 100.0f))

@@ -634,7 +634,24 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
         sc.settings.base_texture = std::make_shared<SurfaceTexture>(std::move(t));
     }
     sc.time = d.time;
-    if (anim.animated()) pose_geometry(sc, d.time);  // the texture is made for d.time already
+    if (anim.animated()) {
+        pose_geometry(sc, d.time);  // the texture is made for d.time already
+        std::string what;
+        auto add = [&](const std::string& w) { what += (what.empty() ? "" : ", ") + w; };
+        static const char* kDeform[] = {"none", "wave", "breathe", "bend"};
+        if (anim.deform != AnimationDescription::Deform::None)
+            add(strf("%s (amplitude %g, period %g s)", kDeform[int(anim.deform)], double(anim.amplitude),
+                     double(anim.period)));
+        if (anim.thickness_amplitude != 0.0f)
+            add(strf("thickness +-%g%%", 100.0 * double(anim.thickness_amplitude)));
+        if (anim.drift != glm::vec2(0.0f))
+            add(strf("drift %g,%g tiles/s", double(anim.drift.x), double(anim.drift.y)));
+        if (anim.sway != 0.0f) add(strf("sway %g tiles", double(anim.sway)));
+        for (const auto& k : anim.texture_keys) add("texture key " + k.key);
+        sc.notes.push_back({SceneNote::Kind::Summary,
+                            strf("animation: %s; %g s long, posed at %g s (--frames A:B, --time T)",
+                                 what.c_str(), double(anim.duration), double(d.time))});
+    }
     sc.notes.push_back({SceneNote::Kind::Detail,
                         strf("texture %s: %dx%dx%d, %d mip levels, L0 %g", d.texture.c_str(), l0.nx, l0.ny,
                              l0.nz, sc.volume.level_count(), double(sc.settings.unit_length))});
