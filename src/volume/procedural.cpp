@@ -202,14 +202,11 @@ Volume clouds(const Params& p, const TextureContext&) {
                     noise.fbm(float(scale) * (float(x) + 0.5f) / float(l.nx),
                               float(scale) * (float(y) + 0.5f) / float(l.ny),
                               float(zcells) * (float(z) + 0.5f) / float(l.nz) + phase, octaves);
-    // The threshold is the noise's (1 - coverage) quantile over the middle third of the layer, so that
-    // `coverage` is the cloudy fraction there, whatever the noise's distribution (and as a phase slides
-    // the noise through the lattice, whose variance differs between its planes and between them).
-    const float mid_w = 0.5f * (bottom + top), third = (top - bottom) / 6.0f;
-    const int z0 = std::clamp(int((mid_w - third) * float(l.nz)), 0, l.nz - 1),
-              z1 = std::clamp(int((mid_w + third) * float(l.nz)), z0, l.nz - 1);
-    std::vector<float> mid(n.begin() + ptrdiff_t(l.index(0, 0, z0)),
-                           n.begin() + ptrdiff_t(l.index(0, 0, z1) + size_t(l.nx) * size_t(l.ny)));
+    // The threshold is the noise's (1 - coverage) quantile in the middle of the layer, so that
+    // `coverage` is the cloudy fraction there, whatever the noise's distribution.
+    const int zmid = std::clamp(int(0.5f * (bottom + top) * float(l.nz)), 0, l.nz - 1);
+    std::vector<float> mid(n.begin() + ptrdiff_t(l.index(0, 0, zmid)),
+                           n.begin() + ptrdiff_t(l.index(0, 0, zmid) + size_t(l.nx) * size_t(l.ny)));
     std::sort(mid.begin(), mid.end());
     const float threshold =
         cover >= 1.0f ? -1.0f : mid[std::min(mid.size() - 1, size_t((1.0f - cover) * float(mid.size())))];

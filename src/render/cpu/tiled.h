@@ -100,16 +100,28 @@ struct BaseSetup {
 
 // A light ray's optical depth, sample by sample (the light pass of a shadow map): nodes (t, tau) of a
 // piecewise-linear tau(t), one where each absorbing sample's interval starts (if it does not continue
-// the last) and one where it ends.
+// the last) and one where it ends. Samples arrive front to back (the light's visibility order); a
+// sample over depths already counted is a second tet claiming the same stretch of the ray (a ray that
+// lies in the face two tets share, as a light straight above a plane's diagonals sees it): only what
+// lies past the counted depths is added, so no stretch absorbs twice.
 struct OpticalDepth {
-    // The march stops here: transmittance below 1e-3, as a frame's rays stop at an opacity of 0.999.
+    // tau is capped here (a transmittance below 1e-3): as far as a frame's rays go, whose march stops at
+    // an opacity of 0.999.
     static constexpr float kStop = 7.0f;
     std::vector<glm::vec2> nodes;
     float tau = 0.0f;
     void clear() { nodes.clear(), tau = 0.0f; }
-    bool done() const { return tau >= kStop; }
     void add(float t0, float t1, float a) {
-        if (!(a > 0.0f)) return;
+        if (!(a > 0.0f) || !(t1 > t0)) return;
+        if (!nodes.empty()) {
+            const float reach = nodes.back().x;
+            if (t1 <= reach) return;
+            if (t0 < reach) {  // the part past what is counted, at the same extinction
+                if (a < 1.0f)
+                    a = 1.0f - shading::fast_exp2((t1 - reach) / (t1 - t0) * shading::fast_log2(1.0f - a));
+                t0 = reach;
+            }
+        }
         if (nodes.empty() || nodes.back().x < t0) nodes.push_back({t0, tau});
         tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
         nodes.push_back({t1, tau});
