@@ -13,6 +13,7 @@
 #include "meso/error.h"
 #include "meso/image.h"
 #include "meso/scene.h"
+#include "meso/shading_math.h"
 #include "test_util.h"
 
 namespace meso {
@@ -471,6 +472,63 @@ TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     }
     EXPECT_GT(blue, 60);   // oceans ...
     EXPECT_LT(blue, 180);  // ... and continents along the equator
+}
+
+}  // namespace
+}  // namespace meso
+
+#include <random>
+
+namespace meso {
+namespace {
+
+TEST(View, APixelRectHoldsEveryPixelATetNearTheEyesPlaneCovers) {
+    // Tets around a perspective eye (a point light's cube face sees them so), many reaching behind its
+    // plane: every pixel whose ray meets the tet (by the ray test on its planes, independent of the
+    // projection) lies inside pixel_rect's range; and, over the tets that reach behind the plane, the
+    // ranges cover much less than the whole image (what the near-plane clip is for: a tet beside the
+    // eye covers the pixels from its own part of the view to the image's edge, not the rest).
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    int straddling = 0;
+    double area = 0.0;
+    for (int trial = 0; trial < 300; ++trial) {
+        const float fov = trial % 3 == 0 ? 92.0f : 60.0f;
+        const Camera cam =
+            Camera::look_at(glm::vec3(0.0f), glm::vec3(0.0f, 0.0f, -1.0f), glm::vec3(0, 1, 0), fov, 48, 40);
+        glm::vec3 p[4];
+        const glm::vec3 centre(2.0f * u(rng), 2.0f * u(rng), 0.6f * u(rng));
+        for (glm::vec3& q : p) q = centre + 0.5f * glm::vec3(u(rng), u(rng), u(rng));
+        const Shell tet =
+            make_tet_shell({p[0], p[1], p[2], p[3]}, {{0, 1, 2, 3}},
+                           {{glm::vec3(0.0f), glm::vec3(0.0f), glm::vec3(0.0f), glm::vec3(0.0f)}});
+        float zmin = INFINITY, zmax = -INFINITY;
+        for (const glm::vec3& q : p) {
+            const float z = glm::dot(q - cam.eye, cam.f);
+            zmin = std::min(zmin, z), zmax = std::max(zmax, z);
+        }
+        PixelRect r;
+        const bool any = pixel_rect(cam, p, 4, r);
+        if (zmin <= 0.0f && zmax > 0.0f) {
+            ++straddling;
+            if (any) area += double((r.x1 - r.x0 + 1) * (r.y1 - r.y0 + 1)) / (48.0 * 40.0);
+        }
+        for (int y = 0; y < 40; ++y)
+            for (int x = 0; x < 48; ++x) {
+                const glm::vec3 d = cam.ray_dir(x, y);
+                glm::vec3 n[4];
+                float num[4];
+                for (int f = 0; f < 4; ++f)
+                    n[f] = tet.planes[0][f].n, num[f] = tet.planes[0][f].d - glm::dot(n[f], cam.eye);
+                const glm::vec2 seg = shading::tet_segment(n, num, d, INFINITY);
+                if (!(seg.x < seg.y)) continue;
+                ASSERT_TRUE(any) << trial;
+                EXPECT_TRUE(x >= r.x0 && x <= r.x1 && y >= r.y0 && y <= r.y1)
+                    << trial << ": " << x << "," << y;
+            }
+    }
+    EXPECT_GT(straddling, 30);
+    EXPECT_LT(area / straddling, 0.6);
 }
 
 }  // namespace

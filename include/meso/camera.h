@@ -39,13 +39,16 @@ struct Camera {
     }
     // Origin of that ray: the eye (perspective), or its pixel's point of the eye's plane (orthographic).
     glm::vec3 ray_origin(int i, int j) const {
-        return is_orthographic() ? shading::orthographic_ray_origin(eye, r, u, aspect, ortho_height, width, height, i, j)
-                                 : eye;
+        return is_orthographic()
+                   ? shading::orthographic_ray_origin(eye, r, u, aspect, ortho_height, width, height, i, j)
+                   : eye;
     }
     // Angle subtended by one pixel at the image centre (perspective; for texture level of detail).
     float pixel_angle() const { return 2.0f * k / float(height); }
     // The object length a pixel spans at depth t along its ray (texture level of detail).
-    float pixel_size(float t) const { return is_orthographic() ? ortho_height / float(height) : t * pixel_angle(); }
+    float pixel_size(float t) const {
+        return is_orthographic() ? ortho_height / float(height) : t * pixel_angle();
+    }
 };
 
 // A point on the pixel grid: pixel coordinates with pixel centres at integers (the inverse of ray_dir
@@ -74,7 +77,9 @@ constexpr int kMaxImageSide = 16384;
 constexpr long kMaxImagePixels = 1L << 26;
 
 // Conservative range of pixel indices whose centres a convex point set can cover; false when none.
-// Points behind or very near the eye's plane make the range the whole image.
+// A set reaching behind or very near a perspective eye's plane is clipped at a near plane a hundredth of
+// its distance from the eye (what lies nearer projects far outside the view); one the eye is in or at
+// covers the whole image.
 struct PixelRect {
     int x0, y0, x1, y1;  // inclusive
 };

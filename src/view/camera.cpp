@@ -87,15 +87,40 @@ bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& 
         zmax = std::max(zmax, s[i].z), zmin = std::min(zmin, s[i].z);
     }
     if (!(zmax > 0.0f)) return false;  // wholly behind the eye('s plane): no ray with t > 0 reaches it
-    // A perspective view of points near or behind the eye's plane: they may cover any pixel.
-    if (!c.is_orthographic() && zmin <= 1e-4f * zmax) {
-        rect = {0, 0, c.width - 1, c.height - 1};
-        return true;
-    }
     float px0 = INFINITY, px1 = -INFINITY, py0 = INFINITY, py1 = -INFINITY;
-    for (int i = 0; i < count; ++i)
-        px0 = std::min(px0, s[i].x), px1 = std::max(px1, s[i].x), py0 = std::min(py0, s[i].y),
-        py1 = std::max(py1, s[i].y);
+    auto grow = [&](const ScreenPoint& q) {
+        px0 = std::min(px0, q.x), px1 = std::max(px1, q.x), py0 = std::min(py0, q.y),
+        py1 = std::max(py1, q.y);
+    };
+    if (!c.is_orthographic() && zmin <= 1e-4f * zmax) {
+        // A perspective view of points near or behind the eye's plane: clipped at a near plane z_n, the
+        // part beyond it projects onto the box of its corners and its edges' crossings of the plane. The
+        // part between the eye's plane and z_n lies at least D from the eye (D: a lower bound of the
+        // convex set's distance, from its centre and spread), so its points are at least sqrt(D^2 -
+        // z_n^2) / z_n = 100 times their depth aside, far outside any field of view below 178 degrees:
+        // with z_n = D / 100 the box holds every pixel the set may cover. Where D is not positive (the
+        // eye in or at the set), or the view is wider, any pixel.
+        glm::vec3 centre(0.0f);
+        for (int i = 0; i < count; ++i) centre += points[i] / float(count);
+        float spread = 0.0f;
+        for (int i = 0; i < count; ++i) spread = std::max(spread, glm::length(points[i] - centre));
+        const float D = glm::length(centre - c.eye) - spread * (1.0f + 1e-5f);
+        if (!(D > 0.0f) || std::max(c.aspect, 1.0f) * c.k > 50.0f) {
+            rect = {0, 0, c.width - 1, c.height - 1};
+            return true;
+        }
+        const float zn = 0.01f * D;
+        for (int i = 0; i < count; ++i) {
+            if (s[i].z >= zn) grow(s[i]);
+            for (int j = i + 1; j < count; ++j)
+                if ((s[i].z < zn) != (s[j].z < zn)) {
+                    const float f = (zn - s[i].z) / (s[j].z - s[i].z);
+                    grow(project(c, points[i] + f * (points[j] - points[i])));
+                }
+        }
+    } else {
+        for (int i = 0; i < count; ++i) grow(s[i]);
+    }
     // Pixel centres (integers in these coordinates) inside the projected box, with a margin of 1/64 pixel
     // for rounding; the exact test happens per pixel.
     if (px1 < -1.0f || py1 < -1.0f || px0 > float(c.width) || py0 > float(c.height)) return false;
