@@ -52,6 +52,9 @@ SceneDescription slab_scene(const std::string& texture, float thickness, float t
     const float t = glm::radians(theta);
     r.lights = {make_light(Light::Type::Directional, {std::sin(t), std::cos(t), 0.0f}, light_colour)};
     r.shadows.mode = mode;
+    // A texel of 2.9 / 256 units: depth mode's bias (1 + 0.5 tan 60 texels at 60 degrees) stays below
+    // the 0.05 between the slab's 0.5-opacity depth and the base (at the 96-texel default it would not).
+    r.shadows.resolution = 256;
     return d;
 }
 

@@ -125,7 +125,7 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
         ->default_str("auto");
     render->add_option(
         "--shadow-res", o.shadow_res,
-        "Shadow map texels per side, at most 4096 (default: half the image's larger side, in [256, 2048])");
+        "Shadow map texels per side, at most 4096 (default: the image's larger side up to 256, half of it beyond (at most 2048))");
     render->add_option(
         "--object", o.objects,
         "An opaque mesh in the scene (a file or generator spec, in the mesh's coordinates; "

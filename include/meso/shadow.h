@@ -37,7 +37,7 @@ const char* to_string(ShadowMode mode);
 
 struct ShadowSettings {
     ShadowMode mode = ShadowMode::Auto;  // a light's own mode (Light::shadows) overrides it
-    int resolution = 0;      // texels per side of each view; 0: half the frame's larger side, in [256, 2048]
+    int resolution = 0;      // texels per side of each view; 0: the frame's larger side up to 256, half of it beyond (at most 2048)
     float threshold = 0.5f;  // depth mode: the accumulated opacity that makes the depth
     // The bias that keeps a lit surface from shadowing itself (acne), in texels of the map at the point:
     // `bias` everywhere plus `slope_bias` times the tangent of the light's angle to a surface. (A

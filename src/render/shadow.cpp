@@ -175,7 +175,10 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     reach(f.shell.vertices);
     for (const OpaqueObject& o : f.objects) reach(o.positions);
     radius = std::max(radius * 1.02f, 1e-6f * (1.0f + glm::length(centre)));
-    const int res = s.shadows.resolution ? s.shadows.resolution : std::clamp(frame_side / 2, 256, 2048);
+    // The frame's own side up to 256, half of it beyond (at most 2048).
+    const int res = s.shadows.resolution
+                        ? s.shadows.resolution
+                        : std::clamp(std::max(frame_side / 2, std::min(frame_side, 256)), 64, 2048);
 
     VisibilitySorter sorter;
     RenderSettings pass = s;  // opacity only
