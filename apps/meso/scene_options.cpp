@@ -175,7 +175,11 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     from_flag("--shadow-res", [&] { return check_shadow_settings(r.shadows), 0; });
     if (f.has("--base-texture")) d.base_texture = f.base_texture;
     if (f.has("--object"))
-        for (const std::string& m : f.objects) d.objects.push_back({m});
+        for (const std::string& m : f.objects) {
+            ObjectDescription o;
+            o.mesh = m;
+            d.objects.push_back(o);
+        }
     if (f.has("--time")) d.time = f.time;
     return d;
 }

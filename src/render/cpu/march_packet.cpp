@@ -133,7 +133,7 @@ struct PacketComposite {
 
     // Shades the lanes `contrib` of one sample (at depths t_sample) and composites them; returns the
     // lanes whose opacity now passes the termination threshold.
-    V last_a;  // the opacities of the last add, per lane
+    V last_a = {};  // the opacities of the last add, per lane
 
     unsigned add(unsigned contrib, const PacketTexels& tx, V t_sample) {
         const V a0 = shading::corrected_opacity8(_mm256_load_ps(tx.at0), e0);
