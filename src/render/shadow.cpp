@@ -199,8 +199,16 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
         std::vector<Camera> cams;
         if (l.type == Light::Type::Directional) {
             const glm::vec3 d = glm::normalize(l.vector);
+            const Camera c0 =
+                Camera::orthographic(centre + 2.0f * radius * d, centre, up_for(d), 2.0f * radius, res, res);
+            // Texel centres shifted off the grid a fitted view would put them on (by 0.318 and 0.207 of
+            // a texel): a light along a mesh's axes (straight above a plane) would otherwise send rays
+            // exactly along its faces and edges, where the per-tet ray test may count a stretch in two
+            // tets or in none.
+            const float texel = 2.0f * radius / float(res);
+            const glm::vec3 shift = texel * (0.3183099f * c0.r + 0.2071068f * c0.u);
             cams.push_back(
-                Camera::orthographic(centre + 2.0f * radius * d, centre, up_for(d), 2.0f * radius, res, res));
+                Camera::orthographic(c0.eye + shift, centre + shift, c0.up, 2.0f * radius, res, res));
         } else {
             m.point = true;
             m.light_position = l.vector;

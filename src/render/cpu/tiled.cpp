@@ -308,12 +308,13 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
         march_tile(in, tile, tr, sc, counters);
         sc.capture = nullptr;
         std::vector<float>& rec = records[tile];
+        std::vector<glm::vec2>& nodes = nodes_.local();
         for (size_t i = 0; i < n; ++i) {
             const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
             const size_t k = size_t(y) * size_t(W) + size_t(x);
             // The base, an object or (opaque mode) the texture's surface stops the light.
             if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[k].opaque = sc.t_limit[i];
-            const std::vector<glm::vec2>& nodes = od[i].nodes;
+            od[i].nodes(nodes);
             if (nodes.empty()) continue;
             if (!transmittance) {  // the paper's depth: where the opacity first reaches the threshold
                 for (size_t m = 1; m < nodes.size(); ++m)

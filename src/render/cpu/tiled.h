@@ -98,33 +98,46 @@ struct BaseSetup {
     ScreenHull hull;              // its corners on the screen
 };
 
-// A light ray's optical depth, sample by sample (the light pass of a shadow map): nodes (t, tau) of a
-// piecewise-linear tau(t), one where each absorbing sample's interval starts (if it does not continue
-// the last) and one where it ends. Samples arrive front to back (the light's visibility order); a
-// sample over depths already counted is a second tet claiming the same stretch of the ray (a ray that
-// lies in the face two tets share, as a light straight above a plane's diagonals sees it): only what
-// lies past the counted depths is added, so no stretch absorbs twice.
+// A light ray's optical depth, sample by sample (the light pass of a shadow map): each absorbing
+// sample's interval [t0, t1] of the ray and opacity as the march composites it; `nodes` then makes
+// them a piecewise-linear tau(t): one node where a sample's interval starts (if it does not continue
+// the last) and one where it ends. In a conforming tet mesh a ray's segments are disjoint, so samples
+// over depths already counted are a second tet claiming the same stretch (a ray lying in the face two
+// tets share, as a light straight above a plane's diagonals sees it): sorted by depth, only what lies
+// past the counted depths is added, so no stretch absorbs twice, whatever order ties came in.
 struct OpticalDepth {
     // tau is capped here (a transmittance below 1e-3): as far as a frame's rays go, whose march stops at
     // an opacity of 0.999.
     static constexpr float kStop = 7.0f;
-    std::vector<glm::vec2> nodes;
-    float tau = 0.0f;
-    void clear() { nodes.clear(), tau = 0.0f; }
+    std::vector<glm::vec3> samples;  // t0, t1, opacity
+    void clear() { samples.clear(); }
     void add(float t0, float t1, float a) {
-        if (!(a > 0.0f) || !(t1 > t0)) return;
-        if (!nodes.empty()) {
-            const float reach = nodes.back().x;
-            if (t1 <= reach) return;
-            if (t0 < reach) {  // the part past what is counted, at the same extinction
-                if (a < 1.0f)
-                    a = 1.0f - shading::fast_exp2((t1 - reach) / (t1 - t0) * shading::fast_log2(1.0f - a));
-                t0 = reach;
+        if (a > 0.0f && t1 > t0) samples.push_back({t0, t1, a});
+    }
+    // The nodes (t, tau) of the samples, into `out` (empty where nothing absorbs).
+    void nodes(std::vector<glm::vec2>& out) {
+        out.clear();
+        std::sort(samples.begin(), samples.end(),
+                  [](const glm::vec3& p, const glm::vec3& q) { return p.x != q.x ? p.x < q.x : p.y < q.y; });
+        float tau = 0.0f;
+        for (glm::vec3 sm : samples) {
+            float t0 = sm.x, a = sm.z;
+            const float t1 = sm.y;
+            if (!out.empty()) {
+                const float reach = out.back().x;
+                if (t1 <= reach) continue;
+                if (t0 < reach) {  // the part past what is counted, at the same extinction
+                    if (a < 1.0f)
+                        a = 1.0f -
+                            shading::fast_exp2((t1 - reach) / (t1 - t0) * shading::fast_log2(1.0f - a));
+                    t0 = reach;
+                }
             }
+            if (out.empty() || out.back().x < t0) out.push_back({t0, tau});
+            tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
+            out.push_back({t1, tau});
+            if (tau >= kStop) break;
         }
-        if (nodes.empty() || nodes.back().x < t0) nodes.push_back({t0, tau});
-        tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
-        nodes.push_back({t1, tau});
     }
 };
 
@@ -309,6 +322,7 @@ class TiledRenderer : public Renderer {
 
     tbb::enumerable_thread_specific<std::vector<std::vector<Hit>>> hits_;
     tbb::enumerable_thread_specific<std::vector<OpticalDepth>> optical_;
+    tbb::enumerable_thread_specific<std::vector<glm::vec2>> nodes_;
     // The opaque surfaces: the base's triangles (where drawn), then each object's. Per triangle: which
     // (-1: the base, else the object's index) and its corners' uv (where a texture reads them).
     std::vector<BaseSetup> base_;
