@@ -298,7 +298,8 @@ TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
         TextureContext ctx;
         ctx.thickness = 0.12f;
         scene.volume = make_texture(c.texture, ctx);
-        if (c.point_light) scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}});
+        if (c.point_light)
+            scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}, std::nullopt});
         scene.settings.unlit = c.unlit;
         scene.settings.min_samples_per_voxel = c.floor;
         VisibilitySorter sorter;
@@ -562,7 +563,7 @@ TEST(Reference, OrthographicViewsConvergeToTheReferenceAndPacketsToThePerPixelMa
             scene.volume = make_texture("rocks:res=64:depth=16:count=12", ctx);
             scene.settings.opaque = true;
         }
-        scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}});
+        scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}, std::nullopt});
         const Framebuffer ref = scene.reference();
         EXPECT_GT(psnr(scene.cpu(64), ref), opaque ? 40.0 : 38.0) << (opaque ? "rocks" : "fur");
         Framebuffer lanes = scene.cpu(12);

@@ -121,20 +121,27 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
         static_assert(sizeof(ShadowTexel) == 16);
         const __m256i k =
             _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(c.width)), xi), 2);
-        const __m256 opaque = _mm256_i32gather_ps(base, k, 4);
+        // Each lane's 16-byte texel in one load, the four fields transposed into lanes (cheaper than
+        // four gathers of the same cache lines).
+        alignas(32) int kk[8];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+        __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]),
+               q2 = _mm_loadu_ps(base + kk[2]), q3 = _mm_loadu_ps(base + kk[3]),
+               q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
+               q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
+        _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
+        _MM_TRANSPOSE4_PS(q4, q5, q6, q7);
+        const __m256 opaque = _mm256_set_m128(q4, q0);
         const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
         open = _mm256_fmadd_ps(w, o, open);
         if (L == 0) return;
-        const __m256i rec =
-            _mm256_i32gather_epi32(reinterpret_cast<const int*>(base), _mm256_add_epi32(k, one), 4);
+        const __m256i rec = _mm256_castps_si256(_mm256_set_m128(q5, q1));
         const __m256 has = _mm256_and_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(rec, _mm256_set1_epi32(-1))),
                                          _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
         if (_mm256_movemask_ps(has) == 0) return;
         const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
-        const __m256 r0 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base,
-                                                   _mm256_add_epi32(k, _mm256_set1_epi32(2)), has, 4);
-        const __m256 r1 = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base,
-                                                   _mm256_add_epi32(k, _mm256_set1_epi32(3)), has, 4);
+        const __m256 r0 = _mm256_and_ps(has, _mm256_set_m128(q6, q2)),
+                     r1 = _mm256_and_ps(has, _mm256_set_m128(q7, q3));
         const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
         const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
         const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));

@@ -117,8 +117,11 @@ struct OpticalDepth {
     // The nodes (t, tau) of the samples, into `out` (empty where nothing absorbs).
     void nodes(std::vector<glm::vec2>& out) {
         out.clear();
-        std::sort(samples.begin(), samples.end(),
-                  [](const glm::vec3& p, const glm::vec3& q) { return p.x != q.x ? p.x < q.x : p.y < q.y; });
+        auto before = [](const glm::vec3& p, const glm::vec3& q) {
+            return p.x != q.x ? p.x < q.x : p.y < q.y;
+        };
+        if (!std::is_sorted(samples.begin(), samples.end(), before))  // in the light's order: nearly always
+            std::sort(samples.begin(), samples.end(), before);
         float tau = 0.0f;
         for (glm::vec3 sm : samples) {
             float t0 = sm.x, a = sm.z;
