@@ -83,8 +83,8 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
 }
 
 // ShadowMap::visibility of 8 samples in a medium (bilinear, no slope bias) on an orthographic view (a
-// directional light's map), the same operations in 8 lanes with gathers; false where the map is not
-// one orthographic view (the caller goes lane by lane).
+// directional light's map), the same operations in 8 lanes (texels by one load a lane, layers by
+// gathers); false where the map is not one orthographic view (the caller goes lane by lane).
 inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 pz, __m256& out) {
     if (m.views.size() != 1 || !m.views[0].camera.is_orthographic()) return false;
     const ShadowView& v = m.views[0];
