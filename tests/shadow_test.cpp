@@ -536,3 +536,57 @@ TEST(View, APixelRectHoldsEveryPixelATetNearTheEyesPlaneCovers) {
 
 }  // namespace
 }  // namespace meso
+
+namespace meso {
+namespace {
+
+TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
+    // A square object over an empty shell, seen from above: its pixels are its colour (lit: times the
+    // light's cos 0 + ambient), or with an image on it, the image's colour where its uv says.
+    test::TempDir dir;
+    Framebuffer img;
+    img.resize(64, 4);
+    for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < 64; ++x) img.at(x, y) = x < 32 ? glm::vec4(0, 0, 1, 1) : glm::vec4(1, 1, 0, 1);
+    write_image(img, dir / "by.exr");
+    SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
+    ObjectDescription sq;
+    sq.mesh = "plane:size=1:cells=2";
+    sq.translate = glm::vec3(0.0f, 0.5f, 0.0f);
+    sq.colour = glm::vec3(0.25f, 0.5f, 0.75f);
+    d.objects = {sq};
+    const Framebuffer plain = render(d);
+    d.objects[0].texture = dir / "by.exr";
+    const Framebuffer textured = render(d);
+    const TriangleMesh plane = make_mesh("plane:size=1:cells=2");
+    float u_neg = 0.0f, u_pos = 0.0f;
+    for (size_t i = 0; i < plane.positions.size(); ++i) {
+        if (plane.positions[i].x < -0.49f) u_neg = plane.uvs[i].x;
+        if (plane.positions[i].x > 0.49f) u_pos = plane.uvs[i].x;
+    }
+    int n = 0;
+    const float lit = 1.0f + 0.2f;  // the light straight down, cos 0, plus the ambient
+    middle_pixels(plain, 0.45f, [&](int x, int y) {
+        EXPECT_NEAR(plain.at(x, y).x, 0.25f * lit, 1e-4f);
+        EXPECT_NEAR(plain.at(x, y).z, 0.75f * lit, 1e-4f);
+        const float px = ((float(x) + 0.5f) / float(plain.width) - 0.5f) * 2.4f;
+        const float u = u_neg + (px + 0.5f) * (u_pos - u_neg);
+        if (std::abs(u - 0.5f) < 0.04f || u < 0.04f || u > 0.96f) return;
+        const glm::vec3 want = u < 0.5f ? glm::vec3(0, 0, 1) : glm::vec3(1, 1, 0);
+        EXPECT_NEAR(textured.at(x, y).x, want.x * lit, 1e-3f) << x << "," << y;
+        EXPECT_NEAR(textured.at(x, y).z, want.z * lit, 1e-3f) << x << "," << y;
+        ++n;
+    });
+    EXPECT_GT(n, 400);
+    // A mesh with no uv cannot take an image: said, naming the object.
+    d.objects[0].mesh = "icosphere";
+    try {
+        build_scene(d);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), "objects/0/texture");
+    }
+}
+
+}  // namespace
+}  // namespace meso
