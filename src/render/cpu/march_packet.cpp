@@ -161,11 +161,22 @@ struct PacketComposite {
     }
 
     void shade(unsigned contrib, const PacketTexels& tx, const V* pm, V a, V t_sample, V* out) {
-        if (!tx.nrm.any_nonzero() && unoriented_light) {
-            for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
-            return;
-        }
         const Lanes3& dir = pk.rays.dir;
+        if (!tx.nrm.any_nonzero()) {
+            if (unoriented_light) {
+                for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
+                return;
+            }
+            // With shadow maps: the lights' visibility at each lane's sample, the rest as shade8.
+            if (shadows.any &&
+                shade_unoriented8(
+                    sp, shadows,
+                    _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.x), _mm256_load_ps(pk.rays.origin.x)),
+                    _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.y), _mm256_load_ps(pk.rays.origin.y)),
+                    _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.z), _mm256_load_ps(pk.rays.origin.z)), pm,
+                    out))
+                return;
+        }
         for (unsigned need = contrib & ~framed; need; need &= need - 1) {
             const int k = __builtin_ctz(need);
             const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tmids[k] * dir.get(k));

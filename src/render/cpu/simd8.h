@@ -168,6 +168,25 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
     return true;
 }
 
+// shade8's result for 8 samples without orientation under directional lights only, whose maps
+// medium_visibility8 reads (false otherwise: the caller shades them with shade8): the ambient plus each
+// light times its visibility, in shade8's order, times the premultiplied albedo (no specular).
+inline bool shade_unoriented8(const shading::ShadeParams& s, const shading::LightShadows& shadows, __m256 px,
+                              __m256 py, __m256 pz, const __m256* premul, __m256* out) {
+    __m256 d[3] = {_mm256_set1_ps(s.ambient.x), _mm256_set1_ps(s.ambient.y), _mm256_set1_ps(s.ambient.z)};
+    for (int li = 0; li < s.light_count; ++li) {
+        if (s.lights[li].type > 0.5f) return false;
+        __m256 v = _mm256_set1_ps(1.0f);
+        if (shadows.map[li] && !medium_visibility8(*shadows.map[li], px, py, pz, v)) return false;
+        const glm::vec3 c = s.lights[li].colour;
+        d[0] = _mm256_add_ps(d[0], _mm256_mul_ps(_mm256_set1_ps(c.x), v));
+        d[1] = _mm256_add_ps(d[1], _mm256_mul_ps(_mm256_set1_ps(c.y), v));
+        d[2] = _mm256_add_ps(d[2], _mm256_mul_ps(_mm256_set1_ps(c.z), v));
+    }
+    for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(premul[c], d[c]);
+    return true;
+}
+
 // shade for 8 samples of a batch (texture normals nt, depths t along the ray), lane by lane the same
 // operations as shading::object_normal and shading::shade_sample (SharedShading.ShadeEight...).
 // Each lane has its own gradient of w (`gw`), ray origin and direction (`origin`, `dir`): the 8 samples
