@@ -267,8 +267,14 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample);
             if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth
+                // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque.
+                const V a8 = comp.last_a, one = set8(1.0f);
+                const V d8 = _mm256_blendv_ps(
+                    _mm256_mul_ps(set8(-0.69314718f),
+                                  shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, a8), set8(1e-30f)))),
+                    set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ));
                 alignas(32) float a[8], tc[8], h[8];
-                _mm256_store_ps(a, comp.last_a), _mm256_store_ps(tc, t_sample);
+                _mm256_store_ps(a, d8), _mm256_store_ps(tc, t_sample);
                 _mm256_store_ps(h, _mm256_mul_ps(set8(0.5f), ds));
                 for (unsigned rest = contrib; rest; rest &= rest - 1) {
                     const int k = __builtin_ctz(rest);

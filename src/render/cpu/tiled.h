@@ -99,7 +99,7 @@ struct BaseSetup {
 };
 
 // A light ray's optical depth, sample by sample (the light pass of a shadow map): each absorbing
-// sample's interval [t0, t1] of the ray and opacity as the march composites it; `nodes` then makes
+// sample's interval [t0, t1] of the ray and optical depth as the march composites it; `nodes` then makes
 // them a piecewise-linear tau(t): one node where a sample's interval starts (if it does not continue
 // the last) and one where it ends. In a conforming tet mesh a ray's segments are disjoint, so samples
 // over depths already counted are a second tet claiming the same stretch (a ray lying in the face two
@@ -109,10 +109,12 @@ struct OpticalDepth {
     // tau is capped here (a transmittance below 1e-3): as far as a frame's rays go, whose march stops at
     // an opacity of 0.999.
     static constexpr float kStop = 7.0f;
-    std::vector<glm::vec3> samples;  // t0, t1, opacity
+    // A sample's optical depth -ln(1 - a) from its opacity (kStop for an opaque one).
+    static float depth_of(float a) { return a >= 1.0f ? kStop : -0.69314718f * shading::fast_log2(1.0f - a); }
+    std::vector<glm::vec3> samples;  // t0, t1, optical depth
     void clear() { samples.clear(); }
-    void add(float t0, float t1, float a) {
-        if (a > 0.0f && t1 > t0) samples.push_back({t0, t1, a});
+    void add(float t0, float t1, float tau) {
+        if (tau > 0.0f && t1 > t0) samples.push_back({t0, t1, tau});
     }
     // The nodes (t, tau) of the samples, into `out` (empty where nothing absorbs).
     void nodes(std::vector<glm::vec2>& out) {
@@ -123,21 +125,16 @@ struct OpticalDepth {
         if (!std::is_sorted(samples.begin(), samples.end(), before))  // in the light's order: nearly always
             std::sort(samples.begin(), samples.end(), before);
         float tau = 0.0f;
-        for (glm::vec3 sm : samples) {
-            float t0 = sm.x, a = sm.z;
+        for (const glm::vec3& sm : samples) {
+            float t0 = sm.x, d = sm.z;
             const float t1 = sm.y;
             if (!out.empty()) {
                 const float reach = out.back().x;
                 if (t1 <= reach) continue;
-                if (t0 < reach) {  // the part past what is counted, at the same extinction
-                    if (a < 1.0f)
-                        a = 1.0f -
-                            shading::fast_exp2((t1 - reach) / (t1 - t0) * shading::fast_log2(1.0f - a));
-                    t0 = reach;
-                }
+                if (t0 < reach) d *= (t1 - reach) / (t1 - t0), t0 = reach;  // the part past what is counted
             }
             if (out.empty() || out.back().x < t0) out.push_back({t0, tau});
-            tau = a >= 1.0f ? kStop : std::min(tau - 0.69314718f * shading::fast_log2(1.0f - a), kStop);
+            tau = std::min(tau + d, kStop);
             out.push_back({t1, tau});
             if (tau >= kStop) break;
         }
