@@ -7,8 +7,9 @@
 #include <glm/trigonometric.hpp>
 
 #include <cmath>
-#include <fstream>
+#include <filesystem>
 #include <memory>
+#include <random>
 
 #include "meso/error.h"
 #include "meso/image.h"
@@ -58,15 +59,39 @@ SceneDescription slab_scene(const std::string& texture, float thickness, float t
     return d;
 }
 
+// The plane coordinate (x across, z down) at the centre of pixel `pixel` of `size` in that view.
+float plane_coord(int pixel, int size) {
+    return ((float(pixel) + 0.5f) / float(size) - 0.5f) * 2.4f;
+}
+
 // Pixels of the image whose centres see the plane's middle, |x|, |z| < half (the view spans 2.4 units).
 template <typename F>
 void middle_pixels(const Framebuffer& fb, float half, F f) {
     for (int y = 0; y < fb.height; ++y)
         for (int x = 0; x < fb.width; ++x) {
-            const float px = ((float(x) + 0.5f) / float(fb.width) - 0.5f) * 2.4f,
-                        pz = ((float(y) + 0.5f) / float(fb.height) - 0.5f) * 2.4f;
-            if (std::abs(px) < half && std::abs(pz) < half) f(x, y);
+            if (std::abs(plane_coord(x, fb.width)) < half && std::abs(plane_coord(y, fb.height)) < half)
+                f(x, y);
         }
+}
+
+// A 64 x 4 image, `left` on its left half and `right` on its right, written to `path`.
+void write_halves(const std::string& path, glm::vec4 left, glm::vec4 right) {
+    Framebuffer img;
+    img.resize(64, 4);
+    for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < 64; ++x) img.at(x, y) = x < 32 ? left : right;
+    write_image(img, path);
+}
+
+// Which way u runs across a generator plane of this size: its u at x = -size/2 and at +size/2.
+glm::vec2 plane_u_at_ends(const std::string& spec, float size) {
+    const TriangleMesh plane = make_mesh(spec);
+    glm::vec2 u(0.0f);
+    for (size_t i = 0; i < plane.positions.size(); ++i) {
+        if (plane.positions[i].x < -0.49f * size) u.x = plane.uvs[i].x;
+        if (plane.positions[i].x > 0.49f * size) u.y = plane.uvs[i].x;
+    }
+    return u;
 }
 
 TEST(Shadows, TransmittanceThroughASlabFollowsBeerLambert) {
@@ -117,8 +142,7 @@ TEST(Shadows, AnOccludersShadowHasItsProjectedAreaAndChangesNothingElse) {
         int shadowed = 0, changed_elsewhere = 0;
         for (int y = 0; y < 240; ++y)
             for (int x = 0; x < 240; ++x) {
-                const float px = ((float(x) + 0.5f) / 240.0f - 0.5f) * 2.4f,
-                            pz = ((float(y) + 0.5f) / 240.0f - 0.5f) * 2.4f;
+                const float px = plane_coord(x, 240), pz = plane_coord(y, 240);
                 const float dir = without.at(x, y).x, here = with.at(x, y).x;
                 // Half of the light's direct term (0.5 x cos 30) gone: in the shadow.
                 if (dir - here > 0.25f * std::cos(glm::radians(30.0f))) ++shadowed;
@@ -225,8 +249,7 @@ TEST(Shadows, APointLightInsideTheSceneCastsThroughACube) {
     int n = 0;
     for (int y = 0; y < 96; ++y)
         for (int x = 0; x < 96; ++x) {
-            const float px = ((float(x) + 0.5f) / 96.0f - 0.5f) * 2.4f,
-                        pz = ((float(y) + 0.5f) / 96.0f - 0.5f) * 2.4f;
+            const float px = plane_coord(x, 96), pz = plane_coord(y, 96);
             if (std::abs(px) < 0.3f && std::abs(pz) < 0.3f) continue;
             if (std::abs(px) > 0.95f || std::abs(pz) > 0.95f) continue;
             ++n;
@@ -242,7 +265,7 @@ TEST(Shadows, APointLightInsideTheSceneCastsThroughACube) {
     // shadow spans 0.4 x 2 = 0.8 wide there), darker than without shadows.
     int dark = 0;
     middle_pixels(above, 0.38f, [&](int x, int y) {
-        const float px = ((float(x) + 0.5f) / 96.0f - 0.5f) * 2.4f;
+        const float px = plane_coord(x, 96);
         if (std::abs(px) > 0.25f && above.at(x, y).x < above_none.at(x, y).x - 0.05f) ++dark;
     });
     EXPECT_GT(dark, 50);
@@ -405,6 +428,8 @@ TEST(Animation, TextureKeysAndThicknessMoveAndBadKeysAreNamed) {
 }
 
 TEST(Animation, TheAnimatedScenesOfTheProjectRenderFrames) {
+    // Each animated scene of scenes/ renders a frame at its start and a quarter into it, and they
+    // differ: something moves.
     int animated = 0;
     for (const auto& entry : std::filesystem::directory_iterator(MESO_SCENES_DIR)) {
         SceneDescription d;
@@ -412,25 +437,24 @@ TEST(Animation, TheAnimatedScenesOfTheProjectRenderFrames) {
         if (!d.animation.animated()) continue;
         ++animated;
         EXPECT_GT(d.animation.duration, 0.0f) << entry.path();
+        d.view.width = d.view.height = 32;
+        Scene sc = build_scene(d);
+        VisibilitySorter sorter;
+        auto r = make_cpu_renderer();
+        Framebuffer first, later;
+        render_frame(sc, sorter, *r, first);
+        pose_scene(sc, 0.25f * d.animation.duration);
+        render_frame(sc, sorter, *r, later);
+        EXPECT_GT(compare_images(first, later).rmse, 1e-4) << entry.path();
     }
     EXPECT_GE(animated, 3);
 }
-
-}  // namespace
-}  // namespace meso
-
-namespace meso {
-namespace {
 
 TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     // A 64 x 4 image, red then green, on the plane's uv (one repeat): where u < 1/2 red, else green,
     // lit as the base colour would be (but within a texel of the halves' edges, where it is blended).
     test::TempDir dir;
-    Framebuffer img;
-    img.resize(64, 4);
-    for (int y = 0; y < 4; ++y)
-        for (int x = 0; x < 64; ++x) img.at(x, y) = x < 32 ? glm::vec4(1, 0, 0, 1) : glm::vec4(0, 1, 0, 1);
-    write_image(img, dir / "rg.exr");
+    write_halves(dir / "rg.exr", glm::vec4(1, 0, 0, 1), glm::vec4(0, 1, 0, 1));
     SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
     d.base_texture = dir / "rg.exr";
     const Framebuffer fb = render(d);
@@ -438,17 +462,10 @@ TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     d.render.base_colour = glm::vec3(1.0f);
     const Framebuffer white = render(d);
     int left = 0, right = 0;
-    const TriangleMesh plane = make_mesh("plane:size=2:cells=8");
-    // Which way u runs across the plane (the generator's uv): from the mesh itself.
-    float u_at_neg_x = 0.0f, u_at_pos_x = 0.0f;
-    for (size_t i = 0; i < plane.positions.size(); ++i) {
-        if (plane.positions[i].x < -0.99f) u_at_neg_x = plane.uvs[i].x;
-        if (plane.positions[i].x > 0.99f) u_at_pos_x = plane.uvs[i].x;
-    }
-    ASSERT_NE(u_at_neg_x, u_at_pos_x);
+    const glm::vec2 ends = plane_u_at_ends(d.mesh, 2.0f);  // the generator's uv, from the mesh itself
+    ASSERT_NE(ends.x, ends.y);
     middle_pixels(fb, 0.8f, [&](int x, int y) {
-        const float px = ((float(x) + 0.5f) / float(fb.width) - 0.5f) * 2.4f;
-        const float u = u_at_neg_x + (px + 1.0f) * 0.5f * (u_at_pos_x - u_at_neg_x);
+        const float u = ends.x + (plane_coord(x, fb.width) + 1.0f) * 0.5f * (ends.y - ends.x);
         if (std::abs(u - 0.5f) < 0.04f || u < 0.04f || u > 0.96f) return;  // the bilinear blends
         const glm::vec4 c = fb.at(x, y), w = white.at(x, y);
         const bool red = u < 0.5f;
@@ -476,14 +493,6 @@ TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     EXPECT_GT(blue, 60);   // oceans ...
     EXPECT_LT(blue, 180);  // ... and continents along the equator
 }
-
-}  // namespace
-}  // namespace meso
-
-#include <random>
-
-namespace meso {
-namespace {
 
 TEST(View, APixelRectHoldsEveryPixelATetNearTheEyesPlaneCovers) {
     // Tets around a perspective eye (a point light's cube face sees them so), many reaching behind its
@@ -534,21 +543,11 @@ TEST(View, APixelRectHoldsEveryPixelATetNearTheEyesPlaneCovers) {
     EXPECT_LT(area / straddling, 0.6);
 }
 
-}  // namespace
-}  // namespace meso
-
-namespace meso {
-namespace {
-
 TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
     // A square object over an empty shell, seen from above: its pixels are its colour (lit: times the
     // light's cos 0 + ambient), or with an image on it, the image's colour where its uv says.
     test::TempDir dir;
-    Framebuffer img;
-    img.resize(64, 4);
-    for (int y = 0; y < 4; ++y)
-        for (int x = 0; x < 64; ++x) img.at(x, y) = x < 32 ? glm::vec4(0, 0, 1, 1) : glm::vec4(1, 1, 0, 1);
-    write_image(img, dir / "by.exr");
+    write_halves(dir / "by.exr", glm::vec4(0, 0, 1, 1), glm::vec4(1, 1, 0, 1));
     SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
     ObjectDescription sq;
     sq.mesh = "plane:size=1:cells=2";
@@ -558,19 +557,13 @@ TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
     const Framebuffer plain = render(d);
     d.objects[0].texture = dir / "by.exr";
     const Framebuffer textured = render(d);
-    const TriangleMesh plane = make_mesh("plane:size=1:cells=2");
-    float u_neg = 0.0f, u_pos = 0.0f;
-    for (size_t i = 0; i < plane.positions.size(); ++i) {
-        if (plane.positions[i].x < -0.49f) u_neg = plane.uvs[i].x;
-        if (plane.positions[i].x > 0.49f) u_pos = plane.uvs[i].x;
-    }
+    const glm::vec2 ends = plane_u_at_ends(sq.mesh, 1.0f);
     int n = 0;
     const float lit = 1.0f + 0.2f;  // the light straight down, cos 0, plus the ambient
     middle_pixels(plain, 0.45f, [&](int x, int y) {
         EXPECT_NEAR(plain.at(x, y).x, 0.25f * lit, 1e-4f);
         EXPECT_NEAR(plain.at(x, y).z, 0.75f * lit, 1e-4f);
-        const float px = ((float(x) + 0.5f) / float(plain.width) - 0.5f) * 2.4f;
-        const float u = u_neg + (px + 0.5f) * (u_pos - u_neg);
+        const float u = ends.x + (plane_coord(x, plain.width) + 0.5f) * (ends.y - ends.x);
         if (std::abs(u - 0.5f) < 0.04f || u < 0.04f || u > 0.96f) return;
         const glm::vec3 want = u < 0.5f ? glm::vec3(0, 0, 1) : glm::vec3(1, 1, 0);
         EXPECT_NEAR(textured.at(x, y).x, want.x * lit, 1e-3f) << x << "," << y;

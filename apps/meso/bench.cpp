@@ -21,10 +21,6 @@ double median(std::vector<double> v) {
     return v.empty() ? 0.0 : v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
-const char* shadow_mode_of(const RenderSettings& s, size_t light) {
-    return to_string(shadow_mode(s, light));
-}
-
 }  // namespace
 
 int run_bench(const BenchFlags& bo) {
@@ -65,7 +61,9 @@ int run_bench(const BenchFlags& bo) {
         Framebuffer fb;
         std::vector<double> shell_ms, sort_ms, render_ms, map_ms, lit_ms;
         uint64_t samples_taken = 0;
-        std::string modes;
+        std::string modes;  // each light's, as the maps resolve Auto
+        for (size_t l = 0; shadows && l < lit.lights.size(); ++l)
+            modes += std::string(modes.empty() ? "" : ",") + to_string(meso::shadow_mode(lit, l));
         for (int k = 0; k <= bo.repeat; ++k) {  // frame 0 warms up
             // Nothing precomputed: an animated scene posed at its frame's time (24 fps), else the
             // shell recomputed from the mesh as it stands.
@@ -75,9 +73,6 @@ int run_bench(const BenchFlags& bo) {
                 Framebuffer shadowed;
                 const FrameResult f2 = render_frame(sc, lit, sorter, *renderer, shadowed);
                 if (k > 0) map_ms.push_back(f2.shadow_ms), lit_ms.push_back(f2.stats.ms);
-                modes.clear();
-                for (size_t l = 0; l < lit.lights.size(); ++l)
-                    modes += std::string(modes.empty() ? "" : ",") + (shadow_mode_of(lit, l));
             }
             if (k == 0) continue;
             shell_ms.push_back(ms_shell), sort_ms.push_back(frame.sort_ms),

@@ -13,6 +13,7 @@
 #include "meso/camera.h"
 #include "meso/shadow.h"
 #include "meso/shell.h"
+#include "meso/visibility.h"
 #include "meso/volume.h"
 
 namespace meso {
@@ -141,7 +142,10 @@ ShadowMode shadow_mode(const RenderSettings& settings, size_t light);
 // light: a directional light's orthographic view fitted to the bounds of the shell and the objects; a
 // point light's perspective view of them, or a cube of six where the light is inside their bounds.
 // `frame_side`: the frame's larger side, for the default resolution.
-std::vector<ShadowMap> render_shadow_maps(const FrameInput& frame, int frame_side, Renderer& renderer);
+// `sorter` orders the tets from each light where the renderer needs an order (the frame's own sorter
+// will do: the maps are made before the frame's sort).
+std::vector<ShadowMap> render_shadow_maps(const FrameInput& frame, int frame_side, Renderer& renderer,
+                                          VisibilitySorter& sorter);
 
 // Tiled, multithreaded (oneTBB) CPU renderer. Same image whatever the thread count.
 std::unique_ptr<Renderer> make_cpu_renderer();

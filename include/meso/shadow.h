@@ -37,7 +37,8 @@ const char* to_string(ShadowMode mode);
 
 struct ShadowSettings {
     ShadowMode mode = ShadowMode::Auto;  // a light's own mode (Light::shadows) overrides it
-    int resolution = 0;      // texels per side of each view; 0: the frame's larger side up to 256, half of it beyond (at most 2048)
+    int resolution = 0;      // texels per side of each view; 0: the frame's larger side up to 256, half of it
+                             // beyond (at most 2048)
     float threshold = 0.5f;  // depth mode: the accumulated opacity that makes the depth
     // The bias that keeps a lit surface from shadowing itself (acne), in texels of the map at the point:
     // `bias` everywhere plus `slope_bias` times the tangent of the light's angle to a surface. (A
@@ -64,10 +65,9 @@ struct ShadowView {
     std::vector<float> layer_data;
     int layers = 0;  // 0: depth mode
 
-    // The transmittance from the light to distance t along texel (x, y)'s ray (clamped to the view).
-    float texel_transmittance(int x, int y, float t) const;
-    // The same as whether the ray is open at t_open (`open`: 0 or 1: no opaque stop before it; the
-    // look-up's biased distance) and the medium's optical depth at t (the unbiased one).
+    // Texel (x, y)'s ray (clamped to the view): whether it is open at t_open (`open`, 0 or 1: no opaque
+    // stop before it; the look-up's biased distance) and the medium's optical depth at t (the unbiased
+    // one): the transmittance there is open x exp(-tau).
     void texel_depth(int x, int y, float t_open, float t, float& open, float& tau) const {
         x = x < 0 ? 0 : x >= camera.width ? camera.width - 1 : x;
         y = y < 0 ? 0 : y >= camera.height ? camera.height - 1 : y;

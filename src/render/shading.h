@@ -98,17 +98,16 @@ struct Accum {
 struct LightShadows {
     const ShadowMap* map[MESO_MAX_LIGHTS] = {};
     bool any = false;
-    // Each light's visibility at pos into vis[0 .. light_count) (ShadowMap::visibility; 1 without a map).
+    // Light li's visibility at pos (ShadowMap::visibility; 1 without a map).
+    float visibility_of(const ShadeParams& p, int li, glm::vec3 pos, glm::vec3 n, bool surface) const {
+        const ShadowMap* m = map[li];
+        if (!m) return 1.0f;
+        const glm::vec4 ld = light_direction(p.lights[li], pos);
+        return ld.w > 0.0f ? m->visibility(pos, n, glm::vec3(ld), surface) : 1.0f;
+    }
+    // Each light's into vis[0 .. light_count).
     void visibility(const ShadeParams& p, glm::vec3 pos, glm::vec3 n, bool surface, float* vis) const {
-        for (int li = 0; li < p.light_count; ++li) {
-            const ShadowMap* m = map[li];
-            if (!m) {
-                vis[li] = 1.0f;
-                continue;
-            }
-            const glm::vec4 ld = light_direction(p.lights[li], pos);
-            vis[li] = ld.w > 0.0f ? m->visibility(pos, n, glm::vec3(ld), surface) : 1.0f;
-        }
+        for (int li = 0; li < p.light_count; ++li) vis[li] = visibility_of(p, li, pos, n, surface);
     }
 };
 LightShadows light_shadows(std::span<const ShadowMap> maps, size_t light_count);

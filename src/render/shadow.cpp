@@ -47,12 +47,6 @@ void check_shadow_settings(const ShadowSettings& s) {
         throw Error("shadows/layers", "must be in [2, 64], got " + std::to_string(s.layers));
 }
 
-float ShadowView::texel_transmittance(int x, int y, float t) const {
-    float open, tau;
-    texel_depth(x, y, t, t, open, tau);
-    return open * std::exp(-tau);
-}
-
 float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, bool surface) const {
     size_t face = 0;
     if (views.size() == 6) {  // the cube's face: the axis p lies farthest along, from the light
@@ -65,7 +59,8 @@ float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, b
     const Camera& c = v.camera;
     const ScreenPoint s = project(c, p);
     if (!c.is_orthographic() && !(s.z > 0.0f)) return 1.0f;
-    if (!std::isfinite(s.x) || !std::isfinite(s.y)) return 1.0f;
+    // Far outside the view (or not a number): nothing of the scene there (the views hold all of it).
+    if (!(std::abs(s.x) <= 1e6f) || !(std::abs(s.y) <= 1e6f)) return 1.0f;
     const float t = c.is_orthographic() ? s.z : glm::length(p - c.eye);
     const float texel = c.is_orthographic() ? c.ortho_height / float(c.height) : t * c.pixel_angle();
     float b = bias;
@@ -81,8 +76,6 @@ float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, b
         gx = -texel * glm::dot(normal, c.r) / nf, gy = texel * glm::dot(normal, c.u) / nf;
     }
     const float t_open = t - texel * b;
-    // Far outside the view: nothing of the scene there (the views hold all of it).
-    if (std::abs(s.x) > 1e6f || std::abs(s.y) > 1e6f) return 1.0f;
     float open = 0.0f, tau = 0.0f;
     auto add = [&](int x, int y, float w) {
         const float dt = (float(x) - s.x) * gx + (float(y) - s.y) * gy;
@@ -151,7 +144,8 @@ ShadowMode shadow_mode(const RenderSettings& s, size_t light) {
     return m;
 }
 
-std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, Renderer& renderer) {
+std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, Renderer& renderer,
+                                          VisibilitySorter& sorter) {
     const RenderSettings& s = f.settings;
     std::vector<ShadowMap> maps;
     if (s.unlit || s.lights.empty()) return maps;
@@ -180,7 +174,6 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
                         ? s.shadows.resolution
                         : std::clamp(std::max(frame_side / 2, std::min(frame_side, 256)), 64, 2048);
 
-    VisibilitySorter sorter;
     RenderSettings pass = s;  // opacity only
     pass.unlit = true;
     pass.lights.clear();

@@ -12,6 +12,7 @@
 #include <filesystem>
 
 #include "core/parallel.h"
+#include "core/position_key.h"
 #include "meso/error.h"
 #include "meso/image.h"
 #include "render/shading.h"
@@ -412,31 +413,18 @@ std::vector<glm::vec3> deform_positions(const AnimationDescription& a, const Tri
             for (glm::vec3& q : p) q = b.centre + (q - b.centre) * (1.0f + a.amplitude * std::sin(phase));
             break;
         case AnimationDescription::Deform::Wave: {
-            // Along the normals of the welded surface (duplicates along a seam move together).
-            const std::vector<glm::vec3> n = angle_weighted_normals(rest.positions, rest.indices);
-            std::vector<glm::vec3> welded = n;
-            {
-                std::vector<uint32_t> order(p.size());
-                for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
-                auto less = [&](uint32_t x, uint32_t y) {
-                    const glm::vec3 &u = rest.positions[x], &v = rest.positions[y];
-                    return u.x != v.x ? u.x < v.x : u.y != v.y ? u.y < v.y : u.z < v.z;
-                };
-                std::sort(order.begin(), order.end(),
-                          [&](uint32_t x, uint32_t y) { return less(x, y) || (!less(y, x) && x < y); });
-                for (size_t i = 0; i < order.size();) {
-                    size_t j = i;
-                    glm::vec3 sum(0.0f);
-                    while (j < order.size() && rest.positions[order[j]] == rest.positions[order[i]])
-                        sum += n[order[j++]];
-                    const float l = glm::length(sum);
-                    for (size_t k = i; k < j; ++k) welded[order[k]] = l > 0.0f ? sum / l : glm::vec3(0.0f);
-                    i = j;
-                }
-            }
+            // Along the angle-weighted normals of the welded surface (as the shell's): duplicates along
+            // a seam move together.
+            uint32_t count = 0;
+            const std::vector<uint32_t> weld = weld_by_position(rest.positions, &count);
+            std::vector<glm::vec3> welded_positions(count);
+            for (size_t i = 0; i < weld.size(); ++i) welded_positions[weld[i]] = rest.positions[i];
+            std::vector<uint32_t> welded_indices(rest.indices.size());
+            for (size_t k = 0; k < rest.indices.size(); ++k) welded_indices[k] = weld[rest.indices[k]];
+            const std::vector<glm::vec3> n = angle_weighted_normals(welded_positions, welded_indices);
             for (size_t i = 0; i < p.size(); ++i) {
                 const float s = glm::dot(rest.positions[i] - b.centre, axis);
-                p[i] += welded[i] * (a.amplitude * std::sin(kTwoPi * s / a.wavelength - phase));
+                p[i] += n[weld[i]] * (a.amplitude * std::sin(kTwoPi * s / a.wavelength - phase));
             }
             break;
         }
@@ -685,8 +673,9 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
     FrameResult f;
     // The lights' shadow maps, from the same shell, texture, objects and renderer.
     const auto ts = Clock::now();
-    const std::vector<ShadowMap> shadows = render_shadow_maps(
-        {sc.shell, sc.volume, c, {}, settings, {}, sc.objects, {}}, std::max(c.width, c.height), renderer);
+    const std::vector<ShadowMap> shadows =
+        render_shadow_maps({sc.shell, sc.volume, c, {}, settings, {}, sc.objects, {}},
+                           std::max(c.width, c.height), renderer, sorter);
     double once = 0.0;
     for (const ShadowMap& m : shadows) once += m.ms_first_use;
     f.shadow_ms = shadows.empty() ? 0.0 : ms_since(ts) - once;

@@ -63,6 +63,10 @@ struct Reader {
         const auto v = numbers(j, 3, where);
         return {v[0], v[1], v[2]};
     }
+    // A number (the same for x, y, z) or an array of 3.
+    glm::vec3 number_or_vec3(const json& j, const std::string& where) const {
+        return j.is_number() ? glm::vec3(float(number(j, where))) : vec3(j, where);
+    }
     // A library parser's error on a value of the file, named by the value's path.
     template <typename F>
     auto parsed(const std::string& where, F f) const {
@@ -71,6 +75,10 @@ struct Reader {
         } catch (const Error& e) {
             fail(where, e.problem());
         }
+    }
+    ShadowMode shadow_mode(const json& j, const std::string& where) const {
+        const std::string m = string(j, where);
+        return parsed(where, [&] { return parse_shadow_mode(m); });
     }
 };
 
@@ -194,10 +202,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             const glm::vec3 colour =
                 l.contains("color") ? rd.vec3(l["color"], where + "/color") : glm::vec3(1.0f);
             r.lights.push_back(rd.parsed(where, [&] { return make_light(kind, v, colour); }));
-            if (l.contains("shadows")) {
-                const std::string m = rd.string(l["shadows"], where + "/shadows");
-                r.lights.back().shadows = rd.parsed(where + "/shadows", [&] { return parse_shadow_mode(m); });
-            }
+            if (l.contains("shadows"))
+                r.lights.back().shadows = rd.shadow_mode(l["shadows"], where + "/shadows");
         }
     }
     if (j.contains("samples")) r.samples = rd.integer(j["samples"], "/samples");
@@ -221,14 +227,10 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         const json& sh = j["shadows"];
         ShadowSettings& ss = r.shadows;
         if (sh.is_string()) {
-            const std::string m = rd.string(sh, "/shadows");
-            ss.mode = rd.parsed("/shadows", [&] { return parse_shadow_mode(m); });
+            ss.mode = rd.shadow_mode(sh, "/shadows");
         } else {
             rd.keys(sh, "/shadows", {"mode", "resolution", "threshold", "bias", "slope_bias", "layers"});
-            if (sh.contains("mode")) {
-                const std::string m = rd.string(sh["mode"], "/shadows/mode");
-                ss.mode = rd.parsed("/shadows/mode", [&] { return parse_shadow_mode(m); });
-            }
+            if (sh.contains("mode")) ss.mode = rd.shadow_mode(sh["mode"], "/shadows/mode");
             if (sh.contains("resolution"))
                 ss.resolution = rd.integer(sh["resolution"], "/shadows/resolution");
             if (sh.contains("threshold"))
@@ -241,10 +243,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         rd.parsed("/shadows", [&] { return check_shadow_settings(ss), 0; });
     }
     if (j.contains("ambient")) {
-        if (j["ambient"].is_number())
-            r.ambient = glm::vec3(float(rd.number(j["ambient"], "/ambient")));
-        else
-            r.ambient = rd.vec3(j["ambient"], "/ambient");
+        r.ambient = rd.number_or_vec3(j["ambient"], "/ambient");
         if (!(r.ambient.x >= 0.0f && r.ambient.y >= 0.0f && r.ambient.z >= 0.0f))
             rd.fail("/ambient", "must not be negative");
     }
@@ -267,10 +266,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                 if (!o.contains("mesh")) rd.fail(where, "an object needs a mesh");
                 od.mesh = relative_to(path, rd.string(o["mesh"], where + "/mesh"));
                 if (o.contains("scale")) {
-                    if (o["scale"].is_number())
-                        od.scale = glm::vec3(float(rd.number(o["scale"], where + "/scale")));
-                    else
-                        od.scale = rd.vec3(o["scale"], where + "/scale");
+                    od.scale = rd.number_or_vec3(o["scale"], where + "/scale");
                     if (!(od.scale.x > 0.0f && od.scale.y > 0.0f && od.scale.z > 0.0f))
                         rd.fail(where + "/scale", "must be positive");
                 }

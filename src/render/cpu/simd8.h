@@ -245,11 +245,11 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
             alignas(32) float nx[8], ny[8], nz[8];
             _mm256_store_ps(nx, n.x), _mm256_store_ps(ny, n.y), _mm256_store_ps(nz, n.z);
             for (int j = 0; j < 8; ++j) {
-                float v[MESO_MAX_LIGHTS];
-                shadows.visibility(s, origin.get(j) + t[j] * dir.get(j), glm::vec3(nx[j], ny[j], nz[j]),
-                                   surface, v);
-                for (int li = 0; li < s.light_count; ++li)
-                    if ((scalar >> li) & 1u) vis[li][j] = v[li];
+                const glm::vec3 pos = origin.get(j) + t[j] * dir.get(j), nj(nx[j], ny[j], nz[j]);
+                for (unsigned rest = scalar; rest; rest &= rest - 1) {
+                    const int li = __builtin_ctz(rest);
+                    vis[li][j] = shadows.visibility_of(s, li, pos, nj, surface);
+                }
             }
         }
     }

@@ -52,7 +52,7 @@ ScreenHull screen_hull(const Camera& cam, const glm::vec3* p, int n, float& zmin
     return h;
 }
 
-void TiledRenderer::prepare_frame(const FrameInput& in, bool ordered) {
+void TiledRenderer::prepare_frame(const FrameInput& in) {
     const Shell& shell = in.shell;
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
@@ -67,7 +67,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in, bool ordered) {
         unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
         k_unoriented_ += l.colour;
     }
-    bin_items(tet_bins_, cam, T, ordered ? tet_sequence(in) : nullptr, [&](size_t t, PixelRect& rect) {
+    bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
         tets_[t] = tet_setup(shell, cam, uint32_t(t), res);
         glm::vec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
@@ -255,7 +255,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const double first_use_ms = begin_frame(in);
     const auto start = std::chrono::steady_clock::now();
     out.resize(cam.width, cam.height);
-    prepare_frame(in, true);
+    prepare_frame(in);
     std::atomic<uint64_t> segments{0}, samples{0}, covered{0}, tests{0};
     parallel_for(size_t(tet_bins_.tile_count()), [&](size_t tile) {
         TileScratch& sc = scratch_.local();
@@ -284,7 +284,7 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
     const double first_use_ms = begin_frame(in);
-    prepare_frame(in, true);
+    prepare_frame(in);
     const int W = cam.width, H = cam.height, L = s.shadows.layers;
     out.camera = cam;
     out.layers = transmittance ? L : 0;

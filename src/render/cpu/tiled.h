@@ -308,8 +308,8 @@ class TiledRenderer : public Renderer {
     // Checks the input, and builds the caches of a texture drawn for the first time (their time).
     double begin_frame(const FrameInput& in);
     // The frame's set-up: each tet's and surface triangle's per-frame data, binned to tiles (tets in
-    // tet_sequence's order where `ordered`).
-    void prepare_frame(const FrameInput& in, bool ordered);
+    // tet_sequence's order).
+    void prepare_frame(const FrameInput& in);
     // A tile's rays, cleared accumulators and limits.
     void start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const;
     // The base surface's depth and normal per pixel (the limit that clips the shell), and far_depth.
