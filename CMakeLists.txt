@@ -96,6 +96,7 @@ add_executable(meso_cli
   apps/meso/render.cpp
   apps/meso/compare.cpp
   apps/meso/bench.cpp
+  apps/meso/filter_check.cpp
   apps/meso/gallery.cpp
   apps/meso/generators.cpp
   apps/meso/shell.cpp

@@ -12,6 +12,7 @@ add_executable(meso_tests
   image_test.cpp
   cli_test.cpp
   scene_file_test.cpp
+  filter_test.cpp
 )
 target_include_directories(meso_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(meso_tests PRIVATE meso::meso GTest::gtest_main TBB::tbb meso_warnings meso_flags)

@@ -232,6 +232,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                          "--no-packets",
                          "--light",
                          "--mip-level",
+                         "--filter",
                          "--reference",
                          "--samples-per-voxel",
                          "-o",
@@ -263,6 +264,10 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
+        {"filter-check",
+         with({"--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background", "--base-color",
+               "--no-base", "--no-packets", "--light", "--shadows", "--shadow-res", "--object", "--base-texture",
+               "--time", "--distance", "--supersample", "--motion", "--frames", "--json", "--images"})},
     };
     CommandResult top = run_meso("--help");
     EXPECT_EQ(top.code, 0);

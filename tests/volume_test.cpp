@@ -12,9 +12,10 @@
 using namespace meso;
 
 namespace {
-// A 2x2x2 block; (x, y) columns, z = 0 bottom, z = 1 top.
+// A 2x2x2 block; (x, y) columns, z = 0 bottom, z = 1 top; its levels by the paper's filter.
 Volume block(glm::vec4 bottom[4], glm::vec4 top[4]) {
     Volume v = make_volume(2, 2, 2, "block");
+    v.filter = MipFilter::Paper;
     for (int c = 0; c < 4; ++c) {
         v.levels[0].rgba[v.levels[0].index(c % 2, c / 2, 0)] = bottom[c];
         v.levels[0].rgba[v.levels[0].index(c % 2, c / 2, 1)] = top[c];
@@ -41,6 +42,7 @@ TEST(MipFilter, CombinesLayersTopOverBottomThenAveragesColumns) {
 
 TEST(MipFilter, EmissionOfTheBottomLayerIsSeenThroughTheTop) {
     Volume v = make_volume(2, 2, 2, "glow");
+    v.filter = MipFilter::Paper;
     VolumeLevel& l = v.levels[0];
     l.emission.assign(8, glm::vec3(0.0f));
     for (int c = 0; c < 4; ++c) {
@@ -68,19 +70,115 @@ TEST(MipFilter, AveragesOpaqueAndEmptyColumnsIntoSemiTransparency) {
     EXPECT_FLOAT_EQ(block(b3, b3).levels[1].rgba[0].w, 0.0f);
 }
 
-TEST(MipFilter, UniformMediumKeepsItsExtinctionAtEveryLevel) {
-    TextureContext ctx;
-    ctx.thickness = 0.4f;
-    Volume v = make_texture("uniform:sigma=2:size=16", ctx);
-    const double a0 = v.levels[0].rgba[0].w;
-    EXPECT_NEAR(a0, 1.0 - std::exp(-2.0 * 0.4 / 16), 1e-7);
-    ASSERT_EQ(v.level_count(), 5);
-    for (int k = 0; k < v.level_count(); ++k) {
-        const VolumeLevel& l = v.levels[size_t(k)];
-        // L_k = 2^k L0: alpha at level k is 1 - (1 - a0)^(2^k).
-        EXPECT_FLOAT_EQ(l.layer_length, float(1 << k));
-        for (const auto& t : l.rgba) EXPECT_NEAR(t.w, 1.0 - std::pow(1.0 - a0, double(1 << k)), 1e-5);
+TEST(MipFilter, UniformMediumKeepsItsExtinctionAtEveryLevelWithEitherFilter) {
+    for (const MipFilter filter : {MipFilter::Paper, MipFilter::Matched}) {
+        TextureContext ctx;
+        ctx.thickness = 0.4f;
+        ctx.filter = filter;
+        Volume v = make_texture("uniform:sigma=2:size=16", ctx);
+        EXPECT_EQ(v.filter, filter);
+        const double a0 = v.levels[0].rgba[0].w;
+        EXPECT_NEAR(a0, 1.0 - std::exp(-2.0 * 0.4 / 16), 1e-7);
+        ASSERT_EQ(v.level_count(), 5);
+        for (int k = 0; k < v.level_count(); ++k) {
+            const VolumeLevel& l = v.levels[size_t(k)];
+            // L_k = 2^k L0: alpha at level k is 1 - (1 - a0)^(2^k).
+            EXPECT_FLOAT_EQ(l.layer_length, float(1 << k));
+            for (const auto& t : l.rgba) EXPECT_NEAR(t.w, 1.0 - std::pow(1.0 - a0, double(1 << k)), 1e-5);
+        }
     }
+}
+
+namespace {
+// 16x16x8: strands standing in every fourth column of x and y, opacity a in every layer, colour by
+// height; clear elsewhere.
+Volume strands(float a, MipFilter filter) {
+    Volume v = make_volume(16, 16, 8, "strands");
+    v.filter = filter;
+    VolumeLevel& l = v.levels[0];
+    for (int z = 0; z < 8; ++z)
+        for (int y = 0; y < 16; y += 4)
+            for (int x = 0; x < 16; x += 4)
+                l.rgba[l.index(x, y, z)] = glm::vec4(float(z) / 8.0f, 0.5f, 0.2f, a);
+    build_mip_pyramid(v);
+    return v;
+}
+// What a ray straight down column (x, y) of level l lets through (the product of 1 - alpha).
+double column_transmittance(const VolumeLevel& l, int x, int y) {
+    double T = 1.0;
+    for (int z = 0; z < l.nz; ++z) T *= 1.0 - double(l.rgba[l.index(x, y, z)].w);
+    return T;
+}
+}  // namespace
+
+TEST(MipFilter, MatchedLevelsLetThroughWhatTheColumnsTheyCoverLetThrough) {
+    // Each column of a matched level lets through the mean of what the level-0 columns it covers let
+    // through (computed here from level 0), and its top layer's colour is what the rays it stops see
+    // first. The paper's filter spreads the strands' matter over the gaps between them, and lets
+    // through far less.
+    const float a = 0.6f;
+    const Volume matched = strands(a, MipFilter::Matched), paper = strands(a, MipFilter::Paper);
+    const VolumeLevel& l0 = matched.levels[0];
+    ASSERT_EQ(matched.level_count(), 5);
+    for (int k = 1; k < matched.level_count(); ++k) {
+        const VolumeLevel& l = matched.levels[size_t(k)];
+        const int f = l0.nx / l.nx, fz = l0.nz / l.nz;
+        for (int y = 0; y < l.ny; ++y)
+            for (int x = 0; x < l.nx; ++x) {
+                double truth = 0.0, stopped = 0.0, seen = 0.0;
+                for (int sy = y * f; sy < (y + 1) * f; ++sy)
+                    for (int sx = x * f; sx < (x + 1) * f; ++sx) {
+                        truth += column_transmittance(l0, sx, sy) / double(f * f);
+                        double T = 1.0;  // the top layer of level k: level 0's top fz layers
+                        for (int z = l0.nz - 1; z >= l0.nz - fz; --z) {
+                            const glm::vec4 t = l0.rgba[l0.index(sx, sy, z)];
+                            seen += T * double(t.w) * double(t.x), stopped += T * double(t.w), T *= 1.0 - t.w;
+                        }
+                    }
+                EXPECT_NEAR(column_transmittance(l, x, y), truth, 1e-5) << "level " << k;
+                if (stopped > 0.0) {
+                    EXPECT_NEAR(l.rgba[l.index(x, y, l.nz - 1)].x, seen / stopped, 1e-5);
+                }
+            }
+    }
+    const double truth2 = 15.0 / 16.0 + std::pow(1.0 - a, 8.0) / 16.0;
+    EXPECT_NEAR(column_transmittance(matched.levels[2], 0, 0), truth2, 1e-5);
+    EXPECT_LT(column_transmittance(paper.levels[2], 0, 0), truth2 - 0.1);
+}
+
+TEST(MipFilter, MatchedNormalsAreAsLongAsTheNormalsTheyStandForAgree) {
+    // A slab (opaque below w = 1/2): every normal points up, so level 1's does, at unit length.
+    Volume slab = make_volume(8, 8, 8, "slab");
+    for (int z = 0; z < 4; ++z)
+        for (int y = 0; y < 8; ++y)
+            for (int x = 0; x < 8; ++x)
+                slab.levels[0].rgba[slab.levels[0].index(x, y, z)] = glm::vec4(1, 1, 1, 1);
+    build_mip_pyramid(slab);
+    const VolumeLevel& s1 = slab.levels[1];
+    const glm::vec3 up = s1.normals[s1.index(1, 1, 1)];
+    EXPECT_NEAR(up.z, 1.0f, 1e-5f);
+    EXPECT_NEAR(glm::length(up), 1.0f, 1e-5f);
+    // Strands: level 0's normals point every way round each strand, so a voxel of level 2 holding a
+    // whole strand has a short normal; the paper's (the filtered alpha's gradient) is unit or zero.
+    const Volume matched = strands(0.6f, MipFilter::Matched), paper = strands(0.6f, MipFilter::Paper);
+    const VolumeLevel& m2 = matched.levels[2];
+    EXPECT_LT(glm::length(m2.normals[m2.index(1, 1, 1)]), 0.2f);
+    for (const glm::vec3& n : m2.normals) EXPECT_LE(glm::length(n), 1.0f + 1e-6f);
+    const glm::vec3 pn = paper.levels[2].normals[paper.levels[2].index(1, 1, 1)];
+    EXPECT_TRUE(pn == glm::vec3(0.0f) || std::abs(glm::length(pn) - 1.0f) < 1e-5f);
+}
+
+TEST(MipFilter, ClearBlackVoxelsNextToMatterTakeItsColour) {
+    // Trilinear sampling mixes straight colours: a clear neighbour left black would darken a surface.
+    Volume v = make_volume(4, 4, 4, "bleed");
+    VolumeLevel& l = v.levels[0];
+    l.rgba[l.index(1, 1, 1)] = glm::vec4(0.8f, 0.6f, 0.4f, 0.5f);
+    l.rgba[l.index(3, 3, 3)] = glm::vec4(0.0f, 0.0f, 1.0f, 0.0f);  // a clear voxel given a colour keeps it
+    build_mip_pyramid(v);
+    expect_vec4_near(v.levels[0].rgba[v.levels[0].index(2, 1, 1)], glm::vec4(0.8f, 0.6f, 0.4f, 0.0f), 1e-6f);
+    expect_vec4_near(v.levels[0].rgba[v.levels[0].index(0, 0, 0)], glm::vec4(0.8f, 0.6f, 0.4f, 0.0f), 1e-6f);
+    expect_vec4_near(v.levels[0].rgba[v.levels[0].index(3, 3, 3)], glm::vec4(0.0f, 0.0f, 1.0f, 0.0f), 1e-6f);
+    expect_vec4_near(v.levels[0].rgba[v.levels[0].index(1, 3, 3)], glm::vec4(0.0f), 0.0f);  // far from matter
 }
 
 TEST(VolumeSampling, WrapsInUvAndClampsInW) {

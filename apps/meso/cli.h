@@ -31,6 +31,7 @@ struct SceneFlags {
     std::string background, base_color;
     std::vector<std::string> lights;
     int mip_level = -1;
+    std::string filter;
     std::string shadows, base_texture;
     int shadow_res = 0;
     std::vector<std::string> objects;
@@ -97,6 +98,14 @@ struct GalleryFlags {
     std::string dir;
     int width = 256, height = 256, columns = 4;
 };
+struct FilterCheckFlags {
+    float distance = 1.0f;  // the eye at target + distance (eye - target)
+    int supersample = 8;    // the reference's rays per pixel side
+    std::string motion = "none";
+    int frames = 12;
+    std::string json;
+    std::string images;  // a folder: each variant's first frame and the reference's, as PNG
+};
 struct CompareFlags {
     std::string a, b, diff;
     float diff_scale = 10.0f;
@@ -107,6 +116,7 @@ int run_shell(const SceneDescription& scene, const std::string& output, bool ver
 int run_sort(const SceneDescription& scene, bool check, const std::string& output, bool verbose);
 int run_compare(const CompareFlags& flags);
 int run_bench(const BenchFlags& flags);
+int run_filter_check(const SceneDescription& scene, const FilterCheckFlags& flags);
 int run_gallery(const GalleryFlags& flags);
 int run_textures(const std::string& name);
 int run_meshes(const std::string& name, bool formats);

@@ -97,7 +97,9 @@ void add_sort_option(CLI::App* app, SceneFlags& o) {
         ->capture_default_str();
 }
 
-void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
+// What a frame looks like: sampling, lighting, shadows, what else is in the scene, its time (render and
+// filter-check).
+void add_look_options(CLI::App* render, SceneFlags& o) {
     render->add_option("--samples", o.samples, "Samples per tet segment (N)")->capture_default_str();
     render
         ->add_option("--min-samples-per-voxel", o.min_samples_per_voxel,
@@ -123,9 +125,9 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
                      "transmittance (graded, Beer-Lambert through the medium); a light's own with "
                      "--light dir:X,Y,Z:MODE")
         ->default_str("auto");
-    render->add_option(
-        "--shadow-res", o.shadow_res,
-        "Shadow map texels per side, at most 4096 (default: the image's larger side up to 256, half of it beyond (at most 2048))");
+    render->add_option("--shadow-res", o.shadow_res,
+                       "Shadow map texels per side, at most 4096 (default: the image's larger side up to "
+                       "256, half of it beyond (at most 2048))");
     render->add_option(
         "--object", o.objects,
         "An opaque mesh in the scene (a file or generator spec, in the mesh's coordinates; "
@@ -136,6 +138,10 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
         "Colour of the base from an image (PNG, JPEG, EXR) by its uv, or 'earth' (a procedural "
         "Earth: continents, oceans, ice caps)");
     render->add_option("--time", o.time, "Render the scene's animation at this time, in seconds");
+}
+
+void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
+    add_look_options(render, o);
     render->add_option(
         "--frames", rf.frames,
         "Render frames A to B (every STEP) of the animation, frame k at time k / --fps; -o takes "
@@ -145,6 +151,11 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
                        "Also encode the frames as an H.264 mp4 with ffmpeg (installed by the set-up)");
     render->add_option("--mip-level", o.mip_level,
                        "Force one mip level (default: chosen from the screen footprint)");
+    render
+        ->add_option("--filter", o.filter,
+                     "How the mip levels are made: matched (levels whose image approaches the supersampled "
+                     "one; meso filter-check) or paper (the paper's section 5.2)")
+        ->capture_default_str();
     render->add_flag("--reference", rf.reference,
                      "Exact reference renderer: per-pixel exact depth order, --samples-per-voxel samples per "
                      "voxel (slow)");
@@ -263,6 +274,27 @@ int main(int argc, char** argv) {
     gallery->add_option("--columns", gallery_flags.columns, "Images per row of the contact sheet")
         ->capture_default_str();
 
+    FilterCheckFlags filter_flags;
+    CLI::App* filter_check = app.add_subcommand(
+        "filter-check",
+        "How far the mip filter's image is from the supersampled truth: the scene minified (from (7, 5, 8) "
+        "times --distance, 256x256), each filter and level 0 against a reference of --supersample^2 rays a "
+        "pixel at level 0; PSNR, low-frequency PSNR (bias), mean, and with --motion the flicker");
+    add_scene_options(filter_check, scene, threads, verbose);
+    add_look_options(filter_check, scene);
+    filter_check->add_option("--distance", filter_flags.distance, "The eye at target + K (eye - target)")
+        ->capture_default_str();
+    filter_check->add_option("--supersample", filter_flags.supersample, "The reference's rays per pixel side")
+        ->capture_default_str();
+    filter_check
+        ->add_option("--motion", filter_flags.motion,
+                     "none, turn (0.5 degrees a frame about the up axis) or recede (to twice the distance)")
+        ->capture_default_str();
+    filter_check->add_option("--frames", filter_flags.frames, "Frames of --motion")->capture_default_str();
+    filter_check->add_option("--json", filter_flags.json, "Also write the table as JSON");
+    filter_check->add_option("--images", filter_flags.images,
+                             "Also write each filter's image and the reference's (PNG) to this folder");
+
     CLI::App* shell =
         app.add_subcommand("shell", "Build the shell and write its tets as a VTK UnstructuredGrid (.vtu)");
     add_scene_options(shell, scene, threads, verbose, false);
@@ -306,10 +338,15 @@ int main(int argc, char** argv) {
             limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                           size_t(threads));
         render_flags.verbose = verbose;
-        for (CLI::App* sub : {render, shell, sort})
+        for (CLI::App* sub : {render, shell, sort, filter_check})
             if (sub->parsed()) {
                 scene.given = given_options(sub);
+                if (sub == filter_check) {  // minified by default
+                    if (!scene.has("--width")) scene.width = 256, scene.given.insert("--width");
+                    if (!scene.has("--height")) scene.height = scene.width, scene.given.insert("--height");
+                }
                 const SceneDescription d = describe_scene(scene, origins);
+                if (sub == filter_check) return run_filter_check(d, filter_flags);
                 if (sub == render) return run_render(d, render_flags);
                 if (sub == shell) return run_shell(d, output.empty() ? "shell.vtu" : output, verbose);
                 return run_sort(d, check, output.empty() ? "order.json" : output, verbose);

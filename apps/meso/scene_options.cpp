@@ -67,6 +67,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"background", "--background"},
     {"base_color", "--base-color"},
     {"mip_level", "--mip-level"},
+    {"filter", "--filter"},
     {"lights", "--light"},
     {"shadows", "--shadows"},
     {"shadows/resolution", "--shadow-res"},
@@ -85,6 +86,7 @@ SceneFlags default_scene_flags() {
     f.up = numbers_text({d.view.up.x, d.view.up.y, d.view.up.z});
     f.fov = d.view.fov_degrees, f.width = d.view.width, f.height = d.view.height;
     f.sort = to_string(d.sort);
+    f.filter = to_string(d.filter);
     f.spp = d.render.spp;
     f.samples = d.render.samples, f.min_samples_per_voxel = d.render.min_samples_per_voxel;
     const glm::vec4 bg = d.render.background;
@@ -169,6 +171,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
             r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
     }
     if (f.has("--mip-level")) r.mip_level = std::max(-1, f.mip_level);
+    if (f.has("--filter")) d.filter = from_flag("--filter", [&] { return parse_mip_filter(f.filter); });
     if (f.has("--shadows"))
         r.shadows.mode = from_flag("--shadows", [&] { return parse_shadow_mode(f.shadows); });
     if (f.has("--shadow-res")) r.shadows.resolution = f.shadow_res;

@@ -28,6 +28,22 @@ struct ImageDifference {
 };
 ImageDifference compare_images(const Framebuffer& a,
                                const Framebuffer& b);  // throws Error on a size mismatch
+// A rectangle of pixels, [x0, x1) x [y0, y1); empty when x1 <= x0 or y1 <= y0.
+struct ImageRect {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+    bool empty() const { return x1 <= x0 || y1 <= y0; }
+};
+// The smallest rectangle holding every pixel whose alpha exceeds min_alpha (empty when none does).
+ImageRect covered_rect(const Framebuffer& image, float min_alpha = 1.0f / 255.0f);
+// Each factor x factor block averaged (a box filter); a partial block at the right or bottom edge is
+// dropped. Throws Error unless factor >= 1.
+Framebuffer box_downsample(const Framebuffer& image, int factor);
+// PSNR over R, G, B inside rect (as compare_images, peak 1; infinite where equal); throws Error on a
+// size mismatch or an empty rect.
+double psnr_in(const Framebuffer& a, const Framebuffer& b, ImageRect rect);
+// The mean of R, G and B inside rect.
+double mean_rgb_in(const Framebuffer& image, ImageRect rect);
+
 // |a - b| * scale per channel, alpha 1: what compare --diff writes.
 Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float scale);
 

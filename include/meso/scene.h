@@ -111,6 +111,7 @@ struct SceneDescription {
     std::optional<float> tile_size;    // object units per tile, where uv is in object units
     std::optional<glm::vec2> tiling;   // repeats across u, v; none: kDefaultTiling where counted
     std::string texture = "fur";       // texture generator spec (make_texture)
+    MipFilter filter = kDefaultMipFilter;  // how the texture's mip levels are made
     std::optional<float> thickness;    // none: from the tile or the bounding radius, refitted
     std::optional<float> unit_length;  // L0; none: thickness / texture depth
     bool fit_thickness = false;

@@ -214,11 +214,30 @@ MESO_FN vec3 smooth_grad_w(mat3 B, vec3 x0, vec3 vn0, vec3 vn1, vec3 vn2, vec3 v
 }
 
 // A texture-space normal n_t in object space: normalize(n_t.x grad u + n_t.y grad v + n_t.z grad w)
-// (DESIGN section 8); zero where the texture has no orientation there.
+// (DESIGN section 8) times the coherence min(|n_t|, 1); zero where the texture has no orientation there.
+// A texture normal's length is how well its voxel's normals agree (docs/design-notes.md, "Mip
+// filtering"): 1 for one surface, shorter where the normals a texel stands for (a filtered level's,
+// or those trilinear sampling mixes) spread.
 MESO_FN vec3 object_normal(vec3 gu, vec3 gv, vec3 gw, vec3 nt) {
     const vec3 n = nt.x * gu + nt.y * gv + nt.z * gw;
     const float l2 = dot(n, n);
-    return l2 > 1e-20f ? n / sqrt(l2) : vec3(0.0f);
+    return l2 > 1e-20f ? n * (min(sqrt(dot(nt, nt)), 1.0f) / sqrt(l2)) : vec3(0.0f);
+}
+
+// The mean of max(0, n . l) over normals n whose mean is m (|m| = r <= 1; m_l = m . l): with
+// max(0, x) = (x + |x|) / 2, E[n . l] = m_l, and E|n . l| taken as sqrt(m_l^2 + (1 - r^2) / 4), which is
+// |m_l| for one normal (r = 1: max(0, m_l), Lambert) and 1/2 for normals spread evenly over the sphere
+// (r = 0: 1/4, their mean). docs/design-notes.md, "Mip filtering", has its error. A mean within 5e-5 of
+// unit length is one normal (a unit normal's rounding would otherwise light its horizon: the square
+// root's slope is infinite there).
+MESO_FN float spread_diffuse(float m_l, float r) {
+    const float spread = r < 0.99995f ? 0.25f * (1.0f - r) * (1.0f + r) : 0.0f;
+    return 0.5f * (m_l + sqrt(m_l * m_l + spread));
+}
+// Toksvig's exponent for a Blinn-Phong lobe of exponent s about normals of coherence r (the length of
+// their mean): r s / (r + s (1 - r)).
+MESO_FN float spread_shininess(float s, float r) {
+    return r * s / max(r + s * (1.0f - r), 1e-6f);
 }
 
 // Blinn-Phong at pos with unit normal n (zero: no orientation, lit as an isotropic medium: each light
@@ -239,24 +258,30 @@ MESO_FN vec4 light_direction(MESO_IN(ShadeLight) l, vec3 pos) {
     return vec4(to_light.x, to_light.y, to_light.z, d2);
 }
 // Light l's share of t at pos: its radiance times `visibility` (the share a shadow map lets through).
+// n: unit for one surface; of length r < 1 where normals spread (object_normal), lit as their mean
+// (spread_diffuse), the highlight r times Toksvig's widened lobe; zero: an isotropic medium, lit by the
+// whole light.
 MESO_FN LightTerms add_light(LightTerms t, MESO_IN(ShadeParams) p, MESO_IN(ShadeLight) l, vec3 pos, vec3 n,
                              vec3 view, float visibility) {
     const vec4 ld = light_direction(l, pos);
     if (!(ld.w > 0.0f) || !(visibility > 0.0f)) return t;
     const vec3 to_light = vec3(ld.x, ld.y, ld.z), radiance = (l.colour / ld.w) * visibility;
-    if (!(dot(n, n) > 0.0f)) {
+    const float r2 = dot(n, n);
+    if (!(r2 > 0.0f)) {
         t.diffuse = t.diffuse + radiance;
         return t;
     }
-    const float ndl = dot(n, to_light);
+    const float r = min(sqrt(r2), 1.0f), ndl = dot(n, to_light);
+    t.diffuse = t.diffuse + spread_diffuse(ndl, r) * radiance;
     if (ndl <= 0.0f) return t;
-    t.diffuse = t.diffuse + ndl * radiance;
     const vec3 h = to_light + view;
     const float hl = dot(h, h);
     if (hl > 0.0f && p.specular > 0.0f) {
-        const float ndh = dot(n, h) / sqrt(hl);
+        const float ndh = dot(n, h) / (r * sqrt(hl));
         if (ndh > 0.0f)
-            t.specular = t.specular + p.specular * MESO_EXP2(p.shininess * MESO_LOG2(ndh)) * radiance;
+            t.specular = t.specular + (p.specular * r) *
+                                          MESO_EXP2(spread_shininess(p.shininess, r) * MESO_LOG2(ndh)) *
+                                          radiance;
     }
     return t;
 }

@@ -48,6 +48,9 @@ struct ShadowSettings {
     float bias = 1.0f, slope_bias = 0.5f;
     int layers = 16;  // transmittance mode: optical-depth layers per texel, in [2, 64]
 };
+// The side of a light's views for these settings and a frame whose larger side is frame_side.
+int shadow_map_resolution(const ShadowSettings& settings, int frame_side);
+
 // Throws Error("shadows/...", ...) on a value out of its range.
 void check_shadow_settings(const ShadowSettings& s);
 

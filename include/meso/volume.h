@@ -30,12 +30,26 @@ struct VolumeLevel {
     size_t voxel_count() const { return size_t(nx) * size_t(ny) * size_t(nz); }
 };
 
+// How build_mip_pyramid makes levels 1.. from level 0 (docs/design-notes.md, "Mip filtering"):
+// Paper: the paper's section 5.2 (two layers composited along w, four columns averaged in u and v);
+// Matched: beyond the paper, levels whose rendering approaches the supersampled image.
+enum class MipFilter { Paper, Matched };
+constexpr MipFilter kDefaultMipFilter = MipFilter::Matched;
+const char* to_string(MipFilter filter);
+// "paper" or "matched"; throws Error("filter", ...) otherwise.
+MipFilter parse_mip_filter(const std::string& text);
+
 // Floats, not the paper's 8 bits: a thin medium has per-layer alphas of a few percent, where 8 bits
 // err by several percent in extinction, and mip levels push alpha towards 1 where 8 bits keep nothing
 // (docs/design-notes.md).
 struct Volume {
-    std::vector<VolumeLevel> levels;  // levels[0] is the full-resolution texture
-    bool opaque_hint = false;         // a generator's suggestion: render with --opaque
+    std::vector<VolumeLevel> levels;       // levels[0] is the full-resolution texture
+    bool opaque_hint = false;              // a generator's suggestion: render with --opaque
+    MipFilter filter = kDefaultMipFilter;  // what build_mip_pyramid makes the levels with
+    // What the renderers add to a segment's level of detail for these levels (build_mip_pyramid sets
+    // it): the matched levels are read one level finer than the footprint (a texel half a pixel), where
+    // their trilinear reconstruction no longer blurs past the pixel's box; 0 for the paper's.
+    float lod_bias = 0.0f;
     // Unique to each build (make_volume, build_mip_pyramid): what a renderer keys its own derived data
     // of the texels on (the CPU renderer's caches, a GPU renderer's uploads). Change the texels, then
     // call build_mip_pyramid, which gives a new revision. 0: not made by either.
@@ -117,7 +131,8 @@ inline glm::vec4 sample_rgba(const VolumeLevel& l, glm::vec3 uvw) {
 // refers to (DESIGN section 6; by default the shell thickness over the depth resolution).
 struct TextureContext {
     float thickness = 0.05f;
-    float unit_length = 0.0f;  // 0: thickness / nz of the generated texture
+    float unit_length = 0.0f;              // 0: thickness / nz of the generated texture
+    MipFilter filter = kDefaultMipFilter;  // the pyramid's
 };
 
 // Generators by spec "NAME:key=value...": uniform, fur. Deterministic for a given spec.

@@ -114,6 +114,57 @@ ImageDifference compare_images(const Framebuffer& a, const Framebuffer& b) {
     return d;
 }
 
+ImageRect covered_rect(const Framebuffer& img, float min_alpha) {
+    ImageRect r{img.width, img.height, 0, 0};
+    for (int y = 0; y < img.height; ++y)
+        for (int x = 0; x < img.width; ++x)
+            if (img.at(x, y).w > min_alpha)
+                r.x0 = std::min(r.x0, x), r.y0 = std::min(r.y0, y), r.x1 = std::max(r.x1, x + 1),
+                r.y1 = std::max(r.y1, y + 1);
+    return r.empty() ? ImageRect{} : r;
+}
+
+Framebuffer box_downsample(const Framebuffer& img, int factor) {
+    if (factor < 1) throw Error("box_downsample", "factor must be at least 1, got " + std::to_string(factor));
+    Framebuffer out;
+    out.resize(img.width / factor, img.height / factor);
+    const float weight = 1.0f / float(factor * factor);
+    for (int y = 0; y < out.height; ++y)
+        for (int x = 0; x < out.width; ++x) {
+            glm::vec4 sum(0.0f);
+            for (int b = 0; b < factor; ++b)
+                for (int a = 0; a < factor; ++a) sum += img.at(x * factor + a, y * factor + b);
+            out.at(x, y) = sum * weight;
+        }
+    return out;
+}
+
+double psnr_in(const Framebuffer& a, const Framebuffer& b, ImageRect r) {
+    compare_images(a, b);  // size check
+    r.x0 = std::max(r.x0, 0), r.y0 = std::max(r.y0, 0);
+    r.x1 = std::min(r.x1, a.width), r.y1 = std::min(r.y1, a.height);
+    if (r.empty()) throw Error("psnr", "the rectangle holds no pixel of the image");
+    double sum = 0;
+    for (int y = r.y0; y < r.y1; ++y)
+        for (int x = r.x0; x < r.x1; ++x)
+            for (int c = 0; c < 3; ++c) {
+                const double e = double(a.at(x, y)[c]) - double(b.at(x, y)[c]);
+                sum += e * e;
+            }
+    const double mse = sum / (3.0 * double(r.x1 - r.x0) * double(r.y1 - r.y0));
+    return mse == 0.0 ? INFINITY : 10.0 * std::log10(1.0 / mse);
+}
+
+double mean_rgb_in(const Framebuffer& img, ImageRect r) {
+    r.x0 = std::max(r.x0, 0), r.y0 = std::max(r.y0, 0);
+    r.x1 = std::min(r.x1, img.width), r.y1 = std::min(r.y1, img.height);
+    if (r.empty()) return 0.0;
+    double sum = 0;
+    for (int y = r.y0; y < r.y1; ++y)
+        for (int x = r.x0; x < r.x1; ++x) sum += double(img.at(x, y).x) + img.at(x, y).y + img.at(x, y).z;
+    return sum / (3.0 * double(r.x1 - r.x0) * double(r.y1 - r.y0));
+}
+
 Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float scale) {
     compare_images(a, b);  // size check
     Framebuffer d;

@@ -68,6 +68,7 @@ float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, b
     // (clamped at grazing angles), so a tilted surface is not shadowed by its own depths nearby.
     float gx = 0.0f, gy = 0.0f;
     if (surface && glm::dot(normal, normal) > 0.0f) {
+        normal = glm::normalize(normal);  // (a texture's normals may be shorter: object_normal)
         const float cs = std::clamp(std::abs(glm::dot(normal, to_light)), 0.1f, 1.0f);
         b += slope_bias * std::sqrt(1.0f - cs * cs) / cs;
         const glm::vec3 rd = c.is_orthographic() ? c.f : glm::normalize(p - c.eye);
@@ -144,6 +145,12 @@ ShadowMode shadow_mode(const RenderSettings& s, size_t light) {
     return m;
 }
 
+int shadow_map_resolution(const ShadowSettings& s, int frame_side) {
+    // The frame's own side up to 256, half of it beyond (at most 2048).
+    return s.resolution ? s.resolution
+                        : std::clamp(std::max(frame_side / 2, std::min(frame_side, 256)), 64, 2048);
+}
+
 std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, Renderer& renderer,
                                           VisibilitySorter& sorter) {
     const RenderSettings& s = f.settings;
@@ -169,10 +176,7 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     reach(f.shell.vertices);
     for (const OpaqueObject& o : f.objects) reach(o.positions);
     radius = std::max(radius * 1.02f, 1e-6f * (1.0f + glm::length(centre)));
-    // The frame's own side up to 256, half of it beyond (at most 2048).
-    const int res = s.shadows.resolution
-                        ? s.shadows.resolution
-                        : std::clamp(std::max(frame_side / 2, std::min(frame_side, 256)), 64, 2048);
+    const int res = shadow_map_resolution(s.shadows, frame_side);
 
     RenderSettings pass = s;  // opacity only
     pass.unlit = true;

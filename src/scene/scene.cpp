@@ -463,6 +463,7 @@ TextureContext texture_context(const SceneDescription& d, float thickness) {
     TextureContext tc;
     tc.thickness = thickness;
     tc.unit_length = d.unit_length ? *d.unit_length : 0.0f;
+    tc.filter = d.filter;
     return tc;
 }
 
@@ -695,15 +696,7 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
     Framebuffer big;
     f.stats = renderer.render({sc.shell, sc.volume, fine, order, settings, exact, sc.objects, shadows}, big);
     f.stats.ms_first_use += once;
-    out.resize(c.width, c.height);
-    const float weight = 1.0f / float(side * side);
-    for (int y = 0; y < c.height; ++y)
-        for (int x = 0; x < c.width; ++x) {
-            glm::vec4 sum(0.0f);
-            for (int b = 0; b < side; ++b)
-                for (int a = 0; a < side; ++a) sum += big.at(x * side + a, y * side + b);
-            out.at(x, y) = sum * weight;
-        }
+    out = box_downsample(big, side);
     return f;
 }
 

@@ -132,7 +132,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
                     "up_axis",     "shadows",
                     "objects",     "base_texture",
                     "animation",   "time",
-                    "ambient"});
+                    "ambient",     "filter"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -222,6 +222,10 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     }
     if (j.contains("base_color")) r.base_colour = rd.vec3(j["base_color"], "/base_color");
     if (j.contains("draw_base")) r.draw_base = rd.boolean(j["draw_base"], "/draw_base");
+    if (j.contains("filter")) {
+        const std::string filter = rd.string(j["filter"], "/filter");
+        d.filter = rd.parsed("/filter", [&] { return parse_mip_filter(filter); });
+    }
     if (j.contains("mip_level")) r.mip_level = std::max(-1, rd.integer(j["mip_level"], "/mip_level"));
     if (j.contains("shadows")) {
         const json& sh = j["shadows"];

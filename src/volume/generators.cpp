@@ -159,6 +159,7 @@ const Generator& generator_for(const Params& p) {
 
 Volume generate_texture(const Params& p, const TextureContext& ctx) {
     Volume v = generator_for(p).make(p, ctx);
+    v.filter = ctx.filter;
     build_mip_pyramid(v);
     return v;
 }

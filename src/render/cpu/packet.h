@@ -133,7 +133,7 @@ inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t
         const V8 pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
         const V8 l = _mm256_and_ps(
             pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
-                               set8(s.lod_bias)));
+                               set8(s.lod_bias + in.volume.lod_bias)));
         _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last))));
     }
     PacketLevels pl;

@@ -218,12 +218,19 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
          _mm256_fmadd_ps(tn.z, gw.z, _mm256_fmadd_ps(tn.y, gv.z, _mm256_mul_ps(tn.x, gu.z)))};
     const __m256 l2 = dot(n, n);
     const __m256 has = _mm256_cmp_ps(l2, _mm256_set1_ps(1e-20f), _CMP_GT_OQ);
-    const __m256 inv_len = _mm256_div_ps(one, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
+    // (times the coherence: the texture normal's length, at most 1)
+    const __m256 r = _mm256_min_ps(_mm256_sqrt_ps(dot(tn, tn)), one);
+    const __m256 inv_len = _mm256_div_ps(r, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
     n = {_mm256_and_ps(has, _mm256_mul_ps(n.x, inv_len)), _mm256_and_ps(has, _mm256_mul_ps(n.y, inv_len)),
          _mm256_and_ps(has, _mm256_mul_ps(n.z, inv_len))};
     const __m256 oriented = _mm256_cmp_ps(dot(n, n), zero, _CMP_GT_OQ);
     const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
     V3 diffuse = set(s.ambient), spec{zero, zero, zero};
+    // (1 - r^2) / 4 of shading::spread_diffuse, 0 within 5e-5 of unit length
+    const __m256 spread = _mm256_and_ps(
+        _mm256_cmp_ps(r, _mm256_set1_ps(0.99995f), _CMP_LT_OQ),
+        _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.25f), _mm256_sub_ps(one, r)), _mm256_add_ps(one, r)));
+    const __m256 safe_r = _mm256_blendv_ps(one, r, oriented);
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     // With shadow maps: each light's visibility per lane (LightShadows::visibility, lane by lane).
     alignas(32) float vis[MESO_MAX_LIGHTS][8];
@@ -282,18 +289,28 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
         // Unoriented samples take the light whole (an isotropic medium).
         diffuse = madd(diffuse, one, radiance, _mm256_andnot_ps(oriented, valid));
         const __m256 ndl = dot(n, to_light);
+        // The mean of the normals' Lambert terms (shading::spread_diffuse)
+        const __m256 sd = _mm256_mul_ps(
+            _mm256_set1_ps(0.5f), _mm256_add_ps(ndl, _mm256_sqrt_ps(_mm256_fmadd_ps(ndl, ndl, spread))));
+        diffuse = madd(diffuse, sd, radiance, _mm256_and_ps(oriented, valid));
         const __m256 lit =
             _mm256_and_ps(_mm256_and_ps(oriented, valid), _mm256_cmp_ps(ndl, zero, _CMP_GT_OQ));
-        diffuse = madd(diffuse, ndl, radiance, lit);
         if (!(s.specular > 0.0f)) continue;
         const V3 h{_mm256_add_ps(to_light.x, view.x), _mm256_add_ps(to_light.y, view.y),
                    _mm256_add_ps(to_light.z, view.z)};
         const __m256 hl = dot(h, h), hl_ok = _mm256_cmp_ps(hl, zero, _CMP_GT_OQ);
-        const __m256 ndh = _mm256_div_ps(dot(n, h), _mm256_sqrt_ps(_mm256_blendv_ps(one, hl, hl_ok)));
+        const __m256 ndh =
+            _mm256_div_ps(dot(n, h), _mm256_mul_ps(safe_r, _mm256_sqrt_ps(_mm256_blendv_ps(one, hl, hl_ok))));
         const __m256 shiny = _mm256_and_ps(_mm256_and_ps(lit, hl_ok), _mm256_cmp_ps(ndh, zero, _CMP_GT_OQ));
-        const __m256 pw = shading::fast_exp2_8(_mm256_mul_ps(
-            _mm256_set1_ps(s.shininess), shading::fast_log2_8(_mm256_blendv_ps(one, ndh, shiny))));
-        spec = madd(spec, _mm256_mul_ps(_mm256_set1_ps(s.specular), pw), radiance, shiny);
+        // Toksvig's exponent (shading::spread_shininess)
+        const __m256 sh = _mm256_set1_ps(s.shininess);
+        const __m256 shininess = _mm256_div_ps(
+            _mm256_mul_ps(safe_r, sh),
+            _mm256_max_ps(_mm256_fmadd_ps(sh, _mm256_sub_ps(one, safe_r), safe_r), _mm256_set1_ps(1e-6f)));
+        const __m256 pw = shading::fast_exp2_8(
+            _mm256_mul_ps(shininess, shading::fast_log2_8(_mm256_blendv_ps(one, ndh, shiny))));
+        spec =
+            madd(spec, _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(s.specular), safe_r), pw), radiance, shiny);
     }
     const V3 pm = load(premul);
     const __m256 av = _mm256_loadu_ps(a);
