@@ -259,7 +259,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",
          {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
-          "--no-reference", "--threads", "--min-samples-per-voxel", "--shadows"}},
+          "--no-reference", "--threads", "--min-samples-per-voxel", "--shadows", "--filter"}},
         {"gallery",
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},

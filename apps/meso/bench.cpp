@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include "cli.h"
 #include "meso/atomic_file.h"
@@ -35,6 +36,12 @@ int run_bench(const BenchFlags& bo) {
         throw Error("--shadows", e.problem());
     }
     const bool shadows = shadow_mode != ShadowMode::None;
+    std::optional<MipFilter> filter;
+    if (!bo.filter.empty()) try {
+            filter = parse_mip_filter(bo.filter);
+        } catch (const Error& e) {
+            throw Error("--filter", e.problem());
+        }
     const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
     nlohmann::json rows = nlohmann::json::array();
     std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s", "scene", "triangles", "texture", "N",
@@ -48,6 +55,7 @@ int run_bench(const BenchFlags& bo) {
         read_scene_file(files[f], d);
         d.view.width = bo.width, d.view.height = bo.height;
         if (bo.min_samples_per_voxel >= 0.0f) d.render.min_samples_per_voxel = bo.min_samples_per_voxel;
+        if (filter) d.filter = *filter;
         const std::string name = d.name.empty() ? std::filesystem::path(files[f]).stem().string() : d.name;
         const bool tty = ::isatty(::fileno(stderr));
         if (tty) std::fprintf(stderr, "meso: bench [%zu/%zu] %s...\r", f + 1, files.size(), name.c_str());

@@ -92,6 +92,7 @@ struct BenchFlags {
     bool reference = true;
     float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
     std::string shadows = "none";  // the main table without; a mode: its cost per frame beside it
+    std::string filter;            // every scene's mip filter; "": each scene's own
 };
 struct GalleryFlags {
     std::vector<std::string> scenes, meshes, textures;

@@ -44,13 +44,21 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     if (f.frames < 2 || f.frames > 1000) throw Error("--frames", "must be in [2, 1000]");
     if (!f.json.empty()) check_output(f.json, {".json"});
     SceneDescription d = described;
-    const glm::vec3 target = d.view.target.value_or(glm::vec3(0.0f));
-    const glm::vec3 eye0 = d.view.eye.value_or(glm::vec3(7.0f, 5.0f, 8.0f));
-    d.view.orbit.reset();
-    d.view.target = target;
-    d.view.eye = target + f.distance * (eye0 - target);
+    // The eye (by default (7, 5, 8): main.cpp) moved to `distance` times its distance from the target.
+    Scene sc;
     const Progress progress = terminal_progress();
-    Scene sc = build_scene(d, progress);
+    if (d.view.eye && d.view.target) {
+        d.view.eye = *d.view.target + f.distance * (*d.view.eye - *d.view.target);
+        sc = build_scene(d, progress);
+    } else {  // an orbit: built, then moved
+        sc = build_scene(d, progress);
+        const Camera& c = sc.camera;
+        const glm::vec3 eye = c.target + f.distance * (c.eye - c.target);
+        sc.camera = c.is_orthographic()
+                        ? Camera::orthographic(eye, c.target, c.up, c.ortho_height, c.width, c.height)
+                        : Camera::look_at(eye, c.target, c.up, c.fov_degrees, c.width, c.height);
+    }
+    const glm::vec3 target = sc.camera.target;
     end_progress();
     const Camera camera0 = sc.camera;
     const bool moving = f.motion != "none";

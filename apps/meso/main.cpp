@@ -258,6 +258,8 @@ int main(int argc, char** argv) {
                      "Also time each frame with shadow maps of this mode (auto, depth, transmittance): the "
                      "maps, the shadowed render and what they add; the main columns stay without")
         ->capture_default_str();
+    bench->add_option("--filter", bench_flags.filter,
+                      "Every scene's mip filter: matched or paper (default: each scene's own)");
 
     GalleryFlags gallery_flags;
     CLI::App* gallery = app.add_subcommand(
@@ -341,9 +343,12 @@ int main(int argc, char** argv) {
         for (CLI::App* sub : {render, shell, sort, filter_check})
             if (sub->parsed()) {
                 scene.given = given_options(sub);
-                if (sub == filter_check) {  // minified by default
+                if (sub == filter_check) {  // minified by default, from (7, 5, 8), whatever the scene's view
                     if (!scene.has("--width")) scene.width = 256, scene.given.insert("--width");
                     if (!scene.has("--height")) scene.height = scene.width, scene.given.insert("--height");
+                    if (!scene.has("--eye") && !scene.has("--orbit"))
+                        scene.eye = "7,5,8", scene.given.insert("--eye");
+                    if (!scene.has("--target")) scene.target = "0,0,0", scene.given.insert("--target");
                 }
                 const SceneDescription d = describe_scene(scene, origins);
                 if (sub == filter_check) return run_filter_check(d, filter_flags);

@@ -153,11 +153,16 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
 // object length a pixel spans at the segment, t times the angle a pixel subtends in a perspective view,
 // the image height over its pixels in an orthographic one; lod_scale: level-0 voxels (u, v) per object
 // unit across the screen, per tet), clamped to the pyramid's levels 0..last; mip_level >= 0 forces that
-// level.
-MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, int mip_level, int last) {
+// level. `finer`: how much finer the texture's levels want reading (Volume::finer_levels): a level of
+// detail l (with lod_bias) becomes l - finer min(l / 2, 1), half of it below 2 and l - finer beyond.
+MESO_FN float finer_lod(float l, float finer) {
+    return l - finer * clamp(0.5f * l, 0.0f, 1.0f);
+}
+MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, float finer, int mip_level,
+                          int last) {
     if (mip_level >= 0) return float(mip_level < last ? mip_level : last);
     float footprint = pixel_size * lod_scale;
-    float l = footprint > 0.0f ? MESO_LOG2(footprint) + lod_bias : 0.0f;
+    float l = footprint > 0.0f ? finer_lod(MESO_LOG2(footprint) + lod_bias, finer) : 0.0f;
     return clamp(l, 0.0f, float(last));
 }
 

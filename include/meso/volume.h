@@ -46,10 +46,10 @@ struct Volume {
     std::vector<VolumeLevel> levels;       // levels[0] is the full-resolution texture
     bool opaque_hint = false;              // a generator's suggestion: render with --opaque
     MipFilter filter = kDefaultMipFilter;  // what build_mip_pyramid makes the levels with
-    // What the renderers add to a segment's level of detail for these levels (build_mip_pyramid sets
-    // it): the matched levels are read one level finer than the footprint (a texel half a pixel), where
-    // their trilinear reconstruction no longer blurs past the pixel's box; 0 for the paper's.
-    float lod_bias = 0.0f;
+    // How much finer than the footprint the renderers read these levels (build_mip_pyramid sets it;
+    // shading::finer_lod): the matched levels up to one level finer (a texel half a pixel), where their
+    // trilinear reconstruction no longer blurs past the pixel's box; 0 for the paper's.
+    float finer_levels = 0.0f;
     // Unique to each build (make_volume, build_mip_pyramid): what a renderer keys its own derived data
     // of the texels on (the CPU renderer's caches, a GPU renderer's uploads). Change the texels, then
     // call build_mip_pyramid, which gives a new revision. 0: not made by either.

@@ -303,7 +303,7 @@ void build_mip_pyramid(Volume& v) {
         v.levels.push_back(std::move(next));
         if (!matched) compute_alpha_normals(v.levels.back());
     }
-    v.lod_bias = v.filter == MipFilter::Matched ? -1.0f : 0.0f;
+    v.finer_levels = v.filter == MipFilter::Matched ? 1.0f : 0.0f;
     v.revision = next_volume_revision();
 }
 

@@ -131,9 +131,12 @@ inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t
                                                       : _mm256_mul_ps(t_mid, set8(in.camera.pixel_angle())),
                           set8(ts.lod_scale));
         const V8 pos = _mm256_cmp_ps(footprint, _mm256_setzero_ps(), _CMP_GT_OQ);
-        const V8 l = _mm256_and_ps(
-            pos, _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
-                               set8(s.lod_bias + in.volume.lod_bias)));
+        V8 l = _mm256_add_ps(shading::fast_log2_8(_mm256_blendv_ps(set8(1.0f), footprint, pos)),
+                             set8(s.lod_bias));
+        // shading::finer_lod
+        const V8 half_l =
+            _mm256_min_ps(_mm256_max_ps(_mm256_mul_ps(set8(0.5f), l), _mm256_setzero_ps()), set8(1.0f));
+        l = _mm256_and_ps(pos, _mm256_sub_ps(l, _mm256_mul_ps(set8(in.volume.finer_levels), half_l)));
         _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last))));
     }
     PacketLevels pl;
