@@ -366,6 +366,42 @@ TEST(Animation, AFrameIsTheStillAtItsTimeAndTheDeformedMeshRendersTheSame) {
     EXPECT_GT(compare_images(a, r0).rmse, 1e-3f);
 }
 
+TEST(Animation, AnOrbitingRecedingCameraIsTheStillSeenFromWhereItIs) {
+    // The camera turning 30 degrees a second about the up axis and receding by half its distance a
+    // second: at t = 1.5 s, the still view from the eye turned 45 degrees at 1.75 times the distance
+    // (the light given, so that it does not follow the camera).
+    SceneDescription d;
+    d.mesh = "sphere:segments=24";
+    d.texture = "fur:res=32:depth=16";
+    d.view.width = d.view.height = 64;
+    d.view.eye = glm::vec3(0.0f, 1.0f, 3.0f);
+    d.view.target = glm::vec3(0.0f);
+    d.render.lights = {make_light(Light::Type::Directional, {1.0f, 1.0f, 0.5f}, glm::vec3(1.0f))};
+    d.animation.orbit = 30.0f, d.animation.recede = 0.5f;
+    Scene moving = build_scene(d);
+    pose_scene(moving, 1.5f);
+    const float c = std::cos(glm::radians(45.0f)), s = std::sin(glm::radians(45.0f));
+    SceneDescription still = d;
+    still.animation = AnimationDescription{};
+    still.view.eye = 1.75f * glm::vec3(3.0f * s, 1.0f, 3.0f * c);
+    Framebuffer a, b;
+    VisibilitySorter sorter;
+    auto r = make_cpu_renderer();
+    render_frame(moving, sorter, *r, a);
+    render_frame(build_scene(still), sorter, *r, b);
+    EXPECT_LT(glm::length(moving.camera.eye - *still.view.eye), 1e-5f);
+    EXPECT_GT(compare_images(a, b).psnr, 60.0);
+    // Receding into the eye's own place is refused, naming the key.
+    d.animation.recede = -1.0f;
+    Scene gone = build_scene(d);
+    try {
+        pose_scene(gone, 1.0f);
+        ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.input(), "animation/recede");
+    }
+}
+
 TEST(Animation, DeformationsMoveTheMeshAsDescribed) {
     const TriangleMesh sphere = make_mesh("sphere:segments=16");
     AnimationDescription a;

@@ -89,9 +89,13 @@ struct AnimationDescription {
         float rate = 0.0f, mean = 0.0f, amplitude = 0.0f, period = 2.0f;
     };
     std::vector<TextureKey> texture_keys;
+    // The camera: turning `orbit` degrees a second about the up axis through its target, and its
+    // distance from the target times 1 + recede * t (a view receding into the distance: a filter's test).
+    float orbit = 0.0f, recede = 0.0f;
+    bool moves_camera() const { return orbit != 0.0f || recede != 0.0f; }
     bool animated() const {
         return deform != Deform::None || thickness_amplitude != 0.0f || drift != glm::vec2(0.0f) ||
-               sway != 0.0f || !texture_keys.empty();
+               sway != 0.0f || !texture_keys.empty() || moves_camera();
     }
 };
 AnimationDescription::Deform parse_deform(const std::string& text);  // throws Error("animation/deform")
@@ -107,13 +111,13 @@ struct SceneDescription {
     // else replaced by an atlas (UvMode::Auto); in object units, a tile spans tile_size (none: from
     // the mesh's area, kDefaultTiles tiles over it). Counting repeats instead (tiling) is what a
     // generator mesh's uv, a generated spherical/cylindrical/planar uv, or a given tiling gets.
-    std::optional<UvMode> uv;          // generated uv; none: as above
-    std::optional<float> tile_size;    // object units per tile, where uv is in object units
-    std::optional<glm::vec2> tiling;   // repeats across u, v; none: kDefaultTiling where counted
-    std::string texture = "fur";       // texture generator spec (make_texture)
+    std::optional<UvMode> uv;              // generated uv; none: as above
+    std::optional<float> tile_size;        // object units per tile, where uv is in object units
+    std::optional<glm::vec2> tiling;       // repeats across u, v; none: kDefaultTiling where counted
+    std::string texture = "fur";           // texture generator spec (make_texture)
     MipFilter filter = kDefaultMipFilter;  // how the texture's mip levels are made
-    std::optional<float> thickness;    // none: from the tile or the bounding radius, refitted
-    std::optional<float> unit_length;  // L0; none: thickness / texture depth
+    std::optional<float> thickness;        // none: from the tile or the bounding radius, refitted
+    std::optional<float> unit_length;      // L0; none: thickness / texture depth
     bool fit_thickness = false;
     size_t max_memory = 0;  // bytes a mesh file's import may take (LoadOptions); 0: half the machine's
     // The mesh's up axis: a Z-up mesh is turned Y-up (z_up_to_y_up) before anything else, so that it
@@ -171,6 +175,7 @@ struct Scene {
     std::vector<glm::vec3> rest_positions;
     std::vector<std::array<glm::vec3, 4>> rest_uvw;
     float rest_thickness = 0.0f;
+    Camera rest_camera;  // the view at time 0 (an animation's orbit and recede move it from there)
     std::vector<float> rest_vertex_thickness;
     float time = 0.0f;  // the pose's
     std::string uv_source;

@@ -487,12 +487,31 @@ void pose_geometry(Scene& sc, float time) {
 
 }  // namespace
 
+// The camera at `time`: the rest view turned about its up axis through the target and moved away.
+Camera posed_camera(const Scene& sc, float time) {
+    const AnimationDescription& a = sc.description.animation;
+    const Camera& c = sc.rest_camera;
+    if (!a.moves_camera()) return c;
+    const float angle = glm::radians(a.orbit * time), scale = 1.0f + a.recede * time;
+    if (!(scale > 0.0f))
+        throw Error("animation/recede", strf("brings the eye to the target at %g s", double(time)));
+    const glm::vec3 axis = glm::normalize(c.up), q = c.eye - c.target;
+    // Rodrigues' rotation of q about axis
+    const glm::vec3 turned = q * std::cos(angle) + glm::cross(axis, q) * std::sin(angle) +
+                             axis * glm::dot(axis, q) * (1.0f - std::cos(angle));
+    const glm::vec3 eye = c.target + scale * turned;
+    return c.is_orthographic()
+               ? Camera::orthographic(eye, c.target, c.up, c.ortho_height * scale, c.width, c.height)
+               : Camera::look_at(eye, c.target, c.up, c.fov_degrees, c.width, c.height);
+}
+
 double pose_scene(Scene& sc, float time) {
     const auto t0 = Clock::now();
     const AnimationDescription& a = sc.description.animation;
     if (!std::isfinite(time)) throw Error("time", "must be finite");
     sc.time = time;
     if (!a.animated()) return ms_since(t0);
+    sc.camera = posed_camera(sc, time);
     pose_geometry(sc, time);
     if (!a.texture_keys.empty())
         sc.volume = make_texture(animated_texture(sc.description, time),
@@ -607,6 +626,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                              texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
     sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
+    sc.rest_camera = sc.camera;
 
     sc.settings = d.render;
     sc.settings.unit_length = d.unit_length ? *d.unit_length : sc.shell_options.thickness / float(l0.nz);
@@ -625,6 +645,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     sc.time = d.time;
     if (anim.animated()) {
         pose_geometry(sc, d.time);  // the texture is made for d.time already
+        sc.camera = posed_camera(sc, d.time);
         std::string what;
         auto add = [&](const std::string& w) { what += (what.empty() ? "" : ", ") + w; };
         static const char* kDeform[] = {"none", "wave", "breathe", "bend"};
@@ -637,6 +658,8 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
             add(strf("drift %g,%g tiles/s", double(anim.drift.x), double(anim.drift.y)));
         if (anim.sway != 0.0f) add(strf("sway %g tiles", double(anim.sway)));
         for (const auto& k : anim.texture_keys) add("texture key " + k.key);
+        if (anim.orbit != 0.0f) add(strf("camera orbiting %g degrees/s", double(anim.orbit)));
+        if (anim.recede != 0.0f) add(strf("camera receding %g/s", double(anim.recede)));
         sc.notes.push_back({SceneNote::Kind::Summary,
                             strf("animation: %s; %g s long, posed at %g s (--frames A:B, --time T)",
                                  what.c_str(), double(anim.duration), double(d.time))});

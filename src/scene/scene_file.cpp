@@ -289,7 +289,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         AnimationDescription& an = d.animation;
         rd.keys(a, "/animation",
                 {"duration", "deform", "amplitude", "wavelength", "period", "axis", "thickness_amplitude",
-                 "thickness_period", "drift", "sway", "sway_period", "texture_keys"});
+                 "thickness_period", "drift", "sway", "sway_period", "texture_keys", "orbit", "recede"});
         auto num = [&](const char* key, float& out) {
             if (a.contains(key)) out = float(rd.number(a[key], std::string("/animation/") + key));
         };
@@ -306,6 +306,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             an.drift = glm::vec2(v[0], v[1]);
         }
         num("sway", an.sway), num("sway_period", an.sway_period);
+        num("orbit", an.orbit), num("recede", an.recede);
         if (a.contains("texture_keys")) {
             const json& ks = a["texture_keys"];
             if (!ks.is_array()) rd.fail("/animation/texture_keys", "expected an array");
