@@ -576,7 +576,9 @@ TEST(Reference, OrthographicViewsConvergeToTheReferenceAndPacketsToThePerPixelMa
             sum2 += double(glm::dot(d, d));
             covered += single.pixels[i] != single.pixels[0];
         }
-        EXPECT_LT(std::sqrt(sum2 / double(lanes.pixels.size())), opaque ? 1e-3 : 1e-5);
+        // (Float rounding: the sanitizers' build measured 1.03e-5 semi-transparent, half of it one pixel
+        // 4.5e-4 apart, since the colour bleeding and normal lengths of issue 12; a wrong lane is 1e-2.)
+        EXPECT_LT(std::sqrt(sum2 / double(lanes.pixels.size())), opaque ? 1e-3 : 1.5e-5);
         EXPECT_GT(covered, 2000u);
     }
 }

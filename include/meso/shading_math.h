@@ -232,11 +232,12 @@ MESO_FN vec3 object_normal(vec3 gu, vec3 gv, vec3 gw, vec3 nt) {
 // The mean of max(0, n . l) over normals n whose mean is m (|m| = r <= 1; m_l = m . l): with
 // max(0, x) = (x + |x|) / 2, E[n . l] = m_l, and E|n . l| taken as sqrt(m_l^2 + (1 - r^2) / 4), which is
 // |m_l| for one normal (r = 1: max(0, m_l), Lambert) and 1/2 for normals spread evenly over the sphere
-// (r = 0: 1/4, their mean). docs/design-notes.md, "Mip filtering", has its error. A mean within 5e-5 of
-// unit length is one normal (a unit normal's rounding would otherwise light its horizon: the square
-// root's slope is infinite there).
+// (r = 0: 1/4, their mean). docs/design-notes.md, "Mip filtering", has its error. The spread counts from
+// 1 - r^2 = 1e-3 on (normals within about 1.3 degrees of each other are one): the square root's slope is
+// infinite where the spread starts, and there the rounding of a unit normal's length would light its
+// horizon, differently in every implementation.
 MESO_FN float spread_diffuse(float m_l, float r) {
-    const float spread = r < 0.99995f ? 0.25f * (1.0f - r) * (1.0f + r) : 0.0f;
+    const float spread = max(1.0f - r * r - 1e-3f, 0.0f) * (0.25f / 0.999f);
     return 0.5f * (m_l + sqrt(m_l * m_l + spread));
 }
 // Toksvig's exponent for a Blinn-Phong lobe of exponent s about normals of coherence r (the length of

@@ -219,17 +219,19 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
     const __m256 l2 = dot(n, n);
     const __m256 has = _mm256_cmp_ps(l2, _mm256_set1_ps(1e-20f), _CMP_GT_OQ);
     // (times the coherence: the texture normal's length, at most 1)
-    const __m256 r = _mm256_min_ps(_mm256_sqrt_ps(dot(tn, tn)), one);
-    const __m256 inv_len = _mm256_div_ps(r, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
+    const __m256 coherence = _mm256_min_ps(_mm256_sqrt_ps(dot(tn, tn)), one);
+    const __m256 inv_len = _mm256_div_ps(coherence, _mm256_sqrt_ps(_mm256_blendv_ps(one, l2, has)));
     n = {_mm256_and_ps(has, _mm256_mul_ps(n.x, inv_len)), _mm256_and_ps(has, _mm256_mul_ps(n.y, inv_len)),
          _mm256_and_ps(has, _mm256_mul_ps(n.z, inv_len))};
-    const __m256 oriented = _mm256_cmp_ps(dot(n, n), zero, _CMP_GT_OQ);
+    const __m256 n2 = dot(n, n), oriented = _mm256_cmp_ps(n2, zero, _CMP_GT_OQ);
+    // r as shading::add_light finds it, from the object-space normal
+    const __m256 r = _mm256_min_ps(_mm256_sqrt_ps(n2), one);
     const V3 view{_mm256_sub_ps(zero, dl.x), _mm256_sub_ps(zero, dl.y), _mm256_sub_ps(zero, dl.z)};
     V3 diffuse = set(s.ambient), spec{zero, zero, zero};
-    // (1 - r^2) / 4 of shading::spread_diffuse, 0 within 5e-5 of unit length
-    const __m256 spread = _mm256_and_ps(
-        _mm256_cmp_ps(r, _mm256_set1_ps(0.99995f), _CMP_LT_OQ),
-        _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.25f), _mm256_sub_ps(one, r)), _mm256_add_ps(one, r)));
+    // the spread of shading::spread_diffuse
+    const __m256 spread = _mm256_mul_ps(
+        _mm256_max_ps(_mm256_sub_ps(_mm256_sub_ps(one, _mm256_mul_ps(r, r)), _mm256_set1_ps(1e-3f)), zero),
+        _mm256_set1_ps(0.25f / 0.999f));
     const __m256 safe_r = _mm256_blendv_ps(one, r, oriented);
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     // With shadow maps: each light's visibility per lane (LightShadows::visibility, lane by lane).
