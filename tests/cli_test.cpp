@@ -264,10 +264,16 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
-        {"filter-check",
-         with({"--samples", "--min-samples-per-voxel", "--opaque", "--unlit", "--background", "--base-color",
-               "--no-base", "--no-packets", "--light", "--shadows", "--shadow-res", "--object", "--base-texture",
-               "--time", "--distance", "--supersample", "--motion", "--frames", "--json", "--images"})},
+        {"filter-check", with({"--samples",      "--min-samples-per-voxel",
+                               "--opaque",       "--unlit",
+                               "--background",   "--base-color",
+                               "--no-base",      "--no-packets",
+                               "--light",        "--shadows",
+                               "--shadow-res",   "--object",
+                               "--base-texture", "--time",
+                               "--distance",     "--supersample",
+                               "--motion",       "--frames",
+                               "--json",         "--images"})},
     };
     CommandResult top = run_meso("--help");
     EXPECT_EQ(top.code, 0);
@@ -328,6 +334,35 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --eye 1,2", {"--eye"}, out);
     expect_clean_failure("render --sort bubble", {"--sort", "sxmpvo"}, out);
     expect_clean_failure("render " + small, {"out.bmp", "unknown format"}, dir / "out.bmp");
+}
+
+TEST(Cli, FilterCheckPrintsEachFiltersErrorAndRefusesBadValues) {
+    meso::test::TempDir dir;
+    const std::string json = dir / "check.json", images = dir / "images";
+    CommandResult r = run_meso(
+        "filter-check --mesh sphere:segments=12 --texture fur:res=16:depth=8 --width 48 "
+        "--supersample 2 --distance 0.5 --motion turn --frames 3 --json " +
+        json + " --images " + images);
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* row : {"\npaper ", "\nmatched ", "\nlevel 0 ", "\nreference ", "flicker"})
+        EXPECT_NE(r.out.find(row), std::string::npos) << row << " in\n" << r.out;
+    EXPECT_NE(slurp(json).find("\"low_frequency_db\""), std::string::npos);
+    for (const char* png : {"paper.png", "matched.png", "level-0.png", "reference.png"})
+        EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(images) / png)) << png;
+    // Bad values: one line naming the option, before any work, nothing written.
+    for (const auto& [args, named] :
+         std::vector<std::pair<std::string, std::string>>{{"--distance -1", "--distance"},
+                                                          {"--motion spin", "--motion"},
+                                                          {"--motion turn --frames 1", "--frames"},
+                                                          {"--supersample 0", "--supersample"},
+                                                          {"--json " + (dir / "out.txt"), dir / "out.txt"},
+                                                          {"--images /proc/no/such", "/proc/no/such"}}) {
+        CommandResult bad = run_meso("filter-check --mesh sphere:segments=12 " + args);
+        EXPECT_EQ(bad.code, 1) << args << "\n" << bad.out;
+        EXPECT_NE(bad.out.find("meso: " + named), std::string::npos) << args << "\n" << bad.out;
+        EXPECT_EQ(bad.out.find("filter-check: "), std::string::npos) << args << ": it ran";
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "out.txt"));
 }
 
 TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {

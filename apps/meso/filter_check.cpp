@@ -43,6 +43,13 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
         throw Error("--motion", "expected none, turn or recede, got '" + f.motion + "'");
     if (f.frames < 2 || f.frames > 1000) throw Error("--frames", "must be in [2, 1000]");
     if (!f.json.empty()) check_output(f.json, {".json"});
+    if (!f.images.empty()) {  // before any work
+        std::error_code ec;
+        std::filesystem::create_directories(f.images, ec);
+        if (ec || !std::filesystem::is_directory(f.images))
+            throw Error(f.images,
+                        "cannot make the folder for --images" + (ec ? ": " + ec.message() : std::string()));
+    }
     SceneDescription d = described;
     // The eye (by default (7, 5, 8): main.cpp) moved to `distance` times its distance from the target.
     Scene sc;
@@ -183,7 +190,6 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     std::printf("%-12s %8s %15s %8.4f %9.1f\n", "reference", "", "", mean_rgb_in(ref.frames[0], rect),
                 ref.ms);
     if (!f.images.empty()) {
-        std::filesystem::create_directories(f.images);
         auto file = [&](const std::string& what) {
             std::string n = what;
             std::replace(n.begin(), n.end(), ' ', '-');
