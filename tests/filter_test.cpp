@@ -91,11 +91,10 @@ TEST(Filter, MinifiedCreaseApproachesTheSupersampledImage) {
 
 TEST(Filter, SpreadNormalsAreLitAsTheMeanOfTheirLambertTerms) {
     // One normal: Lambert's max(0, n . l), and nothing beyond the horizon.
-    for (float m_l : {-1.0f, -0.3f, 0.0f, 0.4f, 1.0f}) {
+    for (float m_l : {-1.0f, -0.3f, 0.0f, 0.4f, 1.0f})
         EXPECT_NEAR(shading::spread_diffuse(m_l, 1.0f), std::max(m_l, 0.0f), 1e-6f) << m_l;
-        // Normals spread evenly over the sphere: the mean of max(0, cos) over it, 1/4.
-        EXPECT_NEAR(shading::spread_diffuse(0.0f, 0.0f), 0.25f, 1e-6f);
-    }
+    // Normals spread evenly over the sphere: the mean of max(0, cos) over it, 1/4.
+    EXPECT_NEAR(shading::spread_diffuse(0.0f, 0.0f), 0.25f, 1e-6f);
     // Normals spread evenly over a cone of half-angle c about the light (mean length (1 + cos c) / 2,
     // all lit, so their mean Lambert term is their mean cosine, which is that length): within 5% up to
     // 57 degrees (the error docs/design-notes.md states).

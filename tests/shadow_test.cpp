@@ -30,6 +30,17 @@ Framebuffer render(const SceneDescription& d, FrameResult* result = nullptr) {
     return fb;
 }
 
+// A fur sphere of `segments` seen from eye at the origin, side x side pixels.
+SceneDescription fur_sphere(int segments, int side, glm::vec3 eye) {
+    SceneDescription d;
+    d.mesh = "sphere:segments=" + std::to_string(segments);
+    d.texture = "fur:res=32:depth=16";
+    d.view.width = d.view.height = side;
+    d.view.eye = eye;
+    d.view.target = glm::vec3(0.0f);
+    return d;
+}
+
 // A 2 x 2 plane seen straight from above (orthographic), its shell the texture given, one directional
 // light at `theta` degrees from the vertical in the x-y plane, no specular.
 SceneDescription slab_scene(const std::string& texture, float thickness, float theta, ShadowMode mode,
@@ -180,12 +191,7 @@ TEST(Shadows, ALitSurfaceDoesNotShadowItself) {
 TEST(Shadows, AnObjectInFrontOfTheShellHidesExactlyWhatItCovers) {
     // Visual masking: a square between the camera and a fur sphere. Outside its silhouette the image
     // is the one without it; inside, the square's own flat colour, opaque.
-    SceneDescription d;
-    d.mesh = "sphere:segments=48";
-    d.texture = "fur:res=32:depth=16";
-    d.view.width = d.view.height = 96;
-    d.view.eye = glm::vec3(0.0f, 0.0f, 4.0f);
-    d.view.target = glm::vec3(0.0f);
+    SceneDescription d = fur_sphere(48, 96, {0.0f, 0.0f, 4.0f});
     d.render.specular = 0.0f;
     d.render.shadows.mode = ShadowMode::None;
     const Framebuffer without = render(d);
@@ -370,12 +376,7 @@ TEST(Animation, AnOrbitingRecedingCameraIsTheStillSeenFromWhereItIs) {
     // The camera turning 30 degrees a second about the up axis and receding by half its distance a
     // second: at t = 1.5 s, the still view from the eye turned 45 degrees at 1.75 times the distance
     // (the light given, so that it does not follow the camera).
-    SceneDescription d;
-    d.mesh = "sphere:segments=24";
-    d.texture = "fur:res=32:depth=16";
-    d.view.width = d.view.height = 64;
-    d.view.eye = glm::vec3(0.0f, 1.0f, 3.0f);
-    d.view.target = glm::vec3(0.0f);
+    SceneDescription d = fur_sphere(24, 64, {0.0f, 1.0f, 3.0f});
     d.render.lights = {make_light(Light::Type::Directional, {1.0f, 1.0f, 0.5f}, glm::vec3(1.0f))};
     d.animation.orbit = 30.0f, d.animation.recede = 0.5f;
     Scene moving = build_scene(d);

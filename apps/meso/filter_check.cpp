@@ -5,14 +5,12 @@
 // the PSNR after a further 4x4 box filter of both (it sees bias, not noise); the means. With --motion,
 // a sequence of frames (the camera turning about the target, or receding from it) and each filter's
 // flicker against the reference's: the RMS over pixels and frames of (I_k - I_k-1) - (R_k - R_k-1).
-#include <unistd.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <glm/gtc/matrix_transform.hpp>
 
 #include "cli.h"
 #include "meso/atomic_file.h"
@@ -50,50 +48,29 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
             throw Error(f.images,
                         "cannot make the folder for --images" + (ec ? ": " + ec.message() : std::string()));
     }
-    SceneDescription d = described;
-    // The eye (by default (7, 5, 8): main.cpp) moved to `distance` times its distance from the target.
-    Scene sc;
+    const SceneDescription& d = described;
     const Progress progress = terminal_progress();
-    if (d.view.eye && d.view.target) {
-        d.view.eye = *d.view.target + f.distance * (*d.view.eye - *d.view.target);
-        sc = build_scene(d, progress);
-    } else {  // an orbit: built, then moved
-        sc = build_scene(d, progress);
-        const Camera& c = sc.camera;
-        const glm::vec3 eye = c.target + f.distance * (c.eye - c.target);
-        sc.camera = c.is_orthographic()
-                        ? Camera::orthographic(eye, c.target, c.up, c.ortho_height, c.width, c.height)
-                        : Camera::look_at(eye, c.target, c.up, c.fov_degrees, c.width, c.height);
-    }
-    const glm::vec3 target = sc.camera.target;
+    Scene sc = build_scene(d, progress);
     end_progress();
-    const Camera camera0 = sc.camera;
+    // The eye (by default (7, 5, 8): main.cpp) at `distance` times its distance from the target. (The
+    // default key light, which depends on the view's direction only, is the same from there.)
+    const Camera camera0 = turned_camera(sc.camera, 0.0f, f.distance);
     const bool moving = f.motion != "none";
     const int frames = moving ? f.frames : 1;
     // The camera of frame k: turning 0.5 degrees a frame about the up axis, or receding to twice the
     // distance over the sequence.
     auto camera_at = [&](int k) {
-        glm::vec3 eye = camera0.eye;
-        if (f.motion == "turn") {
-            const glm::mat4 r = glm::rotate(glm::mat4(1.0f), glm::radians(0.5f * float(k)), camera0.up);
-            eye = target + glm::vec3(r * glm::vec4(camera0.eye - target, 0.0f));
-        } else if (f.motion == "recede") {
-            eye = target + (1.0f + float(k) / float(frames - 1)) * (camera0.eye - target);
-        }
-        return camera0.is_orthographic() ? Camera::orthographic(eye, target, camera0.up, camera0.ortho_height,
-                                                                camera0.width, camera0.height)
-                                         : Camera::look_at(eye, target, camera0.up, camera0.fov_degrees,
-                                                           camera0.width, camera0.height);
+        return f.motion == "turn"     ? turned_camera(camera0, 0.5f * float(k))
+               : f.motion == "recede" ? turned_camera(camera0, 0.0f, 1.0f + float(k) / float(frames - 1))
+                                      : camera0;
     };
     RenderSettings base = sc.settings;
     // Every render gets the maps the test frame gets, so that only the filter differs.
-    if (base.shadows.resolution == 0)
-        base.shadows.resolution =
-            std::max(16, shadow_map_resolution(base.shadows, std::max(camera0.width, camera0.height)));
-    std::vector<Variant> variants = {{"paper", MipFilter::Paper, -1},
-                                     {to_string(kDefaultMipFilter), kDefaultMipFilter, -1},
-                                     {"level 0", kDefaultMipFilter, 0}};
-    if (kDefaultMipFilter == MipFilter::Paper) variants.erase(variants.begin() + 1);
+    base.shadows.resolution = shadow_map_resolution(base.shadows, std::max(camera0.width, camera0.height));
+    // Printed in this order; rendered matched filter first, so that the pyramid is rebuilt once.
+    const std::vector<Variant> variants = {{"paper", MipFilter::Paper, -1},
+                                           {"matched", MipFilter::Matched, -1},
+                                           {"level 0", MipFilter::Matched, 0}};
     const int S = f.supersample;
     VisibilitySorter sorter;
     auto renderer = make_cpu_renderer();
@@ -117,12 +94,12 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     };
     RenderSettings reference = base;
     reference.mip_level = 0, reference.spp = S * S, reference.min_samples_per_voxel = 2.0f;
-    const Run ref = render_run(reference, kDefaultMipFilter);
-    std::vector<Run> runs;
-    for (const Variant& v : variants) {
+    const Run ref = render_run(reference, MipFilter::Matched);
+    std::vector<Run> runs(variants.size());
+    for (const size_t v : {size_t(1), size_t(2), size_t(0)}) {
         RenderSettings s = base;
-        s.mip_level = v.mip_level;
-        runs.push_back(render_run(s, v.filter));
+        s.mip_level = variants[v].mip_level;
+        runs[v] = render_run(s, variants[v].filter);
     }
     end_progress();
     // The object's rectangle: where the shell's and the objects' vertices project, in any frame.
@@ -156,6 +133,7 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
                 moving ? "   flicker" : "");
     nlohmann::json rows = nlohmann::json::array();
     const Framebuffer ref_low = box_downsample(ref.frames[0], 4);
+    const double ref_mean = mean_rgb_in(ref.frames[0], rect);
     for (size_t v = 0; v < variants.size(); ++v) {
         const Framebuffer& img = runs[v].frames[0];
         const double psnr = psnr_in(img, ref.frames[0], rect);
@@ -187,8 +165,7 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
         if (moving) row["flicker"] = flicker;
         rows.push_back(row);
     }
-    std::printf("%-12s %8s %15s %8.4f %9.1f\n", "reference", "", "", mean_rgb_in(ref.frames[0], rect),
-                ref.ms);
+    std::printf("%-12s %8s %15s %8.4f %9.1f\n", "reference", "", "", ref_mean, ref.ms);
     if (!f.images.empty()) {
         auto file = [&](const std::string& what) {
             std::string n = what;
@@ -206,7 +183,7 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
                             {"supersample", S},
                             {"motion", f.motion},
                             {"frames", frames},
-                            {"reference_mean", mean_rgb_in(ref.frames[0], rect)},
+                            {"reference_mean", ref_mean},
                             {"rows", rows}};
         write_text_atomically(f.json, j.dump(2) + "\n");
     }

@@ -24,16 +24,7 @@ namespace {
 // The scene's camera turned by `degrees` about its up axis through the target (a turntable: camera
 // and default key light go round together, as if the object turned in front of them).
 void turn_view(Scene& sc, const Camera& start, float degrees) {
-    const glm::vec3 axis = glm::normalize(start.up);
-    const glm::vec3 d = start.eye - start.target;
-    const float a = glm::radians(degrees), ca = std::cos(a), sa = std::sin(a);
-    // Rodrigues' rotation of the offset from the target.
-    const glm::vec3 rotated = d * ca + glm::cross(axis, d) * sa + axis * glm::dot(axis, d) * (1.0f - ca);
-    const glm::vec3 eye = start.target + rotated;
-    sc.camera =
-        start.is_orthographic()
-            ? Camera::orthographic(eye, start.target, start.up, start.ortho_height, start.width, start.height)
-            : Camera::look_at(eye, start.target, start.up, start.fov_degrees, start.width, start.height);
+    sc.camera = turned_camera(start, degrees);
     if (sc.description.render.lights.empty()) sc.settings.lights = {default_key_light(sc.camera)};
 }
 

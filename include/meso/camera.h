@@ -68,6 +68,10 @@ inline ScreenPoint project(const Camera& c, glm::vec3 p) {
             (1.0f - glm::dot(q, c.u) / sy) * 0.5f * float(c.height) - 0.5f, z};
 }
 
+// The view c turned by `degrees` about its up axis through its target, its eye `scale` times as far from
+// the target (an orthographic view's height scaled alike): a turntable, an orbiting or receding camera.
+Camera turned_camera(const Camera& c, float degrees, float scale = 1.0f);
+
 // Frames a bounding sphere (DESIGN section 15): target at its centre, eye on a fixed diagonal at the
 // distance that fits the sphere in the field of view.
 Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width, int height);

@@ -485,25 +485,17 @@ void pose_geometry(Scene& sc, float time) {
     update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);
 }
 
-}  // namespace
-
 // The camera at `time`: the rest view turned about its up axis through the target and moved away.
 Camera posed_camera(const Scene& sc, float time) {
     const AnimationDescription& a = sc.description.animation;
-    const Camera& c = sc.rest_camera;
-    if (!a.moves_camera()) return c;
-    const float angle = glm::radians(a.orbit * time), scale = 1.0f + a.recede * time;
+    if (!a.moves_camera()) return sc.rest_camera;
+    const float scale = 1.0f + a.recede * time;
     if (!(scale > 0.0f))
         throw Error("animation/recede", strf("brings the eye to the target at %g s", double(time)));
-    const glm::vec3 axis = glm::normalize(c.up), q = c.eye - c.target;
-    // Rodrigues' rotation of q about axis
-    const glm::vec3 turned = q * std::cos(angle) + glm::cross(axis, q) * std::sin(angle) +
-                             axis * glm::dot(axis, q) * (1.0f - std::cos(angle));
-    const glm::vec3 eye = c.target + scale * turned;
-    return c.is_orthographic()
-               ? Camera::orthographic(eye, c.target, c.up, c.ortho_height * scale, c.width, c.height)
-               : Camera::look_at(eye, c.target, c.up, c.fov_degrees, c.width, c.height);
+    return turned_camera(sc.rest_camera, a.orbit * time, scale);
 }
+
+}  // namespace
 
 double pose_scene(Scene& sc, float time) {
     const auto t0 = Clock::now();

@@ -79,6 +79,17 @@ Camera frame_sphere(glm::vec3 centre, float radius, float fov_degrees, int width
                            width, height);
 }
 
+Camera turned_camera(const Camera& c, float degrees, float scale) {
+    const glm::vec3 axis = glm::normalize(c.up), q = c.eye - c.target;
+    const float a = glm::radians(degrees), ca = std::cos(a), sa = std::sin(a);
+    // Rodrigues' rotation of the eye's offset from the target.
+    const glm::vec3 eye =
+        c.target + scale * (q * ca + glm::cross(axis, q) * sa + axis * glm::dot(axis, q) * (1.0f - ca));
+    return c.is_orthographic()
+               ? Camera::orthographic(eye, c.target, c.up, c.ortho_height * scale, c.width, c.height)
+               : Camera::look_at(eye, c.target, c.up, c.fov_degrees, c.width, c.height);
+}
+
 bool pixel_rect(const Camera& c, const glm::vec3* points, int count, PixelRect& rect) {
     float zmax = -INFINITY, zmin = INFINITY;
     ScreenPoint s[8];

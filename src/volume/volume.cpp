@@ -111,25 +111,35 @@ std::vector<glm::vec3> alpha_gradients(const VolumeLevel& l) {
             }
     return out;
 }
+
+// Unit normals against the gradients g (zero where g is).
+void set_normals(VolumeLevel& l, const std::vector<glm::vec3>& g) {
+    // One spare texel: trilinear reads a normal as 16 bytes, 4 past the last one's end.
+    fill_texels(l.normals, l.voxel_count() + 1, glm::vec3(0.0f));
+    for (size_t i = 0; i < g.size(); ++i)
+        if (g[i] != glm::vec3(0.0f)) l.normals[i] = -glm::normalize(g[i]);
+}
 }  // namespace
 
 void compute_alpha_normals(VolumeLevel& l) {
-    // One spare texel: trilinear reads a normal as 16 bytes, 4 past the last one's end.
-    fill_texels(l.normals, l.voxel_count() + 1, glm::vec3(0.0f));
-    const std::vector<glm::vec3> g = alpha_gradients(l);
-    for (size_t i = 0; i < g.size(); ++i)
-        if (g[i] != glm::vec3(0.0f)) l.normals[i] = -glm::normalize(g[i]);
+    set_normals(l, alpha_gradients(l));
 }
 
 namespace {
 
 // Level k+1 from level k: the two layers along w composited top over bottom with the opacity
 // equation, then the four combined columns averaged in u and v, colour weighted by opacity.
-VolumeLevel reduce(const VolumeLevel& s) {
+// The size and layer length of the level after s (no texels yet).
+VolumeLevel next_level_shape(const VolumeLevel& s) {
     VolumeLevel d;
     d.nx = std::max(1, s.nx / 2), d.ny = std::max(1, s.ny / 2), d.nz = std::max(1, s.nz / 2);
+    d.layer_length = s.layer_length * (s.nz > 1 ? 2.0f : 1.0f);
+    return d;
+}
+
+VolumeLevel reduce(const VolumeLevel& s) {
+    VolumeLevel d = next_level_shape(s);
     const bool halve_w = s.nz > 1;
-    d.layer_length = s.layer_length * (halve_w ? 2.0f : 1.0f);
     fill_texels(d.rgba, d.voxel_count(), glm::vec4(0.0f));
     const bool glow = !s.emission.empty();
     if (glow) d.emission.resize(d.voxel_count());
@@ -197,88 +207,84 @@ void bleed_colour(VolumeLevel& l) {
             }
 }
 
-// A level of nx x ny x nz made directly from level 0 (the matched filter): each of its voxels covers
-// fx x fy x fz level-0 voxels. Along w its texels reproduce the mean over the covered level-0 columns
-// of what a ray coming down from the top of the texture sees: the share of them that reaches each of
-// its layers, E[T(above)], and what they add there. A layer's opacity is the share of the rays reaching
-// it that it stops, 1 - E[T(below it)] / E[T(above it)]; its colour what the rays it stops see,
-// E[T(above) a c] / (E[T(above)] - E[T(below)]); its emission E[T(above) e] / E[T(above)]. (Averaging
-// the opacities instead, as the paper's filter does, treats matter that stands in columns, strands or
-// threads, as spread evenly: it then hides what the gaps between them show, and the image brightens.)
-// Where no ray from the top reaches a voxel, the paper's average of the covered opacities and colours.
-VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& grads, int nx, int ny, int nz,
-                           float layer_length) {
-    VolumeLevel d;
-    d.nx = nx, d.ny = ny, d.nz = nz, d.layer_length = layer_length;
+// What a column of a matched level gathers for each of its layers from the level-0 columns it covers.
+struct LayerSums {
+    double above = 0, below = 0;            // the sums of T(above the layer), T(below it)
+    glm::dvec3 seen{0.0};                   // of T a c: what the stopped rays see
+    glm::dvec3 emitted{0.0};                // of T e
+    double alpha = 0;                       // of a: the mean where no ray reaches
+    glm::dvec3 premul{0.0}, straight{0.0};  // of a c, c
+    glm::dvec3 gradient{0.0};               // of the gradients
+    double lengths = 0;                     // of their lengths
+    double oriented = 0, unoriented = 0;    // of a where there is a gradient, and where there is none
+};
+
+// The level of d's shape (next_level_shape) made directly from level 0 s and its alpha gradients grads
+// (the matched filter): each of its voxels covers fx x fy x fz level-0 voxels. Along w its texels reproduce
+// the mean over the covered level-0 columns of what a ray coming down from the top of the texture sees: the
+// share of them that reaches each of its layers, E[T(above)], and what they add there. A layer's opacity is
+// the share of the rays reaching it that it stops, 1 - E[T(below it)] / E[T(above it)]; its colour what the
+// rays it stops see, E[T(above) a c] / (E[T(above)] - E[T(below)]); its emission E[T(above) e] / E[T(above)].
+// (Averaging the opacities instead, as the paper's filter does, treats matter that stands in columns, strands
+// or threads, as spread evenly: it then hides what the gaps between them show, and the image brightens.)
+// Where no ray from the top reaches a voxel, the opacity of its layers of the mean alpha.
+VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& grads, VolumeLevel d) {
+    const int nx = d.nx, ny = d.ny, nz = d.nz;
     fill_texels(d.rgba, d.voxel_count(), glm::vec4(0.0f));
+    fill_texels(d.normals, d.voxel_count() + 1, glm::vec3(0.0f));  // (one spare: set_normals)
     const bool glow = !s.emission.empty();
     if (glow) d.emission.assign(d.voxel_count(), glm::vec3(0.0f));
     const int fx = s.nx / nx, fy = s.ny / ny, fz = s.nz / nz;
-    const size_t layers = size_t(nz);
-    std::vector<double> above(layers), below(layers), alpha_sum(layers);
-    std::vector<glm::dvec3> colour(layers), straight(layers), premul(layers), emitted(layers), normal(layers);
-    std::vector<double> oriented(layers), unoriented(layers), lengths(layers);
-    fill_texels(d.normals, d.voxel_count() + 1, glm::vec3(0.0f));  // (one spare: compute_alpha_normals)
+    const double columns = double(fx) * double(fy), n = columns * double(fz);
+    std::vector<LayerSums> sums;
     for (int y = 0; y < ny; ++y)
         for (int x = 0; x < nx; ++x) {
-            std::fill(above.begin(), above.end(), 0.0), std::fill(below.begin(), below.end(), 0.0);
-            std::fill(alpha_sum.begin(), alpha_sum.end(), 0.0);
-            std::fill(colour.begin(), colour.end(), glm::dvec3(0.0));
-            std::fill(straight.begin(), straight.end(), glm::dvec3(0.0));
-            std::fill(premul.begin(), premul.end(), glm::dvec3(0.0));
-            std::fill(emitted.begin(), emitted.end(), glm::dvec3(0.0));
-            std::fill(normal.begin(), normal.end(), glm::dvec3(0.0));
-            std::fill(oriented.begin(), oriented.end(), 0.0),
-                std::fill(unoriented.begin(), unoriented.end(), 0.0);
-            std::fill(lengths.begin(), lengths.end(), 0.0);
+            sums.assign(size_t(nz), LayerSums{});
             for (int sy = y * fy; sy < (y + 1) * fy; ++sy)
                 for (int sx = x * fx; sx < (x + 1) * fx; ++sx) {
                     double T = 1.0;
                     for (int Z = nz - 1; Z >= 0; --Z) {
-                        above[size_t(Z)] += T;
+                        LayerSums& m = sums[size_t(Z)];
+                        m.above += T;
                         for (int sz = (Z + 1) * fz - 1; sz >= Z * fz; --sz) {
                             const size_t i = s.index(sx, sy, sz);
-                            glm::vec4 c = s.rgba[i];
-                            if (glow) emitted[size_t(Z)] += T * glm::dvec3(s.emission[i]);
-                            colour[size_t(Z)] += T * double(c.w) * glm::dvec3(c);
-                            premul[size_t(Z)] += double(c.w) * glm::dvec3(c);
-                            straight[size_t(Z)] += glm::dvec3(c);
-                            alpha_sum[size_t(Z)] += double(c.w);
+                            const glm::vec4 c = s.rgba[i];
+                            const double a = double(c.w);
+                            if (glow) m.emitted += T * glm::dvec3(s.emission[i]);
+                            m.seen += T * a * glm::dvec3(c);
+                            m.premul += a * glm::dvec3(c), m.straight += glm::dvec3(c), m.alpha += a;
                             // The normal: the sum of the gradients over the sum of their lengths (the
                             // direction of the filtered alpha's gradient, the length their coherence).
                             const glm::vec3 g = grads[i];
                             if (g != glm::vec3(0.0f))
-                                normal[size_t(Z)] -= glm::dvec3(g), oriented[size_t(Z)] += double(c.w),
-                                    lengths[size_t(Z)] += double(glm::length(g));
+                                m.gradient += glm::dvec3(g), m.lengths += double(glm::length(g)),
+                                    m.oriented += a;
                             else
-                                unoriented[size_t(Z)] += double(c.w);
-                            T *= 1.0 - double(c.w);
+                                m.unoriented += a;
+                            T *= 1.0 - a;
                         }
-                        below[size_t(Z)] += T;
+                        m.below += T;
                     }
                 }
-            const double n = double(fx) * double(fy) * double(fz);
             for (int Z = 0; Z < nz; ++Z) {
-                const size_t z = size_t(Z);
-                glm::vec4 out;
-                const double stopped = above[z] - below[z];
-                // (1e-6 of the columns: below that, the ratio is rounding)
-                if (above[z] > 1e-6 * double(fx) * double(fy) && stopped > 0.0) {
-                    out = glm::vec4(glm::vec3(colour[z] / stopped), float(stopped / above[z]));
-                } else if (above[z] > 1e-6 * double(fx) * double(fy)) {
-                    out = glm::vec4(glm::vec3(straight[z] / n), 0.0f);  // reached, and clear
+                const LayerSums& m = sums[size_t(Z)];
+                const size_t k = d.index(x, y, Z);
+                const double stopped = m.above - m.below;
+                const bool reached = m.above > 1e-6 * columns;  // (below that, the ratio is rounding)
+                if (reached && stopped > 0.0) {
+                    d.rgba[k] = glm::vec4(glm::vec3(m.seen / stopped), float(stopped / m.above));
+                } else if (reached) {
+                    d.rgba[k] = glm::vec4(glm::vec3(m.straight / n), 0.0f);  // reached, and clear
                 } else {
-                    // Unreached from the top: the paper's average (the opacity of fz layers of the mean).
-                    const double a = alpha_sum[z] / n;
-                    const glm::vec3 c = glm::vec3(a > 0.0 ? premul[z] / alpha_sum[z] : straight[z] / n);
-                    out = glm::vec4(c, float(1.0 - std::pow(1.0 - std::min(a, 1.0), double(fz))));
+                    // Unreached from the top: the opacity of fz layers of the mean, colour by opacity.
+                    const double a = m.alpha / n;
+                    const glm::vec3 c = glm::vec3(a > 0.0 ? m.premul / m.alpha : m.straight / n);
+                    d.rgba[k] = glm::vec4(c, float(1.0 - std::pow(1.0 - std::min(a, 1.0), double(fz))));
                 }
-                d.rgba[d.index(x, y, Z)] = out;
-                // The mean of the oriented normals, its length their coherence (object_normal); none
-                // where most of the matter has no orientation.
-                if (oriented[z] > unoriented[z] && lengths[z] > 0.0)
-                    d.normals[d.index(x, y, Z)] = glm::vec3(normal[z] / lengths[z]);
-                if (glow && above[z] > 0.0) d.emission[d.index(x, y, Z)] = glm::vec3(emitted[z] / above[z]);
+                // None where most of the matter has no orientation.
+                if (m.oriented > m.unoriented && m.lengths > 0.0)
+                    d.normals[k] = glm::vec3(-m.gradient / m.lengths);
+                if (glow && m.above > 0.0) d.emission[k] = glm::vec3(m.emitted / m.above);
             }
         }
     return d;
@@ -292,16 +298,15 @@ void build_mip_pyramid(Volume& v) {
         throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
     bleed_colour(v.levels[0]);
-    compute_alpha_normals(v.levels[0]);
-    const std::vector<glm::vec3> grads =
-        v.filter == MipFilter::Matched ? alpha_gradients(v.levels[0]) : std::vector<glm::vec3>();
+    const std::vector<glm::vec3> grads = alpha_gradients(v.levels[0]);
+    set_normals(v.levels[0], grads);
+    const bool matched = v.filter == MipFilter::Matched;
     while (v.levels.back().nx > 1 || v.levels.back().ny > 1 || v.levels.back().nz > 1) {
-        VolumeLevel next = reduce(v.levels.back());
-        const bool matched = v.filter == MipFilter::Matched;
-        if (matched) next = reduce_matched(v.levels[0], grads, next.nx, next.ny, next.nz, next.layer_length);
+        VolumeLevel next = matched ? reduce_matched(v.levels[0], grads, next_level_shape(v.levels.back()))
+                                   : reduce(v.levels.back());
         bleed_colour(next);
+        if (!matched) compute_alpha_normals(next);
         v.levels.push_back(std::move(next));
-        if (!matched) compute_alpha_normals(v.levels.back());
     }
     v.finer_levels = v.filter == MipFilter::Matched ? 1.0f : 0.0f;
     v.revision = next_volume_revision();

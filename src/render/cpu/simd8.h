@@ -233,6 +233,12 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
         _mm256_max_ps(_mm256_sub_ps(_mm256_sub_ps(one, _mm256_mul_ps(r, r)), _mm256_set1_ps(1e-3f)), zero),
         _mm256_set1_ps(0.25f / 0.999f));
     const __m256 safe_r = _mm256_blendv_ps(one, r, oriented);
+    // The highlight's scale and Toksvig's exponent (shading::spread_shininess), the same for every light.
+    const __m256 sh = _mm256_set1_ps(s.shininess);
+    const __m256 spec_scale = _mm256_mul_ps(_mm256_set1_ps(s.specular), safe_r);
+    const __m256 shininess = _mm256_div_ps(
+        _mm256_mul_ps(safe_r, sh),
+        _mm256_max_ps(_mm256_fmadd_ps(sh, _mm256_sub_ps(one, safe_r), safe_r), _mm256_set1_ps(1e-6f)));
     const __m256 all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     // With shadow maps: each light's visibility per lane (LightShadows::visibility, lane by lane).
     alignas(32) float vis[MESO_MAX_LIGHTS][8];
@@ -304,15 +310,9 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
         const __m256 ndh =
             _mm256_div_ps(dot(n, h), _mm256_mul_ps(safe_r, _mm256_sqrt_ps(_mm256_blendv_ps(one, hl, hl_ok))));
         const __m256 shiny = _mm256_and_ps(_mm256_and_ps(lit, hl_ok), _mm256_cmp_ps(ndh, zero, _CMP_GT_OQ));
-        // Toksvig's exponent (shading::spread_shininess)
-        const __m256 sh = _mm256_set1_ps(s.shininess);
-        const __m256 shininess = _mm256_div_ps(
-            _mm256_mul_ps(safe_r, sh),
-            _mm256_max_ps(_mm256_fmadd_ps(sh, _mm256_sub_ps(one, safe_r), safe_r), _mm256_set1_ps(1e-6f)));
         const __m256 pw = shading::fast_exp2_8(
             _mm256_mul_ps(shininess, shading::fast_log2_8(_mm256_blendv_ps(one, ndh, shiny))));
-        spec =
-            madd(spec, _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(s.specular), safe_r), pw), radiance, shiny);
+        spec = madd(spec, _mm256_mul_ps(spec_scale, pw), radiance, shiny);
     }
     const V3 pm = load(premul);
     const __m256 av = _mm256_loadu_ps(a);
