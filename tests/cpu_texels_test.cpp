@@ -204,30 +204,34 @@ TEST(CpuTexels, DenseCellsAreTheCellsWithACornerOfHalfAlphaOrMore) {
     }
 }
 
-TEST(CpuTexels, SurfaceTexelsAreTheFloatTexelsIn8Bits) {
+TEST(CpuTexels, WordTexelsAreTheFloatTexelsIn8And16Bits) {
     // Against the float texels at random points of every level: colour within half a step of 8 bits,
-    // the normal within half a step of its 127, a texel without orientation exactly without one.
-    for (const char* spec :
-         {"rocks:res=32:depth=16:count=6", "chain:res=32:depth=16", "fur:res=16:depth=8"}) {
+    // alpha within half a step of 16, the normal within half a step of its 127, a texel without
+    // orientation exactly without one, and no alpha exactly none.
+    for (const char* spec : {"rocks:res=32:depth=16:count=6", "chain:res=32:depth=16", "fur:res=16:depth=8",
+                             "clouds:res=32:depth=8"}) {
         const Volume v = gen(spec);
         const auto cache = cpu::build_volume_cache(v);
         for (const cpu::CpuLevel& l : cache->levels) {
-            ASSERT_EQ(l.surface8.size(), l.voxel_count()) << spec;
+            ASSERT_EQ(l.texel8.size(), l.voxel_count()) << spec;
             std::mt19937 rng(7);
             std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(-0.1f, 1.1f);
             for (int i = 0; i < 5000; ++i) {
                 const TrilinearCell c = trilinear_cell(l, glm::vec3(u(rng), u(rng), w(rng)));
-                glm::vec3 n8;
-                const glm::vec3 c8 = trilinear_surface8(l, c, &n8);
-                const glm::vec3 cf = glm::vec3(trilinear(l.rgba, c)), nf = trilinear(l.normals, c);
+                const cpu::Bytes8 b = trilinear_bytes8(l, c);
+                const glm::vec4 c8 = cpu::texel8_rgba(b), cf = trilinear(l.rgba, c);
+                const glm::vec3 n8 = cpu::texel8_normal(b), nf = trilinear(l.normals, c);
                 for (int k = 0; k < 3; ++k) {
                     ASSERT_NEAR(c8[k], cf[k], 0.5f / 255.0f + 1e-5f) << spec;
                     ASSERT_NEAR(n8[k], nf[k], 0.5f / 127.0f + 1e-5f) << spec;
                 }
+                ASSERT_NEAR(c8.w, cf.w, 0.5f / 65535.0f + 1e-6f) << spec;
                 if (nf == glm::vec3(0.0f)) {
                     ASSERT_EQ(n8, glm::vec3(0.0f)) << spec;
                 }
-                EXPECT_EQ(trilinear_surface8(l, c, nullptr), c8);
+                if (cf.w == 0.0f) {
+                    ASSERT_EQ(c8.w, 0.0f) << spec;
+                }
             }
         }
     }

@@ -78,17 +78,20 @@ inline glm::vec3 surface_texel(const CpuLevel& L0, const CpuLevel& L1, bool blen
     if (normal) *normal = glm::vec3(0.0f);
     const TrilinearCell h0 = trilinear_cell(L0, q), h1 = blend ? trilinear_cell(L1, q) : h0;
     if (!maybe_occupied(L0, h0) && !(blend && maybe_occupied(L1, h1))) return glm::vec3(0.0f);
-    glm::vec3 r = trilinear_surface8(L0, h0, normal);
+    const Bytes8 b0 = trilinear_bytes8(L0, h0);
+    glm::vec3 r(texel8_rgba(b0));
+    if (normal) *normal = texel8_normal(b0);
     if (blend) {
-        glm::vec3 n1;
-        r = glm::mix(r, trilinear_surface8(L1, h1, normal ? &n1 : nullptr), frac);
-        if (normal) *normal = glm::mix(*normal, n1, frac);
+        const Bytes8 b1 = trilinear_bytes8(L1, h1);
+        r = glm::mix(r, glm::vec3(texel8_rgba(b1)), frac);
+        if (normal) *normal = glm::mix(*normal, texel8_normal(b1), frac);
     }
     return r;
 }
 
 // Where one level's sample reads: a layered brick's layer table along w (texture fetches of fog and
-// other layered media stay in the L1 cache), else the trilinear cell. The same values either way.
+// other layered media stay in the L1 cache), else the trilinear cell: its texel8 words, or (`exact`,
+// the reference renderer) the float texels.
 struct LevelFetch {
     bool layered = false;
     LayerCell lc{};
@@ -103,6 +106,13 @@ struct LevelFetch {
     glm::vec4 rgba(const CpuLevel& l) const { return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell); }
     glm::vec3 normal(const CpuLevel& l) const {
         return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
+    }
+    // The colour and alpha, and the normal (one read of the words for both).
+    glm::vec4 word(const CpuLevel& l, glm::vec3& n) const {
+        if (layered) return n = layer_normal(l, lc), layer_rgba(l, lc);
+        const Bytes8 b = trilinear_bytes8(l, cell);
+        n = texel8_normal(b);
+        return texel8_rgba(b);
     }
 };
 
@@ -125,18 +135,19 @@ struct Lanes3 {
 
 // One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
 // between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
-inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, const LevelFetch& f0,
+// `exact`: from the float texels (the normals read only where there is alpha), else texel8's words.
+inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, bool exact, const LevelFetch& f0,
                         const LevelFetch& f1, float frac, bool lit, int j, float* at0, float* at1,
                         Lanes3& col0, Lanes3& col1, Lanes3& nrm) {
-    const glm::vec4 c = f0.rgba(L0);
-    const glm::vec4 c1 = blend ? f1.rgba(L1) : glm::vec4(0.0f);
+    glm::vec3 n0(0.0f), n1(0.0f);
+    const glm::vec4 c = exact ? f0.rgba(L0) : f0.word(L0, n0);
+    const glm::vec4 c1 = !blend ? glm::vec4(0.0f) : exact ? f1.rgba(L1) : f1.word(L1, n1);
     if (c.w <= 0.0f && c1.w <= 0.0f) return false;
     at0[j] = c.w, at1[j] = c1.w;
     col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
     if (lit) {
-        glm::vec3 nt = f0.normal(L0);
-        if (blend) nt = glm::mix(nt, f1.normal(L1), frac);
-        nrm.set(j, nt);
+        if (exact) n0 = f0.normal(L0), n1 = blend ? f1.normal(L1) : n1;
+        nrm.set(j, blend ? glm::mix(n0, n1, frac) : n0);
     }
     return true;
 }

@@ -44,15 +44,51 @@ void layer8(const CpuLevel& l, const Bricks8& b, V keep, float* a_out, Lanes3& c
     }
 }
 
-// The lanes `fetch`, all in layered bricks on the levels they read: the layer tables in 8 lanes.
-// Returns the lanes with a sample of some alpha.
-unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V frac, bool lit,
-                        const Bricks8& b0, const Bricks8& b1, unsigned fetch, PacketTexels& tx) {
-    const V keep = mask_of(fetch);
+// One level's sample of the lanes `fetch` (the level's bricks b): texel8's words where the brick is
+// mixed (every lane's cell in 8 lanes, then its words), the layer table where it is layered, zero where
+// it is empty. Into alpha, colour and (lit) normal.
+void level_sample8(const CpuLevel& l, const Bricks8& b, unsigned fetch, const float (*ps)[8], bool lit,
+                   float* a_out, Lanes3& c_out, V* n_out) {
+    const unsigned cells = fetch & ~b.layered & ~b.empty, layered = fetch & b.layered;
+    Texels8 t;
+    if (cells) {
+        Cells8 c;
+        cells8(l, ps[0], ps[1], ps[2], c);
+        texels8(l, c, cells, t);
+    } else {
+        for (int j = 0; j < 3; ++j) t.rgb[j] = t.n[j] = _mm256_setzero_ps();
+        t.a = _mm256_setzero_ps();
+    }
+    if (layered) {  // lanes in the layer table (fog beside strands)
+        alignas(32) float al[8];
+        Lanes3 cl;
+        V nl[3];
+        const V on = mask_of(layered);
+        layer8(l, b, on, al, cl, lit ? nl : nullptr);
+        t.a = _mm256_blendv_ps(t.a, _mm256_load_ps(al), on);
+        const float* cs[3] = {cl.x, cl.y, cl.z};
+        for (int j = 0; j < 3; ++j) {
+            t.rgb[j] = _mm256_blendv_ps(t.rgb[j], _mm256_load_ps(cs[j]), on);
+            if (lit) t.n[j] = _mm256_blendv_ps(t.n[j], nl[j], on);
+        }
+    }
+    const V keep = mask_of(cells | layered);
+    _mm256_store_ps(a_out, _mm256_and_ps(keep, t.a));
+    float* cd[3] = {c_out.x, c_out.y, c_out.z};
+    for (int j = 0; j < 3; ++j) {
+        _mm256_store_ps(cd[j], _mm256_and_ps(keep, t.rgb[j]));
+        if (lit) n_out[j] = t.n[j];
+    }
+}
+
+// The lanes `fetch`: both levels' samples as read_sample makes them. Returns the lanes with a sample of
+// some alpha.
+unsigned fetch8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V frac, bool lit, const Bricks8& b0,
+                const Bricks8& b1, unsigned fetch, const float (*ps)[8], PacketTexels& tx) {
     V n0[3], n1[3];
-    layer8(L0, b0, keep, tx.at0, tx.col0, lit ? n0 : nullptr);
+    level_sample8(L0, b0, fetch, ps, lit, tx.at0, tx.col0, n0);
     if (blend) {
-        layer8(L1, b1, keep, tx.at1, tx.col1, lit ? n1 : nullptr);
+        level_sample8(L1, b1, fetch, ps, lit, tx.at1, tx.col1, n1);
     } else {
         _mm256_store_ps(tx.at1, _mm256_setzero_ps());
         for (float* c : {tx.col1.x, tx.col1.y, tx.col1.z}) _mm256_store_ps(c, _mm256_setzero_ps());
@@ -70,26 +106,6 @@ unsigned fetch_layered8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V fr
         }
     }
     return fetch & bits_of(has);
-}
-
-// The lanes `fetch` one by one (mixed bricks: each lane's trilinear cell, or its layer cell where
-// layered). Returns the lanes with a sample of some alpha.
-unsigned fetch_cells8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float* fracs, bool lit,
-                      const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8],
-                      PacketTexels& tx) {
-    for (int k = 0; k < 8; ++k) {
-        tx.at0[k] = tx.at1[k] = 0.0f;
-        tx.col0.set(k, glm::vec3(0.0f)), tx.col1.set(k, glm::vec3(0.0f)), tx.nrm.set(k, glm::vec3(0.0f));
-    }
-    unsigned contrib = 0;
-    for (unsigned rest = fetch; rest; rest &= rest - 1) {
-        const int k = __builtin_ctz(rest);
-        const glm::vec3 p(ps[0][k], ps[1][k], ps[2][k]);
-        const LevelFetch f0 = lane_fetch(L0, b0, k, p), f1 = blend ? lane_fetch(L1, b1, k, p) : LevelFetch{};
-        if (read_sample(L0, L1, blend, f0, f1, fracs[k], lit, k, tx.at0, tx.at1, tx.col0, tx.col1, tx.nrm))
-            contrib |= 1u << k;
-    }
-    return contrib;
 }
 
 // Each lane's sample count (N, or more under a density floor: as march_segment), and the largest.
@@ -211,6 +227,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     if (!active) return pk.rejected;
     const bool blend = pk.pl.blend, lit = !s.unlit;
     const CpuLevel &L0 = *pk.L0, &L1 = *pk.L1;
+    if (!level_fits_lanes(L0) || !level_fits_lanes(L1)) return pk.rejected | active;  // one by one
     counters.segments += uint64_t(__builtin_popcount(active));
     // Sample count, step and first sample per lane.
     const V len = _mm256_sub_ps(pk.rays.t_out, pk.rays.t_in);
@@ -258,12 +275,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
         Bricks8 b0, b1;
         const unsigned fetch = live & level_bricks8(L0, L1, blend, ps, b0, b1);
-        const unsigned all_layered = blend ? b0.layered & b1.layered : b0.layered;
-        unsigned contrib = 0;
-        if (fetch && (fetch & ~all_layered) == 0)  // every lane that reads is in layered bricks (fog)
-            contrib = fetch_layered8(L0, L1, blend, comp.frac, lit, b0, b1, fetch, tx);
-        else if (fetch)
-            contrib = fetch_cells8(L0, L1, blend, pk.pl.frac, lit, b0, b1, fetch, ps, tx);
+        const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, b0, b1, fetch, ps, tx) : 0;
         if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample);
             if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth

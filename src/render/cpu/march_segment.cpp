@@ -26,6 +26,7 @@ struct Segment {
     glm::vec3 step{0.0f}, p{0.0f};  // the step in texture space, the first sample
     float e0 = 0.0f, e1 = 0.0f;     // ds over each level's unit length: opacity correction's exponents
     bool lit = false;
+    bool exact = false;  // samples read the float texels (the reference renderer)
     // The segment's shading frame, made when a sample first needs it (opaque mode: at its hit; fog and
     // other media without orientation: never).
     ShadingFrame frame{};
@@ -211,7 +212,8 @@ struct Batch {
             if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
             LevelFetch f0(L0, b0, sg.p), f1;
             if (sg.blend) f1 = LevelFetch(L1, b1, sg.p);
-            if (!read_sample(L0, L1, sg.blend, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1, nrm))
+            if (!read_sample(L0, L1, sg.blend, sg.exact, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1,
+                             nrm))
                 continue;
             any = true;
         }
@@ -309,6 +311,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                d,        in.camera.eye + off,
                ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
                t_in,     t_out};
+    sg.exact = exact_texels_;
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

@@ -38,12 +38,15 @@ inline __m256 finite_coordinate(__m256 u) {
     return _mm256_max_ps(_mm256_min_ps(u, _mm256_set1_ps(1048576.0f)), _mm256_set1_ps(-1048576.0f));
 }
 
-// Voxel coordinate of the cell's lower corner along a wrapping axis of n voxels (as trilinear_cell).
-inline __m256i wrapped_corner8(const float* q, int n) {
+// Voxel coordinate of the cell's lower corner along a wrapping axis of n voxels, and (t) the weight of
+// its upper neighbour (as trilinear_cell).
+inline __m256i wrapped_corner8(const float* q, int n, __m256* t = nullptr) {
     const __m256 u = finite_coordinate(_mm256_load_ps(q));
     const __m256 x = _mm256_sub_ps(
         _mm256_mul_ps(_mm256_sub_ps(u, _mm256_floor_ps(u)), _mm256_set1_ps(float(n))), _mm256_set1_ps(0.5f));
-    __m256i i = _mm256_cvttps_epi32(_mm256_floor_ps(x));
+    const __m256 fx = _mm256_floor_ps(x);
+    if (t) *t = _mm256_sub_ps(x, fx);
+    __m256i i = _mm256_cvttps_epi32(fx);
     const __m256i vn = _mm256_set1_epi32(n);
     i = _mm256_add_epi32(i, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), i), vn));
     return _mm256_sub_epi32(i, _mm256_andnot_si256(_mm256_cmpgt_epi32(vn, i), vn));
@@ -80,6 +83,78 @@ inline void bricks8(const CpuLevel& l, const float* px, const float* py, const f
         _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickLayered)))));
     out.empty = unsigned(
         _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
+}
+
+// trilinear_cell of 8 points in 8 lanes, the same arithmetic: each lane's lower corner (an index into
+// the level: levels_fit_lanes says the level's indices fit 32 bits), the offsets to its upper neighbours
+// (wrapping applied; zero along w at the last layer) and the weights.
+struct Cells8 {
+    alignas(32) int32_t i000[8], dx1[8], dy[8], dz[8];
+    alignas(32) float tx[8], ty[8], tz[8];
+};
+inline bool level_fits_lanes(const CpuLevel& l) {
+    return l.voxel_count() < size_t(1) << 31;
+}
+inline void cells8(const CpuLevel& l, const float* px, const float* py, const float* pz, Cells8& c) {
+    __m256 tx, ty;
+    const __m256i ix = wrapped_corner8(px, l.nx, &tx), iy = wrapped_corner8(py, l.ny, &ty);
+    const __m256 z = clamped_z8(pz, l.nz), fz = _mm256_floor_ps(z);
+    const __m256i iz = _mm256_cvttps_epi32(fz), one = _mm256_set1_epi32(1);
+    _mm256_store_ps(c.tx, tx), _mm256_store_ps(c.ty, ty), _mm256_store_ps(c.tz, _mm256_sub_ps(z, fz));
+    const __m256i nx = _mm256_set1_epi32(l.nx), ny = _mm256_set1_epi32(l.ny);
+    const __m256i i000 =
+        _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, ny), iy), nx), ix);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(c.i000), i000);
+    // Upper neighbours: +1, or back to 0 from the last voxel of a wrapping axis; w stays on the last layer.
+    const __m256i dx1 =
+        _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(ix, _mm256_sub_epi32(nx, one)), nx));
+    const __m256i dy1 =
+        _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(iy, _mm256_sub_epi32(ny, one)), ny));
+    const __m256i dz1 =
+        _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_add_epi32(iz, one), _mm256_set1_epi32(l.nz - 1)), one);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dx1), dx1);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dy), _mm256_mullo_epi32(dy1, nx));
+    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dz), _mm256_mullo_epi32(dz1, _mm256_mullo_epi32(nx, ny)));
+}
+
+// The 8x8 transpose: rows r[k] (lane k's 8 values) into columns (value j of the 8 lanes).
+inline void transpose8(__m256 r[8]) {
+    const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]),
+                 t2 = _mm256_unpacklo_ps(r[2], r[3]), t3 = _mm256_unpackhi_ps(r[2], r[3]),
+                 t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]),
+                 t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    const __m256 s0 = _mm256_shuffle_ps(t0, t2, 0x44), s1 = _mm256_shuffle_ps(t0, t2, 0xee),
+                 s2 = _mm256_shuffle_ps(t1, t3, 0x44), s3 = _mm256_shuffle_ps(t1, t3, 0xee),
+                 s4 = _mm256_shuffle_ps(t4, t6, 0x44), s5 = _mm256_shuffle_ps(t4, t6, 0xee),
+                 s6 = _mm256_shuffle_ps(t5, t7, 0x44), s7 = _mm256_shuffle_ps(t5, t7, 0xee);
+    r[0] = _mm256_permute2f128_ps(s0, s4, 0x20), r[1] = _mm256_permute2f128_ps(s1, s5, 0x20);
+    r[2] = _mm256_permute2f128_ps(s2, s6, 0x20), r[3] = _mm256_permute2f128_ps(s3, s7, 0x20);
+    r[4] = _mm256_permute2f128_ps(s0, s4, 0x31), r[5] = _mm256_permute2f128_ps(s1, s5, 0x31);
+    r[6] = _mm256_permute2f128_ps(s2, s6, 0x31), r[7] = _mm256_permute2f128_ps(s3, s7, 0x31);
+}
+
+// One level's texel8 sample of 8 points in the lanes `lanes` (zero elsewhere): each lane's cell by
+// trilinear_bytes8, as the one-pixel march reads it, then the bytes transposed into lanes and scaled as
+// texel8_rgba and texel8_normal: colour, alpha, normal.
+struct Texels8 {
+    __m256 rgb[3], a, n[3];
+};
+inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8& out) {
+    __m256 r[8];
+    const uint64_t* base = l.texel8.data();
+    for (int k = 0; k < 8; ++k)
+        r[k] = ((lanes >> k) & 1u)
+                   ? trilinear_bytes8(base + c.i000[k], c.dx1[k], c.dy[k], c.dz[k], c.tx[k], c.ty[k], c.tz[k])
+                   : _mm256_setzero_ps();
+    transpose8(r);
+    const __m256 k8 = _mm256_set1_ps(kColour8), kn = _mm256_set1_ps(kNormal8), mid = _mm256_set1_ps(128.0f);
+    const __m256 on = mask_of(lanes);
+    for (int j = 0; j < 3; ++j) {
+        out.rgb[j] = _mm256_mul_ps(r[j], k8);
+        out.n[j] = _mm256_and_ps(on, _mm256_mul_ps(_mm256_sub_ps(r[4 + j], mid), kn));
+    }
+    out.a = _mm256_mul_ps(_mm256_add_ps(r[3], _mm256_mul_ps(_mm256_set1_ps(256.0f), r[7])),
+                          _mm256_set1_ps(kAlpha16));
 }
 
 // ShadowMap::visibility of 8 samples in a medium (bilinear, no slope bias) on an orthographic view (a

@@ -123,15 +123,14 @@ void compute_dense_cells(CpuLevel& l) {
 
 namespace {
 
-// alpha8, the dense cells and surface8 of one level (after its occupancy).
+// alpha8, the dense cells and texel8 of one level (after its occupancy).
 void compute_8bit_copies(CpuLevel& l) {
     fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
     for (size_t i = 0; i < l.rgba.size(); ++i)
         l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
     compute_dense_cells(l);
-    fill_texels(l.surface8, l.voxel_count(), uint64_t(0));
-    for (size_t i = 0; i < l.surface8.size(); ++i)
-        l.surface8[i] = pack_surface8(glm::vec3(l.rgba[i]), l.normals[i]);
+    fill_texels(l.texel8, l.voxel_count(), uint64_t(0));
+    for (size_t i = 0; i < l.texel8.size(); ++i) l.texel8[i] = pack_texel8(l.rgba[i], l.normals[i]);
 }
 
 }  // namespace

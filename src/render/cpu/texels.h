@@ -63,12 +63,13 @@ struct CpuLevel {
     std::vector<uint32_t> dense_cells;
     // Summed counts of the bricks that hold a dense cell, laid out as occupied_sum (box_maybe_dense).
     std::vector<uint32_t> dense_sum;
-    // What opaque mode shades its hits with, one 8-byte word a voxel (build_volume_cache fills it): the
-    // straight colour in 8 bits (bytes 0-2) and the normal as 128 + 127 n (bytes 4-6; 128: none), as the
-    // paper's 8-bit textures. A hit's cell then reads 4 or 5 cache lines a level, not the float texels'
-    // 10 (colour and normal apart, 28 bytes a voxel): a frame's hits lie all over a large texture, and
-    // each line is a read from memory.
-    std::vector<uint64_t> surface8;
+    // What the renderer samples, one 8-byte word a voxel (build_volume_cache fills it): the straight
+    // colour in 8 bits (bytes 0-2), the normal as 128 + 127 n (bytes 4-6; 128: none), as the paper's
+    // 8-bit textures, and alpha in 16 bits (low byte 3, high byte 7: 8 bits lose the thin media whose
+    // alpha a unit length is a few 1/255). A cell then reads 4 or 5 cache lines a level, not the float
+    // texels' 10 (colour and normal apart, 28 bytes a voxel), and 8 lanes read their cells by one load
+    // a corner each. The float texels stay for the reference renderer and for glowing textures.
+    std::vector<uint64_t> texel8;
 
     explicit CpuLevel(const VolumeLevel& l)
         : texels(l),
@@ -284,29 +285,41 @@ inline bool dense_cell(const CpuLevel& l, size_t i) {
 }
 constexpr uint8_t kDenseAlpha8 = 128;  // the least alpha8 of 0.5 or more (127 / 255 < 0.5)
 
-// A voxel's surface8 word from its colour and normal.
-inline uint64_t pack_surface8(glm::vec3 colour, glm::vec3 normal) {
+// A voxel's texel8 word from its float texel and normal.
+inline uint64_t pack_texel8(glm::vec4 rgba, glm::vec3 normal) {
     auto unorm = [](float v) { return uint64_t(std::lround(glm::clamp(v, 0.0f, 1.0f) * 255.0f)); };
     auto snorm = [](float v) { return uint64_t(128 + std::lround(glm::clamp(v, -1.0f, 1.0f) * 127.0f)); };
-    return unorm(colour.x) | unorm(colour.y) << 8 | unorm(colour.z) << 16 | snorm(normal.x) << 32 |
-           snorm(normal.y) << 40 | snorm(normal.z) << 48 | uint64_t(128) << 56;
+    const uint64_t a16 = uint64_t(std::lround(glm::clamp(rgba.w, 0.0f, 1.0f) * 65535.0f));
+    return unorm(rgba.x) | unorm(rgba.y) << 8 | unorm(rgba.z) << 16 | (a16 & 0xffu) << 24 |
+           snorm(normal.x) << 32 | snorm(normal.y) << 40 | snorm(normal.z) << 48 | (a16 >> 8) << 56;
 }
-// Trilinear colour and (when `normal` is given) normal of a cell from surface8.
-inline glm::vec3 trilinear_surface8(const CpuLevel& l, const TrilinearCell& c, glm::vec3* normal) {
-    const uint64_t* p = l.surface8.data() + c.i000;
-    float v[8];
+
+// The 8 bytes of the cell's texel8 words, trilinear (trilinear's rule, byte by byte, in floats): what
+// both the one-pixel march and the packets read, the same operations in the same order.
+struct Bytes8 {
+    alignas(32) float v[8];
+};
 #if defined(__AVX2__)
+inline __m256 trilinear_bytes8(const uint64_t* p, ptrdiff_t dx1, ptrdiff_t dy, ptrdiff_t dz, float tx,
+                               float ty, float tz) {
     auto at = [&](ptrdiff_t o) {
         return _mm256_cvtepi32_ps(
             _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + o))));
     };
-    auto lerp = [](__m256 a, __m256 b, float t) {
-        return _mm256_add_ps(a, _mm256_mul_ps(_mm256_set1_ps(t), _mm256_sub_ps(b, a)));
+    auto lerp = [](__m256 a, __m256 b, __m256 t) {
+        return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a)));
     };
-    const __m256 c00 = lerp(at(0), at(c.dx1), c.tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), c.tx);
-    const __m256 c01 = lerp(at(c.dz), at(c.dz + c.dx1), c.tx),
-                 c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), c.tx);
-    _mm256_storeu_ps(v, lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz));
+    const __m256 vx = _mm256_set1_ps(tx), vy = _mm256_set1_ps(ty), vz = _mm256_set1_ps(tz);
+    const __m256 c00 = lerp(at(0), at(dx1), vx), c10 = lerp(at(dy), at(dy + dx1), vx);
+    const __m256 c01 = lerp(at(dz), at(dz + dx1), vx), c11 = lerp(at(dz + dy), at(dz + dy + dx1), vx);
+    return lerp(lerp(c00, c10, vy), lerp(c01, c11, vy), vz);
+}
+#endif
+inline Bytes8 trilinear_bytes8(const CpuLevel& l, const TrilinearCell& c) {
+    const uint64_t* p = l.texel8.data() + c.i000;
+    Bytes8 out;
+#if defined(__AVX2__)
+    _mm256_store_ps(out.v, trilinear_bytes8(p, c.dx1, c.dy, c.dz, c.tx, c.ty, c.tz));
 #else
     auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
     for (int k = 0; k < 8; ++k) {
@@ -314,11 +327,18 @@ inline glm::vec3 trilinear_surface8(const CpuLevel& l, const TrilinearCell& c, g
         const float c00 = lerp(at(0), at(c.dx1), c.tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), c.tx);
         const float c01 = lerp(at(c.dz), at(c.dz + c.dx1), c.tx),
                     c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), c.tx);
-        v[k] = lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz);
+        out.v[k] = lerp(lerp(c00, c10, c.ty), lerp(c01, c11, c.ty), c.tz);
     }
 #endif
-    if (normal) *normal = (glm::vec3(v[4], v[5], v[6]) - 128.0f) * (1.0f / 127.0f);
-    return glm::vec3(v[0], v[1], v[2]) * (1.0f / 255.0f);
+    return out;
+}
+// What the bytes stand for (the packets scale their lanes the same way).
+constexpr float kColour8 = 1.0f / 255.0f, kAlpha16 = 1.0f / 65535.0f, kNormal8 = 1.0f / 127.0f;
+inline glm::vec4 texel8_rgba(const Bytes8& b) {
+    return {b.v[0] * kColour8, b.v[1] * kColour8, b.v[2] * kColour8, (b.v[3] + 256.0f * b.v[7]) * kAlpha16};
+}
+inline glm::vec3 texel8_normal(const Bytes8& b) {
+    return {(b.v[4] - 128.0f) * kNormal8, (b.v[5] - 128.0f) * kNormal8, (b.v[6] - 128.0f) * kNormal8};
 }
 
 // Trilinear alpha from alpha8 (0..1).

@@ -302,6 +302,8 @@ class TiledRenderer : public Renderer {
     // Set per frame.
     glm::vec3 k_unoriented_{0.0f};
     bool unoriented_light_ = false;
+    // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
+    bool exact_texels_ = false;
     TileBins tet_bins_;
 
   private:
