@@ -237,6 +237,43 @@ TEST(CpuTexels, WordTexelsAreTheFloatTexelsIn8And16Bits) {
     }
 }
 
+TEST(CpuTexels, LiveCellsAreTheCellsWhoseWordsSampleAnyAlpha) {
+    // Against brute force over every cell of every level: the bit is set exactly where a corner of the
+    // cell (trilinear_cell's corners: u, v wrapped, w clamped) has alpha in its word; where it is
+    // clear, samples in the cell read no alpha. Fur leaves clear cells inside occupied bricks.
+    for (const char* spec : {"fur:res=16:depth=8", "clouds:res=16:depth=8", "rocks:res=16:depth=8"}) {
+        const Volume v = gen(spec);
+        const auto cache = cpu::build_volume_cache(v);
+        for (const cpu::CpuLevel& l : cache->levels) {
+            ASSERT_GE(l.live_cells.size() * 32, l.voxel_count()) << spec;
+            size_t clear_in_occupied = 0;
+            for (int z = 0; z < l.nz; ++z)
+                for (int y = 0; y < l.ny; ++y)
+                    for (int x = 0; x < l.nx; ++x) {
+                        const glm::vec3 centre((float(x) + 0.5f) / float(l.nx),
+                                               (float(y) + 0.5f) / float(l.ny),
+                                               (float(z) + 0.5f) / float(l.nz));
+                        const TrilinearCell c = trilinear_cell(
+                            l, centre + glm::vec3(0.25f / float(l.nx), 0.25f / float(l.ny), 0.0f));
+                        ASSERT_EQ(c.i000, l.index(x, y, z)) << spec;
+                        bool any = false;
+                        for (ptrdiff_t o : {ptrdiff_t(0), c.dx1, c.dy, c.dy + c.dx1, c.dz, c.dz + c.dx1,
+                                            c.dz + c.dy, c.dz + c.dy + c.dx1})
+                            any = any || (l.texel8[size_t(ptrdiff_t(c.i000) + o)] & cpu::kTexel8Alpha) != 0;
+                        ASSERT_EQ(cpu::live_cell(l, c.i000), any)
+                            << spec << " at " << x << "," << y << "," << z;
+                        if (!any) {
+                            ASSERT_EQ(cpu::texel8_rgba(trilinear_bytes8(l, c)).w, 0.0f) << spec;
+                            clear_in_occupied += maybe_occupied(l, c);
+                        }
+                    }
+            if (&l == &cache->levels[0] && std::string(spec).rfind("fur", 0) == 0) {
+                EXPECT_GT(clear_in_occupied, 0u) << spec;
+            }
+        }
+    }
+}
+
 TEST(CpuTexels, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
     // Against brute force: wherever the occupancy says "empty", the trilinear sample must be zero; and it
     // must say "empty" somewhere, or it skips nothing.

@@ -140,6 +140,15 @@ struct Texels8 {
     __m256 rgb[3], a, n[3];
 };
 inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8& out) {
+    {  // lanes whose cell has no alpha at any corner read nothing (live_cells), as the one-pixel march
+        const __m256i i = _mm256_load_si256(reinterpret_cast<const __m256i*>(c.i000));
+        const __m256i words = _mm256_mask_i32gather_epi32(
+            _mm256_setzero_si256(), reinterpret_cast<const int*>(l.live_cells.data()),
+            _mm256_srli_epi32(i, 5), _mm256_castps_si256(mask_of(lanes)), 4);
+        const __m256i bit = _mm256_and_si256(
+            _mm256_srlv_epi32(words, _mm256_and_si256(i, _mm256_set1_epi32(31))), _mm256_set1_epi32(1));
+        lanes &= bits_of(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1))));
+    }
     __m256 r[8];
     const uint64_t* base = l.texel8.data();
     for (int k = 0; k < 8; ++k)

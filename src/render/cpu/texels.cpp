@@ -93,11 +93,14 @@ void compute_occupancy(CpuLevel& l) {
     summed_bricks(l, l.occupied_sum, [&](size_t b) { return l.occupied[b] != kBrickEmpty; });
 }
 
-void compute_dense_cells(CpuLevel& l) {
-    // Dense voxels grown towards lower coordinates by one along each axis in turn (x and y wrap, z
-    // clamps: the cell's upper corners as trilinear_cell finds them), then packed to bits.
-    std::vector<uint8_t> d(l.voxel_count()), e(l.voxel_count());
-    for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
+namespace {
+
+// The cells whose lower corner is voxel i and one of whose corners is marked in `mark` (one byte a
+// voxel): the marks grown towards lower coordinates by one along each axis in turn (x and y wrap, z
+// clamps: the cell's upper corners as trilinear_cell finds them), packed to bits as dense_cells.
+std::vector<uint8_t> grow_to_cells(const CpuLevel& l, std::vector<uint8_t> mark,
+                                   std::vector<uint32_t>& bits) {
+    std::vector<uint8_t> e(l.voxel_count());
     // to = from or from's upper neighbour along one axis (dx, dy, dz: one of them 1).
     auto grow = [&](const std::vector<uint8_t>& from, std::vector<uint8_t>& to, int dx, int dy, int dz) {
         for (int z = 0; z < l.nz; ++z)
@@ -107,18 +110,31 @@ void compute_dense_cells(CpuLevel& l) {
                         from[l.index(x, y, z)] |
                         from[l.index((x + dx) % l.nx, (y + dy) % l.ny, std::min(z + dz, l.nz - 1))];
     };
-    grow(d, e, 1, 0, 0), grow(e, d, 0, 1, 0), grow(d, e, 0, 0, 1);
-    fill_texels(l.dense_cells, (d.size() + 31) / 32, uint32_t(0));
+    grow(mark, e, 1, 0, 0), grow(e, mark, 0, 1, 0), grow(mark, e, 0, 0, 1);
+    fill_texels(bits, (e.size() + 31) / 32, uint32_t(0));
+    for (size_t i = 0; i < e.size(); ++i)
+        if (e[i]) bits[i >> 5] |= 1u << (i & 31);
+    return e;
+}
+
+}  // namespace
+
+void compute_dense_cells(CpuLevel& l) {
+    std::vector<uint8_t> d(l.voxel_count());
+    for (size_t i = 0; i < d.size(); ++i) d[i] = l.alpha8[i] >= kDenseAlpha8;
+    const std::vector<uint8_t> e = grow_to_cells(l, std::move(d), l.dense_cells);
     std::vector<uint8_t> dense_brick(l.occupied.size(), 0);  // the bricks holding a dense cell
     for (int z = 0; z < l.nz; ++z)
         for (int y = 0; y < l.ny; ++y)
-            for (int x = 0; x < l.nx; ++x) {
-                const size_t i = l.index(x, y, z);
-                if (!e[i]) continue;
-                l.dense_cells[i >> 5] |= 1u << (i & 31);
-                dense_brick[brick_index(l, x, y, z)] = 1;
-            }
+            for (int x = 0; x < l.nx; ++x)
+                if (e[l.index(x, y, z)]) dense_brick[brick_index(l, x, y, z)] = 1;
     summed_bricks(l, l.dense_sum, [&](size_t b) { return dense_brick[b] != 0; });
+}
+
+void compute_live_cells(CpuLevel& l) {
+    std::vector<uint8_t> a(l.voxel_count());
+    for (size_t i = 0; i < a.size(); ++i) a[i] = (l.texel8[i] & kTexel8Alpha) != 0;
+    grow_to_cells(l, std::move(a), l.live_cells);
 }
 
 namespace {
@@ -131,6 +147,7 @@ void compute_8bit_copies(CpuLevel& l) {
     compute_dense_cells(l);
     fill_texels(l.texel8, l.voxel_count(), uint64_t(0));
     for (size_t i = 0; i < l.texel8.size(); ++i) l.texel8[i] = pack_texel8(l.rgba[i], l.normals[i]);
+    compute_live_cells(l);
 }
 
 }  // namespace

@@ -70,6 +70,10 @@ struct CpuLevel {
     // texels' 10 (colour and normal apart, 28 bytes a voxel), and 8 lanes read their cells by one load
     // a corner each. The float texels stay for the reference renderer and for glowing textures.
     std::vector<uint64_t> texel8;
+    // One bit a voxel, as dense_cells: set when the cell whose lower corner is voxel i has a corner
+    // whose texel8 alpha is not zero. Only such a cell samples any alpha: the marches skip the rest
+    // (fur's strands leave half the cells inside occupied bricks clear).
+    std::vector<uint32_t> live_cells;
 
     explicit CpuLevel(const VolumeLevel& l)
         : texels(l),
@@ -102,6 +106,8 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume);
 // its dense cells.
 void compute_occupancy(CpuLevel& level);
 void compute_dense_cells(CpuLevel& level);
+// (from texel8) its live cells.
+void compute_live_cells(CpuLevel& level);
 
 #if defined(__SSE2__)
 // The trilinear fetch is the renderer's innermost operation: one 16-byte register per texel of
@@ -292,6 +298,13 @@ inline uint64_t pack_texel8(glm::vec4 rgba, glm::vec3 normal) {
     const uint64_t a16 = uint64_t(std::lround(glm::clamp(rgba.w, 0.0f, 1.0f) * 65535.0f));
     return unorm(rgba.x) | unorm(rgba.y) << 8 | unorm(rgba.z) << 16 | (a16 & 0xffu) << 24 |
            snorm(normal.x) << 32 | snorm(normal.y) << 40 | snorm(normal.z) << 48 | (a16 >> 8) << 56;
+}
+
+// The bits of a texel8 word that hold alpha (bytes 3 and 7).
+constexpr uint64_t kTexel8Alpha = 0xff000000ff000000ull;
+// The bit of live_cells for the cell whose lower corner is voxel i.
+inline bool live_cell(const CpuLevel& l, size_t i) {
+    return (l.live_cells[i >> 5] >> (i & 31)) & 1u;
 }
 
 // The 8 bytes of the cell's texel8 words, trilinear (trilinear's rule, byte by byte, in floats): what
