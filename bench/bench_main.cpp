@@ -1,5 +1,7 @@
-// Google Benchmark: SXMPVO on shells of 1k-100k tets at 512x512 (tets/s), and the CPU renderer on the
-// default scene (samples/s, ms/frame). Not part of ctest. Run: ./build/meso_bench
+// Google Benchmark: SXMPVO on shells of 1k-1M tets at 512x512 (tets/s); the shell built, and updated for
+// a deformed mesh, at 10k-1M tets; the CPU renderer on the default scene (samples/s, ms/frame) and on fur
+// spheres of 10k-1M tets (segments/s: the render should be linear in the segments it marches). Not part
+// of ctest. Run: ./build/bench/meso_bench (--benchmark_filter=Scale for the 10k-1M rows alone).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -22,6 +24,19 @@ Shell sphere_shell(int tets) {
     o.thickness = 0.05f;
     o.tiling = {8, 4};
     return build_shell(make_uv_sphere(1.0f, segments, segments / 2), o);
+}
+
+// A uv sphere mesh of about `tets` shell tets, and its shell (the default scene's fur sphere's
+// thickness and tiling).
+TriangleMesh sphere_mesh(int tets) {
+    const int segments = std::max(4, int(std::lround(std::sqrt(double(tets) / 3.0))));
+    return make_uv_sphere(1.0f, segments, segments / 2);
+}
+ShellOptions fur_options() {
+    ShellOptions o;
+    o.thickness = 0.12f;
+    o.tiling = {12, 6};
+    return o;
 }
 
 const Camera& bench_camera() {
@@ -64,13 +79,68 @@ void BM_RenderDefaultScene(benchmark::State& state) {
         double(state.iterations()) * 1e-3, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
+void BM_ScaleBuildShell(benchmark::State& state) {
+    const TriangleMesh mesh = sphere_mesh(int(state.range(0)));
+    size_t tets = 0;
+    for (auto _ : state) tets = build_shell(mesh, fur_options()).tet_count();
+    state.counters["tets"] = double(tets);
+}
+
+void BM_ScaleUpdateShell(benchmark::State& state) {
+    // A breathing sphere: the same topology, every vertex moved.
+    const TriangleMesh mesh = sphere_mesh(int(state.range(0)));
+    Shell s = build_shell(mesh, fur_options());
+    std::vector<glm::vec3> moved = mesh.positions;
+    int k = 0;
+    for (auto _ : state) {
+        const float scale = 1.0f + 0.01f * float(++k % 2);
+        for (size_t v = 0; v < moved.size(); ++v) moved[v] = mesh.positions[v] * scale;
+        update_shell_geometry(s, moved, fur_options());
+    }
+    state.counters["tets"] = double(s.tet_count());
+}
+
+void BM_ScaleRender(benchmark::State& state) {
+    // Fur on a sphere of range(0) tets at 512x512, N = 10, no shadows: ms/frame and segments/s.
+    const ShellOptions o = fur_options();
+    const Shell s = build_shell(sphere_mesh(int(state.range(0))), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    const Volume v = make_texture("fur", ctx);
+    const Camera cam = frame_sphere({0, 0, 0}, 1.0f + o.thickness, 40.0f, 512, 512);
+    VisibilitySorter sorter;
+    const auto order = sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front;
+    RenderSettings st;
+    st.unit_length = o.thickness / float(v.base().nz);
+    st.lights = {Light{}};
+    auto renderer = make_cpu_renderer();
+    Framebuffer fb;
+    uint64_t segments = 0, samples = 0;
+    for (auto _ : state) {
+        const RenderStats r = renderer->render({s, v, cam, order, st}, fb);
+        segments += r.segments, samples += r.samples;
+    }
+    state.counters["tets"] = double(s.tet_count());
+    state.counters["segments/s"] = benchmark::Counter(double(segments), benchmark::Counter::kIsRate);
+    state.counters["samples/s"] = benchmark::Counter(double(samples), benchmark::Counter::kIsRate);
+}
+
 }  // namespace
 
 BENCHMARK_CAPTURE(BM_Sort, sxmpvo, SortMethod::Sxmpvo)
     ->Arg(1000)
     ->Arg(10000)
     ->Arg(100000)
+    ->Arg(1000000)
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ScaleBuildShell)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ScaleUpdateShell)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ScaleRender)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_CAPTURE(BM_Sort, mpvonc, SortMethod::Mpvonc)
     ->Arg(1000)
     ->Arg(10000)

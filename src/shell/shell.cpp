@@ -68,30 +68,67 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
     return out;
 }
 
-// Adjacency by sorting the 4T faces on their vertex triples: two equal triples are neighbours, one is a
-// boundary face, three or more (a non-manifold edge's side quad) are all boundary faces.
+// Adjacency by grouping the 4T faces on their vertex triples: two equal triples are neighbours, one is a
+// boundary face, three or more (a non-manifold edge's side quad) are all boundary faces. The faces are
+// bucketed by their smallest vertex (a counting sort: linear, where one sort of all 4T triples took a
+// third of a million-tet shell's build), then each bucket's few faces sorted on the other two, buckets
+// in parallel; nothing that comes out depends on the order within a bucket.
 void finalize_topology(Shell& s) {
-    const size_t T = s.tets.size();
-    struct FaceRec {
-        std::array<uint32_t, 3> key;
-        uint32_t id;  // tet * 4 + face
+    const size_t T = s.tets.size(), F = 4 * T;
+    if (F > size_t(UINT32_MAX)) throw Error("shell", "too many tets (" + std::to_string(T) + ")");
+    struct Key {
+        uint32_t a, b, c;  // the face's vertices, a <= b <= c
     };
-    std::vector<FaceRec> faces(4 * T);
-    for (size_t t = 0; t < T; ++t)
-        for (int f = 0; f < 4; ++f) {
-            std::array<uint32_t, 3> k;
-            int n = 0;
-            for (int c = 0; c < 4; ++c)
-                if (c != f) k[n++] = s.tets[t][c];
-            std::sort(k.begin(), k.end());
-            faces[4 * t + f] = {k, uint32_t(4 * t + f)};
-        }
-    std::sort(faces.begin(), faces.end(), [](const FaceRec& a, const FaceRec& b) {
-        return a.key != b.key ? a.key < b.key : a.id < b.id;
-    });
+    std::vector<Key> keys(F);
+    parallel_for(
+        T,
+        [&](size_t t) {
+            for (int f = 0; f < 4; ++f) {
+                uint32_t k[3];
+                int n = 0;
+                for (int c = 0; c < 4; ++c)
+                    if (c != f) k[n++] = s.tets[t][c];
+                if (k[0] > k[1]) std::swap(k[0], k[1]);
+                if (k[1] > k[2]) std::swap(k[1], k[2]);
+                if (k[0] > k[1]) std::swap(k[0], k[1]);
+                keys[4 * t + f] = {k[0], k[1], k[2]};
+            }
+        },
+        4096);
+    uint32_t V = 0;
+    for (const auto& tet : s.tets)
+        for (uint32_t v : tet) V = std::max(V, v + 1);
+    std::vector<uint32_t> start(size_t(V) + 1, 0), ids(F);
+    for (const Key& k : keys) ++start[k.a + 1];
+    for (uint32_t v = 0; v < V; ++v) start[v + 1] += start[v];
+    {
+        std::vector<uint32_t> next(start.begin(), start.end() - 1);
+        for (uint32_t i = 0; i < uint32_t(F); ++i) ids[next[keys[i].a]++] = i;
+    }
     s.neighbours.assign(T, {-1, -1, -1, -1});
-    s.boundary.clear();
-    s.stats.interior_faces = s.stats.nonmanifold_faces = 0;
+    std::vector<uint8_t> kind(F, 0);  // 1: a boundary face; 2: one on a non-manifold edge
+    parallel_for(
+        V,
+        [&](size_t v) {
+            uint32_t *first = ids.data() + start[v], *last = ids.data() + start[v + 1];
+            std::sort(first, last, [&](uint32_t x, uint32_t y) {
+                const Key &p = keys[x], &q = keys[y];
+                return p.b != q.b ? p.b < q.b : p.c != q.c ? p.c < q.c : x < y;
+            });
+            for (uint32_t* i = first; i != last;) {
+                uint32_t* j = i;
+                while (j != last && keys[*j].b == keys[*i].b && keys[*j].c == keys[*i].c) ++j;
+                if (j - i == 2) {
+                    const uint32_t a = i[0], b = i[1];
+                    s.neighbours[a / 4][a % 4] = int32_t(b / 4);
+                    s.neighbours[b / 4][b % 4] = int32_t(a / 4);
+                } else {
+                    for (uint32_t* k = i; k != j; ++k) kind[*k] = j - i > 2 ? 2 : 1;
+                }
+                i = j;
+            }
+        },
+        256);
     const uint32_t N = s.base_vertex_count;
     auto kind_of = [&](uint32_t id) {
         if (N == 0) return FaceKind::Side;
@@ -100,23 +137,17 @@ void finalize_topology(Shell& s) {
             if (c != int(id % 4) && s.tets[id / 4][c] >= N) ++top;
         return top == 0 ? FaceKind::Inner : top == 3 ? FaceKind::Outer : FaceKind::Side;
     };
-    std::vector<uint32_t> boundary_ids;
-    for (size_t i = 0; i < faces.size();) {
-        size_t j = i;
-        while (j < faces.size() && faces[j].key == faces[i].key) ++j;
-        if (j - i == 2) {
-            uint32_t a = faces[i].id, b = faces[i + 1].id;
-            s.neighbours[a / 4][a % 4] = int32_t(b / 4);
-            s.neighbours[b / 4][b % 4] = int32_t(a / 4);
-            ++s.stats.interior_faces;
-        } else {
-            if (j - i > 2) s.stats.nonmanifold_faces += j - i;
-            for (size_t k = i; k < j; ++k) boundary_ids.push_back(faces[k].id);
-        }
-        i = j;
+    s.boundary.clear();
+    s.stats.nonmanifold_faces = 0;
+    size_t boundary = 0;
+    for (uint32_t id = 0; id < uint32_t(F); ++id) boundary += kind[id] != 0;
+    s.boundary.reserve(boundary);
+    for (uint32_t id = 0; id < uint32_t(F); ++id) {
+        if (!kind[id]) continue;
+        s.stats.nonmanifold_faces += kind[id] == 2;
+        s.boundary.push_back({id / 4, uint8_t(id % 4), kind_of(id)});
     }
-    std::sort(boundary_ids.begin(), boundary_ids.end());
-    for (uint32_t id : boundary_ids) s.boundary.push_back({id / 4, uint8_t(id % 4), kind_of(id)});
+    s.stats.interior_faces = (F - boundary) / 2;
     s.stats.boundary_faces = s.boundary.size();
     s.stats.tets = T;
 }
