@@ -107,6 +107,7 @@ target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOU
                                            MESO_VERSION="${PROJECT_VERSION}")
 target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
                       meso_warnings meso_flags)
+target_include_directories(meso_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/apps)
 
 if(MESO_FUZZ)
   add_executable(fuzz_ply fuzz/fuzz_ply.cpp)

@@ -6,6 +6,8 @@
 
 #include <cmath>
 
+#include "common/huge_pages.h"
+
 #include "meso/camera.h"
 #include "meso/mesh.h"
 #include "meso/render.h"
@@ -153,4 +155,11 @@ BENCHMARK_CAPTURE(BM_Sort, centroid, SortMethod::Centroid)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RenderDefaultScene)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+    meso::app::reexec_with_huge_pages(argv);
+    benchmark::Initialize(&argc, argv);
+    if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+    benchmark::RunSpecifiedBenchmarks();
+    benchmark::Shutdown();
+    return 0;
+}

@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "cli.h"
+#include "common/huge_pages.h"
 
 namespace {
 
@@ -208,6 +209,7 @@ std::string parse_error_text(CLI::App& app, const CLI::ParseError& e) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    meso::app::reexec_with_huge_pages(argv);
     std::setvbuf(stdout, nullptr, _IOLBF, 0);  // keep reports and warnings in order on a terminal
     CLI::App app{
         "meso: renders volumetric 3D textures tiled in a tetrahedral shell over a triangle mesh "
