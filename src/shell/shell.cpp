@@ -40,29 +40,36 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
     faces.resize(offsets.back());
     std::vector<uint32_t> cursor(offsets.begin(), offsets.end() - 1);
     std::vector<glm::dvec3> face_n(tris.size());
-    for (size_t f = 0; f < tris.size(); ++f) {
-        const auto& t = tris[f];
-        glm::dvec3 c = glm::cross(glm::dvec3(pos[t[1]]) - glm::dvec3(pos[t[0]]),
-                                  glm::dvec3(pos[t[2]]) - glm::dvec3(pos[t[0]]));
-        double len = glm::length(c);
-        face_n[f] = len > 0.0 ? c / len : glm::dvec3(0.0);
-        for (uint32_t v : t) faces[cursor[v]++] = uint32_t(f);
-    }
+    parallel_for(
+        tris.size(),
+        [&](size_t f) {
+            const auto& t = tris[f];
+            glm::dvec3 c = glm::cross(glm::dvec3(pos[t[1]]) - glm::dvec3(pos[t[0]]),
+                                      glm::dvec3(pos[t[2]]) - glm::dvec3(pos[t[0]]));
+            double len = glm::length(c);
+            face_n[f] = len > 0.0 ? c / len : glm::dvec3(0.0);
+        },
+        4096);
+    for (size_t f = 0; f < tris.size(); ++f)
+        for (uint32_t v : tris[f]) faces[cursor[v]++] = uint32_t(f);
     constexpr double kMinCos = 0.05;
-    for (size_t v = 0; v < pos.size(); ++v) {
-        for (int iter = 0; iter < 32; ++iter) {
-            glm::dvec3 push(0.0);
-            for (uint32_t k = offsets[v]; k < offsets[v + 1]; ++k) {
-                double c = glm::dot(n[v], face_n[faces[k]]);
-                if (c < kMinCos) push += (kMinCos - c + 0.05) * face_n[faces[k]];
+    parallel_for(
+        pos.size(),
+        [&](size_t v) {
+            for (int iter = 0; iter < 32; ++iter) {
+                glm::dvec3 push(0.0);
+                for (uint32_t k = offsets[v]; k < offsets[v + 1]; ++k) {
+                    double c = glm::dot(n[v], face_n[faces[k]]);
+                    if (c < kMinCos) push += (kMinCos - c + 0.05) * face_n[faces[k]];
+                }
+                if (push == glm::dvec3(0.0)) break;
+                glm::dvec3 m = n[v] + push;
+                double len = glm::length(m);
+                if (!(len > 0.0)) break;
+                n[v] = m / len;
             }
-            if (push == glm::dvec3(0.0)) break;
-            glm::dvec3 m = n[v] + push;
-            double len = glm::length(m);
-            if (!(len > 0.0)) break;
-            n[v] = m / len;
-        }
-    }
+        },
+        1024);
     std::vector<glm::vec3> out(pos.size());
     for (size_t v = 0; v < pos.size(); ++v) out[v] = glm::vec3(n[v]);
     return out;
@@ -444,36 +451,41 @@ void fit_geometry(Shell& s, const std::vector<glm::vec3>& mesh_positions, const 
 void make_prisms(Shell& s, const TriangleMesh& mesh, const std::vector<std::array<uint32_t, 3>>& corners,
                  glm::vec2 tile) {
     const uint32_t N = s.base_vertex_count;
-    s.tets.clear(), s.uvw.clear(), s.prism.clear();
+    const size_t T = 3 * s.base_triangles.size();
+    s.tets.clear(), s.uvw.clear(), s.prism.clear();  // (no copy of the old ones kept while resizing)
+    s.tets.resize(T), s.uvw.resize(T), s.prism.resize(T);
     // Conforming split (Dompierre et al. 1999): i < j < k, tets (i,j,k,k'), (i,j,j',k'), (i,i',j',k').
-    for (size_t t = 0; t < s.base_triangles.size(); ++t) {
-        std::array<uint32_t, 3> w = s.base_triangles[t];
-        std::array<uint32_t, 3> c = corners[t];
-        bool odd = false;  // parity of the sort: an odd permutation mirrors the mesh's winding
-        for (int pass = 0; pass < 2; ++pass)
-            for (int q = 0; q < 2 - pass; ++q)
-                if (w[q] > w[q + 1]) std::swap(w[q], w[q + 1]), std::swap(c[q], c[q + 1]), odd = !odd;
-        auto tex = [&](int local, float height) {
-            glm::vec2 uv = mesh.has_uv() ? mesh.uvs[c[local]] : glm::vec2(0.0f);
-            return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
-        };
-        const uint32_t i = w[0], j = w[1], k = w[2];
-        const std::array<std::array<uint32_t, 4>, 3> split = {
-            {{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
-        const std::array<std::array<glm::vec3, 4>, 3> coords = {
-            {{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
-             {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
-             {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
-        const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
-        for (int q = 0; q < 3; ++q) {
-            auto tet = split[q];
-            auto uvw = coords[q];
-            if (negative[q]) std::swap(tet[0], tet[1]), std::swap(uvw[0], uvw[1]);
-            s.tets.push_back(tet);
-            s.uvw.push_back(uvw);
-            s.prism.push_back(uint32_t(t));
-        }
-    }
+    parallel_for(
+        s.base_triangles.size(),
+        [&](size_t t) {
+            std::array<uint32_t, 3> w = s.base_triangles[t];
+            std::array<uint32_t, 3> c = corners[t];
+            bool odd = false;  // parity of the sort: an odd permutation mirrors the mesh's winding
+            for (int pass = 0; pass < 2; ++pass)
+                for (int q = 0; q < 2 - pass; ++q)
+                    if (w[q] > w[q + 1]) std::swap(w[q], w[q + 1]), std::swap(c[q], c[q + 1]), odd = !odd;
+            auto tex = [&](int local, float height) {
+                glm::vec2 uv = mesh.has_uv() ? mesh.uvs[c[local]] : glm::vec2(0.0f);
+                return glm::vec3(tile.x * uv.x, tile.y * uv.y, height);
+            };
+            const uint32_t i = w[0], j = w[1], k = w[2];
+            const std::array<std::array<uint32_t, 4>, 3> split = {
+                {{i, j, k, k + N}, {i, j, j + N, k + N}, {i, i + N, j + N, k + N}}};
+            const std::array<std::array<glm::vec3, 4>, 3> coords = {
+                {{tex(0, 0), tex(1, 0), tex(2, 0), tex(2, 1)},
+                 {tex(0, 0), tex(1, 0), tex(1, 1), tex(2, 1)},
+                 {tex(0, 0), tex(0, 1), tex(1, 1), tex(2, 1)}}};
+            const bool negative[3] = {odd, !odd, odd};  // (i,j,j',k') has the opposite handedness
+            for (int q = 0; q < 3; ++q) {
+                auto tet = split[q];
+                auto uvw = coords[q];
+                if (negative[q]) std::swap(tet[0], tet[1]), std::swap(uvw[0], uvw[1]);
+                s.tets[3 * t + size_t(q)] = tet;
+                s.uvw[3 * t + size_t(q)] = uvw;
+                s.prism[3 * t + size_t(q)] = uint32_t(t);
+            }
+        },
+        1024);
     finalize_topology(s);
 }
 
