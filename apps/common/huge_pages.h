@@ -39,7 +39,13 @@ inline void reexec_with_huge_pages([[maybe_unused]] char** argv) {
         (old && *old ? std::string(old) + ":" : std::string()) + "glibc.malloc.hugetlb=1";
     const std::string saved = old ? old : "";
     if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) != 0) return;
-    execv("/proc/self/exe", argv);
+    // By its own path, not /proc/self/exe's, so that the process keeps its name (ps, top).
+    char path[4096];
+    const ssize_t n = readlink("/proc/self/exe", path, sizeof path - 1);
+    if (n > 0) {
+        path[n] = '\0';
+        execv(path, argv);
+    }
     // The exec failed: carry on as we are, the environment as it was.
     if (old)
         setenv("GLIBC_TUNABLES", saved.c_str(), 1);
