@@ -1,7 +1,9 @@
 // One pixel's segment through one tet (DESIGN sections 6-8): N samples with opacity correction,
 // shading and front-to-back compositing (semi-transparent, in batches of 8; glowing, one by one), or
 // opaque mode's search for the first alpha of 1/2, its bisection and shading.
-#include "render/cpu/simd8.h"
+#include <cstring>
+
+#include "render/cpu/packet.h"
 
 namespace meso::cpu {
 
@@ -199,6 +201,28 @@ struct Batch {
     // Reads samples n0 .. n0 + m - 1 (advancing sg.p and t_sample); false when all are empty.
     bool read(Segment& sg, int n0, float& t_sample, TileCounters& counters) {
         m = std::min(kSize, sg.N - n0);
+#if defined(MESO_SIMD8)
+        // The batch's samples as the packets read 8 pixels' (fetch8), the 8 lanes along the ray.
+        if (!sg.exact && level_fits_lanes(*sg.L0) && level_fits_lanes(*sg.L1)) {
+            alignas(32) float ps[3][8] = {};
+            for (int j = 0; j < kSize; ++j) tb[j] = t_sample;
+            for (int j = 0; j < m; ++j, sg.p += sg.step, t_sample += sg.ds) {
+                ps[0][j] = sg.p.x, ps[1][j] = sg.p.y, ps[2][j] = sg.p.z;
+                tb[j] = t_sample;
+            }
+            counters.samples += uint64_t(m);
+            Bricks8 b0, b1;
+            const unsigned lanes = (1u << m) - 1u;
+            const unsigned fetch = lanes & level_bricks8(*sg.L0, *sg.L1, sg.blend, ps, b0, b1);
+            PacketTexels tx{};
+            const unsigned contrib = fetch ? fetch8(*sg.L0, *sg.L1, sg.blend, set8(sg.blend ? sg.frac : 0.0f),
+                                                    sg.lit, b0, b1, fetch, ps, tx)
+                                           : 0;
+            std::memcpy(at0, tx.at0, sizeof at0), std::memcpy(at1, tx.at1, sizeof at1);
+            col0 = tx.col0, col1 = tx.col1, nrm = tx.nrm;
+            return contrib != 0;
+        }
+#endif
         bool any = false;
         for (int j = 0; j < kSize; ++j) {
             at0[j] = at1[j] = 0.0f, tb[j] = t_sample;

@@ -34,6 +34,106 @@ inline unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend
     return ~(b0.empty & b1.empty) & 0xffu;
 }
 
+// One sample of each lane on both levels: texel alphas, colours and (lit) the normal mixed between
+// the levels; zero in the lanes not read.
+struct PacketTexels {
+    alignas(32) float at0[8], at1[8];
+    Lanes3 col0, col1, nrm;
+};
+
+// The layer table's sample of level l in the lanes `keep` (layered bricks: fog), by gathers from the
+// small table: alpha into a_out, colour into c_out, normal into n_out (when given).
+inline void layer8(const CpuLevel& l, const Bricks8& b, V8 keep, float* a_out, Lanes3& c_out, V8* n_out) {
+    const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
+                  iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
+    const V8 tz = _mm256_load_ps(b.tz);
+    // Texel indices of the two layers in the tables (4 floats a colour, 3 a normal).
+    const __m256i c_lo = _mm256_slli_epi32(iz, 2), c_hi = _mm256_slli_epi32(iz1, 2);
+    auto lerp = [&](const float* base, __m256i lo_i, __m256i hi_i) {
+        const V8 lo = _mm256_i32gather_ps(base, lo_i, 4), hi = _mm256_i32gather_ps(base, hi_i, 4);
+        return _mm256_add_ps(lo, _mm256_mul_ps(tz, _mm256_sub_ps(hi, lo)));  // as layer_sse
+    };
+    const float* rgba = &l.layer_rgba.data()->x;
+    _mm256_store_ps(a_out, _mm256_and_ps(keep, lerp(rgba + 3, c_lo, c_hi)));
+    float* out[3] = {c_out.x, c_out.y, c_out.z};
+    for (int c = 0; c < 3; ++c)  // a lerp between equal colours returns the colour
+        _mm256_store_ps(out[c],
+                        _mm256_and_ps(keep, l.layer_one_colour ? set8(rgba[c]) : lerp(rgba + c, c_lo, c_hi)));
+    if (n_out && l.layer_no_normals) {
+        for (int c = 0; c < 3; ++c) n_out[c] = _mm256_setzero_ps();
+    } else if (n_out) {
+        const float* nb = &l.layer_normals.data()->x;
+        const __m256i n_lo = _mm256_add_epi32(_mm256_slli_epi32(iz, 1), iz),
+                      n_hi = _mm256_add_epi32(_mm256_slli_epi32(iz1, 1), iz1);
+        for (int c = 0; c < 3; ++c) n_out[c] = _mm256_and_ps(keep, lerp(nb + c, n_lo, n_hi));
+    }
+}
+
+// One level's sample of the lanes `fetch` (the level's bricks b): texel8's words where the brick is
+// mixed (every lane's cell in 8 lanes, then its words), the layer table where it is layered, zero where
+// it is empty. Into alpha, colour and (lit) normal.
+inline void level_sample8(const CpuLevel& l, const Bricks8& b, unsigned fetch, const float (*ps)[8], bool lit,
+                          float* a_out, Lanes3& c_out, V8* n_out) {
+    const unsigned cells = fetch & ~b.layered & ~b.empty, layered = fetch & b.layered;
+    Texels8 t;
+    if (cells) {
+        Cells8 c;
+        cells8(l, ps[0], ps[1], ps[2], c);
+        texels8(l, c, cells, t);
+    } else {
+        for (int j = 0; j < 3; ++j) t.rgb[j] = t.n[j] = _mm256_setzero_ps();
+        t.a = _mm256_setzero_ps();
+    }
+    if (layered) {  // lanes in the layer table (fog beside strands)
+        alignas(32) float al[8];
+        Lanes3 cl;
+        V8 nl[3];
+        const V8 on = mask_of(layered);
+        layer8(l, b, on, al, cl, lit ? nl : nullptr);
+        t.a = _mm256_blendv_ps(t.a, _mm256_load_ps(al), on);
+        const float* cs[3] = {cl.x, cl.y, cl.z};
+        for (int j = 0; j < 3; ++j) {
+            t.rgb[j] = _mm256_blendv_ps(t.rgb[j], _mm256_load_ps(cs[j]), on);
+            if (lit) t.n[j] = _mm256_blendv_ps(t.n[j], nl[j], on);
+        }
+    }
+    const V8 keep = mask_of(cells | layered);
+    _mm256_store_ps(a_out, _mm256_and_ps(keep, t.a));
+    float* cd[3] = {c_out.x, c_out.y, c_out.z};
+    for (int j = 0; j < 3; ++j) {
+        _mm256_store_ps(cd[j], _mm256_and_ps(keep, t.rgb[j]));
+        if (lit) n_out[j] = t.n[j];
+    }
+}
+
+// The lanes `fetch`: both levels' samples as read_sample makes them. Returns the lanes with a sample of
+// some alpha.
+inline unsigned fetch8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V8 frac, bool lit,
+                       const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8],
+                       PacketTexels& tx) {
+    V8 n0[3], n1[3];
+    level_sample8(L0, b0, fetch, ps, lit, tx.at0, tx.col0, n0);
+    if (blend) {
+        level_sample8(L1, b1, fetch, ps, lit, tx.at1, tx.col1, n1);
+    } else {
+        _mm256_store_ps(tx.at1, _mm256_setzero_ps());
+        for (float* c : {tx.col1.x, tx.col1.y, tx.col1.z}) _mm256_store_ps(c, _mm256_setzero_ps());
+    }
+    const V8 has = _mm256_or_ps(_mm256_cmp_ps(_mm256_load_ps(tx.at0), _mm256_setzero_ps(), _CMP_GT_OQ),
+                                _mm256_cmp_ps(_mm256_load_ps(tx.at1), _mm256_setzero_ps(), _CMP_GT_OQ));
+    if (lit) {
+        float* dst[3] = {tx.nrm.x, tx.nrm.y, tx.nrm.z};
+        for (int c = 0; c < 3; ++c) {
+            V8 nt = n0[c];
+            if (blend)  // glm::mix: a (1 - t) + b t
+                nt = _mm256_add_ps(_mm256_mul_ps(nt, _mm256_sub_ps(set8(1.0f), frac)),
+                                   _mm256_mul_ps(n1[c], frac));
+            _mm256_store_ps(dst[c], _mm256_and_ps(has, nt));
+        }
+    }
+    return fetch & bits_of(has);
+}
+
 struct PacketRays {
     Lanes3 dir;     // lanes outside the packet get a harmless (0, 0, 1)
     Lanes3 origin;  // the rays' origins: the eye, or (orthographic) each pixel's
