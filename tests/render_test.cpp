@@ -221,6 +221,30 @@ TEST(Render, SameImageWhateverTheThreadCount) {
     EXPECT_TRUE(one.pixels == two.pixels);
 }
 
+TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
+    // What the CPU renderer holds of a texture, counted here from the layout: per voxel of every
+    // level, the float texel (16 bytes) and normal (12), the texel word (8), alpha8 (1), two cell
+    // bits; a spare normal per level, and bricks and tables that are small beside these.
+    ShellOptions o;
+    o.thickness = 0.15f;
+    Shell s = build_shell(make_uv_sphere(1.0f, 12, 6), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    Volume v = make_texture("fur:res=32:depth=16", ctx);
+    Camera cam = Camera::look_at({0.5f, 0.8f, 3.0f}, {0, 0, 0}, {0, 1, 0}, 40.0f, 32, 32);
+    RenderSettings st;
+    st.unit_length = o.thickness / 16;
+    VisibilitySorter sorter;
+    Framebuffer fb;
+    const RenderStats r = make_cpu_renderer()->render(
+        {s, v, cam, sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front, st}, fb);
+    ASSERT_EQ(r.texture_voxels, size_t(32 * 32 * 16));
+    double expected = 0.0;
+    for (const VolumeLevel& l : v.levels) expected += double(l.voxel_count()) * (16 + 12 + 8 + 1 + 0.25) + 12;
+    EXPECT_GE(double(r.texture_bytes), expected);
+    EXPECT_LE(double(r.texture_bytes), 1.1 * expected);
+}
+
 TEST(Render, TransparentBackgroundGivesAlphaOneMinusTransmittance) {
     Slab slab(2.0);
     Camera cam = slab_views()[0];

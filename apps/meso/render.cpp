@@ -209,12 +209,17 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
                                             ? strf(", %zu shadow map%s %.1f ms", frame.shadow_maps,
                                                    frame.shadow_maps > 1 ? "s" : "", frame.shadow_ms)
                                             : "";
+            const std::string texture =
+                rs.texture_voxels
+                    ? strf(", texture %.1f MB (%.1f B/voxel)", double(rs.texture_bytes) / 1048576.0,
+                           double(rs.texture_bytes) / double(rs.texture_voxels))
+                    : "";
             std::printf(
                 "meso: render %s%s: %.1f ms, %dx%d%s, %d samples/segment, %.2f M segments, %.1f M samples "
-                "(%.0f M samples/s)%s -> %s\n",
+                "(%.0f M samples/s)%s%s -> %s\n",
                 renderer->name(), which.c_str(), rs.ms, fb.width, fb.height, rays.c_str(),
                 sc.settings.samples, double(rs.segments) * 1e-6, double(rs.samples) * 1e-6,
-                double(rs.samples) / (rs.ms * 1e3), shadows.c_str(),
+                double(rs.samples) / (rs.ms * 1e3), shadows.c_str(), texture.c_str(),
                 pattern || !sequence ? path.c_str() : "(video)");
         }
         if (rs.ms_first_use > 0.0 && flags.verbose)

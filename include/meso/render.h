@@ -100,6 +100,10 @@ struct RenderStats {
     uint64_t covered_pixels = 0;
     uint64_t pixel_tests = 0;  // (pixel, tet) pairs whose ray was intersected with the tet
     double ms = 0.0;
+    // The texture's memory as this renderer holds it: every level's texels (the volume's own, which the
+    // renderer reads in place) and the caches it keeps of them (the CPU renderer's: texel words, 8-bit
+    // alpha, cell bits, bricks, layer tables); and level 0's voxel count, to state it per voxel.
+    size_t texture_bytes = 0, texture_voxels = 0;
     // One-time work for this frame's inputs, not counted in `ms`: the CPU renderer's caches of a
     // texture it draws for the first time (texels.h).
     double ms_first_use = 0.0;

@@ -180,6 +180,29 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
     return cache;
 }
 
+namespace {
+template <typename T>
+size_t bytes_of(const std::vector<T>& v) {
+    return v.capacity() * sizeof(T);
+}
+}  // namespace
+
+size_t volume_texel_bytes(const Volume& volume) {
+    size_t n = 0;
+    for (const VolumeLevel& l : volume.levels)
+        n += bytes_of(l.rgba) + bytes_of(l.normals) + bytes_of(l.emission);
+    return n;
+}
+
+size_t volume_cache_bytes(const VolumeCache& cache) {
+    size_t n = 0;
+    for (const CpuLevel& l : cache.levels)
+        n += bytes_of(l.occupied) + bytes_of(l.occupied_sum) + bytes_of(l.layer_rgba) +
+             bytes_of(l.layer_normals) + bytes_of(l.alpha8) + bytes_of(l.dense_cells) +
+             bytes_of(l.dense_sum) + bytes_of(l.texel8) + bytes_of(l.live_cells);
+    return n;
+}
+
 std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume) {
     if (volume.revision == 0 || volume.levels.empty()) return build_volume_cache(volume);
     // Keyed by the revision and where the levels live: a copy of a volume (same revision, its own

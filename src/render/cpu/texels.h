@@ -102,6 +102,10 @@ std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume);
 // match its size, or that has no normals (a volume whose pyramid was never built).
 std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume);
 
+// Bytes the volume's levels hold (texels, normals, emission) and bytes the caches add.
+size_t volume_texel_bytes(const Volume& volume);
+size_t volume_cache_bytes(const VolumeCache& cache);
+
 // The parts of a build, for tests: the level's brick occupancy and layer table, then (from alpha8)
 // its dense cells.
 void compute_occupancy(CpuLevel& level);
