@@ -111,9 +111,13 @@ int run_bench(const BenchFlags& bo) {
         const std::string n_text =
             std::to_string(settings.samples) + (settings.min_samples_per_voxel > 0.0f ? "+" : "");
         const PaperFigures& paper = d.paper;
-        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7.1f %7.2f %8.1f %12s", name.c_str(),
-                    triangles, tex.c_str(), n_text.c_str(), sh, so_, re, fps, paper.fps,
-                    paper.fps > 0 ? fps / paper.fps : NAN, psnr, order_errors.c_str());
+        // A scene without the paper's figures (not of Table 1), or run without the reference: "-".
+        auto figure = [](double v, const char* format) { return std::isfinite(v) ? strf(format, v) : "-"; };
+        std::printf("%-20s %9zu %11s %4s %8.1f %8.1f %9.1f %7.2f %7s %7s %8s %12s", name.c_str(), triangles,
+                    tex.c_str(), n_text.c_str(), sh, so_, re, fps,
+                    figure(paper.fps > 0 ? paper.fps : NAN, "%.1f").c_str(),
+                    figure(paper.fps > 0 ? fps / paper.fps : NAN, "%.2f").c_str(),
+                    figure(psnr, "%.1f").c_str(), order_errors.c_str());
         const double mp = median(map_ms), li = median(lit_ms);
         const double added = 100.0 * (mp + li - re) / (sh + so_ + re),
                      fps_lit = 1000.0 / (sh + so_ + mp + li);
