@@ -83,34 +83,31 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
 void finalize_topology(Shell& s) {
     const size_t T = s.tets.size(), F = 4 * T;
     if (F > size_t(UINT32_MAX)) throw Error("shell", "too many tets (" + std::to_string(T) + ")");
+    // Face id (tet * 4 + face) -> its vertices, sorted; made again where needed rather than kept (a
+    // million tets' keys were 48 MB to write and, on this machine, to have the kernel zero first).
     struct Key {
-        uint32_t a, b, c;  // the face's vertices, a <= b <= c
+        uint32_t a, b, c;  // a <= b <= c
     };
-    std::vector<Key> keys(F);
-    parallel_for(
-        T,
-        [&](size_t t) {
-            for (int f = 0; f < 4; ++f) {
-                uint32_t k[3];
-                int n = 0;
-                for (int c = 0; c < 4; ++c)
-                    if (c != f) k[n++] = s.tets[t][c];
-                if (k[0] > k[1]) std::swap(k[0], k[1]);
-                if (k[1] > k[2]) std::swap(k[1], k[2]);
-                if (k[0] > k[1]) std::swap(k[0], k[1]);
-                keys[4 * t + f] = {k[0], k[1], k[2]};
-            }
-        },
-        4096);
+    auto key = [&](uint32_t id) {
+        const auto& tet = s.tets[id / 4];
+        uint32_t k[3];
+        int n = 0;
+        for (int c = 0; c < 4; ++c)
+            if (c != int(id % 4)) k[n++] = tet[size_t(c)];
+        if (k[0] > k[1]) std::swap(k[0], k[1]);
+        if (k[1] > k[2]) std::swap(k[1], k[2]);
+        if (k[0] > k[1]) std::swap(k[0], k[1]);
+        return Key{k[0], k[1], k[2]};
+    };
     uint32_t V = 0;
     for (const auto& tet : s.tets)
         for (uint32_t v : tet) V = std::max(V, v + 1);
     std::vector<uint32_t> start(size_t(V) + 1, 0), ids(F);
-    for (const Key& k : keys) ++start[k.a + 1];
+    for (uint32_t i = 0; i < uint32_t(F); ++i) ++start[key(i).a + 1];
     for (uint32_t v = 0; v < V; ++v) start[v + 1] += start[v];
     {
         std::vector<uint32_t> next(start.begin(), start.end() - 1);
-        for (uint32_t i = 0; i < uint32_t(F); ++i) ids[next[keys[i].a]++] = i;
+        for (uint32_t i = 0; i < uint32_t(F); ++i) ids[next[key(i).a]++] = i;
     }
     s.neighbours.assign(T, {-1, -1, -1, -1});
     std::vector<uint8_t> kind(F, 0);  // 1: a boundary face; 2: one on a non-manifold edge
@@ -118,19 +115,31 @@ void finalize_topology(Shell& s) {
         V,
         [&](size_t v) {
             uint32_t *first = ids.data() + start[v], *last = ids.data() + start[v + 1];
-            std::sort(first, last, [&](uint32_t x, uint32_t y) {
-                const Key &p = keys[x], &q = keys[y];
-                return p.b != q.b ? p.b < q.b : p.c != q.c ? p.c < q.c : x < y;
+            // The bucket's faces with their other two vertices, sorted on them (then on the id).
+            struct Face {
+                uint32_t b, c, id;
+            };
+            Face local[64];
+            std::vector<Face> many;
+            const size_t n = size_t(last - first);
+            Face* f = local;
+            if (n > 64) many.resize(n), f = many.data();
+            for (size_t k = 0; k < n; ++k) {
+                const Key q = key(first[k]);
+                f[k] = {q.b, q.c, first[k]};
+            }
+            std::sort(f, f + n, [](const Face& x, const Face& y) {
+                return x.b != y.b ? x.b < y.b : x.c != y.c ? x.c < y.c : x.id < y.id;
             });
-            for (uint32_t* i = first; i != last;) {
-                uint32_t* j = i;
-                while (j != last && keys[*j].b == keys[*i].b && keys[*j].c == keys[*i].c) ++j;
+            for (size_t i = 0; i < n;) {
+                size_t j = i;
+                while (j < n && f[j].b == f[i].b && f[j].c == f[i].c) ++j;
                 if (j - i == 2) {
-                    const uint32_t a = i[0], b = i[1];
+                    const uint32_t a = f[i].id, b = f[i + 1].id;
                     s.neighbours[a / 4][a % 4] = int32_t(b / 4);
                     s.neighbours[b / 4][b % 4] = int32_t(a / 4);
                 } else {
-                    for (uint32_t* k = i; k != j; ++k) kind[*k] = j - i > 2 ? 2 : 1;
+                    for (size_t k = i; k < j; ++k) kind[f[k].id] = j - i > 2 ? 2 : 1;
                 }
                 i = j;
             }
