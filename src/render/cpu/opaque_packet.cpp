@@ -192,7 +192,11 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     const int N = s.samples;
     counters.segments += uint64_t(__builtin_popcount(active));
     counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
-    if (!packet_may_hold(pk, ts, N, true)) return scalar;  // as march_segment: no surface to find
+    // No surface to find (as march_segment): first the tet's box on the packet's levels (once a frame
+    // per tet), then the packet's own.
+    if (!tet_may_be_dense(in, t, pk.pl.k0, N) && !(pk.pl.blend && tet_may_be_dense(in, t, pk.pl.k0 + 1, N)))
+        return scalar;
+    if (!packet_may_hold(pk, ts, N, true)) return scalar;
     OpaqueSearch os(ts, pk, N);
     os.search(active, N);
     if (!os.found) return scalar;

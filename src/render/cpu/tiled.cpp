@@ -60,6 +60,9 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     const VolumeLevel& l0 = in.volume.base();
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     tets_.resize(T);
+    if (dense_memo_size_ != T)
+        dense_memo_ = std::make_unique<std::atomic<uint32_t>[]>(T), dense_memo_size_ = T;
+    for (size_t t = 0; t < T; ++t) dense_memo_[t].store(0, std::memory_order_relaxed);
     shade_params_ = shading::shade_params(s);
     shadows_ = shading::light_shadows(in.shadows, s.lights.size());
     k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
@@ -248,6 +251,23 @@ double TiledRenderer::begin_frame(const FrameInput& in) {
         return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     }
     return 0.0;
+}
+
+bool TiledRenderer::tet_may_be_dense(const FrameInput& in, uint32_t t, int level, int steps) const {
+    if (level >= 16) return true;
+    const uint32_t shift = 2 * uint32_t(level),
+                   known = dense_memo_[t].load(std::memory_order_relaxed) >> shift & 3u;
+    if (known) return known == 1u;
+    // The tet is the hull of its corners, and its map is linear: its texture box is its corners' box.
+    const std::array<glm::vec3, 4>& c = in.shell.uvw[t];
+    glm::vec3 lo = c[0], hi = c[0], reach = glm::abs(c[0]);
+    for (int k = 1; k < 4; ++k)
+        lo = glm::min(lo, c[k]), hi = glm::max(hi, c[k]), reach = glm::max(reach, glm::abs(c[k]));
+    // What the rounding of a ray's samples may move them out of the tet by (packet_may_hold's pad).
+    const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f) + 1e-6f * (hi - lo);
+    const bool may = box_maybe_dense(cache_->levels[size_t(level)], lo - pad, hi + pad);
+    dense_memo_[t].fetch_or((may ? 1u : 2u) << shift, std::memory_order_relaxed);
+    return may;
 }
 
 RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {

@@ -10,8 +10,10 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "meso/render.h"
@@ -304,6 +306,12 @@ class TiledRenderer : public Renderer {
     bool unoriented_light_ = false;
     // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
     bool exact_texels_ = false;
+    // Whether tet t's texture-space box holds a dense cell on level k (box_maybe_dense, padded as the
+    // packets' own test for N steps): false means opaque mode finds no surface in the tet there.
+    // Found when first asked and kept for the frame (two bits a level: not asked, may hold, holds none).
+    bool tet_may_be_dense(const FrameInput& in, uint32_t t, int level, int steps) const;
+    std::unique_ptr<std::atomic<uint32_t>[]> dense_memo_;
+    size_t dense_memo_size_ = 0;
     TileBins tet_bins_;
 
   private:
