@@ -386,6 +386,67 @@ TEST(Render, OpaquePacketsFindAndShadeTheSurfacesThePerPixelMarchFinds) {
     }
 }
 
+// A tiled renderer that marches nothing: its frame set-up, and the tet-level tests opaque mode skips
+// tets by, open to a test.
+class SetUpOnly final : public cpu::TiledRenderer {
+  public:
+    const char* name() const override { return "set-up only"; }
+    using TiledRenderer::tet_may_hold_surface;
+
+  protected:
+    const uint32_t* tet_sequence(const FrameInput&) override { return nullptr; }
+    void march_tile(const FrameInput&, size_t, const PixelRect&, cpu::TileScratch&,
+                    cpu::TileCounters&) override {}
+};
+
+TEST(Render, OpaqueTetsSkippedByTheirBoxesHoldNoSurface) {
+    // Against brute force: in every tet the skip says holds nothing, no point (barycentric samples
+    // mapped by the tet's corners' uvw) has alpha8 of 1/2 or more on any level a pixel's segment through
+    // it reads (segment_lod at the point's distance, and the next level for a blend). And it skips
+    // a good part of a statue's tets, or the test proves nothing.
+    for (float distance : {2.8f, 8.0f}) {
+        FurScene scene(make_uv_sphere(1.0f, 48, 24), {0.6f, 0.9f, distance});
+        TextureContext ctx;
+        ctx.thickness = 0.12f;
+        scene.volume = make_texture("statue:res=128:depth=16", ctx);
+        RenderSettings st = scene.settings;
+        st.opaque = true;
+        SetUpOnly r;
+        Framebuffer fb;
+        const FrameInput in{scene.shell, scene.volume, scene.camera, {}, st};
+        r.render(in, fb);
+        const auto cache = cpu::volume_cache(scene.volume);
+        const int last = scene.volume.level_count() - 1;
+        std::mt19937 rng(3);
+        std::uniform_real_distribution<float> u(0.0f, 1.0f);
+        size_t skipped = 0;
+        for (uint32_t t = 0; t < scene.shell.tet_count(); ++t) {
+            if (r.tet_may_hold_surface(in, t)) continue;
+            ++skipped;
+            for (int k = 0; k < 200; ++k) {
+                float b[4] = {u(rng), u(rng), u(rng), u(rng)};
+                const float sum = b[0] + b[1] + b[2] + b[3];
+                glm::vec3 p(0.0f), q(0.0f);
+                for (int c = 0; c < 4; ++c)
+                    p += b[c] / sum * scene.shell.vertex(t, c), q += b[c] / sum * scene.shell.uvw[t][c];
+                const cpu::TetSetup ts =
+                    cpu::tet_setup(scene.shell, scene.camera, t,
+                                   glm::vec3(float(scene.volume.base().nx), float(scene.volume.base().ny),
+                                             float(scene.volume.base().nz)));
+                const float lod = shading::segment_lod(
+                    scene.camera.pixel_size(glm::length(p - scene.camera.eye)), ts.lod_scale, st.lod_bias,
+                    scene.volume.finer_levels, st.mip_level, last);
+                for (int level : {int(lod), std::min(int(lod) + 1, last)}) {
+                    const cpu::CpuLevel& l = cache->levels[size_t(level)];
+                    ASSERT_LT(cpu::trilinear_alpha8(l, trilinear_cell(l, q)), 0.5f)
+                        << "tet " << t << " level " << level << " at " << distance;
+                }
+            }
+        }
+        EXPECT_GT(skipped, scene.shell.tet_count() / 10) << distance;
+    }
+}
+
 #if defined(MESO_SIMD8)
 TEST(Render, PacketRaysAreThePixelSegmentsLaneByLane) {
     // packet_rays (8 pixels' segments through a tet in AVX2 lanes, each from its own origin in an

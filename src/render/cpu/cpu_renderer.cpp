@@ -71,9 +71,12 @@ class CpuRenderer final : public cpu::TiledRenderer {
             return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination) &&
                    !cpu::surely_behind(sc.limit_depth(i), z_near);
         };
+        // Opaque tets whose texture box holds no dense cell on the levels they are seen at find nothing.
+        const bool skip_clear = s.opaque && !(s.min_samples_per_voxel > 0.0f);
         for_each_tet_row(
             tile, tr,
             [&](uint32_t t, size_t row, int x0, int x1) {
+                if (skip_clear && !tet_may_hold_surface(in, t)) return;
                 const float z_near = tets_[t].z_near;
                 for (int x = x0; x <= x1; x += packets ? 8 : 1) {
                     const size_t i0 = row + size_t(x - x0);

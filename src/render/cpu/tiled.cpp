@@ -253,8 +253,40 @@ double TiledRenderer::begin_frame(const FrameInput& in) {
     return 0.0;
 }
 
+// dense_memo_: bits 2k, 2k + 1 for level k < kMemoLevels (1: may hold, 2: holds none), bits 30, 31 for
+// tet_may_hold_surface (the same).
+constexpr int kMemoLevels = 15;
+
+bool TiledRenderer::tet_may_hold_surface(const FrameInput& in, uint32_t t) const {
+    const uint32_t known = dense_memo_[t].load(std::memory_order_relaxed) >> 30;
+    if (known) return known == 1u;
+    const Camera& cam = in.camera;
+    // A sample's level of detail grows with its distance along the ray (segment_lod): the tet's lie
+    // between its nearest corner's depth and its farthest corner's distance.
+    float near = INFINITY, far = 0.0f;
+    for (int c = 0; c < 4; ++c) {
+        const glm::vec3 d = in.shell.vertex(t, c) - cam.eye;
+        near = std::min(near, glm::dot(d, cam.f)), far = std::max(far, glm::length(d));
+    }
+    bool may = !cam.is_orthographic() && !(near > 0.0f);  // (a tet across the eye's plane: keep it)
+    if (!may) {
+        if (cam.is_orthographic()) near = far = 1.0f;  // (one footprint everywhere)
+        const int last = in.volume.level_count() - 1;
+        auto lod = [&](float d) {
+            return shading::segment_lod(cam.pixel_size(d), tets_[t].lod_scale, in.settings.lod_bias,
+                                        in.volume.finer_levels, in.settings.mip_level, last);
+        };
+        // The packets' levels and the next (a blend), with a margin for their faster log2.
+        const int k0 = std::clamp(int(std::floor(lod(near) - 1e-3f)), 0, last),
+                  k1 = std::min(int(std::floor(lod(far) + 1e-3f)) + 1, last);
+        for (int k = k0; k <= k1 && !may; ++k) may = tet_may_be_dense(in, t, k, in.settings.samples);
+    }
+    dense_memo_[t].fetch_or((may ? 1u : 2u) << 30, std::memory_order_relaxed);
+    return may;
+}
+
 bool TiledRenderer::tet_may_be_dense(const FrameInput& in, uint32_t t, int level, int steps) const {
-    if (level >= 16) return true;
+    if (level >= kMemoLevels) return true;
     const uint32_t shift = 2 * uint32_t(level),
                    known = dense_memo_[t].load(std::memory_order_relaxed) >> shift & 3u;
     if (known) return known == 1u;
