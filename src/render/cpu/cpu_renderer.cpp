@@ -76,7 +76,6 @@ class CpuRenderer final : public cpu::TiledRenderer {
         for_each_tet_row(
             tile, tr,
             [&](uint32_t t, size_t row, int x0, int x1) {
-                if (skip_clear && !tet_may_hold_surface(in, t)) return;
                 const float z_near = tets_[t].z_near;
                 for (int x = x0; x <= x1; x += packets ? 8 : 1) {
                     const size_t i0 = row + size_t(x - x0);
@@ -102,7 +101,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
                     }
                 }
             },
-            sc.far_depth);
+            sc.far_depth, skip_clear ? &in : nullptr);
         if (any_exact)
             march_exact(in, tile, tr, sc, counters, mask.data(),
                         [&](uint32_t, size_t, float, float) { return s.samples; });

@@ -231,13 +231,17 @@ class TiledRenderer : public Renderer {
 
     // Calls f(tet, i0, x0, x1) for every row of the tile inside each binned tet's rectangle, narrowed to
     // its projected span (row_span): the row's pixels x0..x1 have tile indices i0 + (x - x0); tets in
-    // their binned order. Tets surely behind `far_depth` (the tile's TileScratch::far_depth) are skipped.
+    // their binned order. Tets surely behind `far_depth` (the tile's TileScratch::far_depth) are skipped,
+    // and with `skip_clear` (opaque mode's frame) those where no surface can be found
+    // (tet_may_hold_surface).
     template <typename F>
-    void for_each_tet_row(size_t tile, const PixelRect& tr, F f, float far_depth = INFINITY) const {
+    void for_each_tet_row(size_t tile, const PixelRect& tr, F f, float far_depth = INFINITY,
+                          const FrameInput* skip_clear = nullptr) const {
         const int tw = tr.x1 - tr.x0 + 1;
         for (uint32_t k = tet_bins_.offsets[tile]; k < tet_bins_.offsets[tile + 1]; ++k) {
             const uint32_t t = tet_bins_.items[k];
             if (surely_behind(far_depth, tets_[t].z_near)) continue;
+            if (skip_clear && !tet_may_hold_surface(*skip_clear, t)) continue;
             const PixelRect& r = tet_bins_.rects[t];
             for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
                 int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
