@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 #include <glm/geometric.hpp>
 
 #include <algorithm>
@@ -311,6 +312,35 @@ TEST(TextureGenerators, EveryGeneratorIsDeterministicSizedAndInRange) {
         auto params = texture_generator_params(name);
         if (std::any_of(params.begin(), params.end(), [](const ParamInfo& p) { return p.key == "seed"; })) {
             EXPECT_FALSE(gen(spec + ":seed=9").base().rgba == a.base().rgba) << name << " ignores its seed";
+        }
+    }
+}
+
+TEST(TextureGenerators, EveryLevelIsTheSameWhateverTheThreadCount) {
+    // Same inputs, same volume: every generator at 1 and 2 threads, all levels (the mip filter's sums
+    // too), texels and normals to the bit.
+    auto same = [](const auto& a, const auto& b) {
+        return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0;
+    };
+    std::vector<std::string> specs{"clouds:res=128:depth=32:coverage=0.35"};  // Figure 1's
+    for (const std::string& name : texture_generator_names())
+        specs.push_back(name == "uniform" ? name : name + ":res=64:depth=32");
+    for (const std::string& spec : specs) {
+        const std::string& name = spec;
+        Volume one, two;
+        {
+            tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+            one = gen(spec);
+        }
+        {
+            tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+            two = gen(spec);
+        }
+        ASSERT_EQ(one.levels.size(), two.levels.size()) << name;
+        for (size_t k = 0; k < one.levels.size(); ++k) {
+            EXPECT_TRUE(same(one.levels[k].rgba, two.levels[k].rgba)) << name << " level " << k;
+            EXPECT_TRUE(same(one.levels[k].normals, two.levels[k].normals)) << name << " level " << k;
+            EXPECT_TRUE(same(one.levels[k].emission, two.levels[k].emission)) << name << " level " << k;
         }
     }
 }

@@ -166,10 +166,6 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
         sc.base_hit[i] = 1;
         sc.surface[i] = b;
         sc.bary[i] = glm::vec2(u, v);
-        glm::vec3 n = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
-        if (glm::dot(n, d) > 0.0f) n = -n;  // two-sided
-        float l2 = glm::dot(n, n);
-        sc.base_normal[i] = l2 > 0.0f ? n / std::sqrt(l2) : -d;
     };
     // Each row of a triangle's rectangle narrowed to its projected span, as the tets' rows.
     for (uint32_t k = base_bins_.offsets[tile]; k < base_bins_.offsets[tile + 1]; ++k) {
@@ -181,9 +177,19 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
             for (int x = x0; x <= x1; ++x) base_pixel(b, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
         }
     }
+    // The normal of each pixel's nearest hit, once (a closed base is hit twice or more a pixel).
     sc.far_depth = 0.0f;
-    for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i)
+    for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i) {
         sc.far_depth = std::max(sc.far_depth, sc.base_hit[i] ? sc.limit_depth(i) : INFINITY);
+        if (!sc.base_hit[i]) continue;
+        const BaseSetup& bs = base_[sc.surface[i]];
+        const glm::vec3 d = sc.dir(i);
+        const float u = sc.bary[i].x, v = sc.bary[i].y;
+        glm::vec3 nb = (1.0f - u - v) * bs.n0 + u * bs.n1 + v * bs.n2;
+        if (glm::dot(nb, d) > 0.0f) nb = -nb;  // two-sided
+        const float l2 = glm::dot(nb, nb);
+        sc.base_normal[i] = l2 > 0.0f ? nb / std::sqrt(l2) : -d;
+    }
 }
 
 glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {
