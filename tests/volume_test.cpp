@@ -320,7 +320,8 @@ TEST(TextureGenerators, EveryLevelIsTheSameWhateverTheThreadCount) {
     // Same inputs, same volume: every generator at 1 and 2 threads, all levels (the mip filter's sums
     // too), texels and normals to the bit.
     auto same = [](const auto& a, const auto& b) {
-        return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0;
+        return a.size() == b.size() &&
+               (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0);
     };
     std::vector<std::string> specs{"clouds:res=128:depth=32:coverage=0.35"};  // Figure 1's
     for (const std::string& name : texture_generator_names())
