@@ -19,26 +19,52 @@ using namespace meso;
 
 namespace {
 
-// A uv sphere with about `tets` tets (3 per triangle, 2 * segments^2 / 2 triangles).
-Shell sphere_shell(int tets) {
-    int segments = std::max(4, int(std::lround(std::sqrt(double(tets) / 3.0))));
-    ShellOptions o;
-    o.thickness = 0.05f;
-    o.tiling = {8, 4};
-    return build_shell(make_uv_sphere(1.0f, segments, segments / 2), o);
-}
-
-// A uv sphere mesh of about `tets` shell tets, and its shell (the default scene's fur sphere's
-// thickness and tiling).
+// A uv sphere mesh of about `tets` shell tets (3 per triangle, 2 * segments^2 / 2 triangles).
 TriangleMesh sphere_mesh(int tets) {
     const int segments = std::max(4, int(std::lround(std::sqrt(double(tets) / 3.0))));
     return make_uv_sphere(1.0f, segments, segments / 2);
 }
+// Its shell for the sort benchmarks.
+Shell sphere_shell(int tets) {
+    ShellOptions o;
+    o.thickness = 0.05f;
+    o.tiling = {8, 4};
+    return build_shell(sphere_mesh(tets), o);
+}
+// The default scene's fur sphere's thickness and tiling.
 ShellOptions fur_options() {
     ShellOptions o;
     o.thickness = 0.12f;
     o.tiling = {12, 6};
     return o;
+}
+
+// Frames of fur on `mesh` at 512x512, N = 10, no shadows, as `meso render` draws its default scene:
+// ms/frame, samples/s and segments/s (the render should be linear in the segments it marches).
+void render_fur(benchmark::State& state, const TriangleMesh& mesh) {
+    const ShellOptions o = fur_options();
+    const Shell s = build_shell(mesh, o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    const Volume v = make_texture("fur", ctx);
+    const Camera cam = frame_sphere({0, 0, 0}, 1.0f + o.thickness, 40.0f, 512, 512);
+    VisibilitySorter sorter;
+    const auto order = sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front;
+    RenderSettings st;
+    st.unit_length = o.thickness / float(v.base().nz);
+    st.lights = {Light{}};
+    auto renderer = make_cpu_renderer();
+    Framebuffer fb;
+    uint64_t segments = 0, samples = 0;
+    for (auto _ : state) {
+        const RenderStats r = renderer->render({s, v, cam, order, st}, fb);
+        segments += r.segments, samples += r.samples;
+    }
+    state.counters["tets"] = double(s.tet_count());
+    state.counters["segments/s"] = benchmark::Counter(double(segments), benchmark::Counter::kIsRate);
+    state.counters["samples/s"] = benchmark::Counter(double(samples), benchmark::Counter::kIsRate);
+    state.counters["ms/frame"] = benchmark::Counter(
+        double(state.iterations()) * 1e-3, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
 const Camera& bench_camera() {
@@ -57,28 +83,7 @@ void BM_Sort(benchmark::State& state, SortMethod method) {
 }
 
 void BM_RenderDefaultScene(benchmark::State& state) {
-    // The scene `meso render` draws with no arguments.
-    ShellOptions o;
-    o.thickness = 0.12f;
-    o.tiling = {12, 6};
-    TriangleMesh mesh = make_uv_sphere(1.0f, 96, 48);
-    Shell s = build_shell(mesh, o);
-    TextureContext ctx;
-    ctx.thickness = o.thickness;
-    Volume v = make_texture("fur", ctx);
-    Camera cam = frame_sphere({0, 0, 0}, 1.0f + o.thickness, 40.0f, 512, 512);
-    VisibilitySorter sorter;
-    const auto& order = sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front;
-    RenderSettings st;
-    st.unit_length = o.thickness / float(v.base().nz);
-    st.lights = {Light{}};
-    auto renderer = make_cpu_renderer();
-    Framebuffer fb;
-    uint64_t samples = 0;
-    for (auto _ : state) samples += renderer->render({s, v, cam, order, st}, fb).samples;
-    state.counters["samples/s"] = benchmark::Counter(double(samples), benchmark::Counter::kIsRate);
-    state.counters["ms/frame"] = benchmark::Counter(
-        double(state.iterations()) * 1e-3, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+    render_fur(state, make_uv_sphere(1.0f, 96, 48));  // the scene `meso render` draws with no arguments
 }
 
 void BM_ScaleBuildShell(benchmark::State& state) {
@@ -103,28 +108,7 @@ void BM_ScaleUpdateShell(benchmark::State& state) {
 }
 
 void BM_ScaleRender(benchmark::State& state) {
-    // Fur on a sphere of range(0) tets at 512x512, N = 10, no shadows: ms/frame and segments/s.
-    const ShellOptions o = fur_options();
-    const Shell s = build_shell(sphere_mesh(int(state.range(0))), o);
-    TextureContext ctx;
-    ctx.thickness = o.thickness;
-    const Volume v = make_texture("fur", ctx);
-    const Camera cam = frame_sphere({0, 0, 0}, 1.0f + o.thickness, 40.0f, 512, 512);
-    VisibilitySorter sorter;
-    const auto order = sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front;
-    RenderSettings st;
-    st.unit_length = o.thickness / float(v.base().nz);
-    st.lights = {Light{}};
-    auto renderer = make_cpu_renderer();
-    Framebuffer fb;
-    uint64_t segments = 0, samples = 0;
-    for (auto _ : state) {
-        const RenderStats r = renderer->render({s, v, cam, order, st}, fb);
-        segments += r.segments, samples += r.samples;
-    }
-    state.counters["tets"] = double(s.tet_count());
-    state.counters["segments/s"] = benchmark::Counter(double(segments), benchmark::Counter::kIsRate);
-    state.counters["samples/s"] = benchmark::Counter(double(samples), benchmark::Counter::kIsRate);
+    render_fur(state, sphere_mesh(int(state.range(0))));
 }
 
 }  // namespace

@@ -317,9 +317,9 @@ TEST(CpuTexels, AVolumeWithoutItsPyramidIsRefusedNotRead) {
 
 #if defined(MESO_SIMD8)
 TEST(CpuTexels, EightLaneLookUpsMatchTheScalarOnesLaneByLane) {
-    // bricks8, dense8 and alpha8_8 (gathers, and byte loads for few lanes) against brick_at,
-    // dense_cell and trilinear_alpha8 on each lane, at points across tile edges and past both ends of w,
-    // with some lanes off.
+    // cells8, bricks8, dense8 and alpha8_8 (gathers, and byte loads for few lanes) against
+    // trilinear_cell, brick_at, layer_cell, dense_cell and trilinear_alpha8 on each lane, at points across
+    // tile edges and past both ends of w, with some lanes off.
     for (const char* spec : {"rocks:res=64:depth=16:count=6", "trees:res=32:depth=16:count=2:fog=20"}) {
         const Volume v = gen(spec);
         const auto cache = build_volume_cache(v);
@@ -331,8 +331,10 @@ TEST(CpuTexels, EightLaneLookUpsMatchTheScalarOnesLaneByLane) {
                 alignas(32) float px[8], py[8], pz[8];
                 for (int k = 0; k < 8; ++k) px[k] = u(rng), py[k] = u(rng), pz[k] = w(rng);
                 const unsigned on = round % 3 ? bits(rng) : 0xffu;
+                Cells8 cells;
+                cells8(l, px, py, pz, cells);
                 Bricks8 b;
-                bricks8(l, px, py, pz, b);
+                bricks8(l, cells, b);
                 const unsigned dense = dense8(l, px, py, pz, on);
                 alignas(32) float a[8];
                 _mm256_store_ps(a, alpha8_8(l, px, py, pz, on));
@@ -341,11 +343,19 @@ TEST(CpuTexels, EightLaneLookUpsMatchTheScalarOnesLaneByLane) {
                     const uint8_t kind = brick_at(l, p);
                     ASSERT_EQ((b.empty >> k) & 1u, kind == kBrickEmpty ? 1u : 0u) << spec;
                     ASSERT_EQ((b.layered >> k) & 1u, kind == kBrickLayered ? 1u : 0u) << spec;
+                    const TrilinearCell tc = trilinear_cell(l, p);
+                    ASSERT_EQ(size_t(cells.i000[k]), tc.i000) << spec;
+                    ASSERT_EQ(cells.dx1[k], tc.dx1) << spec;
+                    ASSERT_EQ(cells.dy[k], tc.dy) << spec;
+                    ASSERT_EQ(cells.dz[k], tc.dz) << spec;
+                    ASSERT_EQ(cells.tx[k], tc.tx) << spec;
+                    ASSERT_EQ(cells.ty[k], tc.ty) << spec;
+                    ASSERT_EQ(cells.tz[k], tc.tz) << spec;
                     if (kind == kBrickLayered) {
                         const LayerCell lc = layer_cell(l, p.z);
-                        ASSERT_EQ(b.iz[k], lc.iz);
-                        ASSERT_EQ(b.iz1[k], lc.iz1);
-                        ASSERT_EQ(b.tz[k], lc.tz);
+                        ASSERT_EQ(cells.iz[k], lc.iz);
+                        ASSERT_EQ(cells.iz1[k], lc.iz1);
+                        ASSERT_EQ(cells.tz[k], lc.tz);
                     }
                     if (!((on >> k) & 1u)) {
                         ASSERT_EQ((dense >> k) & 1u, 0u);

@@ -221,30 +221,6 @@ TEST(Render, SameImageWhateverTheThreadCount) {
     EXPECT_TRUE(one.pixels == two.pixels);
 }
 
-TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
-    // What the CPU renderer holds of a texture, counted here from the layout: per voxel of every
-    // level, the float texel (16 bytes) and normal (12), the texel word (8), alpha8 (1), two cell
-    // bits; a spare normal per level, and bricks and tables that are small beside these.
-    ShellOptions o;
-    o.thickness = 0.15f;
-    Shell s = build_shell(make_uv_sphere(1.0f, 12, 6), o);
-    TextureContext ctx;
-    ctx.thickness = o.thickness;
-    Volume v = make_texture("fur:res=32:depth=16", ctx);
-    Camera cam = Camera::look_at({0.5f, 0.8f, 3.0f}, {0, 0, 0}, {0, 1, 0}, 40.0f, 32, 32);
-    RenderSettings st;
-    st.unit_length = o.thickness / 16;
-    VisibilitySorter sorter;
-    Framebuffer fb;
-    const RenderStats r = make_cpu_renderer()->render(
-        {s, v, cam, sorter.sort(s, cam, SortMethod::Sxmpvo).back_to_front, st}, fb);
-    ASSERT_EQ(r.texture_voxels, size_t(32 * 32 * 16));
-    double expected = 0.0;
-    for (const VolumeLevel& l : v.levels) expected += double(l.voxel_count()) * (16 + 12 + 8 + 1 + 0.25) + 12;
-    EXPECT_GE(double(r.texture_bytes), expected);
-    EXPECT_LE(double(r.texture_bytes), 1.1 * expected);
-}
-
 TEST(Render, TransparentBackgroundGivesAlphaOneMinusTransmittance) {
     Slab slab(2.0);
     Camera cam = slab_views()[0];
@@ -288,13 +264,17 @@ struct FurScene {
         settings.lights = {Light{}};
     }
     Framebuffer cpu(int samples, SortMethod method = SortMethod::Sxmpvo) {
+        Framebuffer fb;
+        render(samples, method, &fb);
+        return fb;
+    }
+    RenderStats render(int samples, SortMethod method = SortMethod::Sxmpvo, Framebuffer* out = nullptr) {
         VisibilitySorter sorter;
         RenderSettings st = settings;
         st.samples = samples;
         Framebuffer fb;
-        make_cpu_renderer()->render(
-            {shell, volume, camera, sorter.sort(shell, camera, method).back_to_front, st}, fb);
-        return fb;
+        return make_cpu_renderer()->render(
+            {shell, volume, camera, sorter.sort(shell, camera, method).back_to_front, st}, out ? *out : fb);
     }
     Framebuffer reference() {
         Framebuffer fb;
@@ -302,6 +282,20 @@ struct FurScene {
         return fb;
     }
 };
+
+TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
+    // What the CPU renderer holds of a texture, counted here from the layout: per voxel of every
+    // level, the float texel (16 bytes) and normal (12), the texel word (8), alpha8 (1), two cell
+    // bits; a spare normal per level, and bricks and tables that are small beside these.
+    FurScene scene(make_uv_sphere(1.0f, 12, 6), {0.5f, 0.8f, 3.0f});  // fur:res=32:depth=16
+    const RenderStats r = scene.render(10);
+    ASSERT_EQ(r.texture_voxels, size_t(32 * 32 * 16));
+    double expected = 0.0;
+    for (const VolumeLevel& l : scene.volume.levels)
+        expected += double(l.voxel_count()) * (16 + 12 + 8 + 1 + 0.25) + 12;
+    EXPECT_GE(double(r.texture_bytes), expected);
+    EXPECT_LE(double(r.texture_bytes), 1.1 * expected);
+}
 
 }  // namespace
 
@@ -423,16 +417,16 @@ TEST(Render, OpaqueTetsSkippedByTheirBoxesHoldNoSurface) {
         for (uint32_t t = 0; t < scene.shell.tet_count(); ++t) {
             if (r.tet_may_hold_surface(in, t)) continue;
             ++skipped;
+            const cpu::TetSetup ts =
+                cpu::tet_setup(scene.shell, scene.camera, t,
+                               glm::vec3(float(scene.volume.base().nx), float(scene.volume.base().ny),
+                                         float(scene.volume.base().nz)));
             for (int k = 0; k < 200; ++k) {
                 float b[4] = {u(rng), u(rng), u(rng), u(rng)};
                 const float sum = b[0] + b[1] + b[2] + b[3];
                 glm::vec3 p(0.0f), q(0.0f);
                 for (int c = 0; c < 4; ++c)
                     p += b[c] / sum * scene.shell.vertex(t, c), q += b[c] / sum * scene.shell.uvw[t][c];
-                const cpu::TetSetup ts =
-                    cpu::tet_setup(scene.shell, scene.camera, t,
-                                   glm::vec3(float(scene.volume.base().nx), float(scene.volume.base().ny),
-                                             float(scene.volume.base().nz)));
                 const float lod = shading::segment_lod(
                     scene.camera.pixel_size(glm::length(p - scene.camera.eye)), ts.lod_scale, st.lod_bias,
                     scene.volume.finer_levels, st.mip_level, last);

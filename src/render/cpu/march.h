@@ -134,6 +134,13 @@ struct Lanes3 {
 #endif
 };
 
+// One sample of each level in 8 lanes (8 pixels, or a segment's 8 samples): texel alphas, colours and
+// (lit) the normal mixed between the levels; zero in the lanes not read.
+struct PacketTexels {
+    alignas(32) float at0[8], at1[8];
+    Lanes3 col0, col1, nrm;
+};
+
 // One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
 // between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
 // `exact`: from the float texels (the normals read only where there is alpha), else texel8's words.

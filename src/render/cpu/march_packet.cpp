@@ -174,9 +174,10 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if (!live) break;
         counters.samples += uint64_t(__builtin_popcount(live));
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
+        Cells8 c0, c1;
         Bricks8 b0, b1;
-        const unsigned fetch = live & level_bricks8(L0, L1, blend, ps, b0, b1);
-        const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, b0, b1, fetch, ps, tx) : 0;
+        const unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1);
+        const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample);
             if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth

@@ -1,8 +1,6 @@
 // One pixel's segment through one tet (DESIGN sections 6-8): N samples with opacity correction,
 // shading and front-to-back compositing (semi-transparent, in batches of 8; glowing, one by one), or
 // opaque mode's search for the first alpha of 1/2, its bisection and shading.
-#include <cstring>
-
 #include "render/cpu/packet.h"
 
 namespace meso::cpu {
@@ -192,10 +190,10 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 // A batch of up to 8 samples of a semi-transparent segment: texel reads, then the corrected opacities
 // and premultiplied colours of both levels blended (each level corrected with its own unit length
 // before the blend: what keeps a uniform medium's transmittance exact at any level).
-struct Batch {
+struct Batch : PacketTexels {  // the texels of the batch's samples, then:
     static constexpr int kSize = 8;
-    alignas(32) float at0[kSize], at1[kSize], a[kSize], tb[kSize];
-    Lanes3 col0, col1, nrm, premul;
+    alignas(32) float a[kSize], tb[kSize];
+    Lanes3 premul;
     int m = 0;  // samples in the batch
 
     // Reads samples n0 .. n0 + m - 1 (advancing sg.p and t_sample); false when all are empty.
@@ -211,16 +209,13 @@ struct Batch {
                 tb[j] = t_sample;
             }
             counters.samples += uint64_t(m);
+            Cells8 c0, c1;
             Bricks8 b0, b1;
             const unsigned lanes = (1u << m) - 1u;
-            const unsigned fetch = lanes & level_bricks8(*sg.L0, *sg.L1, sg.blend, ps, b0, b1);
-            PacketTexels tx{};
-            const unsigned contrib = fetch ? fetch8(*sg.L0, *sg.L1, sg.blend, set8(sg.blend ? sg.frac : 0.0f),
-                                                    sg.lit, b0, b1, fetch, ps, tx)
-                                           : 0;
-            std::memcpy(at0, tx.at0, sizeof at0), std::memcpy(at1, tx.at1, sizeof at1);
-            col0 = tx.col0, col1 = tx.col1, nrm = tx.nrm;
-            return contrib != 0;
+            const unsigned fetch = lanes & level_cells8(*sg.L0, *sg.L1, sg.blend, ps, c0, c1, b0, b1);
+            if (!fetch) return false;  // (the texels are not read then)
+            return fetch8(*sg.L0, *sg.L1, sg.blend, set8(sg.blend ? sg.frac : 0.0f), sg.lit, c0, c1, b0, b1,
+                          fetch, *this) != 0;
         }
 #endif
         bool any = false;

@@ -194,7 +194,7 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     counters.samples += uint64_t(N) * uint64_t(__builtin_popcount(active));
     // No surface to find (as march_segment): first the tet's box on the packet's levels (once a frame
     // per tet), then the packet's own.
-    if (!tet_may_be_dense(in, t, pk.pl.k0, N) && !(pk.pl.blend && tet_may_be_dense(in, t, pk.pl.k0 + 1, N)))
+    if (!tet_may_be_dense(in, t, pk.pl.k0) && !(pk.pl.blend && tet_may_be_dense(in, t, pk.pl.k0 + 1)))
         return scalar;
     if (!packet_may_hold(pk, ts, N, true)) return scalar;
     OpaqueSearch os(ts, pk, N);

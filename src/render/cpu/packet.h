@@ -10,43 +10,27 @@ namespace meso::cpu {
 // compiler chose when all of it was one translation unit.)
 namespace {
 
-// Lane k's read of level l for a packet: its layer cell from the 8-lane brick look-up where layered,
-// else its trilinear cell at p.
-inline LevelFetch lane_fetch(const CpuLevel& l, const Bricks8& b, int k, glm::vec3 p) {
-    LevelFetch f;
-    f.layered = (b.layered >> k) & 1u;
-    if (f.layered)
-        f.lc = b.layer(k);
-    else
-        f.cell = trilinear_cell(l, p);
-    return f;
-}
-
-// The bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise every lane
-// counts as empty there); returns the lanes not empty on both.
-inline unsigned level_bricks8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
-                              Bricks8& b0, Bricks8& b1) {
-    bricks8(L0, ps[0], ps[1], ps[2], b0);
-    if (blend)
-        bricks8(L1, ps[0], ps[1], ps[2], b1);
-    else
+// The cells and bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise
+// every lane counts as empty there); returns the lanes not empty on both.
+inline unsigned level_cells8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
+                             Cells8& c0, Cells8& c1, Bricks8& b0, Bricks8& b1) {
+    cells8(L0, ps[0], ps[1], ps[2], c0);
+    bricks8(L0, c0, b0);
+    if (blend) {
+        cells8(L1, ps[0], ps[1], ps[2], c1);
+        bricks8(L1, c1, b1);
+    } else {
         b1.empty = ~0u;
+    }
     return ~(b0.empty & b1.empty) & 0xffu;
 }
 
-// One sample of each lane on both levels: texel alphas, colours and (lit) the normal mixed between
-// the levels; zero in the lanes not read.
-struct PacketTexels {
-    alignas(32) float at0[8], at1[8];
-    Lanes3 col0, col1, nrm;
-};
-
 // The layer table's sample of level l in the lanes `keep` (layered bricks: fog), by gathers from the
 // small table: alpha into a_out, colour into c_out, normal into n_out (when given).
-inline void layer8(const CpuLevel& l, const Bricks8& b, V8 keep, float* a_out, Lanes3& c_out, V8* n_out) {
-    const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz)),
-                  iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(b.iz1));
-    const V8 tz = _mm256_load_ps(b.tz);
+inline void layer8(const CpuLevel& l, const Cells8& c, V8 keep, float* a_out, Lanes3& c_out, V8* n_out) {
+    const __m256i iz = _mm256_load_si256(reinterpret_cast<const __m256i*>(c.iz)),
+                  iz1 = _mm256_load_si256(reinterpret_cast<const __m256i*>(c.iz1));
+    const V8 tz = _mm256_load_ps(c.tz);
     // Texel indices of the two layers in the tables (4 floats a colour, 3 a normal).
     const __m256i c_lo = _mm256_slli_epi32(iz, 2), c_hi = _mm256_slli_epi32(iz1, 2);
     auto lerp = [&](const float* base, __m256i lo_i, __m256i hi_i) {
@@ -69,16 +53,14 @@ inline void layer8(const CpuLevel& l, const Bricks8& b, V8 keep, float* a_out, L
     }
 }
 
-// One level's sample of the lanes `fetch` (the level's bricks b): texel8's words where the brick is
-// mixed (every lane's cell in 8 lanes, then its words), the layer table where it is layered, zero where
-// it is empty. Into alpha, colour and (lit) normal.
-inline void level_sample8(const CpuLevel& l, const Bricks8& b, unsigned fetch, const float (*ps)[8], bool lit,
+// One level's sample of the lanes `fetch` (their cells c and bricks b on the level): texel8's words
+// where the brick is mixed, the layer table where it is layered, zero where it is empty. Into alpha,
+// colour and (lit) normal.
+inline void level_sample8(const CpuLevel& l, const Cells8& c, const Bricks8& b, unsigned fetch, bool lit,
                           float* a_out, Lanes3& c_out, V8* n_out) {
     const unsigned cells = fetch & ~b.layered & ~b.empty, layered = fetch & b.layered;
     Texels8 t;
     if (cells) {
-        Cells8 c;
-        cells8(l, ps[0], ps[1], ps[2], c);
         texels8(l, c, cells, t);
     } else {
         for (int j = 0; j < 3; ++j) t.rgb[j] = t.n[j] = _mm256_setzero_ps();
@@ -89,7 +71,7 @@ inline void level_sample8(const CpuLevel& l, const Bricks8& b, unsigned fetch, c
         Lanes3 cl;
         V8 nl[3];
         const V8 on = mask_of(layered);
-        layer8(l, b, on, al, cl, lit ? nl : nullptr);
+        layer8(l, c, on, al, cl, lit ? nl : nullptr);
         t.a = _mm256_blendv_ps(t.a, _mm256_load_ps(al), on);
         const float* cs[3] = {cl.x, cl.y, cl.z};
         for (int j = 0; j < 3; ++j) {
@@ -109,12 +91,12 @@ inline void level_sample8(const CpuLevel& l, const Bricks8& b, unsigned fetch, c
 // The lanes `fetch`: both levels' samples as read_sample makes them. Returns the lanes with a sample of
 // some alpha.
 inline unsigned fetch8(const CpuLevel& L0, const CpuLevel& L1, bool blend, V8 frac, bool lit,
-                       const Bricks8& b0, const Bricks8& b1, unsigned fetch, const float (*ps)[8],
-                       PacketTexels& tx) {
+                       const Cells8& c0, const Cells8& c1, const Bricks8& b0, const Bricks8& b1,
+                       unsigned fetch, PacketTexels& tx) {
     V8 n0[3], n1[3];
-    level_sample8(L0, b0, fetch, ps, lit, tx.at0, tx.col0, n0);
+    level_sample8(L0, c0, b0, fetch, lit, tx.at0, tx.col0, n0);
     if (blend) {
-        level_sample8(L1, b1, fetch, ps, lit, tx.at1, tx.col1, n1);
+        level_sample8(L1, c1, b1, fetch, lit, tx.at1, tx.col1, n1);
     } else {
         _mm256_store_ps(tx.at1, _mm256_setzero_ps());
         for (float* c : {tx.col1.x, tx.col1.y, tx.col1.z}) _mm256_store_ps(c, _mm256_setzero_ps());

@@ -22,14 +22,10 @@ inline unsigned bits_of(V8 m) {
     return unsigned(_mm256_movemask_ps(m));
 }
 
-// The bricks of 8 sample points on one level and, for the layered ones, their layer cells: brick_at and
-// layer_cell on 8 lanes (a batch in fog then needs no per-sample set-up). Bit k of `layered` / `empty`
-// is lane k's brick kind.
+// The brick kinds of 8 sample points on one level (brick_at on 8 lanes, from their cells: cells8): bit
+// k of `layered` / `empty` is lane k's.
 struct Bricks8 {
-    alignas(32) int iz[8], iz1[8];
-    alignas(32) float tz[8];
     unsigned layered = 0, empty = 0;
-    LayerCell layer(int j) const { return {iz[j], iz1[j], tz[j]}; }
 };
 // Lanes a packet does not use may hold any coordinate (a ray nearly parallel to a face divides by almost
 // nothing): NaN and huge values become 2^20, so that every lane's texel index stays inside the level
@@ -60,35 +56,12 @@ inline __m256 clamped_z8(const float* q, int nz) {
         _mm256_set1_ps(float(nz - 1)));
 }
 
-inline void bricks8(const CpuLevel& l, const float* px, const float* py, const float* pz, Bricks8& out) {
-    const __m256i ix = wrapped_corner8(px, l.nx), iy = wrapped_corner8(py, l.ny);
-    const __m256 z = clamped_z8(pz, l.nz);
-    const __m256 fz = _mm256_floor_ps(z);
-    const __m256i iz = _mm256_cvttps_epi32(fz);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(out.iz), iz);
-    _mm256_store_si256(
-        reinterpret_cast<__m256i*>(out.iz1),
-        _mm256_min_epi32(_mm256_add_epi32(iz, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1)));
-    _mm256_store_ps(out.tz, _mm256_sub_ps(z, fz));
-    const __m256i b = _mm256_add_epi32(
-        _mm256_mullo_epi32(
-            _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iz, kBrickShift), _mm256_set1_epi32(l.by)),
-                             _mm256_srai_epi32(iy, kBrickShift)),
-            _mm256_set1_epi32(l.bx)),
-        _mm256_srai_epi32(ix, kBrickShift));
-    const __m256i kind =
-        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(l.occupied.data()), b, 1),
-                         _mm256_set1_epi32(0xff));
-    out.layered = unsigned(
-        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickLayered)))));
-    out.empty = unsigned(
-        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
-}
-
-// trilinear_cell of 8 points in 8 lanes, the same arithmetic: each lane's lower corner (an index into
-// the level: levels_fit_lanes says the level's indices fit 32 bits), the offsets to its upper neighbours
-// (wrapping applied; zero along w at the last layer) and the weights.
+// trilinear_cell of 8 points in 8 lanes, the same arithmetic: each lane's lower corner (its voxel, and
+// its index into the level: level_fits_lanes says the level's indices fit 32 bits), the offsets to its
+// upper neighbours (wrapping applied; zero along w at the last layer), the weights, and the layers it
+// lies between (layer_cell: iz, iz1 and tz).
 struct Cells8 {
+    alignas(32) int32_t ix[8], iy[8], iz[8], iz1[8];
     alignas(32) int32_t i000[8], dx1[8], dy[8], dz[8];
     alignas(32) float tx[8], ty[8], tz[8];
 };
@@ -101,10 +74,11 @@ inline void cells8(const CpuLevel& l, const float* px, const float* py, const fl
     const __m256 z = clamped_z8(pz, l.nz), fz = _mm256_floor_ps(z);
     const __m256i iz = _mm256_cvttps_epi32(fz), one = _mm256_set1_epi32(1);
     _mm256_store_ps(c.tx, tx), _mm256_store_ps(c.ty, ty), _mm256_store_ps(c.tz, _mm256_sub_ps(z, fz));
+    auto store = [](int32_t* to, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(to), v); };
+    store(c.ix, ix), store(c.iy, iy), store(c.iz, iz);
     const __m256i nx = _mm256_set1_epi32(l.nx), ny = _mm256_set1_epi32(l.ny);
-    const __m256i i000 =
-        _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, ny), iy), nx), ix);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(c.i000), i000);
+    store(c.i000,
+          _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, ny), iy), nx), ix));
     // Upper neighbours: +1, or back to 0 from the last voxel of a wrapping axis; w stays on the last layer.
     const __m256i dx1 =
         _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(ix, _mm256_sub_epi32(nx, one)), nx));
@@ -112,9 +86,27 @@ inline void cells8(const CpuLevel& l, const float* px, const float* py, const fl
         _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(iy, _mm256_sub_epi32(ny, one)), ny));
     const __m256i dz1 =
         _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_add_epi32(iz, one), _mm256_set1_epi32(l.nz - 1)), one);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dx1), dx1);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dy), _mm256_mullo_epi32(dy1, nx));
-    _mm256_store_si256(reinterpret_cast<__m256i*>(c.dz), _mm256_mullo_epi32(dz1, _mm256_mullo_epi32(nx, ny)));
+    store(c.iz1, _mm256_add_epi32(iz, dz1));
+    store(c.dx1, dx1), store(c.dy, _mm256_mullo_epi32(dy1, nx));
+    store(c.dz, _mm256_mullo_epi32(dz1, _mm256_mullo_epi32(nx, ny)));
+}
+
+// The bricks the 8 cells' lower corners lie in (brick_at's arithmetic, from the cells).
+inline void bricks8(const CpuLevel& l, const Cells8& c, Bricks8& out) {
+    auto load = [](const int32_t* from) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(from)); };
+    const __m256i b = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(load(c.iz), kBrickShift),
+                                                               _mm256_set1_epi32(l.by)),
+                                            _mm256_srai_epi32(load(c.iy), kBrickShift)),
+                           _mm256_set1_epi32(l.bx)),
+        _mm256_srai_epi32(load(c.ix), kBrickShift));
+    const __m256i kind =
+        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(l.occupied.data()), b, 1),
+                         _mm256_set1_epi32(0xff));
+    out.layered = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickLayered)))));
+    out.empty = unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(kBrickEmpty)))));
 }
 
 // The 8x8 transpose: rows r[k] (lane k's 8 values) into columns (value j of the 8 lanes).

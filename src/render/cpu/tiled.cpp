@@ -7,6 +7,7 @@
 
 #include "core/parallel.h"
 #include "meso/error.h"
+#include "render/cpu/march.h"
 
 namespace meso::cpu {
 
@@ -60,9 +61,10 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     const VolumeLevel& l0 = in.volume.base();
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     tets_.resize(T);
-    if (dense_memo_size_ != T)
-        dense_memo_ = std::make_unique<std::atomic<uint32_t>[]>(T), dense_memo_size_ = T;
-    for (size_t t = 0; t < T; ++t) dense_memo_[t].store(0, std::memory_order_relaxed);
+    if (s.opaque) {  // (what tet_may_hold_surface and tet_may_be_dense keep)
+        if (dense_memo_.size() != T) dense_memo_ = std::vector<std::atomic<uint32_t>>(T);
+        for (auto& m : dense_memo_) m.store(0, std::memory_order_relaxed);
+    }
     shade_params_ = shading::shade_params(s);
     shadows_ = shading::light_shadows(in.shadows, s.lights.size());
     k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
@@ -278,20 +280,16 @@ bool TiledRenderer::tet_may_hold_surface(const FrameInput& in, uint32_t t) const
     if (!may) {
         if (cam.is_orthographic()) near = far = 1.0f;  // (one footprint everywhere)
         const int last = in.volume.level_count() - 1;
-        auto lod = [&](float d) {
-            return shading::segment_lod(cam.pixel_size(d), tets_[t].lod_scale, in.settings.lod_bias,
-                                        in.volume.finer_levels, in.settings.mip_level, last);
-        };
         // The packets' levels and the next (a blend), with a margin for their faster log2.
-        const int k0 = std::clamp(int(std::floor(lod(near) - 1e-3f)), 0, last),
-                  k1 = std::min(int(std::floor(lod(far) + 1e-3f)) + 1, last);
-        for (int k = k0; k <= k1 && !may; ++k) may = tet_may_be_dense(in, t, k, in.settings.samples);
+        const int k0 = std::clamp(int(std::floor(segment_lod(in, tets_[t], near) - 1e-3f)), 0, last),
+                  k1 = std::min(int(std::floor(segment_lod(in, tets_[t], far) + 1e-3f)) + 1, last);
+        for (int k = k0; k <= k1 && !may; ++k) may = tet_may_be_dense(in, t, k);
     }
     dense_memo_[t].fetch_or((may ? 1u : 2u) << 30, std::memory_order_relaxed);
     return may;
 }
 
-bool TiledRenderer::tet_may_be_dense(const FrameInput& in, uint32_t t, int level, int steps) const {
+bool TiledRenderer::tet_may_be_dense(const FrameInput& in, uint32_t t, int level) const {
     if (level >= kMemoLevels) return true;
     const uint32_t shift = 2 * uint32_t(level),
                    known = dense_memo_[t].load(std::memory_order_relaxed) >> shift & 3u;
@@ -302,7 +300,7 @@ bool TiledRenderer::tet_may_be_dense(const FrameInput& in, uint32_t t, int level
     for (int k = 1; k < 4; ++k)
         lo = glm::min(lo, c[k]), hi = glm::max(hi, c[k]), reach = glm::max(reach, glm::abs(c[k]));
     // What the rounding of a ray's samples may move them out of the tet by (packet_may_hold's pad).
-    const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f) + 1e-6f * (hi - lo);
+    const glm::vec3 pad = (reach + 1.0f) * (float(in.settings.samples + 8) * 4.8e-7f) + 1e-6f * (hi - lo);
     const bool may = box_maybe_dense(cache_->levels[size_t(level)], lo - pad, hi + pad);
     dense_memo_[t].fetch_or((may ? 1u : 2u) << shift, std::memory_order_relaxed);
     return may;

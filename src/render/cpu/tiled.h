@@ -13,7 +13,6 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <memory>
 #include <vector>
 
 #include "meso/render.h"
@@ -311,15 +310,15 @@ class TiledRenderer : public Renderer {
     // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
     bool exact_texels_ = false;
     // Whether tet t's texture-space box holds a dense cell on level k (box_maybe_dense, padded as the
-    // packets' own test for N steps): false means opaque mode finds no surface in the tet there.
-    // Found when first asked and kept for the frame (two bits a level: not asked, may hold, holds none).
-    bool tet_may_be_dense(const FrameInput& in, uint32_t t, int level, int steps) const;
+    // packets' own test for the frame's N steps): false means opaque mode finds no surface in the tet
+    // there. Found when first asked and kept for the frame (two bits a level: not asked, may hold,
+    // holds none).
+    bool tet_may_be_dense(const FrameInput& in, uint32_t t, int level) const;
     // Opaque mode with the paper's fixed N: whether tet t may hold a surface on any level its segments
     // can read from this camera (tet_may_be_dense over the levels of detail of its nearest and
     // farthest points); false skips the tet before any packet is set up. Kept for the frame too.
     bool tet_may_hold_surface(const FrameInput& in, uint32_t t) const;
-    std::unique_ptr<std::atomic<uint32_t>[]> dense_memo_;
-    size_t dense_memo_size_ = 0;
+    mutable std::vector<std::atomic<uint32_t>> dense_memo_;  // per tet; opaque frames only
     TileBins tet_bins_;
 
   private:
