@@ -14,6 +14,7 @@ option(MESO_BUILD_BENCH "Build the Google Benchmark binary" ON)
 option(MESO_NATIVE "Optimise for the building machine (-march=native); turn off for portable binaries" ON)
 option(MESO_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
 option(MESO_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+option(MESO_GL "Build the OpenGL 4.5 renderer (libepoxy; headless through EGL)" ON)
 
 find_program(MESO_CCACHE ccache)
 if(MESO_CCACHE)
@@ -29,6 +30,9 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+if(MESO_GL)
+  pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
+endif()
 
 # Warnings live on their own interface target so that consumers of meso::meso do not inherit them.
 add_library(meso_warnings INTERFACE)
@@ -77,6 +81,37 @@ add_library(meso
   src/io/image.cpp
   src/io/vtu.cpp
 )
+if(MESO_GL)
+  # The shaders: render/gl/shaders/ and the shared maths, embedded as strings (cmake/embed_shaders.cmake).
+  set(meso_shader_sources
+    kShadingMath=${CMAKE_CURRENT_SOURCE_DIR}/include/meso/shading_math.h
+    kCommon=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/common.glsl
+    kShellCommon=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shell_common.glsl
+    kShadow=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shadow.glsl
+    kSurfaceVert=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/surface.vert
+    kSurfaceFrag=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/surface.frag
+    kShellVert=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shell.vert
+    kShellFrag=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shell.frag
+    kFullscreenVert=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/fullscreen.vert
+    kCompositeFrag=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/composite.frag)
+  set(meso_shader_files "")
+  foreach(entry IN LISTS meso_shader_sources)
+    string(REGEX REPLACE "^[^=]*=" "" path "${entry}")
+    list(APPEND meso_shader_files "${path}")
+  endforeach()
+  string(REPLACE ";" "|" meso_shader_arg "${meso_shader_sources}")
+  add_custom_command(
+    OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/gl_shaders.cpp
+    COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/gl_shaders.cpp "-DSOURCES=${meso_shader_arg}"
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_shaders.cmake
+    DEPENDS ${meso_shader_files} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_shaders.cmake
+    COMMENT "Embedding the OpenGL renderer's shaders" VERBATIM)
+  target_sources(meso PRIVATE src/render/gl/gl_renderer.cpp ${CMAKE_CURRENT_BINARY_DIR}/gl_shaders.cpp)
+  target_link_libraries(meso PRIVATE PkgConfig::EPOXY ${CMAKE_DL_LIBS})
+  target_compile_definitions(meso PUBLIC MESO_HAS_GL=1)
+else()
+  target_sources(meso PRIVATE src/render/gl/no_gl.cpp)
+endif()
 add_library(meso::meso ALIAS meso)
 target_include_directories(meso PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -103,6 +138,16 @@ add_executable(meso_cli
   apps/meso/sort.cpp
 )
 set_target_properties(meso_cli PROPERTIES OUTPUT_NAME meso)
+# meso view: GLFW and Dear ImGui (Debian's libimgui-dev has the glfw and opengl3 backends in libimgui.a).
+find_package(glfw3 CONFIG QUIET)
+pkg_check_modules(IMGUI QUIET IMPORTED_TARGET imgui)
+if(MESO_GL AND glfw3_FOUND AND IMGUI_FOUND)
+  target_sources(meso_cli PRIVATE apps/meso/view.cpp)
+  target_link_libraries(meso_cli PRIVATE glfw PkgConfig::IMGUI PkgConfig::EPOXY ${CMAKE_DL_LIBS})
+else()
+  target_sources(meso_cli PRIVATE apps/meso/no_view.cpp)
+  message(STATUS "meso: no GLFW, Dear ImGui or OpenGL; meso view says so when run")
+endif()
 target_compile_definitions(meso_cli PRIVATE MESO_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes"
                                            MESO_VERSION="${PROJECT_VERSION}")
 target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb
@@ -147,6 +192,9 @@ find_dependency(OpenEXR CONFIG)
 find_dependency(nlohmann_json CONFIG)
 find_dependency(PkgConfig)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+if(@MESO_GL@)
+  pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
+endif()
 include("${CMAKE_CURRENT_LIST_DIR}/mesoTargets.cmake")
 ]=])
 configure_package_config_file(${CMAKE_CURRENT_BINARY_DIR}/mesoConfig.cmake.in

@@ -20,14 +20,14 @@ demo: build
 	./$(BUILD)/meso render -o meso.png
 
 test: build
-	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+	MESO_REQUIRE_GL=1 ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
 # The same suite on the scalar paths (no -march=native: no AVX2 packets) and under ASan + UBSan,
 # each in a build folder of its own; CI runs both after `make test`.
 test-scalar: deps
 	@cmake -S . -B build-scalar -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_NATIVE=OFF -DMESO_BUILD_BENCH=OFF -DMESO_MODEL_SWEEP=OFF >/dev/null
 	@cmake --build build-scalar -j $(JOBS)
-	ctest --test-dir build-scalar --output-on-failure -j $(JOBS)
+	MESO_REQUIRE_GL=1 ctest --test-dir build-scalar --output-on-failure -j $(JOBS)
 
 test-sanitize: deps
 	@cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_SANITIZE=ON -DMESO_BUILD_BENCH=OFF -DMESO_MODEL_SWEEP=OFF >/dev/null

@@ -6,6 +6,7 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iterator>
 #include <limits>
@@ -221,32 +222,15 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         return all;
     };
     const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
-        {"render", with({"--sort",
-                         "--samples",
-                         "--min-samples-per-voxel",
-                         "--opaque",
-                         "--unlit",
-                         "--background",
-                         "--base-color",
-                         "--no-base",
-                         "--no-packets",
-                         "--light",
-                         "--mip-level",
-                         "--filter",
-                         "--reference",
-                         "--samples-per-voxel",
-                         "-o",
-                         "--output",
-                         "--quality",
-                         "--spp",
-                         "--turntable",
-                         "--shadows",
-                         "--shadow-res",
-                         "--object",
-                         "--base-texture",
-                         "--time",
-                         "--frames",
-                         "--fps",
+        {"render", with({"--sort",       "--samples",   "--min-samples-per-voxel",
+                         "--opaque",     "--unlit",     "--background",
+                         "--base-color", "--no-base",   "--no-packets",
+                         "--light",      "--mip-level", "--filter",
+                         "--backend",    "--reference", "--samples-per-voxel",
+                         "-o",           "--output",    "--quality",
+                         "--spp",        "--turntable", "--shadows",
+                         "--shadow-res", "--object",    "--base-texture",
+                         "--time",       "--frames",    "--fps",
                          "--video"})},
         // The shell depends on neither the camera nor the texture: their options are not listed.
         {"shell",
@@ -258,12 +242,19 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"sort", with({"--sort", "--check", "-o", "--output"})},
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",
-         {"-h", "--help", "--help-all", "--scenes", "--width", "--height", "--repeat", "--json",
+         {"-h", "--help", "--help-all", "--backend", "--scenes", "--width", "--height", "--repeat", "--json",
           "--no-reference", "--threads", "--min-samples-per-voxel", "--shadows", "--filter"}},
         {"gallery",
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
+        {"view", with({"--sort",       "--samples",      "--min-samples-per-voxel",
+                       "--opaque",     "--unlit",        "--background",
+                       "--base-color", "--no-base",      "--no-packets",
+                       "--light",      "--shadows",      "--shadow-res",
+                       "--object",     "--base-texture", "--time",
+                       "--backend",    "--screenshot",   "--frames",
+                       "--spin",       "--window"})},
         {"filter-check", with({"--samples",      "--min-samples-per-voxel",
                                "--opaque",       "--unlit",
                                "--background",   "--base-color",
@@ -631,4 +622,71 @@ TEST(Cli, ShadowsObjectsAndTheBaseTextureAreOptions) {
     expect_clean_failure("render " + small + " --base-texture " + (dir / "missing.png"), {"missing.png"},
                          dir / "x.png");
     expect_clean_failure("render " + small + " --light dir:0,1,0:blurry", {"light", "blurry"}, dir / "x.png");
+}
+
+TEST(Cli, RenderOnTheGlBackendMatchesTheCpuOne) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("render " + small + " --backend gl -o " + (dir / "gl.exr"));
+    if (r.code != 0 && r.out.find("meso: gl:") != std::string::npos && !std::getenv("MESO_REQUIRE_GL"))
+        GTEST_SKIP() << "no OpenGL: " << r.out;
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("render gl"), std::string::npos) << r.out;
+    r = run_meso("render " + small + " -o " + (dir / "cpu.exr"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    const meso::Framebuffer a = meso::read_image(dir / "cpu.exr"), b = meso::read_image(dir / "gl.exr");
+    EXPECT_GE(meso::compare_images(a, b).psnr, 40.0);
+    r = run_meso("bench --backend gl --scenes " + std::string(MESO_SCENES_DIR) +
+                 "/fig1-green.json --width 32 --height 32 --repeat 1 --no-reference");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("bench on gl: OpenGL 4.5"), std::string::npos) << r.out;
+    // The backend's name checked before any work; the reference is a renderer of its own.
+    expect_clean_failure("render " + small + " --backend vulkan",
+                         {"--backend", "expected cpu or gl", "vulkan"}, dir / "x.png");
+    expect_clean_failure("render " + small + " --backend gl --reference", {"--reference", "--backend"},
+                         dir / "y.png");
+}
+
+TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
+    if (std::system("command -v xvfb-run >/dev/null 2>&1") != 0) {
+        if (std::getenv("MESO_REQUIRE_GL")) FAIL() << "MESO_REQUIRE_GL is set and xvfb-run is not installed";
+        GTEST_SKIP() << "no xvfb-run (Debian: xvfb)";
+    }
+    meso::test::TempDir dir;
+    const std::string scene = "--width 64 --height 64 --mesh sphere:segments=16 --texture fur:res=16:depth=8";
+    CommandResult r = run_meso("render " + scene + " -o " + (dir / "ref.png"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    const meso::Framebuffer ref = meso::read_image(dir / "ref.png");
+    auto view = [&](const std::string& args, const std::string& shot) {
+        // (xvfb-run wraps the command: MESO_EXE runs inside it)
+        const std::string cmd = "xvfb-run -a -s '-screen 0 320x240x24' " + std::string(MESO_EXE) + " view " +
+                                scene + " " + args + " --screenshot " + (dir / shot) + " 2>&1";
+        FILE* p = popen(cmd.c_str(), "r");
+        std::string out;
+        char buf[4096];
+        size_t n;
+        while (p && (n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+        const int status = p ? pclose(p) : -1;
+        EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << cmd << "\n" << out;
+        EXPECT_NE(out.find("meso: view:"), std::string::npos) << out;
+        return meso::read_image(dir / shot);
+    };
+    for (const std::string backend : {"cpu", "gl"}) {
+        const meso::Framebuffer shot = view("--backend " + backend + " --frames 3", backend + ".png");
+        ASSERT_EQ(shot.width, 64) << backend;
+        // Not blank, and the headless render's image.
+        double mean = 0.0;
+        for (const glm::vec4& p : shot.pixels) mean += p.x;
+        EXPECT_GT(mean / double(shot.pixels.size()), 0.02) << backend;
+        EXPECT_GE(meso::compare_images(shot, ref).psnr, 40.0) << backend;
+        // A scripted orbit changes the image.
+        const meso::Framebuffer spun =
+            view("--backend " + backend + " --frames 3 --spin 15", backend + "-spun.png");
+        EXPECT_LT(meso::compare_images(spun, ref).psnr, 35.0) << backend;
+    }
+    // The whole window, panel and all.
+    const meso::Framebuffer window = view("--backend cpu --frames 2 --window", "window.png");
+    EXPECT_GT(window.width, 0);
+    r = run_meso("view " + scene + " --backend metal");
+    EXPECT_EQ(r.code, 1) << r.out;
+    EXPECT_NE(r.out.find("meso: --backend: expected cpu or gl, got 'metal'"), std::string::npos) << r.out;
 }

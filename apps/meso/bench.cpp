@@ -43,6 +43,8 @@ int run_bench(const BenchFlags& bo) {
             throw Error("--filter", e.problem());
         }
     const std::vector<std::string> files = bo.scenes.empty() ? project_scenes("table1-") : bo.scenes;
+    if (bo.backend != "cpu")
+        std::printf("meso: bench on %s\n", make_backend(bo.backend)->description().c_str());
     nlohmann::json rows = nlohmann::json::array();
     std::printf("%-20s %9s %11s %4s %8s %8s %9s %7s %7s %7s %8s %12s", "scene", "triangles", "texture", "N",
                 "shell ms", "sort ms", "render ms", "fps", "paper", "ratio", "PSNR dB", "order errors");
@@ -65,7 +67,7 @@ int run_bench(const BenchFlags& bo) {
         lit.shadows.mode = shadow_mode;
         const bool animated = d.animation.animated();
         VisibilitySorter sorter;
-        auto renderer = make_cpu_renderer();
+        auto renderer = make_backend(bo.backend);
         Framebuffer fb;
         std::vector<double> shell_ms, sort_ms, render_ms, map_ms, lit_ms;
         uint64_t samples_taken = 0;
@@ -146,6 +148,7 @@ int run_bench(const BenchFlags& bo) {
                                                               {"added_percent", added},
                                                               {"fps", fps_lit}})
                                             : nlohmann::json()},
+                        {"backend", bo.backend},
                         {"width", bo.width},
                         {"height", bo.height},
                         {"repeat", bo.repeat}});

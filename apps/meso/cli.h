@@ -5,6 +5,7 @@
 #pragma once
 #include <chrono>
 #include <map>
+#include <memory>
 #include <set>
 #include <string>
 #include <vector>
@@ -75,6 +76,7 @@ bool has_frame_pattern(const std::string& path);
 std::string frame_path(const std::string& pattern, int frame);
 
 struct RenderFlags {
+    std::string backend = "cpu";  // cpu or gl
     bool reference = false;
     float samples_per_voxel = 8.0f;
     std::string output = "meso.png";
@@ -86,13 +88,14 @@ struct RenderFlags {
     bool verbose = false;
 };
 struct BenchFlags {
+    std::string backend = "cpu";
     std::vector<std::string> scenes;
     int width = 512, height = 512, repeat = 5;
     std::string json;
     bool reference = true;
     float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
-    std::string shadows = "none";  // the main table without; a mode: its cost per frame beside it
-    std::string filter;            // every scene's mip filter; "": each scene's own
+    std::string shadows = "none";         // the main table without; a mode: its cost per frame beside it
+    std::string filter;                   // every scene's mip filter; "": each scene's own
 };
 struct GalleryFlags {
     std::vector<std::string> scenes, meshes, textures;
@@ -107,6 +110,13 @@ struct FilterCheckFlags {
     std::string json;
     std::string images;  // a folder: each variant's first frame and the reference's, as PNG
 };
+struct ViewFlags {
+    std::string backend = "gl";  // gl, or cpu (the CPU renderer's image shown in the window)
+    std::string screenshot;      // written at S, and after --frames
+    int frames = 0;              // > 0: render this many frames, write the screenshot, exit
+    float spin = 0.0f;           // degrees a frame about the up axis (a scripted orbit)
+    bool window = false;         // the screenshot of --frames is the whole window, panel and all
+};
 struct CompareFlags {
     std::string a, b, diff;
     float diff_scale = 10.0f;
@@ -117,10 +127,15 @@ int run_shell(const SceneDescription& scene, const std::string& output, bool ver
 int run_sort(const SceneDescription& scene, bool check, const std::string& output, bool verbose);
 int run_compare(const CompareFlags& flags);
 int run_bench(const BenchFlags& flags);
+int run_view(const SceneDescription& scene, const ViewFlags& flags);
 int run_filter_check(const SceneDescription& scene, const FilterCheckFlags& flags);
 int run_gallery(const GalleryFlags& flags);
 int run_textures(const std::string& name);
 int run_meshes(const std::string& name, bool formats);
+
+// The renderer --backend names (cpu, gl); throws Error("--backend", ...) on another name, or the gl
+// renderer's own error where no OpenGL 4.5 context can be had.
+std::unique_ptr<Renderer> make_backend(const std::string& backend);
 
 // Shared helpers.
 using Clock = std::chrono::steady_clock;

@@ -157,6 +157,11 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
                      "How the mip levels are made: matched (levels whose image approaches the supersampled "
                      "one; meso filter-check) or paper (the paper's section 5.2)")
         ->capture_default_str();
+    render
+        ->add_option("--backend", rf.backend,
+                     "Renderer: cpu, or gl (OpenGL 4.5, headless through EGL: the GPU's driver, or Mesa's "
+                     "llvmpipe on the CPU)")
+        ->capture_default_str();
     render->add_flag("--reference", rf.reference,
                      "Exact reference renderer: per-pixel exact depth order, --samples-per-voxel samples per "
                      "voxel (slow)");
@@ -247,6 +252,8 @@ int main(int argc, char** argv) {
                                          "warm-up; median stage times, fps against the paper's, PSNR against "
                                          "the reference");
     bench->add_option("--scenes", bench_flags.scenes, "Scene files (default: scenes/table1-*.json)");
+    bench->add_option("--backend", bench_flags.backend, "Renderer: cpu or gl (OpenGL 4.5, headless)")
+        ->capture_default_str();
     bench->add_option("--width", bench_flags.width, "Image width")->capture_default_str();
     bench->add_option("--height", bench_flags.height, "Image height")->capture_default_str();
     bench->add_option("--repeat", bench_flags.repeat, "Timed frames per scene")->capture_default_str();
@@ -277,6 +284,30 @@ int main(int argc, char** argv) {
     gallery->add_option("--height", gallery_flags.height, "Height of each image")->capture_default_str();
     gallery->add_option("--columns", gallery_flags.columns, "Images per row of the contact sheet")
         ->capture_default_str();
+
+    ViewFlags view_flags;
+    CLI::App* view = app.add_subcommand(
+        "view",
+        "Open the scene in a window with a panel: orbit (drag), pan (shift or right drag), zoom (wheel), R "
+        "reset, S screenshot, space play/pause, Esc quit; the light, samples, thickness, tiling, texture, "
+        "sort, modes, filter, shadows and backend live");
+    add_scene_options(view, scene, threads, verbose);
+    add_sort_option(view, scene);
+    add_look_options(view, scene);
+    view->add_option(
+            "--backend", view_flags.backend,
+            "Renderer: gl (OpenGL 4.5 in the window's context) or cpu (its image shown in the window)")
+        ->capture_default_str();
+    view->add_option("--screenshot", view_flags.screenshot,
+                     "Where S (and the end of --frames) writes the image (PNG, JPEG or EXR)");
+    view->add_option("--frames", view_flags.frames,
+                     "Render this many frames, write --screenshot, exit (for scripts and tests; 0: until "
+                     "closed)")
+        ->capture_default_str();
+    view->add_option("--spin", view_flags.spin, "Turn the view this many degrees a frame about the up axis")
+        ->capture_default_str();
+    view->add_flag("--window", view_flags.window,
+                   "With --frames: the screenshot is the whole window, panel and all (not the render)");
 
     FilterCheckFlags filter_flags;
     CLI::App* filter_check = app.add_subcommand(
@@ -342,7 +373,7 @@ int main(int argc, char** argv) {
             limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                           size_t(threads));
         render_flags.verbose = verbose;
-        for (CLI::App* sub : {render, shell, sort, filter_check})
+        for (CLI::App* sub : {render, shell, sort, filter_check, view})
             if (sub->parsed()) {
                 scene.given = given_options(sub);
                 if (sub == filter_check) {  // minified by default, from (7, 5, 8), whatever the scene's view
@@ -355,6 +386,7 @@ int main(int argc, char** argv) {
                 const SceneDescription d = describe_scene(scene, origins);
                 if (sub == filter_check) return run_filter_check(d, filter_flags);
                 if (sub == render) return run_render(d, render_flags);
+                if (sub == view) return run_view(d, view_flags);
                 if (sub == shell) return run_shell(d, output.empty() ? "shell.vtu" : output, verbose);
                 return run_sort(d, check, output.empty() ? "order.json" : output, verbose);
             }

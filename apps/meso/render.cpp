@@ -133,7 +133,10 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
     const std::string ffmpeg = flags.video.empty() ? "" : find_program("ffmpeg");
     if (!flags.video.empty() && ffmpeg.empty())
         throw Error("--video", "ffmpeg is not installed (apt-get install ffmpeg; the set-up installs it)");
-    auto renderer = flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_cpu_renderer();
+    if (flags.reference && flags.backend != "cpu")
+        throw Error("--reference", "is a CPU renderer of its own: give it without --backend");
+    auto renderer =
+        flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_backend(flags.backend);
     Scene sc = build_scene(description, terminal_progress());
     print_notes(sc, false, flags.verbose);
     if (!flags.frames.empty() && !description.animation.animated())

@@ -305,6 +305,12 @@ void print_notes(const Scene& scene, bool quiet, bool verbose) {
     }
 }
 
+std::unique_ptr<Renderer> make_backend(const std::string& backend) {
+    if (backend == "cpu") return make_cpu_renderer();
+    if (backend == "gl") return make_gl_renderer();
+    throw Error("--backend", "expected cpu or gl, got '" + backend + "'");
+}
+
 double ms_since(Clock::time_point t) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
 }

@@ -122,10 +122,16 @@ struct FrameInput {
     std::span<const ShadowMap> shadows = {};     // the lights' maps (render_shadow_maps)
 };
 
+// What every renderer refuses before it draws: a texture with no levels, L0 not positive, N out of
+// [1, 4096], objects whose arrays disagree. Throws Error naming the input.
+void check_frame_input(const FrameInput& input);
+
 class Renderer {
   public:
     virtual ~Renderer() = default;
     virtual const char* name() const = 0;
+    // What it runs on, for reports: "cpu"; "gl: OpenGL 4.5 (Core Profile) Mesa 22.3.6, llvmpipe (...)".
+    virtual std::string description() const { return name(); }
     // Whether render() reads FrameInput::back_to_front for these settings (the CPU renderer: unless
     // opaque; the exact reference: never), so that callers sort only when it is used.
     virtual bool needs_order(const RenderSettings& settings) const { return !settings.opaque; }
@@ -153,6 +159,17 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& frame, int frame_sid
 
 // Tiled, multithreaded (oneTBB) CPU renderer. Same image whatever the thread count.
 std::unique_ptr<Renderer> make_cpu_renderer();
+
+// The OpenGL 4.5 core renderer (the paper's GPU pipeline, DESIGN section 5): the tets drawn in the
+// visibility order, each fragment's segment from the tet's planes, marched with the CPU renderer's rules
+// and shared maths (meso/shading_math.h in the shaders), composited by the framebuffer's blend; the
+// same settings, images within rounding of the CPU renderer's (tests: 40 dB and more). Headless by
+// default (its own EGL context: surfaceless on Mesa, the device platform on a GPU driver); with
+// `use_current_context`, the context current on the calling thread (a window's). Every call must come
+// from the thread that made it. Throws Error("gl", ...) where no OpenGL 4.5 core context can be had, or
+// meso was built without OpenGL (MESO_GL=OFF). Not yet: shadow maps (render throws Error("shadows")),
+// the exact per-pixel order on visibility cycles (FrameInput::exact_tets is ignored), segment counts.
+std::unique_ptr<Renderer> make_gl_renderer(bool use_current_context = false);
 
 // The exact reference: per pixel, the ray through every tet it meets in exact depth order (no global
 // sort; `back_to_front` is ignored), `samples_per_voxel` samples per level-0 voxel crossed, the same

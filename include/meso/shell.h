@@ -52,8 +52,8 @@ struct ShellStats {
     size_t input_triangles = 0, triangles = 0, degenerate_dropped = 0, unshellable_dropped = 0;
     size_t tets = 0;
     size_t interior_faces = 0, boundary_faces = 0, nonmanifold_faces = 0;
-    size_t thinned_vertices = 0;        // with fit_thickness: welded vertices whose thickness was reduced
-    float min_thickness_scale = 1.0f;   // the smallest fraction of the asked thickness kept
+    size_t thinned_vertices = 0;         // with fit_thickness: welded vertices whose thickness was reduced
+    float min_thickness_scale = 1.0f;    // the smallest fraction of the asked thickness kept
     float thinned_area_fraction = 0.0f;  // of the base area, at the thinned vertices
     float thinned_mean_scale = 1.0f;     // the fraction of the thickness kept there, area-weighted
     size_t intersecting_tet_pairs = 0;   // with fit_thickness: pairs left intersecting (sheets that touch)
@@ -84,9 +84,18 @@ struct Shell {
     std::vector<float> fitted_heights, fitted_thickness;
     std::vector<glm::vec3> fitted_base;
 
+    // Unique to each build of the topology (build_shell, make_tet_shell) and of the geometry (each
+    // computation of the planes and maps: those and update_shell_geometry): what a renderer keys its
+    // uploads of the shell on (the OpenGL renderer's buffers). A shell changed by hand keeps its old
+    // revisions: set them to 0 (upload every frame) or call update_shell_geometry.
+    uint64_t revision = 0, geometry_revision = 0;
+
     size_t tet_count() const { return tets.size(); }
     glm::vec3 vertex(uint32_t tet, int corner) const { return vertices[tets[tet][corner]]; }
 };
+
+// A revision no shell has had (what the builders and update_shell_geometry give).
+uint64_t next_shell_revision();
 
 // Builds the shell over `mesh`. Throws Error("shell", ...) when no usable triangle is left, the
 // thickness is not positive and finite, or the shell folds (a tet of zero or negative volume).

@@ -9,6 +9,21 @@
 
 namespace meso {
 
+void check_frame_input(const FrameInput& in) {
+    const RenderSettings& s = in.settings;
+    if (in.volume.levels.empty()) throw Error("texture", "has no levels");
+    if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
+        throw Error("unit_length", "must be positive");
+    if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
+    for (const OpaqueObject& o : in.objects) {
+        if (o.indices.size() % 3 != 0 || (!o.normals.empty() && o.normals.size() != o.positions.size()) ||
+            (!o.uvs.empty() && o.uvs.size() != o.positions.size()))
+            throw Error("objects", o.name + ": inconsistent arrays");
+        for (uint32_t v : o.indices)
+            if (v >= o.positions.size()) throw Error("objects", o.name + ": an index past the vertices");
+    }
+}
+
 void Framebuffer::resize(int w, int h) {
     width = w, height = h;
     pixels.assign(size_t(w) * size_t(h), glm::vec4(0.0f));

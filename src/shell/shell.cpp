@@ -6,6 +6,7 @@
 #include <glm/matrix.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <unordered_map>
@@ -16,6 +17,11 @@
 #include "meso/error.h"
 
 namespace meso {
+
+uint64_t next_shell_revision() {
+    static std::atomic<uint64_t> last{0};
+    return ++last;
+}
 
 double tet_volume(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, const glm::dvec3& d) {
     return glm::dot(glm::cross(b - a, c - a), d - a) / 6.0;
@@ -81,6 +87,7 @@ std::vector<glm::vec3> welded_normals(const std::vector<glm::vec3>& pos,
 // third of a million-tet shell's build), then each bucket's few faces sorted on the other two, buckets
 // in parallel; nothing that comes out depends on the order within a bucket.
 void finalize_topology(Shell& s) {
+    s.revision = next_shell_revision();
     const size_t T = s.tets.size(), F = 4 * T;
     if (F > size_t(UINT32_MAX)) throw Error("shell", "too many tets (" + std::to_string(T) + ")");
     // Face id (tet * 4 + face) -> its vertices, sorted; made again where needed rather than kept (a
@@ -176,6 +183,7 @@ size_t compute_planes_and_maps(Shell& s, std::vector<uint32_t>* bad_tets = nullp
                                std::vector<char>* folded = nullptr) {
     const size_t T = s.tets.size();
     const uint32_t N = s.base_vertex_count;
+    s.geometry_revision = next_shell_revision();
     s.planes.resize(T);
     s.maps.resize(T);
     std::vector<char> own;

@@ -96,8 +96,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
             for (int c = 0; c < 4; ++c)
                 for (int k = 0; k < 3; ++k)
                     if (shell.tets[t][size_t(c)] == tri[size_t(k)])
-                        surface_uv_[shell.prism[t]][size_t(k)] =
-                            glm::vec2(shell.uvw[t][size_t(c)]) * s.base_texture->uv_scale;
+                        surface_uv_[shell.prism[t]][size_t(k)] = glm::vec2(shell.uvw[t][size_t(c)]);
         }
     bin_items(base_bins_, cam, total, nullptr, [&](size_t b, PixelRect& rect) {
         glm::vec3 p[3], n[3];
@@ -239,18 +238,7 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
 }
 
 double TiledRenderer::begin_frame(const FrameInput& in) {
-    const RenderSettings& s = in.settings;
-    if (in.volume.levels.empty()) throw Error("texture", "has no levels");
-    if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
-        throw Error("unit_length", "must be positive");
-    if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
-    for (const OpaqueObject& o : in.objects) {
-        if (o.indices.size() % 3 != 0 || (!o.normals.empty() && o.normals.size() != o.positions.size()) ||
-            (!o.uvs.empty() && o.uvs.size() != o.positions.size()))
-            throw Error("objects", o.name + ": inconsistent arrays");
-        for (uint32_t v : o.indices)
-            if (v >= o.positions.size()) throw Error("objects", o.name + ": an index past the vertices");
-    }
+    check_frame_input(in);
     // The caches of this volume's texels, built when a renderer first draws it (texels.h).
     if (!cache_ || cache_->revision != in.volume.revision || in.volume.revision == 0 ||
         &cache_->levels.front().texels != &in.volume.levels.front()) {

@@ -1,0 +1,369 @@
+// meso view: the scene in a window (GLFW) with a panel (Dear ImGui): orbit, pan and zoom with the mouse,
+// the light, samples, thickness, tiling, texture, sort, opaque and unlit modes, mip filtering, shadows
+// and the backend changed live, animation played or scrubbed, and an overlay of the frame's times. Both
+// backends draw into a Framebuffer that the window shows as a texture: the CPU renderer makes the
+// viewer interactive where there is no GPU, the GL renderer shares the window's context.
+#include <epoxy/gl.h>
+#define GLFW_INCLUDE_NONE
+#include <GLFW/glfw3.h>
+#include <backends/imgui_impl_glfw.h>
+#include <backends/imgui_impl_opengl3.h>
+#include <imgui.h>
+#include <glm/geometric.hpp>
+#include <glm/gtc/quaternion.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli.h"
+#include "meso/image.h"
+
+namespace meso::app {
+
+namespace {
+
+std::string g_glfw_error;
+void on_glfw_error(int, const char* text) {
+    g_glfw_error = text ? text : "";
+}
+
+// 8-bit sRGB of a linear premultiplied value, over the window's dark grey where it is transparent.
+uint8_t srgb8(float linear) {
+    linear = std::clamp(linear, 0.0f, 1.0f);
+    const float s = linear <= 0.0031308f ? 12.92f * linear : 1.055f * std::pow(linear, 1.0f / 2.4f) - 0.055f;
+    return uint8_t(std::lround(s * 255.0f));
+}
+
+// The camera the mouse moves: an eye orbiting a target, its distance and the scene's up.
+struct Orbit {
+    glm::vec3 target{0.0f}, up{0.0f, 1.0f, 0.0f}, offset{0.0f, 0.0f, 3.0f};  // eye = target + offset
+    float fov = 40.0f;
+    void from(const Camera& c) {
+        target = c.target, up = glm::normalize(c.up), offset = c.eye - c.target, fov = c.fov_degrees;
+    }
+    // Left drag: about the up axis, and up or down (short of the poles).
+    void turn(float dx_degrees, float dy_degrees) {
+        offset = glm::angleAxis(glm::radians(-dx_degrees), up) * offset;
+        const glm::vec3 right = glm::normalize(glm::cross(-offset, up));
+        const glm::vec3 turned = glm::angleAxis(glm::radians(-dy_degrees), right) * offset;
+        if (std::abs(glm::dot(glm::normalize(turned), up)) < 0.995f) offset = turned;
+    }
+    // Right or middle drag: target and eye together, in the view's plane, by pixels of a view `h` high.
+    void pan(float dx, float dy, float h) {
+        const glm::vec3 f = glm::normalize(-offset), r = glm::normalize(glm::cross(f, up)),
+                        u = glm::cross(r, f);
+        const float scale = 2.0f * glm::length(offset) * std::tan(glm::radians(0.5f * fov)) / h;
+        target += scale * (-dx * r + dy * u);
+    }
+    void zoom(float steps) { offset *= std::pow(0.9f, steps); }
+    Camera camera(int w, int h) const { return Camera::look_at(target + offset, target, up, fov, w, h); }
+};
+
+struct Timings {
+    double pose = 0.0, sort = 0.0, shadows = 0.0, render = 0.0, frame = 0.0;
+};
+
+}  // namespace
+
+int run_view(const SceneDescription& start, const ViewFlags& flags) {
+    if (flags.backend != "cpu" && flags.backend != "gl")
+        throw Error("--backend", "expected cpu or gl, got '" + flags.backend + "'");
+    if (flags.frames < 0 || flags.frames > 1000000) throw Error("--frames", "must be in [0, 1000000]");
+    if (!flags.screenshot.empty()) check_output(flags.screenshot, {".png", ".exr", ".jpg", ".jpeg"});
+    if (!(std::abs(flags.spin) <= 360.0f)) throw Error("--spin", "must be in [-360, 360] degrees a frame");
+    glfwSetErrorCallback(on_glfw_error);
+    if (!glfwInit())
+        throw Error("view", "no window can be opened (" + g_glfw_error +
+                                "); on a machine without a display, run it under xvfb-run");
+    struct Glfw {
+        ~Glfw() { glfwTerminate(); }
+    } glfw;
+    SceneDescription description = start;
+    Scene sc = build_scene(description, terminal_progress());
+    end_progress();
+    print_notes(sc, false, false);
+    glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 4);
+    glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 5);
+    glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
+    glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
+    GLFWwindow* window = glfwCreateWindow(sc.camera.width, sc.camera.height, "meso view", nullptr, nullptr);
+    if (!window) throw Error("view", "no OpenGL 4.5 window (" + g_glfw_error + ")");
+    glfwMakeContextCurrent(window);
+    glfwSwapInterval(flags.frames > 0 ? 0 : 1);
+    IMGUI_CHECKVERSION();
+    ImGui::CreateContext();
+    ImGui::GetIO().IniFilename = nullptr;  // (no imgui.ini left in the user's folder)
+    ImGui_ImplGlfw_InitForOpenGL(window, true);
+    ImGui_ImplOpenGL3_Init("#version 450 core");
+    struct Gui {
+        GLFWwindow* w;
+        ~Gui() {
+            ImGui_ImplOpenGL3_Shutdown();
+            ImGui_ImplGlfw_Shutdown();
+            ImGui::DestroyContext();
+            glfwDestroyWindow(w);
+        }
+    } gui{window};
+
+    std::string backend = flags.backend;
+    auto make_renderer = [&]() -> std::unique_ptr<Renderer> {
+        return backend == "gl" ? make_gl_renderer(true) : make_cpu_renderer();
+    };
+    std::unique_ptr<Renderer> renderer = make_renderer();
+    std::string status;  // the last error a change of the panel's met, shown in it
+
+    Orbit orbit;
+    orbit.from(sc.camera);
+    const Orbit home = orbit;
+    RenderSettings settings = sc.settings;
+    // The first light's direction as azimuth and elevation about the scene's up (y).
+    // (a point light's from the target, where the panel puts it back at 3 times the eye's distance)
+    glm::vec3 l0 = settings.lights.empty() ? glm::vec3(0.37f, 0.74f, 0.56f) : settings.lights[0].vector;
+    if (!settings.lights.empty() && settings.lights[0].type == Light::Type::Point) l0 -= orbit.target;
+    float light_az = glm::degrees(std::atan2(l0.x, l0.z)),
+          light_el = glm::degrees(std::asin(std::clamp(glm::normalize(l0).y, -1.0f, 1.0f)));
+    bool directional = settings.lights.empty() || settings.lights[0].type == Light::Type::Directional;
+    bool light_moved = false;
+    float thickness = sc.shell_options.thickness;
+    glm::vec2 tiling = sc.tiling;
+    char texture[512];
+    std::snprintf(texture, sizeof texture, "%s", description.texture.c_str());
+    int sort = int(description.sort), shadows = int(settings.shadows.mode), filter = int(description.filter);
+    const bool animated = description.animation.animated();
+    const float duration = description.animation.duration > 0.0f ? description.animation.duration : 4.0f;
+    bool playing = animated && flags.frames == 0;
+    float time = sc.time;
+
+    VisibilitySorter sorter;
+    Framebuffer fb;
+    GLuint shown = 0;
+    glCreateTextures(GL_TEXTURE_2D, 1, &shown);
+    int shown_w = 0, shown_h = 0;
+    std::vector<uint8_t> bytes;
+    Timings t;
+    std::deque<double> recent;  // frame times for the fps
+    int frame = 0, shots = 0;
+    double last_x = 0.0, last_y = 0.0;
+    std::map<int, bool> keys_down;
+    Framebuffer window_shot;  // with --window: the last frame's window
+    auto save = [&](const std::string& path) {
+        const Framebuffer& image = flags.window && window_shot.width > 0 ? window_shot : fb;
+        write_image(image, path);
+        std::printf("meso: view: %dx%d%s -> %s\n", image.width, image.height,
+                    &image == &window_shot ? " (the window)" : "", path.c_str());
+    };
+    // Rebuilds the scene from the description (texture, tiling, filter), keeping the view.
+    auto rebuild = [&]() {
+        try {
+            Scene next = build_scene(description);
+            sc = std::move(next);
+            thickness = sc.shell_options.thickness;
+            status.clear();
+        } catch (const Error& e) {
+            status = e.what();
+        }
+    };
+
+    while (!glfwWindowShouldClose(window)) {
+        const auto t_frame = Clock::now();
+        glfwPollEvents();
+        ImGuiIO& io = ImGui::GetIO();
+        double mx, my;
+        glfwGetCursorPos(window, &mx, &my);
+        int win_w, win_h;
+        glfwGetFramebufferSize(window, &win_w, &win_h);
+        if (!io.WantCaptureMouse) {
+            const float dx = float(mx - last_x), dy = float(my - last_y);
+            const bool shift = glfwGetKey(window, GLFW_KEY_LEFT_SHIFT) == GLFW_PRESS;
+            if (glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS && !shift)
+                orbit.turn(0.4f * dx, 0.4f * dy);
+            else if (glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_RIGHT) == GLFW_PRESS ||
+                     glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_MIDDLE) == GLFW_PRESS ||
+                     (shift && glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS))
+                orbit.pan(dx, dy, float(std::max(win_h, 1)));
+            if (io.MouseWheel != 0.0f) orbit.zoom(io.MouseWheel);
+        }
+        last_x = mx, last_y = my;
+        // Keys, on the press (Dear ImGui 1.86's key enum has no letters: GLFW's, edge-detected).
+        auto pressed = [&](int key) {
+            const bool down = glfwGetKey(window, key) == GLFW_PRESS, was = keys_down[key];
+            keys_down[key] = down;
+            return down && !was;
+        };
+        if (!io.WantCaptureKeyboard) {
+            if (pressed(GLFW_KEY_R)) orbit = home;
+            if (pressed(GLFW_KEY_SPACE) && animated) playing = !playing;
+            if (pressed(GLFW_KEY_ESCAPE) || pressed(GLFW_KEY_Q)) glfwSetWindowShouldClose(window, GLFW_TRUE);
+            if (pressed(GLFW_KEY_S))
+                save(!flags.screenshot.empty() ? flags.screenshot : strf("meso-view-%03d.png", shots++));
+        }
+        orbit.turn(flags.spin, 0.0f);
+
+        // The frame: pose, settings from the panel, render.
+        if (animated && playing) time = std::fmod(time + 1.0f / 24.0f, duration);
+        try {
+            t.pose = animated ? pose_scene(sc, time) : 0.0;
+            sc.camera = orbit.camera(std::max(win_w, 16), std::max(win_h, 16));
+            if (light_moved && !settings.lights.empty()) {
+                const float az = glm::radians(light_az), el = glm::radians(light_el);
+                const glm::vec3 dir(std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az));
+                settings.lights[0] =
+                    make_light(directional ? Light::Type::Directional : Light::Type::Point,
+                               directional ? dir : orbit.target + 3.0f * glm::length(orbit.offset) * dir,
+                               settings.lights[0].colour);
+            }
+            settings.shadows.mode = ShadowMode(shadows);
+            sc.description.sort = SortMethod(sort);
+            const FrameResult r = render_frame(sc, settings, sorter, *renderer, fb);
+            t.sort = r.sort_ms, t.shadows = r.shadow_ms, t.render = r.stats.ms;
+            if (r.order && r.order->stats.cycles)
+                status = strf("%zu visibility cycles", r.order->stats.cycles);
+        } catch (const Error& e) {
+            status = e.what();
+        }
+
+        // Show it: the image as a texture behind the panel.
+        glBindFramebuffer(GL_FRAMEBUFFER, 0);
+        glViewport(0, 0, win_w, win_h);
+        glDisable(GL_DEPTH_TEST);
+        glDisable(GL_BLEND);
+        glClearColor(0.12f, 0.12f, 0.13f, 1.0f);
+        glClear(GL_COLOR_BUFFER_BIT);
+        if (fb.width > 0) {
+            bytes.resize(size_t(fb.width) * size_t(fb.height) * 4);
+            for (size_t i = 0; i < fb.pixels.size(); ++i) {
+                const glm::vec4 p = fb.pixels[i];
+                const glm::vec3 over = glm::vec3(p) + (1.0f - p.w) * glm::vec3(0.0144f);  // the grey, linear
+                bytes[4 * i] = srgb8(over.x), bytes[4 * i + 1] = srgb8(over.y),
+                          bytes[4 * i + 2] = srgb8(over.z);
+                bytes[4 * i + 3] = 255;
+            }
+            if (fb.width != shown_w || fb.height != shown_h) {
+                glDeleteTextures(1, &shown);
+                glCreateTextures(GL_TEXTURE_2D, 1, &shown);
+                glTextureStorage2D(shown, 1, GL_RGBA8, fb.width, fb.height);
+                glTextureParameteri(shown, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+                glTextureParameteri(shown, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+                shown_w = fb.width, shown_h = fb.height;
+            }
+            glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+            glTextureSubImage2D(shown, 0, 0, 0, fb.width, fb.height, GL_RGBA, GL_UNSIGNED_BYTE, bytes.data());
+        }
+        ImGui_ImplOpenGL3_NewFrame();
+        ImGui_ImplGlfw_NewFrame();
+        ImGui::NewFrame();
+        int disp_w, disp_h;
+        glfwGetWindowSize(window, &disp_w, &disp_h);
+        if (shown)
+            ImGui::GetBackgroundDrawList()->AddImage(ImTextureID(intptr_t(shown)), ImVec2(0, 0),
+                                                     ImVec2(float(disp_w), float(disp_h)));
+        ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
+        ImGui::SetNextWindowBgAlpha(0.8f);
+        ImGui::Begin("meso", nullptr, ImGuiWindowFlags_AlwaysAutoResize);
+        recent.push_back(t.frame);
+        if (recent.size() > 30) recent.pop_front();
+        double sum = 0.0;
+        for (double v : recent) sum += v;
+        ImGui::Text("%.1f fps  (%s)", sum > 0.0 ? 1000.0 * double(recent.size()) / sum : 0.0,
+                    renderer->name());
+        ImGui::Text("shell %.1f  sort %.1f  shadows %.1f  render %.1f ms", t.pose, t.sort, t.shadows,
+                    t.render);
+        ImGui::Text("%zu tets, %dx%d", sc.shell.tet_count(), fb.width, fb.height);
+        if (!status.empty()) ImGui::TextWrapped("%s", status.c_str());
+        ImGui::Separator();
+        const char* backends[] = {"cpu", "gl"};
+        int b = backend == "gl" ? 1 : 0;
+        if (ImGui::Combo("backend", &b, backends, 2)) {
+            const std::string was = backend;
+            backend = backends[b];
+            try {
+                renderer = make_renderer();
+                status.clear();
+            } catch (const Error& e) {
+                status = e.what(), backend = was;
+            }
+        }
+        ImGui::SliderInt("samples", &settings.samples, 1, 64);
+        if (!settings.lights.empty()) {  // (the first light; untouched, it stays as the scene has it)
+            light_moved |= ImGui::SliderFloat("light azimuth", &light_az, -180.0f, 180.0f);
+            light_moved |= ImGui::SliderFloat("light elevation", &light_el, -89.0f, 89.0f);
+            light_moved |= ImGui::Checkbox("directional light", &directional);
+        }
+        if (ImGui::SliderFloat("thickness", &thickness, 0.001f, 4.0f * sc.rest_thickness + 1e-3f, "%.4f")) {
+            sc.shell_options.thickness = sc.rest_thickness = thickness;
+            try {
+                update_scene_geometry(sc);
+                status.clear();
+            } catch (const Error& e) {
+                status = e.what();
+            }
+        }
+        ImGui::InputText("texture", texture, sizeof texture);
+        ImGui::InputFloat2("tiling", &tiling.x);
+        const char* filters[] = {"paper", "matched"};
+        ImGui::Combo("mip filter", &filter, filters, 2);
+        if (ImGui::Button("apply texture, tiling, filter")) {
+            description.texture = texture;
+            description.tiling = tiling;
+            description.filter = MipFilter(filter);
+            rebuild();
+        }
+        const char* sorts[] = {"sxmpvo", "mpvonc", "centroid"};
+        ImGui::Combo("sort", &sort, sorts, 3);
+        ImGui::Checkbox("opaque", &settings.opaque);
+        ImGui::SameLine();
+        ImGui::Checkbox("unlit", &settings.unlit);
+        ImGui::SliderInt("mip level", &settings.mip_level, -1, std::max(sc.volume.level_count() - 1, 0),
+                         settings.mip_level < 0 ? "by footprint" : "%d");
+        const char* modes[] = {"auto", "none", "depth", "transmittance"};
+        ImGui::Combo("shadows", &shadows, modes, 4);
+        if (animated) {
+            ImGui::Checkbox("play", &playing);
+            ImGui::SameLine();
+            ImGui::SliderFloat("time", &time, 0.0f, duration, "%.2f s");
+        }
+        ImGui::TextDisabled("drag: orbit  shift/right drag: pan  wheel: zoom  R: reset  S: screenshot");
+        ImGui::End();
+        ImGui::Render();
+        ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
+        if (flags.window && flags.frames > 0 && frame + 1 >= flags.frames) {
+            // The whole window, panel and all (sRGB bytes back to linear for write_image).
+            std::vector<uint8_t> px(size_t(win_w) * size_t(win_h) * 4);
+            glPixelStorei(GL_PACK_ALIGNMENT, 4);
+            glReadBuffer(GL_BACK);
+            glReadPixels(0, 0, win_w, win_h, GL_RGBA, GL_UNSIGNED_BYTE, px.data());
+            Framebuffer w;
+            w.resize(win_w, win_h);
+            for (int y = 0; y < win_h; ++y)
+                for (int x = 0; x < win_w; ++x) {
+                    const uint8_t* q = &px[(size_t(win_h - 1 - y) * size_t(win_w) + size_t(x)) * 4];
+                    auto lin = [](uint8_t b) {
+                        const float c = float(b) / 255.0f;
+                        return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
+                    };
+                    w.at(x, y) = glm::vec4(lin(q[0]), lin(q[1]), lin(q[2]), 1.0f);
+                }
+            window_shot = std::move(w);
+        }
+        glfwSwapBuffers(window);
+        t.frame = ms_since(t_frame);
+        if (flags.frames > 0 && ++frame >= flags.frames) {
+            if (!flags.screenshot.empty()) save(flags.screenshot);
+            std::printf("meso: view: %d frames (%s), last %.1f ms (render %.1f ms)\n", frame,
+                        renderer->name(), t.frame, t.render);
+            break;
+        }
+    }
+    glDeleteTextures(1, &shown);
+    renderer.reset();  // (its GL objects, while the context is current)
+    return 0;
+}
+
+}  // namespace meso::app

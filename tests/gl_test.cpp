@@ -1,0 +1,143 @@
+// The OpenGL renderer against its oracles: the CPU renderer (every mode, through the library and the
+// command), Beer-Lambert through a uniform slab, and the std430/std140 layouts the shaders read.
+// Skipped, with the reason, only where no OpenGL 4.5 context can be had; with MESO_REQUIRE_GL set (the
+// README's test command sets it: its set-up installs Mesa's llvmpipe) that is a failure instead.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <memory>
+#include <string>
+
+#include "meso/error.h"
+#include "meso/image.h"
+#include "meso/render.h"
+#include "meso/scene.h"
+#include "meso/visibility.h"
+#include "render/gl/gl_layout.h"
+#include "render/gl/gl_renderer.h"
+#include "slab.h"
+
+using namespace meso;
+
+namespace {
+
+// The GL renderer, or null with `why` set where no context can be had.
+std::unique_ptr<Renderer> gl_renderer(std::string& why) {
+    try {
+        return make_gl_renderer();
+    } catch (const Error& e) {
+        why = e.what();
+        if (std::getenv("MESO_REQUIRE_GL")) ADD_FAILURE() << "MESO_REQUIRE_GL is set and: " << why;
+        return nullptr;
+    }
+}
+#define GL_OR_SKIP(r)                \
+    std::string why_no_gl;           \
+    auto r = gl_renderer(why_no_gl); \
+    if (!r) GTEST_SKIP() << "no OpenGL: " << why_no_gl
+
+// A scene of scenes/ at w x h (posed at `time` where it is animated), by both renderers: PSNR.
+double gl_against_cpu(Renderer& gl, const std::string& name, int size, float time = -1.0f,
+                      bool* shadowed = nullptr) {
+    SceneDescription d;
+    read_scene_file(std::string(MESO_SCENES_DIR) + "/" + name + ".json", d);
+    d.view.width = d.view.height = size;
+    Scene sc = build_scene(d);
+    if (time >= 0.0f) pose_scene(sc, time);
+    VisibilitySorter sorter;
+    Framebuffer cpu, gpu;
+    const FrameResult a = render_frame(sc, sorter, *make_cpu_renderer(), cpu);
+    const FrameResult b = render_frame(sc, sorter, gl, gpu);
+    if (shadowed) *shadowed = a.shadow_maps > 0 && b.shadow_maps > 0;
+    EXPECT_EQ(cpu.width, gpu.width);
+    // Not the empty image: the scene is in view.
+    double mean = 0.0;
+    for (const glm::vec4& p : gpu.pixels) mean += p.w;
+    EXPECT_GT(mean / double(gpu.pixels.size()), 0.05) << name;
+    return compare_images(cpu, gpu).psnr;
+}
+
+}  // namespace
+
+TEST(GlLayout, EveryBlockMemberIsWhereTheShadersReadIt) {
+    GL_OR_SKIP(gl);
+    size_t checked = 0;
+    auto check = [&](const auto& members) {
+        for (const gl::LayoutMember& m : members) {
+            EXPECT_EQ(gl::reported_offset(*gl, m.name), long(m.offset)) << m.name;
+            ++checked;
+        }
+    };
+    check(gl::kFrameMembers);
+    check(gl::kShadeMembers);
+    check(gl::kShadowMembers);
+    EXPECT_EQ(gl::reported_offset(*gl, "frame.no_such_member"), -1);  // (the test can fail)
+    EXPECT_GE(checked, 30u);
+}
+
+TEST(GlRender, UniformSlabMatchesBeerLambert) {
+    GL_OR_SKIP(gl);
+    test::Slab slab(2.0);
+    VisibilitySorter sorter;
+    for (const Camera& persp : test::slab_views())
+        for (const Camera& cam :
+             {persp, Camera::orthographic(persp.eye, persp.target, persp.up, 2.6f, 96, 80)}) {
+            const VisibilityOrder& o = sorter.sort(slab.shell, cam, SortMethod::Sxmpvo);
+            Framebuffer fb;
+            gl->render({slab.shell, slab.volume, cam, o.back_to_front, test::unlit_settings(slab.h / 8, 10)},
+                       fb);
+            EXPECT_GT(test::expect_beer_lambert(fb, cam, slab.h, slab.sigma), 400u);
+        }
+    // At every mip level: each level's opacity corrected with its own unit length.
+    const Camera cam = test::slab_views()[1];
+    const VisibilityOrder& o = sorter.sort(slab.shell, cam, SortMethod::Sxmpvo);
+    for (int level = 0; level < slab.volume.level_count(); ++level) {
+        RenderSettings st = test::unlit_settings(slab.h / 8, 10);
+        st.mip_level = level;
+        Framebuffer fb;
+        gl->render({slab.shell, slab.volume, cam, o.back_to_front, st}, fb);
+        EXPECT_GT(test::expect_beer_lambert(fb, cam, slab.h, slab.sigma), 1000u) << "level " << level;
+    }
+}
+
+TEST(GlRender, MatchesTheCpuRendererOnFurWithItsShadows) {
+    GL_OR_SKIP(gl);
+    bool shadowed = false;
+    EXPECT_GE(gl_against_cpu(*gl, "fig1-fur", 128, -1.0f, &shadowed), 40.0);
+    EXPECT_TRUE(shadowed);  // transmittance maps, read by the shaders
+}
+
+TEST(GlRender, MatchesTheCpuRendererOnCloudsOverTheEarth) {
+    GL_OR_SKIP(gl);
+    EXPECT_GE(gl_against_cpu(*gl, "fig1-clouds", 128), 40.0);
+}
+
+TEST(GlRender, MatchesTheCpuRendererOnTheUniformMediumAndTheGlow) {
+    GL_OR_SKIP(gl);
+    EXPECT_GE(gl_against_cpu(*gl, "fig1-green", 128), 40.0);
+    EXPECT_GE(gl_against_cpu(*gl, "glow-sphere", 128), 40.0);
+}
+
+TEST(GlRender, MatchesTheCpuRendererOnOpaqueRocksAndStatues) {
+    GL_OR_SKIP(gl);
+    EXPECT_GE(gl_against_cpu(*gl, "table1-tube-rocks", 128), 40.0);
+    EXPECT_GE(gl_against_cpu(*gl, "table1-vase-statue", 128), 40.0);
+}
+
+TEST(GlRender, MatchesTheCpuRendererOnAnAnimatedFrame) {
+    GL_OR_SKIP(gl);
+    EXPECT_GE(gl_against_cpu(*gl, "anim-tube-wave", 128, 0.7f), 40.0);
+    EXPECT_GE(gl_against_cpu(*gl, "anim-clouds-earth", 128, 1.3f), 40.0);
+}
+
+TEST(GlRender, RefusesWhatTheCpuRendererRefuses) {
+    GL_OR_SKIP(gl);
+    test::Slab slab(2.0);
+    const Camera cam = test::slab_views()[0];
+    Framebuffer fb;
+    RenderSettings st = test::unlit_settings(0.0f, 10);  // L0 not positive
+    EXPECT_THROW(gl->render({slab.shell, slab.volume, cam, {}, st}, fb), Error);
+    st.unit_length = 0.1f;
+    const std::vector<uint32_t> short_order(3, 0);
+    EXPECT_THROW(gl->render({slab.shell, slab.volume, cam, short_order, st}, fb), Error);  // wrong size
+}
