@@ -32,7 +32,8 @@ test-scalar: deps
 test-sanitize: deps
 	@cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DMESO_SANITIZE=ON -DMESO_BUILD_BENCH=OFF -DMESO_MODEL_SWEEP=OFF >/dev/null
 	@cmake --build build-sanitize -j $(JOBS)
-	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/lsan.supp \
+	  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 MESO_REQUIRE_GL=1 \
 	  ctest --test-dir build-sanitize --output-on-failure -j $(JOBS)
 
 ci: test test-scalar test-sanitize

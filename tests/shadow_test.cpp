@@ -512,6 +512,12 @@ TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     });
     EXPECT_GT(left, 300);
     EXPECT_GT(right, 300);
+    // The image is mapped once over the base whatever the texture's tiling (the shell's uvw are the
+    // uv times the tiling; the lookup scales them back once: twice made the halves repeat).
+    d.base_texture = dir / "rg.exr";
+    d.tiling = glm::vec2(3.0f, 2.0f);
+    EXPECT_GT(compare_images(render(d), fb).psnr, 60.0);
+    d.base_texture.clear();
     // The Earth: by direction from the centre, so the same point of the sphere takes the same colour
     // whatever the mesh's resolution and uv.
     const SurfaceTexture earth = make_earth_texture(256, 1);
