@@ -624,5 +624,34 @@ TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
     }
 }
 
+TEST(Shadows, MapsKeptFromFrameToFrameAreTheMapsOfThatFrame) {
+    // A viewer's cache (render_frame's ShadowCache): reused while the camera alone moves, made again
+    // when the light, the sampling or the shell changes; each frame the image of a fresh render.
+    Scene sc = build_scene(fur_sphere(16, 48, glm::vec3(0.0f, 1.0f, 3.0f)));
+    VisibilitySorter sorter;
+    auto r = make_cpu_renderer();
+    ShadowCache cache;
+    RenderSettings s = sc.settings;
+    auto check = [&](bool reused, const char* what) {
+        Framebuffer kept, fresh;
+        const FrameResult a = render_frame(sc, s, sorter, *r, kept, &cache);
+        render_frame(sc, s, sorter, *r, fresh);
+        EXPECT_GT(a.shadow_maps, 0u) << what;
+        EXPECT_EQ(a.shadow_ms == 0.0, reused) << what;
+        EXPECT_EQ(compare_images(kept, fresh).max_error, 0.0) << what;
+    };
+    check(false, "first frame");
+    sc.camera = turned_camera(sc.camera, 30.0f);
+    check(true, "camera turned");
+    s.lights[0] = make_light(Light::Type::Directional, {1.0f, 0.2f, 0.1f}, glm::vec3(1.0f));
+    check(false, "light moved");
+    s.samples = 4;
+    check(false, "samples");
+    sc.shell_options.thickness *= 0.7f;
+    update_scene_geometry(sc);
+    check(false, "shell updated");
+    check(true, "again");
+}
+
 }  // namespace
 }  // namespace meso

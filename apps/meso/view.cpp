@@ -34,11 +34,19 @@ void on_glfw_error(int, const char* text) {
     g_glfw_error = text ? text : "";
 }
 
-// 8-bit sRGB of a linear premultiplied value, over the window's dark grey where it is transparent.
+// 8-bit sRGB of a linear value in [0, 1], by a table of 4096 steps (within one 8-bit step of the curve
+// at the dark end, where its slope is 12.92: the pow per channel cost 10 ms a 512x512 frame).
 uint8_t srgb8(float linear) {
-    linear = std::clamp(linear, 0.0f, 1.0f);
-    const float s = linear <= 0.0031308f ? 12.92f * linear : 1.055f * std::pow(linear, 1.0f / 2.4f) - 0.055f;
-    return uint8_t(std::lround(s * 255.0f));
+    static const std::vector<uint8_t> table = [] {
+        std::vector<uint8_t> t(4097);
+        for (size_t i = 0; i < t.size(); ++i) {
+            const float l = float(i) / 4096.0f;
+            const float c = l <= 0.0031308f ? 12.92f * l : 1.055f * std::pow(l, 1.0f / 2.4f) - 0.055f;
+            t[i] = uint8_t(std::lround(std::clamp(c, 0.0f, 1.0f) * 255.0f));
+        }
+        return t;
+    }();
+    return table[size_t(std::lround(std::clamp(linear, 0.0f, 1.0f) * 4096.0f))];
 }
 
 // The camera the mouse moves: an eye orbiting a target, its distance and the scene's up.
@@ -142,6 +150,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     float time = sc.time;
 
     VisibilitySorter sorter;
+    ShadowCache shadow_cache;  // (the maps made again only when the scene or the light changes)
     Framebuffer fb;
     GLuint shown = 0;
     glCreateTextures(GL_TEXTURE_2D, 1, &shown);
@@ -221,7 +230,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             }
             settings.shadows.mode = ShadowMode(shadows);
             sc.description.sort = SortMethod(sort);
-            const FrameResult r = render_frame(sc, settings, sorter, *renderer, fb);
+            const FrameResult r = render_frame(sc, settings, sorter, *renderer, fb, &shadow_cache);
             t.sort = r.sort_ms, t.shadows = r.shadow_ms, t.render = r.stats.ms;
             if (r.order && r.order->stats.cycles)
                 status = strf("%zu visibility cycles", r.order->stats.cycles);

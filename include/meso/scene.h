@@ -215,8 +215,17 @@ struct FrameResult {
     RenderStats stats;
 };
 FrameResult render_frame(const Scene& scene, VisibilitySorter& sorter, Renderer& renderer, Framebuffer& out);
-// The same with settings other than the scene's (a benchmark's override, a viewer's panel).
+// Shadow maps kept from frame to frame while what they depend on stays (the shell's geometry and the
+// texture by their revisions, the objects, the lights, the shadow settings and modes, the frame's larger
+// side): a viewer whose camera moves renders them once. A shell or texture of revision 0 is never
+// reused. FrameResult::shadow_maps counts them either way; shadow_ms is 0 where they were reused.
+struct ShadowCache {
+    std::vector<ShadowMap> maps;
+    std::string key;  // what they were made for
+};
+// The same with settings other than the scene's (a benchmark's override, a viewer's panel), and maps
+// from `cache` where they still hold.
 FrameResult render_frame(const Scene& scene, const RenderSettings& settings, VisibilitySorter& sorter,
-                         Renderer& renderer, Framebuffer& out);
+                         Renderer& renderer, Framebuffer& out, ShadowCache* cache = nullptr);
 
 }  // namespace meso

@@ -672,8 +672,32 @@ FrameResult render_frame(const Scene& sc, VisibilitySorter& sorter, Renderer& re
     return render_frame(sc, sc.settings, sorter, renderer, out);
 }
 
+namespace {
+// What a frame's shadow maps depend on, as text (ShadowCache::key); empty where it cannot be known.
+std::string shadow_key(const Scene& sc, const RenderSettings& s, const Renderer& renderer) {
+    if (sc.shell.geometry_revision == 0 || sc.volume.revision == 0) return "";
+    std::string k =
+        strf("%s %llu %llu %zu %zu|%d %d %d %.9g %.9g %.9g %d|", renderer.name(),
+             (unsigned long long)sc.shell.geometry_revision, (unsigned long long)sc.volume.revision,
+             sc.objects.size(), size_t(std::max(sc.camera.width, sc.camera.height)), int(s.opaque),
+             int(s.unlit), int(s.shadows.mode), double(s.shadows.threshold), double(s.shadows.bias),
+             double(s.shadows.slope_bias), s.shadows.layers * 100000 + s.shadows.resolution);
+    // The light pass marches as the frame does.
+    k += strf("%d %.9g %d %.9g %.9g|", s.samples, double(s.min_samples_per_voxel), s.mip_level,
+              double(s.lod_bias), double(s.termination));
+    for (size_t l = 0; l < s.lights.size(); ++l) {
+        const Light& L = s.lights[l];
+        k += strf("%d %.9g %.9g %.9g %d;", int(L.type), double(L.vector.x), double(L.vector.y),
+                  double(L.vector.z), int(shadow_mode(s, l)));
+    }
+    for (const OpaqueObject& o : sc.objects)
+        k += strf("%p %zu;", static_cast<const void*>(o.positions.data()), o.positions.size());
+    return k;
+}
+}  // namespace
+
 FrameResult render_frame(const Scene& sc, const RenderSettings& settings, VisibilitySorter& sorter,
-                         Renderer& renderer, Framebuffer& out) {
+                         Renderer& renderer, Framebuffer& out, ShadowCache* cache) {
     const int side = spp_side(settings.spp);
     if (side == 0) check_settings(settings);  // throws, naming spp
     // With spp > 1, the view at side times the resolution, then each side x side block averaged.
@@ -689,12 +713,17 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
     FrameResult f;
     // The lights' shadow maps, from the same shell, texture, objects and renderer.
     const auto ts = Clock::now();
-    const std::vector<ShadowMap> shadows =
-        render_shadow_maps({sc.shell, sc.volume, c, {}, settings, {}, sc.objects, {}},
-                           std::max(c.width, c.height), renderer, sorter);
+    const std::string key = cache ? shadow_key(sc, settings, renderer) : "";
+    std::vector<ShadowMap> made;
     double once = 0.0;
-    for (const ShadowMap& m : shadows) once += m.ms_first_use;
-    f.shadow_ms = shadows.empty() ? 0.0 : ms_since(ts) - once;
+    if (!cache || key.empty() || key != cache->key) {
+        made = render_shadow_maps({sc.shell, sc.volume, c, {}, settings, {}, sc.objects, {}},
+                                  std::max(c.width, c.height), renderer, sorter);
+        for (const ShadowMap& m : made) once += m.ms_first_use;
+        f.shadow_ms = made.empty() ? 0.0 : ms_since(ts) - once;
+        if (cache) cache->maps = std::move(made), cache->key = key;
+    }
+    const std::vector<ShadowMap>& shadows = cache ? cache->maps : made;
     f.shadow_maps = shadows.size();
     std::span<const uint32_t> order, exact;
     if (renderer.needs_order(settings)) {
