@@ -141,3 +141,53 @@ TEST(GlRender, RefusesWhatTheCpuRendererRefuses) {
     const std::vector<uint32_t> short_order(3, 0);
     EXPECT_THROW(gl->render({slab.shell, slab.volume, cam, short_order, st}, fb), Error);  // wrong size
 }
+
+TEST(GlShadows, LightPassesMakeTheCpuRenderersMaps) {
+    // The maps themselves, texel by texel: opaque stops (the base, an opaque texture's surface, depth
+    // mode's threshold in a medium) and transmittance layers, against the CPU renderer's light passes.
+    GL_OR_SKIP(gl);
+    for (const char* name : {"fig1-fur", "table1-tube-rocks"})
+        for (const ShadowMode mode : {ShadowMode::Depth, ShadowMode::Transmittance}) {
+            SceneDescription d;
+            read_scene_file(std::string(MESO_SCENES_DIR) + "/" + name + ".json", d);
+            d.view.width = d.view.height = 96;
+            d.render.shadows.mode = mode;
+            const Scene sc = build_scene(d);
+            if (sc.settings.opaque && mode == ShadowMode::Transmittance) continue;
+            VisibilitySorter sorter;
+            const FrameInput f{sc.shell, sc.volume, sc.camera, {}, sc.settings, {}, sc.objects, {}};
+            const std::vector<ShadowMap> a = render_shadow_maps(f, 96, *make_cpu_renderer(), sorter),
+                                         b = render_shadow_maps(f, 96, *gl, sorter);
+            ASSERT_EQ(a.size(), b.size());
+            ASSERT_FALSE(a.empty());
+            const ShadowView &x = a[0].views[0], &y = b[0].views[0];
+            ASSERT_EQ(x.texels.size(), y.texels.size());
+            EXPECT_EQ(x.layers, y.layers);
+            size_t stops = 0, same_stops = 0, media = 0, same_media = 0;
+            double layer_error = 0.0;
+            for (size_t k = 0; k < x.texels.size(); ++k) {
+                const ShadowTexel &p = x.texels[k], &q = y.texels[k];
+                if (std::isfinite(p.opaque) || std::isfinite(q.opaque)) {
+                    ++stops;
+                    same_stops += std::abs(p.opaque - q.opaque) <= 1e-3f * std::abs(p.opaque) ? 1 : 0;
+                }
+                if (p.record >= 0 || q.record >= 0) {
+                    ++media;
+                    if (p.record < 0 || q.record < 0) continue;
+                    ++same_media;
+                    for (int l = 0; l < x.layers; ++l)
+                        layer_error +=
+                            std::abs(x.layer_data[size_t(p.record + l)] - y.layer_data[size_t(q.record + l)]);
+                }
+            }
+            EXPECT_GT(stops, 1000u) << name;
+            EXPECT_GE(double(same_stops), 0.99 * double(stops)) << name << " " << to_string(mode);
+            if (mode == ShadowMode::Transmittance) {
+                EXPECT_GT(media, 1000u) << name;
+                EXPECT_GE(double(same_media), 0.99 * double(media)) << name;
+                // Optical depth: the CPU's march stops a pixel at opacity 0.999 (tau 6.9), the GL's a
+                // segment, which moves the layers of the densest texels a little.
+                EXPECT_LT(layer_error / double(same_media * size_t(x.layers)), 0.03) << name;
+            }
+        }
+}

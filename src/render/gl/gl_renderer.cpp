@@ -160,6 +160,21 @@ GLuint link(GLuint vs, GLuint fs, const char* what) {
     return p;
 }
 
+GLuint link_compute(GLuint cs, const char* what) {
+    const GLuint p = glCreateProgram();
+    glAttachShader(p, cs);
+    glLinkProgram(p);
+    glDeleteShader(cs);
+    GLint ok = 0;
+    glGetProgramiv(p, GL_LINK_STATUS, &ok);
+    if (!ok) {
+        const std::string log = info_log(p, glGetProgramiv, glGetProgramInfoLog);
+        glDeleteProgram(p);
+        throw Error("gl", std::string(what) + " does not link: " + log);
+    }
+    return p;
+}
+
 // A buffer that grows to what it is asked to hold (contents replaced).
 struct Buffer {
     GLuint name = 0;
@@ -230,6 +245,7 @@ class GlRenderer final : public Renderer {
             b->release();
         for (auto& [key, v] : variants_) glDeleteProgram(v.surface), glDeleteProgram(v.shell);
         glDeleteProgram(composite_);
+        if (nodes_) glDeleteProgram(nodes_);
         glDeleteVertexArrays(1, &empty_vao_);
         glDeleteVertexArrays(1, &surface_vao_);
         release_volume();
@@ -242,9 +258,113 @@ class GlRenderer final : public Renderer {
     const char* name() const override { return "gl"; }
     // The light's view of a shadow map, by the CPU renderer for now (the maps' texels are the CPU
     // renderer's; the GL renderer reads them at every sample and surface, as the CPU renderer does).
-    double render_shadow_view(const FrameInput& input, bool transmittance, ShadowView& out) override {
+    // The light's view of a shadow map (render/cpu/tiled.cpp's, the same texels): the opaque surfaces'
+    // and (opaque mode) the texture's first stop; semi-transparent, every segment's optical depths into
+    // per-texel lists, then shadow_nodes.comp makes each texel's depth-mode stop or layers. Where a
+    // texel's ray crosses more segments than the compute pass keeps, the CPU renderer draws the view.
+    double render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) override {
+        check_frame_input(in);
+        const RenderSettings& s = in.settings;
+        const Camera& cam = in.camera;
+        const size_t T = in.shell.tet_count(), W = size_t(cam.width), H = size_t(cam.height);
+        const int L = s.shadows.layers;
+        if (!s.opaque && in.back_to_front.size() != T) throw Error("order", "does not match the shell");
+        make_current();
+        const auto t0 = std::chrono::steady_clock::now();
+        upload_volume(in.volume);
+        const double once = ms_since(t0);
+        upload_shell(in.shell);
+        upload_surfaces(in);
+        upload_frame(in);
+        upload_order(in, T);
+        any_shadows_ = false;
+        resize_targets(cam.width, cam.height);
+        draw_surfaces(in);
+        const bool capture = !s.opaque;
+        size_t words = std::max<size_t>(capture_words_.capacity / 4, W * H * 16);
+        for (int attempt = 0;; ++attempt) {
+            if (capture) {
+                const uint32_t none = ~0u, zero = 0;
+                capture_heads_.upload(nullptr, W * H * 4);
+                glClearNamedBufferData(capture_heads_.name, GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &none);
+                capture_words_.upload(nullptr, 4 * (words + 1));
+                glNamedBufferSubData(capture_words_.name, 0, 4, &zero);
+                glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 12, capture_heads_.name);
+                glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 13, capture_words_.name);
+            }
+            capturing_ = capture;
+            const Variant& v = frame_variant(in);
+            glUseProgram(v.shell);
+            glUniform1ui(glGetUniformLocation(v.shell, "u_capture_capacity"), GLuint(words));
+            draw_shell(in, T);
+            capturing_ = false;
+            if (!capture) break;
+            uint32_t used = 0;
+            glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT);
+            glGetNamedBufferSubData(capture_words_.name, 0, 4, &used);
+            if (used <= words) break;
+            if (attempt > 0 || used > (size_t(1) << 28)) return cpu_view(in, transmittance, out);
+            words = size_t(used) + size_t(used) / 8;  // grown to what it needed, and drawn again
+        }
+        out.camera = cam;
+        out.layers = transmittance ? L : 0;
+        out.texels.assign(W * H, ShadowTexel{});
+        out.layer_data.clear();
+        // The opaque stops: the surfaces' t, and the texture's hit in opaque mode.
+        std::vector<float> surface(W * H), shell(W * H);
+        glGetTextureImage(surface_limit_, 0, GL_RED, GL_FLOAT, GLsizei(4 * W * H), surface.data());
+        if (s.opaque) glGetTextureImage(shell_t_, 0, GL_RED, GL_FLOAT, GLsizei(4 * W * H), shell.data());
+        std::vector<glm::vec4> nodes;
+        std::vector<float> layers;
+        if (capture) {
+            if (!nodes_)
+                nodes_ = link_compute(compile(GL_COMPUTE_SHADER, {kShadowNodes}, "shadow_nodes.comp"),
+                                      "the shadow-map program");
+            node_texels_.upload(nullptr, W * H * 16);
+            node_layers_.upload(nullptr, transmittance ? W * H * size_t(L) * 4 : 4);
+            glUseProgram(nodes_);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 12, capture_heads_.name);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 13, capture_words_.name);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 14, node_texels_.name);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 15, node_layers_.name);
+            glUniform1i(glGetUniformLocation(nodes_, "u_texels"), GLint(W * H));
+            glUniform1i(glGetUniformLocation(nodes_, "u_layers"), L);
+            glUniform1i(glGetUniformLocation(nodes_, "u_transmittance"), transmittance ? 1 : 0);
+            glUniform1f(glGetUniformLocation(nodes_, "u_tau_threshold"),
+                        float(-std::log1p(-std::min(double(s.shadows.threshold), 0.999999))));
+            glDispatchCompute(GLuint((W * H + 63) / 64), 1, 1);
+            glMemoryBarrier(GL_BUFFER_UPDATE_BARRIER_BIT);
+            nodes.resize(W * H);
+            glGetNamedBufferSubData(node_texels_.name, 0, GLsizeiptr(W * H * 16), nodes.data());
+            if (transmittance) {
+                layers.resize(W * H * size_t(L));
+                glGetNamedBufferSubData(node_layers_.name, 0, GLsizeiptr(layers.size() * 4), layers.data());
+            }
+            for (const glm::vec4& n : nodes)
+                if (n.w < 0.0f) return cpu_view(in, transmittance, out);  // a texel past kMaxRecords
+        }
+        check("drawing a shadow map");
+        for (size_t k = 0; k < W * H; ++k) {
+            ShadowTexel& tx = out.texels[k];
+            const size_t g = (H - 1 - k / W) * W + k % W;  // (GL's rows go up from the bottom)
+            if (surface[g] < FLT_MAX) tx.opaque = surface[g];
+            if (s.opaque && shell[g] < FLT_MAX) tx.opaque = std::min(tx.opaque, shell[g]);
+            if (!capture) continue;
+            const glm::vec4 n = nodes[k];
+            if (!transmittance) {
+                tx.opaque = std::min(tx.opaque, n.x);
+            } else if (n.w > 0.0f) {
+                tx.record = int32_t(out.layer_data.size());
+                tx.start = n.y, tx.inv_spacing = n.z;
+                out.layer_data.insert(out.layer_data.end(), layers.begin() + ptrdiff_t(k * size_t(L)),
+                                      layers.begin() + ptrdiff_t((k + 1) * size_t(L)));
+            }
+        }
+        return once;
+    }
+    double cpu_view(const FrameInput& in, bool transmittance, ShadowView& out) {
         if (!cpu_) cpu_ = make_cpu_renderer();
-        return cpu_->render_shadow_view(input, transmittance, out);
+        return cpu_->render_shadow_view(in, transmittance, out);
     }
     std::string description() const override { return "gl: " + description_; }
     // Every program of the variant with every feature but opaque mode, and the composite.
@@ -590,6 +710,7 @@ class GlRenderer final : public Renderer {
         };
         surface_colour_ = tex(GL_RGBA32F), surface_limit_ = tex(GL_R32F),
         surface_depth_ = tex(GL_DEPTH_COMPONENT32F);
+        shell_t_ = tex(GL_R32F);
         shell_colour_ = tex(GL_RGBA32F), shell_depth_ = tex(GL_DEPTH_COMPONENT32F),
         final_colour_ = tex(GL_RGBA32F);
         glCreateFramebuffers(1, &fbo_surface_);
@@ -600,6 +721,7 @@ class GlRenderer final : public Renderer {
         glNamedFramebufferDrawBuffers(fbo_surface_, 2, two);
         glCreateFramebuffers(1, &fbo_shell_);
         glNamedFramebufferTexture(fbo_shell_, GL_COLOR_ATTACHMENT0, shell_colour_, 0);
+        glNamedFramebufferTexture(fbo_shell_, GL_COLOR_ATTACHMENT1, shell_t_, 0);
         glNamedFramebufferTexture(fbo_shell_, GL_DEPTH_ATTACHMENT, shell_depth_, 0);
         glCreateFramebuffers(1, &fbo_final_);
         glNamedFramebufferTexture(fbo_final_, GL_COLOR_ATTACHMENT0, final_colour_, 0);
@@ -612,8 +734,8 @@ class GlRenderer final : public Renderer {
     void release_targets() {
         for (GLuint* f : {&fbo_surface_, &fbo_shell_, &fbo_final_})
             if (*f) glDeleteFramebuffers(1, f), *f = 0;
-        for (GLuint* t : {&surface_colour_, &surface_limit_, &surface_depth_, &shell_colour_, &shell_depth_,
-                          &final_colour_})
+        for (GLuint* t : {&surface_colour_, &surface_limit_, &surface_depth_, &shell_colour_, &shell_t_,
+                          &shell_depth_, &final_colour_})
             if (*t) glDeleteTextures(1, t), *t = 0;
         width_ = height_ = 0;
     }
@@ -624,15 +746,17 @@ class GlRenderer final : public Renderer {
     struct Variant {
         GLuint surface = 0, shell = 0;
     };
-    const Variant& variant(bool opaque, bool glow, bool lit, bool shadows) {
-        shadows = shadows && lit, glow = glow && !opaque;
-        const int key = (opaque ? 1 : 0) | (glow ? 2 : 0) | (lit ? 4 : 0) | (shadows ? 8 : 0);
+    const Variant& variant(bool opaque, bool glow, bool lit, bool shadows, bool capture = false) {
+        shadows = shadows && lit, glow = glow && !opaque, capture = capture && !opaque;
+        const int key =
+            (opaque ? 1 : 0) | (glow ? 2 : 0) | (lit ? 4 : 0) | (shadows ? 8 : 0) | (capture ? 16 : 0);
         Variant& v = variants_[key];
         if (v.shell) return v;
         const std::string d = "#define MESO_OPAQUE " + std::to_string(opaque ? 1 : 0) +
                               "\n#define MESO_GLOW " + std::to_string(glow ? 1 : 0) + "\n#define MESO_LIT " +
                               std::to_string(lit ? 1 : 0) + "\n#define MESO_SHADOWS " +
-                              std::to_string(shadows ? 1 : 0) + "\n";
+                              std::to_string(shadows ? 1 : 0) + "\n#define MESO_CAPTURE " +
+                              std::to_string(capture ? 1 : 0) + "\n";
         v.surface = link(
             compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kSurfaceVert}, "surface.vert", d),
             compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShadow, kSurfaceFrag}, "surface.frag", d),
@@ -645,7 +769,8 @@ class GlRenderer final : public Renderer {
         return v;
     }
     const Variant& frame_variant(const FrameInput& in) {
-        return variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_);
+        return variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_,
+                       capturing_);
     }
 
     void bind_blocks() {
@@ -706,9 +831,14 @@ class GlRenderer final : public Renderer {
     void draw_shell(const FrameInput& in, size_t T) {
         const bool opaque = in.settings.opaque;
         glBindFramebuffer(GL_FRAMEBUFFER, fbo_shell_);
-        const float zero[4] = {0, 0, 0, 0}, one = 1.0f;
+        const float zero[4] = {0, 0, 0, 0}, far[4] = {FLT_MAX, 0, 0, 0}, one = 1.0f;
+        const GLenum both[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
+        glNamedFramebufferDrawBuffers(fbo_shell_, 2, both);
         glClearNamedFramebufferfv(fbo_shell_, GL_COLOR, 0, zero);
+        glClearNamedFramebufferfv(fbo_shell_, GL_COLOR, 1, far);
         glClearNamedFramebufferfv(fbo_shell_, GL_DEPTH, 0, &one);
+        // (the blend of a semi-transparent pass composites colour only; the t is opaque mode's)
+        glNamedFramebufferDrawBuffers(fbo_shell_, opaque ? 2 : 1, both);
         if (T == 0) return;
         glDisable(GL_CULL_FACE);
         if (opaque) {
@@ -778,6 +908,10 @@ class GlRenderer final : public Renderer {
     std::map<const SurfaceTexture*, SurfaceTex> surface_textures_;
     int width_ = 0, height_ = 0;
     GLuint fbo_surface_ = 0, fbo_shell_ = 0, fbo_final_ = 0;
+    GLuint shell_t_ = 0;
+    bool capturing_ = false;  // drawing a shadow map's light pass
+    GLuint nodes_ = 0;        // its compute program
+    Buffer capture_heads_, capture_words_, node_texels_, node_layers_;
     GLuint surface_colour_ = 0, surface_limit_ = 0, surface_depth_ = 0, shell_colour_ = 0, shell_depth_ = 0,
            final_colour_ = 0;
 };

@@ -13,4 +13,5 @@ extern const char* const kShellVert;
 extern const char* const kShellFrag;
 extern const char* const kFullscreenVert;
 extern const char* const kCompositeFrag;
+extern const char* const kShadowNodes;
 }  // namespace meso::gl

@@ -6,6 +6,17 @@
 // (MESO_OPAQUE, MESO_GLOW, MESO_LIT, MESO_SHADOWS: render/gl/gl_renderer.cpp).
 flat in uint v_tet;
 layout(location = 0) out vec4 o_colour;
+#if MESO_OPAQUE
+layout(location = 1) out float o_t;  // the hit's t (a shadow map's opaque stop)
+#endif
+#if MESO_CAPTURE
+// A shadow map's light pass (render/gl/shaders/shadow_nodes.comp reads it): each segment's samples'
+// optical depths, from its first absorbing sample, as a record of a list per pixel: next record, sample
+// count, t where the first sample's interval starts, the step, then one optical depth a sample.
+layout(std430, binding = 12) buffer CaptureHeads { uint capture_heads[]; };  // ~0u: none
+layout(std430, binding = 13) buffer CaptureRecords { uint capture_count; uint capture_words[]; };
+uniform uint u_capture_capacity;  // words of capture_words
+#endif
 layout(binding = 0) uniform sampler3D u_rgba;      // straight colour, alpha; the mip pyramid
 layout(binding = 1) uniform sampler3D u_normals;   // texture-space normals (length: coherence)
 layout(binding = 2) uniform sampler3D u_emission;  // glow, where the texture has it
@@ -126,6 +137,7 @@ void main() {
         }
         const vec3 pos = o + t_hit * d;
         o_colour = vec4(shade_lit(c, 1.0, object_normal(gu, gv, gw, nt), pos, d, true), 1.0);
+        o_t = t_hit;
         gl_FragDepth = depth_of_t(t_hit);
     }
 #else
@@ -133,6 +145,10 @@ void main() {
     vec4 acc = vec4(0.0);
     vec3 p = origin_tex + (t_in + 0.5 * ds) * ad;
     float ts = t_in + 0.5 * ds;
+#if MESO_CAPTURE
+    uint record = ~0u;  // made at the first absorbing sample, with room for the rest
+    int first = 0, written = 0;
+#endif
     for (int i = 0; i < N; ++i, p += step, ts += ds) {
         const vec4 c0 = level_rgba(g_k0, p);
         const vec4 c1 = g_blend ? level_rgba(g_k1, p) : vec4(0.0);
@@ -153,8 +169,31 @@ void main() {
         colour = shade_lit(pa.xyz, pa.w, object_normal(gu, gv, gw, nt), o + ts * d, d, false);
 #endif
         acc = composite(acc, colour, pa.w);
+#if MESO_CAPTURE
+        if (record == ~0u) {
+            const uint words = 4u + uint(N - i);
+            record = atomicAdd(capture_count, words);
+            if (record + words > u_capture_capacity) record = ~1u;  // (counted: the caller grows the buffer)
+            first = i;
+            if (record != ~1u)
+                for (int k = 0; k < N - i; ++k) capture_words[record + 4u + uint(k)] = 0u;
+        }
+        if (record != ~1u) {
+            // OpticalDepth::depth_of: -ln(1 - a), 7 where a sample is opaque.
+            capture_words[record + 4u + uint(i - first)] = floatBitsToUint(pa.w >= 1.0 ? 7.0 : -log(1.0 - pa.w));
+            written = i - first + 1;
+        }
+#endif
         if (acc.w > frame.base_term.w) break;
     }
+#if MESO_CAPTURE
+    if (record != ~0u && record != ~1u) {
+        capture_words[record + 1u] = uint(written);
+        capture_words[record + 2u] = floatBitsToUint(t_in + float(first) * ds);
+        capture_words[record + 3u] = floatBitsToUint(ds);
+        capture_words[record] = atomicExchange(capture_heads[px.y * frame.size_samples.x + px.x], record);
+    }
+#endif
     o_colour = acc;
 #endif
 }
