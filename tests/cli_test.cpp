@@ -688,5 +688,6 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
     EXPECT_GT(window.width, 0);
     r = run_meso("view " + scene + " --backend metal");
     EXPECT_EQ(r.code, 1) << r.out;
-    EXPECT_NE(r.out.find("meso: --backend: expected cpu or gl, got 'metal'"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("meso: --backend: expected auto, cpu or gl, got 'metal'"), std::string::npos)
+        << r.out;
 }

@@ -111,7 +111,7 @@ struct FilterCheckFlags {
     std::string images;  // a folder: each variant's first frame and the reference's, as PNG
 };
 struct ViewFlags {
-    std::string backend = "gl";  // gl, or cpu (the CPU renderer's image shown in the window)
+    std::string backend = "auto";  // gl, cpu (the CPU renderer's image shown), auto (gl on a GPU)
     std::string screenshot;      // written at S, and after --frames
     int frames = 0;              // > 0: render this many frames, write the screenshot, exit
     float spin = 0.0f;           // degrees a frame about the up axis (a scripted orbit)

@@ -294,9 +294,10 @@ int main(int argc, char** argv) {
     add_scene_options(view, scene, threads, verbose);
     add_sort_option(view, scene);
     add_look_options(view, scene);
-    view->add_option(
-            "--backend", view_flags.backend,
-            "Renderer: gl (OpenGL 4.5 in the window's context) or cpu (its image shown in the window)")
+    view->add_option("--backend", view_flags.backend,
+                     "Renderer: gl (OpenGL 4.5 in the window's context), cpu (its image shown in the "
+                     "window), or auto: "
+                     "gl on a GPU, cpu where OpenGL is a software rasteriser (llvmpipe)")
         ->capture_default_str();
     view->add_option("--screenshot", view_flags.screenshot,
                      "Where S (and the end of --frames) writes the image (PNG, JPEG or EXR)");

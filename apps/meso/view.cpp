@@ -81,8 +81,8 @@ struct Timings {
 }  // namespace
 
 int run_view(const SceneDescription& start, const ViewFlags& flags) {
-    if (flags.backend != "cpu" && flags.backend != "gl")
-        throw Error("--backend", "expected cpu or gl, got '" + flags.backend + "'");
+    if (flags.backend != "cpu" && flags.backend != "gl" && flags.backend != "auto")
+        throw Error("--backend", "expected auto, cpu or gl, got '" + flags.backend + "'");
     if (flags.frames < 0 || flags.frames > 1000000) throw Error("--frames", "must be in [0, 1000000]");
     if (!flags.screenshot.empty()) check_output(flags.screenshot, {".png", ".exr", ".jpg", ".jpeg"});
     if (!(std::abs(flags.spin) <= 360.0f)) throw Error("--spin", "must be in [-360, 360] degrees a frame");
@@ -120,7 +120,21 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         }
     } gui{window};
 
+    // auto: the GL renderer on a GPU's driver; on a software rasteriser (Mesa's llvmpipe or softpipe),
+    // where the CPU renderer is 10-50x faster (docs/benchmarks.md), the CPU renderer.
     std::string backend = flags.backend;
+    if (backend == "auto") {
+        const std::string gl = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+        const bool software = gl.find("llvmpipe") != std::string::npos ||
+                              gl.find("softpipe") != std::string::npos ||
+                              gl.find("SwiftShader") != std::string::npos;
+        backend = software ? "cpu" : "gl";
+        if (software)
+            std::printf(
+                "meso: view: OpenGL here is %s (software): the CPU renderer draws (--backend gl to use "
+                "it anyway)\n",
+                gl.c_str());
+    }
     auto make_renderer = [&]() -> std::unique_ptr<Renderer> {
         return backend == "gl" ? make_gl_renderer(true) : make_cpu_renderer();
     };
