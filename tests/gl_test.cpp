@@ -191,3 +191,23 @@ TEST(GlShadows, LightPassesMakeTheCpuRenderersMaps) {
             }
         }
 }
+
+TEST(GlRender, MatchesTheCpuRendererFromInsideTheShell) {
+    // The eye in the fur (a viewer zoomed in): on the sphere's pole, on the planes of tets around it,
+    // and off the axis. (Drawing the faces rays enter by lost the tets whose entry face passes through
+    // the eye: 31 dB here.)
+    GL_OR_SKIP(gl);
+    for (const glm::vec3 eye : {glm::vec3(0.0f, 0.0f, 1.05f), glm::vec3(0.3f, 0.2f, 0.95f)}) {
+        SceneDescription d;
+        d.view.width = d.view.height = 96;
+        d.view.eye = eye;
+        d.view.target = glm::vec3(0.0f);
+        d.render.shadows.mode = ShadowMode::None;
+        const Scene sc = build_scene(d);
+        VisibilitySorter sorter;
+        Framebuffer cpu, gpu;
+        render_frame(sc, sorter, *make_cpu_renderer(), cpu);
+        render_frame(sc, sorter, *gl, gpu);
+        EXPECT_GE(compare_images(cpu, gpu).psnr, 40.0) << eye.x << "," << eye.y << "," << eye.z;
+    }
+}
