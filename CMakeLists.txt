@@ -94,7 +94,8 @@ if(MESO_GL)
     kShellFrag=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shell.frag
     kFullscreenVert=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/fullscreen.vert
     kCompositeFrag=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/composite.frag
-    kShadowNodes=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shadow_nodes.comp)
+    kShadowNodes=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/shadow_nodes.comp
+    kExact=${CMAKE_CURRENT_SOURCE_DIR}/src/render/gl/shaders/exact.comp)
   set(meso_shader_files "")
   foreach(entry IN LISTS meso_shader_sources)
     string(REGEX REPLACE "^[^=]*=" "" path "${entry}")

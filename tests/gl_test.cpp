@@ -16,6 +16,7 @@
 #include "render/gl/gl_layout.h"
 #include "render/gl/gl_renderer.h"
 #include "slab.h"
+#include "test_util.h"
 
 using namespace meso;
 
@@ -210,4 +211,28 @@ TEST(GlRender, MatchesTheCpuRendererFromInsideTheShell) {
         render_frame(sc, sorter, *gl, gpu);
         EXPECT_GE(compare_images(cpu, gpu).psnr, 40.0) << eye.x << "," << eye.y << "," << eye.z;
     }
+}
+
+TEST(GlRender, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
+    // The three cyclically overlapping sticks (test_util.h), each opaque and of its own colour: with the
+    // cycle's tets (SortStats::cycle_tets) the GL image is the CPU renderer's exact one; without, the
+    // cycle shows.
+    GL_OR_SKIP(gl);
+    Shell s = test::cyclic_sticks();
+    Volume v = make_volume(3, 1, 1, "sticks");
+    for (int i = 0; i < 3; ++i)
+        v.levels[0].rgba[size_t(i)] = glm::vec4(glm::vec3(i == 0, i == 1, i == 2), 1.0f);
+    build_mip_pyramid(v);
+    const Camera cam = Camera::look_at({0.1f, 0.05f, 8}, {0, 0, 0}, {0, 1, 0}, 30.0f, 96, 96);
+    VisibilitySorter sorter;
+    const VisibilityOrder& o = sorter.sort(s, cam, SortMethod::Sxmpvo);
+    ASSERT_GT(o.stats.cycles, 0u);
+    RenderSettings st = test::unlit_settings(1.0f, 4);
+    st.mip_level = 0;
+    Framebuffer cpu, exact, plain;
+    make_cpu_renderer()->render({s, v, cam, o.back_to_front, st, o.stats.cycle_tets}, cpu);
+    gl->render({s, v, cam, o.back_to_front, st, o.stats.cycle_tets}, exact);
+    gl->render({s, v, cam, o.back_to_front, st}, plain);
+    EXPECT_GE(compare_images(cpu, exact).psnr, 40.0);
+    EXPECT_LT(compare_images(cpu, plain).psnr, 30.0);  // (the test can fail)
 }

@@ -246,6 +246,7 @@ class GlRenderer final : public Renderer {
         for (auto& [key, v] : variants_) glDeleteProgram(v.surface), glDeleteProgram(v.shell);
         glDeleteProgram(composite_);
         if (nodes_) glDeleteProgram(nodes_);
+        if (exact_) glDeleteProgram(exact_);
         glDeleteVertexArrays(1, &empty_vao_);
         glDeleteVertexArrays(1, &surface_vao_);
         release_volume();
@@ -732,8 +733,9 @@ class GlRenderer final : public Renderer {
         width_ = w, height_ = h;
     }
     void release_targets() {
-        for (GLuint* f : {&fbo_surface_, &fbo_shell_, &fbo_final_})
+        for (GLuint* f : {&fbo_surface_, &fbo_shell_, &fbo_final_, &fbo_mask_})
             if (*f) glDeleteFramebuffers(1, f), *f = 0;
+        if (exact_mask_) glDeleteTextures(1, &exact_mask_), exact_mask_ = 0;
         for (GLuint* t : {&surface_colour_, &surface_limit_, &surface_depth_, &shell_colour_, &shell_t_,
                           &shell_depth_, &final_colour_})
             if (*t) glDeleteTextures(1, t), *t = 0;
@@ -746,17 +748,20 @@ class GlRenderer final : public Renderer {
     struct Variant {
         GLuint surface = 0, shell = 0;
     };
-    const Variant& variant(bool opaque, bool glow, bool lit, bool shadows, bool capture = false) {
+    const Variant& variant(bool opaque, bool glow, bool lit, bool shadows, bool capture = false,
+                           bool exact = false, bool mask = false) {
         shadows = shadows && lit, glow = glow && !opaque, capture = capture && !opaque;
-        const int key =
-            (opaque ? 1 : 0) | (glow ? 2 : 0) | (lit ? 4 : 0) | (shadows ? 8 : 0) | (capture ? 16 : 0);
+        exact = exact && !opaque && !capture;
+        const int key = (opaque ? 1 : 0) | (glow ? 2 : 0) | (lit ? 4 : 0) | (shadows ? 8 : 0) |
+                        (capture ? 16 : 0) | (exact ? 32 : 0) | (mask ? 64 : 0);
         Variant& v = variants_[key];
         if (v.shell) return v;
-        const std::string d = "#define MESO_OPAQUE " + std::to_string(opaque ? 1 : 0) +
-                              "\n#define MESO_GLOW " + std::to_string(glow ? 1 : 0) + "\n#define MESO_LIT " +
-                              std::to_string(lit ? 1 : 0) + "\n#define MESO_SHADOWS " +
-                              std::to_string(shadows ? 1 : 0) + "\n#define MESO_CAPTURE " +
-                              std::to_string(capture ? 1 : 0) + "\n";
+        const std::string d =
+            "#define MESO_OPAQUE " + std::to_string(opaque ? 1 : 0) + "\n#define MESO_GLOW " +
+            std::to_string(glow ? 1 : 0) + "\n#define MESO_LIT " + std::to_string(lit ? 1 : 0) +
+            "\n#define MESO_SHADOWS " + std::to_string(shadows ? 1 : 0) + "\n#define MESO_CAPTURE " +
+            std::to_string(capture ? 1 : 0) + "\n#define MESO_EXACT " + std::to_string(exact ? 1 : 0) +
+            "\n#define MESO_MASK " + std::to_string(mask ? 1 : 0) + "\n";
         v.surface = link(
             compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kSurfaceVert}, "surface.vert", d),
             compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShadow, kSurfaceFrag}, "surface.frag", d),
@@ -830,6 +835,69 @@ class GlRenderer final : public Renderer {
 
     void draw_shell(const FrameInput& in, size_t T) {
         const bool opaque = in.settings.opaque;
+        // Visibility cycles: their pixels composited in exact order (MESO_EXACT, exact.comp), as the CPU
+        // renderer does. (A shadow map's light pass sorts its lists anyway.)
+        const bool exact = !opaque && !capturing_ && !in.exact_tets.empty();
+        size_t words = std::max<size_t>(exact_words_.capacity / 4, 7 * size_t(width_) * size_t(height_));
+        if (exact) draw_exact_mask(in, T);
+        for (int attempt = 0;; ++attempt) {
+            if (exact) {
+                const uint32_t none = ~0u, zero = 0;
+                exact_heads_.upload(nullptr, 4 * size_t(width_) * size_t(height_));
+                glClearNamedBufferData(exact_heads_.name, GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &none);
+                exact_words_.upload(nullptr, 4 * (words + 1));
+                glNamedBufferSubData(exact_words_.name, 0, 4, &zero);
+            }
+            draw_shell_pass(in, T, exact, words);
+            if (!exact) return;
+            uint32_t used = 0;
+            glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT);
+            glGetNamedBufferSubData(exact_words_.name, 0, 4, &used);
+            if (used <= words) break;
+            if (attempt > 0) throw Error("gl", "the visibility cycles' lists outgrew their buffer");
+            words = size_t(used) + size_t(used) / 8;
+        }
+        if (!exact_)
+            exact_ = link_compute(compile(GL_COMPUTE_SHADER, {kExact}, "exact.comp"), "the cycles' program");
+        glUseProgram(exact_);
+        glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 12, exact_heads_.name);
+        glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 13, exact_words_.name);
+        glBindImageTexture(0, shell_colour_, 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32F);
+        glUniform1i(glGetUniformLocation(exact_, "u_width"), width_);
+        glUniform1i(glGetUniformLocation(exact_, "u_height"), height_);
+        glUniform1f(glGetUniformLocation(exact_, "u_termination"), in.settings.termination);
+        glDispatchCompute(GLuint((size_t(width_) * size_t(height_) + 63) / 64), 1, 1);
+        glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT);
+    }
+
+    // The pixels the cycle's tets cover, into exact_mask_ (their faces drawn as any tet's).
+    void draw_exact_mask(const FrameInput& in, size_t T) {
+        for (const uint32_t t : in.exact_tets)
+            if (t >= T) throw Error("exact_tets", "a tet index past the shell");
+        exact_order_.upload(in.exact_tets.data(), 4 * in.exact_tets.size());
+        if (!exact_mask_) {
+            glCreateTextures(GL_TEXTURE_2D, 1, &exact_mask_);
+            glTextureStorage2D(exact_mask_, 1, GL_R8, width_, height_);
+            glCreateFramebuffers(1, &fbo_mask_);
+            glNamedFramebufferTexture(fbo_mask_, GL_COLOR_ATTACHMENT0, exact_mask_, 0);
+        }
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo_mask_);
+        const float zero[4] = {0, 0, 0, 0};
+        glClearNamedFramebufferfv(fbo_mask_, GL_COLOR, 0, zero);
+        glDisable(GL_BLEND);
+        glDisable(GL_DEPTH_TEST);
+        const Variant& v = variant(false, false, false, false, false, false, true);
+        glUseProgram(v.shell);
+        bind_blocks();
+        glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 6, exact_order_.name);
+        glUniform1ui(glGetUniformLocation(v.shell, "u_tets"), GLuint(in.exact_tets.size()));
+        glBindTextureUnit(3, surface_limit_);
+        glBindVertexArray(empty_vao_);
+        glDrawArrays(GL_TRIANGLES, 0, GLsizei(12 * in.exact_tets.size()));
+    }
+
+    void draw_shell_pass(const FrameInput& in, size_t T, bool exact, size_t exact_words) {
+        const bool opaque = in.settings.opaque;
         glBindFramebuffer(GL_FRAMEBUFFER, fbo_shell_);
         const float zero[4] = {0, 0, 0, 0}, far[4] = {FLT_MAX, 0, 0, 0}, one = 1.0f;
         const GLenum both[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
@@ -853,8 +921,17 @@ class GlRenderer final : public Renderer {
             glBlendEquation(GL_FUNC_ADD);
             glBlendFuncSeparate(GL_ONE_MINUS_DST_ALPHA, GL_ONE, GL_ONE_MINUS_DST_ALPHA, GL_ONE);
         }
-        glUseProgram(frame_variant(in).shell);
+        const Variant& v = variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_,
+                                   capturing_, exact);
+        glUseProgram(v.shell);
         bind_blocks();
+        glUniform1ui(glGetUniformLocation(v.shell, "u_tets"), GLuint(T));
+        if (exact) {
+            glBindTextureUnit(4, exact_mask_);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 12, exact_heads_.name);
+            glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 13, exact_words_.name);
+            glUniform1ui(glGetUniformLocation(v.shell, "u_exact_capacity"), GLuint(exact_words));
+        }
         glBindTextureUnit(0, rgba_tex_);
         glBindTextureUnit(1, normal_tex_);
         glBindTextureUnit(2, emission_tex_ ? emission_tex_ : dummy3d_);
@@ -909,6 +986,8 @@ class GlRenderer final : public Renderer {
     int width_ = 0, height_ = 0;
     GLuint fbo_surface_ = 0, fbo_shell_ = 0, fbo_final_ = 0;
     GLuint shell_t_ = 0;
+    GLuint exact_ = 0, exact_mask_ = 0, fbo_mask_ = 0;  // visibility cycles: program, mask, its target
+    Buffer exact_order_, exact_heads_, exact_words_;
     bool capturing_ = false;  // drawing a shadow map's light pass
     GLuint nodes_ = 0;        // its compute program
     Buffer capture_heads_, capture_words_, node_texels_, node_layers_;

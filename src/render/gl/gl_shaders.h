@@ -14,4 +14,5 @@ extern const char* const kShellFrag;
 extern const char* const kFullscreenVert;
 extern const char* const kCompositeFrag;
 extern const char* const kShadowNodes;
+extern const char* const kExact;
 }  // namespace meso::gl

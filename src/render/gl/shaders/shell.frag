@@ -17,6 +17,16 @@ layout(std430, binding = 12) buffer CaptureHeads { uint capture_heads[]; };  // 
 layout(std430, binding = 13) buffer CaptureRecords { uint capture_count; uint capture_words[]; };
 uniform uint u_capture_capacity;  // words of capture_words
 #endif
+#if MESO_EXACT
+// Visibility cycles (FrameInput::exact_tets): at the pixels the cycle's tets cover (u_exact_mask), each
+// segment's colour and opacity go to a list per pixel instead of the blend, and exact.comp composites
+// them in exact depth order. Record: next, t_in, tet, premultiplied colour, opacity.
+layout(binding = 4) uniform sampler2D u_exact_mask;
+layout(std430, binding = 12) buffer ExactHeads { uint exact_heads[]; };
+layout(std430, binding = 13) buffer ExactRecords { uint exact_count; uint exact_words[]; };
+uniform uint u_exact_capacity;
+#endif
+
 layout(binding = 0) uniform sampler3D u_rgba;      // straight colour, alpha; the mip pyramid
 layout(binding = 1) uniform sampler3D u_normals;   // texture-space normals (length: coherence)
 layout(binding = 2) uniform sampler3D u_emission;  // glow, where the texture has it
@@ -48,6 +58,10 @@ void main() {
     const vec2 seg = tet_segment(n, num, d, t_limit);
     const float t_in = seg.x, t_out = seg.y;
     if (!(t_in < t_out)) discard;
+#if MESO_MASK
+    o_colour = vec4(1.0);  // (the mask of the cycle's pixels: coverage only)
+    return;
+#endif
 #if MESO_OPAQUE
     if (t_out - t_in <= 1e-5 * t_out) discard;  // vanishing (render/cpu/march.h)
 #endif
@@ -186,6 +200,18 @@ void main() {
 #endif
         if (acc.w > frame.base_term.w) break;
     }
+#if MESO_EXACT
+    if (texelFetch(u_exact_mask, ivec2(gl_FragCoord.xy), 0).r > 0.0) {
+        const uint at = atomicAdd(exact_count, 7u);
+        if (at + 7u <= u_exact_capacity) {
+            exact_words[at + 1u] = floatBitsToUint(t_in);
+            exact_words[at + 2u] = tet;
+            for (int c = 0; c < 4; ++c) exact_words[at + 3u + uint(c)] = floatBitsToUint(acc[c]);
+            exact_words[at] = atomicExchange(exact_heads[px.y * frame.size_samples.x + px.x], at);
+        }
+        acc = vec4(0.0);  // (what the blend adds here: the pixel is composited by exact.comp)
+    }
+#endif
 #if MESO_CAPTURE
     if (record != ~0u && record != ~1u) {
         capture_words[record + 1u] = uint(written);

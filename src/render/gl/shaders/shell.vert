@@ -5,10 +5,11 @@
 // (drawing the faces rays enter by, as the paper does, loses the tets whose entry face passes through
 // the eye: seen edge-on, it covers no pixel). The others collapse to a point.
 flat out uint v_tet;
+uniform uint u_tets;  // in the order buffer
 void main() {
     const uint vid = uint(gl_VertexID);
     const uint face = (vid % 12u) / 3u, c = vid % 3u;
-    const uint tet = order[uint(frame.flags.w) - 1u - vid / 12u];
+    const uint tet = order[u_tets - 1u - vid / 12u];
     v_tet = tet;
     const vec4 pl = planes[4u * tet + face];
     const bool drawn = is_ortho() ? dot(pl.xyz, frame.f_aspect.xyz) > 0.0 : dot(pl.xyz, frame.eye_ortho.xyz) < pl.w;
