@@ -179,14 +179,15 @@ GLuint link_compute(GLuint cs, const char* what) {
 struct Buffer {
     GLuint name = 0;
     size_t capacity = 0;
+    // (At least 16 bytes are kept, so that an empty array still binds; only `bytes` are read.)
     void upload(const void* data, size_t bytes) {
         if (!name) glCreateBuffers(1, &name);
-        bytes = std::max<size_t>(bytes, 16);
-        if (bytes > capacity) {
-            glNamedBufferData(name, GLsizeiptr(bytes), nullptr, GL_DYNAMIC_DRAW);
-            capacity = bytes;
+        const size_t size = std::max<size_t>(bytes, 16);
+        if (size > capacity) {
+            glNamedBufferData(name, GLsizeiptr(size), nullptr, GL_DYNAMIC_DRAW);
+            capacity = size;
         }
-        if (data) glNamedBufferSubData(name, 0, GLsizeiptr(bytes), data);
+        if (data && bytes) glNamedBufferSubData(name, 0, GLsizeiptr(bytes), data);
     }
     void release() {
         if (name) glDeleteBuffers(1, &name);
