@@ -29,6 +29,7 @@ find_package(OpenEXR CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
+find_package(ZLIB REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 if(MESO_GL)
   pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
@@ -63,6 +64,7 @@ add_library(meso
   src/volume/volume.cpp
   src/volume/generators.cpp
   src/volume/procedural.cpp
+  src/volume/nrrd.cpp
   src/visibility/sxmpvo.cpp
   src/visibility/oracle.cpp
   src/view/camera.cpp
@@ -121,7 +123,7 @@ target_include_directories(meso PUBLIC
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(meso
   PUBLIC glm::glm
-  PRIVATE TBB::tbb assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB nlohmann_json::nlohmann_json
+  PRIVATE TBB::tbb ZLIB::ZLIB assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB nlohmann_json::nlohmann_json
           $<BUILD_INTERFACE:meso_warnings> $<BUILD_INTERFACE:meso_flags>)
 target_compile_definitions(meso PUBLIC GLM_FORCE_XYZW_ONLY)
 set_target_properties(meso PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -192,6 +194,7 @@ find_dependency(assimp CONFIG)
 find_dependency(Imath CONFIG)
 find_dependency(OpenEXR CONFIG)
 find_dependency(nlohmann_json CONFIG)
+find_dependency(ZLIB)
 find_dependency(PkgConfig)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 if(@MESO_GL@)

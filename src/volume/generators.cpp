@@ -4,6 +4,7 @@
 
 #include "meso/error.h"
 #include "meso/volume.h"
+#include "volume/nrrd.h"
 #include "volume/procedural.h"
 
 namespace meso {
@@ -153,12 +154,12 @@ const Generator& generator_for(const Params& p) {
     std::string list;
     for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
     throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
-                              "; texture files are not supported yet)");
+                              "; or a .nrrd / .nhdr file)");
 }
 }  // namespace
 
 Volume generate_texture(const Params& p, const TextureContext& ctx) {
-    Volume v = generator_for(p).make(p, ctx);
+    Volume v = is_nrrd_path(p.name()) ? nrrd_texture(p, ctx) : generator_for(p).make(p, ctx);
     v.filter = ctx.filter;
     build_mip_pyramid(v);
     return v;
@@ -168,6 +169,10 @@ TextureShape check_texture_values(const std::function<void()>& generate);  // vo
 
 TextureShape check_texture_spec(const std::string& spec) {
     const Params p = Params::parse(spec);
+    if (is_nrrd_path(p.name())) {
+        TextureShape shape = nrrd_shape(p);
+        return shape;
+    }
     const Generator& g = generator_for(p);
     return check_texture_values([&] { g.make(p, TextureContext{}); });
 }

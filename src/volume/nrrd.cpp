@@ -1,0 +1,264 @@
+// 3D textures from NRRD files (Teem's format, which 3D Slicer and ParaView export): `.nrrd` (header and
+// data in one file) or `.nhdr` (a header naming its data file), raw or gzip encoded, uint8, uint16 or
+// float samples, 1, 3 or 4 channels (the channel axis first, as NRRD stores colour). One channel is a
+// density: extinction per object unit times `sigma` (integers normalised to [0, 1]), or with
+// `mode=alpha` the alpha of a path of length L0 as the generators' textures hold it; three are a colour
+// whose largest channel is the density; four are RGBA with alpha per L0. `up=x|y|z` names the file's
+// axis that becomes w (the shell's height; default z).
+#include "volume/nrrd.h"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "meso/error.h"
+
+namespace meso {
+
+namespace {
+
+std::string lower(std::string s) {
+    for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+}
+std::string trim(const std::string& s) {
+    size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
+    return a == std::string::npos ? "" : s.substr(a, b - a + 1);
+}
+
+struct NrrdHeader {
+    std::string path;
+    int channels = 1;
+    int nx = 0, ny = 0, nz = 0;
+    enum class Type { U8, U16, F32 } type = Type::U8;
+    bool gzip = false, big_endian = false;
+    std::string data_file;   // empty: after the header in `path`
+    size_t data_offset = 0;  // where the data starts in its file (the header's end, plus byte skip)
+    size_t sample_bytes() const { return type == Type::U8 ? 1 : type == Type::U16 ? 2 : 4; }
+    size_t samples() const { return size_t(channels) * size_t(nx) * size_t(ny) * size_t(nz); }
+};
+
+NrrdHeader read_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error(path, std::filesystem::exists(path) ? "cannot be read" : "no such file");
+    NrrdHeader h;
+    h.path = path;
+    std::string line;
+    if (!std::getline(in, line) || line.rfind("NRRD000", 0) != 0)
+        throw Error(path, "not a NRRD file (it does not start with NRRD000X)");
+    int dimension = 0;
+    std::vector<long long> sizes;
+    std::string type, encoding = "raw", endian = "little";
+    long long byte_skip = 0;
+    bool ended = false;
+    while (std::getline(in, line)) {
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty()) {
+            ended = true;
+            break;
+        }
+        if (line[0] == '#') continue;
+        if (line.find(":=") != std::string::npos) continue;  // key/value pairs: not ours
+        const size_t colon = line.find(": ");
+        if (colon == std::string::npos) throw Error(path, "header line '" + line + "' has no ': '");
+        const std::string field = lower(trim(line.substr(0, colon))), value = trim(line.substr(colon + 2));
+        if (field == "dimension") {
+            dimension = std::atoi(value.c_str());
+        } else if (field == "sizes") {
+            std::istringstream s(value);
+            long long v;
+            while (s >> v) sizes.push_back(v);
+        } else if (field == "type") {
+            type = lower(value);
+        } else if (field == "encoding") {
+            encoding = lower(value);
+        } else if (field == "endian") {
+            endian = lower(value);
+        } else if (field == "byte skip" || field == "byteskip") {
+            byte_skip = std::atoll(value.c_str());
+        } else if (field == "data file" || field == "datafile") {
+            h.data_file = value;
+        } else if (field == "line skip" || field == "lineskip") {
+            if (std::atoll(value.c_str()) != 0) throw Error(path, "'line skip' is not supported");
+        }
+    }
+    if (dimension != 3 && dimension != 4)
+        throw Error(
+            path, "dimension " + std::to_string(dimension) + " (a texture is 3D, or 4D with channels first)");
+    if (sizes.size() != size_t(dimension))
+        throw Error(path, "'sizes' gives " + std::to_string(sizes.size()) + " sizes for dimension " +
+                              std::to_string(dimension));
+    for (long long s : sizes)
+        if (s < 1 || s > 1 << 16)
+            throw Error(path, "a size of " + std::to_string(s) + " (each in [1, 65536])");
+    if (dimension == 4) {
+        h.channels = int(sizes[0]);
+        if (h.channels != 1 && h.channels != 3 && h.channels != 4)
+            throw Error(path, std::to_string(h.channels) + " channels (1: density, 3: colour, 4: RGBA)");
+        sizes.erase(sizes.begin());
+    }
+    h.nx = int(sizes[0]), h.ny = int(sizes[1]), h.nz = int(sizes[2]);
+    if (type == "uchar" || type == "unsigned char" || type == "uint8" || type == "uint8_t")
+        h.type = NrrdHeader::Type::U8;
+    else if (type == "ushort" || type == "unsigned short" || type == "unsigned short int" ||
+             type == "uint16" || type == "uint16_t")
+        h.type = NrrdHeader::Type::U16;
+    else if (type == "float")
+        h.type = NrrdHeader::Type::F32;
+    else
+        throw Error(path, "sample type '" + type + "' (supported: uint8, uint16, float)");
+    if (encoding == "gzip" || encoding == "gz")
+        h.gzip = true;
+    else if (encoding != "raw")
+        throw Error(path, "encoding '" + encoding + "' (supported: raw, gzip)");
+    h.big_endian = endian == "big";
+    if (byte_skip < 0) throw Error(path, "'byte skip' -1 is not supported; give the offset");
+    if (h.data_file.empty()) {
+        if (!ended) throw Error(path, "the header does not end (no blank line before the data)");
+        h.data_offset = size_t(in.tellg()) + size_t(byte_skip);
+    } else {
+        const std::filesystem::path base = std::filesystem::path(path).parent_path();
+        if (std::filesystem::path(h.data_file).is_relative()) h.data_file = (base / h.data_file).string();
+        h.data_offset = size_t(byte_skip);
+    }
+    return h;
+}
+
+// The data's bytes, decoded (raw or gzip); throws naming the file and how much is missing.
+std::vector<uint8_t> read_data(const NrrdHeader& h) {
+    const std::string& file = h.data_file.empty() ? h.path : h.data_file;
+    std::ifstream in(file, std::ios::binary);
+    if (!in)
+        throw Error(file, std::filesystem::exists(file) ? "cannot be read" : "no such file (the data file)");
+    in.seekg(0, std::ios::end);
+    const size_t size = size_t(in.tellg());
+    const size_t want = h.samples() * h.sample_bytes();
+    if (h.data_offset > size)
+        throw Error(file, "truncated: the data should start at byte " + std::to_string(h.data_offset) +
+                              " of " + std::to_string(size));
+    in.seekg(std::streamoff(h.data_offset));
+    std::vector<uint8_t> stored(size - h.data_offset);
+    in.read(reinterpret_cast<char*>(stored.data()), std::streamsize(stored.size()));
+    if (!h.gzip) {
+        if (stored.size() < want)
+            throw Error(file, "truncated: " + std::to_string(stored.size()) + " of " + std::to_string(want) +
+                                  " bytes of data from byte offset " + std::to_string(h.data_offset));
+        stored.resize(want);
+        return stored;
+    }
+    std::vector<uint8_t> out(want);
+    z_stream z{};
+    if (inflateInit2(&z, 15 + 32) != Z_OK) throw Error(file, "cannot start gzip decoding");
+    z.next_in = stored.data();
+    z.avail_in = uInt(std::min<size_t>(stored.size(), UINT32_MAX));
+    z.next_out = out.data();
+    z.avail_out = uInt(std::min<size_t>(want, UINT32_MAX));
+    const int rc = inflate(&z, Z_FINISH);
+    const size_t got = want - z.avail_out;
+    inflateEnd(&z);
+    // (Z_STREAM_END only once the stream's end and check sum are read: a cut stream is refused too.)
+    if (got < want || rc != Z_STREAM_END)
+        throw Error(file, got < want || rc == Z_BUF_ERROR
+                              ? "truncated: the gzip data holds " + std::to_string(got) + " of " +
+                                    std::to_string(want) + " bytes, or its end is missing"
+                              : "corrupt gzip data");
+    return out;
+}
+
+float sample(const NrrdHeader& h, const uint8_t* p) {
+    uint8_t b[4];
+    const size_t n = h.sample_bytes();
+    for (size_t i = 0; i < n; ++i) b[i] = p[h.big_endian ? n - 1 - i : i];  // to little endian
+    if (h.type == NrrdHeader::Type::U8) return float(b[0]) / 255.0f;
+    if (h.type == NrrdHeader::Type::U16) return float(uint16_t(b[0] | (b[1] << 8))) / 65535.0f;
+    float f;
+    std::memcpy(&f, b, 4);
+    return f;
+}
+
+int up_axis(const Params& p) {
+    const std::string up = p.has("up") ? lower(p.get_string("up")) : "z";
+    if (up == "x") return 0;
+    if (up == "y") return 1;
+    if (up == "z") return 2;
+    throw Error(p.spec(), "up: expected x, y or z, got '" + up + "'");
+}
+
+const std::vector<ParamInfo>& nrrd_keys() {
+    static const std::vector<ParamInfo> keys = {
+        {"sigma", "1", "a density's extinction per object unit at 1 (integers read as [0, 1])"},
+        {"mode", "density", "density (extinction, times sigma) or alpha (the alpha of a path of length L0)"},
+        {"color", "1,1,1", "the albedo of a one-channel density"},
+        {"up", "z", "the file's axis that becomes w, the shell's height"}};
+    return keys;
+}
+
+}  // namespace
+
+bool is_nrrd_path(const std::string& name) {
+    const std::string l = lower(name);
+    return l.size() > 5 && (l.ends_with(".nrrd") || l.ends_with(".nhdr"));
+}
+
+TextureShape nrrd_shape(const Params& p) {
+    p.check_keys(nrrd_keys());
+    const NrrdHeader h = read_header(p.name());
+    const int up = up_axis(p);
+    const int n[3] = {h.nx, h.ny, h.nz};
+    const int u = up == 0 ? 1 : 0, v = up == 2 ? 1 : 2;
+    if (size_t(h.nx) * size_t(h.ny) * size_t(h.nz) > kMaxVoxels)
+        throw Error(p.name(), "more voxels than a texture may have");
+    return {n[u], n[v], n[up]};
+}
+
+Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
+    p.check_keys(nrrd_keys());
+    const double sigma = p.get_double("sigma", 1.0, 0.0, 1e9);
+    const glm::vec3 colour = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
+    const std::string mode = p.has("mode") ? lower(p.get_string("mode")) : "density";
+    if (mode != "density" && mode != "alpha")
+        throw Error(p.spec(), "mode: expected density or alpha, got '" + mode + "'");
+    const int up = up_axis(p);
+    const NrrdHeader h = read_header(p.name());
+    const TextureShape shape = nrrd_shape(p);
+    Volume vol = make_volume(shape.nx, shape.ny, shape.nz, p.name());
+    const std::vector<uint8_t> data = read_data(h);
+    const float L0 = ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(shape.nz);
+    VolumeLevel& l = vol.levels[0];
+    const int u = up == 0 ? 1 : 0, v = up == 2 ? 1 : 2;
+    const size_t bytes = h.sample_bytes(), C = size_t(h.channels);
+    bool finite = true;
+    for (int z = 0; z < h.nz; ++z)
+        for (int y = 0; y < h.ny; ++y)
+            for (int x = 0; x < h.nx; ++x) {
+                const size_t k = ((size_t(z) * size_t(h.ny) + size_t(y)) * size_t(h.nx) + size_t(x)) * C;
+                float c[4] = {0, 0, 0, 0};
+                for (size_t i = 0; i < C; ++i) c[i] = sample(h, &data[(k + i) * bytes]);
+                for (size_t i = 0; i < C; ++i) finite = finite && std::isfinite(c[i]);
+                glm::vec4 texel;
+                if (C == 4) {
+                    texel = glm::vec4(c[0], c[1], c[2], std::clamp(c[3], 0.0f, 1.0f));
+                } else {
+                    const float density = C == 3 ? std::max({c[0], c[1], c[2]}) : c[0];
+                    const glm::vec3 albedo =
+                        C == 3 && density > 0.0f ? glm::vec3(c[0], c[1], c[2]) / density : colour;
+                    const float a =
+                        mode == "alpha"
+                            ? std::clamp(density, 0.0f, 1.0f)
+                            : float(-std::expm1(-sigma * double(std::max(density, 0.0f)) * double(L0)));
+                    texel = glm::vec4(glm::clamp(albedo, 0.0f, 1.0f), a);
+                }
+                const int p3[3] = {x, y, z};
+                l.rgba[l.index(p3[u], p3[v], p3[up])] = texel;
+            }
+    if (!finite) throw Error(p.name(), "holds samples that are not finite (NaN or infinity)");
+    return vol;
+}
+
+}  // namespace meso

@@ -1,0 +1,18 @@
+// 3D textures read from NRRD files (nrrd.cpp says what they may hold and how they are read).
+#pragma once
+#include <string>
+
+#include "meso/params.h"
+#include "meso/volume.h"
+
+namespace meso {
+
+// Whether a texture spec's name is a NRRD file (.nrrd, .nhdr).
+bool is_nrrd_path(const std::string& name);
+// The texture the file makes (level 0; the caller builds the pyramid). Throws Error naming the file
+// and what is wrong (no such file, an unsupported type or encoding, truncated data and where).
+Volume nrrd_texture(const Params& spec, const TextureContext& context);
+// Its size from the header alone (what check_texture_spec needs, in milliseconds).
+TextureShape nrrd_shape(const Params& spec);
+
+}  // namespace meso
