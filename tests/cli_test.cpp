@@ -248,6 +248,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
+        {"texture",
+         {"-h", "--help", "--help-all", "--texture", "-o", "--output", "--thickness", "--unit-length"}},
         {"view", with({"--sort",       "--samples",      "--min-samples-per-voxel",
                        "--opaque",     "--unlit",        "--background",
                        "--base-color", "--no-base",      "--no-packets",
@@ -690,4 +692,22 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
     EXPECT_EQ(r.code, 1) << r.out;
     EXPECT_NE(r.out.find("meso: --backend: expected auto, cpu or gl, got 'metal'"), std::string::npos)
         << r.out;
+}
+
+TEST(Cli, TextureWritesANrrdThatRendersAsTheGenerator) {
+    meso::test::TempDir dir;
+    CommandResult r = run_meso("texture --texture fur:res=16:depth=8 -o " + (dir / "f.nrrd"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = run_meso("render " + small + " -o " + (dir / "gen.exr"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = run_meso("render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / "f.nrrd") +
+                 " -o " + (dir / "file.exr"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_GE(
+        meso::compare_images(meso::read_image(dir / "gen.exr"), meso::read_image(dir / "file.exr")).psnr,
+        100.0);
+    expect_clean_failure("texture --texture fur:res=16", {"f.vdb", ".nrrd"}, dir / "f.vdb");
+    expect_clean_failure(
+        "render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / "none.nrrd"),
+        {"none.nrrd", "no such file"}, dir / "x.png");
 }

@@ -182,3 +182,25 @@ TEST(NrrdTexture, ErrorsNameTheFileAndTheProblem) {
               std::string::npos);  // an unknown key
     EXPECT_NE(error_of(dir / "k.nrrd" + ":up=w").find("up: expected x, y or z"), std::string::npos);
 }
+
+TEST(NrrdTexture, AWrittenTextureReadsBackToTheSameTexels) {
+    // Any texture out (meso texture / write_nrrd_texture) and in again: level 0 the same to the bit, and
+    // the pyramid built from it the same.
+    test::TempDir dir;
+    TextureContext ctx;
+    ctx.thickness = 0.1f;
+    for (const char* spec : {"fur:res=16:depth=8", "clouds:res=16:depth=8", "uniform:size=4:sigma=3"}) {
+        const Volume a = make_texture(spec, ctx);
+        write_nrrd_texture(a, dir / "t.nrrd", 0.1f / float(a.base().nz));
+        const Volume b = make_texture(dir / "t.nrrd", ctx);
+        ASSERT_EQ(a.level_count(), b.level_count()) << spec;
+        for (int k = 0; k < a.level_count(); k += a.level_count() - 1) {
+            ASSERT_EQ(a.levels[size_t(k)].rgba.size(), b.levels[size_t(k)].rgba.size());
+            for (size_t i = 0; i < a.levels[size_t(k)].rgba.size(); ++i)
+                ASSERT_EQ(a.levels[size_t(k)].rgba[i], b.levels[size_t(k)].rgba[i]) << spec << " level " << k;
+        }
+    }
+    // Not over a file it cannot write: the folder must exist.
+    EXPECT_THROW(write_nrrd_texture(make_texture("uniform:size=2", ctx), dir / "no/such/t.nrrd", 0.1f),
+                 Error);
+}

@@ -131,6 +131,7 @@ int run_view(const SceneDescription& scene, const ViewFlags& flags);
 int run_filter_check(const SceneDescription& scene, const FilterCheckFlags& flags);
 int run_gallery(const GalleryFlags& flags);
 int run_textures(const std::string& name);
+int run_texture(const std::string& spec, const std::string& output, float thickness, float unit_length);
 int run_meshes(const std::string& name, bool formats);
 
 // The renderer --backend names (cpu, gl); throws Error("--backend", ...) on another name, or the gl

@@ -1,5 +1,6 @@
 // meso textures [NAME], meso meshes [NAME]: the generators, every key with its default, range and
 // meaning (the ranges recorded from the checks the generators run), and the mesh file formats.
+#include <cmath>
 #include <cstdio>
 
 #include "cli.h"
@@ -56,6 +57,23 @@ int run_meshes(const std::string& name, bool formats) {
         for (const auto& e : mesh_file_extensions()) std::printf(" %s", e.c_str());
         std::printf("\n");
     }
+    return 0;
+}
+
+int run_texture(const std::string& spec, const std::string& output, float thickness, float unit_length) {
+    check_output(output, {".nrrd"});
+    if (!(thickness > 0.0f) || !std::isfinite(thickness)) throw Error("--thickness", "must be positive");
+    if (!(unit_length >= 0.0f) || !std::isfinite(unit_length))
+        throw Error("--unit-length", "must not be negative");
+    check_texture_spec(spec);
+    TextureContext ctx;
+    ctx.thickness = thickness, ctx.unit_length = unit_length;
+    const Volume v = make_texture(spec, ctx);
+    const VolumeLevel& l = v.base();
+    const float L0 = unit_length > 0.0f ? unit_length : thickness / float(l.nz);
+    write_nrrd_texture(v, output, L0);
+    std::printf("meso: texture %s: %dx%dx%d, alpha per L0 = %g -> %s\n", spec.c_str(), l.nx, l.ny, l.nz,
+                double(L0), output.c_str());
     return 0;
 }
 

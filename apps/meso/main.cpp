@@ -338,6 +338,18 @@ int main(int argc, char** argv) {
 
     std::string generator_name;
     bool formats = false;
+    std::string texture_spec, texture_output;
+    float texture_thickness = 0.05f, texture_unit_length = 0.0f;
+    CLI::App* texture = app.add_subcommand(
+        "texture",
+        "Write a texture (a generator's or a file's) as a NRRD file, to open in ParaView, 3D Slicer...");
+    texture->add_option("--texture", texture_spec, "Texture spec (meso textures) or file")->required();
+    texture->add_option("-o,--output", texture_output, "Output .nrrd")->required();
+    texture
+        ->add_option("--thickness", texture_thickness, "Shell height the texture is made for (L0's default)")
+        ->capture_default_str();
+    texture->add_option("--unit-length", texture_unit_length,
+                        "L0: the path length level-0 alpha holds for (default: thickness / depth)");
     CLI::App* textures = app.add_subcommand(
         "textures", "List the texture generators with every key's default, range and meaning");
     textures->add_option("name", generator_name, "Only this generator");
@@ -409,6 +421,8 @@ int main(int argc, char** argv) {
             throw Error(help_name, "no such subcommand (see meso --help)");
         }
         if (textures->parsed()) return run_textures(generator_name);
+        if (texture->parsed())
+            return run_texture(texture_spec, texture_output, texture_thickness, texture_unit_length);
         if (meshes->parsed()) return run_meshes(generator_name, formats);
         if (compare->parsed()) return run_compare(compare_flags);
         if (bench->parsed()) return run_bench(bench_flags);

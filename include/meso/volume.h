@@ -142,6 +142,10 @@ std::vector<ParamInfo> texture_generator_params(const std::string& name);
 // The keys with their ranges (meso textures).
 std::vector<ParamDoc> texture_generator_docs(const std::string& name);
 Volume make_texture(const std::string& spec, const TextureContext& context);
+// Writes a texture's level 0 as a NRRD file (.nrrd: 4-channel float, gzip; straight colour and the alpha
+// of a path of length `unit_length`, which the header records), which make_texture("FILE.nrrd") reads
+// back to the same texels. Replaces `path` only with a complete file; throws Error naming it.
+void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length);
 // The size a spec generates, and its mip pyramid's level count.
 struct TextureShape {
     int nx = 0, ny = 0, nz = 0;

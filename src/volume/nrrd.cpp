@@ -17,6 +17,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "meso/atomic_file.h"
 #include "meso/error.h"
 
 namespace meso {
@@ -259,6 +260,37 @@ Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
             }
     if (!finite) throw Error(p.name(), "holds samples that are not finite (NaN or infinity)");
     return vol;
+}
+
+void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length) {
+    if (volume.levels.empty()) throw Error(path, "the texture has no levels");
+    const VolumeLevel& l = volume.base();
+    std::vector<uint8_t> raw(4 * 4 * l.voxel_count());
+    std::memcpy(raw.data(), l.rgba.data(), raw.size());  // (glm::vec4: 4 floats, x fastest)
+    z_stream z{};
+    if (deflateInit2(&z, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+        throw Error(path, "cannot start gzip encoding");
+    std::vector<uint8_t> packed(deflateBound(&z, uLong(raw.size())) + 64);
+    z.next_in = raw.data();
+    z.avail_in = uInt(raw.size());
+    z.next_out = packed.data();
+    z.avail_out = uInt(packed.size());
+    const int rc = deflate(&z, Z_FINISH);
+    packed.resize(packed.size() - z.avail_out);
+    deflateEnd(&z);
+    if (rc != Z_STREAM_END) throw Error(path, "gzip encoding failed");
+    char header[512];
+    std::snprintf(header, sizeof header,
+                  "NRRD0004\n# meso texture: straight colour, and the alpha of a path of length L0\n"
+                  "type: float\ndimension: 4\nsizes: 4 %d %d %d\nkinds: RGBA-color domain domain domain\n"
+                  "encoding: gzip\nendian: little\nmeso_unit_length:=%.9g\n\n",
+                  l.nx, l.ny, l.nz, double(unit_length));
+    write_atomically(path, [&](const std::string& tmp) {
+        std::ofstream out(tmp, std::ios::binary);
+        out.write(header, std::streamsize(std::strlen(header)));
+        out.write(reinterpret_cast<const char*>(packed.data()), std::streamsize(packed.size()));
+        if (!out) throw Error(path, "cannot be written");
+    });
 }
 
 }  // namespace meso
