@@ -703,6 +703,7 @@ TEST(Cli, TextureWritesANrrdThatRendersAsTheGenerator) {
     r = run_meso("render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / "f.nrrd") +
                  " -o " + (dir / "file.exr"));
     ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("f.nrrd: 16x16x8, 5 levels"), std::string::npos) << r.out;  // what the file made
     EXPECT_GE(
         meso::compare_images(meso::read_image(dir / "gen.exr"), meso::read_image(dir / "file.exr")).psnr,
         100.0);

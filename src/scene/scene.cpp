@@ -16,6 +16,7 @@
 #include "meso/error.h"
 #include "meso/image.h"
 #include "render/shading.h"
+#include "volume/nrrd.h"
 #include "volume/procedural.h"
 
 namespace meso {
@@ -617,6 +618,21 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     sc.volume = make_texture(anim.texture_keys.empty() ? d.texture : animated_texture(d, d.time),
                              texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
+    if (const std::string name = d.texture.substr(0, d.texture.find(':')); is_nrrd_path(name)) {
+        // A texture from a file: its size, memory and what it holds, for the user to check.
+        glm::vec4 lo(INFINITY), hi(-INFINITY);
+        for (const glm::vec4& t : l0.rgba) lo = glm::min(lo, t), hi = glm::max(hi, t);
+        size_t bytes = 0;
+        for (const VolumeLevel& l : sc.volume.levels)
+            bytes += l.voxel_count() * (sizeof(glm::vec4) + sizeof(glm::vec3));
+        sc.notes.push_back(
+            {SceneNote::Kind::Summary,
+             strf("texture %s: %dx%dx%d, %d levels, %.1f MB; alpha per L0 in [%.4g, %.4g], "
+                  "colour in [%.3g, %.3g]",
+                  name.c_str(), l0.nx, l0.ny, l0.nz, sc.volume.level_count(), double(bytes) / 1048576.0,
+                  double(lo.w), double(hi.w), double(std::min({lo.x, lo.y, lo.z})),
+                  double(std::max({hi.x, hi.y, hi.z})))});
+    }
     sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
     sc.rest_camera = sc.camera;
 
