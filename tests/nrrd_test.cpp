@@ -2,7 +2,10 @@
 // density, the same texels from raw, gzip and either endianness, the axes, RGBA; every prefix of a file
 // refused cleanly; errors naming the file and the problem.
 #include <gtest/gtest.h>
+#include <stb_image_write.h>
 #include <zlib.h>
+
+#include <filesystem>
 
 #include <cstring>
 #include <fstream>
@@ -49,6 +52,16 @@ std::vector<uint8_t> floats(const std::vector<float>& v) {
 std::string slurp(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// The error a texture spec meets ("" where none).
+std::string error_of(const std::string& spec) {
+    try {
+        make_texture(spec, TextureContext{});
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
 }
 
 }  // namespace
@@ -157,14 +170,6 @@ TEST(NrrdTexture, EveryPrefixOfAFileIsRefusedCleanly) {
 
 TEST(NrrdTexture, ErrorsNameTheFileAndTheProblem) {
     test::TempDir dir;
-    auto error_of = [&](const std::string& spec) -> std::string {
-        try {
-            make_texture(spec, TextureContext{});
-        } catch (const Error& e) {
-            return e.what();
-        }
-        return "";
-    };
     EXPECT_NE(error_of(dir / "none.nrrd").find("no such file"), std::string::npos);
     write_nrrd(dir / "t.nrrd", "type: int32\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", {0, 0, 0, 0});
     EXPECT_NE(error_of(dir / "t.nrrd").find("sample type 'int32'"), std::string::npos);
@@ -203,4 +208,62 @@ TEST(NrrdTexture, AWrittenTextureReadsBackToTheSameTexels) {
     // Not over a file it cannot write: the folder must exist.
     EXPECT_THROW(write_nrrd_texture(make_texture("uniform:size=2", ctx), dir / "no/such/t.nrrd", 0.1f),
                  Error);
+}
+
+TEST(SliceTexture, GreySlicesOfAConstantDensityAreBeerLambert) {
+    // Eight 8x8 grey PNG slices of 128 (a density of 128/255), sigma 4 * 255/128: extinction 4.
+    test::TempDir dir;
+    const std::vector<uint8_t> grey(64, 128);
+    for (int k = 0; k < 8; ++k)
+        stbi_write_png((dir / ("s_" + std::to_string(k) + ".png")).c_str(), 8, 8, 1, grey.data(), 8);
+    test::Slab slab(4.0);
+    TextureContext ctx;
+    ctx.thickness = slab.h;
+    const Volume v = make_texture(dir / "s_%d.png" + ":sigma=" + std::to_string(4.0 * 255.0 / 128.0), ctx);
+    EXPECT_EQ(v.base().nz, 8);
+    VisibilitySorter sorter;
+    const Camera cam = test::slab_views()[1];
+    const VisibilityOrder& o = sorter.sort(slab.shell, cam, SortMethod::Sxmpvo);
+    Framebuffer fb;
+    make_cpu_renderer()->render({slab.shell, v, cam, o.back_to_front, test::unlit_settings(slab.h / 8, 10)},
+                                fb);
+    EXPECT_GT(test::expect_beer_lambert(fb, cam, slab.h, 4.0), 1000u);
+}
+
+TEST(SliceTexture, RgbaSlicesInAFolderAreTheirTexelsBottomFirst) {
+    test::TempDir dir;
+    std::filesystem::create_directory(dir / "stack");
+    for (int k = 0; k < 3; ++k) {
+        std::vector<uint8_t> px;
+        for (int y = 0; y < 2; ++y)
+            for (int x = 0; x < 4; ++x)
+                for (const int c : {x * 60, y * 200, k * 100, 50 + k * 50}) px.push_back(uint8_t(c));
+        stbi_write_png((dir / ("stack/layer" + std::to_string(k) + ".png")).c_str(), 4, 2, 4, px.data(), 16);
+    }
+    const Volume v = make_texture(dir / "stack", TextureContext{});
+    const VolumeLevel& l = v.base();
+    ASSERT_EQ(l.nx, 4);
+    ASSERT_EQ(l.ny, 2);
+    ASSERT_EQ(l.nz, 3);
+    // Image row 0 (top) is v = 1: texel y = 1.
+    EXPECT_NEAR(l.rgba[l.index(3, 1, 2)].x, 180.0f / 255.0f, 1e-6f);
+    EXPECT_NEAR(l.rgba[l.index(3, 1, 2)].y, 0.0f, 1e-6f);
+    EXPECT_NEAR(l.rgba[l.index(0, 0, 1)].y, 200.0f / 255.0f, 1e-6f);
+    EXPECT_NEAR(l.rgba[l.index(0, 0, 1)].z, 100.0f / 255.0f, 1e-6f);
+    EXPECT_NEAR(l.rgba[l.index(0, 0, 2)].w, 150.0f / 255.0f, 1e-6f);
+}
+
+TEST(SliceTexture, BadStacksAreRefusedNamingTheSlice) {
+    test::TempDir dir;
+    const std::vector<uint8_t> a(16, 9), b(36, 9);
+    stbi_write_png((dir / "a_000.png").c_str(), 4, 4, 1, a.data(), 4);
+    stbi_write_png((dir / "a_001.png").c_str(), 6, 6, 1, b.data(), 6);
+    EXPECT_NE(error_of(dir / "a_%03d.png").find("a_001.png: 6x6, where the first slice is 4x4"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir / "z_%03d.png").find("no slices"), std::string::npos);
+    // A slice cut short.
+    std::filesystem::remove(dir / "a_001.png");
+    const std::string whole = slurp(dir / "a_000.png");
+    std::ofstream(dir / "a_001.png", std::ios::binary).write(whole.data(), std::streamsize(whole.size() - 5));
+    EXPECT_NE(error_of(dir / "a_%03d.png").find("a_001.png: truncated PNG"), std::string::npos);
 }

@@ -154,12 +154,14 @@ const Generator& generator_for(const Params& p) {
     std::string list;
     for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
     throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
-                              "; or a .nrrd / .nhdr file)");
+                              "; or a .nrrd / .nhdr file, or PNG slices: a folder or slice_%03d.png)");
 }
 }  // namespace
 
 Volume generate_texture(const Params& p, const TextureContext& ctx) {
-    Volume v = is_nrrd_path(p.name()) ? nrrd_texture(p, ctx) : generator_for(p).make(p, ctx);
+    Volume v = is_nrrd_path(p.name())     ? nrrd_texture(p, ctx)
+               : is_slice_stack(p.name()) ? slice_texture(p, ctx)
+                                          : generator_for(p).make(p, ctx);
     v.filter = ctx.filter;
     build_mip_pyramid(v);
     return v;
@@ -169,10 +171,8 @@ TextureShape check_texture_values(const std::function<void()>& generate);  // vo
 
 TextureShape check_texture_spec(const std::string& spec) {
     const Params p = Params::parse(spec);
-    if (is_nrrd_path(p.name())) {
-        TextureShape shape = nrrd_shape(p);
-        return shape;
-    }
+    if (is_nrrd_path(p.name())) return nrrd_shape(p);
+    if (is_slice_stack(p.name())) return slice_shape(p);
     const Generator& g = generator_for(p);
     return check_texture_values([&] { g.make(p, TextureContext{}); });
 }

@@ -7,6 +7,7 @@
 // axis that becomes w (the shell's height; default z).
 #include "volume/nrrd.h"
 
+#include <stb_image.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -202,6 +203,12 @@ const std::vector<ParamInfo>& nrrd_keys() {
 
 }  // namespace
 
+namespace {
+std::string strf_size(int w, int h) {
+    return std::to_string(w) + "x" + std::to_string(h);
+}
+}  // namespace
+
 bool is_nrrd_path(const std::string& name) {
     const std::string l = lower(name);
     return l.size() > 5 && (l.ends_with(".nrrd") || l.ends_with(".nhdr"));
@@ -218,19 +225,45 @@ TextureShape nrrd_shape(const Params& p) {
     return {n[u], n[v], n[up]};
 }
 
+namespace {
+
+// How a file's samples become texels (the keys every file texture takes but `up`).
+struct Conversion {
+    double sigma = 1.0;
+    glm::vec3 colour{1.0f};
+    bool alpha = false;  // mode=alpha
+    float L0 = 0.0f;
+    Conversion(const Params& p, const TextureContext& ctx, int nz) {
+        sigma = p.get_double("sigma", 1.0, 0.0, 1e9);
+        colour = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
+        const std::string mode = p.has("mode") ? lower(p.get_string("mode")) : "density";
+        if (mode != "density" && mode != "alpha")
+            throw Error(p.spec(), "mode: expected density or alpha, got '" + mode + "'");
+        alpha = mode == "alpha";
+        L0 = ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(nz);
+    }
+    // C channels (1: density, 2: grey and alpha, 3: colour of a density, 4: RGBA) to a texel.
+    glm::vec4 texel(const float* c, size_t C) const {
+        if (C == 4) return glm::vec4(c[0], c[1], c[2], std::clamp(c[3], 0.0f, 1.0f));
+        if (C == 2) return glm::vec4(glm::vec3(c[0]), std::clamp(c[1], 0.0f, 1.0f));
+        const float density = C == 3 ? std::max({c[0], c[1], c[2]}) : c[0];
+        const glm::vec3 albedo = C == 3 && density > 0.0f ? glm::vec3(c[0], c[1], c[2]) / density : colour;
+        const float a = alpha ? std::clamp(density, 0.0f, 1.0f)
+                              : float(-std::expm1(-sigma * double(std::max(density, 0.0f)) * double(L0)));
+        return glm::vec4(glm::clamp(albedo, 0.0f, 1.0f), a);
+    }
+};
+
+}  // namespace
+
 Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
     p.check_keys(nrrd_keys());
-    const double sigma = p.get_double("sigma", 1.0, 0.0, 1e9);
-    const glm::vec3 colour = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
-    const std::string mode = p.has("mode") ? lower(p.get_string("mode")) : "density";
-    if (mode != "density" && mode != "alpha")
-        throw Error(p.spec(), "mode: expected density or alpha, got '" + mode + "'");
     const int up = up_axis(p);
     const NrrdHeader h = read_header(p.name());
     const TextureShape shape = nrrd_shape(p);
+    const Conversion conv(p, ctx, shape.nz);
     Volume vol = make_volume(shape.nx, shape.ny, shape.nz, p.name());
     const std::vector<uint8_t> data = read_data(h);
-    const float L0 = ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(shape.nz);
     VolumeLevel& l = vol.levels[0];
     const int u = up == 0 ? 1 : 0, v = up == 2 ? 1 : 2;
     const size_t bytes = h.sample_bytes(), C = size_t(h.channels);
@@ -242,23 +275,117 @@ Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
                 float c[4] = {0, 0, 0, 0};
                 for (size_t i = 0; i < C; ++i) c[i] = sample(h, &data[(k + i) * bytes]);
                 for (size_t i = 0; i < C; ++i) finite = finite && std::isfinite(c[i]);
-                glm::vec4 texel;
-                if (C == 4) {
-                    texel = glm::vec4(c[0], c[1], c[2], std::clamp(c[3], 0.0f, 1.0f));
-                } else {
-                    const float density = C == 3 ? std::max({c[0], c[1], c[2]}) : c[0];
-                    const glm::vec3 albedo =
-                        C == 3 && density > 0.0f ? glm::vec3(c[0], c[1], c[2]) / density : colour;
-                    const float a =
-                        mode == "alpha"
-                            ? std::clamp(density, 0.0f, 1.0f)
-                            : float(-std::expm1(-sigma * double(std::max(density, 0.0f)) * double(L0)));
-                    texel = glm::vec4(glm::clamp(albedo, 0.0f, 1.0f), a);
-                }
                 const int p3[3] = {x, y, z};
-                l.rgba[l.index(p3[u], p3[v], p3[up])] = texel;
+                l.rgba[l.index(p3[u], p3[v], p3[up])] = conv.texel(c, C);
             }
     if (!finite) throw Error(p.name(), "holds samples that are not finite (NaN or infinity)");
+    return vol;
+}
+
+namespace {
+
+// The slices of a stack: a printf pattern's files from 0 (or from 1 where there is no 0) to the first
+// missing one, or a folder's PNG files in name order.
+std::vector<std::string> slice_paths(const std::string& name) {
+    std::vector<std::string> paths;
+    std::error_code ec;
+    if (std::filesystem::is_directory(name, ec)) {
+        for (const auto& e : std::filesystem::directory_iterator(name, ec))
+            if (lower(e.path().extension().string()) == ".png") paths.push_back(e.path().string());
+        std::sort(paths.begin(), paths.end());
+        if (paths.empty()) throw Error(name, "a folder with no PNG slices");
+        return paths;
+    }
+    // Only %d with an optional 0 flag and width, as the command's frame patterns.
+    const size_t pc = name.find('%');
+    size_t e = pc + 1;
+    while (e < name.size() && std::isdigit(static_cast<unsigned char>(name[e]))) ++e;
+    if (pc == std::string::npos || e >= name.size() || name[e] != 'd' ||
+        name.find('%', e) != std::string::npos)
+        throw Error(name, "a slice pattern takes one %d (slice_%03d.png)");
+    auto path_of = [&](int k) {
+        char b[4096];
+        std::snprintf(b, sizeof b, "%s%0*d%s", name.substr(0, pc).c_str(),
+                      e > pc + 1 ? std::atoi(name.substr(pc + 1, e - pc - 1).c_str()) : 0, k,
+                      name.substr(e + 1).c_str());
+        return std::string(b);
+    };
+    int k = std::filesystem::exists(path_of(0), ec) ? 0 : 1;
+    for (; k < 65536 && std::filesystem::exists(path_of(k), ec); ++k) paths.push_back(path_of(k));
+    if (paths.empty())
+        throw Error(name, "no slices: neither " + path_of(0) + " nor " + path_of(1) + " exists");
+    return paths;
+}
+
+struct Slice {
+    int w = 0, h = 0, n = 0;
+    std::vector<uint16_t> px;
+};
+Slice read_slice(const std::string& path) {
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
+    if (!in) throw Error(path, "cannot be read");
+    const std::streamoff size = in.tellg();
+    char tail[8] = {};
+    if (size >= 8) in.seekg(size - 8).read(tail, 8);
+    if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0)
+        throw Error(path, "truncated PNG (no IEND chunk)");
+    Slice s;
+    uint16_t* data = stbi_load_16(path.c_str(), &s.w, &s.h, &s.n, 0);
+    if (!data) throw Error(path, std::string("cannot read PNG: ") + stbi_failure_reason());
+    s.px.assign(data, data + size_t(s.w) * size_t(s.h) * size_t(s.n));
+    stbi_image_free(data);
+    return s;
+}
+
+const std::vector<ParamInfo>& slice_keys() {
+    static const std::vector<ParamInfo> keys = {nrrd_keys()[0], nrrd_keys()[1], nrrd_keys()[2]};
+    return keys;
+}
+
+}  // namespace
+
+bool is_slice_stack(const std::string& name) {
+    std::error_code ec;
+    const std::string l = lower(name);
+    return (l.ends_with(".png") && name.find('%') != std::string::npos) ||
+           (!name.empty() && std::filesystem::is_directory(name, ec));
+}
+
+TextureShape slice_shape(const Params& p) {
+    p.check_keys(slice_keys());
+    const std::vector<std::string> paths = slice_paths(p.name());
+    int w = 0, h = 0, n = 0;
+    if (!stbi_info(paths.front().c_str(), &w, &h, &n)) throw Error(paths.front(), "not a PNG slice");
+    if (size_t(w) * size_t(h) * paths.size() > kMaxVoxels)
+        throw Error(p.name(), "more voxels than a texture may have");
+    return {w, h, int(paths.size())};
+}
+
+Volume slice_texture(const Params& p, const TextureContext& ctx) {
+    const TextureShape shape = slice_shape(p);
+    const std::vector<std::string> paths = slice_paths(p.name());
+    const Conversion conv(p, ctx, shape.nz);
+    Volume vol = make_volume(shape.nx, shape.ny, shape.nz, p.name());
+    VolumeLevel& l = vol.levels[0];
+    int channels = 0;
+    for (int z = 0; z < shape.nz; ++z) {
+        const Slice s = read_slice(paths[size_t(z)]);
+        if (s.w != shape.nx || s.h != shape.ny)
+            throw Error(paths[size_t(z)],
+                        strf_size(s.w, s.h) + ", where the first slice is " + strf_size(shape.nx, shape.ny));
+        if (z == 0) channels = s.n;
+        if (s.n != channels)
+            throw Error(paths[size_t(z)], std::to_string(s.n) + " channels, where the first slice has " +
+                                              std::to_string(channels));
+        for (int y = 0; y < s.h; ++y)
+            for (int x = 0; x < s.w; ++x) {
+                float c[4];
+                for (int i = 0; i < s.n; ++i)
+                    c[i] = float(s.px[(size_t(y) * size_t(s.w) + size_t(x)) * size_t(s.n) + size_t(i)]) /
+                           65535.0f;
+                l.rgba[l.index(x, s.h - 1 - y, z)] = conv.texel(c, size_t(s.n));  // (rows go down, v up)
+            }
+    }
     return vol;
 }
 
