@@ -40,9 +40,7 @@ uint8_t srgb8(float linear) {
     static const std::vector<uint8_t> table = [] {
         std::vector<uint8_t> t(4097);
         for (size_t i = 0; i < t.size(); ++i) {
-            const float l = float(i) / 4096.0f;
-            const float c = l <= 0.0031308f ? 12.92f * l : 1.055f * std::pow(l, 1.0f / 2.4f) - 0.055f;
-            t[i] = uint8_t(std::lround(std::clamp(c, 0.0f, 1.0f) * 255.0f));
+            t[i] = uint8_t(std::lround(std::clamp(linear_to_srgb(float(i) / 4096.0f), 0.0f, 1.0f) * 255.0f));
         }
         return t;
     }();
@@ -367,10 +365,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             for (int y = 0; y < win_h; ++y)
                 for (int x = 0; x < win_w; ++x) {
                     const uint8_t* q = &px[(size_t(win_h - 1 - y) * size_t(win_w) + size_t(x)) * 4];
-                    auto lin = [](uint8_t b) {
-                        const float c = float(b) / 255.0f;
-                        return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
-                    };
+                    auto lin = [](uint8_t b) { return srgb_to_linear(float(b) / 255.0f); };
                     w.at(x, y) = glm::vec4(lin(q[0]), lin(q[1]), lin(q[2]), 1.0f);
                 }
             window_shot = std::move(w);

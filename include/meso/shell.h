@@ -94,6 +94,10 @@ struct Shell {
     glm::vec3 vertex(uint32_t tet, int corner) const { return vertices[tets[tet][corner]]; }
 };
 
+// The texture coordinates (u, v) of each base triangle's corners, from the tets over it (their w = 0
+// corners), by base triangle as `base_triangles`: what a base image is mapped by.
+std::vector<std::array<glm::vec2, 3>> base_triangle_uvs(const Shell& shell);
+
 // A revision no shell has had (what the builders and update_shell_geometry give).
 uint64_t next_shell_revision();
 

@@ -16,6 +16,7 @@
 #include <fstream>
 #include <vector>
 
+#include "io/png.h"
 #include "meso/atomic_file.h"
 #include "meso/error.h"
 
@@ -174,21 +175,23 @@ Framebuffer difference_image(const Framebuffer& a, const Framebuffer& b, float s
     return d;
 }
 
+void require_png_end(const std::string& path) {
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
+    if (!in) throw Error(path, "cannot be read");
+    const std::streamoff size = in.tellg();
+    char tail[8] = {};
+    if (size >= 8) in.seekg(size - 8).read(tail, 8);
+    if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0)
+        throw Error(path, "truncated PNG (no IEND chunk)");
+}
+
 Framebuffer read_image(const std::string& path) {
     const ImageFormat format = image_format_for(path);
     std::error_code ec;
     if (!std::filesystem::exists(path, ec)) throw Error(path, "no such file");
     Framebuffer img;
     if (format == ImageFormat::Png || format == ImageFormat::Jpeg) {
-        if (format == ImageFormat::Png) {
-            // stb_image decodes a truncated PNG without complaint: insist on the closing IEND chunk.
-            std::ifstream in(path, std::ios::binary | std::ios::ate);
-            const std::streamoff size = in.tellg();
-            char tail[8] = {};
-            if (size >= 8) in.seekg(size - 8).read(tail, 8);
-            if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0)
-                throw Error(path, "truncated PNG (no IEND chunk)");
-        }
+        if (format == ImageFormat::Png) require_png_end(path);
         int w = 0, h = 0, n = 0;
         unsigned char* data = stbi_load(path.c_str(), &w, &h, &n, 4);
         if (!data)

@@ -23,6 +23,19 @@ uint64_t next_shell_revision() {
     return ++last;
 }
 
+std::vector<std::array<glm::vec2, 3>> base_triangle_uvs(const Shell& s) {
+    std::vector<std::array<glm::vec2, 3>> uv(s.base_triangles.size(),
+                                             {glm::vec2(0.0f), glm::vec2(0.0f), glm::vec2(0.0f)});
+    for (size_t t = 0; t < s.tet_count(); ++t) {
+        const auto& tri = s.base_triangles[s.prism[t]];
+        for (int c = 0; c < 4; ++c)
+            for (int k = 0; k < 3; ++k)
+                if (s.tets[t][size_t(c)] == tri[size_t(k)])
+                    uv[s.prism[t]][size_t(k)] = glm::vec2(s.uvw[t][size_t(c)]);
+    }
+    return uv;
+}
+
 double tet_volume(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, const glm::dvec3& d) {
     return glm::dot(glm::cross(b - a, c - a), d - a) / 6.0;
 }

@@ -18,6 +18,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "io/png.h"
 #include "meso/atomic_file.h"
 #include "meso/error.h"
 
@@ -214,15 +215,20 @@ bool is_nrrd_path(const std::string& name) {
     return l.size() > 5 && (l.ends_with(".nrrd") || l.ends_with(".nhdr"));
 }
 
-TextureShape nrrd_shape(const Params& p) {
-    p.check_keys(nrrd_keys());
-    const NrrdHeader h = read_header(p.name());
-    const int up = up_axis(p);
+namespace {
+// The texture's size from the file's, its `up` axis made w.
+TextureShape shape_of(const NrrdHeader& h, int up) {
     const int n[3] = {h.nx, h.ny, h.nz};
     const int u = up == 0 ? 1 : 0, v = up == 2 ? 1 : 2;
     if (size_t(h.nx) * size_t(h.ny) * size_t(h.nz) > kMaxVoxels)
-        throw Error(p.name(), "more voxels than a texture may have");
+        throw Error(h.path, "more voxels than a texture may have");
     return {n[u], n[v], n[up]};
+}
+}  // namespace
+
+TextureShape nrrd_shape(const Params& p) {
+    p.check_keys(nrrd_keys());
+    return shape_of(read_header(p.name()), up_axis(p));
 }
 
 namespace {
@@ -260,7 +266,7 @@ Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
     p.check_keys(nrrd_keys());
     const int up = up_axis(p);
     const NrrdHeader h = read_header(p.name());
-    const TextureShape shape = nrrd_shape(p);
+    const TextureShape shape = shape_of(h, up);
     const Conversion conv(p, ctx, shape.nz);
     Volume vol = make_volume(shape.nx, shape.ny, shape.nz, p.name());
     const std::vector<uint8_t> data = read_data(h);
@@ -322,13 +328,7 @@ struct Slice {
     std::vector<uint16_t> px;
 };
 Slice read_slice(const std::string& path) {
-    std::ifstream in(path, std::ios::binary | std::ios::ate);
-    if (!in) throw Error(path, "cannot be read");
-    const std::streamoff size = in.tellg();
-    char tail[8] = {};
-    if (size >= 8) in.seekg(size - 8).read(tail, 8);
-    if (size < 8 || std::memcmp(tail, "IEND\xAE\x42\x60\x82", 8) != 0)
-        throw Error(path, "truncated PNG (no IEND chunk)");
+    require_png_end(path);
     Slice s;
     uint16_t* data = stbi_load_16(path.c_str(), &s.w, &s.h, &s.n, 0);
     if (!data) throw Error(path, std::string("cannot read PNG: ") + stbi_failure_reason());
@@ -351,19 +351,26 @@ bool is_slice_stack(const std::string& name) {
            (!name.empty() && std::filesystem::is_directory(name, ec));
 }
 
-TextureShape slice_shape(const Params& p) {
-    p.check_keys(slice_keys());
-    const std::vector<std::string> paths = slice_paths(p.name());
+namespace {
+// The stack's size from its first slice and its count.
+TextureShape shape_of(const std::string& name, const std::vector<std::string>& paths) {
     int w = 0, h = 0, n = 0;
     if (!stbi_info(paths.front().c_str(), &w, &h, &n)) throw Error(paths.front(), "not a PNG slice");
     if (size_t(w) * size_t(h) * paths.size() > kMaxVoxels)
-        throw Error(p.name(), "more voxels than a texture may have");
+        throw Error(name, "more voxels than a texture may have");
     return {w, h, int(paths.size())};
+}
+}  // namespace
+
+TextureShape slice_shape(const Params& p) {
+    p.check_keys(slice_keys());
+    return shape_of(p.name(), slice_paths(p.name()));
 }
 
 Volume slice_texture(const Params& p, const TextureContext& ctx) {
-    const TextureShape shape = slice_shape(p);
+    p.check_keys(slice_keys());
     const std::vector<std::string> paths = slice_paths(p.name());
+    const TextureShape shape = shape_of(p.name(), paths);
     const Conversion conv(p, ctx, shape.nz);
     Volume vol = make_volume(shape.nx, shape.ny, shape.nz, p.name());
     VolumeLevel& l = vol.levels[0];

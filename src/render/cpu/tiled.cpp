@@ -90,14 +90,10 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     bool any_uv = base_uv;
     for (const OpaqueObject& o : in.objects) any_uv = any_uv || (o.texture && !o.uvs.empty());
     surface_uv_.assign(any_uv ? total : 0, {});
-    if (base_uv)  // the base corners' texture coordinates, from the tets over them (w = 0)
-        for (size_t t = 0; t < T; ++t) {
-            const auto& tri = shell.base_triangles[shell.prism[t]];
-            for (int c = 0; c < 4; ++c)
-                for (int k = 0; k < 3; ++k)
-                    if (shell.tets[t][size_t(c)] == tri[size_t(k)])
-                        surface_uv_[shell.prism[t]][size_t(k)] = glm::vec2(shell.uvw[t][size_t(c)]);
-        }
+    if (base_uv) {  // the base corners' texture coordinates (SurfaceTexture::lookup scales them)
+        const std::vector<std::array<glm::vec2, 3>> uv = base_triangle_uvs(shell);
+        std::copy(uv.begin(), uv.end(), surface_uv_.begin());
+    }
     bin_items(base_bins_, cam, total, nullptr, [&](size_t b, PixelRect& rect) {
         glm::vec3 p[3], n[3];
         if (b < B) {

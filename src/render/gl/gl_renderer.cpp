@@ -143,28 +143,12 @@ GLuint compile(GLenum stage, std::initializer_list<const char*> parts, const cha
     return s;
 }
 
-GLuint link(GLuint vs, GLuint fs, const char* what) {
+// A program of the compiled stages (deleted here, linked or not).
+GLuint link(std::initializer_list<GLuint> stages, const char* what) {
     const GLuint p = glCreateProgram();
-    glAttachShader(p, vs);
-    glAttachShader(p, fs);
+    for (const GLuint st : stages) glAttachShader(p, st);
     glLinkProgram(p);
-    glDeleteShader(vs);
-    glDeleteShader(fs);
-    GLint ok = 0;
-    glGetProgramiv(p, GL_LINK_STATUS, &ok);
-    if (!ok) {
-        const std::string log = info_log(p, glGetProgramiv, glGetProgramInfoLog);
-        glDeleteProgram(p);
-        throw Error("gl", std::string(what) + " does not link: " + log);
-    }
-    return p;
-}
-
-GLuint link_compute(GLuint cs, const char* what) {
-    const GLuint p = glCreateProgram();
-    glAttachShader(p, cs);
-    glLinkProgram(p);
-    glDeleteShader(cs);
+    for (const GLuint st : stages) glDeleteShader(st);
     GLint ok = 0;
     glGetProgramiv(p, GL_LINK_STATUS, &ok);
     if (!ok) {
@@ -203,6 +187,7 @@ struct SurfaceVertex {
 
 // A draw of the opaque surfaces: a run of vertices and its albedo.
 struct SurfaceDraw {
+    GLuint buffer = 0;  // its vertices' buffer
     GLint first = 0;
     GLsizei count = 0;
     glm::vec3 albedo{0.0f};
@@ -220,11 +205,18 @@ class GlRenderer final : public Renderer {
         description_ = std::string("OpenGL ") + reinterpret_cast<const char*>(glGetString(GL_VERSION)) +
                        ", " + reinterpret_cast<const char*>(glGetString(GL_RENDERER));
         composite_ =
-            link(compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kFullscreenVert}, "fullscreen.vert"),
-                 compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kCompositeFrag}, "composite.frag"),
+            link({compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kFullscreenVert}, "fullscreen.vert"),
+                  compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kCompositeFrag}, "composite.frag")},
                  "the composite program");
         glCreateVertexArrays(1, &empty_vao_);
         glCreateVertexArrays(1, &surface_vao_);
+        const GLuint offsets[3] = {offsetof(SurfaceVertex, p), offsetof(SurfaceVertex, n),
+                                   offsetof(SurfaceVertex, uv)};
+        for (GLuint a = 0; a < 3; ++a) {  // (the buffer is bound per draw)
+            glEnableVertexArrayAttrib(surface_vao_, a);
+            glVertexArrayAttribFormat(surface_vao_, a, a == 2 ? 2 : 3, GL_FLOAT, GL_FALSE, offsets[a]);
+            glVertexArrayAttribBinding(surface_vao_, a, 0);
+        }
         const GLuint dummy_texels[4] = {0, 0, 0, 0};
         glCreateTextures(GL_TEXTURE_3D, 1, &dummy3d_);
         glTextureStorage3D(dummy3d_, 1, GL_RGBA8, 1, 1, 1);
@@ -265,22 +257,11 @@ class GlRenderer final : public Renderer {
     // per-texel lists, then shadow_nodes.comp makes each texel's depth-mode stop or layers. Where a
     // texel's ray crosses more segments than the compute pass keeps, the CPU renderer draws the view.
     double render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) override {
-        check_frame_input(in);
         const RenderSettings& s = in.settings;
         const Camera& cam = in.camera;
         const size_t T = in.shell.tet_count(), W = size_t(cam.width), H = size_t(cam.height);
         const int L = s.shadows.layers;
-        if (!s.opaque && in.back_to_front.size() != T) throw Error("order", "does not match the shell");
-        make_current();
-        const auto t0 = std::chrono::steady_clock::now();
-        upload_volume(in.volume);
-        const double once = ms_since(t0);
-        upload_shell(in.shell);
-        upload_surfaces(in);
-        upload_frame(in);
-        upload_order(in, T);
-        any_shadows_ = false;
-        resize_targets(cam.width, cam.height);
+        const double once = begin_pass(in);
         draw_surfaces(in);
         const bool capture = !s.opaque;
         size_t words = std::max<size_t>(capture_words_.capacity / 4, W * H * 16);
@@ -320,8 +301,8 @@ class GlRenderer final : public Renderer {
         std::vector<float> layers;
         if (capture) {
             if (!nodes_)
-                nodes_ = link_compute(compile(GL_COMPUTE_SHADER, {kShadowNodes}, "shadow_nodes.comp"),
-                                      "the shadow-map program");
+                nodes_ = link({compile(GL_COMPUTE_SHADER, {kShadowNodes}, "shadow_nodes.comp")},
+                              "the shadow-map program");
             node_texels_.upload(nullptr, W * H * 16);
             node_layers_.upload(nullptr, transmittance ? W * H * size_t(L) * 4 : 4);
             glUseProgram(nodes_);
@@ -379,40 +360,20 @@ class GlRenderer final : public Renderer {
     }
 
     RenderStats render(const FrameInput& in, Framebuffer& out) override {
-        check_frame_input(in);
-        const RenderSettings& s = in.settings;
-        const Shell& shell = in.shell;
-        const size_t T = shell.tet_count();
-        if (!s.opaque && in.back_to_front.size() != T)
-            throw Error("order", "has " + std::to_string(in.back_to_front.size()) + " entries for " +
-                                     std::to_string(T) + " tets");
-        if (T * 12 > size_t(INT32_MAX) || T * 96 > size_t(1) << 31)
-            throw Error("shell", std::to_string(T) + " tets are more than the gl renderer draws");
-        if (in.volume.level_count() > kMaxLevels)
-            throw Error("texture", std::to_string(in.volume.level_count()) + " mip levels (at most " +
-                                       std::to_string(kMaxLevels) + ")");
-        make_current();
         RenderStats stats;
         const auto t0 = std::chrono::steady_clock::now();
-        upload_volume(in.volume);
-        stats.ms_first_use = ms_since(t0);
-        const auto t1 = std::chrono::steady_clock::now();
-        upload_shell(shell);
-        upload_surfaces(in);
-        upload_frame(in);
-        upload_order(in, T);
+        stats.ms_first_use = begin_pass(in);
         upload_shadows(in);
-        resize_targets(in.camera.width, in.camera.height);
         draw_surfaces(in);
-        draw_shell(in, T);
+        draw_shell(in, in.shell.tet_count());
         draw_composite();
         out.resize(in.camera.width, in.camera.height);
         read_back(out);
         check("rendering");
-        stats.ms = ms_since(t1);
+        stats.ms = ms_since(t0) - stats.ms_first_use;
         stats.texture_bytes = texture_bytes_;
         stats.texture_voxels = in.volume.base().voxel_count();
-        for (const glm::vec4& p : out.pixels) stats.covered_pixels += p.w > 0.0f ? 1 : 0;
+        // (segments, samples and covered pixels are not counted: RenderStats says so for GL)
         return stats;
     }
 
@@ -423,6 +384,32 @@ class GlRenderer final : public Renderer {
     void check(const char* what) {
         const GLenum e = glGetError();
         if (e != GL_NO_ERROR) throw Error("gl", std::string(what) + ": GL error " + hex(e));
+    }
+
+    // What a frame and a shadow map's light view both do first: the checks, the context, the uploads (the
+    // texture's first use timed apart: returned), the order, the targets. Shadows are read by render only.
+    double begin_pass(const FrameInput& in) {
+        check_frame_input(in);
+        const size_t T = in.shell.tet_count();
+        if (!in.settings.opaque && in.back_to_front.size() != T)
+            throw Error("order", "has " + std::to_string(in.back_to_front.size()) + " entries for " +
+                                     std::to_string(T) + " tets");
+        if (T * 12 > size_t(INT32_MAX) || T * 96 > size_t(1) << 31)
+            throw Error("shell", std::to_string(T) + " tets are more than the gl renderer draws");
+        if (in.volume.level_count() > kMaxLevels)
+            throw Error("texture", std::to_string(in.volume.level_count()) + " mip levels (at most " +
+                                       std::to_string(kMaxLevels) + ")");
+        make_current();
+        const auto t0 = std::chrono::steady_clock::now();
+        upload_volume(in.volume);
+        const double once = ms_since(t0);
+        upload_shell(in.shell);
+        upload_surfaces(in);
+        upload_frame(in);
+        upload_order(in, T);
+        any_shadows_ = false;
+        resize_targets(in.camera.width, in.camera.height);
+        return once;
     }
 
     // The texture's levels as three mip-mapped 3D textures (the pyramid halves each axis down to 1, as
@@ -544,26 +531,32 @@ class GlRenderer final : public Renderer {
     void upload_surfaces(const FrameInput& in) {
         const RenderSettings& s = in.settings;
         const Shell& shell = in.shell;
-        std::vector<SurfaceVertex> v;
+        const bool base = s.draw_base && !shell.base_triangles.empty();
+        const bool base_uv = base && s.base_texture && s.base_texture->mapping == SurfaceTexture::Mapping::Uv;
         draws_.clear();
-        if (s.draw_base && !shell.base_triangles.empty()) {
+        // The base's vertices are made again only when the shell's geometry or the need for uv changes;
+        // the objects' (a caller's arrays, which it may change in place) every frame.
+        if (base) {
             const size_t B = shell.base_triangles.size();
-            std::vector<std::array<glm::vec2, 3>> uv(B, {glm::vec2(0.0f), glm::vec2(0.0f), glm::vec2(0.0f)});
-            if (s.base_texture && s.base_texture->mapping == SurfaceTexture::Mapping::Uv)
-                for (size_t t = 0; t < shell.tet_count(); ++t) {
-                    const auto& tri = shell.base_triangles[shell.prism[t]];
-                    for (int c = 0; c < 4; ++c)
-                        for (int k = 0; k < 3; ++k)
-                            if (shell.tets[t][size_t(c)] == tri[size_t(k)])
-                                uv[shell.prism[t]][size_t(k)] = glm::vec2(shell.uvw[t][size_t(c)]);
-                }
-            for (size_t b = 0; b < B; ++b)
-                for (int k = 0; k < 3; ++k) {
-                    const uint32_t i = shell.base_triangles[b][size_t(k)];
-                    v.push_back({shell.vertices[i], shell.normals[i], uv[b][size_t(k)]});
-                }
-            draws_.push_back({0, GLsizei(v.size()), s.base_colour, s.base_texture.get()});
+            const int key = base_uv ? 2 : 1;
+            if (shell.geometry_revision == 0 || shell.geometry_revision != base_revision_ ||
+                key != base_key_) {
+                const std::vector<std::array<glm::vec2, 3>> uv =
+                    base_uv ? base_triangle_uvs(shell) : std::vector<std::array<glm::vec2, 3>>(B);
+                std::vector<SurfaceVertex> v;
+                v.reserve(3 * B);
+                for (size_t b = 0; b < B; ++b)
+                    for (int k = 0; k < 3; ++k) {
+                        const uint32_t i = shell.base_triangles[b][size_t(k)];
+                        v.push_back({shell.vertices[i], shell.normals[i], uv[b][size_t(k)]});
+                    }
+                base_vbo_.upload(v.data(), v.size() * sizeof(SurfaceVertex));
+                base_revision_ = shell.geometry_revision, base_key_ = key;
+            }
+            draws_.push_back({base_vbo_.name, 0, GLsizei(3 * B), s.base_colour, s.base_texture.get()});
         }
+        std::vector<SurfaceVertex>& v = object_vertices_;
+        v.clear();
         for (const OpaqueObject& o : in.objects) {
             const GLint first = GLint(v.size());
             for (size_t f = 0; f + 2 < o.indices.size(); f += 3) {
@@ -579,20 +572,14 @@ class GlRenderer final : public Renderer {
                 for (int k = 0; k < 3; ++k) v.push_back({p[k], n[k], uv[k]});
             }
             draws_.push_back(
-                {first, GLsizei(v.size()) - first, o.colour,
+                {0, first, GLsizei(v.size()) - first, o.colour,
                  o.texture && (!o.uvs.empty() || o.texture->mapping == SurfaceTexture::Mapping::Spherical)
                      ? o.texture.get()
                      : nullptr});
         }
-        surface_vbo_.upload(v.data(), v.size() * sizeof(SurfaceVertex));
-        glVertexArrayVertexBuffer(surface_vao_, 0, surface_vbo_.name, 0, sizeof(SurfaceVertex));
-        const GLuint offsets[3] = {offsetof(SurfaceVertex, p), offsetof(SurfaceVertex, n),
-                                   offsetof(SurfaceVertex, uv)};
-        for (GLuint a = 0; a < 3; ++a) {
-            glEnableVertexArrayAttrib(surface_vao_, a);
-            glVertexArrayAttribFormat(surface_vao_, a, a == 2 ? 2 : 3, GL_FLOAT, GL_FALSE, offsets[a]);
-            glVertexArrayAttribBinding(surface_vao_, a, 0);
-        }
+        if (!v.empty()) surface_vbo_.upload(v.data(), v.size() * sizeof(SurfaceVertex));
+        for (SurfaceDraw& d : draws_)
+            if (!d.buffer) d.buffer = surface_vbo_.name;
         // The colour textures they read, kept while they are drawn.
         for (auto& [k, t] : surface_textures_) t.used = false;
         for (const SurfaceDraw& d : draws_)
@@ -764,19 +751,19 @@ class GlRenderer final : public Renderer {
             std::to_string(capture ? 1 : 0) + "\n#define MESO_EXACT " + std::to_string(exact ? 1 : 0) +
             "\n#define MESO_MASK " + std::to_string(mask ? 1 : 0) + "\n";
         v.surface = link(
-            compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kSurfaceVert}, "surface.vert", d),
-            compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShadow, kSurfaceFrag}, "surface.frag", d),
+            {compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kSurfaceVert}, "surface.vert", d),
+             compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShadow, kSurfaceFrag}, "surface.frag", d)},
             "the surface program");
         v.shell = link(
-            compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kShellCommon, kShellVert}, "shell.vert", d),
-            compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShellCommon, kShadow, kShellFrag},
-                    "shell.frag", d),
+            {compile(GL_VERTEX_SHADER, {kShadingMath, kCommon, kShellCommon, kShellVert}, "shell.vert", d),
+             compile(GL_FRAGMENT_SHADER, {kShadingMath, kCommon, kShellCommon, kShadow, kShellFrag},
+                     "shell.frag", d)},
             "the shell program");
         return v;
     }
-    const Variant& frame_variant(const FrameInput& in) {
-        return variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_,
-                       capturing_);
+    const Variant& frame_variant(const FrameInput& in, bool exact = false) {
+        return variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_, capturing_,
+                       exact);
     }
 
     void bind_blocks() {
@@ -829,6 +816,8 @@ class GlRenderer final : public Renderer {
                 glBindTextureUnit(0, dummy2d_);
             }
             glUniform1i(mode, m);
+            if (d.count == 0) continue;
+            glVertexArrayVertexBuffer(surface_vao_, 0, d.buffer, 0, sizeof(SurfaceVertex));
             glDrawArrays(GL_TRIANGLES, d.first, d.count);
         }
         (void)in;
@@ -859,7 +848,7 @@ class GlRenderer final : public Renderer {
             words = size_t(used) + size_t(used) / 8;
         }
         if (!exact_)
-            exact_ = link_compute(compile(GL_COMPUTE_SHADER, {kExact}, "exact.comp"), "the cycles' program");
+            exact_ = link({compile(GL_COMPUTE_SHADER, {kExact}, "exact.comp")}, "the cycles' program");
         glUseProgram(exact_);
         glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 12, exact_heads_.name);
         glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 13, exact_words_.name);
@@ -922,8 +911,7 @@ class GlRenderer final : public Renderer {
             glBlendEquation(GL_FUNC_ADD);
             glBlendFuncSeparate(GL_ONE_MINUS_DST_ALPHA, GL_ONE, GL_ONE_MINUS_DST_ALPHA, GL_ONE);
         }
-        const Variant& v = variant(in.settings.opaque, in.volume.emissive(), !in.settings.unlit, any_shadows_,
-                                   capturing_, exact);
+        const Variant& v = frame_variant(in, exact);
         glUseProgram(v.shell);
         bind_blocks();
         glUniform1ui(glGetUniformLocation(v.shell, "u_tets"), GLuint(T));
@@ -954,7 +942,8 @@ class GlRenderer final : public Renderer {
     }
 
     void read_back(Framebuffer& out) {
-        std::vector<glm::vec4> rows(size_t(width_) * size_t(height_));
+        std::vector<glm::vec4>& rows = rows_;  // (kept: a frame's 4 MB at 512x512)
+        rows.resize(size_t(width_) * size_t(height_));
         glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo_final_);
         glReadBuffer(GL_COLOR_ATTACHMENT0);
         glPixelStorei(GL_PACK_ALIGNMENT, 4);
@@ -967,6 +956,11 @@ class GlRenderer final : public Renderer {
     std::unique_ptr<HeadlessContext> context_;
     std::string description_;
     std::map<int, Variant> variants_;
+    std::vector<glm::vec4> rows_;  // read_back's
+    Buffer base_vbo_;  // the base's vertices, for base_revision_ (geometry) and base_key_ (1, 2: with uv)
+    uint64_t base_revision_ = 0;
+    int base_key_ = 0;
+    std::vector<SurfaceVertex> object_vertices_;
     GLuint composite_ = 0, empty_vao_ = 0, surface_vao_ = 0;
     GLuint dummy3d_ = 0, dummy2d_ = 0;
     std::unique_ptr<Renderer> cpu_;  // the shadow maps' light passes
