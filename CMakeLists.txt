@@ -30,6 +30,11 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 find_package(ZLIB REQUIRED)
+# OpenVDB (and NanoVDB's headers) for .vdb / .nvdb textures. Debian 12's FindOpenVDB.cmake asks for
+# Boost's iostreams, which its headers do not need: the library and headers are found directly.
+find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h REQUIRED)
+find_library(OPENVDB_LIBRARY openvdb REQUIRED)
+find_path(NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 if(MESO_GL)
   pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
@@ -65,6 +70,7 @@ add_library(meso
   src/volume/generators.cpp
   src/volume/procedural.cpp
   src/volume/nrrd.cpp
+  src/volume/vdb.cpp
   src/visibility/sxmpvo.cpp
   src/visibility/oracle.cpp
   src/view/camera.cpp
@@ -120,10 +126,10 @@ add_library(meso::meso ALIAS meso)
 target_include_directories(meso PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>
-  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${OPENVDB_INCLUDE_DIR} ${NANOVDB_INCLUDE_DIR})
 target_link_libraries(meso
   PUBLIC glm::glm
-  PRIVATE TBB::tbb ZLIB::ZLIB assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB nlohmann_json::nlohmann_json
+  PRIVATE TBB::tbb ZLIB::ZLIB ${OPENVDB_LIBRARY} assimp::assimp OpenEXR::OpenEXR Imath::Imath PkgConfig::STB nlohmann_json::nlohmann_json
           $<BUILD_INTERFACE:meso_warnings> $<BUILD_INTERFACE:meso_flags>)
 target_compile_definitions(meso PUBLIC GLM_FORCE_XYZW_ONLY)
 set_target_properties(meso PROPERTIES POSITION_INDEPENDENT_CODE ON)

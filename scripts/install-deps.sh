@@ -6,7 +6,8 @@ pkgs=(build-essential cmake ninja-build pkg-config ccache
       libtbb-dev libglm-dev libstb-dev libassimp-dev libopenexr-dev
       libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev
       assimp-testmodels glslang-tools ffmpeg
-      libepoxy-dev libegl-dev libegl-mesa0 libgl1-mesa-dri libglfw3-dev libimgui-dev xvfb xauth zlib1g-dev)
+      libepoxy-dev libegl-dev libegl-mesa0 libgl1-mesa-dri libglfw3-dev libimgui-dev xvfb xauth zlib1g-dev
+      libopenvdb-dev libnanovdb-dev libboost-dev)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -36,11 +36,6 @@ CommandResult run_meso(const std::string& args) {
     return r;
 }
 
-std::string slurp(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
 // A failing command: non-zero exit (not a crash), an error line with every expected fragment, and no
 // file at `output`.
 void expect_clean_failure(const std::string& args, const std::vector<std::string>& fragments,
@@ -75,14 +70,14 @@ TEST(Cli, ShellWritesVtuAndSortChecksTheOrder) {
     meso::test::TempDir dir;
     CommandResult r = run_meso("shell --mesh torus:segments=12:sides=6 -o " + (dir / "s.vtu"));
     ASSERT_EQ(r.code, 0) << r.out;
-    std::string vtu = slurp(dir / "s.vtu");
+    std::string vtu = meso::test::slurp(dir / "s.vtu");
     EXPECT_NE(vtu.find("NumberOfCells=\"432\""), std::string::npos);
     EXPECT_NE(vtu.find("Name=\"uvw\""), std::string::npos);
     EXPECT_NE(vtu.find("Name=\"prism\""), std::string::npos);
     r = run_meso("sort --check --width 64 --height 64 --mesh sphere:segments=16 -o " + (dir / "o.json"));
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find(" 0 violating"), std::string::npos) << r.out;
-    std::string json = slurp(dir / "o.json");
+    std::string json = meso::test::slurp(dir / "o.json");
     EXPECT_NE(json.find("\"violating_pixels\": 0"), std::string::npos);
     EXPECT_NE(json.find("\"order\""), std::string::npos);
 }
@@ -141,7 +136,7 @@ TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
     for (const char* row : {"Teapot (Beethoven)", "Teapot (weave)", "Vase (trees)", "Vase (dragons)",
                             "Plane (trees)", "Tube (rocks)"})
         EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
-    EXPECT_NE(slurp(dir / "b.json").find("\"paper_fps\": 30"), std::string::npos);
+    EXPECT_NE(meso::test::slurp(dir / "b.json").find("\"paper_fps\": 30"), std::string::npos);
 
     // With a density floor the N column says "at least": 15+, and more samples are taken.
     const std::string plane = std::string(MESO_SCENES_DIR) + "/table1-plane-trees.json";
@@ -149,7 +144,7 @@ TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
                  "--min-samples-per-voxel 1 --json " + (dir / "f.json"));
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find(" 15+ "), std::string::npos) << r.out;
-    EXPECT_NE(slurp(dir / "f.json").find("\"min_samples_per_voxel\": 1"), std::string::npos);
+    EXPECT_NE(meso::test::slurp(dir / "f.json").find("\"min_samples_per_voxel\": 1"), std::string::npos);
     r = run_meso("bench --scenes " + plane + " --no-reference --min-samples-per-voxel 100");
     EXPECT_NE(r.code, 0);
     EXPECT_LT(r.code, 128);
@@ -339,7 +334,7 @@ TEST(Cli, FilterCheckPrintsEachFiltersErrorAndRefusesBadValues) {
     ASSERT_EQ(r.code, 0) << r.out;
     for (const char* row : {"\npaper ", "\nmatched ", "\nlevel 0 ", "\nreference ", "flicker"})
         EXPECT_NE(r.out.find(row), std::string::npos) << row << " in\n" << r.out;
-    EXPECT_NE(slurp(json).find("\"low_frequency_db\""), std::string::npos);
+    EXPECT_NE(meso::test::slurp(json).find("\"low_frequency_db\""), std::string::npos);
     for (const char* png : {"paper.png", "matched.png", "level-0.png", "reference.png"})
         EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(images) / png)) << png;
     // Bad values: one line naming the option, before any work, nothing written.
@@ -389,10 +384,10 @@ TEST(Cli, FailedRunLeavesAnExistingOutputUntouched) {
     std::ofstream(out) << "precious";
     CommandResult r = run_meso("render --mesh torus:minor=0.2 --thickness 1.0 -o " + out);
     EXPECT_NE(r.code, 0);
-    EXPECT_EQ(slurp(out), "precious");
+    EXPECT_EQ(meso::test::slurp(out), "precious");
     r = run_meso("render " + small + " -o " + out);
     EXPECT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(slurp(out), "precious");
+    EXPECT_NE(meso::test::slurp(out), "precious");
     // No temporary file is left beside it.
     size_t files = 0;
     for (auto& e : std::filesystem::directory_iterator(dir.path)) files += e.is_regular_file();
@@ -694,20 +689,26 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         << r.out;
 }
 
-TEST(Cli, TextureWritesANrrdThatRendersAsTheGenerator) {
+TEST(Cli, TextureWritesFilesThatRenderAsTheGenerator) {
+    // .nrrd, .vdb and .nvdb, each read back by render (alpha within float rounding through a VDB's
+    // density: 60 dB and more).
     meso::test::TempDir dir;
-    CommandResult r = run_meso("texture --texture fur:res=16:depth=8 -o " + (dir / "f.nrrd"));
+    CommandResult r = run_meso("render " + small + " -o " + (dir / "gen.exr"));
     ASSERT_EQ(r.code, 0) << r.out;
-    r = run_meso("render " + small + " -o " + (dir / "gen.exr"));
-    ASSERT_EQ(r.code, 0) << r.out;
-    r = run_meso("render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / "f.nrrd") +
-                 " -o " + (dir / "file.exr"));
-    ASSERT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(r.out.find("f.nrrd: 16x16x8, 5 levels"), std::string::npos) << r.out;  // what the file made
-    EXPECT_GE(
-        meso::compare_images(meso::read_image(dir / "gen.exr"), meso::read_image(dir / "file.exr")).psnr,
-        100.0);
-    expect_clean_failure("texture --texture fur:res=16", {"f.vdb", ".nrrd"}, dir / "f.vdb");
+    for (const std::string name : {"f.nrrd", "f.vdb", "f.nvdb"}) {
+        r = run_meso("texture --texture fur:res=16:depth=8 -o " + (dir / name));
+        ASSERT_EQ(r.code, 0) << r.out;
+        r = run_meso("render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / name) +
+                     " -o " + (dir / "file.exr"));
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_NE(r.out.find(name + ": 16x16x8, 5 levels"), std::string::npos) << r.out;  // what it made
+        EXPECT_GE(
+            meso::compare_images(meso::read_image(dir / "gen.exr"), meso::read_image(dir / "file.exr")).psnr,
+            name == "f.nrrd" ? 100.0 : 60.0)
+            << name;
+    }
+    EXPECT_TRUE(std::filesystem::exists(dir / "f.normals.nrrd"));
+    expect_clean_failure("texture --texture fur:res=16", {"f.raw", ".vdb"}, dir / "f.raw");
     expect_clean_failure(
         "render --width 48 --height 40 --mesh sphere:segments=12 --texture " + (dir / "none.nrrd"),
         {"none.nrrd", "no such file"}, dir / "x.png");

@@ -49,21 +49,6 @@ std::vector<uint8_t> floats(const std::vector<float>& v) {
     return b;
 }
 
-std::string slurp(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-// The error a texture spec meets ("" where none).
-std::string error_of(const std::string& spec) {
-    try {
-        make_texture(spec, TextureContext{});
-    } catch (const Error& e) {
-        return e.what();
-    }
-    return "";
-}
-
 }  // namespace
 
 TEST(NrrdTexture, ConstantDensityThroughASlabIsBeerLambert) {
@@ -153,7 +138,7 @@ TEST(NrrdTexture, EveryPrefixOfAFileIsRefusedCleanly) {
             path,
             std::string("type: uint8\ndimension: 3\nsizes: 2 3 4\nencoding: ") + (gz ? "gzip" : "raw") + "\n",
             gz ? gzip(data) : data);
-        const std::string whole = slurp(path);
+        const std::string whole = test::slurp(path);
         ASSERT_NO_THROW(make_texture(path, TextureContext{}));
         for (size_t n = 0; n < whole.size(); ++n) {
             const std::string cut = dir / "cut.nrrd";
@@ -170,22 +155,23 @@ TEST(NrrdTexture, EveryPrefixOfAFileIsRefusedCleanly) {
 
 TEST(NrrdTexture, ErrorsNameTheFileAndTheProblem) {
     test::TempDir dir;
-    EXPECT_NE(error_of(dir / "none.nrrd").find("no such file"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "none.nrrd").find("no such file"), std::string::npos);
     write_nrrd(dir / "t.nrrd", "type: int32\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", {0, 0, 0, 0});
-    EXPECT_NE(error_of(dir / "t.nrrd").find("sample type 'int32'"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "t.nrrd").find("sample type 'int32'"), std::string::npos);
     write_nrrd(dir / "c.nrrd", "type: uint8\ndimension: 4\nsizes: 5 1 1 1\nencoding: raw\n", {0, 0, 0, 0, 0});
-    EXPECT_NE(error_of(dir / "c.nrrd").find("5 channels"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "c.nrrd").find("5 channels"), std::string::npos);
     write_nrrd(dir / "e.nrrd", "type: uint8\ndimension: 3\nsizes: 1 1 1\nencoding: bzip2\n", {0});
-    EXPECT_NE(error_of(dir / "e.nrrd").find("encoding 'bzip2'"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "e.nrrd").find("encoding 'bzip2'"), std::string::npos);
     std::ofstream(dir / "h.nhdr")
         << "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 1 1 1\ndata file: gone.raw\n";
-    EXPECT_NE(error_of(dir / "h.nhdr").find("gone.raw: no such file"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "h.nhdr").find("gone.raw: no such file"), std::string::npos);
     write_nrrd(dir / "n.nrrd", "type: float\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", floats({NAN}));
-    EXPECT_NE(error_of(dir / "n.nrrd").find("not finite"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "n.nrrd").find("not finite"), std::string::npos);
     write_nrrd(dir / "k.nrrd", "type: uint8\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", {0});
-    EXPECT_NE(error_of(dir / "k.nrrd" + ":colour=1,0,0").find("colour"),
+    EXPECT_NE(test::texture_error(dir / "k.nrrd" + ":colour=1,0,0").find("colour"),
               std::string::npos);  // an unknown key
-    EXPECT_NE(error_of(dir / "k.nrrd" + ":up=w").find("up: expected x, y or z"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "k.nrrd" + ":up=w").find("up: expected x, y or z"),
+              std::string::npos);
 }
 
 TEST(NrrdTexture, AWrittenTextureReadsBackToTheSameTexels) {
@@ -258,12 +244,12 @@ TEST(SliceTexture, BadStacksAreRefusedNamingTheSlice) {
     const std::vector<uint8_t> a(16, 9), b(36, 9);
     stbi_write_png((dir / "a_000.png").c_str(), 4, 4, 1, a.data(), 4);
     stbi_write_png((dir / "a_001.png").c_str(), 6, 6, 1, b.data(), 6);
-    EXPECT_NE(error_of(dir / "a_%03d.png").find("a_001.png: 6x6, where the first slice is 4x4"),
+    EXPECT_NE(test::texture_error(dir / "a_%03d.png").find("a_001.png: 6x6, where the first slice is 4x4"),
               std::string::npos);
-    EXPECT_NE(error_of(dir / "z_%03d.png").find("no slices"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "z_%03d.png").find("no slices"), std::string::npos);
     // A slice cut short.
     std::filesystem::remove(dir / "a_001.png");
-    const std::string whole = slurp(dir / "a_000.png");
+    const std::string whole = test::slurp(dir / "a_000.png");
     std::ofstream(dir / "a_001.png", std::ios::binary).write(whole.data(), std::streamsize(whole.size() - 5));
-    EXPECT_NE(error_of(dir / "a_%03d.png").find("a_001.png: truncated PNG"), std::string::npos);
+    EXPECT_NE(test::texture_error(dir / "a_%03d.png").find("a_001.png: truncated PNG"), std::string::npos);
 }

@@ -8,12 +8,32 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
+#include "meso/error.h"
 #include "meso/shell.h"
+#include "meso/volume.h"
 
 namespace meso::test {
+
+// A file's bytes ("" where it cannot be read).
+inline std::string slurp(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// The error a texture spec meets ("" where none).
+inline std::string texture_error(const std::string& spec) {
+    try {
+        make_texture(spec, TextureContext{});
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
+}
 
 // A fresh directory under the system temp dir, removed at scope exit.
 struct TempDir {

@@ -61,7 +61,7 @@ int run_meshes(const std::string& name, bool formats) {
 }
 
 int run_texture(const std::string& spec, const std::string& output, float thickness, float unit_length) {
-    check_output(output, {".nrrd"});
+    check_output(output, texture_file_extensions());
     if (!(thickness > 0.0f) || !std::isfinite(thickness)) throw Error("--thickness", "must be positive");
     if (!(unit_length >= 0.0f) || !std::isfinite(unit_length))
         throw Error("--unit-length", "must not be negative");
@@ -71,7 +71,7 @@ int run_texture(const std::string& spec, const std::string& output, float thickn
     const Volume v = make_texture(spec, ctx);
     const VolumeLevel& l = v.base();
     const float L0 = unit_length > 0.0f ? unit_length : thickness / float(l.nz);
-    write_nrrd_texture(v, output, L0);
+    write_texture(v, output, L0);
     std::printf("meso: texture %s: %dx%dx%d, alpha per L0 = %g -> %s\n", spec.c_str(), l.nx, l.ny, l.nz,
                 double(L0), output.c_str());
     return 0;

@@ -344,7 +344,7 @@ int main(int argc, char** argv) {
         "texture",
         "Write a texture (a generator's or a file's) as a NRRD file, to open in ParaView, 3D Slicer...");
     texture->add_option("--texture", texture_spec, "Texture spec (meso textures) or file")->required();
-    texture->add_option("-o,--output", texture_output, "Output .nrrd")->required();
+    texture->add_option("-o,--output", texture_output, "Output .vdb, .nvdb or .nrrd")->required();
     texture
         ->add_option("--thickness", texture_thickness, "Shell height the texture is made for (L0's default)")
         ->capture_default_str();

@@ -145,7 +145,19 @@ Volume make_texture(const std::string& spec, const TextureContext& context);
 // Writes a texture's level 0 as a NRRD file (.nrrd: 4-channel float, gzip; straight colour and the alpha
 // of a path of length `unit_length`, which the header records), which make_texture("FILE.nrrd") reads
 // back to the same texels. Replaces `path` only with a complete file; throws Error naming it.
+// Its normals go beside it, as NAME.normals.nrrd (3-vector float, gzip), for other tools to read.
 void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length);
+// Writes a texture's level 0 as OpenVDB (.vdb) or NanoVDB (.nvdb) grids: `density` (extinction per object
+// unit, so that 1 - exp(-density L0) is the texel's alpha), `Cd` (straight colour), `normal` (unit, out of
+// dense matter) and, where it glows, `emission` (radiance per unit of path); voxels of size `unit_length`.
+// make_texture("FILE.vdb") reads it back to the same texels (alpha within float rounding).
+void write_vdb_texture(const Volume& volume, const std::string& path, float unit_length);
+// One of the two by the path's extension (.vdb, .nvdb, .nrrd); throws Error naming it otherwise.
+void write_texture(const Volume& volume, const std::string& path, float unit_length);
+// Whether a texture spec's name is a file (or a slice stack) rather than a generator.
+bool is_texture_file(const std::string& name);
+// What write_texture writes.
+const std::vector<std::string>& texture_file_extensions();
 // The size a spec generates, and its mip pyramid's level count.
 struct TextureShape {
     int nx = 0, ny = 0, nz = 0;

@@ -16,7 +16,6 @@
 #include "meso/error.h"
 #include "meso/image.h"
 #include "render/shading.h"
-#include "volume/nrrd.h"
 #include "volume/procedural.h"
 
 namespace meso {
@@ -618,7 +617,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     sc.volume = make_texture(anim.texture_keys.empty() ? d.texture : animated_texture(d, d.time),
                              texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
-    if (const std::string name = d.texture.substr(0, d.texture.find(':')); is_nrrd_path(name)) {
+    if (const std::string name = d.texture.substr(0, d.texture.find(':')); is_texture_file(name)) {
         // A texture from a file: its size, memory and what it holds, for the user to check.
         glm::vec4 lo(INFINITY), hi(-INFINITY);
         for (const glm::vec4& t : l0.rgba) lo = glm::min(lo, t), hi = glm::max(hi, t);

@@ -4,8 +4,10 @@
 
 #include "meso/error.h"
 #include "meso/volume.h"
+#include "volume/file_texture.h"
 #include "volume/nrrd.h"
 #include "volume/procedural.h"
+#include "volume/vdb.h"
 
 namespace meso {
 
@@ -154,12 +156,14 @@ const Generator& generator_for(const Params& p) {
     std::string list;
     for (auto& g : texture_generator_names()) list += (list.empty() ? "" : ", ") + g;
     throw Error(p.spec(), "no texture generator named '" + p.name() + "' (generators: " + list +
-                              "; or a .nrrd / .nhdr file, or PNG slices: a folder or slice_%03d.png)");
+                              "; or a .vdb / .nvdb / .nrrd / .nhdr file, or PNG slices: a folder or "
+                              "slice_%03d.png)");
 }
 }  // namespace
 
 Volume generate_texture(const Params& p, const TextureContext& ctx) {
-    Volume v = is_nrrd_path(p.name())     ? nrrd_texture(p, ctx)
+    Volume v = is_vdb_path(p.name())      ? vdb_texture(p, ctx)
+               : is_nrrd_path(p.name())   ? nrrd_texture(p, ctx)
                : is_slice_stack(p.name()) ? slice_texture(p, ctx)
                                           : generator_for(p).make(p, ctx);
     v.filter = ctx.filter;
@@ -171,6 +175,7 @@ TextureShape check_texture_values(const std::function<void()>& generate);  // vo
 
 TextureShape check_texture_spec(const std::string& spec) {
     const Params p = Params::parse(spec);
+    if (is_vdb_path(p.name())) return vdb_shape(p);
     if (is_nrrd_path(p.name())) return nrrd_shape(p);
     if (is_slice_stack(p.name())) return slice_shape(p);
     const Generator& g = generator_for(p);
@@ -197,6 +202,25 @@ std::vector<ParamDoc> texture_generator_docs(const std::string& name) {
 
 Volume make_texture(const std::string& spec, const TextureContext& ctx) {
     return generate_texture(Params::parse(spec), ctx);
+}
+
+bool is_texture_file(const std::string& name) {
+    return is_vdb_path(name) || is_nrrd_path(name) || is_slice_stack(name);
+}
+
+const std::vector<std::string>& texture_file_extensions() {
+    static const std::vector<std::string> e = {".vdb", ".nvdb", ".nrrd"};
+    return e;
+}
+
+void write_texture(const Volume& volume, const std::string& path, float unit_length) {
+    const std::string l = file_texture::lower(path);
+    if (l.ends_with(".vdb") || l.ends_with(".nvdb"))
+        write_vdb_texture(volume, path, unit_length);
+    else if (l.ends_with(".nrrd"))
+        write_nrrd_texture(volume, path, unit_length);
+    else
+        throw Error(path, "a texture is written as .vdb, .nvdb or .nrrd");
 }
 
 }  // namespace meso

@@ -21,15 +21,16 @@
 #include "io/png.h"
 #include "meso/atomic_file.h"
 #include "meso/error.h"
+#include "volume/file_texture.h"
 
 namespace meso {
 
+using file_texture::Conversion;
+using file_texture::lower;
+using file_texture::up_axis;
+
 namespace {
 
-std::string lower(std::string s) {
-    for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
 std::string trim(const std::string& s) {
     size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
     return a == std::string::npos ? "" : s.substr(a, b - a + 1);
@@ -185,21 +186,8 @@ float sample(const NrrdHeader& h, const uint8_t* p) {
     return f;
 }
 
-int up_axis(const Params& p) {
-    const std::string up = p.has("up") ? lower(p.get_string("up")) : "z";
-    if (up == "x") return 0;
-    if (up == "y") return 1;
-    if (up == "z") return 2;
-    throw Error(p.spec(), "up: expected x, y or z, got '" + up + "'");
-}
-
 const std::vector<ParamInfo>& nrrd_keys() {
-    static const std::vector<ParamInfo> keys = {
-        {"sigma", "1", "a density's extinction per object unit at 1 (integers read as [0, 1])"},
-        {"mode", "density", "density (extinction, times sigma) or alpha (the alpha of a path of length L0)"},
-        {"color", "1,1,1", "the albedo of a one-channel density"},
-        {"up", "z", "the file's axis that becomes w, the shell's height"}};
-    return keys;
+    return file_texture::keys();
 }
 
 }  // namespace
@@ -230,37 +218,6 @@ TextureShape nrrd_shape(const Params& p) {
     p.check_keys(nrrd_keys());
     return shape_of(read_header(p.name()), up_axis(p));
 }
-
-namespace {
-
-// How a file's samples become texels (the keys every file texture takes but `up`).
-struct Conversion {
-    double sigma = 1.0;
-    glm::vec3 colour{1.0f};
-    bool alpha = false;  // mode=alpha
-    float L0 = 0.0f;
-    Conversion(const Params& p, const TextureContext& ctx, int nz) {
-        sigma = p.get_double("sigma", 1.0, 0.0, 1e9);
-        colour = p.get_vec3("color", glm::vec3(1.0f), 0.0f, 1.0f);
-        const std::string mode = p.has("mode") ? lower(p.get_string("mode")) : "density";
-        if (mode != "density" && mode != "alpha")
-            throw Error(p.spec(), "mode: expected density or alpha, got '" + mode + "'");
-        alpha = mode == "alpha";
-        L0 = ctx.unit_length > 0.0f ? ctx.unit_length : ctx.thickness / float(nz);
-    }
-    // C channels (1: density, 2: grey and alpha, 3: colour of a density, 4: RGBA) to a texel.
-    glm::vec4 texel(const float* c, size_t C) const {
-        if (C == 4) return glm::vec4(c[0], c[1], c[2], std::clamp(c[3], 0.0f, 1.0f));
-        if (C == 2) return glm::vec4(glm::vec3(c[0]), std::clamp(c[1], 0.0f, 1.0f));
-        const float density = C == 3 ? std::max({c[0], c[1], c[2]}) : c[0];
-        const glm::vec3 albedo = C == 3 && density > 0.0f ? glm::vec3(c[0], c[1], c[2]) / density : colour;
-        const float a = alpha ? std::clamp(density, 0.0f, 1.0f)
-                              : float(-std::expm1(-sigma * double(std::max(density, 0.0f)) * double(L0)));
-        return glm::vec4(glm::clamp(albedo, 0.0f, 1.0f), a);
-    }
-};
-
-}  // namespace
 
 Volume nrrd_texture(const Params& p, const TextureContext& ctx) {
     p.check_keys(nrrd_keys());
@@ -396,35 +353,52 @@ Volume slice_texture(const Params& p, const TextureContext& ctx) {
     return vol;
 }
 
-void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length) {
-    if (volume.levels.empty()) throw Error(path, "the texture has no levels");
-    const VolumeLevel& l = volume.base();
-    std::vector<uint8_t> raw(4 * 4 * l.voxel_count());
-    std::memcpy(raw.data(), l.rgba.data(), raw.size());  // (glm::vec4: 4 floats, x fastest)
+namespace {
+// A float NRRD of `channels` values per voxel (gzip), replacing `path` only with a complete file.
+void write_float_nrrd(const std::string& path, const float* values, int channels, const char* kind,
+                      const VolumeLevel& l, const std::string& comment, float unit_length) {
+    const size_t bytes = sizeof(float) * size_t(channels) * l.voxel_count();
     z_stream z{};
     if (deflateInit2(&z, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
         throw Error(path, "cannot start gzip encoding");
-    std::vector<uint8_t> packed(deflateBound(&z, uLong(raw.size())) + 64);
-    z.next_in = raw.data();
-    z.avail_in = uInt(raw.size());
+    std::vector<uint8_t> packed(deflateBound(&z, uLong(bytes)) + 64);
+    z.next_in = reinterpret_cast<Bytef*>(const_cast<float*>(values));
+    z.avail_in = uInt(bytes);
     z.next_out = packed.data();
     z.avail_out = uInt(packed.size());
     const int rc = deflate(&z, Z_FINISH);
     packed.resize(packed.size() - z.avail_out);
     deflateEnd(&z);
     if (rc != Z_STREAM_END) throw Error(path, "gzip encoding failed");
-    char header[512];
-    std::snprintf(header, sizeof header,
-                  "NRRD0004\n# meso texture: straight colour, and the alpha of a path of length L0\n"
-                  "type: float\ndimension: 4\nsizes: 4 %d %d %d\nkinds: RGBA-color domain domain domain\n"
-                  "encoding: gzip\nendian: little\nmeso_unit_length:=%.9g\n\n",
-                  l.nx, l.ny, l.nz, double(unit_length));
+    char header[768];
+    std::snprintf(
+        header, sizeof header,
+        "NRRD0004\n# meso texture: %s\ntype: float\ndimension: 4\nsizes: %d %d %d %d\n"
+        "kinds: %s domain domain domain\nencoding: gzip\nendian: little\nmeso_unit_length:=%.9g\n\n",
+        comment.c_str(), channels, l.nx, l.ny, l.nz, kind, double(unit_length));
     write_atomically(path, [&](const std::string& tmp) {
         std::ofstream out(tmp, std::ios::binary);
         out.write(header, std::streamsize(std::strlen(header)));
         out.write(reinterpret_cast<const char*>(packed.data()), std::streamsize(packed.size()));
         if (!out) throw Error(path, "cannot be written");
     });
+}
+}  // namespace
+
+void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length) {
+    if (volume.levels.empty()) throw Error(path, "the texture has no levels");
+    const VolumeLevel& l = volume.base();
+    // (glm::vec4 and vec3: 4 and 3 floats, x fastest.)
+    write_float_nrrd(path, &l.rgba[0].x, 4, "RGBA-color", l,
+                     "straight colour, and the alpha of a path of length L0", unit_length);
+    if (l.normals.size() >= l.voxel_count()) {
+        std::string normals = path;
+        normals.insert(normals.size() - 5, ".normals");  // (path ends in .nrrd)
+        write_float_nrrd(normals, &l.normals[0].x, 3, "3-normal", l,
+                         "unit normals of " + std::filesystem::path(path).filename().string() +
+                             ", out of dense matter (zero where alpha is flat)",
+                         unit_length);
+    }
 }
 
 }  // namespace meso
