@@ -47,6 +47,10 @@ add_library(meso_flags INTERFACE)
 if(MESO_NATIVE)
   target_compile_options(meso_flags INTERFACE -march=native)
 endif()
+if(MESO_FUZZ)  # (coverage for the fuzzers in the library too)
+  target_compile_options(meso_flags INTERFACE -fsanitize=fuzzer-no-link,address -fno-omit-frame-pointer)
+  target_link_options(meso_flags INTERFACE -fsanitize=address)
+endif()
 if(MESO_SANITIZE)
   target_compile_options(meso_flags INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(meso_flags INTERFACE -fsanitize=address,undefined)
@@ -56,6 +60,8 @@ add_library(meso
   src/core/error.cpp
   src/core/params.cpp
   src/core/atomic_file.cpp
+  src/core/numbered_files.cpp
+  src/mesh/motion.cpp
   src/mesh/mesh.cpp
   src/mesh/orient.cpp
   src/mesh/uv.cpp
@@ -165,11 +171,14 @@ target_link_libraries(meso_cli PRIVATE meso::meso CLI11::CLI11 nlohmann_json::nl
 target_include_directories(meso_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/apps)
 
 if(MESO_FUZZ)
-  add_executable(fuzz_ply fuzz/fuzz_ply.cpp)
-  target_include_directories(fuzz_ply PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-  target_compile_options(fuzz_ply PRIVATE -fsanitize=fuzzer,address)
-  target_link_options(fuzz_ply PRIVATE -fsanitize=fuzzer,address)
-  target_link_libraries(fuzz_ply PRIVATE meso::meso)
+  # One libFuzzer target per reader of ours (fuzz/README.md); the corpora are kept in fuzz/corpus/.
+  foreach(target fuzz_ply fuzz_nrrd fuzz_slices fuzz_scene fuzz_spec)
+    add_executable(${target} fuzz/${target}.cpp)
+    target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer,address)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer,address)
+    target_link_libraries(${target} PRIVATE meso::meso PkgConfig::STB)
+  endforeach()
 endif()
 
 if(MESO_BUILD_TESTS)

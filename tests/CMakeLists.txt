@@ -15,13 +15,15 @@ add_executable(meso_tests
   filter_test.cpp
   nrrd_test.cpp
   vdb_test.cpp
+  motion_test.cpp
+  passes_test.cpp
 )
 if(MESO_GL)
   target_sources(meso_tests PRIVATE gl_test.cpp)
 endif()
 target_include_directories(meso_tests PRIVATE ${PROJECT_SOURCE_DIR}/src ${OPENVDB_INCLUDE_DIR})
 target_link_libraries(meso_tests PRIVATE PkgConfig::STB)  # (the slice tests write PNGs)
-target_link_libraries(meso_tests PRIVATE meso::meso GTest::gtest_main TBB::tbb ZLIB::ZLIB ${OPENVDB_LIBRARY} meso_warnings meso_flags)
+target_link_libraries(meso_tests PRIVATE meso::meso GTest::gtest_main TBB::tbb ZLIB::ZLIB ${OPENVDB_LIBRARY} nlohmann_json::nlohmann_json OpenEXR::OpenEXR meso_warnings meso_flags)
 target_compile_definitions(meso_tests PRIVATE
   MESO_EXE="$<TARGET_FILE:meso_cli>"
   MESO_ASSIMP_MODELS="/usr/share/assimp/models"

@@ -210,7 +210,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         "--thickness", "--unit-length", "--tiling",   "--tile-size",    "--max-memory", "--fit-thickness",
         "--uv",        "--width",       "--height",   "--eye",          "--target",     "--orbit",
         "--up",        "--fov",         "--ortho",    "--ortho-height", "--threads",    "-v",
-        "--verbose",   "--up-axis"};
+        "--verbose",   "--up-axis",     "--mesh-animation", "--mesh-fps"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());
@@ -226,12 +226,12 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                          "--spp",        "--turntable", "--shadows",
                          "--shadow-res", "--object",    "--base-texture",
                          "--time",       "--frames",    "--fps",
-                         "--video"})},
+                         "--video",      "--passes"})},
         // The shell depends on neither the camera nor the texture: their options are not listed.
         {"shell",
          {"-h", "--help", "--help-all", "scene", "--mesh", "--thickness", "--tiling", "--tile-size",
           "--max-memory", "--up-axis", "--fit-thickness", "--uv", "--threads", "-v", "--verbose", "-o",
-          "--output"}},
+          "--output", "--mesh-animation", "--mesh-fps"}},
         {"textures", {"-h", "--help", "--help-all", "name"}},
         {"meshes", {"-h", "--help", "--help-all", "name", "--formats"}},
         {"sort", with({"--sort", "--check", "-o", "--output"})},

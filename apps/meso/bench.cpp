@@ -65,7 +65,7 @@ int run_bench(const BenchFlags& bo) {
         RenderSettings settings = sc.settings, lit = sc.settings;
         settings.shadows.mode = ShadowMode::None;
         lit.shadows.mode = shadow_mode;
-        const bool animated = d.animation.animated();
+        const bool animated = sc.animated();
         VisibilitySorter sorter;
         auto renderer = make_backend(bo.backend);
         Framebuffer fb;

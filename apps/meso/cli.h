@@ -19,7 +19,8 @@ namespace meso::app {
 // the command line: they override the scene file, whose values override the defaults.
 struct SceneFlags {
     std::string scene_file;
-    std::string mesh, texture, uv, tiling, eye, target, up, orbit, up_axis;
+    std::string mesh, texture, uv, tiling, eye, target, up, orbit, up_axis, mesh_animation;
+    float mesh_fps = 24.0f;
     float thickness = 0.0f, tile_size = 0.0f, max_memory_mib = 0.0f, unit_length = 0.0f, fov = 0.0f,
           ortho_height = 0.0f;
     bool ortho = false;
@@ -85,6 +86,7 @@ struct RenderFlags {
     std::string frames;  // "A:B[:STEP]": frames of the scene's animation
     float fps = 24.0f;
     std::string video;  // an mp4 of the sequence, by ffmpeg
+    bool passes = false;  // depth, normal, opacity and shell-alone channels in the EXR
     bool verbose = false;
 };
 struct BenchFlags {
@@ -112,10 +114,10 @@ struct FilterCheckFlags {
 };
 struct ViewFlags {
     std::string backend = "auto";  // gl, cpu (the CPU renderer's image shown), auto (gl on a GPU)
-    std::string screenshot;      // written at S, and after --frames
-    int frames = 0;              // > 0: render this many frames, write the screenshot, exit
-    float spin = 0.0f;           // degrees a frame about the up axis (a scripted orbit)
-    bool window = false;         // the screenshot of --frames is the whole window, panel and all
+    std::string screenshot;        // written at S, and after --frames
+    int frames = 0;                // > 0: render this many frames, write the screenshot, exit
+    float spin = 0.0f;             // degrees a frame about the up axis (a scripted orbit)
+    bool window = false;           // the screenshot of --frames is the whole window, panel and all
 };
 struct CompareFlags {
     std::string a, b, diff;

@@ -83,6 +83,11 @@ void add_scene_options(CLI::App* app, SceneFlags& o, int& threads, bool& verbose
                     "(the file's metadata, else its format's convention: .blend, .stl, .3ds, .3mf, .ifc are "
                     "z-up)")
         ->default_str("auto");
+    app->add_option("--mesh-animation", o.mesh_animation,
+                    "Which animation of the mesh file plays, by name or number (default: its first; none: "
+                    "it stands still); --mesh 'f_%04d.obj' plays the numbered files as frames");
+    app->add_option("--mesh-fps", o.mesh_fps, "Frames per second of a --mesh sequence of numbered files")
+        ->capture_default_str();
     app->add_option("--max-memory", o.max_memory_mib,
                     "Memory a mesh file's import may take, MiB (default: half the machine's); the importer "
                     "runs in a child process, so a malformed file costs an error, never the command");
@@ -148,6 +153,10 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
         "Render frames A to B (every STEP) of the animation, frame k at time k / --fps; -o takes "
         "a frame number (-o out_%04d.png); each frame is independent (split a range over a farm)");
     render->add_option("--fps", rf.fps, "Frames per second of --frames and --video")->capture_default_str();
+    render->add_flag("--passes", rf.passes,
+                     "Add compositing passes to the EXR: Z (depth where the opacity passes 0.5, else the "
+                     "base's or an object's), N.X/Y/Z (world normal), opacity.A, and shell.R/G/B/A (the "
+                     "shell alone, before the base); the cpu backend");
     render->add_option("--video", rf.video,
                        "Also encode the frames as an H.264 mp4 with ffmpeg (installed by the set-up)");
     render->add_option("--mip-level", o.mip_level,

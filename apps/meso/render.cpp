@@ -133,13 +133,17 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
     const std::string ffmpeg = flags.video.empty() ? "" : find_program("ffmpeg");
     if (!flags.video.empty() && ffmpeg.empty())
         throw Error("--video", "ffmpeg is not installed (apt-get install ffmpeg; the set-up installs it)");
+    if (flags.passes && fs::path(flags.output).extension() != ".exr")
+        throw Error("--passes", "are channels of an EXR image: give -o NAME.exr");
+    if (flags.passes && flags.backend != "cpu")
+        throw Error("--passes", "the shell-alone layers come from the cpu backend only (for now)");
     if (flags.reference && flags.backend != "cpu")
         throw Error("--reference", "is a CPU renderer of its own: give it without --backend");
     auto renderer =
         flags.reference ? make_reference_renderer(flags.samples_per_voxel) : make_backend(flags.backend);
     Scene sc = build_scene(description, terminal_progress());
     print_notes(sc, false, flags.verbose);
-    if (!flags.frames.empty() && !description.animation.animated())
+    if (!flags.frames.empty() && !sc.animated())
         warn("the scene has no animation: every frame of --frames is the same image");
     VisibilitySorter sorter;
     Framebuffer fb;
@@ -177,7 +181,11 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
         if (flags.turntable > 0) turn_view(sc, start, 360.0f * float(k) / float(frames));
         if (!flags.frames.empty()) pose_scene(sc, float(k) / flags.fps);
         const std::string path = pattern ? frame_path(flags.output, k) : flags.output;
-        const FrameResult frame = render_frame(sc, sorter, *renderer, fb);
+        RenderPasses passes;
+        const FrameResult frame = flags.passes
+                                      ? render_frame_passes(sc, sc.settings, sorter, *renderer, fb, passes)
+                                      : render_frame(sc, sorter, *renderer, fb);
+        write.passes = flags.passes ? &passes : nullptr;
         if (frame.order && (n == 0 || flags.verbose)) {
             if (bar) end_progress(), std::fprintf(stderr, "\r%-100s\r", "");
             if (lines || n == 0)
@@ -198,7 +206,9 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
                 if (ec) fs::copy_file(path, v, ec);
                 if (ec) throw Error(v, "cannot link the frame for the video: " + ec.message());
             } else {
-                write_image(fb, v, write);
+                ImageWriteOptions plain = write;
+                plain.passes = nullptr;
+                write_image(fb, v, plain);
             }
         }
         frame_ms.push_back(ms_since(t_frame));

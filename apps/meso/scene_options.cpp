@@ -52,6 +52,9 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"tiling", "--tiling"},
     {"tile_size", "--tile-size"},
     {"up_axis", "--up-axis"},
+    {"animation/mesh_animation", "--mesh-animation"},
+    {"animation/mesh_fps", "--mesh-fps"},
+    {"mesh_fps", "--mesh-fps"},
     {"width", "--width"},
     {"height", "--height"},
     {"camera/eye", "--eye"},
@@ -124,6 +127,8 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
         d.tiling = glm::vec2(float(t[0]), float(t[1]));
     }
     if (f.has("--tile-size")) d.tile_size = f.tile_size;
+    if (f.has("--mesh-animation")) d.animation.mesh_animation = f.mesh_animation;
+    if (f.has("--mesh-fps")) d.animation.mesh_fps = f.mesh_fps;
     if (f.has("--up-axis")) d.up_axis = from_flag("--up-axis", [&] { return parse_up_axis(f.up_axis); });
     if (f.has("--max-memory")) {
         if (!(f.max_memory_mib >= 16.0f && f.max_memory_mib < 1e9f))

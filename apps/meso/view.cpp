@@ -156,8 +156,8 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     char texture[512];
     std::snprintf(texture, sizeof texture, "%s", description.texture.c_str());
     int sort = int(description.sort), shadows = int(settings.shadows.mode), filter = int(description.filter);
-    const bool animated = description.animation.animated();
-    const float duration = description.animation.duration > 0.0f ? description.animation.duration : 4.0f;
+    const bool animated = sc.animated();
+    const float duration = sc.duration() > 0.0f ? sc.duration() : 4.0f;
     bool playing = animated && flags.frames == 0;
     float time = sc.time;
 

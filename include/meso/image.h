@@ -14,6 +14,11 @@ ImageFormat image_format_for(const std::string& path);
 
 struct ImageWriteOptions {
     int jpeg_quality = 90;  // 1..100
+    // EXR only: the frame's compositing passes as channels beside R, G, B, A, named as Nuke, Blender
+    // and DaVinci Resolve read them: Z (view depth; 1e10 where the ray meets nothing, as Blender
+    // writes), N.X, N.Y, N.Z (world normal), opacity.A, and shell.R, shell.G, shell.B, shell.A (the
+    // shell alone, premultiplied). Of the image's size; throws Error for another format.
+    const RenderPasses* passes = nullptr;
 };
 // JPEG has no alpha: it stores the image over black (8-bit sRGB).
 void write_image(const Framebuffer& image, const std::string& path, const ImageWriteOptions& options = {});

@@ -1,9 +1,11 @@
 // Triangle meshes: the base surface the shell is extruded from. Generators, file loading (assimp),
 // angle-weighted normals and uv generation.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -83,9 +85,11 @@ size_t generate_uv_atlas(TriangleMesh& mesh, glm::vec3 up = {0.0f, 1.0f, 0.0f});
 // Splits every edge longer than max_edge at its midpoint (a triangle into 2, 3 or 4, conforming: an
 // edge is split from both sides at the same point), pass after pass, while the triangle count stays
 // under max_triangles. The surface is unchanged; uv and normals interpolate. Returns the vertices
-// added. A fitted shell varies its thickness per vertex: on long edges it would thin a whole large
-// triangle for a conflict at one corner.
-size_t refine_long_edges(TriangleMesh& mesh, float max_edge, size_t max_triangles);
+// added (after the mesh's own, in order; with `parents`, each one's two edge ends, appended). A fitted
+// shell varies its thickness per vertex: on long edges it would thin a whole large triangle for a
+// conflict at one corner.
+size_t refine_long_edges(TriangleMesh& mesh, float max_edge, size_t max_triangles,
+                         std::vector<std::array<uint32_t, 2>>* parents = nullptr);
 
 // Winds every part of the mesh (connected across edges two triangles share, vertices welded by
 // position) consistently, and outward: a closed part so that it encloses a positive volume, an open
@@ -146,7 +150,8 @@ struct MeshFileInfo {
     char up_axis = 'y';
     std::string up_axis_source;  // "the file's metadata", "the convention of .blend files", "the default"
 };
-TriangleMesh load_mesh(const std::string& path, const LoadOptions& options = {}, MeshFileInfo* info = nullptr);
+TriangleMesh load_mesh(const std::string& path, const LoadOptions& options = {},
+                       MeshFileInfo* info = nullptr);
 
 // Turns a Z-up mesh Y-up ((x, y, z) -> (x, z, -y): a right-handed quarter turn about x, so that a
 // Z-up file's front, -y, faces +z, where the default view looks from).
@@ -157,6 +162,36 @@ TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& optio
                        MeshFileInfo* info = nullptr);  // info: files only
 // Whether make_mesh takes it as a generator spec (a generator's name, and no such file).
 bool is_mesh_generator_spec(const std::string& spec_or_path);
+
+// A mesh file's motion (docs/scene-format.md, "mesh_animation"): where its vertices are at any time, in
+// the order make_mesh gives them for the rest pose. Nothing is baked: a frame is evaluated (or read)
+// when it is asked for.
+class MeshMotion {
+  public:
+    virtual ~MeshMotion() = default;
+    // Seconds of one cycle; a time past it wraps (an animation loops, a sequence starts again).
+    virtual float duration() const = 0;
+    // The positions at `time`; throws Error naming the file (a frame whose topology differs).
+    virtual std::vector<glm::vec3> positions(float time) const = 0;
+    // "48 frames of f_%04d.obj at 24 fps", "animation 'Walk', 2.5 s: 3 nodes, 12 bones, 2 morph targets".
+    virtual std::string description() const = 0;
+};
+
+struct MotionOptions {
+    // An animation of a file by name or by number ("" the first; "none": no motion).
+    std::string animation;
+    float fps = 24.0f;  // a numbered sequence's frames per second
+    LoadOptions load;
+};
+// The motion of `spec`: a numbered sequence of mesh files ("frames/f_%04d.obj", any format load_mesh
+// reads, the same triangles in every frame) or the node, skeletal (skinning) and morph-target animation
+// of a file assimp reads (glTF, FBX, Collada, ...). Null where it has none (a generator, a file without
+// animation, or animation "none"). Throws Error naming the file and the problem (no animation of that
+// name, listing those it has).
+std::shared_ptr<const MeshMotion> load_mesh_motion(const std::string& spec,
+                                                   const MotionOptions& options = {});
+// Whether --mesh names a numbered sequence (one %d); make_mesh reads its first frame.
+bool is_mesh_sequence(const std::string& spec);
 
 // Writes a Wavefront OBJ (positions, uvs, normals), through a temporary file and rename.
 void save_obj(const TriangleMesh& mesh, const std::string& path);

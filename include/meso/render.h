@@ -80,6 +80,9 @@ struct RenderSettings {
     // The CPU renderer marches runs of 8 pixels through a tet in 8 SIMD lanes where it can (semi-
     // transparent, no glow, AVX2); false: one pixel at a time. The same image within float rounding.
     bool packets = true;
+    // Also fill Framebuffer::shell_layer and ::opacity (the compositing passes, render_passes); the
+    // renderers that cannot leave them empty.
+    bool shell_layers = false;
     // Rays per pixel (1, 4, 9, 16, ...: a square): render_frame draws the view at sqrt(spp) times the
     // resolution, so each pixel gets a stratified sqrt(spp) x sqrt(spp) grid of rays (sorted and
     // shaded as any frame's), and averages each block (a box filter), so silhouettes do not alias.
@@ -90,7 +93,12 @@ struct RenderSettings {
 struct Framebuffer {
     int width = 0, height = 0;
     std::vector<glm::vec4> pixels;  // row by row from the top
-    void resize(int w, int h);
+    // With RenderSettings::shell_layers (empty otherwise): the shell alone, premultiplied colour and
+    // alpha, before the base and objects are composited under it; and the frame's alpha before the
+    // background (the shell over the base and objects).
+    std::vector<glm::vec4> shell_layer;
+    std::vector<float> opacity;
+    void resize(int w, int h);  // (the layers emptied)
     glm::vec4& at(int x, int y) { return pixels[size_t(y) * size_t(width) + size_t(x)]; }
     const glm::vec4& at(int x, int y) const { return pixels[size_t(y) * size_t(width) + size_t(x)]; }
 };
@@ -125,6 +133,20 @@ struct FrameInput {
 // What every renderer refuses before it draws: a texture with no levels, L0 not positive, N out of
 // [1, 4096], objects whose arrays disagree. Throws Error naming the input.
 void check_frame_input(const FrameInput& input);
+
+// A frame's compositing passes (render_passes), row by row as a Framebuffer's pixels.
+struct RenderPasses {
+    int width = 0, height = 0;
+    // The view depth (along the camera's forward axis) of the first point of each pixel's ray where the
+    // accumulated opacity passes 0.5 (the march's, as a depth shadow map finds it), else of the base's
+    // or an object's hit; infinity where the ray meets none.
+    std::vector<float> depth;
+    // The unit world normal of the surface the depth pass makes, from the points of the pixel and its
+    // nearer neighbours, facing the camera; zero where the depth is infinite.
+    std::vector<glm::vec3> normal;
+    std::vector<float> opacity;    // Framebuffer::opacity
+    std::vector<glm::vec4> shell;  // Framebuffer::shell_layer
+};
 
 class Renderer {
   public:

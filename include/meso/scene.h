@@ -92,6 +92,10 @@ struct AnimationDescription {
     // The camera: turning `orbit` degrees a second about the up axis through its target, and its
     // distance from the target times 1 + recede * t (a view receding into the distance: a filter's test).
     float orbit = 0.0f, recede = 0.0f;
+    // The mesh file's own motion (load_mesh_motion): a numbered sequence's frames at mesh_fps, or the
+    // file's animation of this name or number ("" the first it has; "none": the file stands still).
+    std::string mesh_animation;
+    float mesh_fps = 24.0f;
     bool moves_camera() const { return orbit != 0.0f || recede != 0.0f; }
     bool animated() const {
         return deform != Deform::None || thickness_amplitude != 0.0f || drift != glm::vec2(0.0f) ||
@@ -178,6 +182,20 @@ struct Scene {
     Camera rest_camera;  // the view at time 0 (an animation's orbit and recede move it from there)
     std::vector<float> rest_vertex_thickness;
     float time = 0.0f;  // the pose's
+    // The mesh file's motion (null: none): for each vertex of `mesh` the file's vertex it follows (the
+    // uv mapping copies vertices at seams), then the midpoints a fitted shell's refinement added, each
+    // the middle of its two vertices; Z-up files turned as the mesh was.
+    std::shared_ptr<const MeshMotion> motion;
+    std::vector<uint32_t> motion_source;
+    std::vector<std::array<uint32_t, 2>> motion_midpoints;
+    bool motion_z_up = false;
+    // Whether anything moves (the description's animation or the mesh file's motion), and the seconds
+    // of a sequence: the description's duration, else the motion's.
+    bool animated() const { return description.animation.animated() || motion != nullptr; }
+    float duration() const {
+        return description.animation.duration > 0.0f || !motion ? description.animation.duration
+                                                                : motion->duration();
+    }
     std::string uv_source;
     UvStretch uv_stretch;
 };
@@ -227,5 +245,13 @@ struct ShadowCache {
 // from `cache` where they still hold.
 FrameResult render_frame(const Scene& scene, const RenderSettings& settings, VisibilitySorter& sorter,
                          Renderer& renderer, Framebuffer& out, ShadowCache* cache = nullptr);
+
+// The frame and its compositing passes (RenderPasses: depth, normal, opacity, the shell alone), at the
+// frame's resolution (with spp > 1 the depth and normal are of each pixel's centre ray; the layers
+// are averaged as the pixels). The depth is a depth-mode light pass from the camera: the renderer's
+// own march. Throws Error("passes", ...) where the renderer cannot give the shell-alone layers.
+FrameResult render_frame_passes(const Scene& scene, const RenderSettings& settings, VisibilitySorter& sorter,
+                                Renderer& renderer, Framebuffer& out, RenderPasses& passes,
+                                ShadowCache* cache = nullptr);
 
 }  // namespace meso

@@ -46,6 +46,12 @@ void write_image(const Framebuffer& img, const std::string& path, const ImageWri
     if (img.width <= 0 || img.height <= 0) throw Error(path, "image is empty");
     if (options.jpeg_quality < 1 || options.jpeg_quality > 100)
         throw Error("quality", "must be in [1, 100], got " + std::to_string(options.jpeg_quality));
+    const RenderPasses* passes = options.passes;
+    if (passes && format != ImageFormat::Exr) throw Error(path, "render passes are written to EXR only");
+    const size_t n = size_t(img.width) * size_t(img.height);
+    if (passes && (passes->width != img.width || passes->height != img.height || passes->depth.size() != n ||
+                   passes->normal.size() != n || passes->opacity.size() != n || passes->shell.size() != n))
+        throw Error(path, "the render passes are not of the image's size");
     write_atomically(path, [&](const std::string& tmp) {
         if (format == ImageFormat::Jpeg) {
             // No alpha in JPEG: the premultiplied colour is the image over black.
@@ -75,14 +81,27 @@ void write_image(const Framebuffer& img, const std::string& path, const ImageWri
         }
         try {
             Imf::Header header(img.width, img.height);
-            const char* names[4] = {"R", "G", "B", "A"};
-            for (const char* n : names) header.channels().insert(n, Imf::Channel(Imf::FLOAT));
-            Imf::OutputFile file(tmp.c_str(), header);
             Imf::FrameBuffer fb;
-            const size_t xs = sizeof(glm::vec4), ys = xs * size_t(img.width);
-            char* base = (char*)img.pixels.data();
-            for (int c = 0; c < 4; ++c)
-                fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
+            // Each channel a slice of floats `stride` apart, rows `stride` x width apart.
+            auto channel = [&](const char* name, const float* data, size_t stride) {
+                header.channels().insert(name, Imf::Channel(Imf::FLOAT));
+                fb.insert(name, Imf::Slice(Imf::FLOAT, (char*)data, stride * sizeof(float),
+                                           stride * sizeof(float) * size_t(img.width)));
+            };
+            const char* names[4] = {"R", "G", "B", "A"};
+            for (int c = 0; c < 4; ++c) channel(names[c], &img.pixels[0][c], 4);
+            std::vector<float> z;
+            if (passes) {
+                z = passes->depth;
+                for (float& d : z) d = std::isfinite(d) ? d : 1e10f;
+                channel("Z", z.data(), 1);
+                const char* normal[3] = {"N.X", "N.Y", "N.Z"};
+                for (int c = 0; c < 3; ++c) channel(normal[c], &passes->normal[0][c], 3);
+                channel("opacity.A", passes->opacity.data(), 1);
+                const char* shell[4] = {"shell.R", "shell.G", "shell.B", "shell.A"};
+                for (int c = 0; c < 4; ++c) channel(shell[c], &passes->shell[0][c], 4);
+            }
+            Imf::OutputFile file(tmp.c_str(), header);
             file.setFrameBuffer(fb);
             file.writePixels(img.height);
         } catch (const std::exception& e) {
@@ -137,6 +156,22 @@ Framebuffer box_downsample(const Framebuffer& img, int factor) {
                 for (int a = 0; a < factor; ++a) sum += img.at(x * factor + a, y * factor + b);
             out.at(x, y) = sum * weight;
         }
+    // The layers alike, where the image has them.
+    const size_t n = size_t(img.width) * size_t(img.height);
+    if (img.shell_layer.size() == n && img.opacity.size() == n) {
+        out.shell_layer.assign(out.pixels.size(), glm::vec4(0.0f));
+        out.opacity.assign(out.pixels.size(), 0.0f);
+        for (int y = 0; y < out.height; ++y)
+            for (int x = 0; x < out.width; ++x) {
+                const size_t o = size_t(y) * size_t(out.width) + size_t(x);
+                for (int b = 0; b < factor; ++b)
+                    for (int a = 0; a < factor; ++a) {
+                        const size_t i = size_t(y * factor + b) * size_t(img.width) + size_t(x * factor + a);
+                        out.shell_layer[o] += img.shell_layer[i] * weight;
+                        out.opacity[o] += img.opacity[i] * weight;
+                    }
+            }
+    }
     return out;
 }
 

@@ -18,11 +18,19 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "core/numbered_files.h"
+#include "mesh/assimp_walk.h"
 #include "mesh/ply.h"
 #include "meso/error.h"
 #include "meso/mesh.h"
 
 namespace meso {
+
+// Points and lines are dropped; we keep triangles only. Identical vertices are joined so that the
+// file's own indexing survives, but the shell welds by position anyway.
+unsigned assimp_walk::import_flags() {
+    return aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType;
+}
 
 // Checks and normalises what a loader produced.
 static TriangleMesh finish_loaded(TriangleMesh out, const std::string& path);
@@ -65,19 +73,11 @@ void check_off_counts(const std::string& path) {
 // Every mesh of the scene under every node that names it, with the node's transform (normals by its
 // inverse transpose), as one mesh. Walks the tree itself rather than asking assimp to pretransform
 // (its PretransformVertices step asserts on some files' node graphs), and checks what assimp returned.
-void gather(const aiScene* scene, const aiNode* node, const aiMatrix4x4& parent, TriangleMesh& out,
-            bool& all_uv, bool& all_normals, int depth, const std::string& path) {
-    if (!node) return;
-    if (depth > 256) throw Error(path, "node hierarchy deeper than 256 levels");
-    const aiMatrix4x4 world = parent * node->mTransformation;
-    aiMatrix3x3 normal_matrix(world);
-    normal_matrix.Inverse().Transpose();
-    for (unsigned k = 0; k < node->mNumMeshes; ++k) {
-        if (!node->mMeshes || node->mMeshes[k] >= scene->mNumMeshes)
-            throw Error(path, "mesh index out of range");
-        const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
-        if (!mesh || !(mesh->mPrimitiveTypes & aiPrimitiveType_TRIANGLE) || !mesh->mVertices || !mesh->mFaces)
-            continue;
+void gather(const aiScene* scene, TriangleMesh& out, bool& all_uv, bool& all_normals,
+            const std::string& path) {
+    auto visit = [&](const aiNode*, const aiMatrix4x4& world, const aiMesh* mesh) {
+        aiMatrix3x3 normal_matrix(world);
+        normal_matrix.Inverse().Transpose();
         const bool uv = mesh->HasTextureCoords(0), normals = mesh->HasNormals();
         if (!uv) all_uv = false;
         if (!normals) all_normals = false;
@@ -98,10 +98,9 @@ void gather(const aiScene* scene, const aiNode* node, const aiMatrix4x4& parent,
                 out.indices.push_back(base + face.mIndices[c]);
             }
         }
-    }
-    if (node->mNumChildren && !node->mChildren) throw Error(path, "malformed node hierarchy");
-    for (unsigned c = 0; c < node->mNumChildren; ++c)
-        gather(scene, node->mChildren[c], world, out, all_uv, all_normals, depth + 1, path);
+    };
+    assimp_walk::walk_scene(
+        scene, [](const aiNode* n) { return n->mTransformation; }, visit, path);
 }
 
 // The up axis a file's metadata declares (FBX: UpAxis 1 or 2 with UpAxisSign): 'y', 'z' or 0.
@@ -116,29 +115,16 @@ char metadata_up_axis(const aiScene* scene) {
 
 TriangleMesh import_with_assimp(const std::string& path, char* up_axis = nullptr) {
     Assimp::Importer importer;
-    // Points and lines are dropped; we keep triangles only. Identical vertices are joined so that the
-    // file's own indexing survives, but the shell welds by position anyway.
     importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
-    const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType;
-    const aiScene* scene = importer.ReadFile(path, flags);
+    const aiScene* scene = importer.ReadFile(path, assimp_walk::import_flags());
     if (!scene || (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE)) {
         std::string why = importer.GetErrorString();
         if (why.empty()) why = "unreadable or unsupported mesh file";
         throw Error(path, why);
     }
-    if (scene->mNumMeshes && !scene->mMeshes) throw Error(path, "malformed scene");
     TriangleMesh out;
     bool all_uv = true, all_normals = true;
-    if (scene->mRootNode) {
-        gather(scene, scene->mRootNode, aiMatrix4x4(), out, all_uv, all_normals, 0, path);
-    } else {
-        aiNode root;  // no node tree: every mesh once, untransformed
-        std::vector<unsigned> all(scene->mNumMeshes);
-        for (unsigned m = 0; m < scene->mNumMeshes; ++m) all[m] = m;
-        root.mNumMeshes = scene->mNumMeshes, root.mMeshes = all.data();
-        gather(scene, &root, aiMatrix4x4(), out, all_uv, all_normals, 0, path);
-        root.mNumMeshes = 0, root.mMeshes = nullptr;
-    }
+    gather(scene, out, all_uv, all_normals, path);
     if (!all_uv) out.uvs.clear();  // a part without uv: none is usable as one map
     if (!all_normals) out.normals.clear();
     if (up_axis) *up_axis = metadata_up_axis(scene);
@@ -349,6 +335,7 @@ bool is_mesh_generator_spec(const std::string& spec_or_path) {
 TriangleMesh make_mesh(const std::string& spec_or_path, const LoadOptions& options, MeshFileInfo* info) {
     namespace fs = std::filesystem;
     std::error_code ec;
+    if (is_mesh_sequence(spec_or_path)) return load_mesh(numbered_paths(spec_or_path).front(), options, info);
     if (is_mesh_generator_spec(spec_or_path)) {
         TriangleMesh m = generate_mesh(Params::parse(spec_or_path));
         validate(m, spec_or_path);

@@ -10,7 +10,8 @@
 
 namespace meso {
 
-size_t refine_long_edges(TriangleMesh& m, float max_edge, size_t max_triangles) {
+size_t refine_long_edges(TriangleMesh& m, float max_edge, size_t max_triangles,
+                         std::vector<std::array<uint32_t, 2>>* parents) {
     if (!(max_edge > 0.0f)) return 0;
     const float limit2 = max_edge * max_edge;
     size_t added = 0;
@@ -38,6 +39,7 @@ size_t refine_long_edges(TriangleMesh& m, float max_edge, size_t max_triangles) 
                 const bool swap = weld[a] > weld[b] || (weld[a] == weld[b] && a > b);
                 const uint32_t p = swap ? b : a, q = swap ? a : b;
                 m.positions.push_back(0.5f * (m.positions[p] + m.positions[q]));
+                if (parents) parents->push_back({p, q});
                 if (m.has_uv()) m.uvs.push_back(0.5f * (m.uvs[a] + m.uvs[b]));
                 if (!m.normals.empty()) {
                     const glm::vec3 n = m.normals[a] + m.normals[b];

@@ -27,6 +27,8 @@ void check_frame_input(const FrameInput& in) {
 void Framebuffer::resize(int w, int h) {
     width = w, height = h;
     pixels.assign(size_t(w) * size_t(h), glm::vec4(0.0f));
+    shell_layer.clear();
+    opacity.clear();
 }
 
 Light make_light(Light::Type type, glm::vec3 vector, glm::vec3 colour) {

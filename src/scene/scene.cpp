@@ -35,13 +35,44 @@ std::string strf(const char* format, Args... args) {
     return buffer;
 }
 
+// For each vertex of the mapped mesh, the file's vertex at the same rest position (the mapping moves
+// none; it copies some at uv seams).
+std::vector<uint32_t> follow_sources(const std::vector<glm::vec3>& mesh, const std::vector<glm::vec3>& source,
+                                     const std::string& name) {
+    std::unordered_map<PositionKey, uint32_t, PositionHash> at;
+    for (size_t i = 0; i < source.size(); ++i) at.emplace(PositionKey::of(source[i]), uint32_t(i));
+    std::vector<uint32_t> out(mesh.size());
+    for (size_t i = 0; i < mesh.size(); ++i) {
+        const auto it = at.find(PositionKey::of(mesh[i]));
+        if (it == at.end()) throw Error(name, "a vertex of the processed mesh follows none of the file's");
+        out[i] = it->second;
+    }
+    return out;
+}
+
+// The mesh's vertices where the file's motion has them at `time`: turned Y-up as the mesh was, each
+// copy following its source, each midpoint of a refinement the middle of its edge.
+std::vector<glm::vec3> file_pose(const Scene& sc, float time) {
+    std::vector<glm::vec3> p = sc.motion->positions(time);
+    if (sc.motion_z_up)
+        for (glm::vec3& v : p) v = glm::vec3(v.x, v.z, -v.y);
+    const size_t n = sc.motion_source.size();
+    std::vector<glm::vec3> out(n + sc.motion_midpoints.size());
+    for (size_t i = 0; i < n; ++i) out[i] = p[sc.motion_source[i]];
+    for (size_t k = 0; k < sc.motion_midpoints.size(); ++k)
+        out[n + k] = 0.5f * (out[sc.motion_midpoints[k][0]] + out[sc.motion_midpoints[k][1]]);
+    return out;
+}
+
 // Before a fit of the default thickness: edges longer than twice the thickness are split, so that the
 // fitted thickness (per vertex, tapering at a slope of one half) can thin around a conflict and keep
 // the rest of a large triangle (a ground plane of two triangles, a wall) at full thickness. A mesh
 // with a thickness asked for keeps its triangles (the paper's scenes keep their counts).
 void refine_for_fit(Scene& sc, float h) {
     const size_t before = sc.mesh.triangle_count();
-    const size_t added = refine_long_edges(sc.mesh, 2.0f * h, std::max<size_t>(4 * before, 200000));
+    // (A mesh file's motion moves each midpoint with its edge's ends.)
+    const size_t added = refine_long_edges(sc.mesh, 2.0f * h, std::max<size_t>(4 * before, 200000),
+                                           sc.motion ? &sc.motion_midpoints : nullptr);
     if (added)
         sc.notes.push_back({SceneNote::Kind::Detail,
                             strf("mesh %s: split its long edges for the fitted shell: %zu -> %zu triangles",
@@ -472,6 +503,7 @@ void pose_geometry(Scene& sc, float time) {
     const AnimationDescription& a = sc.description.animation;
     TriangleMesh rest = sc.mesh;
     rest.positions = sc.rest_positions;
+    if (sc.motion) rest.positions = file_pose(sc, time);
     sc.mesh.positions = deform_positions(a, rest, time);
     const float k = 1.0f + a.thickness_amplitude * std::sin(kTwoPi * time / a.thickness_period);
     sc.shell_options.thickness = sc.rest_thickness * k;
@@ -479,10 +511,25 @@ void pose_geometry(Scene& sc, float time) {
     for (float& h : sc.shell_options.vertex_thickness) h *= k;
     const glm::vec2 drift = a.drift * time;
     const float sway = a.sway * std::sin(kTwoPi * time / a.sway_period);
+    auto move_uvw = [&] {
+        for (auto& tet : sc.shell.uvw)
+            for (glm::vec3& c : tet) c += glm::vec3(drift.x + sway * c.z, drift.y, 0.0f);
+    };
     sc.shell.uvw = sc.rest_uvw;
-    for (auto& tet : sc.shell.uvw)
-        for (glm::vec3& c : tet) c += glm::vec3(drift.x + sway * c.z, drift.y, 0.0f);
-    update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);
+    move_uvw();
+    try {
+        update_shell_geometry(sc.shell, sc.mesh.positions, sc.shell_options);
+    } catch (const Error& e) {
+        if (!sc.motion || sc.description.thickness || e.input() != "shell" ||
+            e.problem().rfind("folded", 0) != 0)
+            throw;
+        // A pose of the file's motion folds the shell fitted at another: fitted again at this one.
+        ShellOptions o = sc.shell_options;
+        o.fit_thickness = true;
+        o.vertex_thickness.clear();
+        sc.shell = build_shell(sc.mesh, o);
+        move_uvw();
+    }
 }
 
 // The camera at `time`: the rest view turned about its up axis through the target and moved away.
@@ -502,7 +549,7 @@ double pose_scene(Scene& sc, float time) {
     const AnimationDescription& a = sc.description.animation;
     if (!std::isfinite(time)) throw Error("time", "must be finite");
     sc.time = time;
-    if (!a.animated()) return ms_since(t0);
+    if (!sc.animated()) return ms_since(t0);
     sc.camera = posed_camera(sc, time);
     pose_geometry(sc, time);
     if (!a.texture_keys.empty())
@@ -575,10 +622,14 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     } else {
         if (progress) progress("loading " + d.mesh, -1.0f, "");
         sc.mesh = make_mesh(d.mesh, load, &info);
+        MotionOptions mo;
+        mo.animation = anim.mesh_animation, mo.fps = anim.mesh_fps, mo.load = load;
+        sc.motion = load_mesh_motion(d.mesh, mo);
     }
     const bool file = !is_mesh_generator_spec(d.mesh);
     const bool z_up = d.up_axis == SceneDescription::UpAxis::Z ||
                       (d.up_axis == SceneDescription::UpAxis::Auto && file && info.up_axis == 'z');
+    sc.motion_z_up = z_up;
     if (z_up) {
         z_up_to_y_up(sc.mesh);
         sc.notes.push_back({SceneNote::Kind::Summary,
@@ -587,6 +638,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                                                                           : " by " + info.up_axis_source) +
                                 ": turned Y-up (--up-axis y keeps it as it is)"});
     }
+    const std::vector<glm::vec3> source_positions = sc.motion ? sc.mesh.positions : std::vector<glm::vec3>{};
     // The shell grows along the normals the winding gives: wind every part outward first.
     const Orientation turned = orient_outward(sc.mesh);
     if (turned.reversed_triangles)
@@ -598,6 +650,15 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                   turned.parts)});
     if (progress) progress("mapping the texture", -1.0f, "");
     choose_mapping(d, !file, sc);
+    if (sc.motion) {
+        // The uv comes from the file's own pose; the shell is built (and fitted) at the pose of the
+        // scene's time, which may fold where the file's pose did not.
+        sc.motion_source = follow_sources(sc.mesh.positions, source_positions, d.mesh);
+        sc.notes.push_back({SceneNote::Kind::Summary, "mesh " + d.mesh + ": " + sc.motion->description()});
+        sc.mesh.positions = file_pose(sc, d.time);
+        validate(sc.mesh, d.mesh + " at " + strf("%g s", double(d.time)));
+        if (!sc.mesh.normals.empty()) compute_normals(sc.mesh);
+    }
     sc.shell_options.progress = progress;
     const auto t0 = Clock::now();
     const std::string how = build_shell_policy(d, compute_bounds(sc.mesh.positions), sc);
@@ -650,7 +711,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
         sc.settings.base_texture = std::make_shared<SurfaceTexture>(std::move(t));
     }
     sc.time = d.time;
-    if (anim.animated()) {
+    if (sc.animated()) {
         pose_geometry(sc, d.time);  // the texture is made for d.time already
         sc.camera = posed_camera(sc, d.time);
         std::string what;
@@ -665,11 +726,12 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
             add(strf("drift %g,%g tiles/s", double(anim.drift.x), double(anim.drift.y)));
         if (anim.sway != 0.0f) add(strf("sway %g tiles", double(anim.sway)));
         for (const auto& k : anim.texture_keys) add("texture key " + k.key);
+        if (sc.motion) add("the mesh file's motion");
         if (anim.orbit != 0.0f) add(strf("camera orbiting %g degrees/s", double(anim.orbit)));
         if (anim.recede != 0.0f) add(strf("camera receding %g/s", double(anim.recede)));
         sc.notes.push_back({SceneNote::Kind::Summary,
                             strf("animation: %s; %g s long, posed at %g s (--frames A:B, --time T)",
-                                 what.c_str(), double(anim.duration), double(d.time))});
+                                 what.c_str(), double(sc.duration()), double(d.time))});
     }
     sc.notes.push_back({SceneNote::Kind::Detail,
                         strf("texture %s: %dx%dx%d, %d mip levels, L0 %g", d.texture.c_str(), l0.nx, l0.ny,
@@ -756,6 +818,72 @@ FrameResult render_frame(const Scene& sc, const RenderSettings& settings, Visibi
     f.stats = renderer.render({sc.shell, sc.volume, fine, order, settings, exact, sc.objects, shadows}, big);
     f.stats.ms_first_use += once;
     out = box_downsample(big, side);
+    return f;
+}
+
+FrameResult render_frame_passes(const Scene& sc, const RenderSettings& settings, VisibilitySorter& sorter,
+                                Renderer& renderer, Framebuffer& out, RenderPasses& passes,
+                                ShadowCache* cache) {
+    RenderSettings layered = settings;
+    layered.shell_layers = true;
+    FrameResult f = render_frame(sc, layered, sorter, renderer, out, cache);
+    const size_t n = out.pixels.size();
+    if (out.shell_layer.size() != n || out.opacity.size() != n)
+        throw Error("passes", strf("the %s renderer does not give the shell-alone layers (the cpu one does)",
+                                   renderer.name()));
+    // The depth: where each centre ray's accumulated opacity passes 0.5, or its opaque stop.
+    const Camera& c = sc.camera;
+    RenderSettings depth = settings;
+    depth.shadows.threshold = 0.5f;
+    std::span<const uint32_t> order, exact;
+    if (renderer.needs_order(settings)) {
+        const VisibilityOrder& o = sorter.sort(sc.shell, c, sc.description.sort);
+        order = o.back_to_front, exact = o.stats.cycle_tets;
+    }
+    ShadowView view;
+    renderer.render_shadow_view({sc.shell, sc.volume, c, order, depth, exact, sc.objects, {}}, false, view);
+    passes.width = c.width, passes.height = c.height;
+    passes.depth.assign(n, INFINITY);
+    passes.normal.assign(n, glm::vec3(0.0f));
+    std::vector<glm::vec3> point(n, glm::vec3(NAN));
+    for (int y = 0; y < c.height; ++y)
+        for (int x = 0; x < c.width; ++x) {
+            const size_t i = size_t(y) * size_t(c.width) + size_t(x);
+            const float t = view.texels[i].opaque;
+            if (!std::isfinite(t)) continue;
+            const glm::vec3 d = c.ray_dir(x, y);
+            passes.depth[i] = t * glm::dot(d, c.f);
+            point[i] = c.ray_origin(x, y) + t * d;
+        }
+    // The normal from the point and its neighbours: along each axis the neighbour nearer in depth (the
+    // same surface, where the other is across an edge).
+    auto toward = [&](int x, int y, int dx, int dy, glm::vec3& e) {
+        const size_t i = size_t(y) * size_t(c.width) + size_t(x);
+        float best = INFINITY;
+        for (const int s : {1, -1}) {
+            const int nx = x + s * dx, ny = y + s * dy;
+            if (nx < 0 || ny < 0 || nx >= c.width || ny >= c.height) continue;
+            const size_t j = size_t(ny) * size_t(c.width) + size_t(nx);
+            const float gap = std::abs(passes.depth[j] - passes.depth[i]);
+            if (std::isfinite(passes.depth[j]) && gap < best)
+                best = gap, e = float(s) * (point[j] - point[i]);
+        }
+        return std::isfinite(best);
+    };
+    for (int y = 0; y < c.height; ++y)
+        for (int x = 0; x < c.width; ++x) {
+            const size_t i = size_t(y) * size_t(c.width) + size_t(x);
+            if (!std::isfinite(passes.depth[i])) continue;
+            const glm::vec3 to_eye = -c.ray_dir(x, y);
+            glm::vec3 ex(0.0f), ey(0.0f), nrm = to_eye;
+            if (toward(x, y, 1, 0, ex) && toward(x, y, 0, 1, ey)) {
+                const glm::vec3 cr = glm::cross(ex, ey);
+                if (glm::dot(cr, cr) > 0.0f) nrm = glm::normalize(cr);
+            }
+            passes.normal[i] = glm::dot(nrm, to_eye) < 0.0f ? -nrm : nrm;
+        }
+    passes.opacity = out.opacity;
+    passes.shell = out.shell_layer;
     return f;
 }
 

@@ -289,7 +289,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         AnimationDescription& an = d.animation;
         rd.keys(a, "/animation",
                 {"duration", "deform", "amplitude", "wavelength", "period", "axis", "thickness_amplitude",
-                 "thickness_period", "drift", "sway", "sway_period", "texture_keys", "orbit", "recede"});
+                 "thickness_period", "drift", "sway", "sway_period", "texture_keys", "orbit", "recede",
+                 "mesh_animation", "mesh_fps"});
         auto num = [&](const char* key, float& out) {
             if (a.contains(key)) out = float(rd.number(a[key], std::string("/animation/") + key));
         };
@@ -307,6 +308,12 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         }
         num("sway", an.sway), num("sway_period", an.sway_period);
         num("orbit", an.orbit), num("recede", an.recede);
+        num("mesh_fps", an.mesh_fps);
+        if (a.contains("mesh_animation")) {
+            const json& m = a["mesh_animation"];
+            an.mesh_animation = m.is_number_integer() ? std::to_string(m.get<long long>())
+                                                      : rd.string(m, "/animation/mesh_animation");
+        }
         if (a.contains("texture_keys")) {
             const json& ks = a["texture_keys"];
             if (!ks.is_array()) rd.fail("/animation/texture_keys", "expected an array");

@@ -18,6 +18,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "core/numbered_files.h"
 #include "io/png.h"
 #include "meso/atomic_file.h"
 #include "meso/error.h"
@@ -259,25 +260,12 @@ std::vector<std::string> slice_paths(const std::string& name) {
         if (paths.empty()) throw Error(name, "a folder with no PNG slices");
         return paths;
     }
-    // Only %d with an optional 0 flag and width, as the command's frame patterns.
-    const size_t pc = name.find('%');
-    size_t e = pc + 1;
-    while (e < name.size() && std::isdigit(static_cast<unsigned char>(name[e]))) ++e;
-    if (pc == std::string::npos || e >= name.size() || name[e] != 'd' ||
-        name.find('%', e) != std::string::npos)
-        throw Error(name, "a slice pattern takes one %d (slice_%03d.png)");
-    auto path_of = [&](int k) {
-        char b[4096];
-        std::snprintf(b, sizeof b, "%s%0*d%s", name.substr(0, pc).c_str(),
-                      e > pc + 1 ? std::atoi(name.substr(pc + 1, e - pc - 1).c_str()) : 0, k,
-                      name.substr(e + 1).c_str());
-        return std::string(b);
-    };
-    int k = std::filesystem::exists(path_of(0), ec) ? 0 : 1;
-    for (; k < 65536 && std::filesystem::exists(path_of(k), ec); ++k) paths.push_back(path_of(k));
-    if (paths.empty())
-        throw Error(name, "no slices: neither " + path_of(0) + " nor " + path_of(1) + " exists");
-    return paths;
+    if (!is_numbered_pattern(name)) throw Error(name, "a slice pattern takes one %d (slice_%03d.png)");
+    try {
+        return numbered_paths(name, 65536);
+    } catch (const Error& e) {
+        throw Error(name, "no slices: " + e.problem().substr(e.problem().find(':') + 2));
+    }
 }
 
 struct Slice {

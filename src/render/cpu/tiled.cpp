@@ -228,6 +228,11 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
             shading::Accum acc{sc.colour[i], sc.alpha[i]};
             if (acc.alpha > 0.0f) ++counters.covered;
             if (sc.base_hit[i]) acc.add(surface_colour(in, sc, i), 1.0f);
+            if (s.shell_layers) {
+                const size_t o = size_t(y) * size_t(out.width) + size_t(x);
+                out.shell_layer[o] = glm::vec4(sc.colour[i], sc.alpha[i]);
+                out.opacity[o] = acc.alpha;
+            }
             acc.add(bg, s.background.w);
             out.at(x, y) = glm::vec4(acc.colour, acc.alpha);
         }
@@ -295,6 +300,10 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     const double first_use_ms = begin_frame(in);
     const auto start = std::chrono::steady_clock::now();
     out.resize(cam.width, cam.height);
+    if (in.settings.shell_layers) {
+        out.shell_layer.assign(out.pixels.size(), glm::vec4(0.0f));
+        out.opacity.assign(out.pixels.size(), 0.0f);
+    }
     prepare_frame(in);
     std::atomic<uint64_t> segments{0}, samples{0}, covered{0}, tests{0};
     parallel_for(size_t(tet_bins_.tile_count()), [&](size_t tile) {
