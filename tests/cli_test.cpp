@@ -206,11 +206,12 @@ std::vector<HelpEntry> help_entries(const std::string& help) {
 
 TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
     const std::vector<std::string> scene = {
-        "-h",          "--help",        "--help-all", "scene",          "--mesh",       "--texture",
-        "--thickness", "--unit-length", "--tiling",   "--tile-size",    "--max-memory", "--fit-thickness",
-        "--uv",        "--width",       "--height",   "--eye",          "--target",     "--orbit",
-        "--up",        "--fov",         "--ortho",    "--ortho-height", "--threads",    "-v",
-        "--verbose",   "--up-axis",     "--mesh-animation", "--mesh-fps"};
+        "-h",           "--help",           "--help-all",    "scene",    "--mesh",
+        "--texture",    "--thickness",      "--unit-length", "--tiling", "--tile-size",
+        "--max-memory", "--fit-thickness",  "--uv",          "--width",  "--height",
+        "--eye",        "--target",         "--orbit",       "--up",     "--fov",
+        "--ortho",      "--ortho-height",   "--threads",     "-v",       "--verbose",
+        "--up-axis",    "--mesh-animation", "--mesh-fps"};
     auto with = [&](std::vector<std::string> more) {
         std::vector<std::string> all = scene;
         all.insert(all.end(), more.begin(), more.end());

@@ -236,3 +236,31 @@ TEST(GlRender, VisibilityCyclesAreDrawnInExactPerPixelOrder) {
     EXPECT_GE(compare_images(cpu, exact).psnr, 40.0);
     EXPECT_LT(compare_images(cpu, plain).psnr, 30.0);  // (the test can fail)
 }
+
+TEST(GlRender, ItsPassesAreTheCpuRenderers) {
+    // Depth (each renderer's own depth-mode light pass from the camera), normal, opacity and the shell
+    // alone, on fur over a sphere with its shadows, against the CPU renderer's.
+    GL_OR_SKIP(gl);
+    SceneDescription d;
+    read_scene_file(std::string(MESO_SCENES_DIR) + "/fig1-fur.json", d);
+    d.view.width = d.view.height = 96;
+    const Scene sc = build_scene(d);
+    VisibilitySorter sorter;
+    Framebuffer a, b;
+    RenderPasses pa, pb;
+    render_frame_passes(sc, sc.settings, sorter, *make_cpu_renderer(), a, pa);
+    render_frame_passes(sc, sc.settings, sorter, *gl, b, pb);
+    Framebuffer sa, sb;
+    sa.resize(96, 96), sb.resize(96, 96);
+    sa.pixels = pa.shell, sb.pixels = pb.shell;
+    EXPECT_GE(compare_images(sa, sb).psnr, 40.0);
+    size_t same_depth = 0, both = 0;
+    for (size_t i = 0; i < pa.depth.size(); ++i) {
+        EXPECT_NEAR(pa.opacity[i], pb.opacity[i], 0.02f) << i;
+        if (!std::isfinite(pa.depth[i]) || !std::isfinite(pb.depth[i])) continue;
+        ++both;
+        same_depth += std::abs(pa.depth[i] - pb.depth[i]) < 0.01f * pa.depth[i];
+    }
+    EXPECT_GT(both, 2000u);
+    EXPECT_GE(double(same_depth), 0.97 * double(both));  // (a crossing between two samples may differ)
+}

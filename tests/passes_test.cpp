@@ -121,9 +121,8 @@ TEST(RenderPasses, TheCommandWritesThemAsEXRChannels) {
         names.insert(c.name());
     EXPECT_EQ(names, (std::set<std::string>{"R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "opacity.A",
                                             "shell.R", "shell.G", "shell.B", "shell.A"}));
-    // Refused: passes in a PNG, and on the gl backend; nothing written.
-    const std::string bads[] = {" --passes -o " + (dir / "p.png"),
-                                " --passes --backend gl -o " + (dir / "q.exr")};
+    // Refused: passes in a PNG; nothing written.
+    const std::string bads[] = {" --passes -o " + (dir / "p.png")};
     for (const std::string& bad : bads) {
         const std::string c = std::string(MESO_EXE) +
                               " render --mesh plane:size=2:cells=4 --width 16 --height 16" + bad + " > " +
@@ -132,5 +131,4 @@ TEST(RenderPasses, TheCommandWritesThemAsEXRChannels) {
         EXPECT_NE(test::slurp(dir / "log").find("--passes"), std::string::npos) << test::slurp(dir / "log");
     }
     EXPECT_FALSE(std::filesystem::exists(dir / "p.png"));
-    EXPECT_FALSE(std::filesystem::exists(dir / "q.exr"));
 }

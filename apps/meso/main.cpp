@@ -156,7 +156,7 @@ void add_render_options(CLI::App* render, SceneFlags& o, RenderFlags& rf) {
     render->add_flag("--passes", rf.passes,
                      "Add compositing passes to the EXR: Z (depth where the opacity passes 0.5, else the "
                      "base's or an object's), N.X/Y/Z (world normal), opacity.A, and shell.R/G/B/A (the "
-                     "shell alone, before the base); the cpu backend");
+                     "shell alone, before the base)");
     render->add_option("--video", rf.video,
                        "Also encode the frames as an H.264 mp4 with ffmpeg (installed by the set-up)");
     render->add_option("--mip-level", o.mip_level,

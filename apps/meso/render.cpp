@@ -135,8 +135,6 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
         throw Error("--video", "ffmpeg is not installed (apt-get install ffmpeg; the set-up installs it)");
     if (flags.passes && fs::path(flags.output).extension() != ".exr")
         throw Error("--passes", "are channels of an EXR image: give -o NAME.exr");
-    if (flags.passes && flags.backend != "cpu")
-        throw Error("--passes", "the shell-alone layers come from the cpu backend only (for now)");
     if (flags.reference && flags.backend != "cpu")
         throw Error("--reference", "is a CPU renderer of its own: give it without --backend");
     auto renderer =

@@ -369,6 +369,7 @@ class GlRenderer final : public Renderer {
         draw_composite();
         out.resize(in.camera.width, in.camera.height);
         read_back(out);
+        if (in.settings.shell_layers) read_layers(out);
         check("rendering");
         stats.ms = ms_since(t0) - stats.ms_first_use;
         stats.texture_bytes = texture_bytes_;
@@ -951,6 +952,27 @@ class GlRenderer final : public Renderer {
         for (int y = 0; y < height_; ++y)  // GL's rows go up from the bottom
             std::memcpy(&out.pixels[size_t(y) * size_t(width_)],
                         &rows[size_t(height_ - 1 - y) * size_t(width_)], size_t(width_) * sizeof(glm::vec4));
+    }
+
+    // The shell alone (its accumulation before the composite) and the opacity over the surfaces, as the
+    // CPU renderer's finish_tile gives them.
+    void read_layers(Framebuffer& out) {
+        const size_t n = size_t(width_) * size_t(height_);
+        std::vector<glm::vec4> shell(n), surface(n);
+        glPixelStorei(GL_PACK_ALIGNMENT, 4);
+        glGetTextureImage(shell_colour_, 0, GL_RGBA, GL_FLOAT, GLsizei(n * sizeof(glm::vec4)), shell.data());
+        glGetTextureImage(surface_colour_, 0, GL_RGBA, GL_FLOAT, GLsizei(n * sizeof(glm::vec4)),
+                          surface.data());
+        out.shell_layer.resize(n);
+        out.opacity.resize(n);
+        for (int y = 0; y < height_; ++y)  // (GL's rows go up from the bottom)
+            for (int x = 0; x < width_; ++x) {
+                const size_t from = size_t(height_ - 1 - y) * size_t(width_) + size_t(x),
+                             to = size_t(y) * size_t(width_) + size_t(x);
+                const glm::vec4 a = shell[from];
+                out.shell_layer[to] = a;
+                out.opacity[to] = surface[from].w > 0.0f ? 1.0f : a.w;  // (a surface under it: opaque)
+            }
     }
 
     std::unique_ptr<HeadlessContext> context_;
