@@ -3,7 +3,7 @@ BUILD ?= build
 TYPE  ?= Release
 JOBS  ?= $(shell nproc)
 
-.PHONY: all deps configure build demo test test-scalar test-sanitize ci bench clean
+.PHONY: all deps configure build demo test test-scalar test-sanitize ci bench fuzz fuzz-run clean
 
 all: build
 
@@ -38,8 +38,22 @@ test-sanitize: deps
 
 ci: test test-scalar test-sanitize
 
+# libFuzzer targets (clang), one per reader of ours; `make fuzz-run` runs each FUZZ_SECONDS on its corpus
+# in fuzz/corpus/ (new inputs it finds are kept there).
+FUZZ_SECONDS ?= 600
+FUZZERS = fuzz_ply fuzz_nrrd fuzz_slices fuzz_scene fuzz_spec
+fuzz: deps
+	@cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ -DMESO_FUZZ=ON \
+	  -DMESO_GL=OFF -DMESO_BUILD_TESTS=OFF -DMESO_BUILD_BENCH=OFF -DMESO_NATIVE=OFF >/dev/null
+	@cmake --build build-fuzz -j $(JOBS) --target $(FUZZERS)
+
+fuzz-run: fuzz
+	@for f in $(FUZZERS); do mkdir -p fuzz/corpus/$${f#fuzz_}; \
+	  ASAN_OPTIONS=detect_leaks=0 ./build-fuzz/$$f fuzz/corpus/$${f#fuzz_} -max_total_time=$(FUZZ_SECONDS) \
+	    -rss_limit_mb=4096 -max_len=65536 -print_final_stats=1 2>&1 | tail -3 || exit 1; done
+
 bench: build
 	./$(BUILD)/bench/meso_bench
 
 clean:
-	rm -rf $(BUILD) build-scalar build-sanitize
+	rm -rf $(BUILD) build-scalar build-sanitize build-fuzz

@@ -17,6 +17,7 @@ add_executable(meso_tests
   vdb_test.cpp
   motion_test.cpp
   passes_test.cpp
+  prefix_test.cpp
 )
 if(MESO_GL)
   target_sources(meso_tests PRIVATE gl_test.cpp)
@@ -37,6 +38,7 @@ gtest_discover_tests(meso_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 set(consumer_link_flags "")
 if(MESO_SANITIZE)
   set(consumer_link_flags "-fsanitize=address,undefined")
+  target_compile_definitions(meso_tests PRIVATE MESO_SANITIZE_BUILD=1)
 endif()
 add_test(NAME Install.AProgramBuiltAgainstThePackageRendersAsTheCommand
          COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/install

@@ -655,9 +655,17 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
     ASSERT_EQ(r.code, 0) << r.out;
     const meso::Framebuffer ref = meso::read_image(dir / "ref.png");
     auto view = [&](const std::string& args, const std::string& shot) {
-        // (xvfb-run wraps the command: MESO_EXE runs inside it)
-        const std::string cmd = "xvfb-run -a -s '-screen 0 320x240x24' " + std::string(MESO_EXE) + " view " +
-                                scene + " " + args + " --screenshot " + (dir / shot) + " 2>&1";
+    // (xvfb-run wraps the command: MESO_EXE runs inside it.) Under the sanitizers the viewer's exit
+    // is not leak-checked: the X and GL libraries it loads leave 2 x 56 bytes from a library they
+    // have unloaded by then (an unknown module, which no suppression can name); meso's own code
+    // is leak-checked by every other command the tests run.
+#ifdef MESO_SANITIZE_BUILD
+        const std::string env = "ASAN_OPTIONS=${ASAN_OPTIONS}:detect_leaks=0 ";
+#else
+        const std::string env;
+#endif
+        const std::string cmd = "xvfb-run -a -s '-screen 0 320x240x24' env " + env + std::string(MESO_EXE) +
+                                " view " + scene + " " + args + " --screenshot " + (dir / shot) + " 2>&1";
         FILE* p = popen(cmd.c_str(), "r");
         std::string out;
         char buf[4096];

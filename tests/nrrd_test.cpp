@@ -155,6 +155,12 @@ TEST(NrrdTexture, EveryPrefixOfAFileIsRefusedCleanly) {
 
 TEST(NrrdTexture, ErrorsNameTheFileAndTheProblem) {
     test::TempDir dir;
+    // (Found by fuzz_nrrd: a data file that is a folder was read as a file of SIZE_MAX bytes.)
+    std::filesystem::create_directories(dir / "folder");
+    std::ofstream(dir / "f.nhdr") << "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n"
+                                     "data file: folder\n";
+    EXPECT_NE(test::texture_error(dir / "f.nhdr").find("is not a file"), std::string::npos)
+        << test::texture_error(dir / "f.nhdr");
     EXPECT_NE(test::texture_error(dir / "none.nrrd").find("no such file"), std::string::npos);
     write_nrrd(dir / "t.nrrd", "type: int32\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", {0, 0, 0, 0});
     EXPECT_NE(test::texture_error(dir / "t.nrrd").find("sample type 'int32'"), std::string::npos);

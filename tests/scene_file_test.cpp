@@ -30,6 +30,12 @@ std::string error_of(const test::TempDir& dir, const std::string& json) {
 }
 }  // namespace
 
+TEST(SceneFile, ANumberOutOfRangeIsAnErrorNotACrash) {
+    // (Found by fuzz_scene: nlohmann's out_of_range escaped the reader and terminated the process.)
+    test::TempDir dir;
+    EXPECT_NE(error_of(dir, R"J({"samples": 77e5170})J").find("invalid JSON"), std::string::npos);
+}
+
 TEST(SceneFile, SetsEveryOptionItNames) {
     test::TempDir dir;
     SceneDescription p = parse(

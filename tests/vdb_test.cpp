@@ -239,6 +239,9 @@ TEST(VdbTexture, EveryPrefixOfAFileIsRefusedCleanly) {
                               << " was read";
             } catch (const Error& e) {
                 EXPECT_NE(e.input().find("cut"), std::string::npos) << e.what();
+                if (n > 64) {
+                    EXPECT_NE(e.problem().find("truncated"), std::string::npos) << n << ": " << e.what();
+                }
             }
         }
     }

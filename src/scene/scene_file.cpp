@@ -115,6 +115,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             text[i] == '\n' ? (++line, column = 1) : ++column;
         throw Error(path,
                     "line " + std::to_string(line) + ", column " + std::to_string(column) + ": invalid JSON");
+    } catch (const json::exception& e) {  // (a number out of range: "1e999")
+        throw Error(path, std::string("invalid JSON: ") + e.what());
     }
     Reader rd{path};
     rd.keys(j, "", {"name",        "mesh",

@@ -141,14 +141,19 @@ std::vector<uint8_t> read_data(const NrrdHeader& h) {
     std::ifstream in(file, std::ios::binary);
     if (!in)
         throw Error(file, std::filesystem::exists(file) ? "cannot be read" : "no such file (the data file)");
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(file, ec)) throw Error(file, "is not a file (the data file)");
     in.seekg(0, std::ios::end);
-    const size_t size = size_t(in.tellg());
+    const std::streamoff end = in.tellg();
+    if (end < 0) throw Error(file, "cannot be read");
+    const size_t size = size_t(end);
     const size_t want = h.samples() * h.sample_bytes();
     if (h.data_offset > size)
         throw Error(file, "truncated: the data should start at byte " + std::to_string(h.data_offset) +
                               " of " + std::to_string(size));
     in.seekg(std::streamoff(h.data_offset));
-    std::vector<uint8_t> stored(size - h.data_offset);
+    // (Raw: only the samples' bytes are read; a longer file's rest is not the texture's.)
+    std::vector<uint8_t> stored(h.gzip ? size - h.data_offset : std::min(size - h.data_offset, want));
     in.read(reinterpret_cast<char*>(stored.data()), std::streamsize(stored.size()));
     if (!h.gzip) {
         if (stored.size() < want)
@@ -355,7 +360,7 @@ void write_float_nrrd(const std::string& path, const float* values, int channels
     z.next_out = packed.data();
     z.avail_out = uInt(packed.size());
     const int rc = deflate(&z, Z_FINISH);
-    packed.resize(packed.size() - z.avail_out);
+    packed.resize(packed.size() - std::min<size_t>(packed.size(), z.avail_out));
     deflateEnd(&z);
     if (rc != Z_STREAM_END) throw Error(path, "gzip encoding failed");
     char header[768];

@@ -82,9 +82,12 @@ std::vector<nanovdb::io::GridMetaData> nano_metadata(const std::string& path) {
         s.read(in);  // (throws where the header or a grid's metadata is cut, or is not NanoVDB's)
         uint64_t end = uint64_t(in.tellg());
         for (const auto& m : s.meta) {
-            if (m.fileSize > size || m.gridSize > (uint64_t(1) << 34))
+            if (m.gridSize > (uint64_t(1) << 34))
                 throw Error(path,
                             "cannot be read as a VDB: grid '" + m.gridName + "' has an impossible size");
+            if (m.fileSize > size)
+                throw Error(path, "truncated: grid '" + m.gridName + "' takes " + std::to_string(m.fileSize) +
+                                      " bytes of a file of " + std::to_string(size));
             end += m.fileSize;
             metas.push_back(m);
         }
@@ -160,10 +163,14 @@ std::vector<openvdb::GridBase::Ptr> read_grids(const std::string& path, bool met
         openvdb::io::Stream stream(in, false);
         openvdb::GridPtrVecPtr all = stream.getGrids();
         for (const auto& g : *all) grids.push_back(g);
+    } catch (const Error&) {
+        throw;
     } catch (const openvdb::Exception& e) {
         throw Error(path, std::string("cannot be read as a VDB: ") + e.what());
-    } catch (const std::ios_base::failure& e) {
-        throw Error(path, std::string("cannot be read as a VDB (truncated?): ") + e.what());
+    } catch (const std::ios_base::failure&) {
+        std::error_code ec;
+        throw Error(path, "truncated: its " + std::to_string(std::filesystem::file_size(path, ec)) +
+                              " bytes end before its grids do");
     } catch (const std::runtime_error& e) {
         throw Error(path, std::string("cannot be read as a VDB: ") + e.what());
     } catch (const std::bad_alloc&) {
