@@ -7,15 +7,13 @@
 #include <cstdio>
 #include <string>
 
+#include "fuzz_input.h"
 #include "mesh/ply.h"
 #include "meso/error.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-    static const std::string path = "/tmp/meso-fuzz-" + std::to_string(::getpid()) + ".ply";
-    FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) return 0;
-    std::fwrite(data, 1, size, f);
-    std::fclose(f);
+    const std::string path = meso::fuzz::write_input(".ply", data, size);
+    if (path.empty()) return 0;
     try {
         meso::TriangleMesh m = meso::read_ply(path);
         meso::validate(m, path);

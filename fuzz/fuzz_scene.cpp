@@ -6,15 +6,13 @@
 #include <cstdio>
 #include <string>
 
+#include "fuzz_input.h"
 #include "meso/error.h"
 #include "meso/scene.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-    static const std::string path = "/tmp/meso-fuzz-" + std::to_string(::getpid()) + ".json";
-    FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) return 0;
-    std::fwrite(data, 1, size, f);
-    std::fclose(f);
+    const std::string path = meso::fuzz::write_input(".json", data, size);
+    if (path.empty()) return 0;
     try {
         meso::SceneDescription d;
         meso::read_scene_file(path, d);

@@ -13,6 +13,7 @@
 #include "meso/mesh.h"
 #include "meso/render.h"
 #include "meso/shell.h"
+#include "meso/visibility.h"
 #include "meso/volume.h"
 
 namespace meso::test {
@@ -75,6 +76,20 @@ inline size_t expect_beer_lambert(const Framebuffer& fb, const Camera& cam, floa
             ++checked;
         }
     return checked;
+}
+
+// `volume` (a texture of extinction `sigma` per unit, made for the slab's thickness) rendered unlit over
+// the slab from every slab view: Beer-Lambert on more than 1000 pixels of each.
+inline void expect_slab_beer_lambert(const Slab& slab, const Volume& volume, double sigma) {
+    VisibilitySorter sorter;
+    for (const Camera& cam : slab_views()) {
+        const VisibilityOrder& o = sorter.sort(slab.shell, cam, SortMethod::Sxmpvo);
+        Framebuffer fb;
+        make_cpu_renderer()->render(
+            {slab.shell, volume, cam, o.back_to_front, unlit_settings(slab.h / float(volume.base().nz), 10)},
+            fb);
+        EXPECT_GT(expect_beer_lambert(fb, cam, slab.h, sigma), 1000u);
+    }
 }
 
 }  // namespace meso::test

@@ -50,14 +50,7 @@ TEST(VdbTexture, ConstantDensityThroughASlabIsBeerLambert) {
     ctx.thickness = slab.h;
     const Volume v = make_texture(dir / "d.vdb" + ":sigma=4", ctx);
     ASSERT_EQ(v.base().nz, 8);
-    VisibilitySorter sorter;
-    for (const Camera& cam : test::slab_views()) {
-        const VisibilityOrder& o = sorter.sort(slab.shell, cam, SortMethod::Sxmpvo);
-        Framebuffer fb;
-        make_cpu_renderer()->render(
-            {slab.shell, v, cam, o.back_to_front, test::unlit_settings(slab.h / 8, 10)}, fb);
-        EXPECT_GT(test::expect_beer_lambert(fb, cam, slab.h, 2.0), 1000u);
-    }
+    test::expect_slab_beer_lambert(slab, v, 2.0);
 }
 
 TEST(VdbTexture, AGridOfAGeneratorsFieldRendersAsTheGenerator) {
