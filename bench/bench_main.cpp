@@ -5,12 +5,16 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <map>
+#include <string>
 
 #include "common/huge_pages.h"
 
 #include "meso/camera.h"
 #include "meso/mesh.h"
 #include "meso/render.h"
+#include "meso/scene.h"
 #include "meso/shell.h"
 #include "meso/visibility.h"
 #include "meso/volume.h"
@@ -111,8 +115,108 @@ void BM_ScaleRender(benchmark::State& state) {
     render_fur(state, sphere_mesh(int(state.range(0))));
 }
 
+// A scene of scenes/ (the benchmark runs from the repository's root, or MESO_SCENES names the folder).
+Scene bench_scene(const std::string& name) {
+    const char* dir = std::getenv("MESO_SCENES");
+    SceneDescription d;
+    read_scene_file(std::string(dir ? dir : "scenes") + "/" + name, d);
+    return build_scene(d);
+}
+
+// Frames of a scene at its own size (512x512), its lights' maps in `mode` (None: the plain frame). Each
+// iteration is the frame render_frame draws, maps included; the maps' share is a counter.
+void scene_frames(benchmark::State& state, const std::string& name, ShadowMode mode, bool deform) {
+    static std::map<std::string, Scene> built;  // (a scene's texture takes longer than its frames)
+    if (!built.count(name)) try {
+            built[name] = bench_scene(name);
+        } catch (const std::exception& e) {
+            state.SkipWithError(e.what());
+            return;
+        }
+    Scene& sc = built[name];
+    RenderSettings st = sc.settings;
+    st.shadows.mode = mode;
+    VisibilitySorter sorter;
+    auto renderer = make_cpu_renderer();
+    Framebuffer fb;
+    render_frame(sc, st, sorter, *renderer, fb);  // the renderer's caches of the texture, once
+    double map_ms = 0.0, pose_ms = 0.0;
+    int frame = 0;
+    for (auto _ : state) {
+        if (deform) pose_ms += pose_scene(sc, float(frame++ % 48) / 24.0f);  // the animation at 24 fps
+        map_ms += render_frame(sc, st, sorter, *renderer, fb).shadow_ms;
+    }
+    const double n = double(std::max<benchmark::IterationCount>(state.iterations(), 1));
+    state.counters["map_ms"] = map_ms / n;
+    if (deform) state.counters["pose_ms"] = pose_ms / n;
+}
+
+void BM_TubeFrame(benchmark::State& state, ShadowMode mode) {
+    scene_frames(state, "table1-tube-rocks.json", mode, false);
+}
+// Issue 11's deforming frame: the wave posed (shell updated), sorted where needed, its map and the render.
+void BM_TubeWaveFrame(benchmark::State& state, ShadowMode mode) {
+    scene_frames(state, "anim-tube-wave.json", mode, true);
+}
+// The map alone (render_shadow_maps), the deforming tube posed once.
+void BM_TubeWaveMap(benchmark::State& state) {
+    Scene sc = bench_scene("anim-tube-wave.json");
+    pose_scene(sc, 0.25f);
+    RenderSettings st = sc.settings;
+    st.shadows.mode = ShadowMode::Depth;
+    VisibilitySorter sorter;
+    auto renderer = make_cpu_renderer();
+    const FrameInput in{sc.shell, sc.volume, sc.camera, {}, st, {}, sc.objects, {}};
+    render_shadow_maps(in, 512, *renderer, sorter);
+    for (auto _ : state) benchmark::DoNotOptimize(render_shadow_maps(in, 512, *renderer, sorter).size());
+}
+// The look-up alone: ShadowMap::visibility at 64k points of the tube's base (a surface's 3x3 filter)
+// and of its shell (a medium's bilinear one).
+void BM_ShadowLookup(benchmark::State& state, bool surface) {
+    Scene sc = bench_scene("anim-tube-wave.json");
+    RenderSettings st = sc.settings;
+    st.shadows.mode = ShadowMode::Depth;
+    VisibilitySorter sorter;
+    auto renderer = make_cpu_renderer();
+    const FrameInput in{sc.shell, sc.volume, sc.camera, {}, st, {}, sc.objects, {}};
+    const std::vector<ShadowMap> maps = render_shadow_maps(in, 512, *renderer, sorter);
+    const glm::vec3 to_light = glm::normalize(st.lights[0].vector);
+    std::vector<glm::vec3> ps, ns;
+    for (size_t k = 0; k < 65536; ++k) {  // 16 points on each base triangle in turn (a frame's coherence)
+        const auto& tri = sc.shell.base_triangles[(k / 16) % sc.shell.base_triangles.size()];
+        const float u = float((k * 40503u) % 1000) / 1000.0f,
+                    v = (1.0f - u) * float((k * 9973u) % 1000) / 1000.0f;
+        const float h = surface ? 0.0f : 0.5f * sc.shell_options.thickness;
+        const glm::vec3 n = sc.shell.normals[tri[0]];
+        ps.push_back((1 - u - v) * sc.shell.vertices[tri[0]] + u * sc.shell.vertices[tri[1]] +
+                     v * sc.shell.vertices[tri[2]] + h * n);
+        ns.push_back(surface ? n : glm::vec3(0.0f));
+    }
+    for (auto _ : state) {
+        float sum = 0.0f;
+        for (size_t k = 0; k < ps.size(); ++k) sum += maps[0].visibility(ps[k], ns[k], to_light, surface);
+        benchmark::DoNotOptimize(sum);
+    }
+    state.counters["lookups/s"] =
+        benchmark::Counter(double(ps.size()), benchmark::Counter::kIsIterationInvariantRate);
+}
+void BM_PlaneTreesFrame(benchmark::State& state, ShadowMode mode) {
+    scene_frames(state, "table1-plane-trees.json", mode, false);
+}
+
 }  // namespace
 
+BENCHMARK_CAPTURE(BM_TubeFrame, plain, ShadowMode::None)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TubeFrame, depth, ShadowMode::Depth)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TubeWaveFrame, plain, ShadowMode::None)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TubeWaveFrame, depth, ShadowMode::Depth)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_TubeWaveMap)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ShadowLookup, surface, true)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ShadowLookup, medium, false)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_PlaneTreesFrame, plain, ShadowMode::None)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_PlaneTreesFrame, transmittance, ShadowMode::Transmittance)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_CAPTURE(BM_Sort, sxmpvo, SortMethod::Sxmpvo)
     ->Arg(1000)
     ->Arg(10000)

@@ -371,7 +371,7 @@ TEST(Render, OpaqueTetsSkippedByTheirBoxesHoldNoSurface) {
                     p += b[c] / sum * scene.shell.vertex(t, c), q += b[c] / sum * scene.shell.uvw[t][c];
                 const float lod = shading::segment_lod(
                     scene.camera.pixel_size(glm::length(p - scene.camera.eye)), ts.lod_scale, st.lod_bias,
-                    scene.volume.finer_levels, st.mip_level, last);
+                    scene.volume.finer_levels, st.mip_level, last, !st.blend_levels);
                 for (int level : {int(lod), std::min(int(lod) + 1, last)}) {
                     const cpu::CpuLevel& l = cache->levels[size_t(level)];
                     ASSERT_LT(cpu::trilinear_alpha8(l, trilinear_cell(l, q)), 0.5f)

@@ -112,6 +112,60 @@ TEST(SharedShading, ShadeEightMatchesTheSharedBlinnPhongLaneByLane) {
         }
     }
 }
+
+TEST(SharedShading, EightLaneShadowLookupsMatchTheScalarOneLaneByLane) {
+    // A directional light's map of random texels (opaque stops, and in transmittance mode layered
+    // optical depths on some), read at random points in and around its view by surface_visibility8 and
+    // medium_visibility8 against ShadowMap::visibility on each lane: surfaces with normals of any length
+    // (some zero), grazing the light or not; points past every edge (clamped taps) and far outside.
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f), pos(0.0f, 1.0f);
+    const glm::vec3 to_light = glm::normalize(glm::vec3(0.3f, 0.8f, 0.5f));
+    for (int layers : {0, 8}) {
+        ShadowMap m;
+        m.mode = layers ? ShadowMode::Transmittance : ShadowMode::Depth;
+        m.bias = 1.0f, m.slope_bias = 0.5f;
+        ShadowView v;
+        v.camera = Camera::orthographic(3.0f * to_light, glm::vec3(0.0f), {0, 1, 0}, 2.0f, 40, 40);
+        v.layers = layers;
+        v.texels.resize(40 * 40);
+        for (ShadowTexel& k : v.texels) {
+            k.opaque = pos(rng) < 0.3f ? INFINITY : 2.0f + 2.0f * pos(rng);
+            if (layers && pos(rng) < 0.6f) {
+                k.record = int32_t(v.layer_data.size());
+                k.start = 2.0f + pos(rng), k.inv_spacing = 4.0f + 4.0f * pos(rng);
+                float tau = 0.0f;
+                for (int l = 0; l < layers; ++l) v.layer_data.push_back(tau += 0.3f * pos(rng));
+            }
+        }
+        m.views.push_back(v);
+        for (int round = 0; round < 400; ++round) {
+            alignas(32) float px[8], py[8], pz[8], nx[8], ny[8], nz[8], got_s[8], got_m[8];
+            for (int k = 0; k < 8; ++k) {
+                const float reach = round % 10 == 0 ? 3.0f : 1.2f;  // some beyond the view's edges
+                glm::vec3 p = reach * glm::vec3(u(rng), u(rng), u(rng));
+                if (round == 7 && k == 2) p = glm::vec3(1e7f, 0.0f, 0.0f);  // far outside: lit
+                glm::vec3 n =
+                    (k == 5 ? 0.0f : 0.2f + pos(rng)) * glm::normalize(glm::vec3(u(rng), u(rng), u(rng)));
+                px[k] = p.x, py[k] = p.y, pz[k] = p.z, nx[k] = n.x, ny[k] = n.y, nz[k] = n.z;
+            }
+            __m256 vs, vm;
+            ASSERT_TRUE(cpu::surface_visibility8(m, to_light, _mm256_load_ps(px), _mm256_load_ps(py),
+                                                 _mm256_load_ps(pz), _mm256_load_ps(nx), _mm256_load_ps(ny),
+                                                 _mm256_load_ps(nz), vs));
+            ASSERT_TRUE(
+                cpu::medium_visibility8(m, _mm256_load_ps(px), _mm256_load_ps(py), _mm256_load_ps(pz), vm));
+            _mm256_store_ps(got_s, vs), _mm256_store_ps(got_m, vm);
+            for (int k = 0; k < 8; ++k) {
+                const glm::vec3 p(px[k], py[k], pz[k]), n(nx[k], ny[k], nz[k]);
+                EXPECT_NEAR(got_s[k], m.visibility(p, n, to_light, true), 2e-5f)
+                    << layers << " " << round << " " << k;
+                EXPECT_NEAR(got_m[k], m.visibility(p, glm::vec3(0.0f), to_light, false), 2e-5f)
+                    << layers << " " << round << " " << k;
+            }
+        }
+    }
+}
 #endif
 
 TEST(SharedShading, MoreLightsThanTheShadersHoldAreRefused) {

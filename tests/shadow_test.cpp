@@ -624,6 +624,31 @@ TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
     }
 }
 
+TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
+    // A medium's samples read the maps at knots every medium_stride samples and at most a texel of the
+    // map apart, linearly between (ShadowSettings::medium_stride): the fur sphere and the clouds with
+    // their transmittance maps against every sample reading them (stride 1), here 55 and 53 dB (Figure
+    // 1's scenes at 512x512: 58-60 dB, docs/design-notes.md). The bound, 50 dB, sees the texel limit:
+    // knots up to two texels apart measured 48 and 47 dB.
+    for (const char* texture : {"fur", "clouds"}) {
+        SceneDescription d = fur_sphere(32, 192, glm::vec3(0.0f, 1.0f, 3.0f));
+        d.texture = std::string(texture) + ":res=64:depth=16";
+        Scene sc = build_scene(d);
+        VisibilitySorter sorter;
+        auto r = make_cpu_renderer();
+        RenderSettings s = sc.settings;
+        s.shadows.mode = ShadowMode::Transmittance;
+        Framebuffer every, knots;
+        s.shadows.medium_stride = 1;
+        render_frame(sc, s, sorter, *r, every);
+        s.shadows.medium_stride = 4;
+        render_frame(sc, s, sorter, *r, knots);
+        const ImageDifference diff = compare_images(every, knots);
+        EXPECT_GT(diff.psnr, 50.0) << texture;
+        EXPECT_GT(diff.max_error, 0.0) << texture << ": the knots were not used";
+    }
+}
+
 TEST(Shadows, MapsKeptFromFrameToFrameAreTheMapsOfThatFrame) {
     // A viewer's cache (render_frame's ShadowCache): reused while the camera alone moves, made again
     // when the light, the sampling or the shell changes; each frame the image of a fresh render.

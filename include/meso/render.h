@@ -76,6 +76,10 @@ struct RenderSettings {
     float unit_length = 0.0f;                      // L0 in object units (required > 0)
     int mip_level = -1;  // -1: chosen per segment from the screen footprint; k: force level k
     float lod_bias = 0.0f;
+    // Each sample between two levels reads both and blends them (the paper's rule, smooth as the
+    // footprint changes); false: only the nearer of the two, half the texel reads. Shadow maps' light
+    // passes read one level (their filtered look-up hides the step; design-notes, "Light passes").
+    bool blend_levels = true;
     float termination = 0.999f;  // early ray termination once accumulated opacity exceeds this
     // The CPU renderer marches runs of 8 pixels through a tet in 8 SIMD lanes where it can (semi-
     // transparent, no glow, AVX2); false: one pixel at a time. The same image within float rounding.

@@ -155,15 +155,17 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
 // unit across the screen, per tet), clamped to the pyramid's levels 0..last; mip_level >= 0 forces that
 // level. `finer`: how much finer the texture's levels want reading (Volume::finer_levels): a level of
 // detail l (with lod_bias) becomes l - finer min(l / 2, 1), half of it below 2 and l - finer beyond.
+// `one_level`: the nearest whole level (RenderSettings::blend_levels false: one level read, no blend).
 MESO_FN float finer_lod(float l, float finer) {
     return l - finer * clamp(0.5f * l, 0.0f, 1.0f);
 }
 MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, float finer, int mip_level,
-                          int last) {
+                          int last, bool one_level) {
     if (mip_level >= 0) return float(mip_level < last ? mip_level : last);
     float footprint = pixel_size * lod_scale;
     float l = footprint > 0.0f ? finer_lod(MESO_LOG2(footprint) + lod_bias, finer) : 0.0f;
-    return clamp(l, 0.0f, float(last));
+    l = clamp(l, 0.0f, float(last));
+    return one_level ? floor(l + 0.5f) : l;
 }
 
 // Opacity of a sample of length ds from a texel alpha a_t that holds for a path of length L:

@@ -47,6 +47,11 @@ struct ShadowSettings {
     // medium is read where the point is.
     float bias = 1.0f, slope_bias = 0.5f;
     int layers = 16;  // transmittance mode: optical-depth layers per texel, in [2, 64]
+    // A medium's samples (the CPU renderer's packets, directional lights) read the maps at knots every
+    // `medium_stride` samples along a tet's segment, and no more than a texel of the map apart, the
+    // samples between taking the knots' visibility linearly (design-notes, "Look-ups in a medium");
+    // 1: every sample reads the maps. In [1, 64].
+    int medium_stride = 4;
 };
 // The side of a light's views for these settings and a frame whose larger side is frame_side.
 int shadow_map_resolution(const ShadowSettings& settings, int frame_side);
@@ -74,7 +79,11 @@ struct ShadowView {
     void texel_depth(int x, int y, float t_open, float t, float& open, float& tau) const {
         x = x < 0 ? 0 : x >= camera.width ? camera.width - 1 : x;
         y = y < 0 ? 0 : y >= camera.height ? camera.height - 1 : y;
-        const ShadowTexel& k = texels[size_t(y) * size_t(camera.width) + size_t(x)];
+        texel_at(size_t(y) * size_t(camera.width) + size_t(x), t_open, t, open, tau);
+    }
+    // The same for texel index i (row by row), in the view.
+    void texel_at(size_t i, float t_open, float t, float& open, float& tau) const {
+        const ShadowTexel& k = texels[i];
         tau = 0.0f;
         open = t_open > k.opaque ? 0.0f : 1.0f;
         if (k.record < 0 || open == 0.0f) return;

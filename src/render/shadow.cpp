@@ -43,6 +43,8 @@ void check_shadow_settings(const ShadowSettings& s) {
     if (!(s.bias >= 0.0f && s.bias <= 100.0f)) throw Error("shadows/bias", "must be in [0, 100] texels");
     if (!(s.slope_bias >= 0.0f && s.slope_bias <= 100.0f))
         throw Error("shadows/slope_bias", "must be in [0, 100] texels");
+    if (s.medium_stride < 1 || s.medium_stride > 64)
+        throw Error("shadows/medium_stride", "must be in [1, 64], got " + std::to_string(s.medium_stride));
     if (s.layers < 2 || s.layers > 64)
         throw Error("shadows/layers", "must be in [2, 64], got " + std::to_string(s.layers));
 }
@@ -78,29 +80,49 @@ float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, b
     }
     const float t_open = t - texel * b;
     float open = 0.0f, tau = 0.0f;
-    auto add = [&](int x, int y, float w) {
-        const float dt = (float(x) - s.x) * gx + (float(y) - s.y) * gy;
-        float o, d;
-        v.texel_depth(x, y, t_open + dt, t + dt, o, d);
-        open += w * o, tau += w * o * d;
-    };
+    // The taps: n x n texels from (x0, y0), weights wx, wy; a surface's depths moved by its plane (dx
+    // gx + dy gy at a tap dx, dy texels from the point). Indices clamped to the view once.
+    float wx[3], wy[3];
+    int x0, y0, n;
     if (!surface) {  // bilinear
-        const int x0 = int(std::floor(s.x)), y0 = int(std::floor(s.y));
+        x0 = int(std::floor(s.x)), y0 = int(std::floor(s.y)), n = 2;
         const float fx = s.x - float(x0), fy = s.y - float(y0);
-        add(x0, y0, (1.0f - fx) * (1.0f - fy)), add(x0 + 1, y0, fx * (1.0f - fy));
-        add(x0, y0 + 1, (1.0f - fx) * fy), add(x0 + 1, y0 + 1, fx * fy);
+        wx[0] = 1.0f - fx, wx[1] = fx, wy[0] = 1.0f - fy, wy[1] = fy;
     } else {
         // 3 x 3 texels weighted by a quadratic B-spline (a box of one texel convolved with the bilinear
         // tent): smooth as the point moves, as percentage-closer filtering should be.
-        const int xc = int(std::lround(s.x)), yc = int(std::lround(s.y));
+        const int xc = int(std::floor(s.x + 0.5f)), yc = int(std::floor(s.y + 0.5f));
         const float dx = s.x - float(xc), dy = s.y - float(yc);
-        const float wx[3] = {0.5f * (0.5f - dx) * (0.5f - dx), 0.75f - dx * dx,
-                             0.5f * (0.5f + dx) * (0.5f + dx)};
-        const float wy[3] = {0.5f * (0.5f - dy) * (0.5f - dy), 0.75f - dy * dy,
-                             0.5f * (0.5f + dy) * (0.5f + dy)};
-        for (int j = 0; j < 3; ++j)
-            for (int i = 0; i < 3; ++i) add(xc - 1 + i, yc - 1 + j, wx[i] * wy[j]);
+        wx[0] = 0.5f * (0.5f - dx) * (0.5f - dx), wx[1] = 0.75f - dx * dx,
+        wx[2] = 0.5f * (0.5f + dx) * (0.5f + dx);
+        wy[0] = 0.5f * (0.5f - dy) * (0.5f - dy), wy[1] = 0.75f - dy * dy,
+        wy[2] = 0.5f * (0.5f + dy) * (0.5f + dy);
+        x0 = xc - 1, y0 = yc - 1, n = 3;
     }
+    const int W = c.width, H = c.height;
+    size_t col[3], row[3];
+    float dtx[3], dty[3];
+    for (int i = 0; i < n; ++i) {
+        col[i] = size_t(std::clamp(x0 + i, 0, W - 1)),
+        row[i] = size_t(std::clamp(y0 + i, 0, H - 1)) * size_t(W);
+        dtx[i] = (float(x0 + i) - s.x) * gx, dty[i] = (float(y0 + i) - s.y) * gy;
+    }
+    if (v.layer_data.empty()) {  // opaque stops only (depth mode, or no medium anywhere)
+        for (int j = 0; j < n; ++j) {
+            float o = 0.0f;
+            for (int i = 0; i < n; ++i)
+                o += t_open + dty[j] + dtx[i] > v.texels[row[j] + col[i]].opaque ? 0.0f : wx[i];
+            open += wy[j] * o;
+        }
+        return open;
+    }
+    for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+            const float dt = dtx[i] + dty[j], w = wx[i] * wy[j];
+            float o, d;
+            v.texel_at(row[j] + col[i], t_open + dt, t + dt, o, d);
+            open += w * o, tau += w * o * d;
+        }
     if (!(open > 0.0f)) return 0.0f;
     return tau > 0.0f ? open * shading::fast_exp2(-1.44269504f * tau / open) : open;
 }
@@ -182,6 +204,7 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     pass.unlit = true;
     pass.lights.clear();
     pass.spp = 1;
+    pass.blend_levels = false;  // one level a sample: half the reads (design-notes, "Light passes")
     auto up_for = [](glm::vec3 dir) {
         return std::abs(dir.y) < 0.9f ? glm::vec3(0.0f, 1.0f, 0.0f) : glm::vec3(0.0f, 0.0f, 1.0f);
     };

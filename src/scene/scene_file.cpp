@@ -235,7 +235,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         if (sh.is_string()) {
             ss.mode = rd.shadow_mode(sh, "/shadows");
         } else {
-            rd.keys(sh, "/shadows", {"mode", "resolution", "threshold", "bias", "slope_bias", "layers"});
+            rd.keys(sh, "/shadows",
+                    {"mode", "resolution", "threshold", "bias", "slope_bias", "layers", "medium_stride"});
             if (sh.contains("mode")) ss.mode = rd.shadow_mode(sh["mode"], "/shadows/mode");
             if (sh.contains("resolution"))
                 ss.resolution = rd.integer(sh["resolution"], "/shadows/resolution");
@@ -245,6 +246,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             if (sh.contains("slope_bias"))
                 ss.slope_bias = float(rd.number(sh["slope_bias"], "/shadows/slope_bias"));
             if (sh.contains("layers")) ss.layers = rd.integer(sh["layers"], "/shadows/layers");
+            if (sh.contains("medium_stride"))
+                ss.medium_stride = rd.integer(sh["medium_stride"], "/shadows/medium_stride");
         }
         rd.parsed("/shadows", [&] { return check_shadow_settings(ss), 0; });
     }

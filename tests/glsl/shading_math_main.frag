@@ -6,7 +6,7 @@ void main() {
     float num[4] = float[4](1.0, 1.0, 1.0, 1.0);
     vec3 d = perspective_ray_dir(vec3(0, 0, -1), vec3(1, 0, 0), vec3(0, 1, 0), 1.0, 0.4, 64, 64, int(gl_FragCoord.x), int(gl_FragCoord.y));
     vec2 seg = tet_segment(n, num, d, 1e30);
-    float lod = segment_lod(seg.x * 0.01, 3.0, 0.0, 1.0, -1, 5);
+    float lod = segment_lod(seg.x * 0.01, 3.0, 0.0, 1.0, -1, 5, seg.y > 1.0);
     vec4 s = blend_levels(vec4(1.0, 0.5, 0.2, 0.3), 0.5, vec4(0.2, 0.2, 0.2, 0.6), 0.25, fract(lod));
     vec3 e = blend_emission(vec3(1.0), 0.5, vec3(0.5), 0.25, fract(lod));
     ShadeParams p;

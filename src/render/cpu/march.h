@@ -25,7 +25,8 @@ inline bool vanishing(float t_in, float t_out) {
 // Level of detail of a tet segment: log2 of the level-0 voxels one pixel spans at depth t.
 inline float segment_lod(const FrameInput& in, const TetSetup& ts, float t) {
     return shading::segment_lod(in.camera.pixel_size(t), ts.lod_scale, in.settings.lod_bias,
-                                in.volume.finer_levels, in.settings.mip_level, in.volume.level_count() - 1);
+                                in.volume.finer_levels, in.settings.mip_level, in.volume.level_count() - 1,
+                                !in.settings.blend_levels);
 }
 
 // The object-space gradients of u, v and (smoothed) w at a point of the tet: a texture-space normal

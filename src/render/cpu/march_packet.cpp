@@ -48,11 +48,50 @@ struct PacketComposite {
     unsigned framed = 0;
     alignas(32) float tmids[8] = {};
 
+    // The lights' visibility in a medium, read at knots every `stride` samples along the segments (and
+    // the last, n_last) and linear between them (ShadowSettings::medium_stride); knots[li] holds the
+    // two around the samples being shaded. Only where every map is read in 8 lanes (directional lights).
+    int stride = 1, n_last = 0;
+    V t_first{}, ds{};
+    struct Knots {
+        int a = -1, b = -1;
+        V va{}, vb{};
+    } knots[MESO_MAX_LIGHTS];
+    V vis_now[MESO_MAX_LIGHTS];
+    V knot_visibility(int li, int n) const {
+        const V t = _mm256_fmadd_ps(set8(float(n)), ds, t_first);
+        const Lanes3& dir = pk.rays.dir;
+        V v;
+        medium_visibility8(*shadows.map[li],
+                           _mm256_fmadd_ps(t, _mm256_load_ps(dir.x), _mm256_load_ps(pk.rays.origin.x)),
+                           _mm256_fmadd_ps(t, _mm256_load_ps(dir.y), _mm256_load_ps(pk.rays.origin.y)),
+                           _mm256_fmadd_ps(t, _mm256_load_ps(dir.z), _mm256_load_ps(pk.rays.origin.z)), v);
+        return v;
+    }
+    // Each light's visibility at sample n (into vis_now); null where the samples read the maps themselves.
+    const V* visibilities(int n) {
+        if (stride <= 1) return nullptr;
+        for (int li = 0; li < sp.light_count; ++li) {
+            if (!shadows.map[li]) continue;
+            Knots& k = knots[li];
+            if (n < k.a || n > k.b) {
+                const int a = n - n % stride, b = std::min(a + stride, n_last);
+                k.va = a == k.b ? k.vb : knot_visibility(li, a);
+                k.vb = b == a ? k.va : knot_visibility(li, b);
+                k.a = a, k.b = b;
+            }
+            vis_now[li] = k.b == k.a ? k.va
+                                     : _mm256_fmadd_ps(set8(float(n - k.a) / float(k.b - k.a)),
+                                                       _mm256_sub_ps(k.vb, k.va), k.va);
+        }
+        return vis_now;
+    }
+
     // Shades the lanes `contrib` of one sample (at depths t_sample) and composites them; returns the
     // lanes whose opacity now passes the termination threshold.
     V last_a = {};  // the opacities of the last add, per lane
 
-    unsigned add(unsigned contrib, const PacketTexels& tx, V t_sample) {
+    unsigned add(unsigned contrib, const PacketTexels& tx, V t_sample, int n) {
         const V a0 = shading::corrected_opacity8(_mm256_load_ps(tx.at0), e0);
         V a = a0;
         V pm[3] = {_mm256_mul_ps(_mm256_load_ps(tx.col0.x), a0), _mm256_mul_ps(_mm256_load_ps(tx.col0.y), a0),
@@ -68,7 +107,7 @@ struct PacketComposite {
         }
         V out[3] = {pm[0], pm[1], pm[2]};
         last_a = a;
-        if (lit) shade(contrib, tx, pm, a, t_sample, out);
+        if (lit) shade(contrib, tx, pm, a, t_sample, n, out);
         const V add = _mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(a, _mm256_setzero_ps(), _CMP_GT_OQ));
         const V w = _mm256_sub_ps(set8(1.0f), A);
         for (int c = 0; c < 3; ++c)
@@ -77,8 +116,9 @@ struct PacketComposite {
         return bits_of(_mm256_cmp_ps(A, set8(s.termination), _CMP_GT_OQ));
     }
 
-    void shade(unsigned contrib, const PacketTexels& tx, const V* pm, V a, V t_sample, V* out) {
+    void shade(unsigned contrib, const PacketTexels& tx, const V* pm, V a, V t_sample, int n, V* out) {
         const Lanes3& dir = pk.rays.dir;
+        const V* given = shadows.any ? visibilities(n) : nullptr;
         if (!tx.nrm.any_nonzero()) {
             if (unoriented_light) {
                 for (int c = 0; c < 3; ++c) out[c] = _mm256_mul_ps(pm[c], set8(k_unoriented[c]));
@@ -91,7 +131,7 @@ struct PacketComposite {
                     _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.x), _mm256_load_ps(pk.rays.origin.x)),
                     _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.y), _mm256_load_ps(pk.rays.origin.y)),
                     _mm256_fmadd_ps(t_sample, _mm256_load_ps(dir.z), _mm256_load_ps(pk.rays.origin.z)), pm,
-                    out))
+                    out, given))
                 return;
         }
         for (unsigned need = contrib & ~framed; need; need &= need - 1) {
@@ -106,7 +146,8 @@ struct PacketComposite {
         alignas(32) float av[8], tb[8];
         _mm256_store_ps(av, a);
         _mm256_store_ps(tb, t_sample);
-        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, pk.rays.origin, dir, lit_colour, shadows, false);
+        shade8(sp, gu, gv, gw, premul, av, tx.nrm, tb, pk.rays.origin, dir, lit_colour, shadows, false,
+               given);
         out[0] = _mm256_load_ps(lit_colour.x), out[1] = _mm256_load_ps(lit_colour.y),
         out[2] = _mm256_load_ps(lit_colour.z);
     }
@@ -154,6 +195,31 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                          _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)),
                          _mm256_load_ps(pk.pl.frac)};
     _mm256_store_ps(comp.tmids, pk.t_mid);
+    if (lit && shadows_.any && s.shadows.medium_stride > 1) {
+        // The knots: every medium_stride samples, and at most a texel of each map apart across it.
+        bool all8 = true;
+        float step = 0.0f;  // the largest sample step of a lane, in texels across the map
+        alignas(32) float dsl[8];
+        _mm256_store_ps(dsl, ds);
+        for (int li = 0; li < shade_params_.light_count && all8; ++li) {
+            const ShadowMap* m = shadows_.map[li];
+            if (!m) continue;
+            all8 = map_is_one_ortho_view(*m);
+            if (!all8) break;
+            const Camera& c = m->views[0].camera;
+            const float per_texel = float(c.height) / c.ortho_height;
+            for (unsigned rest = active; rest; rest &= rest - 1) {
+                const int k = __builtin_ctz(rest);
+                const glm::vec3 d = pk.rays.dir.get(k);
+                step = std::max(step, dsl[k] * per_texel * std::hypot(glm::dot(d, c.r), glm::dot(d, c.u)));
+            }
+        }
+        if (all8) {
+            comp.stride = std::clamp(step > 0.0f ? int(1.0f / step) : s.shadows.medium_stride, 1,
+                                     s.shadows.medium_stride);
+            comp.n_last = n_max - 1, comp.t_first = t_first, comp.ds = ds;
+        }
+    }
     {  // the accumulators, lane by lane
         Lanes3 colour;
         alignas(32) float alpha[8];
@@ -179,7 +245,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         const unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1);
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         if (contrib) {
-            done |= live & comp.add(contrib, tx, t_sample);
+            done |= live & comp.add(contrib, tx, t_sample, n);
             if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth
                 // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque.
                 const V a8 = comp.last_a, one = set8(1.0f);

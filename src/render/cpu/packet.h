@@ -219,7 +219,10 @@ inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t
         const V8 half_l =
             _mm256_min_ps(_mm256_max_ps(_mm256_mul_ps(set8(0.5f), l), _mm256_setzero_ps()), set8(1.0f));
         l = _mm256_and_ps(pos, _mm256_sub_ps(l, _mm256_mul_ps(set8(in.volume.finer_levels), half_l)));
-        _mm256_store_ps(lods, _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last))));
+        l = _mm256_min_ps(_mm256_max_ps(l, _mm256_setzero_ps()), set8(float(last)));
+        if (!s.blend_levels)  // the nearest whole level (shading::segment_lod's one_level)
+            l = _mm256_floor_ps(_mm256_add_ps(l, set8(0.5f)));
+        _mm256_store_ps(lods, l);
     }
     PacketLevels pl;
     if (!active) return pl;

@@ -158,26 +158,94 @@ inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8&
                           _mm256_set1_ps(kAlpha16));
 }
 
-// ShadowMap::visibility of 8 samples in a medium (bilinear, no slope bias) on an orthographic view (a
-// directional light's map), the same operations in 8 lanes (texels by one load a lane, layers by
-// gathers); false where the map is not one orthographic view (the caller goes lane by lane).
-inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 pz, __m256& out) {
-    if (m.views.size() != 1 || !m.views[0].camera.is_orthographic()) return false;
-    const ShadowView& v = m.views[0];
-    const Camera& c = v.camera;
-    // project(): pixel coordinates and depth as affine functions of the point.
+// One tap of ShadowMap::visibility's filter in 8 lanes (ShadowView::texel_at): texel (xi, yi) of each
+// lane (in the view), open at t_open, the medium's optical depth at t, weighted by w into open and tau.
+// Each lane's 16-byte texel is one load, its four fields transposed into lanes (cheaper than four
+// gathers of the same cache lines); the layers by gathers.
+inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w,
+                        __m256& open, __m256& tau) {
+    static_assert(sizeof(ShadowTexel) == 16);
+    const float* base = reinterpret_cast<const float*>(v.texels.data());
+    const int L = v.layers;
+    const __m256i k =
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
+    alignas(32) int kk[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+    __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]), q2 = _mm_loadu_ps(base + kk[2]),
+           q3 = _mm_loadu_ps(base + kk[3]), q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
+           q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
+    _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
+    _MM_TRANSPOSE4_PS(q4, q5, q6, q7);
+    const __m256 opaque = _mm256_set_m128(q4, q0);
+    const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
+    open = _mm256_fmadd_ps(w, o, open);
+    if (L == 0 || v.layer_data.empty()) return;
+    const __m256i rec = _mm256_castps_si256(_mm256_set_m128(q5, q1));
+    const __m256 has = _mm256_and_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(rec, _mm256_set1_epi32(-1))),
+                                     _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
+    if (_mm256_movemask_ps(has) == 0) return;
+    const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
+    const __m256 r0 = _mm256_and_ps(has, _mm256_set_m128(q6, q2)),
+                 r1 = _mm256_and_ps(has, _mm256_set_m128(q7, q3));
+    const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
+    const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
+    const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));
+    const __m256 fc = _mm256_min_ps(_mm256_max_ps(f, _mm256_setzero_ps()), _mm256_set1_ps(float(L - 1)));
+    __m256i l = _mm256_cvttps_epi32(_mm256_floor_ps(fc));
+    l = _mm256_min_epi32(l, _mm256_set1_epi32(L - 2));
+    const __m256 lf = _mm256_sub_ps(fc, _mm256_cvtepi32_ps(l));
+    const __m256i at = _mm256_add_epi32(r, l);
+    const float* layers = v.layer_data.data();
+    const __m256 a = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, at, inside, 4);
+    const __m256 b = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers,
+                                              _mm256_add_epi32(at, _mm256_set1_epi32(1)), inside, 4);
+    // past the last layer lf is 1 (l = L - 2): b, the last layer, as texel_at gives.
+    const __m256 d = _mm256_blendv_ps(_mm256_fmadd_ps(lf, _mm256_sub_ps(b, a), a), b, past);
+    tau = _mm256_fmadd_ps(_mm256_mul_ps(w, o), _mm256_and_ps(inside, d), tau);
+}
+
+// project() onto an orthographic view in 8 lanes: pixel coordinates x, y and depth t.
+inline void project_ortho8(const Camera& c, __m256 px, __m256 py, __m256 pz, __m256& x, __m256& y,
+                           __m256& t) {
     const float W = float(c.width), H = float(c.height);
     const float sx = 0.5f * W / (c.aspect * 0.5f * c.ortho_height), sy = 0.5f * H / (0.5f * c.ortho_height);
     const glm::vec3 e = c.eye;
+    const __m256 qx = _mm256_sub_ps(px, _mm256_set1_ps(e.x)), qy = _mm256_sub_ps(py, _mm256_set1_ps(e.y)),
+                 qz = _mm256_sub_ps(pz, _mm256_set1_ps(e.z));
     auto dot8 = [&](glm::vec3 a) {
         return _mm256_fmadd_ps(
-            _mm256_sub_ps(pz, _mm256_set1_ps(e.z)), _mm256_set1_ps(a.z),
-            _mm256_fmadd_ps(_mm256_sub_ps(py, _mm256_set1_ps(e.y)), _mm256_set1_ps(a.y),
-                            _mm256_mul_ps(_mm256_sub_ps(px, _mm256_set1_ps(e.x)), _mm256_set1_ps(a.x))));
+            qz, _mm256_set1_ps(a.z),
+            _mm256_fmadd_ps(qy, _mm256_set1_ps(a.y), _mm256_mul_ps(qx, _mm256_set1_ps(a.x))));
     };
-    const __m256 x = _mm256_fmadd_ps(dot8(c.r), _mm256_set1_ps(sx), _mm256_set1_ps(0.5f * W - 0.5f));
-    const __m256 y = _mm256_fnmadd_ps(dot8(c.u), _mm256_set1_ps(sy), _mm256_set1_ps(0.5f * H - 0.5f));
-    const __m256 t = dot8(c.f), t_open = _mm256_sub_ps(t, _mm256_set1_ps(c.ortho_height / H * m.bias));
+    x = _mm256_fmadd_ps(dot8(c.r), _mm256_set1_ps(sx), _mm256_set1_ps(0.5f * W - 0.5f));
+    y = _mm256_fnmadd_ps(dot8(c.u), _mm256_set1_ps(sy), _mm256_set1_ps(0.5f * H - 0.5f));
+    t = dot8(c.f);
+}
+
+// The end of ShadowMap::visibility: open x exp(-tau / open), 0 where nothing is open.
+inline __m256 shadow_result8(__m256 open, __m256 tau) {
+    const __m256 onef = _mm256_set1_ps(1.0f);
+    const __m256 some = _mm256_cmp_ps(open, _mm256_setzero_ps(), _CMP_GT_OQ);
+    const __m256 mean = _mm256_div_ps(tau, _mm256_blendv_ps(onef, open, some));
+    const __m256 e2 = shading::fast_exp2_8(_mm256_mul_ps(_mm256_set1_ps(-1.44269504f), mean));
+    return _mm256_and_ps(some, _mm256_mul_ps(open, e2));
+}
+
+// Whether the 8-lane look-ups below can read map m: one orthographic view (a directional light's).
+inline bool map_is_one_ortho_view(const ShadowMap& m) {
+    return m.views.size() == 1 && m.views[0].camera.is_orthographic();
+}
+
+// ShadowMap::visibility of 8 samples in a medium (bilinear, no slope bias) on an orthographic view (a
+// directional light's map), the same operations in 8 lanes; false where the map is not one
+// orthographic view (the caller goes lane by lane).
+inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 pz, __m256& out) {
+    if (!map_is_one_ortho_view(m)) return false;
+    const ShadowView& v = m.views[0];
+    const Camera& c = v.camera;
+    __m256 x, y, t;
+    project_ortho8(c, px, py, pz, x, y, t);
+    const __m256 t_open = _mm256_sub_ps(t, _mm256_set1_ps(c.ortho_height / float(c.height) * m.bias));
     const __m256 big = _mm256_set1_ps(1e6f);
     const __m256 xc = _mm256_min_ps(_mm256_max_ps(x, _mm256_sub_ps(_mm256_setzero_ps(), big)), big),
                  yc = _mm256_min_ps(_mm256_max_ps(y, _mm256_sub_ps(_mm256_setzero_ps(), big)), big);
@@ -189,71 +257,106 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
     auto clampi = [&](__m256i i, __m256i hi) { return _mm256_min_epi32(_mm256_max_epi32(i, zero), hi); };
     const __m256i xa = clampi(x0, wmax), xb = clampi(_mm256_add_epi32(x0, one), wmax);
     const __m256i ya = clampi(y0, hmax), yb = clampi(_mm256_add_epi32(y0, one), hmax);
-    const float* base = reinterpret_cast<const float*>(v.texels.data());
-    const float* layers = v.layer_data.data();
-    const int L = v.layers;
     __m256 open = _mm256_setzero_ps(), tau = _mm256_setzero_ps();
-    auto add = [&](__m256i xi, __m256i yi, __m256 w) {
-        static_assert(sizeof(ShadowTexel) == 16);
-        const __m256i k =
-            _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(c.width)), xi), 2);
-        // Each lane's 16-byte texel in one load, the four fields transposed into lanes (cheaper than
-        // four gathers of the same cache lines).
-        alignas(32) int kk[8];
-        _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
-        __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]),
-               q2 = _mm_loadu_ps(base + kk[2]), q3 = _mm_loadu_ps(base + kk[3]),
-               q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
-               q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
-        _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
-        _MM_TRANSPOSE4_PS(q4, q5, q6, q7);
-        const __m256 opaque = _mm256_set_m128(q4, q0);
-        const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
-        open = _mm256_fmadd_ps(w, o, open);
-        if (L == 0) return;
-        const __m256i rec = _mm256_castps_si256(_mm256_set_m128(q5, q1));
-        const __m256 has = _mm256_and_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(rec, _mm256_set1_epi32(-1))),
-                                         _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
-        if (_mm256_movemask_ps(has) == 0) return;
-        const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
-        const __m256 r0 = _mm256_and_ps(has, _mm256_set_m128(q6, q2)),
-                     r1 = _mm256_and_ps(has, _mm256_set_m128(q7, q3));
-        const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
-        const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
-        const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));
-        const __m256 fc = _mm256_min_ps(_mm256_max_ps(f, _mm256_setzero_ps()), _mm256_set1_ps(float(L - 1)));
-        __m256i l = _mm256_cvttps_epi32(_mm256_floor_ps(fc));
-        l = _mm256_min_epi32(l, _mm256_set1_epi32(L - 2));
-        const __m256 lf = _mm256_sub_ps(fc, _mm256_cvtepi32_ps(l));
-        const __m256i at = _mm256_add_epi32(r, l);
-        const __m256 a = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, at, inside, 4);
-        const __m256 b =
-            _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, _mm256_add_epi32(at, one), inside, 4);
-        // past the last layer lf is 1 (l = L - 2): b, the last layer, as texel_depth gives.
-        const __m256 d = _mm256_blendv_ps(_mm256_fmadd_ps(lf, _mm256_sub_ps(b, a), a), b, past);
-        tau = _mm256_fmadd_ps(_mm256_mul_ps(w, o), _mm256_and_ps(inside, d), tau);
-    };
     const __m256 onef = _mm256_set1_ps(1.0f);
     const __m256 gx = _mm256_sub_ps(onef, fx), gy = _mm256_sub_ps(onef, fy);
-    add(xa, ya, _mm256_mul_ps(gx, gy)), add(xb, ya, _mm256_mul_ps(fx, gy));
-    add(xa, yb, _mm256_mul_ps(gx, fy)), add(xb, yb, _mm256_mul_ps(fx, fy));
-    const __m256 some = _mm256_cmp_ps(open, _mm256_setzero_ps(), _CMP_GT_OQ);
-    const __m256 mean = _mm256_div_ps(tau, _mm256_blendv_ps(onef, open, some));
-    const __m256 e2 = shading::fast_exp2_8(_mm256_mul_ps(_mm256_set1_ps(-1.44269504f), mean));
-    out = _mm256_and_ps(some, _mm256_mul_ps(open, e2));
+    shadow_tap8(v, xa, ya, t_open, t, _mm256_mul_ps(gx, gy), open, tau);
+    shadow_tap8(v, xb, ya, t_open, t, _mm256_mul_ps(fx, gy), open, tau);
+    shadow_tap8(v, xa, yb, t_open, t, _mm256_mul_ps(gx, fy), open, tau);
+    shadow_tap8(v, xb, yb, t_open, t, _mm256_mul_ps(fx, fy), open, tau);
+    out = shadow_result8(open, tau);
+    return true;
+}
+
+// ShadowMap::visibility of 8 points of surfaces (normals nx, ny, nz, any length, zero: none) lit by a
+// directional light (unit to_light) whose map is one orthographic view: the 3 x 3 B-spline filter,
+// the slope-scaled bias and each tap at the surface's own plane, the same operations in 8 lanes.
+// False where the map is not one orthographic view.
+inline bool surface_visibility8(const ShadowMap& m, glm::vec3 to_light, __m256 px, __m256 py, __m256 pz,
+                                __m256 nx, __m256 ny, __m256 nz, __m256& out) {
+    if (!map_is_one_ortho_view(m)) return false;
+    const ShadowView& v = m.views[0];
+    const Camera& c = v.camera;
+    __m256 x, y, t;
+    project_ortho8(c, px, py, pz, x, y, t);
+    const __m256 zero = _mm256_setzero_ps(), onef = _mm256_set1_ps(1.0f), tenth = _mm256_set1_ps(0.1f);
+    const float texel = c.ortho_height / float(c.height);
+    // The slope: normalize(n), cs = clamp(|n . l|, 0.1, 1), bias + slope_bias sqrt(1 - cs^2) / cs; the
+    // plane's depth per texel across, gx and gy, from n . f clamped away from 0 by 0.1.
+    const __m256 l2 = _mm256_fmadd_ps(nz, nz, _mm256_fmadd_ps(ny, ny, _mm256_mul_ps(nx, nx)));
+    const __m256 has = _mm256_cmp_ps(l2, zero, _CMP_GT_OQ);
+    const __m256 inv = _mm256_div_ps(onef, _mm256_sqrt_ps(_mm256_blendv_ps(onef, l2, has)));
+    const __m256 ux = _mm256_mul_ps(nx, inv), uy = _mm256_mul_ps(ny, inv), uz = _mm256_mul_ps(nz, inv);
+    auto dot8 = [&](glm::vec3 a) {
+        return _mm256_fmadd_ps(
+            uz, _mm256_set1_ps(a.z),
+            _mm256_fmadd_ps(uy, _mm256_set1_ps(a.y), _mm256_mul_ps(ux, _mm256_set1_ps(a.x))));
+    };
+    const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    const __m256 cs = _mm256_min_ps(_mm256_max_ps(_mm256_and_ps(dot8(to_light), abs_mask), tenth), onef);
+    const __m256 slope =
+        _mm256_div_ps(_mm256_sqrt_ps(_mm256_max_ps(_mm256_fnmadd_ps(cs, cs, onef), zero)), cs);
+    const __m256 b = _mm256_add_ps(_mm256_set1_ps(m.bias),
+                                   _mm256_and_ps(has, _mm256_mul_ps(_mm256_set1_ps(m.slope_bias), slope)));
+    __m256 nf = dot8(c.f);
+    nf = _mm256_blendv_ps(_mm256_min_ps(nf, _mm256_set1_ps(-0.1f)), _mm256_max_ps(nf, tenth),
+                          _mm256_cmp_ps(nf, zero, _CMP_GE_OQ));
+    const __m256 k = _mm256_div_ps(_mm256_set1_ps(texel), nf);
+    const __m256 gx = _mm256_and_ps(has, _mm256_mul_ps(_mm256_sub_ps(zero, k), dot8(c.r))),
+                 gy = _mm256_and_ps(has, _mm256_mul_ps(k, dot8(c.u)));
+    const __m256 t_open = _mm256_fnmadd_ps(_mm256_set1_ps(texel), b, t);
+    // Far outside the view (or not a number): 1, as the scalar look-up.
+    const __m256 big = _mm256_set1_ps(1e6f);
+    const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(_mm256_and_ps(x, abs_mask), big, _CMP_LE_OQ),
+                                        _mm256_cmp_ps(_mm256_and_ps(y, abs_mask), big, _CMP_LE_OQ));
+    const __m256 xs = _mm256_and_ps(inside, x), ys = _mm256_and_ps(inside, y);
+    const __m256 fxc = _mm256_floor_ps(_mm256_add_ps(xs, _mm256_set1_ps(0.5f))),
+                 fyc = _mm256_floor_ps(_mm256_add_ps(ys, _mm256_set1_ps(0.5f)));
+    const __m256 dx = _mm256_sub_ps(xs, fxc), dy = _mm256_sub_ps(ys, fyc);
+    const __m256 half = _mm256_set1_ps(0.5f), three4 = _mm256_set1_ps(0.75f);
+    auto sq = [](__m256 a) { return _mm256_mul_ps(a, a); };
+    const __m256 wx[3] = {_mm256_mul_ps(half, sq(_mm256_sub_ps(half, dx))), _mm256_fnmadd_ps(dx, dx, three4),
+                          _mm256_mul_ps(half, sq(_mm256_add_ps(half, dx)))};
+    const __m256 wy[3] = {_mm256_mul_ps(half, sq(_mm256_sub_ps(half, dy))), _mm256_fnmadd_ps(dy, dy, three4),
+                          _mm256_mul_ps(half, sq(_mm256_add_ps(half, dy)))};
+    const __m256i xc = _mm256_cvttps_epi32(fxc), yc = _mm256_cvttps_epi32(fyc);
+    const __m256i zi = _mm256_setzero_si256(), wmax = _mm256_set1_epi32(c.width - 1),
+                  hmax = _mm256_set1_epi32(c.height - 1);
+    __m256i xi[3], yi[3];
+    __m256 dtx[3], dty[3];
+    for (int i = 0; i < 3; ++i) {
+        const __m256i o = _mm256_set1_epi32(i - 1);
+        xi[i] = _mm256_min_epi32(_mm256_max_epi32(_mm256_add_epi32(xc, o), zi), wmax);
+        yi[i] = _mm256_min_epi32(_mm256_max_epi32(_mm256_add_epi32(yc, o), zi), hmax);
+        const __m256 of = _mm256_set1_ps(float(i - 1));
+        dtx[i] = _mm256_mul_ps(_mm256_sub_ps(of, dx), gx), dty[i] = _mm256_mul_ps(_mm256_sub_ps(of, dy), gy);
+    }
+    __m256 open = zero, tau = zero;
+    for (int j = 0; j < 3; ++j)
+        for (int i = 0; i < 3; ++i) {
+            const __m256 dt = _mm256_add_ps(dtx[i], dty[j]);
+            shadow_tap8(v, xi[i], yi[j], _mm256_add_ps(t_open, dt), _mm256_add_ps(t, dt),
+                        _mm256_mul_ps(wx[i], wy[j]), open, tau);
+        }
+    out = _mm256_blendv_ps(onef, shadow_result8(open, tau), inside);
     return true;
 }
 
 // shade8's result for 8 samples without orientation under directional lights only, whose maps
 // medium_visibility8 reads (false otherwise: the caller shades them with shade8): the ambient plus each
 // light times its visibility, in shade8's order, times the premultiplied albedo (no specular).
+// `given`: each light's visibility already (the caller's), instead of the look-ups.
 inline bool shade_unoriented8(const shading::ShadeParams& s, const shading::LightShadows& shadows, __m256 px,
-                              __m256 py, __m256 pz, const __m256* premul, __m256* out) {
+                              __m256 py, __m256 pz, const __m256* premul, __m256* out,
+                              const __m256* given = nullptr) {
     __m256 d[3] = {_mm256_set1_ps(s.ambient.x), _mm256_set1_ps(s.ambient.y), _mm256_set1_ps(s.ambient.z)};
     for (int li = 0; li < s.light_count; ++li) {
         if (s.lights[li].type > 0.5f) return false;
         __m256 v = _mm256_set1_ps(1.0f);
-        if (shadows.map[li] && !medium_visibility8(*shadows.map[li], px, py, pz, v)) return false;
+        if (shadows.map[li] && given)
+            v = given[li];
+        else if (shadows.map[li] && !medium_visibility8(*shadows.map[li], px, py, pz, v))
+            return false;
         const glm::vec3 c = s.lights[li].colour;
         d[0] = _mm256_add_ps(d[0], _mm256_mul_ps(_mm256_set1_ps(c.x), v));
         d[1] = _mm256_add_ps(d[1], _mm256_mul_ps(_mm256_set1_ps(c.y), v));
@@ -270,7 +373,7 @@ inline bool shade_unoriented8(const shading::ShadeParams& s, const shading::Ligh
 inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 frame_gv,
                    const Lanes3& gw_lanes, const Lanes3& premul, const float* a, const Lanes3& nt,
                    const float* t, const Lanes3& origin, const Lanes3& dir, Lanes3& out,
-                   const shading::LightShadows& shadows, bool surface) {
+                   const shading::LightShadows& shadows, bool surface, const __m256* given = nullptr) {
     struct V3 {
         __m256 x, y, z;
     };
@@ -327,7 +430,15 @@ inline void shade8(const shading::ShadeParams& s, glm::vec3 frame_gu, glm::vec3 
         for (int li = 0; li < s.light_count; ++li) {
             __m256 v8;
             if (!shadows.map[li]) continue;
-            if (!surface && medium_visibility8(*shadows.map[li], px, py, pz, v8))
+            if (given) {  // the caller's (a medium's, from its knots along the segment)
+                _mm256_store_ps(vis[li], given[li]);
+                continue;
+            }
+            const bool vec = surface ? s.lights[li].type < 0.5f &&
+                                           surface_visibility8(*shadows.map[li], s.lights[li].vector, px, py,
+                                                               pz, n.x, n.y, n.z, v8)
+                                     : medium_visibility8(*shadows.map[li], px, py, pz, v8);
+            if (vec)
                 _mm256_store_ps(vis[li], v8);
             else
                 scalar |= 1u << li;

@@ -25,7 +25,7 @@ struct GlFrame {
     glm::vec4 base_term;             // base albedo; w: early termination
     glm::ivec4 size_samples;         // width, height, N, forced mip level
     glm::ivec4 flags;                // last level, glow, unused, tets drawn
-    glm::vec4 lod;                   // finer levels, min samples per voxel, depth scale, unused
+    glm::vec4 lod;                   // finer levels, min samples per voxel, depth scale, one level (1: no blend)
     float layer_length[kMaxLevels];  // the shader's vec4 layer_length[8]: four a vec4, as std140 packs them
 };
 static_assert(offsetof(GlFrame, layer_length) == 160 && sizeof(GlFrame) == 160 + 4 * kMaxLevels);

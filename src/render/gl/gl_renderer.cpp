@@ -633,7 +633,8 @@ class GlRenderer final : public Renderer {
         // The depth buffer's scale: the farthest shell vertex from the eye.
         float far = 0.0f;
         for (const glm::vec3& p : in.shell.vertices) far = std::max(far, glm::length(p - c.eye));
-        f.lod = glm::vec4(in.volume.finer_levels, s.min_samples_per_voxel, std::max(far, 1e-6f), 0.0f);
+        f.lod = glm::vec4(in.volume.finer_levels, s.min_samples_per_voxel, std::max(far, 1e-6f),
+                          s.blend_levels ? 0.0f : 1.0f);
         for (size_t k = 0; k < layer_length_.size() && k < size_t(kMaxLevels); ++k)
             f.layer_length[k] = layer_length_[k];
         frame_buf_.upload(&f, sizeof f);

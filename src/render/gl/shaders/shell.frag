@@ -80,7 +80,7 @@ void main() {
                                         : t_mid * (2.0 * frame.r_k.w / float(frame.size_samples.y));
     const int last = frame.flags.x;
     const float lod = segment_lod(pixel_size, lod_scale, frame.res_bias.w, frame.lod.x, frame.size_samples.w,
-                                  last);
+                                  last, frame.lod.w > 0.0);
     g_k0 = int(lod);
     g_frac = lod - float(g_k0);
     g_blend = g_frac > 1.0 / 256.0 && g_k0 < last;
