@@ -110,6 +110,10 @@ void surface_hit(Segment& sg, float t0, float a0, float t1, float a1, size_t i, 
         }
         t_hit = t0 + (t1 - t0) * (0.5f - a0) / std::max(a1 - a0, 1e-12f);
     }
+    if (sc.light_pass) {  // the depth alone
+        sc.t_limit[i] = t_hit, sc.base_hit[i] = 0, sc.alpha[i] = 1.0f;
+        return;
+    }
     glm::vec3 nh(0.0f);
     const glm::vec3 ch = surface_texel(*sg.L0, *sg.L1, sg.blend, sg.frac, sg.origin_tex + t_hit * sg.ad,
                                        sg.lit ? &nh : nullptr);

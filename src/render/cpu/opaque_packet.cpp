@@ -201,6 +201,15 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     os.search(active, N);
     if (!os.found) return scalar;
     const V t_hit = os.bisect();
+    if (sc.light_pass) {  // the depth alone
+        alignas(32) float th[8];
+        _mm256_store_ps(th, t_hit);
+        for (unsigned rest = os.found; rest; rest &= rest - 1) {
+            const size_t i = i0 + size_t(__builtin_ctz(rest));
+            sc.t_limit[i] = th[__builtin_ctz(rest)], sc.base_hit[i] = 0, sc.alpha[i] = 1.0f;
+        }
+        return scalar;
+    }
     shade_hits(in, shade_params_, shadows_, ts, pk, os.found, t_hit, i0, sc);
     return scalar;
 #endif

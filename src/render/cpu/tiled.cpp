@@ -124,6 +124,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
 void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const {
     const int tw = tr.x1 - tr.x0 + 1;
     sc.ortho = cam.is_orthographic();
+    sc.light_pass = false;  // (render_shadow_view sets it after)
     for (int y = tr.y0; y <= tr.y1; ++y)
         for (int x = tr.x0; x <= tr.x1; ++x) {
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
@@ -178,7 +179,7 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
     sc.far_depth = 0.0f;
     for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i) {
         sc.far_depth = std::max(sc.far_depth, sc.base_hit[i] ? sc.limit_depth(i) : INFINITY);
-        if (!sc.base_hit[i]) continue;
+        if (!sc.base_hit[i] || sc.light_pass) continue;
         const BaseSetup& bs = base_[sc.surface[i]];
         const glm::vec3 d = sc.dir(i);
         const float u = sc.bary[i].x, v = sc.bary[i].y;
@@ -351,13 +352,14 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
         const int tw = tr.x1 - tr.x0 + 1;
         const size_t n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1);
         start_tile(cam, tr, sc);
+        sc.light_pass = true;
         raster_base(tile, tr, sc);
         std::vector<OpticalDepth>& od = optical_.local();
         od.resize(size_t(kTilePixels));
         for (size_t i = 0; i < n; ++i) od[i].clear();
         sc.capture = s.opaque ? nullptr : od.data();
         march_tile(in, tile, tr, sc, counters);
-        sc.capture = nullptr;
+        sc.capture = nullptr, sc.light_pass = false;
         std::vector<float>& rec = records[tile];
         std::vector<glm::vec2>& nodes = nodes_.local();
         for (size_t i = 0; i < n; ++i) {

@@ -166,6 +166,8 @@ struct TileScratch {
     // The light pass of a shadow map: each pixel's samples' opacities, as the marches composite them
     // (null in a frame).
     OpticalDepth* capture = nullptr;
+    // A light pass wants each pixel's depth and opacity only: opaque hits and the base go unshaded.
+    bool light_pass = false;
 };
 
 struct TileCounters {
