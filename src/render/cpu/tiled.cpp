@@ -8,10 +8,11 @@
 #include "core/parallel.h"
 #include "meso/error.h"
 #include "render/cpu/march.h"
+#include "render/cpu/simd8.h"
 
 namespace meso::cpu {
 
-TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 res) {
+TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 res, bool frame) {
     TetSetup ts;
     const glm::vec3 eye = cam.eye;
     glm::vec3 p[4];
@@ -28,10 +29,12 @@ TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 
     const glm::vec3 fr = res * (m.A * cam.r), fu = res * (m.A * cam.u);
     ts.lod_scale = std::max(std::hypot(fr.x, fr.y), std::hypot(fu.x, fu.y));
     ts.x0 = p[0];
-    const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);
-    ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
-    for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
-    ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
+    if (frame) {
+        const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+        ts.B = std::abs(glm::determinant(E)) > 0.0f ? glm::inverse(E) : glm::mat3(0.0f);
+        for (int c = 0; c < 4; ++c) ts.vn[size_t(c)] = shell.normals[shell.tets[t][c]];
+        ts.grad_w = glm::length(glm::vec3(m.A[0].z, m.A[1].z, m.A[2].z));
+    }
     float zmin, zmax;
     ts.hull = screen_hull(cam, p, 4, zmin, zmax);
     // The margin: the corners' depths and the pixel's limit depth are each a few roundings off, and
@@ -62,8 +65,16 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     const glm::vec3 res(float(l0.nx), float(l0.ny), float(l0.nz));
     tets_.resize(T);
     if (s.opaque) {  // (what tet_may_hold_surface and tet_may_be_dense keep)
-        if (dense_memo_.size() != T) dense_memo_ = std::vector<std::atomic<uint32_t>>(T);
-        for (auto& m : dense_memo_) m.store(0, std::memory_order_relaxed);
+        const MemoKey key{shell.geometry_revision, in.volume.revision, s.samples};
+        if (dense_memo_.size() != T || shell.geometry_revision == 0 || in.volume.revision == 0 ||
+            !(key == memo_key_)) {
+            if (dense_memo_.size() != T) dense_memo_ = std::vector<std::atomic<uint32_t>>(T);
+            for (auto& m : dense_memo_) m.store(0, std::memory_order_relaxed);
+            memo_key_ = key;
+        } else {  // the levels' bits hold; the view's go
+            for (auto& m : dense_memo_)
+                m.store(m.load(std::memory_order_relaxed) & 0x3fffffffu, std::memory_order_relaxed);
+        }
     }
     shade_params_ = shading::shade_params(s);
     shadows_ = shading::light_shadows(in.shadows, s.lights.size());
@@ -73,7 +84,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
         k_unoriented_ += l.colour;
     }
     bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
-        tets_[t] = tet_setup(shell, cam, uint32_t(t), res);
+        tets_[t] = tet_setup(shell, cam, uint32_t(t), res, !s.unlit);
         glm::vec3 p[4];
         for (int c = 0; c < 4; ++c) p[c] = shell.vertex(uint32_t(t), c);
         return pixel_rect(cam, p, 4, rect);
@@ -125,6 +136,7 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
     const int tw = tr.x1 - tr.x0 + 1;
     sc.ortho = cam.is_orthographic();
     sc.light_pass = false;  // (render_shadow_view sets it after)
+    sc.base_vis_lights = 0;
     for (int y = tr.y0; y <= tr.y1; ++y)
         for (int x = tr.x0; x <= tr.x1; ++x) {
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
@@ -210,12 +222,57 @@ glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch&
     shading::LightTerms t;
     if (shadows_.any) {
         float vis[MESO_MAX_LIGHTS];
-        shadows_.visibility(shade_params_, pos, n, true, vis);
+        for (int li = 0; li < shade_params_.light_count; ++li)
+            vis[li] = (sc.base_vis_lights >> li) & 1u
+                          ? sc.base_vis[size_t(li)][i]
+                          : shadows_.visibility_of(shade_params_, li, pos, n, true);
         t = shading::blinn_phong_shadowed(shade_params_, pos, n, -d, vis);
     } else {
         t = shading::blinn_phong(shade_params_, pos, n, -d);
     }
     return albedo * t.diffuse + t.specular;
+}
+
+void TiledRenderer::base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const {
+    sc.base_vis_lights = 0;
+#if defined(MESO_SIMD8)
+    if (!shadows_.any || in.settings.unlit) return;
+    // The directional lights whose maps surface_visibility8 reads (one orthographic view).
+    for (int li = 0; li < shade_params_.light_count; ++li)
+        if (shadows_.map[li] && shade_params_.lights[li].type < 0.5f &&
+            map_is_one_ortho_view(*shadows_.map[li]))
+            sc.base_vis_lights |= 1u << li;
+    if (!sc.base_vis_lights) return;
+    const size_t n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1);
+    alignas(32) float p[3][8], nm[3][8], v[8];
+    size_t idx[8];
+    int k = 0;
+    auto flush = [&] {
+        for (int j = k; j < 8; ++j)  // (unused lanes: a copy of the first)
+            for (int c = 0; c < 3; ++c) p[c][j] = p[c][0], nm[c][j] = nm[c][0];
+        for (unsigned rest = sc.base_vis_lights; rest; rest &= rest - 1) {
+            const int li = __builtin_ctz(rest);
+            __m256 out;
+            surface_visibility8(*shadows_.map[li], shade_params_.lights[li].vector, _mm256_load_ps(p[0]),
+                                _mm256_load_ps(p[1]), _mm256_load_ps(p[2]), _mm256_load_ps(nm[0]),
+                                _mm256_load_ps(nm[1]), _mm256_load_ps(nm[2]), out);
+            _mm256_store_ps(v, out);
+            for (int j = 0; j < k; ++j) sc.base_vis[size_t(li)][idx[j]] = v[j];
+        }
+        k = 0;
+    };
+    for (size_t i = 0; i < n; ++i) {
+        if (!sc.base_hit[i]) continue;
+        // surface_colour's point and normal
+        const glm::vec3 pos = in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i), nb = sc.base_normal[i];
+        for (int c = 0; c < 3; ++c) p[c][k] = pos[c], nm[c][k] = nb[c];
+        idx[k++] = i;
+        if (k == 8) flush();
+    }
+    if (k) flush();
+#else
+    (void)in, (void)tr, (void)sc;
+#endif
 }
 
 void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc,
@@ -314,6 +371,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         start_tile(cam, tr, sc);
         raster_base(tile, tr, sc);  // the base surface first: its depth clips the shell (visual masking)
         march_tile(in, tile, tr, sc, counters);
+        base_visibility8(in, tr, sc);
         finish_tile(in, tr, sc, counters, out);
         segments += counters.segments;
         samples += counters.samples;

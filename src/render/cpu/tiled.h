@@ -48,10 +48,10 @@ struct TetSetup {
     // Smooth shading frame: barycentric coordinates of a point are B (x - x0) (for corners 1..3), and
     // the gradient of w, whose direction is faceted per tet, is replaced by |grad w| times the
     // interpolated vertex normal (the paper's per-vertex frame).
-    glm::mat3 B;
-    glm::vec3 x0;
-    std::array<glm::vec3, 4> vn;
-    float grad_w;
+    glm::mat3 B{0.0f};
+    glm::vec3 x0{0.0f};
+    std::array<glm::vec3, 4> vn{};
+    float grad_w = 0.0f;
     ScreenHull hull;  // its corners on the screen
     // No point of the tet is nearer the eye along the view axis than this (its nearest corner's depth,
     // less a margin for rounding; -infinity when not projected): a ray whose limit is nearer, at
@@ -66,7 +66,9 @@ inline bool surely_behind(float limit_depth, float z_near) {
 }
 
 // The per-frame set-up of tet t for a camera (res: the texture's level-0 size, for the level of detail).
-TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::vec3 res);
+// `frame`: also the smooth shading frame (B, x0, vn, grad_w), which only shading reads (an unlit frame
+// or a light pass leaves it out).
+TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::vec3 res, bool frame = true);
 
 // The pixels [x0, x1] of row y whose centres the tet's projection may cover (a convex hull of its 4
 // corners): its crossings with the lines y -+ 1/64 and the corners between them, widened by 1/64 pixel
@@ -168,6 +170,10 @@ struct TileScratch {
     OpticalDepth* capture = nullptr;
     // A light pass wants each pixel's depth and opacity only: opaque hits and the base go unshaded.
     bool light_pass = false;
+    // The lights' visibility at each pixel's base or object hit, where finish_tile found it 8 pixels at
+    // a time (base_vis_lights: those lights' bits; the others go pixel by pixel in surface_colour).
+    std::array<std::array<float, kTilePixels>, MESO_MAX_LIGHTS> base_vis;
+    unsigned base_vis_lights = 0;
 };
 
 struct TileCounters {
@@ -321,6 +327,14 @@ class TiledRenderer : public Renderer {
     // farthest points); false skips the tet before any packet is set up. Kept for the frame too.
     bool tet_may_hold_surface(const FrameInput& in, uint32_t t) const;
     mutable std::vector<std::atomic<uint32_t>> dense_memo_;  // per tet; opaque frames only
+    // What dense_memo_'s per-level bits were found for: they hold while the tets' texture coordinates
+    // (the shell's geometry revision), the texture (its revision) and N stay, so frames and light passes
+    // of one pose share them; bits 30 and 31 (the view's levels) are cleared every frame.
+    struct MemoKey {
+        uint64_t shell = 0, volume = 0;  // revisions (0: never kept)
+        int samples = 0;
+        bool operator==(const MemoKey&) const = default;
+    } memo_key_;
     TileBins tet_bins_;
 
   private:
@@ -334,6 +348,8 @@ class TiledRenderer : public Renderer {
     // The base surface's depth and normal per pixel (the limit that clips the shell), and far_depth.
     void raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const;
     // The lit colour of pixel i's opaque surface (the base or an object).
+    // The lights' visibility at the tile's base and object hits, 8 at a time, into sc.base_vis.
+    void base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
     glm::vec3 surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const;
     // The tile's pixels: the shell's colour over the lit base, over the background.
     void finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc, TileCounters& counters,
