@@ -645,7 +645,9 @@ TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
         render_frame(sc, s, sorter, *r, knots);
         const ImageDifference diff = compare_images(every, knots);
         EXPECT_GT(diff.psnr, 50.0) << texture;
+#if defined(MESO_SIMD8)  // (the knots are the packets'; a build without AVX2 reads at every sample)
         EXPECT_GT(diff.max_error, 0.0) << texture << ": the knots were not used";
+#endif
     }
 }
 
