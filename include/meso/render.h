@@ -78,7 +78,7 @@ struct RenderSettings {
     float lod_bias = 0.0f;
     // Each sample between two levels reads both and blends them (the paper's rule, smooth as the
     // footprint changes); false: only the nearer of the two, half the texel reads. Shadow maps' light
-    // passes read one level (their filtered look-up hides the step; design-notes, "Light passes").
+    // passes read one level (their filtered look-up hides the step; docs/design-notes.md, "Shadow maps").
     bool blend_levels = true;
     float termination = 0.999f;  // early ray termination once accumulated opacity exceeds this
     // The CPU renderer marches runs of 8 pixels through a tet in 8 SIMD lanes where it can (semi-

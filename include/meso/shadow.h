@@ -49,7 +49,7 @@ struct ShadowSettings {
     int layers = 16;  // transmittance mode: optical-depth layers per texel, in [2, 64]
     // A medium's samples (the CPU renderer's packets, directional lights) read the maps at knots every
     // `medium_stride` samples along a tet's segment, and no more than a texel of the map apart, the
-    // samples between taking the knots' visibility linearly (design-notes, "Look-ups in a medium");
+    // samples between taking the knots' visibility linearly (docs/design-notes.md, "Shadow maps");
     // 1: every sample reads the maps. In [1, 64].
     int medium_stride = 4;
 };

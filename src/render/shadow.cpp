@@ -204,7 +204,7 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     pass.unlit = true;
     pass.lights.clear();
     pass.spp = 1;
-    pass.blend_levels = false;  // one level a sample: half the reads (design-notes, "Light passes")
+    pass.blend_levels = false;  // one level a sample: half the reads (docs/design-notes.md, "Shadow maps")
     auto up_for = [](glm::vec3 dir) {
         return std::abs(dir.y) < 0.9f ? glm::vec3(0.0f, 1.0f, 0.0f) : glm::vec3(0.0f, 0.0f, 1.0f);
     };
