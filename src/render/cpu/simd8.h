@@ -158,35 +158,22 @@ inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8&
                           _mm256_set1_ps(kAlpha16));
 }
 
-// One tap of ShadowMap::visibility's filter in 8 lanes (ShadowView::texel_at): texel (xi, yi) of each
-// lane (in the view), open at t_open, the medium's optical depth at t, weighted by w into open and tau.
-// Each lane's 16-byte texel is one load, its four fields transposed into lanes (cheaper than four
-// gathers of the same cache lines); the layers by gathers.
-inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w,
-                        __m256& open, __m256& tau) {
-    static_assert(sizeof(ShadowTexel) == 16);
-    const float* base = reinterpret_cast<const float*>(v.texels.data());
+// One tap of ShadowMap::visibility's filter in 8 lanes (ShadowView::texel_at), from each lane's texel's
+// four fields (opaque, record, start, inv_spacing; shadow_texels8 reads them): open at t_open, the
+// medium's optical depth at t, weighted by w into open and tau; the layers by gathers.
+inline void shadow_tap_fields8(const ShadowView& v, __m256 opaque, __m256 record, __m256 start,
+                               __m256 inv_spacing, __m256 t_open, __m256 t, __m256 w, __m256& open,
+                               __m256& tau) {
     const int L = v.layers;
-    const __m256i k =
-        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
-    alignas(32) int kk[8];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
-    __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]), q2 = _mm_loadu_ps(base + kk[2]),
-           q3 = _mm_loadu_ps(base + kk[3]), q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
-           q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
-    _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
-    _MM_TRANSPOSE4_PS(q4, q5, q6, q7);
-    const __m256 opaque = _mm256_set_m128(q4, q0);
     const __m256 o = _mm256_and_ps(_mm256_cmp_ps(t_open, opaque, _CMP_LE_OQ), _mm256_set1_ps(1.0f));
     open = _mm256_fmadd_ps(w, o, open);
     if (L == 0 || v.layer_data.empty()) return;
-    const __m256i rec = _mm256_castps_si256(_mm256_set_m128(q5, q1));
+    const __m256i rec = _mm256_castps_si256(record);
     const __m256 has = _mm256_and_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(rec, _mm256_set1_epi32(-1))),
                                      _mm256_cmp_ps(o, _mm256_setzero_ps(), _CMP_GT_OQ));
     if (_mm256_movemask_ps(has) == 0) return;
     const __m256i r = _mm256_and_si256(rec, _mm256_castps_si256(has));  // 0 where masked off
-    const __m256 r0 = _mm256_and_ps(has, _mm256_set_m128(q6, q2)),
-                 r1 = _mm256_and_ps(has, _mm256_set_m128(q7, q3));
+    const __m256 r0 = _mm256_and_ps(has, start), r1 = _mm256_and_ps(has, inv_spacing);
     const __m256 f = _mm256_mul_ps(_mm256_sub_ps(t, r0), r1);
     const __m256 past = _mm256_cmp_ps(f, _mm256_set1_ps(float(L - 1)), _CMP_GE_OQ);
     const __m256 inside = _mm256_and_ps(has, _mm256_cmp_ps(f, _mm256_setzero_ps(), _CMP_GT_OQ));
@@ -196,12 +183,60 @@ inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_op
     const __m256 lf = _mm256_sub_ps(fc, _mm256_cvtepi32_ps(l));
     const __m256i at = _mm256_add_epi32(r, l);
     const float* layers = v.layer_data.data();
-    const __m256 a = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers, at, inside, 4);
-    const __m256 b = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), layers,
-                                              _mm256_add_epi32(at, _mm256_set1_epi32(1)), inside, 4);
+    // Each lane's two layers l, l + 1 are adjacent: one 8-byte read a lane (two 4-lane gathers of
+    // pairs), then the pairs split into a and b.
+    const __m256i m = _mm256_castps_si256(inside);
+    const long long* pairs = reinterpret_cast<const long long*>(layers);
+    const __m256 p0 = _mm256_castsi256_ps(
+                     _mm256_mask_i32gather_epi64(_mm256_setzero_si256(), pairs, _mm256_castsi256_si128(at),
+                                                 _mm256_cvtepi32_epi64(_mm256_castsi256_si128(m)), 4)),
+                 p1 = _mm256_castsi256_ps(_mm256_mask_i32gather_epi64(
+                     _mm256_setzero_si256(), pairs, _mm256_extracti128_si256(at, 1),
+                     _mm256_cvtepi32_epi64(_mm256_extracti128_si256(m, 1)), 4));
+    // p0 = a0 b0 a1 b1 | a2 b2 a3 b3, p1 = a4 b4 a5 b5 | a6 b6 a7 b7
+    const __m256 a = _mm256_castpd_ps(_mm256_permute4x64_pd(
+                     _mm256_castps_pd(_mm256_shuffle_ps(p0, p1, _MM_SHUFFLE(2, 0, 2, 0))),
+                     _MM_SHUFFLE(3, 1, 2, 0))),
+                 b = _mm256_castpd_ps(_mm256_permute4x64_pd(
+                     _mm256_castps_pd(_mm256_shuffle_ps(p0, p1, _MM_SHUFFLE(3, 1, 3, 1))),
+                     _MM_SHUFFLE(3, 1, 2, 0)));
     // past the last layer lf is 1 (l = L - 2): b, the last layer, as texel_at gives.
     const __m256 d = _mm256_blendv_ps(_mm256_fmadd_ps(lf, _mm256_sub_ps(b, a), a), b, past);
     tau = _mm256_fmadd_ps(_mm256_mul_ps(w, o), _mm256_and_ps(inside, d), tau);
+}
+
+// Texel (xi, yi) of each lane (in the view): its 16-byte texel one load a lane, the four fields
+// transposed into lanes (cheaper than four gathers of the same cache lines); then its tap.
+inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w,
+                        __m256& open, __m256& tau) {
+    static_assert(sizeof(ShadowTexel) == 16);
+    const float* base = reinterpret_cast<const float*>(v.texels.data());
+    const __m256i k =
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
+    alignas(32) int kk[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+    __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]), q2 = _mm_loadu_ps(base + kk[2]),
+           q3 = _mm_loadu_ps(base + kk[3]), q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
+           q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
+    _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
+    _MM_TRANSPOSE4_PS(q4, q5, q6, q7);
+    shadow_tap_fields8(v, _mm256_set_m128(q4, q0), _mm256_set_m128(q5, q1), _mm256_set_m128(q6, q2),
+                       _mm256_set_m128(q7, q3), t_open, t, w, open, tau);
+}
+// Texels (xi, yi) and (xi + 1, yi) of each lane, one 32-byte load a lane, transposed 8 x 8; their taps
+// weighted w0 and w1.
+inline void shadow_tap_pair8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w0,
+                             __m256 w1, __m256& open, __m256& tau) {
+    const float* base = reinterpret_cast<const float*>(v.texels.data());
+    const __m256i k =
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
+    alignas(32) int kk[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+    __m256 r[8];
+    for (int j = 0; j < 8; ++j) r[j] = _mm256_loadu_ps(base + kk[j]);
+    transpose8(r);
+    shadow_tap_fields8(v, r[0], r[1], r[2], r[3], t_open, t, w0, open, tau);
+    shadow_tap_fields8(v, r[4], r[5], r[6], r[7], t_open, t, w1, open, tau);
 }
 
 // project() onto an orthographic view in 8 lanes: pixel coordinates x, y and depth t.
@@ -260,10 +295,16 @@ inline bool medium_visibility8(const ShadowMap& m, __m256 px, __m256 py, __m256 
     __m256 open = _mm256_setzero_ps(), tau = _mm256_setzero_ps();
     const __m256 onef = _mm256_set1_ps(1.0f);
     const __m256 gx = _mm256_sub_ps(onef, fx), gy = _mm256_sub_ps(onef, fy);
-    shadow_tap8(v, xa, ya, t_open, t, _mm256_mul_ps(gx, gy), open, tau);
-    shadow_tap8(v, xb, ya, t_open, t, _mm256_mul_ps(fx, gy), open, tau);
-    shadow_tap8(v, xa, yb, t_open, t, _mm256_mul_ps(gx, fy), open, tau);
-    shadow_tap8(v, xb, yb, t_open, t, _mm256_mul_ps(fx, fy), open, tau);
+    const __m256i apart = _mm256_sub_epi32(xb, xa);                    // 1 unless clamped at the view's edge
+    if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(apart, one)) == -1) {  // each row's two texels adjacent
+        shadow_tap_pair8(v, xa, ya, t_open, t, _mm256_mul_ps(gx, gy), _mm256_mul_ps(fx, gy), open, tau);
+        shadow_tap_pair8(v, xa, yb, t_open, t, _mm256_mul_ps(gx, fy), _mm256_mul_ps(fx, fy), open, tau);
+    } else {
+        shadow_tap8(v, xa, ya, t_open, t, _mm256_mul_ps(gx, gy), open, tau);
+        shadow_tap8(v, xb, ya, t_open, t, _mm256_mul_ps(fx, gy), open, tau);
+        shadow_tap8(v, xa, yb, t_open, t, _mm256_mul_ps(gx, fy), open, tau);
+        shadow_tap8(v, xb, yb, t_open, t, _mm256_mul_ps(fx, fy), open, tau);
+    }
     out = shadow_result8(open, tau);
     return true;
 }
