@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <map>
+#include <memory>
 #include <string>
 
 #include "common/huge_pages.h"
@@ -158,29 +159,36 @@ void BM_TubeFrame(benchmark::State& state, ShadowMode mode) {
 void BM_TubeWaveFrame(benchmark::State& state, ShadowMode mode) {
     scene_frames(state, "anim-tube-wave.json", mode, true);
 }
-// The map alone (render_shadow_maps), the deforming tube posed once.
-void BM_TubeWaveMap(benchmark::State& state) {
+// The deforming tube posed at `time`, and its depth maps by one renderer (whose texture caches the
+// first makes).
+struct TubeWaveMaps {
     Scene sc = bench_scene("anim-tube-wave.json");
-    pose_scene(sc, 0.25f);
-    RenderSettings st = sc.settings;
-    st.shadows.mode = ShadowMode::Depth;
+    RenderSettings st;
     VisibilitySorter sorter;
-    auto renderer = make_cpu_renderer();
-    const FrameInput in{sc.shell, sc.volume, sc.camera, {}, st, {}, sc.objects, {}};
-    render_shadow_maps(in, 512, *renderer, sorter);
-    for (auto _ : state) benchmark::DoNotOptimize(render_shadow_maps(in, 512, *renderer, sorter).size());
+    std::unique_ptr<Renderer> renderer = make_cpu_renderer();
+    explicit TubeWaveMaps(float time) {
+        pose_scene(sc, time);
+        st = sc.settings;
+        st.shadows.mode = ShadowMode::Depth;
+    }
+    std::vector<ShadowMap> render() {
+        return render_shadow_maps({sc.shell, sc.volume, sc.camera, {}, st, {}, sc.objects, {}}, 512,
+                                  *renderer, sorter);
+    }
+};
+// The map alone, the deforming tube posed once.
+void BM_TubeWaveMap(benchmark::State& state) {
+    TubeWaveMaps t(0.25f);
+    t.render();
+    for (auto _ : state) benchmark::DoNotOptimize(t.render().size());
 }
 // The look-up alone: ShadowMap::visibility at 64k points of the tube's base (a surface's 3x3 filter)
 // and of its shell (a medium's bilinear one).
 void BM_ShadowLookup(benchmark::State& state, bool surface) {
-    Scene sc = bench_scene("anim-tube-wave.json");
-    RenderSettings st = sc.settings;
-    st.shadows.mode = ShadowMode::Depth;
-    VisibilitySorter sorter;
-    auto renderer = make_cpu_renderer();
-    const FrameInput in{sc.shell, sc.volume, sc.camera, {}, st, {}, sc.objects, {}};
-    const std::vector<ShadowMap> maps = render_shadow_maps(in, 512, *renderer, sorter);
-    const glm::vec3 to_light = glm::normalize(st.lights[0].vector);
+    TubeWaveMaps t(0.0f);
+    const std::vector<ShadowMap> maps = t.render();
+    const Scene& sc = t.sc;
+    const glm::vec3 to_light = glm::normalize(sc.settings.lights[0].vector);
     std::vector<glm::vec3> ps, ns;
     for (size_t k = 0; k < 65536; ++k) {  // 16 points on each base triangle in turn (a frame's coherence)
         const auto& tri = sc.shell.base_triangles[(k / 16) % sc.shell.base_triangles.size()];

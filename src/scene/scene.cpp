@@ -836,8 +836,9 @@ FrameResult render_frame_passes(const Scene& sc, const RenderSettings& settings,
     RenderSettings depth = settings;
     depth.shadows.threshold = 0.5f;
     std::span<const uint32_t> order, exact;
-    if (renderer.needs_order(settings)) {
-        const VisibilityOrder& o = sorter.sort(sc.shell, c, sc.description.sort);
+    if (renderer.needs_order(settings)) {  // the frame's own order where it was of this view (spp 1)
+        const VisibilityOrder& o =
+            f.order && spp_side(settings.spp) == 1 ? *f.order : sorter.sort(sc.shell, c, sc.description.sort);
         order = o.back_to_front, exact = o.stats.cycle_tets;
     }
     ShadowView view;

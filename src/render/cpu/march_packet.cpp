@@ -195,30 +195,25 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                          _mm256_div_ps(ds, set8(s.unit_length * L1.layer_length)),
                          _mm256_load_ps(pk.pl.frac)};
     _mm256_store_ps(comp.tmids, pk.t_mid);
-    if (lit && shadows_.any && s.shadows.medium_stride > 1) {
-        // The knots: every medium_stride samples, and at most a texel of each map apart across it.
-        bool all8 = true;
+    if (lit && map_lights_ && ortho_lights_ == map_lights_ && s.shadows.medium_stride > 1) {
+        // The knots (every map read in 8 lanes): every medium_stride samples, and at most a texel of each
+        // map apart across it.
         float step = 0.0f;  // the largest sample step of a lane, in texels across the map
         alignas(32) float dsl[8];
         _mm256_store_ps(dsl, ds);
-        for (int li = 0; li < shade_params_.light_count && all8; ++li) {
-            const ShadowMap* m = shadows_.map[li];
-            if (!m) continue;
-            all8 = map_is_one_ortho_view(*m);
-            if (!all8) break;
-            const Camera& c = m->views[0].camera;
-            const float per_texel = float(c.height) / c.ortho_height;
+        for (unsigned lights = map_lights_; lights; lights &= lights - 1) {
+            const int li = __builtin_ctz(lights);
+            const Camera& c = shadows_.map[li]->views[0].camera;
             for (unsigned rest = active; rest; rest &= rest - 1) {
                 const int k = __builtin_ctz(rest);
                 const glm::vec3 d = pk.rays.dir.get(k);
-                step = std::max(step, dsl[k] * per_texel * std::hypot(glm::dot(d, c.r), glm::dot(d, c.u)));
+                step = std::max(step, dsl[k] * map_texels_per_unit_[size_t(li)] *
+                                          std::hypot(glm::dot(d, c.r), glm::dot(d, c.u)));
             }
         }
-        if (all8) {
-            comp.stride = std::clamp(step > 0.0f ? int(1.0f / step) : s.shadows.medium_stride, 1,
-                                     s.shadows.medium_stride);
-            comp.n_last = n_max - 1, comp.t_first = t_first, comp.ds = ds;
-        }
+        comp.stride =
+            std::clamp(step > 0.0f ? int(1.0f / step) : s.shadows.medium_stride, 1, s.shadows.medium_stride);
+        comp.n_last = n_max - 1, comp.t_first = t_first, comp.ds = ds;
     }
     {  // the accumulators, lane by lane
         Lanes3 colour;

@@ -132,7 +132,8 @@ struct OpaqueSearch {
 };
 
 // Shading at the hits (depths t_hit of the lanes `found`): colour and normal of the cell there (one lane
-// at a time), the lanes' frames, Blinn-Phong in 8 lanes; the pixels become opaque at that depth.
+// at a time), the lanes' frames, Blinn-Phong in 8 lanes (none of it in a light pass, which keeps the
+// depth alone); the pixels become opaque at that depth.
 void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const shading::LightShadows& shadows,
                 const TetSetup& ts, const Packet& pk, unsigned found, V t_hit, size_t i0, TileScratch& sc) {
     const RenderSettings& s = in.settings;
@@ -142,11 +143,11 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const shad
     _mm256_store_ps(qx, _mm256_fmadd_ps(t_hit, pk.rays.ax, pk.rays.ox));
     _mm256_store_ps(qy, _mm256_fmadd_ps(t_hit, pk.rays.ay, pk.rays.oy));
     _mm256_store_ps(qz, _mm256_fmadd_ps(t_hit, pk.rays.az, pk.rays.oz));
-    const bool lit = !s.unlit;
+    const bool lit = !s.unlit && !sc.light_pass;
     Lanes3 colour{}, nrm{}, gw{}, shaded;
     glm::vec3 gu(0.0f), gv(0.0f);
     const Lanes3& dir = pk.rays.dir;
-    for (unsigned rest = found; rest; rest &= rest - 1) {
+    for (unsigned rest = sc.light_pass ? 0u : found; rest; rest &= rest - 1) {  // (colour 0 in a light pass)
         const int k = __builtin_ctz(rest);
         glm::vec3 nt;
         colour.set(k, surface_texel(*pk.L0, *pk.L1, pk.pl.blend, pk.pl.frac[k],
@@ -201,15 +202,6 @@ unsigned TiledRenderer::opaque_packet(const FrameInput& in, uint32_t t, size_t i
     os.search(active, N);
     if (!os.found) return scalar;
     const V t_hit = os.bisect();
-    if (sc.light_pass) {  // the depth alone
-        alignas(32) float th[8];
-        _mm256_store_ps(th, t_hit);
-        for (unsigned rest = os.found; rest; rest &= rest - 1) {
-            const size_t i = i0 + size_t(__builtin_ctz(rest));
-            sc.t_limit[i] = th[__builtin_ctz(rest)], sc.base_hit[i] = 0, sc.alpha[i] = 1.0f;
-        }
-        return scalar;
-    }
     shade_hits(in, shade_params_, shadows_, ts, pk, os.found, t_hit, i0, sc);
     return scalar;
 #endif

@@ -205,16 +205,21 @@ inline void shadow_tap_fields8(const ShadowView& v, __m256 opaque, __m256 record
     tau = _mm256_fmadd_ps(_mm256_mul_ps(w, o), _mm256_and_ps(inside, d), tau);
 }
 
+// Each lane's texel (xi, yi) of the view as an offset in floats into its texels (4 a texel).
+inline void texel_offsets8(const ShadowView& v, __m256i xi, __m256i yi, int* kk) {
+    static_assert(sizeof(ShadowTexel) == 16);
+    const __m256i k =
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+}
+
 // Texel (xi, yi) of each lane (in the view): its 16-byte texel one load a lane, the four fields
 // transposed into lanes (cheaper than four gathers of the same cache lines); then its tap.
 inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w,
                         __m256& open, __m256& tau) {
-    static_assert(sizeof(ShadowTexel) == 16);
     const float* base = reinterpret_cast<const float*>(v.texels.data());
-    const __m256i k =
-        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
     alignas(32) int kk[8];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+    texel_offsets8(v, xi, yi, kk);
     __m128 q0 = _mm_loadu_ps(base + kk[0]), q1 = _mm_loadu_ps(base + kk[1]), q2 = _mm_loadu_ps(base + kk[2]),
            q3 = _mm_loadu_ps(base + kk[3]), q4 = _mm_loadu_ps(base + kk[4]), q5 = _mm_loadu_ps(base + kk[5]),
            q6 = _mm_loadu_ps(base + kk[6]), q7 = _mm_loadu_ps(base + kk[7]);
@@ -228,10 +233,8 @@ inline void shadow_tap8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_op
 inline void shadow_tap_pair8(const ShadowView& v, __m256i xi, __m256i yi, __m256 t_open, __m256 t, __m256 w0,
                              __m256 w1, __m256& open, __m256& tau) {
     const float* base = reinterpret_cast<const float*>(v.texels.data());
-    const __m256i k =
-        _mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(v.camera.width)), xi), 2);
     alignas(32) int kk[8];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(kk), k);
+    texel_offsets8(v, xi, yi, kk);
     __m256 r[8];
     for (int j = 0; j < 8; ++j) r[j] = _mm256_loadu_ps(base + kk[j]);
     transpose8(r);

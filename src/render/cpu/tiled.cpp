@@ -78,6 +78,18 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
     }
     shade_params_ = shading::shade_params(s);
     shadows_ = shading::light_shadows(in.shadows, s.lights.size());
+    map_lights_ = ortho_lights_ = 0;
+    for (int li = 0; li < shade_params_.light_count; ++li) {
+        const ShadowMap* m = shadows_.map[li];
+        if (!m) continue;
+        map_lights_ |= 1u << li;
+        if (shade_params_.lights[li].type < 0.5f && m->views.size() == 1 &&
+            m->views[0].camera.is_orthographic()) {
+            ortho_lights_ |= 1u << li;
+            const Camera& lc = m->views[0].camera;
+            map_texels_per_unit_[size_t(li)] = float(lc.height) / lc.ortho_height;
+        }
+    }
     k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
     for (const Light& l : s.lights) {
         unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
@@ -136,7 +148,6 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
     const int tw = tr.x1 - tr.x0 + 1;
     sc.ortho = cam.is_orthographic();
     sc.light_pass = false;  // (render_shadow_view sets it after)
-    sc.base_vis_lights = 0;
     for (int y = tr.y0; y <= tr.y1; ++y)
         for (int x = tr.x0; x <= tr.x1; ++x) {
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
@@ -223,9 +234,8 @@ glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch&
     if (shadows_.any) {
         float vis[MESO_MAX_LIGHTS];
         for (int li = 0; li < shade_params_.light_count; ++li)
-            vis[li] = (sc.base_vis_lights >> li) & 1u
-                          ? sc.base_vis[size_t(li)][i]
-                          : shadows_.visibility_of(shade_params_, li, pos, n, true);
+            vis[li] = (ortho_lights_ >> li) & 1u ? sc.base_vis[size_t(li)][i]
+                                                 : shadows_.visibility_of(shade_params_, li, pos, n, true);
         t = shading::blinn_phong_shadowed(shade_params_, pos, n, -d, vis);
     } else {
         t = shading::blinn_phong(shade_params_, pos, n, -d);
@@ -234,15 +244,8 @@ glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch&
 }
 
 void TiledRenderer::base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const {
-    sc.base_vis_lights = 0;
 #if defined(MESO_SIMD8)
-    if (!shadows_.any || in.settings.unlit) return;
-    // The directional lights whose maps surface_visibility8 reads (one orthographic view).
-    for (int li = 0; li < shade_params_.light_count; ++li)
-        if (shadows_.map[li] && shade_params_.lights[li].type < 0.5f &&
-            map_is_one_ortho_view(*shadows_.map[li]))
-            sc.base_vis_lights |= 1u << li;
-    if (!sc.base_vis_lights) return;
+    if (!ortho_lights_ || in.settings.unlit) return;
     const size_t n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1);
     alignas(32) float p[3][8], nm[3][8], v[8];
     size_t idx[8];
@@ -250,7 +253,7 @@ void TiledRenderer::base_visibility8(const FrameInput& in, const PixelRect& tr, 
     auto flush = [&] {
         for (int j = k; j < 8; ++j)  // (unused lanes: a copy of the first)
             for (int c = 0; c < 3; ++c) p[c][j] = p[c][0], nm[c][j] = nm[c][0];
-        for (unsigned rest = sc.base_vis_lights; rest; rest &= rest - 1) {
+        for (unsigned rest = ortho_lights_; rest; rest &= rest - 1) {
             const int li = __builtin_ctz(rest);
             __m256 out;
             surface_visibility8(*shadows_.map[li], shade_params_.lights[li].vector, _mm256_load_ps(p[0]),

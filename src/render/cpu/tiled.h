@@ -170,10 +170,9 @@ struct TileScratch {
     OpticalDepth* capture = nullptr;
     // A light pass wants each pixel's depth and opacity only: opaque hits and the base go unshaded.
     bool light_pass = false;
-    // The lights' visibility at each pixel's base or object hit, where finish_tile found it 8 pixels at
-    // a time (base_vis_lights: those lights' bits; the others go pixel by pixel in surface_colour).
+    // The lights' visibility at each pixel's base or object hit, for the lights whose maps the 8-lane
+    // look-ups read (TiledRenderer::ortho_lights_; base_visibility8 fills them before finish_tile).
     std::array<std::array<float, kTilePixels>, MESO_MAX_LIGHTS> base_vis;
-    unsigned base_vis_lights = 0;
 };
 
 struct TileCounters {
@@ -315,6 +314,11 @@ class TiledRenderer : public Renderer {
     // Set per frame.
     glm::vec3 k_unoriented_{0.0f};
     bool unoriented_light_ = false;
+    // The lights with a shadow map (bits), and those among them whose map is one orthographic view (a
+    // directional light's), which the 8-lane look-ups read; with each one's map texels per object unit.
+    // Set per frame.
+    unsigned map_lights_ = 0, ortho_lights_ = 0;
+    std::array<float, MESO_MAX_LIGHTS> map_texels_per_unit_{};
     // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
     bool exact_texels_ = false;
     // Whether tet t's texture-space box holds a dense cell on level k (box_maybe_dense, padded as the
