@@ -97,9 +97,14 @@ class AssimpMotion final : public MeshMotion {
                 if (const aiNode* n = scene_->mRootNode->FindNode(ch->mNodeName)) channels_[n] = ch;
         for (unsigned c = 0; c < anim_->mNumMorphMeshChannels; ++c)
             if (const aiMeshMorphAnim* m = anim_->mMorphMeshChannels[c]) morphs_[m->mName.C_Str()] = m;
-        for (unsigned m = 0; m < scene_->mNumMeshes; ++m)
-            if (scene_->mMeshes[m])
-                bones_ += scene_->mMeshes[m]->mNumBones, targets_ += scene_->mMeshes[m]->mNumAnimMeshes;
+        for (unsigned m = 0; m < scene_->mNumMeshes; ++m) {
+            const aiMesh* mesh = scene_->mMeshes[m];
+            if (!mesh) continue;
+            bones_ += mesh->mNumBones, targets_ += mesh->mNumAnimMeshes;
+            for (unsigned b = 0; b < mesh->mNumBones && mesh->mBones && scene_->mRootNode; ++b)
+                if (const aiBone* bone = mesh->mBones[b])  // each bone's node, once (not per frame)
+                    if (const aiNode* n = scene_->mRootNode->FindNode(bone->mName)) bone_nodes_[bone] = n;
+        }
     }
     float duration() const override { return float(anim_->mDuration / tps_); }
 
@@ -142,9 +147,8 @@ class AssimpMotion final : public MeshMotion {
             weight.assign(nv, 0.0f);
             for (unsigned b = 0; b < mesh->mNumBones; ++b) {
                 const aiBone* bone = mesh->mBones[b];
-                if (!bone || !scene_->mRootNode) continue;
-                const aiNode* bn = scene_->mRootNode->FindNode(bone->mName);
-                const auto it = bn ? world.find(bn) : world.end();
+                const auto node = bone_nodes_.find(bone);
+                const auto it = node != bone_nodes_.end() ? world.find(node->second) : world.end();
                 if (it == world.end()) continue;  // (a bone of no node: its vertices follow their node)
                 const aiMatrix4x4 m = it->second * bone->mOffsetMatrix;
                 for (unsigned k = 0; k < bone->mNumWeights && bone->mWeights; ++k) {
@@ -239,6 +243,7 @@ class AssimpMotion final : public MeshMotion {
     double tps_ = 25.0;
     std::unordered_map<const aiNode*, const aiNodeAnim*> channels_;
     std::unordered_map<std::string, const aiMeshMorphAnim*> morphs_;
+    std::unordered_map<const aiBone*, const aiNode*> bone_nodes_;
     size_t bones_ = 0, targets_ = 0;
 };
 
