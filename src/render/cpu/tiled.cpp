@@ -83,7 +83,8 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
         const ShadowMap* m = shadows_.map[li];
         if (!m) continue;
         map_lights_ |= 1u << li;
-        if (shade_params_.lights[li].type < 0.5f && m->views.size() == 1 &&
+        if (kPackets &&  // (a build without AVX2 has no 8-lane look-ups: every light lane by lane)
+            shade_params_.lights[li].type < 0.5f && m->views.size() == 1 &&
             m->views[0].camera.is_orthographic()) {
             ortho_lights_ |= 1u << li;
             const Camera& lc = m->views[0].camera;

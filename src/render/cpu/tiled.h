@@ -315,8 +315,8 @@ class TiledRenderer : public Renderer {
     glm::vec3 k_unoriented_{0.0f};
     bool unoriented_light_ = false;
     // The lights with a shadow map (bits), and those among them whose map is one orthographic view (a
-    // directional light's), which the 8-lane look-ups read; with each one's map texels per object unit.
-    // Set per frame.
+    // directional light's), which the 8-lane look-ups read (none without AVX2); with each one's map
+    // texels per object unit. Set per frame.
     unsigned map_lights_ = 0, ortho_lights_ = 0;
     std::array<float, MESO_MAX_LIGHTS> map_texels_per_unit_{};
     // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
