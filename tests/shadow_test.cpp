@@ -300,6 +300,16 @@ TEST(Shadows, ModesAndBadValuesAreNamed) {
     } catch (const Error& e) {
         EXPECT_EQ(e.input(), "shadows/layers");
     }
+    for (float tolerance : {-0.01f, 0.2f, NAN}) {
+        ShadowSettings t;
+        t.medium_tolerance = tolerance;
+        try {
+            check_shadow_settings(t);
+            FAIL() << tolerance;
+        } catch (const Error& e) {
+            EXPECT_EQ(e.input(), "shadows/medium_tolerance");
+        }
+    }
 }
 
 // --- Animation ---
@@ -626,10 +636,11 @@ TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
 
 TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
     // A medium's samples read the maps at knots every medium_stride samples and at most a texel of the
-    // map apart, linearly between (ShadowSettings::medium_stride): the fur sphere and the clouds with
-    // their transmittance maps against every sample reading them (stride 1), here 55 and 53 dB (Figure
-    // 1's scenes at 512x512: 58-60 dB, docs/design-notes.md). The bound, 50 dB, sees the texel limit:
-    // knots up to two texels apart measured 48 and 47 dB.
+    // map apart, linearly between (ShadowSettings::medium_stride, medium_tolerance 0): the fur sphere
+    // and the clouds with their transmittance maps against every sample reading them (stride 1), here
+    // 55 and 53 dB (Figure 1's scenes at 512x512: 58-60 dB, docs/design-notes.md). The bound, 50 dB,
+    // sees the texel limit: knots up to two texels apart measured 48 and 47 dB. The defaults (longer
+    // blocks where their middle sample agrees) here 57 and 55 dB.
     for (const char* texture : {"fur", "clouds"}) {
         SceneDescription d = fur_sphere(32, 192, glm::vec3(0.0f, 1.0f, 3.0f));
         d.texture = std::string(texture) + ":res=64:depth=16";
@@ -638,17 +649,57 @@ TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
         auto r = make_cpu_renderer();
         RenderSettings s = sc.settings;
         s.shadows.mode = ShadowMode::Transmittance;
-        Framebuffer every, knots;
+        Framebuffer every, knots, adaptive;
         s.shadows.medium_stride = 1;
         render_frame(sc, s, sorter, *r, every);
-        s.shadows.medium_stride = 4;
+        s.shadows.medium_stride = 4, s.shadows.medium_tolerance = 0.0f;  // the texel rule alone
         render_frame(sc, s, sorter, *r, knots);
-        const ImageDifference diff = compare_images(every, knots);
+        s.shadows = ShadowSettings{};  // the defaults: longer blocks where their middle agrees
+        s.shadows.mode = ShadowMode::Transmittance;
+        render_frame(sc, s, sorter, *r, adaptive);
+        const ImageDifference diff = compare_images(every, knots), dflt = compare_images(every, adaptive);
         EXPECT_GT(diff.psnr, 50.0) << texture;
+        EXPECT_GT(dflt.psnr, 50.0) << texture;
 #if defined(MESO_SIMD8)  // (the knots are the packets'; a build without AVX2 reads at every sample)
         EXPECT_GT(diff.max_error, 0.0) << texture << ": the knots were not used";
 #endif
     }
+}
+
+TEST(Shadows, KnotsPastTheTexelRuleHoldOnlyWhereTheirMiddleSampleAgrees) {
+    // Large tets (the plane's trees in fog) leave the texel rule at one knot a sample; the default
+    // knots (blocks of medium_stride 8, halved until the middle sample lies within medium_tolerance
+    // of the line, ShadowSettings) against every sample here 70 dB (Table 1's plane at 512x512: 67
+    // dB). Without the middle sample's test (a tolerance nothing exceeds) the same blocks give 48 dB:
+    // the test is what keeps the bound.
+    SceneDescription d;
+    d.mesh = "plane:size=2:cells=4";
+    d.texture = "trees:res=64:depth=16:count=4:fog=0.6:inside=1";
+    d.thickness = 0.3f;
+    d.tiling = glm::vec2(2.0f);
+    d.view.width = d.view.height = 160;
+    d.view.eye = glm::vec3(1.5f, 0.9f, 1.9f);
+    d.view.target = glm::vec3(0.0f, 0.05f, 0.0f);
+    Scene sc = build_scene(d);
+    VisibilitySorter sorter;
+    auto r = make_cpu_renderer();
+    RenderSettings s = sc.settings;
+    s.shadows.mode = ShadowMode::Transmittance;
+    s.shadows.resolution = 256;
+    Framebuffer every, knots, blind;
+    s.shadows.medium_stride = 1;
+    render_frame(sc, s, sorter, *r, every);
+    s.shadows.medium_stride = ShadowSettings{}.medium_stride;
+    s.shadows.medium_tolerance = ShadowSettings{}.medium_tolerance;
+    render_frame(sc, s, sorter, *r, knots);
+    s.shadows.medium_tolerance = 0.1f;
+    render_frame(sc, s, sorter, *r, blind);
+    const ImageDifference kept = compare_images(every, knots), untested = compare_images(every, blind);
+    EXPECT_GT(kept.psnr, 60.0);
+#if defined(MESO_SIMD8)  // (a build without AVX2 reads at every sample)
+    EXPECT_GT(kept.max_error, 0.0) << "the knots were not used";
+    EXPECT_LT(untested.psnr, 55.0) << "the middle sample's test decides nothing here";
+#endif
 }
 
 TEST(Shadows, MapsKeptFromFrameToFrameAreTheMapsOfThatFrame) {

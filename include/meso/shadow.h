@@ -51,7 +51,12 @@ struct ShadowSettings {
     // `medium_stride` samples along a tet's segment, and no more than a texel of the map apart, the
     // samples between taking the knots' visibility linearly (docs/design-notes.md, "Shadow maps");
     // 1: every sample reads the maps. In [1, 64].
-    int medium_stride = 4;
+    int medium_stride = 8;
+    // Knots more than a texel apart: a stretch of up to `medium_stride` samples between two knots is
+    // kept where the visibility at its middle sample lies within `medium_tolerance` of the line
+    // between them in every lane, else halved (down to the texel rule above). 0: the texel rule
+    // alone. In [0, 0.1].
+    float medium_tolerance = 0.004f;
 };
 // The side of a light's views for these settings and a frame whose larger side is frame_side.
 int shadow_map_resolution(const ShadowSettings& settings, int frame_side);

@@ -45,6 +45,8 @@ void check_shadow_settings(const ShadowSettings& s) {
         throw Error("shadows/slope_bias", "must be in [0, 100] texels");
     if (s.medium_stride < 1 || s.medium_stride > 64)
         throw Error("shadows/medium_stride", "must be in [1, 64], got " + std::to_string(s.medium_stride));
+    if (!(s.medium_tolerance >= 0.0f && s.medium_tolerance <= 0.1f))
+        throw Error("shadows/medium_tolerance", "must be in [0, 0.1]");
     if (s.layers < 2 || s.layers > 64)
         throw Error("shadows/layers", "must be in [2, 64], got " + std::to_string(s.layers));
 }

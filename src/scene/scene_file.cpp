@@ -236,7 +236,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             ss.mode = rd.shadow_mode(sh, "/shadows");
         } else {
             rd.keys(sh, "/shadows",
-                    {"mode", "resolution", "threshold", "bias", "slope_bias", "layers", "medium_stride"});
+                    {"mode", "resolution", "threshold", "bias", "slope_bias", "layers", "medium_stride",
+                     "medium_tolerance"});
             if (sh.contains("mode")) ss.mode = rd.shadow_mode(sh["mode"], "/shadows/mode");
             if (sh.contains("resolution"))
                 ss.resolution = rd.integer(sh["resolution"], "/shadows/resolution");
@@ -248,6 +249,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
             if (sh.contains("layers")) ss.layers = rd.integer(sh["layers"], "/shadows/layers");
             if (sh.contains("medium_stride"))
                 ss.medium_stride = rd.integer(sh["medium_stride"], "/shadows/medium_stride");
+            if (sh.contains("medium_tolerance"))
+                ss.medium_tolerance = float(rd.number(sh["medium_tolerance"], "/shadows/medium_tolerance"));
         }
         rd.parsed("/shadows", [&] { return check_shadow_settings(ss), 0; });
     }

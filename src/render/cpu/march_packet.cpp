@@ -48,14 +48,22 @@ struct PacketComposite {
     unsigned framed = 0;
     alignas(32) float tmids[8] = {};
 
-    // The lights' visibility in a medium, read at knots every `stride` samples along the segments (and
-    // the last, n_last) and linear between them (ShadowSettings::medium_stride); knots[li] holds the
-    // two around the samples being shaded. Only where every map is read in 8 lanes (directional lights).
-    int stride = 1, n_last = 0;
+    // The lights' visibility in a medium, read at knots along the segments and linear between them
+    // (ShadowSettings::medium_stride and medium_tolerance; docs/design-notes.md, "Shadow maps"). Knots
+    // lie on blocks of `stride` samples (and the last, n_last); a block longer than `texel_stride`
+    // (the samples a map texel apart across it) is halved until its middle sample's visibility lies
+    // within `tolerance` of the line through its ends in every lane, or it is that short. knots[li]
+    // holds the two around the samples being shaded and the right halves still to come. Only where
+    // every map is read in 8 lanes (directional lights).
+    int stride = 1, texel_stride = 1, n_last = 0;
+    float tolerance = 0.0f;
     V t_first{}, ds{};
     struct Knots {
         int a = -1, b = -1;
         V va{}, vb{};
+        int pending = 0;  // right halves after [a, b]: their ends (the last first) and visibility there
+        int ends[8];
+        V vends[8];
     } knots[MESO_MAX_LIGHTS];
     V vis_now[MESO_MAX_LIGHTS];
     V knot_visibility(int li, int n) const {
@@ -68,18 +76,47 @@ struct PacketComposite {
                            _mm256_fmadd_ps(t, _mm256_load_ps(dir.z), _mm256_load_ps(pk.rays.origin.z)), v);
         return v;
     }
+    // Moves knots[li] on to the interval that holds sample n (past its b).
+    void next_interval(int li, int n) {
+        Knots& k = knots[li];
+        int a, b;
+        V va, vb;
+        for (;;) {
+            if (k.pending == 0) {
+                a = n - n % stride, b = std::min(a + stride, n_last);
+                va = a == k.b ? k.vb : knot_visibility(li, a);
+                vb = b == a ? va : knot_visibility(li, b);
+                break;
+            }
+            a = k.b, va = k.vb;  // the next right half
+            --k.pending;
+            b = k.ends[k.pending], vb = k.vends[k.pending];
+            if (n <= b) break;
+            k.a = a, k.b = b, k.va = va, k.vb = vb;  // wholly before n: passed over
+        }
+        const unsigned lanes = pk.active;
+        while (b - a > texel_stride && b - a >= 2 && tolerance > 0.0f) {
+            const int m = (a + b) / 2;
+            const V vm = knot_visibility(li, m);
+            const V line = _mm256_fmadd_ps(set8(float(m - a) / float(b - a)), _mm256_sub_ps(vb, va), va);
+            const V off = _mm256_andnot_ps(set8(-0.0f), _mm256_sub_ps(vm, line));
+            if ((bits_of(_mm256_cmp_ps(off, set8(tolerance), _CMP_GT_OQ)) & lanes) == 0) break;
+            if (n <= m) {
+                k.ends[k.pending] = b, k.vends[k.pending] = vb, ++k.pending;
+                b = m, vb = vm;
+            } else {
+                a = m, va = vm;
+            }
+        }
+        k.a = a, k.b = b, k.va = va, k.vb = vb;
+    }
     // Each light's visibility at sample n (into vis_now); null where the samples read the maps themselves.
     const V* visibilities(int n) {
         if (stride <= 1) return nullptr;
         for (int li = 0; li < sp.light_count; ++li) {
             if (!shadows.map[li]) continue;
             Knots& k = knots[li];
-            if (n < k.a || n > k.b) {
-                const int a = n - n % stride, b = std::min(a + stride, n_last);
-                k.va = a == k.b ? k.vb : knot_visibility(li, a);
-                k.vb = b == a ? k.va : knot_visibility(li, b);
-                k.a = a, k.b = b;
-            }
+            if (n < k.a || n > k.b) next_interval(li, n);
             vis_now[li] = k.b == k.a ? k.va
                                      : _mm256_fmadd_ps(set8(float(n - k.a) / float(k.b - k.a)),
                                                        _mm256_sub_ps(k.vb, k.va), k.va);
@@ -211,8 +248,10 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                                           std::hypot(glm::dot(d, c.r), glm::dot(d, c.u)));
             }
         }
-        comp.stride =
+        comp.texel_stride =
             std::clamp(step > 0.0f ? int(1.0f / step) : s.shadows.medium_stride, 1, s.shadows.medium_stride);
+        comp.tolerance = s.shadows.medium_tolerance;
+        comp.stride = comp.tolerance > 0.0f ? s.shadows.medium_stride : comp.texel_stride;
         comp.n_last = n_max - 1, comp.t_first = t_first, comp.ds = ds;
     }
     {  // the accumulators, lane by lane
