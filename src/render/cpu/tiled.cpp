@@ -423,16 +423,17 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
         march_tile(in, tile, tr, sc, counters);
         sc.capture = nullptr, sc.light_pass = false;
         std::vector<float>& rec = records[tile];
+        if (transmittance) rec.reserve(n * size_t(L));
         std::vector<glm::vec2>& nodes = nodes_.local();
         for (size_t i = 0; i < n; ++i) {
             const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
             const size_t k = size_t(y) * size_t(W) + size_t(x);
             // The base, an object or (opaque mode) the texture's surface stops the light.
             if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[k].opaque = sc.t_limit[i];
-            od[i].nodes(nodes);
-            if (nodes.empty()) continue;
+            const size_t count = od[i].nodes(nodes);
+            if (count == 0) continue;
             if (!transmittance) {  // the paper's depth: where the opacity first reaches the threshold
-                for (size_t m = 1; m < nodes.size(); ++m)
+                for (size_t m = 1; m < count; ++m)
                     if (nodes[m].y >= tau_threshold) {
                         const glm::vec2 a = nodes[m - 1], b = nodes[m];
                         const float f = b.y > a.y ? (tau_threshold - a.y) / (b.y - a.y) : 1.0f;
@@ -444,17 +445,17 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
             // L layers evenly from the first node to where tau comes within 0.01 of its last value (a
             // long faint tail past it would only spread the layers), tau linear between nodes; past
             // the range, the last value (exact to 1% of transmittance).
-            const float tau_end = nodes.back().y;
-            size_t last = nodes.size() - 1;
+            const float tau_end = nodes[count - 1].y;
+            size_t last = count - 1;
             while (last > 0 && nodes[last - 1].y >= tau_end - 0.01f) --last;
-            const float t0 = nodes.front().x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
+            const float t0 = nodes[0].x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
             const float spacing = (t1 - t0) / float(L - 1);
             out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
             out.texels[k].start = t0, out.texels[k].inv_spacing = 1.0f / spacing;
             size_t m = 1;
             for (int l = 0; l < L; ++l) {
                 const float t = l == L - 1 ? t1 : t0 + float(l) * spacing;
-                while (m + 1 < nodes.size() && nodes[m].x < t) ++m;
+                while (m + 1 < count && nodes[m].x < t) ++m;
                 const glm::vec2 a = nodes[m - 1], b = nodes[m];
                 const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
                 rec.push_back(l == L - 1 ? tau_end : a.y + f * (b.y - a.y));

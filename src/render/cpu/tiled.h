@@ -115,32 +115,40 @@ struct OpticalDepth {
     // A sample's optical depth -ln(1 - a) from its opacity (kStop for an opaque one).
     static float depth_of(float a) { return a >= 1.0f ? kStop : -0.69314718f * shading::fast_log2(1.0f - a); }
     std::vector<glm::vec3> samples;  // t0, t1, optical depth
-    void clear() { samples.clear(); }
+    bool sorted = true;              // samples in the order nodes() takes them (nearly always: the light's)
+    void clear() { samples.clear(), sorted = true; }
     void add(float t0, float t1, float tau) {
-        if (tau > 0.0f && t1 > t0) samples.push_back({t0, t1, tau});
+        if (!(tau > 0.0f && t1 > t0)) return;
+        if (!samples.empty()) {
+            const glm::vec3& b = samples.back();
+            sorted = sorted && !(t0 < b.x || (t0 == b.x && t1 < b.y));
+        }
+        samples.push_back({t0, t1, tau});
     }
-    // The nodes (t, tau) of the samples, into `out` (empty where nothing absorbs).
-    void nodes(std::vector<glm::vec2>& out) {
-        out.clear();
-        auto before = [](const glm::vec3& p, const glm::vec3& q) {
-            return p.x != q.x ? p.x < q.x : p.y < q.y;
-        };
-        if (!std::is_sorted(samples.begin(), samples.end(), before))  // in the light's order: nearly always
-            std::sort(samples.begin(), samples.end(), before);
-        float tau = 0.0f;
+    // The nodes (t, tau) of the samples into out[0 .. count) (out grown as needed, never shrunk);
+    // returns count, 0 where nothing absorbs.
+    size_t nodes(std::vector<glm::vec2>& out) {
+        if (!sorted)
+            std::sort(samples.begin(), samples.end(), [](const glm::vec3& p, const glm::vec3& q) {
+                return p.x != q.x ? p.x < q.x : p.y < q.y;
+            });
+        if (out.size() < 2 * samples.size()) out.resize(2 * samples.size());
+        size_t n = 0;
+        float tau = 0.0f, reach = 0.0f;
         for (const glm::vec3& sm : samples) {
             float t0 = sm.x, d = sm.z;
             const float t1 = sm.y;
-            if (!out.empty()) {
-                const float reach = out.back().x;
+            if (n) {
                 if (t1 <= reach) continue;
                 if (t0 < reach) d *= (t1 - reach) / (t1 - t0), t0 = reach;  // the part past what is counted
             }
-            if (out.empty() || out.back().x < t0) out.push_back({t0, tau});
+            if (n == 0 || reach < t0) out[n++] = {t0, tau};
             tau = std::min(tau + d, kStop);
-            out.push_back({t1, tau});
+            out[n++] = {t1, tau};
+            reach = t1;
             if (tau >= kStop) break;
         }
+        return n;
     }
 };
 
