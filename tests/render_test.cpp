@@ -138,6 +138,48 @@ TEST(Shading, BaseSurfaceFollowsLambertsCosine) {
     }
 }
 
+TEST(Render, ALightPassesOpticalDepthFollowsItsSamplesInAnyOrder) {
+    // A light pass's capture (cpu::OpticalDepth): runs of samples, some out of the light's order (a
+    // visibility cycle's tets), one overlapping another, one with nothing; its nodes against tau(t)
+    // integrated from the samples themselves (each sample's depth spread evenly over its span, the
+    // part an earlier one covers not counted twice).
+    cpu::OpticalDepth od;
+    const float stage[] = {0.2f, 0.0f, 0.3f, 0.1f};  // one run of 4, the second with nothing
+    od.add_run(2.0f, 0.25f, stage, 1, 4);            // centres 2, 2.25, 2.5, 2.75: [1.875, 2.875]
+    od.add(1.0f, 0.5f, 0.4f);                        // [0.75, 1.25], before the run: out of order
+    od.add(1.5f, 0.5f, 0.2f);                        // [1.25, 1.75], extends it
+    od.add(2.8125f, 0.125f, 0.6f);                   // [2.75, 2.875]: inside the run's last sample
+    std::vector<glm::vec2> nodes;
+    std::vector<glm::vec3> scratch;
+    const size_t n = od.nodes(nodes, scratch);
+    ASSERT_GT(n, 2u);
+    auto tau_at = [&](float t) {  // the nodes, linear between
+        if (t <= nodes[0].x) return 0.0f;
+        for (size_t m = 1; m < n; ++m)
+            if (t <= nodes[m].x)
+                return nodes[m - 1].y +
+                       (t - nodes[m - 1].x) / (nodes[m].x - nodes[m - 1].x) * (nodes[m].y - nodes[m - 1].y);
+        return nodes[n - 1].y;
+    };
+    // Sorted by start: [0.75, 1.25] 0.4, [1.25, 1.75] 0.2, [1.875, 2.125] 0.2, [2.375, 2.625] 0.3,
+    // [2.625, 2.875] 0.1, then [2.75, 2.875] 0.6 wholly inside what is counted: dropped.
+    EXPECT_NEAR(tau_at(0.5f), 0.0f, 1e-6f);
+    EXPECT_NEAR(tau_at(1.0f), 0.2f, 1e-6f);
+    EXPECT_NEAR(tau_at(1.8f), 0.6f, 1e-6f);  // the gap: flat
+    EXPECT_NEAR(tau_at(2.0f), 0.7f, 1e-6f);
+    EXPECT_NEAR(tau_at(2.5f), 0.95f, 1e-6f);
+    EXPECT_NEAR(tau_at(3.0f), 1.2f, 1e-6f);
+    // The same samples in the light's order give the same nodes.
+    cpu::OpticalDepth in_order;
+    in_order.add(1.0f, 0.5f, 0.4f);
+    in_order.add(1.5f, 0.5f, 0.2f);
+    in_order.add_run(2.0f, 0.25f, stage, 1, 4);
+    in_order.add(2.8125f, 0.125f, 0.6f);
+    std::vector<glm::vec2> again;
+    ASSERT_EQ(in_order.nodes(again, scratch), n);
+    for (size_t m = 0; m < n; ++m) EXPECT_EQ(again[m], nodes[m]) << m;
+}
+
 TEST(Render, SameImageWhateverTheThreadCount) {
     ShellOptions o;
     o.thickness = 0.15f;

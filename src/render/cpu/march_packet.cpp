@@ -269,6 +269,12 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     unsigned done = 0;
     alignas(32) float ps[3][8];
     PacketTexels tx;
+    float* stage = nullptr;  // a light pass's samples, into sc.capture after the loop
+    V last_n = set8(-1.0f);  // each lane's last sample with matter
+    if (sc.capture) {
+        if (sc.capture_stage.size() < size_t(n_max) * 8) sc.capture_stage.resize(size_t(n_max) * 8);
+        stage = sc.capture_stage.data();
+    }
     for (int n = 0; n < n_max; ++n) {
         const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
         if (!live) break;
@@ -280,24 +286,28 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample, n);
-            if (sc.capture) {  // a shadow map's light pass: each lane's sample into its pixel's optical depth
-                // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque.
-                const V a8 = comp.last_a, one = set8(1.0f);
-                const V d8 = _mm256_blendv_ps(
-                    _mm256_mul_ps(set8(-0.69314718f),
-                                  shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, a8), set8(1e-30f)))),
-                    set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ));
-                alignas(32) float a[8], tc[8], h[8];
-                _mm256_store_ps(a, d8), _mm256_store_ps(tc, t_sample);
-                _mm256_store_ps(h, _mm256_mul_ps(set8(0.5f), ds));
-                for (unsigned rest = contrib; rest; rest &= rest - 1) {
-                    const int k = __builtin_ctz(rest);
-                    sc.capture[i0 + size_t(k)].add(tc[k] - h[k], tc[k] + h[k], a[k]);
-                }
-            }
+        }
+        if (stage) {  // a shadow map's light pass: each lane's sample's optical depth, 0 where none
+            // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque.
+            const V a8 = comp.last_a, one = set8(1.0f), on = mask_of(contrib);
+            const V d8 = _mm256_blendv_ps(
+                _mm256_mul_ps(set8(-0.69314718f),
+                              shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, a8), set8(1e-30f)))),
+                set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ));
+            _mm256_storeu_ps(stage + size_t(n) * 8, _mm256_and_ps(on, d8));
+            last_n = _mm256_blendv_ps(last_n, set8(float(n)), on);
         }
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);
+    }
+    if (stage) {
+        alignas(32) float last[8], tf[8], dl[8];
+        _mm256_store_ps(last, last_n), _mm256_store_ps(tf, t_first), _mm256_store_ps(dl, ds);
+        for (unsigned rest = active; rest; rest &= rest - 1) {
+            const int k = __builtin_ctz(rest);
+            if (last[k] >= 0.0f)
+                sc.capture[i0 + size_t(k)].add_run(tf[k], dl[k], stage + k, 8, int(last[k]) + 1);
+        }
     }
     Lanes3 colour;
     alignas(32) float alpha[8];

@@ -185,7 +185,7 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         acc.add(shade(sg.sp, sg.frame, premul, a, nt, sg.origin + t_sample * sg.d, sg.d, sg.shadows, false),
                 a);
         if (sc.capture)  // a shadow map's light pass
-            sc.capture[i].add(t_sample - 0.5f * sg.ds, t_sample + 0.5f * sg.ds, OpticalDepth::depth_of(a));
+            sc.capture[i].add(t_sample, sg.ds, OpticalDepth::depth_of(a));
         if (acc.alpha > s.termination) break;
     }
     sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
@@ -308,9 +308,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
                       sg.origin + b.tb[j] * sg.d, sg.d, sg.shadows, false);
 #endif
             acc.add(colour, b.a[j]);
-            if (sc.capture)
-                sc.capture[i].add(b.tb[j] - 0.5f * sg.ds, b.tb[j] + 0.5f * sg.ds,
-                                  OpticalDepth::depth_of(b.a[j]));
+            if (sc.capture) sc.capture[i].add(b.tb[j], sg.ds, OpticalDepth::depth_of(b.a[j]));
             if (acc.alpha > s.termination) {
                 sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
                 return;

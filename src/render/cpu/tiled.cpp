@@ -425,12 +425,13 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
         std::vector<float>& rec = records[tile];
         if (transmittance) rec.reserve(n * size_t(L));
         std::vector<glm::vec2>& nodes = nodes_.local();
+        std::vector<glm::vec3>& sorted = sorted_.local();
         for (size_t i = 0; i < n; ++i) {
             const int x = tr.x0 + int(i % size_t(tw)), y = tr.y0 + int(i / size_t(tw));
             const size_t k = size_t(y) * size_t(W) + size_t(x);
             // The base, an object or (opaque mode) the texture's surface stops the light.
             if (sc.base_hit[i] || sc.alpha[i] >= 1.0f) out.texels[k].opaque = sc.t_limit[i];
-            const size_t count = od[i].nodes(nodes);
+            const size_t count = od[i].nodes(nodes, sorted);
             if (count == 0) continue;
             if (!transmittance) {  // the paper's depth: where the opacity first reaches the threshold
                 for (size_t m = 1; m < count; ++m)

@@ -114,41 +114,89 @@ struct OpticalDepth {
     static constexpr float kStop = 7.0f;
     // A sample's optical depth -ln(1 - a) from its opacity (kStop for an opaque one).
     static float depth_of(float a) { return a >= 1.0f ? kStop : -0.69314718f * shading::fast_log2(1.0f - a); }
-    std::vector<glm::vec3> samples;  // t0, t1, optical depth
-    bool sorted = true;              // samples in the order nodes() takes them (nearly always: the light's)
-    void clear() { samples.clear(), sorted = true; }
-    void add(float t0, float t1, float tau) {
-        if (!(tau > 0.0f && t1 > t0)) return;
-        if (!samples.empty()) {
-            const glm::vec3& b = samples.back();
-            sorted = sorted && !(t0 < b.x || (t0 == b.x && t1 < b.y));
+    // The samples as runs along the ray: sample j of a run is centred at tc_j (tc_0 = t_first, then
+    // + ds each, in float as the marches step) and spans tc_j -+ ds / 2; its optical depth is
+    // d[first + j] (0: nothing there). A packet's lane gives one run a segment, the one-pixel march
+    // one a stretch of samples with matter.
+    struct Run {
+        float t_first, ds, t_next;  // t_next: the centre after the last (where add extends it)
+        uint32_t first, count;
+    };
+    std::vector<Run> runs;
+    std::vector<float> d;
+    void clear() { runs.clear(), d.clear(); }
+    // One sample centred at tc, ds long.
+    void add(float tc, float ds, float tau) {
+        if (!(tau > 0.0f)) return;
+        if (!runs.empty() && runs.back().ds == ds && runs.back().t_next == tc) {
+            Run& r = runs.back();
+            ++r.count, r.t_next = tc + ds;
+        } else {
+            runs.push_back({tc, ds, tc + ds, uint32_t(d.size()), 1});
         }
-        samples.push_back({t0, t1, tau});
+        d.push_back(tau);
     }
-    // The nodes (t, tau) of the samples into out[0 .. count) (out grown as needed, never shrunk);
-    // returns count, 0 where nothing absorbs.
-    size_t nodes(std::vector<glm::vec2>& out) {
-        if (!sorted)
-            std::sort(samples.begin(), samples.end(), [](const glm::vec3& p, const glm::vec3& q) {
-                return p.x != q.x ? p.x < q.x : p.y < q.y;
-            });
-        if (out.size() < 2 * samples.size()) out.resize(2 * samples.size());
+    // `count` samples from t_first, ds apart, their optical depths `stride` floats apart from src.
+    void add_run(float t_first, float ds, const float* src, int stride, int count) {
+        const size_t at = d.size();
+        d.resize(at + size_t(count));
+        for (int j = 0; j < count; ++j) d[at + size_t(j)] = src[size_t(j) * size_t(stride)];
+        runs.push_back({t_first, ds, NAN, uint32_t(at), uint32_t(count)});
+    }
+    // The nodes (t, tau) of the samples into out[0 .. count) (out grown as needed, never shrunk), in
+    // the order of the samples' starts (then ends): as they come, nearly always (the light's order),
+    // else sorted (through `scratch`). Returns count, 0 where nothing absorbs.
+    size_t nodes(std::vector<glm::vec2>& out, std::vector<glm::vec3>& scratch) const {
+        if (out.size() < 2 * d.size()) out.resize(2 * d.size());
+        Nodes w{out.data()};
+        float p0 = -INFINITY, p1 = -INFINITY;  // the last sample's span, for the order's test
+        for (const Run& r : runs) {
+            const float h = 0.5f * r.ds;
+            float tc = r.t_first;
+            for (uint32_t j = 0; j < r.count; ++j, tc += r.ds) {
+                const float t0 = tc - h, t1 = tc + h, tau = d[r.first + j];
+                if (!(tau > 0.0f && t1 > t0)) continue;
+                if (t0 < p0 || (t0 == p0 && t1 < p1)) return sorted_nodes(out, scratch);
+                p0 = t0, p1 = t1;
+                w.add(t0, t1, tau);
+            }
+        }
+        return w.n;
+    }
+
+  private:
+    // The nodes of samples in order: each one's part past what is counted, tau capped at kStop (and
+    // nothing after it).
+    struct Nodes {
+        glm::vec2* out;
         size_t n = 0;
         float tau = 0.0f, reach = 0.0f;
-        for (const glm::vec3& sm : samples) {
-            float t0 = sm.x, d = sm.z;
-            const float t1 = sm.y;
+        void add(float t0, float t1, float d) {
             if (n) {
-                if (t1 <= reach) continue;
-                if (t0 < reach) d *= (t1 - reach) / (t1 - t0), t0 = reach;  // the part past what is counted
+                if (tau >= kStop || t1 <= reach) return;
+                if (t0 < reach) d *= (t1 - reach) / (t1 - t0), t0 = reach;
             }
             if (n == 0 || reach < t0) out[n++] = {t0, tau};
             tau = std::min(tau + d, kStop);
             out[n++] = {t1, tau};
             reach = t1;
-            if (tau >= kStop) break;
         }
-        return n;
+    };
+    size_t sorted_nodes(std::vector<glm::vec2>& out, std::vector<glm::vec3>& scratch) const {
+        scratch.clear();
+        for (const Run& r : runs) {
+            const float h = 0.5f * r.ds;
+            float tc = r.t_first;
+            for (uint32_t j = 0; j < r.count; ++j, tc += r.ds) {
+                const float t0 = tc - h, t1 = tc + h, tau = d[r.first + j];
+                if (tau > 0.0f && t1 > t0) scratch.push_back({t0, t1, tau});
+            }
+        }
+        std::sort(scratch.begin(), scratch.end(),
+                  [](const glm::vec3& p, const glm::vec3& q) { return p.x != q.x ? p.x < q.x : p.y < q.y; });
+        Nodes w{out.data()};
+        for (const glm::vec3& sm : scratch) w.add(sm.x, sm.y, sm.z);
+        return w.n;
     }
 };
 
@@ -176,6 +224,7 @@ struct TileScratch {
     // The light pass of a shadow map: each pixel's samples' opacities, as the marches composite them
     // (null in a frame).
     OpticalDepth* capture = nullptr;
+    std::vector<float> capture_stage;  // a packet's samples' optical depths, 8 lanes a sample
     // A light pass wants each pixel's depth and opacity only: opaque hits and the base go unshaded.
     bool light_pass = false;
     // The lights' visibility at each pixel's base or object hit, for the lights whose maps the 8-lane
@@ -370,6 +419,7 @@ class TiledRenderer : public Renderer {
     tbb::enumerable_thread_specific<std::vector<std::vector<Hit>>> hits_;
     tbb::enumerable_thread_specific<std::vector<OpticalDepth>> optical_;
     tbb::enumerable_thread_specific<std::vector<glm::vec2>> nodes_;
+    tbb::enumerable_thread_specific<std::vector<glm::vec3>> sorted_;
     // The opaque surfaces: the base's triangles (where drawn), then each object's. Per triangle: which
     // (-1: the base, else the object's index) and its corners' uv (where a texture reads them).
     std::vector<BaseSetup> base_;
