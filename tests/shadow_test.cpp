@@ -686,19 +686,20 @@ TEST(Shadows, KnotsPastTheTexelRuleHoldOnlyWhereTheirMiddleSampleAgrees) {
     RenderSettings s = sc.settings;
     s.shadows.mode = ShadowMode::Transmittance;
     s.shadows.resolution = 256;
-    Framebuffer every, knots, blind;
+    Framebuffer every, knots;
     s.shadows.medium_stride = 1;
     render_frame(sc, s, sorter, *r, every);
     s.shadows.medium_stride = ShadowSettings{}.medium_stride;
     s.shadows.medium_tolerance = ShadowSettings{}.medium_tolerance;
     render_frame(sc, s, sorter, *r, knots);
-    s.shadows.medium_tolerance = 0.1f;
-    render_frame(sc, s, sorter, *r, blind);
-    const ImageDifference kept = compare_images(every, knots), untested = compare_images(every, blind);
+    const ImageDifference kept = compare_images(every, knots);
     EXPECT_GT(kept.psnr, 60.0);
 #if defined(MESO_SIMD8)  // (a build without AVX2 reads at every sample)
     EXPECT_GT(kept.max_error, 0.0) << "the knots were not used";
-    EXPECT_LT(untested.psnr, 55.0) << "the middle sample's test decides nothing here";
+    Framebuffer blind;
+    s.shadows.medium_tolerance = 0.1f;
+    render_frame(sc, s, sorter, *r, blind);
+    EXPECT_LT(compare_images(every, blind).psnr, 55.0) << "the middle sample's test decides nothing here";
 #endif
 }
 
