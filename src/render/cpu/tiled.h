@@ -114,12 +114,12 @@ struct OpticalDepth {
     static constexpr float kStop = 7.0f;
     // A sample's optical depth -ln(1 - a) from its opacity (kStop for an opaque one).
     static float depth_of(float a) { return a >= 1.0f ? kStop : -0.69314718f * shading::fast_log2(1.0f - a); }
-    // The samples as runs along the ray: sample j of a run is centred at tc_j (tc_0 = t_first, then
-    // + ds each, in float as the marches step) and spans tc_j -+ ds / 2; its optical depth is
-    // d[first + j] (0: nothing there). A packet's lane gives one run a segment, the one-pixel march
-    // one a stretch of samples with matter.
+    // The samples as runs along the ray: a run's samples lie end to end, sample j spanning
+    // [start + j ds, start + (j + 1) ds] with optical depth d[first + j] (0: nothing there). A
+    // packet's lane gives one run a segment, the one-pixel march one a stretch of samples with matter.
     struct Run {
-        float t_first, ds, t_next;  // t_next: the centre after the last (where add extends it)
+        float start, ds;
+        float t_next;  // the centre after the last sample (where add() extends the run)
         uint32_t first, count;
     };
     std::vector<Run> runs;
@@ -127,46 +127,62 @@ struct OpticalDepth {
     void clear() { runs.clear(), d.clear(); }
     // One sample centred at tc, ds long.
     void add(float tc, float ds, float tau) {
-        if (!(tau > 0.0f)) return;
+        if (!(tau > 0.0f && ds > 0.0f)) return;
         if (!runs.empty() && runs.back().ds == ds && runs.back().t_next == tc) {
             Run& r = runs.back();
             ++r.count, r.t_next = tc + ds;
         } else {
-            runs.push_back({tc, ds, tc + ds, uint32_t(d.size()), 1});
+            runs.push_back({tc - 0.5f * ds, ds, tc + ds, uint32_t(d.size()), 1});
         }
         d.push_back(tau);
     }
-    // `count` samples from t_first, ds apart, their optical depths `stride` floats apart from src.
-    void add_run(float t_first, float ds, const float* src, int stride, int count) {
+    // `count` samples, the first centred at tc, ds apart, their optical depths `stride` floats apart
+    // from src.
+    void add_run(float tc, float ds, const float* src, int stride, int count) {
+        if (!(ds > 0.0f) || count <= 0) return;
         const size_t at = d.size();
         d.resize(at + size_t(count));
         for (int j = 0; j < count; ++j) d[at + size_t(j)] = src[size_t(j) * size_t(stride)];
-        runs.push_back({t_first, ds, NAN, uint32_t(at), uint32_t(count)});
+        runs.push_back({tc - 0.5f * ds, ds, NAN, uint32_t(at), uint32_t(count)});
     }
-    // The nodes (t, tau) of the samples into out[0 .. count) (out grown as needed, never shrunk), in
-    // the order of the samples' starts (then ends): as they come, nearly always (the light's order),
-    // else sorted (through `scratch`). Returns count, 0 where nothing absorbs.
+    // The nodes (t, tau) of the samples into out[0 .. count) (out grown as needed, never shrunk):
+    // tau from the first sample with matter on, linear within a sample, what overlaps an earlier
+    // sample not counted twice, capped at kStop (nothing after). The runs come in the light's order,
+    // nearly always, each past the last sample's start of the one before; otherwise their samples
+    // are sorted first (through `scratch`). Returns count, 0 where nothing absorbs.
     size_t nodes(std::vector<glm::vec2>& out, std::vector<glm::vec3>& scratch) const {
-        if (out.size() < 2 * d.size()) out.resize(2 * d.size());
+        for (size_t r = 1; r < runs.size(); ++r) {
+            const Run &a = runs[r - 1], &b = runs[r];
+            if (b.start < a.start + float(a.count - 1) * a.ds) return sorted_nodes(out, scratch);
+        }
+        if (out.size() < 2 * d.size() + 2) out.resize(2 * d.size() + 2);
         Nodes w{out.data()};
-        float p0 = -INFINITY, p1 = -INFINITY;  // the last sample's span, for the order's test
         for (const Run& r : runs) {
-            const float h = 0.5f * r.ds;
-            float tc = r.t_first;
-            for (uint32_t j = 0; j < r.count; ++j, tc += r.ds) {
-                const float t0 = tc - h, t1 = tc + h, tau = d[r.first + j];
-                if (!(tau > 0.0f && t1 > t0)) continue;
-                if (t0 < p0 || (t0 == p0 && t1 < p1)) return sorted_nodes(out, scratch);
-                p0 = t0, p1 = t1;
-                w.add(t0, t1, tau);
+            const float* dr = d.data() + r.first;
+            uint32_t j = 0;
+            // Before anything is counted, or overlapping what is: sample by sample.
+            for (; j < r.count && (w.n == 0 || r.start + float(j) * r.ds < w.reach); ++j) {
+                if (dr[j] > 0.0f) w.add(r.start + float(j) * r.ds, r.start + float(j + 1) * r.ds, dr[j]);
+                if (w.tau >= kStop) return w.n;
             }
+            if (j == r.count) continue;
+            // The rest lie end to end past what is counted.
+            const float t = r.start + float(j) * r.ds;
+            if (w.reach < t) w.out[w.n++] = {t, w.tau};
+            float tau = w.tau;
+            for (; j < r.count; ++j) {
+                tau += dr[j];
+                w.out[w.n++] = {r.start + float(j + 1) * r.ds, std::min(tau, kStop)};
+                if (tau >= kStop) break;
+            }
+            w.tau = std::min(tau, kStop), w.reach = w.out[w.n - 1].x;
+            if (w.tau >= kStop) return w.n;
         }
         return w.n;
     }
 
   private:
-    // The nodes of samples in order: each one's part past what is counted, tau capped at kStop (and
-    // nothing after it).
+    // The nodes of samples in order: each one's part past what is counted, tau capped at kStop.
     struct Nodes {
         glm::vec2* out;
         size_t n = 0;
@@ -184,16 +200,14 @@ struct OpticalDepth {
     };
     size_t sorted_nodes(std::vector<glm::vec2>& out, std::vector<glm::vec3>& scratch) const {
         scratch.clear();
-        for (const Run& r : runs) {
-            const float h = 0.5f * r.ds;
-            float tc = r.t_first;
-            for (uint32_t j = 0; j < r.count; ++j, tc += r.ds) {
-                const float t0 = tc - h, t1 = tc + h, tau = d[r.first + j];
-                if (tau > 0.0f && t1 > t0) scratch.push_back({t0, t1, tau});
-            }
-        }
+        for (const Run& r : runs)
+            for (uint32_t j = 0; j < r.count; ++j)
+                if (d[r.first + j] > 0.0f)
+                    scratch.push_back(
+                        {r.start + float(j) * r.ds, r.start + float(j + 1) * r.ds, d[r.first + j]});
         std::sort(scratch.begin(), scratch.end(),
                   [](const glm::vec3& p, const glm::vec3& q) { return p.x != q.x ? p.x < q.x : p.y < q.y; });
+        if (out.size() < 2 * scratch.size()) out.resize(2 * scratch.size());
         Nodes w{out.data()};
         for (const glm::vec3& sm : scratch) w.add(sm.x, sm.y, sm.z);
         return w.n;
