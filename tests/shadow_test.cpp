@@ -135,6 +135,36 @@ TEST(Shadows, TransmittanceThroughASlabFollowsBeerLambert) {
         }
 }
 
+TEST(Shadows, ADepthMapStopsWhereTheOpacityFromTheLightReachesItsThreshold) {
+    // A uniform slab (sigma s, height H) lit at theta: a depth map's texel over the slab's middle
+    // holds the depth where the optical depth from the slab's top reaches -ln(1 - threshold), along
+    // its ray: t_top + ln(1 / (1 - threshold)) / s. (The light pass stops its rays past that point.)
+    const float H = 0.2f, s = 12.0f;
+    for (const float theta : {0.0f, 30.0f})
+        for (const float threshold : {0.5f, 0.8f}) {
+            SceneDescription d = slab_scene("uniform:color=0,0,0:sigma=12", H, theta, ShadowMode::Depth);
+            d.render.shadows.threshold = threshold;
+            const Scene sc = build_scene(d);
+            VisibilitySorter sorter;
+            const FrameInput f{sc.shell, sc.volume, sc.camera, {}, sc.settings, {}, sc.objects, {}};
+            const std::vector<ShadowMap> maps = render_shadow_maps(f, 96, *make_cpu_renderer(), sorter);
+            ASSERT_EQ(maps.size(), 1u);
+            const ShadowView& v = maps[0].views[0];
+            const int W = v.camera.width, Hh = v.camera.height;
+            int checked = 0;
+            for (int j = Hh / 2 - 4; j <= Hh / 2 + 4; ++j)
+                for (int i = W / 2 - 4; i <= W / 2 + 4; ++i) {
+                    const glm::vec3 o = v.camera.ray_origin(i, j), dir = v.camera.ray_dir(i, j);
+                    const float t_top = (H - o.y) / dir.y;  // the slab's top, y = H
+                    const float want = t_top + std::log(1.0f / (1.0f - threshold)) / s;
+                    EXPECT_NEAR(v.texels[size_t(j) * size_t(W) + size_t(i)].opaque, want, 0.002f)
+                        << "theta " << theta << ", threshold " << threshold << ", texel " << i << "," << j;
+                    ++checked;
+                }
+            EXPECT_EQ(checked, 81);
+        }
+}
+
 TEST(Shadows, AnOccludersShadowHasItsProjectedAreaAndChangesNothingElse) {
     // A 0.4 x 0.4 opaque square 1 unit over the plane, the light 30 degrees from the vertical (from +x):
     // its shadow is the square moved by tan 30 towards -x, of the same area, away from the square itself.
