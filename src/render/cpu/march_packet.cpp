@@ -244,8 +244,9 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             for (unsigned rest = active; rest; rest &= rest - 1) {
                 const int k = __builtin_ctz(rest);
                 const glm::vec3 d = pk.rays.dir.get(k);
+                const float across_r = glm::dot(d, c.r), across_u = glm::dot(d, c.u);  // (no libm hypot)
                 step = std::max(step, dsl[k] * map_texels_per_unit_[size_t(li)] *
-                                          std::hypot(glm::dot(d, c.r), glm::dot(d, c.u)));
+                                          std::sqrt(across_r * across_r + across_u * across_u));
             }
         }
         comp.texel_stride =
