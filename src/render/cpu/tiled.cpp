@@ -453,14 +453,17 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
             const float spacing = (t1 - t0) / float(L - 1);
             out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
             out.texels[k].start = t0, out.texels[k].inv_spacing = 1.0f / spacing;
+            rec.resize(rec.size() + size_t(L));
+            float* layer = rec.data() + rec.size() - size_t(L);
             size_t m = 1;
-            for (int l = 0; l < L; ++l) {
-                const float t = l == L - 1 ? t1 : t0 + float(l) * spacing;
+            for (int l = 0; l < L - 1; ++l) {
+                const float t = t0 + float(l) * spacing;
                 while (m + 1 < count && nodes[m].x < t) ++m;
                 const glm::vec2 a = nodes[m - 1], b = nodes[m];
                 const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
-                rec.push_back(l == L - 1 ? tau_end : a.y + f * (b.y - a.y));
+                layer[l] = a.y + f * (b.y - a.y);
             }
+            layer[L - 1] = tau_end;
         }
     });
     if (!transmittance) return first_use_ms;
