@@ -151,7 +151,6 @@ TEST(Shadows, ADepthMapStopsWhereTheOpacityFromTheLightReachesItsThreshold) {
             ASSERT_EQ(maps.size(), 1u);
             const ShadowView& v = maps[0].views[0];
             const int W = v.camera.width, Hh = v.camera.height;
-            int checked = 0;
             for (int j = Hh / 2 - 4; j <= Hh / 2 + 4; ++j)
                 for (int i = W / 2 - 4; i <= W / 2 + 4; ++i) {
                     const glm::vec3 o = v.camera.ray_origin(i, j), dir = v.camera.ray_dir(i, j);
@@ -159,9 +158,7 @@ TEST(Shadows, ADepthMapStopsWhereTheOpacityFromTheLightReachesItsThreshold) {
                     const float want = t_top + std::log(1.0f / (1.0f - threshold)) / s;
                     EXPECT_NEAR(v.texels[size_t(j) * size_t(W) + size_t(i)].opaque, want, 0.002f)
                         << "theta " << theta << ", threshold " << threshold << ", texel " << i << "," << j;
-                    ++checked;
                 }
-            EXPECT_EQ(checked, 81);
         }
 }
 

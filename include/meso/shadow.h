@@ -47,10 +47,10 @@ struct ShadowSettings {
     // medium is read where the point is.
     float bias = 1.0f, slope_bias = 0.5f;
     int layers = 16;  // transmittance mode: optical-depth layers per texel, in [2, 64]
-    // A medium's samples (the CPU renderer's packets, directional lights) read the maps at knots every
-    // `medium_stride` samples along a tet's segment, and no more than a texel of the map apart, the
-    // samples between taking the knots' visibility linearly (docs/design-notes.md, "Shadow maps");
-    // 1: every sample reads the maps. In [1, 64].
+    // A medium's samples (the CPU renderer's packets, directional lights) read the maps at knots at most
+    // `medium_stride` samples apart along a tet's segment, and no more than a texel of the map apart
+    // unless `medium_tolerance` allows more, the samples between taking the knots' visibility
+    // linearly (docs/design-notes.md, "Shadow maps"); 1: every sample reads the maps. In [1, 64].
     int medium_stride = 8;
     // Knots more than a texel apart: a stretch of up to `medium_stride` samples between two knots is
     // kept where the visibility at its middle sample lies within `medium_tolerance` of the line
@@ -60,6 +60,12 @@ struct ShadowSettings {
 };
 // The side of a light's views for these settings and a frame whose larger side is frame_side.
 int shadow_map_resolution(const ShadowSettings& settings, int frame_side);
+
+// The opacity at which a depth-mode light pass (a depth map's, a frame's depth pass) may stop a ray
+// whose frame stops at `termination`: the depth is where the opacity first reaches `threshold`, and
+// 1 - (1 - threshold)^2, twice its optical depth, also covers a stretch the march composites twice
+// where the map's nodes count it once (tets overlapping by rounding).
+float depth_pass_termination(float threshold, float termination);
 
 // Throws Error("shadows/...", ...) on a value out of its range.
 void check_shadow_settings(const ShadowSettings& s);

@@ -35,6 +35,11 @@ const char* to_string(ShadowMode mode) {
     return "?";
 }
 
+float depth_pass_termination(float threshold, float termination) {
+    const float keep = 1.0f - threshold;
+    return std::min(termination, 1.0f - keep * keep);
+}
+
 void check_shadow_settings(const ShadowSettings& s) {
     if (s.resolution != 0 && (s.resolution < 16 || s.resolution > 4096))
         throw Error("shadows/resolution",
@@ -207,12 +212,8 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
     pass.lights.clear();
     pass.spp = 1;
     pass.blend_levels = false;  // one level a sample: half the reads (docs/design-notes.md, "Shadow maps")
-    // A depth map needs a ray only until its opacity passes the threshold: its light pass stops at
-    // twice the threshold's optical depth, 1 - (1 - threshold)^2, which covers a stretch the march
-    // composites twice where the map's nodes count it once (tets overlapping by rounding).
-    RenderSettings depth_pass = pass;
-    const float keep = 1.0f - s.shadows.threshold;
-    depth_pass.termination = std::min(pass.termination, 1.0f - keep * keep);
+    RenderSettings depth_pass = pass;  // a depth map needs a ray only until it passes the threshold
+    depth_pass.termination = depth_pass_termination(s.shadows.threshold, pass.termination);
     auto up_for = [](glm::vec3 dir) {
         return std::abs(dir.y) < 0.9f ? glm::vec3(0.0f, 1.0f, 0.0f) : glm::vec3(0.0f, 0.0f, 1.0f);
     };
@@ -264,8 +265,8 @@ std::vector<ShadowMap> render_shadow_maps(const FrameInput& f, int frame_side, R
                 const VisibilityOrder& o = sorter.sort(f.shell, cam, SortMethod::Sxmpvo);
                 order = o.back_to_front, exact = o.stats.cycle_tets;
             }
-            const FrameInput in{f.shell, f.volume,  cam, order, mode == ShadowMode::Depth ? depth_pass : pass,
-                                exact,   f.objects, {}};
+            const RenderSettings& light_pass = mode == ShadowMode::Depth ? depth_pass : pass;
+            const FrameInput in{f.shell, f.volume, cam, order, light_pass, exact, f.objects, {}};
             once += renderer.render_shadow_view(in, mode == ShadowMode::Transmittance, v);
             m.views.push_back(std::move(v));
         }

@@ -835,6 +835,7 @@ FrameResult render_frame_passes(const Scene& sc, const RenderSettings& settings,
     const Camera& c = sc.camera;
     RenderSettings depth = settings;
     depth.shadows.threshold = 0.5f;
+    depth.termination = depth_pass_termination(depth.shadows.threshold, depth.termination);
     std::span<const uint32_t> order, exact;
     if (renderer.needs_order(settings)) {  // the frame's own order where it was of this view (spp 1)
         const VisibilityOrder& o =

@@ -64,8 +64,8 @@ struct PacketComposite {
         int pending = 0;  // right halves after [a, b]: their ends (the last first) and visibility there
         int ends[8];
         V vends[8];
-    } knots[MESO_MAX_LIGHTS];
-    V vis_now[MESO_MAX_LIGHTS];
+    } knots[MESO_MAX_LIGHTS] = {};
+    V vis_now[MESO_MAX_LIGHTS] = {};
     V knot_visibility(int li, int n) const {
         const V t = _mm256_fmadd_ps(set8(float(n)), ds, t_first);
         const Lanes3& dir = pk.rays.dir;
@@ -95,7 +95,7 @@ struct PacketComposite {
             k.a = a, k.b = b, k.va = va, k.vb = vb;  // wholly before n: passed over
         }
         const unsigned lanes = pk.active;
-        while (b - a > texel_stride && b - a >= 2 && tolerance > 0.0f) {
+        while (b - a > texel_stride) {  // (never with no tolerance: then stride is texel_stride)
             const int m = (a + b) / 2;
             const V vm = knot_visibility(li, m);
             const V line = _mm256_fmadd_ps(set8(float(m - a) / float(b - a)), _mm256_sub_ps(vb, va), va);
@@ -288,8 +288,9 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample, n);
         }
-        if (stage) {  // a shadow map's light pass: each lane's sample's optical depth, 0 where none
-            // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque.
+        if (stage && !contrib) {  // a shadow map's light pass: each lane's sample's optical depth, 0: none
+            _mm256_storeu_ps(stage + size_t(n) * 8, _mm256_setzero_ps());
+        } else if (stage) {  // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque
             const V a8 = comp.last_a, one = set8(1.0f), on = mask_of(contrib);
             const V d8 = _mm256_blendv_ps(
                 _mm256_mul_ps(set8(-0.69314718f),
