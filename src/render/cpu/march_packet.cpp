@@ -34,6 +34,22 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
 // The packet's accumulators and what shading its samples needs: opacity correction, shading (the
 // lanes' frames made when a lane first needs one) and front-to-back compositing (shading::Accum).
 struct PacketComposite {
+    // (A constructor, not aggregate initialisation: that would clear every light's knots, some 6 KB of
+    // memset a packet with MESO_MAX_LIGHTS of them, 2.4% of a frame.)
+    PacketComposite(const RenderSettings& s_, const shading::ShadeParams& sp_,
+                    const shading::LightShadows& shadows_, const TetSetup& ts_, const Packet& pk_,
+                    glm::vec3 k_unoriented_, bool unoriented_light_, bool lit_, V e0_, V e1_, V frac_)
+        : s(s_),
+          sp(sp_),
+          shadows(shadows_),
+          ts(ts_),
+          pk(pk_),
+          k_unoriented(k_unoriented_),
+          unoriented_light(unoriented_light_),
+          lit(lit_),
+          e0(e0_),
+          e1(e1_),
+          frac(frac_) {}
     const RenderSettings& s;
     const shading::ShadeParams& sp;
     const shading::LightShadows& shadows;
@@ -59,13 +75,14 @@ struct PacketComposite {
     float tolerance = 0.0f;
     V t_first{}, ds{};
     struct Knots {
+        Knots() {}  // (the stack uncleared)
         int a = -1, b = -1;
-        V va{}, vb{};
+        V va, vb;
         int pending = 0;  // right halves after [a, b]: their ends (the last first) and visibility there
         int ends[8];
         V vends[8];
-    } knots[MESO_MAX_LIGHTS] = {};
-    V vis_now[MESO_MAX_LIGHTS] = {};
+    } knots[MESO_MAX_LIGHTS];
+    V vis_now[MESO_MAX_LIGHTS];
     V knot_visibility(int li, int n) const {
         const V t = _mm256_fmadd_ps(set8(float(n)), ds, t_first);
         const Lanes3& dir = pk.rays.dir;
