@@ -180,6 +180,44 @@ TEST(Render, ALightPassesOpticalDepthFollowsItsSamplesInAnyOrder) {
     for (size_t m = 0; m < n; ++m) EXPECT_EQ(again[m], nodes[m]) << m;
 }
 
+TEST(Render, ATexelsLayersFollowItsNodesLinearly) {
+    // cpu::resample_layers (8 layers at a time in AVX2, the rest one by one) against tau(t) read off
+    // the nodes by a binary search: random increasing nodes (some steps of zero length, a flat tail),
+    // layer counts that leave every remainder of 8, and the range rule (from the first node to where
+    // tau comes within 0.01 of its last value).
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    for (int L : {2, 5, 8, 9, 15, 16, 17, 24, 33})
+        for (int trial = 0; trial < 40; ++trial) {
+            const size_t count = 2 + size_t(u(rng) * 60.0f);
+            std::vector<glm::vec2> nodes(count);
+            float t = 1.0f + 3.0f * u(rng), tau = 0.0f;
+            for (size_t m = 0; m < count; ++m) {
+                nodes[m] = {t, tau};
+                t += u(rng) < 0.1f ? 0.0f : 0.01f + 0.2f * u(rng);
+                tau += m + 4 > count ? 0.001f * u(rng) : u(rng) < 0.3f ? 0.0f : 0.5f * u(rng);
+            }
+            std::vector<float> layer(size_t(L), -1.0f);
+            const cpu::LayerRange r = cpu::resample_layers(nodes.data(), count, L, layer.data());
+            size_t last = count - 1;
+            while (last > 0 && nodes[last - 1].y >= nodes[count - 1].y - 0.01f) --last;
+            EXPECT_EQ(r.start, nodes[0].x);
+            const float t1 = std::max(nodes[last].x, r.start * (1.0f + 1e-6f) + 1e-12f);
+            EXPECT_NEAR(r.spacing, (t1 - r.start) / float(L - 1), 1e-6f);
+            for (int l = 0; l < L - 1; ++l) {
+                const float tl = r.start + float(l) * r.spacing;
+                // The first node past node 0 at or after tl (the last one at most), and the one before.
+                size_t m = size_t(std::lower_bound(nodes.begin() + 1, nodes.end() - 1, tl,
+                                                   [](const glm::vec2& a, float x) { return a.x < x; }) -
+                                  nodes.begin());
+                const glm::vec2 a = nodes[m - 1], b = nodes[m];
+                const float f = b.x > a.x ? std::clamp((tl - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
+                EXPECT_NEAR(layer[size_t(l)], a.y + f * (b.y - a.y), 1e-5f) << "L " << L << ", layer " << l;
+            }
+            EXPECT_EQ(layer[size_t(L - 1)], nodes[count - 1].y);
+        }
+}
+
 TEST(Render, SameImageWhateverTheThreadCount) {
     ShellOptions o;
     o.thickness = 0.15f;

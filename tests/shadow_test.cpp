@@ -693,6 +693,61 @@ TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
     }
 }
 
+TEST(Shadows, ALightPassMakesTheSameMapsInLanesAsOnePixelAtATime) {
+    // A light pass's packets take each sample's optical depth straight from its texel's alpha and keep
+    // the rays' opacity as optical depth (PacketComposite::add_depth); the one-pixel march composites
+    // the corrected opacity and takes its logarithm. The plane's trees in fog, both modes: the same
+    // opaque stops, and the same transmittance at every layer's depth and between.
+    SceneDescription d;
+    d.mesh = "plane:size=2:cells=4";
+    d.texture = "trees:res=64:depth=16:count=4:fog=0.6:inside=1";
+    d.thickness = 0.3f;
+    d.tiling = glm::vec2(2.0f);
+    d.view.width = d.view.height = 96;
+    for (const ShadowMode mode : {ShadowMode::Depth, ShadowMode::Transmittance}) {
+        d.render.shadows.mode = mode;
+        const Scene sc = build_scene(d);
+        VisibilitySorter sorter;
+        RenderSettings one_pixel = sc.settings;
+        one_pixel.packets = false;
+        const FrameInput f{sc.shell, sc.volume, sc.camera, {}, sc.settings, {}, sc.objects, {}},
+            g{sc.shell, sc.volume, sc.camera, {}, one_pixel, {}, sc.objects, {}};
+        const std::vector<ShadowMap> a = render_shadow_maps(f, 128, *make_cpu_renderer(), sorter),
+                                     b = render_shadow_maps(g, 128, *make_cpu_renderer(), sorter);
+        ASSERT_EQ(a.size(), 1u);
+        ASSERT_EQ(b.size(), 1u);
+        const ShadowView &x = a[0].views[0], &y = b[0].views[0];
+        ASSERT_EQ(x.texels.size(), y.texels.size());
+        size_t stops = 0, media = 0;
+        double worst = 0.0;
+        for (size_t k = 0; k < x.texels.size(); ++k) {
+            const ShadowTexel &p = x.texels[k], &q = y.texels[k];
+            if (std::isfinite(p.opaque) || std::isfinite(q.opaque)) {
+                ++stops;
+                EXPECT_NEAR(p.opaque, q.opaque, 2e-3f * std::abs(q.opaque)) << "texel " << k;
+            }
+            if (mode != ShadowMode::Transmittance) continue;
+            ASSERT_EQ(p.record >= 0, q.record >= 0) << "texel " << k;
+            if (q.record < 0) continue;
+            ++media;
+            const float t0 = q.start, t1 = q.start + float(x.layers - 1) / q.inv_spacing;
+            for (int j = -2; j <= 4 * x.layers; ++j) {  // before, along and past the layers
+                const float t = t0 + (t1 - t0) * float(j) / float(4 * (x.layers - 1));
+                float po, pt, qo, qt;
+                x.texel_at(k, t, t, po, pt);
+                y.texel_at(k, t, t, qo, qt);
+                ASSERT_EQ(po, qo) << "texel " << k;
+                worst = std::max(worst, std::abs(std::exp(-double(pt)) - std::exp(-double(qt))));
+            }
+        }
+        EXPECT_GT(stops, 5000u);
+        if (mode == ShadowMode::Transmittance) {
+            EXPECT_GT(media, 5000u);
+            EXPECT_LT(worst, 2e-3) << "the transmittance of the two maps";
+        }
+    }
+}
+
 TEST(Shadows, KnotsPastTheTexelRuleHoldOnlyWhereTheirMiddleSampleAgrees) {
     // Large tets (the plane's trees in fog) leave the texel rule at one knot a sample; the default
     // knots (blocks of medium_stride 8, halved until the middle sample lies within medium_tolerance

@@ -116,7 +116,9 @@ struct PacketComposite {
             const int m = (a + b) / 2;
             const V vm = knot_visibility(li, m);
             const V line = _mm256_fmadd_ps(set8(float(m - a) / float(b - a)), _mm256_sub_ps(vb, va), va);
-            const V off = _mm256_andnot_ps(set8(-0.0f), _mm256_sub_ps(vm, line));
+            // What the pixel still sees, 1 - A, weighs the error (it only falls along the block).
+            const V off = _mm256_mul_ps(_mm256_andnot_ps(set8(-0.0f), _mm256_sub_ps(vm, line)),
+                                        _mm256_sub_ps(set8(1.0f), A));
             if ((bits_of(_mm256_cmp_ps(off, set8(tolerance), _CMP_GT_OQ)) & lanes) == 0) break;
             if (n <= m) {
                 k.ends[k.pending] = b, k.vends[k.pending] = vb, ++k.pending;
@@ -139,6 +141,38 @@ struct PacketComposite {
                                                        _mm256_sub_ps(k.vb, k.va), k.va);
         }
         return vis_now;
+    }
+
+    // A light pass's sample where it reads one level (the opacity only): each lane's optical depth
+    // -ln(1 - a) = e0 (-ln(1 - a_t)) straight from the texel's alpha (OpticalDepth::kStop where
+    // opaque) into d, without add()'s corrected opacity (a log2 and an exp2) and the capture's log2 of
+    // it, nor its colour. The lanes' opacity is kept as their optical depth so far, `tau_sum` (from
+    // the pixel's opacity before the packet; begin_depths), and made once at the end (end_depths).
+    // Returns the lanes now past the termination.
+    V tau_sum{}, tau_stop{};
+    unsigned opaque_lanes = 0;
+    void begin_depths() {
+        const V one = set8(1.0f);
+        tau_sum = _mm256_mul_ps(set8(-0.69314718f),
+                                shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, A), set8(1e-30f))));
+        tau_stop = set8(-std::log1p(-std::min(s.termination, 0.999999f)));
+    }
+    unsigned add_depth(unsigned contrib, const PacketTexels& tx, V& d) {
+        const V at = _mm256_load_ps(tx.at0), one = set8(1.0f);
+        const V full = _mm256_cmp_ps(at, one, _CMP_GE_OQ);
+        d = _mm256_mul_ps(_mm256_mul_ps(e0, set8(-0.69314718f)),
+                          shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, at), set8(1e-30f))));
+        d = _mm256_blendv_ps(d, set8(OpticalDepth::kStop), full);
+        d = _mm256_and_ps(_mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(at, _mm256_setzero_ps(), _CMP_GT_OQ)),
+                          d);
+        tau_sum = _mm256_add_ps(tau_sum, d);
+        opaque_lanes |= contrib & bits_of(full);
+        return opaque_lanes | bits_of(_mm256_cmp_ps(tau_sum, tau_stop, _CMP_GT_OQ));
+    }
+    void end_depths() {
+        const V a =
+            _mm256_sub_ps(set8(1.0f), shading::fast_exp2_8(_mm256_mul_ps(set8(-1.44269504f), tau_sum)));
+        A = _mm256_blendv_ps(a, set8(1.0f), mask_of(opaque_lanes));
     }
 
     // Shades the lanes `contrib` of one sample (at depths t_sample) and composites them; returns the
@@ -293,6 +327,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         if (sc.capture_stage.size() < size_t(n_max) * 8) sc.capture_stage.resize(size_t(n_max) * 8);
         stage = sc.capture_stage.data();
     }
+    const bool depths = stage && !lit && !blend;  // PacketComposite::add_depth
+    if (depths) comp.begin_depths();
     for (int n = 0; n < n_max; ++n) {
         const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
         if (!live) break;
@@ -302,23 +338,29 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         Bricks8 b0, b1;
         const unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1);
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
-        if (contrib) {
+        V d = _mm256_setzero_ps();  // a light pass's: each lane's sample's optical depth, 0: none
+        if (contrib && depths) {
+            done |= live & comp.add_depth(contrib, tx, d);
+        } else if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample, n);
+            if (stage) {  // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque
+                const V a8 = comp.last_a, one = set8(1.0f);
+                d = _mm256_and_ps(
+                    mask_of(contrib),
+                    _mm256_blendv_ps(
+                        _mm256_mul_ps(set8(-0.69314718f), shading::fast_log2_8(_mm256_max_ps(
+                                                              _mm256_sub_ps(one, a8), set8(1e-30f)))),
+                        set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ)));
+            }
         }
-        if (stage && !contrib) {  // a shadow map's light pass: each lane's sample's optical depth, 0: none
-            _mm256_storeu_ps(stage + size_t(n) * 8, _mm256_setzero_ps());
-        } else if (stage) {  // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque
-            const V a8 = comp.last_a, one = set8(1.0f), on = mask_of(contrib);
-            const V d8 = _mm256_blendv_ps(
-                _mm256_mul_ps(set8(-0.69314718f),
-                              shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, a8), set8(1e-30f)))),
-                set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ));
-            _mm256_storeu_ps(stage + size_t(n) * 8, _mm256_and_ps(on, d8));
-            last_n = _mm256_blendv_ps(last_n, set8(float(n)), on);
+        if (stage) {
+            _mm256_storeu_ps(stage + size_t(n) * 8, d);
+            last_n = _mm256_blendv_ps(last_n, set8(float(n)), mask_of(contrib));
         }
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);
     }
+    if (depths) comp.end_depths();
     if (stage) {
         alignas(32) float last[8], tf[8], dl[8];
         _mm256_store_ps(last, last_n), _mm256_store_ps(tf, t_first), _mm256_store_ps(dl, ds);

@@ -394,6 +394,68 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     return st;
 }
 
+LayerRange resample_layers(const glm::vec2* nodes, size_t count, int L, float* layer) {
+    const float tau_end = nodes[count - 1].y;
+    size_t last = count - 1;
+    while (last > 0 && nodes[last - 1].y >= tau_end - 0.01f) --last;
+    const float t0 = nodes[0].x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
+    const float spacing = (t1 - t0) / float(L - 1);
+    // Layer l at t = t0 + l spacing lies between nodes m - 1 and m, m the first past node 0 at or after
+    // t (at most count - 1). A merge of the two sorted lists mispredicts a branch a layer or so (it
+    // was a third of a light pass's layer making); 8 layers at a time instead count, for each node,
+    // the layers it lies before, with no branch on the data.
+    int l = 0;
+#if defined(MESO_SIMD8)
+    const __m256 lane = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7), one = _mm256_set1_ps(1.0f),
+                 zero = _mm256_setzero_ps();
+    const long long* pairs = reinterpret_cast<const long long*>(nodes);
+    for (; l + 8 <= L; l += 8) {  // (a chunk may reach layer L - 1, written last)
+        const __m256 t = _mm256_fmadd_ps(_mm256_add_ps(_mm256_set1_ps(float(l)), lane),
+                                         _mm256_set1_ps(spacing), _mm256_set1_ps(t0));
+        __m256i m = _mm256_set1_epi32(1);  // 1 + the nodes past node 0 before t
+        for (size_t j = 1; j + 1 < count; ++j)
+            m = _mm256_sub_epi32(
+                m, _mm256_castps_si256(_mm256_cmp_ps(_mm256_set1_ps(nodes[j].x), t, _CMP_LT_OQ)));
+        // a = nodes[m - 1], b = nodes[m]: one 16-byte read a lane would straddle; two 8-byte gathers.
+        const __m256i m0 = _mm256_sub_epi32(m, _mm256_set1_epi32(1));
+        auto gather = [&](__m256i idx, __m256& x, __m256& y) {  // nodes[idx] as x and y
+            const __m256 p0 = _mm256_castsi256_ps(
+                             _mm256_i32gather_epi64(pairs, _mm256_castsi256_si128(idx), 8)),
+                         p1 = _mm256_castsi256_ps(
+                             _mm256_i32gather_epi64(pairs, _mm256_extracti128_si256(idx, 1), 8));
+            x = _mm256_castpd_ps(
+                _mm256_permute4x64_pd(_mm256_castps_pd(_mm256_shuffle_ps(p0, p1, _MM_SHUFFLE(2, 0, 2, 0))),
+                                      _MM_SHUFFLE(3, 1, 2, 0)));
+            y = _mm256_castpd_ps(
+                _mm256_permute4x64_pd(_mm256_castps_pd(_mm256_shuffle_ps(p0, p1, _MM_SHUFFLE(3, 1, 3, 1))),
+                                      _MM_SHUFFLE(3, 1, 2, 0)));
+        };
+        __m256 ax, ay, bx, by;
+        gather(m0, ax, ay);
+        gather(m, bx, by);
+        const __m256 dx = _mm256_sub_ps(bx, ax);
+        const __m256 f = _mm256_blendv_ps(
+            one,
+            _mm256_min_ps(
+                _mm256_max_ps(_mm256_div_ps(_mm256_sub_ps(t, ax),
+                                            _mm256_blendv_ps(one, dx, _mm256_cmp_ps(dx, zero, _CMP_GT_OQ))),
+                              zero),
+                one),
+            _mm256_cmp_ps(bx, ax, _CMP_GT_OQ));
+        _mm256_storeu_ps(layer + l, _mm256_fmadd_ps(f, _mm256_sub_ps(by, ay), ay));
+    }
+#endif
+    for (size_t m = 1; l < L - 1; ++l) {
+        const float t = t0 + float(l) * spacing;
+        while (m + 1 < count && nodes[m].x < t) ++m;
+        const glm::vec2 a = nodes[m - 1], b = nodes[m];
+        const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
+        layer[l] = a.y + f * (b.y - a.y);
+    }
+    layer[L - 1] = tau_end;
+    return {t0, spacing};
+}
+
 double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittance, ShadowView& out) {
     const Camera& cam = in.camera;
     const RenderSettings& s = in.settings;
@@ -443,27 +505,11 @@ double TiledRenderer::render_shadow_view(const FrameInput& in, bool transmittanc
                     }
                 continue;
             }
-            // L layers evenly from the first node to where tau comes within 0.01 of its last value (a
-            // long faint tail past it would only spread the layers), tau linear between nodes; past
-            // the range, the last value (exact to 1% of transmittance).
-            const float tau_end = nodes[count - 1].y;
-            size_t last = count - 1;
-            while (last > 0 && nodes[last - 1].y >= tau_end - 0.01f) --last;
-            const float t0 = nodes[0].x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
-            const float spacing = (t1 - t0) / float(L - 1);
+            // The layers (past their range, the last value: exact to 1% of transmittance).
             out.texels[k].record = int32_t(rec.size());  // offset within the tile's records, for now
-            out.texels[k].start = t0, out.texels[k].inv_spacing = 1.0f / spacing;
             rec.resize(rec.size() + size_t(L));
-            float* layer = rec.data() + rec.size() - size_t(L);
-            size_t m = 1;
-            for (int l = 0; l < L - 1; ++l) {
-                const float t = t0 + float(l) * spacing;
-                while (m + 1 < count && nodes[m].x < t) ++m;
-                const glm::vec2 a = nodes[m - 1], b = nodes[m];
-                const float f = b.x > a.x ? std::clamp((t - a.x) / (b.x - a.x), 0.0f, 1.0f) : 1.0f;
-                layer[l] = a.y + f * (b.y - a.y);
-            }
-            layer[L - 1] = tau_end;
+            const LayerRange r = resample_layers(nodes.data(), count, L, rec.data() + rec.size() - size_t(L));
+            out.texels[k].start = r.start, out.texels[k].inv_spacing = 1.0f / r.spacing;
         }
     });
     if (!transmittance) return first_use_ms;

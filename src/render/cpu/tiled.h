@@ -214,6 +214,15 @@ struct OpticalDepth {
     }
 };
 
+// A transmittance texel's layers from its nodes (t, tau) [0, count), count > 0, increasing in t (as
+// OpticalDepth::nodes makes them): L layers spaced evenly from the first node to where tau comes within
+// 0.01 of its last value (a long faint tail past it would only spread them), tau linear between nodes
+// and the last value past them; the last layer that value. Returns the layers' start and spacing.
+struct LayerRange {
+    float start, spacing;
+};
+LayerRange resample_layers(const glm::vec2* nodes, size_t count, int L, float* layer);
+
 struct TileScratch {
     // Each pixel's ray direction, a component an array (packets load 8 at once).
     std::array<float, kTilePixels> dir_x, dir_y, dir_z;
