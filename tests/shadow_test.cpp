@@ -661,6 +661,19 @@ TEST(Surfaces, AnObjectTakesItsColourOrItsImageByUv) {
     }
 }
 
+// Table 1's plane of trees in fog, smaller (64 voxels a tile), from its own eye, side x side pixels.
+SceneDescription trees_plane(int side) {
+    SceneDescription d;
+    d.mesh = "plane:size=2:cells=4";
+    d.texture = "trees:res=64:depth=16:count=4:fog=0.6:inside=1";
+    d.thickness = 0.3f;
+    d.tiling = glm::vec2(2.0f);
+    d.view.width = d.view.height = side;
+    d.view.eye = glm::vec3(1.5f, 0.9f, 1.9f);
+    d.view.target = glm::vec3(0.0f, 0.05f, 0.0f);
+    return d;
+}
+
 TEST(Shadows, AMediumReadsItsMapsAtKnotsWithinTheirStatedError) {
     // A medium's samples read the maps at knots every medium_stride samples and at most a texel of the
     // map apart, linearly between (ShadowSettings::medium_stride, medium_tolerance 0): the fur sphere
@@ -698,12 +711,7 @@ TEST(Shadows, ALightPassMakesTheSameMapsInLanesAsOnePixelAtATime) {
     // the rays' opacity as optical depth (PacketComposite::add_depth); the one-pixel march composites
     // the corrected opacity and takes its logarithm. The plane's trees in fog, both modes: the same
     // opaque stops, and the same transmittance at every layer's depth and between.
-    SceneDescription d;
-    d.mesh = "plane:size=2:cells=4";
-    d.texture = "trees:res=64:depth=16:count=4:fog=0.6:inside=1";
-    d.thickness = 0.3f;
-    d.tiling = glm::vec2(2.0f);
-    d.view.width = d.view.height = 96;
+    SceneDescription d = trees_plane(96);
     for (const ShadowMode mode : {ShadowMode::Depth, ShadowMode::Transmittance}) {
         d.render.shadows.mode = mode;
         const Scene sc = build_scene(d);
@@ -754,14 +762,7 @@ TEST(Shadows, KnotsPastTheTexelRuleHoldOnlyWhereTheirMiddleSampleAgrees) {
     // of the line, ShadowSettings) against every sample here 70 dB (Table 1's plane at 512x512: 67
     // dB). Without the middle sample's test (a tolerance nothing exceeds) the same blocks give 48 dB:
     // the test is what keeps the bound.
-    SceneDescription d;
-    d.mesh = "plane:size=2:cells=4";
-    d.texture = "trees:res=64:depth=16:count=4:fog=0.6:inside=1";
-    d.thickness = 0.3f;
-    d.tiling = glm::vec2(2.0f);
-    d.view.width = d.view.height = 160;
-    d.view.eye = glm::vec3(1.5f, 0.9f, 1.9f);
-    d.view.target = glm::vec3(0.0f, 0.05f, 0.0f);
+    SceneDescription d = trees_plane(160);
     Scene sc = build_scene(d);
     VisibilitySorter sorter;
     auto r = make_cpu_renderer();
