@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "meso/image.h"
+#include "meso/mesh.h"
 #include "test_util.h"
 
 namespace {
@@ -352,6 +353,39 @@ TEST(Cli, FilterCheckPrintsEachFiltersErrorAndRefusesBadValues) {
         EXPECT_EQ(bad.out.find("filter-check: "), std::string::npos) << args << ": it ran";
     }
     EXPECT_FALSE(std::filesystem::exists(dir / "out.txt"));
+}
+
+TEST(Cli, FilterCheckSeesAMeshFarFromUnitSizeAsItSeesAUnitOne) {
+    // A sphere of radius 1 at the origin and the same sphere 100 times larger, away from the origin (a
+    // file in centimetres, say), as OBJ files: the check's own view of the second is the first's scaled
+    // with it, so the same pixels and the same errors (from (7, 5, 8) the large one would fill the view
+    // from inside its shell).
+    meso::test::TempDir dir;
+    auto write_sphere = [&](const std::string& path, float scale, glm::vec3 at) {
+        const meso::TriangleMesh m = meso::make_uv_sphere(1.0f, 16, 8);
+        std::ofstream o(path);
+        for (const glm::vec3& p : m.positions) {
+            const glm::vec3 q = at + scale * p;
+            o << "v " << q.x << " " << q.y << " " << q.z << "\n";
+        }
+        for (size_t t = 0; t + 2 < m.indices.size(); t += 3)
+            o << "f " << m.indices[t] + 1 << " " << m.indices[t + 1] + 1 << " " << m.indices[t + 2] + 1
+              << "\n";
+    };
+    write_sphere(dir / "unit.obj", 1.0f, glm::vec3(0.0f));
+    write_sphere(dir / "large.obj", 100.0f, glm::vec3(300.0f, -50.0f, 20.0f));
+    auto check = [&](const std::string& mesh) {
+        CommandResult r = run_meso("filter-check --mesh " + mesh +
+                                   " --texture fur:res=16:depth=8 --width 48 --supersample 2");
+        EXPECT_EQ(r.code, 0) << r.out;
+        const size_t at = r.out.find("pixels ");
+        return at == std::string::npos ? std::string() : r.out.substr(at, r.out.find('\n', at) - at);
+    };
+    const std::string unit = check(dir / "unit.obj"), large = check(dir / "large.obj");
+    EXPECT_NE(unit.find("pixels ["), std::string::npos) << unit;
+    EXPECT_EQ(unit.find("[0, 48) x [0, 48)"), std::string::npos)
+        << "the unit sphere fills the view: " << unit;
+    EXPECT_EQ(large, unit);
 }
 
 TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {

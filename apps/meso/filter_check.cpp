@@ -52,8 +52,26 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     const Progress progress = terminal_progress();
     Scene sc = build_scene(d, progress);
     end_progress();
-    // The eye (by default (7, 5, 8): main.cpp) at `distance` times its distance from the target. (The
-    // default key light, which depends on the view's direction only, is the same from there.)
+    // The check's own view, (7, 5, 8) looking at the origin, is made for scenes about unit size (the
+    // generators' meshes span about [-1, 1] on their axes). A scene far from that (a mesh in
+    // centimetres, one away from the origin) is seen the same way relative to its size: from its
+    // centre plus (7, 5, 8) times its scale, the base mesh's bounding box over [-1, 1]^3's (half
+    // diagonals). (From (7, 5, 8) a shell a hundred units across fills the view from inside.)
+    const size_t base_vertices = sc.shell.vertices.size() / 2;  // (base, then offset)
+    if (f.default_view && base_vertices > 0) {
+        glm::vec3 lo(INFINITY), hi(-INFINITY);
+        for (size_t i = 0; i < base_vertices; ++i)
+            lo = glm::min(lo, sc.shell.vertices[i]), hi = glm::max(hi, sc.shell.vertices[i]);
+        const glm::vec3 centre = 0.5f * (lo + hi);
+        const float scale = 0.5f * glm::length(hi - lo) / std::sqrt(3.0f);
+        if (scale > 4.0f || scale < 0.25f || glm::length(centre) > std::sqrt(3.0f) * scale) {
+            const Camera& c = sc.camera;
+            sc.camera = Camera::look_at(centre + scale * glm::vec3(7.0f, 5.0f, 8.0f), centre, c.up,
+                                        c.fov_degrees, c.width, c.height);
+        }
+    }
+    // The eye at `distance` times its distance from the target. (The default key light, which depends
+    // on the view's direction only, is the same from there.)
     const Camera camera0 = turned_camera(sc.camera, 0.0f, f.distance);
     const bool moving = f.motion != "none";
     const int frames = moving ? f.frames : 1;

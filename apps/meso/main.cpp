@@ -401,6 +401,8 @@ int main(int argc, char** argv) {
                 if (sub == filter_check) {  // minified by default, from (7, 5, 8), whatever the scene's view
                     if (!scene.has("--width")) scene.width = 256, scene.given.insert("--width");
                     if (!scene.has("--height")) scene.height = scene.width, scene.given.insert("--height");
+                    filter_flags.default_view =
+                        !scene.has("--eye") && !scene.has("--orbit") && !scene.has("--target");
                     if (!scene.has("--eye") && !scene.has("--orbit"))
                         scene.eye = "7,5,8", scene.given.insert("--eye");
                     if (!scene.has("--target")) scene.target = "0,0,0", scene.given.insert("--target");
