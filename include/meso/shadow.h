@@ -54,8 +54,8 @@ struct ShadowSettings {
     int medium_stride = 8;
     // Knots more than a texel apart: a stretch of up to `medium_stride` samples between two knots is
     // kept where the visibility at its middle sample lies within `medium_tolerance` of the line
-    // between them in every lane, else halved (down to the texel rule above). 0: the texel rule
-    // alone. In [0, 0.1].
+    // between them in every lane, weighed by what the lane's pixel still sees (1 - its opacity so
+    // far), else halved (down to the texel rule above). 0: the texel rule alone. In [0, 0.1].
     float medium_tolerance = 0.004f;
 };
 // The side of a light's views for these settings and a frame whose larger side is frame_side.
