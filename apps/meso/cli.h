@@ -112,7 +112,7 @@ struct FilterCheckFlags {
     std::string json;
     std::string images;  // a folder: each variant's first frame and the reference's, as PNG
     // The eye and target are the check's own (7, 5, 8) and the origin, not the user's: a scene far
-    // from unit size is then seen from its centre at (7, 5, 8) times its radius (run_filter_check).
+    // from unit size is then seen from its centre plus (7, 5, 8) times its scale (run_filter_check).
     bool default_view = false;
 };
 struct ViewFlags {

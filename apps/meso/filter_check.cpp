@@ -15,6 +15,7 @@
 #include "cli.h"
 #include "meso/atomic_file.h"
 #include "meso/image.h"
+#include "meso/mesh.h"
 
 namespace meso::app {
 
@@ -57,16 +58,13 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     // centimetres, one away from the origin) is seen the same way relative to its size: from its
     // centre plus (7, 5, 8) times its scale, the base mesh's bounding box over [-1, 1]^3's (half
     // diagonals). (From (7, 5, 8) a shell a hundred units across fills the view from inside.)
-    const size_t base_vertices = sc.shell.vertices.size() / 2;  // (base, then offset)
-    if (f.default_view && base_vertices > 0) {
-        glm::vec3 lo(INFINITY), hi(-INFINITY);
-        for (size_t i = 0; i < base_vertices; ++i)
-            lo = glm::min(lo, sc.shell.vertices[i]), hi = glm::max(hi, sc.shell.vertices[i]);
-        const glm::vec3 centre = 0.5f * (lo + hi);
-        const float scale = 0.5f * glm::length(hi - lo) / std::sqrt(3.0f);
-        if (scale > 4.0f || scale < 0.25f || glm::length(centre) > std::sqrt(3.0f) * scale) {
+    if (f.default_view && sc.shell.base_vertex_count > 0) {
+        const Bounds b = compute_bounds(std::vector<glm::vec3>(
+            sc.shell.vertices.begin(), sc.shell.vertices.begin() + sc.shell.base_vertex_count));
+        const float scale = 0.5f * glm::length(b.hi - b.lo) / std::sqrt(3.0f);
+        if (scale > 4.0f || scale < 0.25f || glm::length(b.centre) > std::sqrt(3.0f) * scale) {
             const Camera& c = sc.camera;
-            sc.camera = Camera::look_at(centre + scale * glm::vec3(7.0f, 5.0f, 8.0f), centre, c.up,
+            sc.camera = Camera::look_at(b.centre + scale * glm::vec3(7.0f, 5.0f, 8.0f), b.centre, c.up,
                                         c.fov_degrees, c.width, c.height);
         }
     }

@@ -31,6 +31,12 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
     return n_lane;
 }
 
+// -ln(x) in 8 lanes (OpticalDepth::depth_of's operations; x below 1e-30 taken as 1e-30): the optical
+// depth of a transmittance x.
+inline V neg_ln8(V x) {
+    return _mm256_mul_ps(set8(-0.69314718f), shading::fast_log2_8(_mm256_max_ps(x, set8(1e-30f))));
+}
+
 // The packet's accumulators and what shading its samples needs: opacity correction, shading (the
 // lanes' frames made when a lane first needs one) and front-to-back compositing (shading::Accum).
 struct PacketComposite {
@@ -151,17 +157,14 @@ struct PacketComposite {
     // Returns the lanes now past the termination.
     V tau_sum{}, tau_stop{};
     unsigned opaque_lanes = 0;
-    void begin_depths() {
-        const V one = set8(1.0f);
-        tau_sum = _mm256_mul_ps(set8(-0.69314718f),
-                                shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, A), set8(1e-30f))));
-        tau_stop = set8(-std::log1p(-std::min(s.termination, 0.999999f)));
+    void begin_depths(float termination_depth) {
+        tau_sum = neg_ln8(_mm256_sub_ps(set8(1.0f), A));
+        tau_stop = set8(termination_depth);
     }
     unsigned add_depth(unsigned contrib, const PacketTexels& tx, V& d) {
         const V at = _mm256_load_ps(tx.at0), one = set8(1.0f);
         const V full = _mm256_cmp_ps(at, one, _CMP_GE_OQ);
-        d = _mm256_mul_ps(_mm256_mul_ps(e0, set8(-0.69314718f)),
-                          shading::fast_log2_8(_mm256_max_ps(_mm256_sub_ps(one, at), set8(1e-30f))));
+        d = _mm256_mul_ps(e0, neg_ln8(_mm256_sub_ps(one, at)));
         d = _mm256_blendv_ps(d, set8(OpticalDepth::kStop), full);
         d = _mm256_and_ps(_mm256_and_ps(mask_of(contrib), _mm256_cmp_ps(at, _mm256_setzero_ps(), _CMP_GT_OQ)),
                           d);
@@ -357,7 +360,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         stage = sc.capture_stage.data();
     }
     const bool depths = stage && !lit && !blend;  // PacketComposite::add_depth
-    if (depths) comp.begin_depths();
+    if (depths) comp.begin_depths(termination_depth_);
     for (int n = 0; n < n_max; ++n) {
         const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
         if (!live) break;
@@ -374,12 +377,9 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
             done |= live & comp.add(contrib, tx, t_sample, n);
             if (stage) {  // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque
                 const V a8 = comp.last_a, one = set8(1.0f);
-                d = _mm256_and_ps(
-                    mask_of(contrib),
-                    _mm256_blendv_ps(
-                        _mm256_mul_ps(set8(-0.69314718f), shading::fast_log2_8(_mm256_max_ps(
-                                                              _mm256_sub_ps(one, a8), set8(1e-30f)))),
-                        set8(OpticalDepth::kStop), _mm256_cmp_ps(a8, one, _CMP_GE_OQ)));
+                d = _mm256_and_ps(mask_of(contrib),
+                                  _mm256_blendv_ps(neg_ln8(_mm256_sub_ps(one, a8)), set8(OpticalDepth::kStop),
+                                                   _mm256_cmp_ps(a8, one, _CMP_GE_OQ)));
             }
         }
         if (stage) {

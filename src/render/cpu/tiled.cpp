@@ -91,6 +91,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
             map_texels_per_unit_[size_t(li)] = float(lc.height) / lc.ortho_height;
         }
     }
+    termination_depth_ = -std::log1p(-std::min(s.termination, 0.999999f));
     k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
     for (const Light& l : s.lights) {
         unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;

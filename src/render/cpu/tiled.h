@@ -399,6 +399,9 @@ class TiledRenderer : public Renderer {
     // texels per object unit. Set per frame.
     unsigned map_lights_ = 0, ortho_lights_ = 0;
     std::array<float, MESO_MAX_LIGHTS> map_texels_per_unit_{};
+    // The optical depth at which a ray's opacity passes the frame's termination, -ln(1 - termination)
+    // (a light pass's packets keep their rays' opacity as optical depth). Set per frame.
+    float termination_depth_ = 0.0f;
     // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
     bool exact_texels_ = false;
     // Whether tet t's texture-space box holds a dense cell on level k (box_maybe_dense, padded as the
