@@ -25,23 +25,57 @@ Volume gen(const std::string& spec) {
 }  // namespace
 
 TEST(CpuTexels, TheRenderersFetchesFollowThePublicSamplingRule) {
-    // fetch_rgba and trilinear_normals (SSE lerps) against trilinear() over the public texels: the same
-    // cell, the same weights, within the rounding of a different order of operations.
+    // The words' trilinear fetch (bytes lerped, then scaled) against trilinear() over what the packed
+    // volume's words hold (unpacked_level): the same cell, the same weights, within the rounding of a
+    // different order of operations; and the renderer reads the packed volume's own words.
     for (const char* spec : {"fur:res=32:depth=16", "clouds:res=32:depth=16", "glow:res=32:depth=16"}) {
-        const Volume v = gen(spec);
+        Volume v = gen(spec);
+        pack_volume(v);
         const auto cache = build_volume_cache(v);
         std::mt19937 rng(9);
         std::uniform_real_distribution<float> u(-2.0f, 2.0f), w(-0.1f, 1.1f);
         for (size_t k = 0; k < v.levels.size(); ++k) {
-            const VolumeLevel& l = v.levels[k];
+            ASSERT_TRUE(v.levels[k].rgba.empty() && v.levels[k].normals.empty()) << spec;
+            ASSERT_EQ(cache->levels[k].texel8.data(), v.levels[k].words.data()) << spec;
+            ASSERT_TRUE(cache->levels[k].own_texel8.empty()) << spec;
+            const VolumeLevel l = unpacked_level(v.levels[k]);
             for (int i = 0; i < 5000; ++i) {
                 const TrilinearCell c = trilinear_cell(l, glm::vec3(u(rng), u(rng), w(rng)));
-                const glm::vec4 a = fetch_rgba(cache->levels[k], c), b = trilinear(l.rgba, c);
-                const glm::vec3 na = trilinear_normals(cache->levels[k], c), nb = trilinear(l.normals, c);
+                glm::vec3 na;
+                const glm::vec4 a = texel8_rgba(trilinear_bytes8(cache->levels[k], c), na),
+                                b = trilinear(l.rgba, c);
+                const glm::vec3 nb = trilinear(l.normals, c);
                 for (int j = 0; j < 4; ++j) ASSERT_NEAR(a[j], b[j], 1e-6f) << spec << " level " << k;
                 for (int j = 0; j < 3; ++j) ASSERT_NEAR(na[j], nb[j], 1e-6f) << spec << " level " << k;
             }
         }
+    }
+}
+
+TEST(CpuTexels, APackedVolumeIsTheSameTexelsAsItsFloats) {
+    // pack_volume keeps what the renderers read: the caches of the packed volume hold the same words,
+    // bricks, tables and bits as the unpacked volume's (which packs a copy of its own).
+    for (const char* spec : {"fur:res=16:depth=8", "trees:res=32:depth=16:count=2:fog=20",
+                             "glow:res=16:depth=8", "rocks:res=16:depth=8"}) {
+        Volume v = gen(spec);
+        const auto a = build_volume_cache(v);
+        const uint64_t before = v.revision;
+        pack_volume(v);
+        EXPECT_NE(v.revision, before) << spec;  // the caches are rebuilt on the words
+        const auto b = build_volume_cache(v);
+        for (size_t k = 0; k < v.levels.size(); ++k) {
+            const CpuLevel &la = a->levels[k], &lb = b->levels[k];
+            ASSERT_TRUE(std::equal(la.texel8.begin(), la.texel8.end(), lb.texel8.begin(), lb.texel8.end()))
+                << spec << " level " << k;
+            EXPECT_EQ(la.occupied, lb.occupied) << spec;
+            EXPECT_EQ(la.alpha8, lb.alpha8) << spec;
+            EXPECT_EQ(la.live_cells, lb.live_cells) << spec;
+            EXPECT_EQ(la.dense_cells, lb.dense_cells) << spec;
+            EXPECT_EQ(la.layer_rgba, lb.layer_rgba) << spec;
+        }
+        const size_t n = v.levels[0].words.size();
+        pack_volume(v);  // packed already: nothing changes
+        EXPECT_EQ(v.levels[0].words.size(), n);
     }
 }
 
@@ -62,10 +96,11 @@ TEST(CpuTexels, OneBuildPerVolumeRevisionIsShared) {
     EXPECT_EQ(d->revision, v.revision);
 }
 
-TEST(CpuTexels, LayeredBricksSampleTheLayerTableBitForBit) {
-    // Against the trilinear cell: wherever a brick is layered, the table's sample (colour and normal)
-    // must be the cell's exactly; fog, a uniform medium and trees in fog must have layered bricks (on
-    // their coarser levels too), and trees without fog none that are not empty.
+TEST(CpuTexels, LayeredBricksSampleTheLayerTableAsTheirWords) {
+    // Against the trilinear cell's words: wherever a brick is layered, the table's sample (colour and
+    // normal) must be the cell's, within float rounding (bytes lerped before they are scaled); fog, a uniform
+    // medium and trees in fog must have layered bricks (on their coarser levels too), and trees without fog
+    // none that are not empty.
     for (const char* spec : {"fog:res=16:depth=16", "uniform:size=16", "trees:res=32:depth=16:count=2:fog=20",
                              "trees:res=32:depth=16:count=2"}) {
         const Volume v = gen(spec);
@@ -81,11 +116,12 @@ TEST(CpuTexels, LayeredBricksSampleTheLayerTableBitForBit) {
                 ++layered;
                 const TrilinearCell c = trilinear_cell(l, p);
                 const LayerCell lc = layer_cell(l, p.z);
-                const glm::vec4 a = fetch_rgba(l, c), b = layer_rgba(l, lc);
-                const glm::vec3 na = trilinear_normals(l, c), nb = layer_normal(l, lc);
-                ASSERT_EQ(std::memcmp(&a, &b, sizeof a), 0)
-                    << spec << " at " << p.x << "," << p.y << "," << p.z;
-                ASSERT_EQ(std::memcmp(&na, &nb, sizeof na), 0) << spec;
+                glm::vec3 na;
+                const glm::vec4 a = texel8_rgba(trilinear_bytes8(l, c), na), b = layer_rgba(l, lc);
+                const glm::vec3 nb = layer_normal(l, lc);
+                for (int j = 0; j < 4; ++j)
+                    ASSERT_NEAR(a[j], b[j], 1e-6f) << spec << " at " << p.x << "," << p.y << "," << p.z;
+                for (int j = 0; j < 3; ++j) ASSERT_NEAR(na[j], nb[j], 1e-6f) << spec;
             }
             if (&l == &cache->levels[0] || &l == &cache->levels[1]) {
                 if (fogless)
@@ -219,8 +255,8 @@ TEST(CpuTexels, WordTexelsAreTheFloatTexelsIn8And16Bits) {
             for (int i = 0; i < 5000; ++i) {
                 const TrilinearCell c = trilinear_cell(l, glm::vec3(u(rng), u(rng), w(rng)));
                 const cpu::Bytes8 b = trilinear_bytes8(l, c);
-                const glm::vec4 c8 = cpu::texel8_rgba(b), cf = trilinear(l.rgba, c);
-                const glm::vec3 n8 = cpu::texel8_normal(b), nf = trilinear(l.normals, c);
+                const glm::vec4 c8 = cpu::texel8_rgba(b), cf = trilinear(l.texels.rgba, c);
+                const glm::vec3 n8 = cpu::texel8_normal(b), nf = trilinear(l.texels.normals, c);
                 for (int k = 0; k < 3; ++k) {
                     ASSERT_NEAR(c8[k], cf[k], 0.5f / 255.0f + 1e-5f) << spec;
                     ASSERT_NEAR(n8[k], nf[k], 0.5f / 127.0f + 1e-5f) << spec;
@@ -289,7 +325,8 @@ TEST(CpuTexels, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
                 TrilinearCell c = trilinear_cell(l, p);
                 if (maybe_occupied(l, c)) continue;
                 ++skipped;
-                ASSERT_EQ(trilinear(l.rgba, c).w, 0.0f) << spec << " at " << p.x << "," << p.y << "," << p.z;
+                ASSERT_EQ(trilinear(l.texels.rgba, c).w, 0.0f)
+                    << spec << " at " << p.x << "," << p.y << "," << p.z;
                 if (!l.emission.empty()) {
                     ASSERT_EQ(trilinear(l.emission, c), glm::vec3(0.0f)) << spec;
                 }

@@ -307,16 +307,28 @@ struct FurScene {
 
 TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
     // What the CPU renderer holds of a texture, counted here from the layout: per voxel of every
-    // level, the float texel (16 bytes) and normal (12), the texel word (8), alpha8 (1), two cell
-    // bits; a spare normal per level, and bricks and tables that are small beside these.
+    // level, the float texel (16 bytes) and normal (12) and the renderer's own packed word (8) while the
+    // volume is not packed, the volume's word (8) once it is; alpha8 (1), two cell bits; a spare normal
+    // per level, and bricks and tables that are small beside these.
     FurScene scene(make_uv_sphere(1.0f, 12, 6), {0.5f, 0.8f, 3.0f});  // fur:res=32:depth=16
     const RenderStats r = scene.render(10);
     ASSERT_EQ(r.texture_voxels, size_t(32 * 32 * 16));
-    double expected = 0.0;
-    for (const VolumeLevel& l : scene.volume.levels)
-        expected += double(l.voxel_count()) * (16 + 12 + 8 + 1 + 0.25) + 12;
-    EXPECT_GE(double(r.texture_bytes), expected);
-    EXPECT_LE(double(r.texture_bytes), 1.1 * expected);
+    double floats = 0.0, packed = 0.0;
+    for (const VolumeLevel& l : scene.volume.levels) {
+        floats += double(l.voxel_count()) * (16 + 12 + 8 + 1 + 0.25) + 12;
+        packed += double(l.voxel_count()) * (8 + 1 + 0.25);
+    }
+    EXPECT_GE(double(r.texture_bytes), floats);
+    EXPECT_LE(double(r.texture_bytes), 1.1 * floats);
+    const Framebuffer before = scene.cpu(10);
+    pack_volume(scene.volume);
+    const RenderStats p = scene.render(10);
+    EXPECT_GE(double(p.texture_bytes), packed);
+    EXPECT_LE(double(p.texture_bytes), 1.1 * packed);
+    EXPECT_LE(double(p.texture_bytes), 16.0 * double(p.texture_voxels));  // issue 13's bound
+    // The same texels either way: the same image, bit for bit.
+    const Framebuffer after = scene.cpu(10);
+    EXPECT_EQ(before.pixels, after.pixels);
 }
 
 }  // namespace

@@ -488,7 +488,7 @@ TEST(Animation, TextureKeysAndThicknessMoveAndBadKeysAreNamed) {
     EXPECT_NEAR(sc.shell_options.thickness, h0 * 1.3f, 1e-5f);
     const Volume v1 = sc.volume;
     pose_scene(sc, 1.5f);
-    EXPECT_NE(v1.levels[0].rgba, sc.volume.levels[0].rgba);  // evolved
+    EXPECT_NE(v1.levels[0].words, sc.volume.levels[0].words);  // evolved
     d.animation.texture_keys = {{"nonsense", 1.0f, 0.0f, 0.0f, 2.0f}};
     EXPECT_THROW(build_scene(d), Error);
     d.animation.texture_keys.clear();

@@ -24,6 +24,13 @@ struct VolumeLevel {
     // Optional (empty: none): radiance a path of length L_k through the voxel emits (glow); rendered as
     // (1 - A) e ds / L_k added to the colour, opacity unchanged (DESIGN section 6).
     std::vector<glm::vec3> emission;
+    // The level packed (pack_volume): one 8-byte word a voxel, what the renderers read, and then rgba
+    // and normals are empty. Straight colour in 8 bits (bytes 0-2), the normal as 128 + 127 n (bytes 4-6;
+    // 128 128 128: none), alpha in 16 bits (low byte 3, high byte 7): pack_texel, texel_rgba, texel_normal.
+    // Why 16 bits of alpha where the paper kept 8: a thin medium's per-layer alpha is a few percent
+    // (docs/design-notes.md, "Texel storage").
+    std::vector<uint64_t> words;
+    bool packed() const { return !words.empty(); }
     size_t index(int x, int y, int z) const {
         return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
     }
@@ -39,9 +46,9 @@ const char* to_string(MipFilter filter);
 // "paper" or "matched"; throws Error("filter", ...) otherwise.
 MipFilter parse_mip_filter(const std::string& text);
 
-// Floats, not the paper's 8 bits: a thin medium has per-layer alphas of a few percent, where 8 bits
-// err by several percent in extinction, and mip levels push alpha towards 1 where 8 bits keep nothing
-// (docs/design-notes.md).
+// Generators, readers and the mip filter work in floats; pack_volume then keeps each level as the 8-byte
+// words the renderers sample (16-bit alpha, not the paper's 8 bits: a thin medium has per-layer alphas of
+// a few percent, where 8 bits err by several percent in extinction; docs/design-notes.md).
 struct Volume {
     std::vector<VolumeLevel> levels;       // levels[0] is the full-resolution texture
     bool opaque_hint = false;              // a generator's suggestion: render with --opaque
@@ -74,6 +81,51 @@ void build_mip_pyramid(Volume& volume);
 void compute_alpha_normals(VolumeLevel& level);
 // A revision no volume has had (what make_volume and build_mip_pyramid give).
 uint64_t next_volume_revision();
+
+// One voxel's packed word (VolumeLevel::words) from its straight colour and alpha (clamped to [0, 1])
+// and its normal (each component clamped to [-1, 1]; its length, the coherence of the normals it stands
+// for, is kept to the 8-bit step).
+inline uint64_t pack_texel(glm::vec4 rgba, glm::vec3 normal) {
+    auto unorm = [](float v) { return uint64_t(std::lround(glm::clamp(v, 0.0f, 1.0f) * 255.0f)); };
+    auto snorm = [](float v) { return uint64_t(128 + std::lround(glm::clamp(v, -1.0f, 1.0f) * 127.0f)); };
+    const uint64_t a16 = uint64_t(std::lround(glm::clamp(rgba.w, 0.0f, 1.0f) * 65535.0f));
+    return unorm(rgba.x) | unorm(rgba.y) << 8 | unorm(rgba.z) << 16 | (a16 & 0xffu) << 24 |
+           snorm(normal.x) << 32 | snorm(normal.y) << 40 | snorm(normal.z) << 48 | (a16 >> 8) << 56;
+}
+// What a packed word holds: straight colour and alpha, and the normal.
+inline glm::vec4 texel_rgba(uint64_t w) {
+    auto byte = [&](int k) { return float((w >> (8 * k)) & 0xffu); };
+    return {byte(0) / 255.0f, byte(1) / 255.0f, byte(2) / 255.0f, (byte(3) + 256.0f * byte(7)) / 65535.0f};
+}
+inline glm::vec3 texel_normal(uint64_t w) {
+    auto byte = [&](int k) { return float((w >> (8 * k)) & 0xffu); };
+    return {(byte(4) - 128.0f) / 127.0f, (byte(5) - 128.0f) / 127.0f, (byte(6) - 128.0f) / 127.0f};
+}
+// Voxel i of a level, packed or not (the float texel, or what its word holds).
+inline glm::vec4 texel_rgba(const VolumeLevel& l, size_t i) {
+    return l.packed() ? texel_rgba(l.words[i]) : l.rgba[i];
+}
+inline glm::vec3 texel_normal(const VolumeLevel& l, size_t i) {
+    return l.packed() ? texel_normal(l.words[i]) : i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f);
+}
+// Voxel i's word, packed or not.
+inline uint64_t texel_word(const VolumeLevel& l, size_t i) {
+    return l.packed() ? l.words[i]
+                      : pack_texel(l.rgba[i], i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f));
+}
+
+// Keeps every level as its packed words and frees its float texels and normals (emission stays float):
+// 8 bytes a voxel instead of 28, what the renderers read either way (a renderer given an unpacked volume
+// packs a copy of its own). The texels the renderers see do not change; the revision does, so that the
+// renderers' caches are rebuilt on the words instead of their own copies. Throws Error when a level has no
+// normals (build the pyramid first). Packing a packed volume does nothing; build_mip_pyramid on a packed
+// volume unpacks level 0 and packs the new levels.
+void pack_volume(Volume& volume);
+// A packed level's float texels and normals back from its words (the words' precision: 8-bit colour and
+// normals, 16-bit alpha); an unpacked level as it is.
+VolumeLevel unpacked_level(const VolumeLevel& level);
+// Bytes a volume's levels hold (floats, words, emission).
+size_t volume_bytes(const Volume& volume);
 
 // Trilinear lookup with u, v wrapping and w clamped; uvw in texture units (one tile = [0,1]^3).
 struct TrilinearCell {

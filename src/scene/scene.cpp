@@ -552,9 +552,11 @@ double pose_scene(Scene& sc, float time) {
     if (!sc.animated()) return ms_since(t0);
     sc.camera = posed_camera(sc, time);
     pose_geometry(sc, time);
-    if (!a.texture_keys.empty())
+    if (!a.texture_keys.empty()) {
         sc.volume = make_texture(animated_texture(sc.description, time),
                                  texture_context(sc.description, sc.rest_thickness));
+        pack_volume(sc.volume);
+    }
     return ms_since(t0);
 }
 
@@ -682,9 +684,8 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
         // A texture from a file: its size, memory and what it holds, for the user to check.
         glm::vec4 lo(INFINITY), hi(-INFINITY);
         for (const glm::vec4& t : l0.rgba) lo = glm::min(lo, t), hi = glm::max(hi, t);
-        size_t bytes = 0;
-        for (const VolumeLevel& l : sc.volume.levels)
-            bytes += l.voxel_count() * (sizeof(glm::vec4) + sizeof(glm::vec3));
+        pack_volume(sc.volume);
+        const size_t bytes = volume_bytes(sc.volume);
         sc.notes.push_back(
             {SceneNote::Kind::Summary,
              strf("texture %s: %dx%dx%d, %d levels, %.1f MB; alpha per L0 in [%.4g, %.4g], "
@@ -693,6 +694,7 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                   double(lo.w), double(hi.w), double(std::min({lo.x, lo.y, lo.z})),
                   double(std::max({hi.x, hi.y, hi.z})))});
     }
+    pack_volume(sc.volume);  // the words the renderers read, not the floats (a few MB, or hundreds)
     sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
     sc.rest_camera = sc.camera;
 

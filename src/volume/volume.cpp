@@ -294,6 +294,13 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
 
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
+    const bool was_packed = v.levels[0].packed();
+    if (was_packed) {  // level 0's floats back from its words (the normals are made again below)
+        VolumeLevel& l = v.levels[0];
+        fill_texels(l.rgba, l.voxel_count(), glm::vec4(0.0f));
+        for (size_t i = 0; i < l.rgba.size(); ++i) l.rgba[i] = texel_rgba(l.words[i]);
+        std::vector<uint64_t>().swap(l.words);
+    }
     if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
         throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
@@ -310,6 +317,42 @@ void build_mip_pyramid(Volume& v) {
     }
     v.finer_levels = v.filter == MipFilter::Matched ? 1.0f : 0.0f;
     v.revision = next_volume_revision();
+    if (was_packed) pack_volume(v);
+}
+
+void pack_volume(Volume& v) {
+    bool changed = false;
+    for (size_t k = 0; k < v.levels.size(); ++k) {
+        VolumeLevel& l = v.levels[k];
+        if (l.packed()) continue;
+        if (l.rgba.size() != l.voxel_count() || l.normals.size() < l.voxel_count())
+            throw Error("texture level " + std::to_string(k),
+                        "has no normals to pack (build_mip_pyramid makes them, and the mip levels)");
+        fill_texels(l.words, l.voxel_count(), uint64_t(0));
+        for (size_t i = 0; i < l.words.size(); ++i) l.words[i] = pack_texel(l.rgba[i], l.normals[i]);
+        std::vector<glm::vec4>().swap(l.rgba);
+        std::vector<glm::vec3>().swap(l.normals);
+        changed = true;
+    }
+    if (changed) v.revision = next_volume_revision();
+}
+
+VolumeLevel unpacked_level(const VolumeLevel& l) {
+    if (!l.packed()) return l;
+    VolumeLevel u;
+    u.nx = l.nx, u.ny = l.ny, u.nz = l.nz, u.layer_length = l.layer_length, u.emission = l.emission;
+    u.rgba.resize(l.voxel_count()), u.normals.resize(l.voxel_count() + 1, glm::vec3(0.0f));  // (a spare)
+    for (size_t i = 0; i < l.voxel_count(); ++i)
+        u.rgba[i] = texel_rgba(l.words[i]), u.normals[i] = texel_normal(l.words[i]);
+    return u;
+}
+
+size_t volume_bytes(const Volume& v) {
+    size_t n = 0;
+    for (const VolumeLevel& l : v.levels)
+        n += l.rgba.capacity() * sizeof(glm::vec4) + l.normals.capacity() * sizeof(glm::vec3) +
+             l.emission.capacity() * sizeof(glm::vec3) + l.words.capacity() * sizeof(uint64_t);
+    return n;
 }
 
 }  // namespace meso

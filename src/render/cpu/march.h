@@ -91,8 +91,7 @@ inline glm::vec3 surface_texel(const CpuLevel& L0, const CpuLevel& L1, bool blen
 }
 
 // Where one level's sample reads: a layered brick's layer table along w (texture fetches of fog and
-// other layered media stay in the L1 cache), else the trilinear cell: its texel8 words, or (`exact`,
-// the reference renderer) the float texels.
+// other layered media stay in the L1 cache), else the trilinear cell's texel8 words.
 struct LevelFetch {
     bool layered = false;
     LayerCell lc{};
@@ -103,10 +102,6 @@ struct LevelFetch {
             lc = layer_cell(l, p.z);
         else
             cell = trilinear_cell(l, p);
-    }
-    glm::vec4 rgba(const CpuLevel& l) const { return layered ? layer_rgba(l, lc) : fetch_rgba(l, cell); }
-    glm::vec3 normal(const CpuLevel& l) const {
-        return layered ? layer_normal(l, lc) : trilinear_normals(l, cell);
     }
     // The colour and alpha, and the normal (one read of the words for both).
     glm::vec4 word(const CpuLevel& l, glm::vec3& n) const {
@@ -144,20 +139,16 @@ struct PacketTexels {
 
 // One sample of each level into lane j of a batch: texel alphas, colours and (lit) the normal mixed
 // between the levels; false (lane left as it was, zero) where both alphas are zero: nothing to shade.
-// `exact`: from the float texels (the normals read only where there is alpha), else texel8's words.
-inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, bool exact, const LevelFetch& f0,
+inline bool read_sample(const CpuLevel& L0, const CpuLevel& L1, bool blend, const LevelFetch& f0,
                         const LevelFetch& f1, float frac, bool lit, int j, float* at0, float* at1,
                         Lanes3& col0, Lanes3& col1, Lanes3& nrm) {
     glm::vec3 n0(0.0f), n1(0.0f);
-    const glm::vec4 c = exact ? f0.rgba(L0) : f0.word(L0, n0);
-    const glm::vec4 c1 = !blend ? glm::vec4(0.0f) : exact ? f1.rgba(L1) : f1.word(L1, n1);
+    const glm::vec4 c = f0.word(L0, n0);
+    const glm::vec4 c1 = !blend ? glm::vec4(0.0f) : f1.word(L1, n1);
     if (c.w <= 0.0f && c1.w <= 0.0f) return false;
     at0[j] = c.w, at1[j] = c1.w;
     col0.set(j, glm::vec3(c)), col1.set(j, glm::vec3(c1));
-    if (lit) {
-        if (exact) n0 = f0.normal(L0), n1 = blend ? f1.normal(L1) : n1;
-        nrm.set(j, blend ? glm::mix(n0, n1, frac) : n0);
-    }
+    if (lit) nrm.set(j, blend ? glm::mix(n0, n1, frac) : n0);
     return true;
 }
 

@@ -26,7 +26,6 @@ struct Segment {
     glm::vec3 step{0.0f}, p{0.0f};  // the step in texture space, the first sample
     float e0 = 0.0f, e1 = 0.0f;     // ds over each level's unit length: opacity correction's exponents
     bool lit = false;
-    bool exact = false;  // samples read the float texels (the reference renderer)
     // The segment's shading frame, made when a sample first needs it (opaque mode: at its hit; fog and
     // other media without orientation: never).
     ShadingFrame frame{};
@@ -163,8 +162,9 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         if (sg.empty_at(sg.p)) continue;
         TrilinearCell cell0, cell1{};
         sg.cells_at(sg.p, cell0, cell1);
-        glm::vec4 c = fetch_rgba(L0, cell0), c1(0.0f);
-        if (sg.blend) c1 = fetch_rgba(L1, cell1);
+        glm::vec3 nt(0.0f), nt1(0.0f);
+        glm::vec4 c = texel8_rgba(trilinear_bytes8(L0, cell0), nt), c1(0.0f);
+        if (sg.blend) c1 = texel8_rgba(trilinear_bytes8(L1, cell1), nt1);
         const float frac = sg.blend ? sg.frac : 0.0f;
         const glm::vec3 e =
             shading::blend_emission(trilinear(L0.emission, cell0), sg.e0,
@@ -172,11 +172,7 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         const glm::vec4 emitted = shading::add_emission(glm::vec4(acc.colour, acc.alpha), e);
         acc.colour = glm::vec3(emitted);
         if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade
-        glm::vec3 nt(0.0f);
-        if (sg.lit) {
-            nt = trilinear_normals(L0, cell0);
-            if (sg.blend) nt = glm::mix(nt, trilinear_normals(L1, cell1), sg.frac);
-        }
+        if (sg.blend) nt = glm::mix(nt, nt1, sg.frac);
         const glm::vec4 pa = shading::blend_levels(c, sg.e0, c1, sg.e1, frac);  // the two-level mip rule
         const glm::vec3 premul(pa);
         const float a = pa.w;
@@ -205,7 +201,7 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
         m = std::min(kSize, sg.N - n0);
 #if defined(MESO_SIMD8)
         // The batch's samples as the packets read 8 pixels' (fetch8), the 8 lanes along the ray.
-        if (!sg.exact && level_fits_lanes(*sg.L0) && level_fits_lanes(*sg.L1)) {
+        if (level_fits_lanes(*sg.L0) && level_fits_lanes(*sg.L1)) {
             alignas(32) float ps[3][8] = {};
             for (int j = 0; j < kSize; ++j) tb[j] = t_sample;
             for (int j = 0; j < m; ++j, sg.p += sg.step, t_sample += sg.ds) {
@@ -235,8 +231,7 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
             if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
             LevelFetch f0(L0, b0, sg.p), f1;
             if (sg.blend) f1 = LevelFetch(L1, b1, sg.p);
-            if (!read_sample(L0, L1, sg.blend, sg.exact, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1,
-                             nrm))
+            if (!read_sample(L0, L1, sg.blend, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1, nrm))
                 continue;
             any = true;
         }
@@ -332,7 +327,6 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                d,        in.camera.eye + off,
                ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
                t_in,     t_out};
-    sg.exact = exact_texels_;
     ++counters.segments;
     if (!start_segment(sg, *cache_, N)) {
         counters.samples += uint64_t(sg.N);

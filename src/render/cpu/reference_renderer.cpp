@@ -14,9 +14,7 @@ namespace {
 
 class ReferenceRenderer final : public cpu::TiledRenderer {
   public:
-    explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {
-        exact_texels_ = true;
-    }
+    explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {}
     const char* name() const override { return "reference"; }
     bool needs_order(const RenderSettings&) const override { return false; }  // exact per pixel
 

@@ -38,57 +38,62 @@ void compute_occupancy(CpuLevel& l) {
     l.bx = (l.nx + B - 1) / B, l.by = (l.ny + B - 1) / B, l.bz = (l.nz + B - 1) / B;
     l.occupied.assign(size_t(l.bx) * size_t(l.by) * size_t(l.bz) + kBrickPadding, kBrickEmpty);
     const bool glow = !l.emission.empty();
-    // The layer table: the column with the least alpha, the level's background medium if it has one.
-    // Layered bricks need the 16-byte reads whose lerps match trilinear's bit for bit (SSE), normals,
-    // and no emission.
+    const std::span<const uint64_t> w = l.texel8;
+    // The layer table: the column with the least alpha, the level's background medium if it has one,
+    // as its words hold it. Layered bricks need the 16-byte reads of the table (SSE) and no emission.
     l.layer_rgba.clear(), l.layer_normals.clear();
     l.layer_one_colour = l.layer_no_normals = false;
+    std::vector<uint64_t> table;
 #if defined(__SSE2__)
-    const bool layered = !glow && l.normals.size() >= l.voxel_count();
+    const bool layered = !glow;
 #else
     const bool layered = false;
 #endif
     if (layered) {
         size_t best = 0;
-        float least = INFINITY;
+        uint64_t least = UINT64_MAX;
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) {
-                float sum = 0.0f;
-                for (int z = 0; z < l.nz; ++z) sum += l.rgba[l.index(x, y, z)].w;
+                uint64_t sum = 0;  // the column's 16-bit alphas
+                for (int z = 0; z < l.nz; ++z) {
+                    const uint64_t t = w[l.index(x, y, z)];
+                    sum += (t >> 24 & 0xffu) | (t >> 56) << 8;
+                }
                 if (sum < least) least = sum, best = l.index(x, y, 0);
             }
         const size_t layer = size_t(l.nx) * size_t(l.ny);
         for (int z = 0; z < l.nz; ++z) {
-            l.layer_rgba.push_back(l.rgba[best + size_t(z) * layer]);
-            l.layer_normals.push_back(l.normals[best + size_t(z) * layer]);
+            const uint64_t t = w[best + size_t(z) * layer];
+            table.push_back(t);
+            l.layer_rgba.push_back(texel_rgba(t));
+            l.layer_normals.push_back(texel_normal(t));
         }
         l.layer_normals.push_back(glm::vec3(0.0f));  // the spare texel
         l.layer_one_colour = l.layer_no_normals = true;
+        constexpr uint64_t kColour = 0xffffffull, kNormal = 0xffffffull << 32, kNoNormal = 0x808080ull << 32;
         for (int z = 0; z < l.nz; ++z) {
-            const glm::vec3 c(l.layer_rgba[size_t(z)]), c0(l.layer_rgba[0]);
-            l.layer_one_colour = l.layer_one_colour && std::memcmp(&c, &c0, sizeof c) == 0;
-            l.layer_no_normals = l.layer_no_normals && l.layer_normals[size_t(z)] == glm::vec3(0.0f);
+            l.layer_one_colour = l.layer_one_colour && (table[size_t(z)] & kColour) == (table[0] & kColour);
+            l.layer_no_normals = l.layer_no_normals && (table[size_t(z)] & kNormal) == kNoNormal;
         }
     }
-    auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof a) == 0; };
     for (int bz = 0; bz < l.bz; ++bz)
         for (int by = 0; by < l.by; ++by)
             for (int bx = 0; bx < l.bx; ++bx) {
-                bool any = false, table = layered;
+                bool any = false, in_table = layered;
                 // The brick grown by one voxel on every side (a cell reaches one voxel past its corner).
                 for (int z = std::max(0, bz * B - 1); z <= std::min(l.nz - 1, bz * B + B); ++z)
                     for (int y = by * B - 1; y <= by * B + B; ++y)
                         for (int x = bx * B - 1; x <= bx * B + B; ++x) {
                             const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
                             const size_t i = l.index(wx, wy, z);
-                            any = any || l.rgba[i].w > 0.0f || (glow && l.emission[i] != glm::vec3(0.0f));
-                            table = table && same(l.rgba[i], l.layer_rgba[size_t(z)]) &&
-                                    same(l.normals[i], l.layer_normals[size_t(z)]);
+                            any = any || (w[i] & kTexel8Alpha) != 0 ||
+                                  (glow && l.emission[i] != glm::vec3(0.0f));
+                            in_table = in_table && w[i] == table[size_t(z)];
                         }
                 l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
-                    !any    ? kBrickEmpty
-                    : table ? kBrickLayered
-                            : kBrickMixed;
+                    !any       ? kBrickEmpty
+                    : in_table ? kBrickLayered
+                               : kBrickMixed;
             }
     summed_bricks(l, l.occupied_sum, [&](size_t b) { return l.occupied[b] != kBrickEmpty; });
 }
@@ -139,14 +144,28 @@ void compute_live_cells(CpuLevel& l) {
 
 namespace {
 
-// alpha8, the dense cells and texel8 of one level (after its occupancy).
+// texel8: the packed level's words, or a copy of an unpacked level packed.
+void take_words(CpuLevel& l) {
+    const VolumeLevel& v = l.texels;
+    if (v.packed()) {
+        l.texel8 = v.words;
+        return;
+    }
+    fill_texels(l.own_texel8, l.voxel_count(), uint64_t(0));
+    for (size_t i = 0; i < l.own_texel8.size(); ++i) l.own_texel8[i] = pack_texel(v.rgba[i], v.normals[i]);
+    l.texel8 = l.own_texel8;
+}
+
+// alpha8 (the words' 16-bit alpha rounded to 8 bits), the dense cells and the live cells of one level
+// (after its occupancy).
 void compute_8bit_copies(CpuLevel& l) {
-    fill_texels(l.alpha8, l.rgba.size() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
-    for (size_t i = 0; i < l.rgba.size(); ++i)
-        l.alpha8[i] = uint8_t(std::lround(std::clamp(l.rgba[i].w, 0.0f, 1.0f) * 255.0f));
+    fill_texels(l.alpha8, l.voxel_count() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
+    for (size_t i = 0; i < l.voxel_count(); ++i) {
+        const uint64_t t = l.texel8[i];
+        const uint32_t a16 = uint32_t(t >> 24 & 0xffu) | uint32_t(t >> 56) << 8;
+        l.alpha8[i] = uint8_t((a16 * 255u + 32767u) / 65535u);
+    }
     compute_dense_cells(l);
-    fill_texels(l.texel8, l.voxel_count(), uint64_t(0));
-    for (size_t i = 0; i < l.texel8.size(); ++i) l.texel8[i] = pack_texel8(l.rgba[i], l.normals[i]);
     compute_live_cells(l);
 }
 
@@ -156,11 +175,11 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
     for (size_t k = 0; k < volume.levels.size(); ++k) {
         const VolumeLevel& l = volume.levels[k];
         const std::string level = "texture level " + std::to_string(k);
-        if (l.nx <= 0 || l.ny <= 0 || l.nz <= 0 || l.rgba.size() != l.voxel_count())
-            throw Error(level, "holds " + std::to_string(l.rgba.size()) + " texels for " +
-                                   std::to_string(l.nx) + "x" + std::to_string(l.ny) + "x" +
-                                   std::to_string(l.nz));
-        if (l.normals.size() <= l.voxel_count())
+        const size_t held = l.packed() ? l.words.size() : l.rgba.size();
+        if (l.nx <= 0 || l.ny <= 0 || l.nz <= 0 || held != l.voxel_count())
+            throw Error(level, "holds " + std::to_string(held) + " texels for " + std::to_string(l.nx) + "x" +
+                                   std::to_string(l.ny) + "x" + std::to_string(l.nz));
+        if (!l.packed() && l.normals.size() < l.voxel_count())
             throw Error(level, "has no normals (build_mip_pyramid makes them, and the mip levels)");
         if (!l.emission.empty() && l.emission.size() != l.voxel_count())
             throw Error(level, "emission does not match the texels");
@@ -173,6 +192,7 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
     parallel_for(
         cache->levels.size(),
         [&](size_t k) {
+            take_words(cache->levels[k]);
             compute_occupancy(cache->levels[k]);
             compute_8bit_copies(cache->levels[k]);
         },
@@ -187,19 +207,12 @@ size_t bytes_of(const std::vector<T>& v) {
 }
 }  // namespace
 
-size_t volume_texel_bytes(const Volume& volume) {
-    size_t n = 0;
-    for (const VolumeLevel& l : volume.levels)
-        n += bytes_of(l.rgba) + bytes_of(l.normals) + bytes_of(l.emission);
-    return n;
-}
-
 size_t volume_cache_bytes(const VolumeCache& cache) {
     size_t n = 0;
     for (const CpuLevel& l : cache.levels)
         n += bytes_of(l.occupied) + bytes_of(l.occupied_sum) + bytes_of(l.layer_rgba) +
              bytes_of(l.layer_normals) + bytes_of(l.alpha8) + bytes_of(l.dense_cells) +
-             bytes_of(l.dense_sum) + bytes_of(l.texel8) + bytes_of(l.live_cells);
+             bytes_of(l.dense_sum) + bytes_of(l.own_texel8) + bytes_of(l.live_cells);
     return n;
 }
 

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <vector>
 #if defined(__SSE2__)
 #include <immintrin.h>
@@ -31,8 +32,6 @@ struct CpuLevel {
     const VolumeLevel& texels;
     int nx, ny, nz;
     float layer_length;
-    const std::vector<glm::vec4>& rgba;
-    const std::vector<glm::vec3>& normals;
     const std::vector<glm::vec3>& emission;
 
     // Empty-space skipping: one byte per brick of kBrick^3 voxels, kBrickEmpty when the brick grown by
@@ -63,27 +62,21 @@ struct CpuLevel {
     std::vector<uint32_t> dense_cells;
     // Summed counts of the bricks that hold a dense cell, laid out as occupied_sum (box_maybe_dense).
     std::vector<uint32_t> dense_sum;
-    // What the renderer samples, one 8-byte word a voxel (build_volume_cache fills it): the straight
+    // What both renderers sample, one 8-byte word a voxel (VolumeLevel::words, pack_texel): the straight
     // colour in 8 bits (bytes 0-2), the normal as 128 + 127 n (bytes 4-6; 128: none), as the paper's
     // 8-bit textures, and alpha in 16 bits (low byte 3, high byte 7: 8 bits lose the thin media whose
     // alpha a unit length is a few 1/255). A cell then reads 4 or 5 cache lines a level, not the float
     // texels' 10 (colour and normal apart, 28 bytes a voxel), and 8 lanes read their cells by one load
-    // a corner each. The float texels stay for the reference renderer and for glowing textures.
-    std::vector<uint64_t> texel8;
+    // a corner each. The packed volume's own words; an unpacked volume's packed into own_texel8.
+    std::span<const uint64_t> texel8;
+    std::vector<uint64_t> own_texel8;
     // One bit a voxel, as dense_cells: set when the cell whose lower corner is voxel i has a corner
     // whose texel8 alpha is not zero. Only such a cell samples any alpha: the marches skip the rest
     // (fur's strands leave half the cells inside occupied bricks clear).
     std::vector<uint32_t> live_cells;
 
     explicit CpuLevel(const VolumeLevel& l)
-        : texels(l),
-          nx(l.nx),
-          ny(l.ny),
-          nz(l.nz),
-          layer_length(l.layer_length),
-          rgba(l.rgba),
-          normals(l.normals),
-          emission(l.emission) {}
+        : texels(l), nx(l.nx), ny(l.ny), nz(l.nz), layer_length(l.layer_length), emission(l.emission) {}
     operator const VolumeLevel&() const { return texels; }
     size_t index(int x, int y, int z) const { return texels.index(x, y, z); }
     size_t voxel_count() const { return texels.voxel_count(); }
@@ -102,58 +95,15 @@ std::shared_ptr<const VolumeCache> volume_cache(const Volume& volume);
 // match its size, or that has no normals (a volume whose pyramid was never built).
 std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume);
 
-// Bytes the volume's levels hold (texels, normals, emission) and bytes the caches add.
-size_t volume_texel_bytes(const Volume& volume);
+// Bytes the caches add to the volume's own (volume_bytes).
 size_t volume_cache_bytes(const VolumeCache& cache);
 
-// The parts of a build, for tests: the level's brick occupancy and layer table, then (from alpha8)
-// its dense cells.
+// The parts of a build, for tests (after texel8 is set): the level's brick occupancy and layer table,
+// then (from alpha8) its dense cells.
 void compute_occupancy(CpuLevel& level);
 void compute_dense_cells(CpuLevel& level);
 // (from texel8) its live cells.
 void compute_live_cells(CpuLevel& level);
-
-#if defined(__SSE2__)
-// The trilinear fetch is the renderer's innermost operation: one 16-byte register per texel of
-// `stride` floats (4 for RGBA; 3 for normals, read past the texel: see trilinear_normals).
-template <int stride>
-inline __m128 trilinear_sse(const float* base, const TrilinearCell& c) {
-    const float* p = base + stride * c.i000;
-    auto at = [&](ptrdiff_t o) { return _mm_loadu_ps(p + stride * o); };
-    auto lerp = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a))); };
-    const __m128 tx = _mm_set1_ps(c.tx), ty = _mm_set1_ps(c.ty), tz = _mm_set1_ps(c.tz);
-    __m128 c00 = lerp(at(0), at(c.dx1), tx), c10 = lerp(at(c.dy), at(c.dy + c.dx1), tx);
-    __m128 c01 = lerp(at(c.dz), at(c.dz + c.dx1), tx),
-           c11 = lerp(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), tx);
-    return lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
-}
-
-// The renderer's RGBA fetch: trilinear()'s rule with SSE lerps (a + t (b - a)), equal to it within
-// float rounding (VolumeSampling.TheRenderersFetchesFollowThePublicSamplingRule).
-inline glm::vec4 fetch_rgba(const CpuLevel& l, const TrilinearCell& c) {
-    glm::vec4 out;
-    _mm_storeu_ps(&out.x, trilinear_sse<4>(&l.rgba.data()->x, c));
-    return out;
-}
-
-#else
-inline glm::vec4 fetch_rgba(const CpuLevel& l, const TrilinearCell& c) {
-    return trilinear(l.rgba, c);
-}
-#endif
-
-// The normal at a cell. compute_alpha_normals keeps one spare texel at the end of the array, so the
-// texels can be read 16 bytes at a time; an array without it takes the plain path.
-inline glm::vec3 trilinear_normals(const CpuLevel& l, const TrilinearCell& c) {
-#if defined(__SSE2__)
-    if (l.normals.size() > l.voxel_count()) {
-        alignas(16) float out[4];
-        _mm_store_ps(out, trilinear_sse<3>(&l.normals.data()->x, c));
-        return glm::vec3(out[0], out[1], out[2]);
-    }
-#endif
-    return trilinear(l.normals, c);
-}
 
 // The brick (index into CpuLevel::occupied) that voxel (x, y, z) lies in.
 inline size_t brick_index(const CpuLevel& l, int x, int y, int z) {
@@ -295,15 +245,6 @@ inline bool dense_cell(const CpuLevel& l, size_t i) {
 }
 constexpr uint8_t kDenseAlpha8 = 128;  // the least alpha8 of 0.5 or more (127 / 255 < 0.5)
 
-// A voxel's texel8 word from its float texel and normal.
-inline uint64_t pack_texel8(glm::vec4 rgba, glm::vec3 normal) {
-    auto unorm = [](float v) { return uint64_t(std::lround(glm::clamp(v, 0.0f, 1.0f) * 255.0f)); };
-    auto snorm = [](float v) { return uint64_t(128 + std::lround(glm::clamp(v, -1.0f, 1.0f) * 127.0f)); };
-    const uint64_t a16 = uint64_t(std::lround(glm::clamp(rgba.w, 0.0f, 1.0f) * 65535.0f));
-    return unorm(rgba.x) | unorm(rgba.y) << 8 | unorm(rgba.z) << 16 | (a16 & 0xffu) << 24 |
-           snorm(normal.x) << 32 | snorm(normal.y) << 40 | snorm(normal.z) << 48 | (a16 >> 8) << 56;
-}
-
 // The bits of a texel8 word that hold alpha (bytes 3 and 7).
 constexpr uint64_t kTexel8Alpha = 0xff000000ff000000ull;
 // The bit of live_cells for the cell whose lower corner is voxel i.
@@ -356,6 +297,10 @@ inline glm::vec4 texel8_rgba(const Bytes8& b) {
 }
 inline glm::vec3 texel8_normal(const Bytes8& b) {
     return {(b.v[4] - 128.0f) * kNormal8, (b.v[5] - 128.0f) * kNormal8, (b.v[6] - 128.0f) * kNormal8};
+}
+// Both at once.
+inline glm::vec4 texel8_rgba(const Bytes8& b, glm::vec3& normal) {
+    return normal = texel8_normal(b), texel8_rgba(b);
 }
 
 // Trilinear alpha from alpha8 (0..1).

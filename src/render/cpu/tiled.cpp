@@ -390,7 +390,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
     st.pixel_tests = tests;
     st.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     st.ms_first_use = first_use_ms;
-    st.texture_bytes = volume_texel_bytes(in.volume) + volume_cache_bytes(*cache_);
+    st.texture_bytes = volume_bytes(in.volume) + volume_cache_bytes(*cache_);
     st.texture_voxels = in.volume.base().voxel_count();
     return st;
 }

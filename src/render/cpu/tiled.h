@@ -402,8 +402,6 @@ class TiledRenderer : public Renderer {
     // The optical depth at which a ray's opacity passes the frame's termination, -ln(1 - termination)
     // (a light pass's packets keep their rays' opacity as optical depth). Set per frame.
     float termination_depth_ = 0.0f;
-    // Samples read the float texels (the reference renderer), not the 8-bit words (CpuLevel::texel8).
-    bool exact_texels_ = false;
     // Whether tet t's texture-space box holds a dense cell on level k (box_maybe_dense, padded as the
     // packets' own test for the frame's N steps): false means opaque mode finds no surface in the tet
     // there. Found when first asked and kept for the frame (two bits a level: not asked, may hold,

@@ -414,10 +414,11 @@ class GlRenderer final : public Renderer {
     }
 
     // The texture's levels as three mip-mapped 3D textures (the pyramid halves each axis down to 1, as
-    // GL's mip chain does): straight colour and alpha in 16 bits, normals in 8 (signed; their length is
-    // the coherence the shading reads), emission in half floats. u and v repeat, w clamps, as
-    // trilinear_cell; each level is read on its own (no filtering between levels: the two-level rule
-    // corrects each level's opacity before the blend).
+    // GL's mip chain does), from the packed words the CPU renderer samples (texel_word), so that both
+    // backends read the same texels: straight colour (8 bits) and alpha (16) in 16 bits, normals in 8
+    // (signed; their length is the coherence the shading reads), emission in half floats. u and v repeat, w
+    // clamps, as trilinear_cell; each level is read on its own (no filtering between levels: the two-level
+    // rule corrects each level's opacity before the blend).
     void upload_volume(const Volume& v) {
         if (volume_revision_ == v.revision && v.revision != 0 && volume_base_ == &v.levels.front()) return;
         release_volume();
@@ -443,17 +444,17 @@ class GlRenderer final : public Renderer {
         std::vector<uint16_t> rgba;
         std::vector<int8_t> normals;
         std::vector<float> emission;
-        auto unorm16 = [](float x) { return uint16_t(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f)); };
-        auto snorm8 = [](float x) { return int8_t(std::lround(std::clamp(x, -1.0f, 1.0f) * 127.0f)); };
         for (GLint k = 0; k < levels; ++k) {
             const VolumeLevel& l = v.levels[size_t(k)];
             const size_t n = l.voxel_count();
             rgba.resize(4 * n), normals.resize(4 * n);
             for (size_t i = 0; i < n; ++i) {
-                const glm::vec4 c = l.rgba[i];
-                const glm::vec3 nn = i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f);
-                for (int c4 = 0; c4 < 4; ++c4) rgba[4 * i + size_t(c4)] = unorm16(c[c4]);
-                for (int c3 = 0; c3 < 3; ++c3) normals[4 * i + size_t(c3)] = snorm8(nn[c3]);
+                const uint64_t w = texel_word(l, i);
+                auto byte = [&](int b) { return uint16_t(w >> (8 * b) & 0xffu); };
+                for (int c3 = 0; c3 < 3; ++c3)
+                    rgba[4 * i + size_t(c3)] = uint16_t(257 * byte(c3));  // c / 255
+                rgba[4 * i + 3] = uint16_t(byte(3) | byte(7) << 8);
+                for (int c3 = 0; c3 < 3; ++c3) normals[4 * i + size_t(c3)] = int8_t(int(byte(4 + c3)) - 128);
                 normals[4 * i + 3] = 0;
             }
             glTextureSubImage3D(rgba_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGBA, GL_UNSIGNED_SHORT,
