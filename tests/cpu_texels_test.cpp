@@ -328,7 +328,7 @@ TEST(CpuTexels, EmptyBricksSkipOnlySamplesThatAreExactlyZero) {
                 ASSERT_EQ(trilinear(l.texels.rgba, c).w, 0.0f)
                     << spec << " at " << p.x << "," << p.y << "," << p.z;
                 if (!l.emission.empty()) {
-                    ASSERT_EQ(trilinear(l.emission, c), glm::vec3(0.0f)) << spec;
+                    ASSERT_EQ(trilinear(l.texels.emission, c), glm::vec3(0.0f)) << spec;
                 }
             }
             if (&l == &cache->levels[0]) {

@@ -788,6 +788,12 @@ TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
     ctx.thickness = h;
     Volume v = make_texture("uniform:sigma=0:emission=0.8,0.4,0.2:size=8", ctx);
     ASSERT_TRUE(v.emissive());
+    // The renderers read emission as RGB9_E5: what it keeps of E (within 1/512 of its largest channel,
+    // GL's shared-exponent rule) is what the closed form integrates.
+    const glm::vec3 E = unpack_rgb9e5(pack_rgb9e5({0.8f, 0.4f, 0.2f}));
+    EXPECT_NEAR(E.x, 0.8f, 0.8f / 512.0f);
+    EXPECT_NEAR(E.z, 0.2f, 0.8f / 512.0f);
+    EXPECT_NE(E.x, 0.8f);  // (so that the renderers' 1e-4 below sees the stored value, not the spec's)
     Camera cam = slab_views()[2];
     for (int level : {-1, 0, 2}) {
         for (int samples : {3, 17}) {
@@ -799,8 +805,8 @@ TEST(Emission, PureEmitterGivesRadianceTimesPathLengthAtAnyNAndLevel) {
                 for (int x = 0; x < fb.width; ++x) {
                     double length;
                     if (!slab_path(cam, x, y, h, length)) continue;
-                    EXPECT_NEAR(fb.at(x, y).x, 0.8 * length, 1e-4) << "level " << level << " N " << samples;
-                    EXPECT_NEAR(fb.at(x, y).z, 0.2 * length, 1e-4);
+                    EXPECT_NEAR(fb.at(x, y).x, E.x * length, 1e-4) << "level " << level << " N " << samples;
+                    EXPECT_NEAR(fb.at(x, y).z, E.z * length, 1e-4);
                     ++checked;
                 }
             EXPECT_GT(checked, 1000u);

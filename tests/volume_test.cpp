@@ -428,3 +428,62 @@ TEST(TextureGenerators, FogAndTheRedMediumFollowTheirClosedForms) {
     EXPECT_GT(medium, red.base().voxel_count() / 2);
     EXPECT_GT(solid, 0u);
 }
+
+TEST(VolumePacking, RGB9E5KeepsEmissionWithinHalfAStepOfItsLargestChannel) {
+    // Values of the form m 2^(e - 24) with m <= 511 are exact in RGB9_E5 (GL's layout: mantissas in
+    // bits 0-8, 9-17, 18-26, the exponent biased by 15 in 27-31); any other within half a step of the
+    // largest channel's exponent; zero, negative and NaN channels are zero; too large clamps to 65408.
+    EXPECT_EQ(pack_rgb9e5({1.0f, 0.0f, 0.0f}), 256u | 16u << 27);
+    EXPECT_EQ(unpack_rgb9e5(256u | 16u << 27), glm::vec3(1.0f, 0.0f, 0.0f));
+    EXPECT_EQ(unpack_rgb9e5(pack_rgb9e5({0.75f, 0.5f, 0.125f})), glm::vec3(0.75f, 0.5f, 0.125f));
+    EXPECT_EQ(pack_rgb9e5(glm::vec3(0.0f)), 0u);
+    EXPECT_EQ(unpack_rgb9e5(pack_rgb9e5({-1.0f, NAN, 2.0f})), glm::vec3(0.0f, 0.0f, 2.0f));
+    EXPECT_EQ(unpack_rgb9e5(pack_rgb9e5(glm::vec3(1e9f))), glm::vec3(65408.0f));
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f), scale(-12.0f, 12.0f);
+    for (int i = 0; i < 20000; ++i) {
+        const glm::vec3 e = glm::vec3(u(rng), u(rng), u(rng)) * std::exp2(scale(rng));
+        const glm::vec3 d = unpack_rgb9e5(pack_rgb9e5(e));
+        const float m = std::max({e.x, e.y, e.z});
+        for (int c = 0; c < 3; ++c)
+            ASSERT_LE(std::abs(d[c] - e[c]), m / 512.0f) << e.x << " " << e.y << " " << e.z;
+    }
+}
+
+TEST(VolumePacking, APackedLevelHoldsItsTexelsIn8And16Bits) {
+    // pack_volume frees the floats; what the words hold is the float texel to half a step: colour of 8
+    // bits, alpha of 16, the normal of 127 (its length kept: the matched filter's coherence).
+    TextureContext ctx;
+    ctx.thickness = 0.1f;
+    Volume v = make_texture("clouds:res=16:depth=8", ctx);
+    const Volume floats = v;
+    pack_volume(v);
+    ASSERT_EQ(v.level_count(), floats.level_count());
+    EXPECT_NE(v.revision, floats.revision);
+    for (int k = 0; k < v.level_count(); ++k) {
+        const VolumeLevel &p = v.levels[size_t(k)], &f = floats.levels[size_t(k)];
+        ASSERT_TRUE(p.packed() && p.rgba.empty() && p.normals.empty());
+        ASSERT_EQ(p.words.size(), f.voxel_count());
+        for (size_t i = 0; i < f.voxel_count(); ++i) {
+            const glm::vec4 c = texel_rgba(p, i);
+            const glm::vec3 n = texel_normal(p, i);
+            for (int j = 0; j < 3; ++j) {
+                ASSERT_NEAR(c[j], f.rgba[i][j], 0.5f / 255.0f + 1e-6f);
+                ASSERT_NEAR(n[j], f.normals[i][j], 0.5f / 127.0f + 1e-6f);
+            }
+            ASSERT_NEAR(c.w, f.rgba[i].w, 0.5f / 65535.0f + 1e-7f);
+        }
+    }
+    EXPECT_LE(volume_bytes(v) * 3, volume_bytes(floats));  // 8 bytes a voxel against 28
+    // The pyramid rebuilt from a packed volume (another filter, as meso filter-check does) comes back
+    // packed, from level 0's words.
+    v.filter = MipFilter::Paper;
+    build_mip_pyramid(v);
+    EXPECT_TRUE(v.levels[0].packed() && v.levels.back().packed());
+    EXPECT_EQ(v.level_count(), floats.level_count());
+    // Nothing to pack without normals: a clear error, the volume untouched.
+    Volume bare = make_volume(4, 4, 4, "bare");
+    EXPECT_THROW(pack_volume(bare), Error);
+    EXPECT_FALSE(bare.levels[0].packed());
+    EXPECT_EQ(bare.levels[0].rgba.size(), 64u);
+}

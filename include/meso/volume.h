@@ -1,6 +1,8 @@
 // 3D textures (DESIGN sections 6-8): RGBA voxels with alpha-gradient normals, the paper's mip pyramid,
 // trilinear sampling that wraps in u and v and clamps in w.
 #pragma once
+#include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -30,7 +32,12 @@ struct VolumeLevel {
     // Why 16 bits of alpha where the paper kept 8: a thin medium's per-layer alpha is a few percent
     // (docs/design-notes.md, "Texel storage").
     std::vector<uint64_t> words;
+    // A packed level's emission (where it glows; empty otherwise), as GL's RGB9_E5: three 9-bit
+    // mantissas (bits 0-8, 9-17, 18-26) sharing a 5-bit exponent (27-31), within 1/512 of the largest
+    // channel; `emission` is then empty. pack_rgb9e5, unpack_rgb9e5.
+    std::vector<uint32_t> emission9e5;
     bool packed() const { return !words.empty(); }
+    bool glows() const { return !emission.empty() || !emission9e5.empty(); }
     size_t index(int x, int y, int z) const {
         return (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
     }
@@ -63,7 +70,7 @@ struct Volume {
     uint64_t revision = 0;
 
     const VolumeLevel& base() const { return levels.front(); }
-    bool emissive() const { return !levels.empty() && !levels.front().emission.empty(); }
+    bool emissive() const { return !levels.empty() && levels.front().glows(); }
     int level_count() const { return int(levels.size()); }
 };
 
@@ -101,6 +108,30 @@ inline glm::vec3 texel_normal(uint64_t w) {
     auto byte = [&](int k) { return float((w >> (8 * k)) & 0xffu); };
     return {(byte(4) - 128.0f) / 127.0f, (byte(5) - 128.0f) / 127.0f, (byte(6) - 128.0f) / 127.0f};
 }
+// Emission as GL's RGB9_E5 (EXT_texture_shared_exponent's rule: channels clamped to [0, 65408], the
+// exponent of the largest, mantissas rounded to nearest), and back.
+inline uint32_t pack_rgb9e5(glm::vec3 e) {
+    constexpr float kMax = 65408.0f;                                               // (511 / 512) 2^16
+    auto clamp = [](float v) { return v > 0.0f ? (v < kMax ? v : kMax) : 0.0f; };  // (NaN: 0)
+    const glm::vec3 c(clamp(e.x), clamp(e.y), clamp(e.z));
+    const float m = std::max({c.x, c.y, c.z});
+    if (!(m > 0.0f)) return 0;
+    int exp = std::max(-16, int(std::floor(std::log2(m)))) + 16;  // biased, B = 15, one above
+    if (std::floor(m / std::ldexp(1.0f, exp - 24) + 0.5f) >= 512.0f) ++exp;
+    const float scale = std::ldexp(1.0f, 24 - exp);
+    auto q = [&](float v) { return uint32_t(std::min(511.0f, std::floor(v * scale + 0.5f))); };
+    return q(c.x) | q(c.y) << 9 | q(c.z) << 18 | uint32_t(exp) << 27;
+}
+inline glm::vec3 unpack_rgb9e5(uint32_t w) {
+    const float scale = std::bit_cast<float>(((w >> 27) + 103u) << 23);  // 2^(exponent - 15 - 9)
+    return glm::vec3(float(w & 511u), float(w >> 9 & 511u), float(w >> 18 & 511u)) * scale;
+}
+// Voxel i's emission, packed or not (zero where the level does not glow).
+inline glm::vec3 texel_emission(const VolumeLevel& l, size_t i) {
+    return !l.emission9e5.empty() ? unpack_rgb9e5(l.emission9e5[i])
+           : !l.emission.empty()  ? l.emission[i]
+                                  : glm::vec3(0.0f);
+}
 // Voxel i of a level, packed or not (the float texel, or what its word holds).
 inline glm::vec4 texel_rgba(const VolumeLevel& l, size_t i) {
     return l.packed() ? texel_rgba(l.words[i]) : l.rgba[i];
@@ -114,12 +145,12 @@ inline uint64_t texel_word(const VolumeLevel& l, size_t i) {
                       : pack_texel(l.rgba[i], i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f));
 }
 
-// Keeps every level as its packed words and frees its float texels and normals (emission stays float):
-// 8 bytes a voxel instead of 28, what the renderers read either way (a renderer given an unpacked volume
-// packs a copy of its own). The texels the renderers see do not change; the revision does, so that the
-// renderers' caches are rebuilt on the words instead of their own copies. Throws Error when a level has no
-// normals (build the pyramid first). Packing a packed volume does nothing; build_mip_pyramid on a packed
-// volume unpacks level 0 and packs the new levels.
+// Keeps every level as its packed words and frees its float texels and normals (and emission, packed as
+// RGB9_E5): 8 bytes a voxel instead of 28 (12 instead of 40 where it glows), what the renderers read either
+// way (a renderer given an unpacked volume packs a copy of its own). The texels the renderers see do not
+// change; the revision does, so that the renderers' caches are rebuilt on the words instead of their own
+// copies. Throws Error when a level has no normals (build the pyramid first). Packing a packed volume does
+// nothing; build_mip_pyramid on a packed volume unpacks level 0 and packs the new levels.
 void pack_volume(Volume& volume);
 // A packed level's float texels and normals back from its words (the words' precision: 8-bit colour and
 // normals, 16-bit alpha); an unpacked level as it is.

@@ -300,6 +300,11 @@ void build_mip_pyramid(Volume& v) {
         fill_texels(l.rgba, l.voxel_count(), glm::vec4(0.0f));
         for (size_t i = 0; i < l.rgba.size(); ++i) l.rgba[i] = texel_rgba(l.words[i]);
         std::vector<uint64_t>().swap(l.words);
+        if (!l.emission9e5.empty()) {
+            l.emission.resize(l.voxel_count());
+            for (size_t i = 0; i < l.emission.size(); ++i) l.emission[i] = unpack_rgb9e5(l.emission9e5[i]);
+            std::vector<uint32_t>().swap(l.emission9e5);
+        }
     }
     if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
         throw Error("texture", "emission size does not match the texture");
@@ -321,17 +326,27 @@ void build_mip_pyramid(Volume& v) {
 }
 
 void pack_volume(Volume& v) {
-    bool changed = false;
-    for (size_t k = 0; k < v.levels.size(); ++k) {
-        VolumeLevel& l = v.levels[k];
+    for (size_t k = 0; k < v.levels.size(); ++k) {  // all checked before any is changed
+        const VolumeLevel& l = v.levels[k];
         if (l.packed()) continue;
+        const std::string level = "texture level " + std::to_string(k);
         if (l.rgba.size() != l.voxel_count() || l.normals.size() < l.voxel_count())
-            throw Error("texture level " + std::to_string(k),
-                        "has no normals to pack (build_mip_pyramid makes them, and the mip levels)");
+            throw Error(level, "has no normals to pack (build_mip_pyramid makes them, and the mip levels)");
+        if (!l.emission.empty() && l.emission.size() != l.voxel_count())
+            throw Error(level, "emission does not match the texels");
+    }
+    bool changed = false;
+    for (VolumeLevel& l : v.levels) {
+        if (l.packed()) continue;
         fill_texels(l.words, l.voxel_count(), uint64_t(0));
         for (size_t i = 0; i < l.words.size(); ++i) l.words[i] = pack_texel(l.rgba[i], l.normals[i]);
         std::vector<glm::vec4>().swap(l.rgba);
         std::vector<glm::vec3>().swap(l.normals);
+        if (!l.emission.empty()) {
+            fill_texels(l.emission9e5, l.voxel_count(), uint32_t(0));
+            for (size_t i = 0; i < l.emission.size(); ++i) l.emission9e5[i] = pack_rgb9e5(l.emission[i]);
+            std::vector<glm::vec3>().swap(l.emission);
+        }
         changed = true;
     }
     if (changed) v.revision = next_volume_revision();
@@ -340,7 +355,11 @@ void pack_volume(Volume& v) {
 VolumeLevel unpacked_level(const VolumeLevel& l) {
     if (!l.packed()) return l;
     VolumeLevel u;
-    u.nx = l.nx, u.ny = l.ny, u.nz = l.nz, u.layer_length = l.layer_length, u.emission = l.emission;
+    u.nx = l.nx, u.ny = l.ny, u.nz = l.nz, u.layer_length = l.layer_length;
+    if (!l.emission9e5.empty()) {
+        u.emission.resize(l.voxel_count());
+        for (size_t i = 0; i < u.emission.size(); ++i) u.emission[i] = unpack_rgb9e5(l.emission9e5[i]);
+    }
     u.rgba.resize(l.voxel_count()), u.normals.resize(l.voxel_count() + 1, glm::vec3(0.0f));  // (a spare)
     for (size_t i = 0; i < l.voxel_count(); ++i)
         u.rgba[i] = texel_rgba(l.words[i]), u.normals[i] = texel_normal(l.words[i]);
@@ -351,7 +370,8 @@ size_t volume_bytes(const Volume& v) {
     size_t n = 0;
     for (const VolumeLevel& l : v.levels)
         n += l.rgba.capacity() * sizeof(glm::vec4) + l.normals.capacity() * sizeof(glm::vec3) +
-             l.emission.capacity() * sizeof(glm::vec3) + l.words.capacity() * sizeof(uint64_t);
+             l.emission.capacity() * sizeof(glm::vec3) + l.words.capacity() * sizeof(uint64_t) +
+             l.emission9e5.capacity() * sizeof(uint32_t);
     return n;
 }
 

@@ -167,8 +167,8 @@ void composite_glowing(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         if (sg.blend) c1 = texel8_rgba(trilinear_bytes8(L1, cell1), nt1);
         const float frac = sg.blend ? sg.frac : 0.0f;
         const glm::vec3 e =
-            shading::blend_emission(trilinear(L0.emission, cell0), sg.e0,
-                                    sg.blend ? trilinear(L1.emission, cell1) : glm::vec3(0.0f), sg.e1, frac);
+            shading::blend_emission(trilinear_emission(L0, cell0), sg.e0,
+                                    sg.blend ? trilinear_emission(L1, cell1) : glm::vec3(0.0f), sg.e1, frac);
         const glm::vec4 emitted = shading::add_emission(glm::vec4(acc.colour, acc.alpha), e);
         acc.colour = glm::vec3(emitted);
         if (c.w <= 0.0f && c1.w <= 0.0f) continue;  // empty space: nothing to shade

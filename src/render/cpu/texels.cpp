@@ -86,8 +86,7 @@ void compute_occupancy(CpuLevel& l) {
                         for (int x = bx * B - 1; x <= bx * B + B; ++x) {
                             const int wx = (x % l.nx + l.nx) % l.nx, wy = (y % l.ny + l.ny) % l.ny;
                             const size_t i = l.index(wx, wy, z);
-                            any = any || (w[i] & kTexel8Alpha) != 0 ||
-                                  (glow && l.emission[i] != glm::vec3(0.0f));
+                            any = any || (w[i] & kTexel8Alpha) != 0 || (glow && l.emission[i] != 0);
                             in_table = in_table && w[i] == table[size_t(z)];
                         }
                 l.occupied[(size_t(bz) * size_t(l.by) + size_t(by)) * size_t(l.bx) + size_t(bx)] =
@@ -148,12 +147,17 @@ namespace {
 void take_words(CpuLevel& l) {
     const VolumeLevel& v = l.texels;
     if (v.packed()) {
-        l.texel8 = v.words;
+        l.texel8 = v.words, l.emission = v.emission9e5;
         return;
     }
     fill_texels(l.own_texel8, l.voxel_count(), uint64_t(0));
     for (size_t i = 0; i < l.own_texel8.size(); ++i) l.own_texel8[i] = pack_texel(v.rgba[i], v.normals[i]);
     l.texel8 = l.own_texel8;
+    if (!v.emission.empty()) {
+        fill_texels(l.own_emission, l.voxel_count(), uint32_t(0));
+        for (size_t i = 0; i < l.own_emission.size(); ++i) l.own_emission[i] = pack_rgb9e5(v.emission[i]);
+        l.emission = l.own_emission;
+    }
 }
 
 // alpha8 (the words' 16-bit alpha rounded to 8 bits), the dense cells and the live cells of one level
@@ -181,7 +185,8 @@ std::shared_ptr<VolumeCache> build_volume_cache(const Volume& volume) {
                                    std::to_string(l.ny) + "x" + std::to_string(l.nz));
         if (!l.packed() && l.normals.size() < l.voxel_count())
             throw Error(level, "has no normals (build_mip_pyramid makes them, and the mip levels)");
-        if (!l.emission.empty() && l.emission.size() != l.voxel_count())
+        if ((!l.emission.empty() && l.emission.size() != l.voxel_count()) ||
+            (!l.emission9e5.empty() && l.emission9e5.size() != l.voxel_count()))
             throw Error(level, "emission does not match the texels");
     }
     auto cache = std::make_shared<VolumeCache>();
@@ -212,7 +217,8 @@ size_t volume_cache_bytes(const VolumeCache& cache) {
     for (const CpuLevel& l : cache.levels)
         n += bytes_of(l.occupied) + bytes_of(l.occupied_sum) + bytes_of(l.layer_rgba) +
              bytes_of(l.layer_normals) + bytes_of(l.alpha8) + bytes_of(l.dense_cells) +
-             bytes_of(l.dense_sum) + bytes_of(l.own_texel8) + bytes_of(l.live_cells);
+             bytes_of(l.dense_sum) + bytes_of(l.own_texel8) + bytes_of(l.own_emission) +
+             bytes_of(l.live_cells);
     return n;
 }
 

@@ -32,7 +32,10 @@ struct CpuLevel {
     const VolumeLevel& texels;
     int nx, ny, nz;
     float layer_length;
-    const std::vector<glm::vec3>& emission;
+    // Where it glows (else empty): the emission as RGB9_E5 words, the packed volume's own
+    // (VolumeLevel::emission9e5) or an unpacked volume's packed into own_emission.
+    std::span<const uint32_t> emission;
+    std::vector<uint32_t> own_emission;
 
     // Empty-space skipping: one byte per brick of kBrick^3 voxels, kBrickEmpty when the brick grown by
     // one voxel on every side holds no alpha or emission, so a trilinear cell whose lower corner lies in
@@ -76,7 +79,7 @@ struct CpuLevel {
     std::vector<uint32_t> live_cells;
 
     explicit CpuLevel(const VolumeLevel& l)
-        : texels(l), nx(l.nx), ny(l.ny), nz(l.nz), layer_length(l.layer_length), emission(l.emission) {}
+        : texels(l), nx(l.nx), ny(l.ny), nz(l.nz), layer_length(l.layer_length) {}
     operator const VolumeLevel&() const { return texels; }
     size_t index(int x, int y, int z) const { return texels.index(x, y, z); }
     size_t voxel_count() const { return texels.voxel_count(); }
@@ -301,6 +304,19 @@ inline glm::vec3 texel8_normal(const Bytes8& b) {
 // Both at once.
 inline glm::vec4 texel8_rgba(const Bytes8& b, glm::vec3& normal) {
     return normal = texel8_normal(b), texel8_rgba(b);
+}
+
+// The cell's emission: its corners' RGB9_E5 words, trilinear (the public rule's order).
+inline glm::vec3 trilinear_emission(const CpuLevel& l, const TrilinearCell& c) {
+    const uint32_t* p = l.emission.data() + c.i000;
+    if ((p[0] | p[c.dx1] | p[c.dy] | p[c.dy + c.dx1] | p[c.dz] | p[c.dz + c.dx1] | p[c.dz + c.dy] |
+         p[c.dz + c.dy + c.dx1]) == 0)
+        return glm::vec3(0.0f);  // (most cells of a glowing texture glow nowhere)
+    auto at = [&](ptrdiff_t o) { return unpack_rgb9e5(p[o]); };
+    const glm::vec3 c00 = glm::mix(at(0), at(c.dx1), c.tx), c10 = glm::mix(at(c.dy), at(c.dy + c.dx1), c.tx);
+    const glm::vec3 c01 = glm::mix(at(c.dz), at(c.dz + c.dx1), c.tx),
+                    c11 = glm::mix(at(c.dz + c.dy), at(c.dz + c.dy + c.dx1), c.tx);
+    return glm::mix(glm::mix(c00, c10, c.ty), glm::mix(c01, c11, c.ty), c.tz);
 }
 
 // Trilinear alpha from alpha8 (0..1).

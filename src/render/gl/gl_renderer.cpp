@@ -416,9 +416,9 @@ class GlRenderer final : public Renderer {
     // The texture's levels as three mip-mapped 3D textures (the pyramid halves each axis down to 1, as
     // GL's mip chain does), from the packed words the CPU renderer samples (texel_word), so that both
     // backends read the same texels: straight colour (8 bits) and alpha (16) in 16 bits, normals in 8
-    // (signed; their length is the coherence the shading reads), emission in half floats. u and v repeat, w
-    // clamps, as trilinear_cell; each level is read on its own (no filtering between levels: the two-level
-    // rule corrects each level's opacity before the blend).
+    // (signed; their length is the coherence the shading reads), emission as RGB9_E5 (4 bytes). u and v
+    // repeat, w clamps, as trilinear_cell; each level is read on its own (no filtering between levels: the
+    // two-level rule corrects each level's opacity before the blend).
     void upload_volume(const Volume& v) {
         if (volume_revision_ == v.revision && v.revision != 0 && volume_base_ == &v.levels.front()) return;
         release_volume();
@@ -439,11 +439,11 @@ class GlRenderer final : public Renderer {
         rgba_tex_ = make(GL_RGBA16);
         normal_tex_ = make(GL_RGBA8_SNORM);
         const bool glow = v.emissive();
-        if (glow) emission_tex_ = make(GL_RGBA16F);
+        if (glow) emission_tex_ = make(GL_RGB9_E5);
         texture_bytes_ = 0;
         std::vector<uint16_t> rgba;
         std::vector<int8_t> normals;
-        std::vector<float> emission;
+        std::vector<uint32_t> emission;
         for (GLint k = 0; k < levels; ++k) {
             const VolumeLevel& l = v.levels[size_t(k)];
             const size_t n = l.voxel_count();
@@ -462,12 +462,17 @@ class GlRenderer final : public Renderer {
             glTextureSubImage3D(normal_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGBA, GL_BYTE, normals.data());
             texture_bytes_ += 12 * n;
             if (glow) {
-                emission.assign(4 * n, 0.0f);
-                for (size_t i = 0; i < n && i < l.emission.size(); ++i)
-                    for (int c3 = 0; c3 < 3; ++c3) emission[4 * i + size_t(c3)] = l.emission[i][c3];
-                glTextureSubImage3D(emission_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGBA, GL_FLOAT,
-                                    emission.data());
-                texture_bytes_ += 8 * n;
+                // (The packed volume's RGB9_E5 words as they are: GL's own layout.)
+                const uint32_t* words = l.emission9e5.data();
+                if (l.emission9e5.empty()) {
+                    emission.assign(n, 0u);
+                    for (size_t i = 0; i < n && i < l.emission.size(); ++i)
+                        emission[i] = pack_rgb9e5(l.emission[i]);
+                    words = emission.data();
+                }
+                glTextureSubImage3D(emission_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGB,
+                                    GL_UNSIGNED_INT_5_9_9_9_REV, words);
+                texture_bytes_ += 4 * n;
             }
         }
         volume_revision_ = v.revision, volume_base_ = &v.levels.front();
