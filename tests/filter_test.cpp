@@ -89,6 +89,19 @@ TEST(Filter, MinifiedCreaseApproachesTheSupersampledImage) {
     expect_the_bound("fig5-crease.json");
 }
 
+TEST(Filter, MinifiedSmoothMatterKeepsLevel0sLowFrequencies) {
+    // The ellipsoids in their medium: level 0 barely aliases there, so the matched filter must not blur
+    // them (their pyramid's bottom levels are smooth: read finer, smooth_levels). Before that rule its
+    // low-frequency PSNR was 5.7 dB below level 0's at this distance.
+    Minified m("fig1-ellipsoids.json", 1.0f);
+    ASSERT_FALSE(m.rect().empty());
+    const Errors matched = m.errors(MipFilter::Matched, -1), level0 = m.errors(MipFilter::Matched, 0);
+    std::printf("ellipsoids: matched %.1f / %.1f dB, level 0 %.1f / %.1f\n", matched.psnr, matched.low,
+                level0.psnr, level0.low);
+    EXPECT_GE(matched.psnr, level0.psnr - 0.1);
+    EXPECT_GE(matched.low, level0.low - 1.0);
+}
+
 TEST(Filter, SpreadNormalsAreLitAsTheMeanOfTheirLambertTerms) {
     // One normal: Lambert's max(0, n . l), and nothing beyond the horizon.
     for (float m_l : {-1.0f, -0.3f, 0.0f, 0.4f, 1.0f})

@@ -487,3 +487,39 @@ TEST(VolumePacking, APackedLevelHoldsItsTexelsIn8And16Bits) {
     EXPECT_FALSE(bare.levels[0].packed());
     EXPECT_EQ(bare.levels[0].rgba.size(), 64u);
 }
+
+TEST(VolumeMip, SmoothLevelsCountTheLevelsThatLoseNoDetail) {
+    // A uniform medium loses nothing at any level (1 - (1 - a)^2 per halving, exactly what a level
+    // holds); fur's strands of a voxel or two are gone at level 1; a checkerboard of single voxels too;
+    // large smooth blobs keep their opacity for a few levels. The matched filter reads that many levels
+    // finer (finer_levels), the paper's filter none.
+    TextureContext ctx;
+    ctx.thickness = 0.1f;
+    const Volume uniform = make_texture("uniform:sigma=20:size=16", ctx);
+    EXPECT_EQ(smooth_levels(uniform), uniform.level_count() - 1);
+    EXPECT_EQ(uniform.finer_levels, 1.0f + float(uniform.level_count() - 1));
+    const Volume fur = make_texture("fur:res=32:depth=16", ctx);
+    EXPECT_EQ(smooth_levels(fur), 0);
+    EXPECT_EQ(fur.finer_levels, 1.0f);
+    Volume checker = make_volume(16, 16, 16, "checker");
+    for (int z = 0; z < 16; ++z)
+        for (int y = 0; y < 16; ++y)
+            for (int x = 0; x < 16; ++x)
+                checker.levels[0].rgba[checker.levels[0].index(x, y, z)] =
+                    glm::vec4(0.5f, 0.5f, 0.5f, (x + y + z) % 2 ? 0.8f : 0.0f);
+    build_mip_pyramid(checker);
+    EXPECT_EQ(smooth_levels(checker), 0);
+    Volume blobs = make_volume(32, 32, 32, "blobs");  // one ball 12 voxels across, soft-edged
+    for (int z = 0; z < 32; ++z)
+        for (int y = 0; y < 32; ++y)
+            for (int x = 0; x < 32; ++x) {
+                const float r = glm::length(glm::vec3(x, y, z) - glm::vec3(15.5f)) / 6.0f;
+                blobs.levels[0].rgba[blobs.levels[0].index(x, y, z)] =
+                    glm::vec4(0.5f, 0.5f, 0.5f, 0.3f * std::exp(-r * r));
+            }
+    build_mip_pyramid(blobs);
+    EXPECT_GE(smooth_levels(blobs), 2);
+    blobs.filter = MipFilter::Paper;
+    build_mip_pyramid(blobs);
+    EXPECT_EQ(blobs.finer_levels, 0.0f);
+}

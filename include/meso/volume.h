@@ -62,7 +62,8 @@ struct Volume {
     MipFilter filter = kDefaultMipFilter;  // what build_mip_pyramid makes the levels with
     // How much finer than the footprint the renderers read these levels (build_mip_pyramid sets it;
     // shading::finer_lod): the matched levels up to one level finer (a texel half a pixel), where their
-    // trilinear reconstruction no longer blurs past the pixel's box; 0 for the paper's.
+    // trilinear reconstruction no longer blurs past the pixel's box, and one more for each smooth level
+    // (smooth_levels); 0 for the paper's.
     float finer_levels = 0.0f;
     // Unique to each build (make_volume, build_mip_pyramid): what a renderer keys its own derived data
     // of the texels on (the CPU renderer's caches, a GPU renderer's uploads). Change the texels, then
@@ -83,6 +84,11 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what);
 // Rebuilds levels 1.. from level 0 (paper section 5.2) and the normals of every level; gives the volume
 // a new revision.
 void build_mip_pyramid(Volume& volume);
+// The levels 1, 2, .. in a row from the bottom that each keep all but kSmoothLevelDetail (relative RMS)
+// of the opacity detail of the level below (docs/design-notes.md, "Mip filtering": a smooth texture has
+// nothing at those scales to alias, so the matched filter reads that much finer). Levels must hold floats.
+constexpr double kSmoothLevelDetail = 0.45;
+int smooth_levels(const Volume& volume);
 // Normals of one level from the gradient of alpha (central differences, in texture coordinates), with
 // one spare zero texel past the last (so that a fetch may read a normal as 16 bytes).
 void compute_alpha_normals(VolumeLevel& level);

@@ -290,7 +290,34 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
     return d;
 }
 
+// How much of level k-1's opacity level k does not keep (k >= 1): the RMS over level k-1's voxels of
+// the difference between its alpha, taken to level k's path length, and level k's trilinear sample
+// there, over the RMS of the first. Near 0 where level k-1 holds no detail that level k lacks (smooth
+// matter, a uniform medium); 0.6 for fur's strands of a voxel or two.
+double level_detail(const VolumeLevel& f, const VolumeLevel& c) {
+    const float ratio = c.layer_length / f.layer_length;
+    double lost = 0.0, held = 0.0;
+    for (int z = 0; z < f.nz; ++z)
+        for (int y = 0; y < f.ny; ++y)
+            for (int x = 0; x < f.nx; ++x) {
+                const glm::vec3 uvw((float(x) + 0.5f) / float(f.nx), (float(y) + 0.5f) / float(f.ny),
+                                    (float(z) + 0.5f) / float(f.nz));
+                const float a = std::clamp(f.rgba[f.index(x, y, z)].w, 0.0f, 1.0f);
+                const double at = 1.0 - std::pow(1.0 - double(a), double(ratio));
+                const double d = at - double(sample_rgba(c, uvw).w);
+                lost += d * d, held += at * at;
+            }
+    return held > 0.0 ? std::sqrt(lost / held) : 0.0;
+}
+
 }  // namespace
+
+int smooth_levels(const Volume& v) {
+    int n = 0;
+    for (size_t k = 1; k < v.levels.size() && !v.levels[k].rgba.empty(); ++k, ++n)
+        if (level_detail(v.levels[k - 1], v.levels[k]) >= kSmoothLevelDetail) break;
+    return n;
+}
 
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
@@ -320,7 +347,9 @@ void build_mip_pyramid(Volume& v) {
         if (!matched) compute_alpha_normals(next);
         v.levels.push_back(std::move(next));
     }
-    v.finer_levels = v.filter == MipFilter::Matched ? 1.0f : 0.0f;
+    // Matched levels: read one level finer than the footprint, and one more for each level at the
+    // bottom of the pyramid that loses no detail the level below holds (nothing there to alias).
+    v.finer_levels = v.filter == MipFilter::Matched ? 1.0f + float(smooth_levels(v)) : 0.0f;
     v.revision = next_volume_revision();
     if (was_packed) pack_volume(v);
 }
