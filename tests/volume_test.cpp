@@ -498,9 +498,12 @@ TEST(VolumeMip, SmoothLevelsCountTheLevelsThatLoseNoDetail) {
     const Volume uniform = make_texture("uniform:sigma=20:size=16", ctx);
     EXPECT_EQ(smooth_levels(uniform), uniform.level_count() - 1);
     EXPECT_EQ(uniform.finer_levels, 1.0f + float(uniform.level_count() - 1));
-    const Volume fur = make_texture("fur:res=32:depth=16", ctx);
+    Volume fur = make_texture("fur:res=32:depth=16", ctx);
     EXPECT_EQ(smooth_levels(fur), 0);
     EXPECT_EQ(fur.finer_levels, 1.0f);
+    Volume packed = uniform;
+    pack_volume(packed);  // the same from the words
+    EXPECT_EQ(smooth_levels(packed), uniform.level_count() - 1);
     Volume checker = make_volume(16, 16, 16, "checker");
     for (int z = 0; z < 16; ++z)
         for (int y = 0; y < 16; ++y)

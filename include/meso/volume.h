@@ -84,9 +84,10 @@ Volume make_volume(int nx, int ny, int nz, const std::string& what);
 // Rebuilds levels 1.. from level 0 (paper section 5.2) and the normals of every level; gives the volume
 // a new revision.
 void build_mip_pyramid(Volume& volume);
-// The levels 1, 2, .. in a row from the bottom that each keep all but kSmoothLevelDetail (relative RMS)
-// of the opacity detail of the level below (docs/design-notes.md, "Mip filtering": a smooth texture has
-// nothing at those scales to alias, so the matched filter reads that much finer). Levels must hold floats.
+// How many levels 1, 2, .. in a row from the bottom each lose less than kSmoothLevelDetail (relative RMS)
+// of the opacity of the level below (docs/design-notes.md, "Mip filtering": a smooth texture has nothing
+// at those scales to alias, so the matched filter reads that much finer); of a packed volume, from what
+// its words hold.
 constexpr double kSmoothLevelDetail = 0.45;
 int smooth_levels(const Volume& volume);
 // Normals of one level from the gradient of alpha (central differences, in texture coordinates), with

@@ -314,8 +314,13 @@ double level_detail(const VolumeLevel& f, const VolumeLevel& c) {
 
 int smooth_levels(const Volume& v) {
     int n = 0;
-    for (size_t k = 1; k < v.levels.size() && !v.levels[k].rgba.empty(); ++k, ++n)
-        if (level_detail(v.levels[k - 1], v.levels[k]) >= kSmoothLevelDetail) break;
+    for (size_t k = 1; k < v.levels.size(); ++k, ++n) {
+        const VolumeLevel &f = v.levels[k - 1], &c = v.levels[k];
+        const bool floats = !f.packed() && !c.packed();  // (else what the words hold)
+        if ((floats ? level_detail(f, c) : level_detail(unpacked_level(f), unpacked_level(c))) >=
+            kSmoothLevelDetail)
+            break;
+    }
     return n;
 }
 
