@@ -465,8 +465,8 @@ TEST(VolumePacking, APackedLevelHoldsItsTexelsIn8And16Bits) {
         ASSERT_TRUE(p.packed() && p.rgba.empty() && p.normals.empty());
         ASSERT_EQ(p.words.size(), f.voxel_count());
         for (size_t i = 0; i < f.voxel_count(); ++i) {
-            const glm::vec4 c = texel_rgba(p, i);
-            const glm::vec3 n = texel_normal(p, i);
+            const glm::vec4 c = texel_rgba(p.words[i]);
+            const glm::vec3 n = texel_normal(p.words[i]);
             for (int j = 0; j < 3; ++j) {
                 ASSERT_NEAR(c[j], f.rgba[i][j], 0.5f / 255.0f + 1e-6f);
                 ASSERT_NEAR(n[j], f.normals[i][j], 0.5f / 127.0f + 1e-6f);

@@ -106,10 +106,13 @@ inline uint64_t pack_texel(glm::vec4 rgba, glm::vec3 normal) {
     return unorm(rgba.x) | unorm(rgba.y) << 8 | unorm(rgba.z) << 16 | (a16 & 0xffu) << 24 |
            snorm(normal.x) << 32 | snorm(normal.y) << 40 | snorm(normal.z) << 48 | (a16 >> 8) << 56;
 }
-// What a packed word holds: straight colour and alpha, and the normal.
+// What a packed word holds: its 16-bit alpha; straight colour and alpha; the normal.
+inline uint32_t texel_alpha16(uint64_t w) {
+    return uint32_t(w >> 24 & 0xffu) | uint32_t(w >> 56) << 8;
+}
 inline glm::vec4 texel_rgba(uint64_t w) {
     auto byte = [&](int k) { return float((w >> (8 * k)) & 0xffu); };
-    return {byte(0) / 255.0f, byte(1) / 255.0f, byte(2) / 255.0f, (byte(3) + 256.0f * byte(7)) / 65535.0f};
+    return {byte(0) / 255.0f, byte(1) / 255.0f, byte(2) / 255.0f, float(texel_alpha16(w)) / 65535.0f};
 }
 inline glm::vec3 texel_normal(uint64_t w) {
     auto byte = [&](int k) { return float((w >> (8 * k)) & 0xffu); };
@@ -133,25 +136,6 @@ inline glm::vec3 unpack_rgb9e5(uint32_t w) {
     const float scale = std::bit_cast<float>(((w >> 27) + 103u) << 23);  // 2^(exponent - 15 - 9)
     return glm::vec3(float(w & 511u), float(w >> 9 & 511u), float(w >> 18 & 511u)) * scale;
 }
-// Voxel i's emission, packed or not (zero where the level does not glow).
-inline glm::vec3 texel_emission(const VolumeLevel& l, size_t i) {
-    return !l.emission9e5.empty() ? unpack_rgb9e5(l.emission9e5[i])
-           : !l.emission.empty()  ? l.emission[i]
-                                  : glm::vec3(0.0f);
-}
-// Voxel i of a level, packed or not (the float texel, or what its word holds).
-inline glm::vec4 texel_rgba(const VolumeLevel& l, size_t i) {
-    return l.packed() ? texel_rgba(l.words[i]) : l.rgba[i];
-}
-inline glm::vec3 texel_normal(const VolumeLevel& l, size_t i) {
-    return l.packed() ? texel_normal(l.words[i]) : i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f);
-}
-// Voxel i's word, packed or not.
-inline uint64_t texel_word(const VolumeLevel& l, size_t i) {
-    return l.packed() ? l.words[i]
-                      : pack_texel(l.rgba[i], i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f));
-}
-
 // Keeps every level as its packed words and frees its float texels and normals (and emission, packed as
 // RGB9_E5): 8 bytes a voxel instead of 28 (12 instead of 40 where it glows), what the renderers read either
 // way (a renderer given an unpacked volume packs a copy of its own). The texels the renderers see do not
@@ -159,9 +143,14 @@ inline uint64_t texel_word(const VolumeLevel& l, size_t i) {
 // copies. Throws Error when a level has no normals (build the pyramid first). Packing a packed volume does
 // nothing; build_mip_pyramid on a packed volume unpacks level 0 and packs the new levels.
 void pack_volume(Volume& volume);
+// An unpacked level's words and (where it glows; else emptied) RGB9_E5 emission, what pack_volume keeps
+// and what a renderer given an unpacked volume packs for itself (a voxel past the normals: no normal).
+void pack_level(const VolumeLevel& level, std::vector<uint64_t>& words, std::vector<uint32_t>& emission9e5);
 // A packed level's float texels and normals back from its words (the words' precision: 8-bit colour and
 // normals, 16-bit alpha); an unpacked level as it is.
 VolumeLevel unpacked_level(const VolumeLevel& level);
+// The level in floats: itself where it is not packed, else unpacked into `storage`.
+const VolumeLevel& float_level(const VolumeLevel& level, VolumeLevel& storage);
 // Bytes a volume's levels hold (floats, words, emission).
 size_t volume_bytes(const Volume& volume);
 

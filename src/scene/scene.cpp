@@ -680,11 +680,13 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
     sc.volume = make_texture(anim.texture_keys.empty() ? d.texture : animated_texture(d, d.time),
                              texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
-    if (const std::string name = d.texture.substr(0, d.texture.find(':')); is_texture_file(name)) {
-        // A texture from a file: its size, memory and what it holds, for the user to check.
-        glm::vec4 lo(INFINITY), hi(-INFINITY);
+    const std::string name = d.texture.substr(0, d.texture.find(':'));
+    glm::vec4 lo(INFINITY), hi(-INFINITY);  // (a file's texture: what its floats hold, for the note)
+    if (is_texture_file(name))
         for (const glm::vec4& t : l0.rgba) lo = glm::min(lo, t), hi = glm::max(hi, t);
-        pack_volume(sc.volume);
+    pack_volume(sc.volume);  // the words the renderers read, not the floats (a few MB, or hundreds)
+    if (is_texture_file(name)) {
+        // A texture from a file: its size, memory and what it holds, for the user to check.
         const size_t bytes = volume_bytes(sc.volume);
         sc.notes.push_back(
             {SceneNote::Kind::Summary,
@@ -694,7 +696,6 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                   double(lo.w), double(hi.w), double(std::min({lo.x, lo.y, lo.z})),
                   double(std::max({hi.x, hi.y, hi.z})))});
     }
-    pack_volume(sc.volume);  // the words the renderers read, not the floats (a few MB, or hundreds)
     sc.camera = scene_camera(d.view, compute_bounds(sc.shell.vertices));
     sc.rest_camera = sc.camera;
 

@@ -380,9 +380,8 @@ void write_float_nrrd(const std::string& path, const float* values, int channels
 
 void write_nrrd_texture(const Volume& volume, const std::string& path, float unit_length) {
     if (volume.levels.empty()) throw Error(path, "the texture has no levels");
-    // (A packed volume's floats back from its words.)
-    const VolumeLevel unpacked = volume.base().packed() ? unpacked_level(volume.base()) : VolumeLevel{};
-    const VolumeLevel& l = volume.base().packed() ? unpacked : volume.base();
+    VolumeLevel unpacked;  // (a packed volume's floats back from its words)
+    const VolumeLevel& l = float_level(volume.base(), unpacked);
     // (glm::vec4 and vec3: 4 and 3 floats, x fastest.)
     write_float_nrrd(path, &l.rgba[0].x, 4, "RGBA-color", l,
                      "straight colour, and the alpha of a path of length L0", unit_length);

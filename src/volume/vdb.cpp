@@ -428,9 +428,8 @@ void write_vdb_texture(const Volume& volume, const std::string& path, float unit
     if (volume.levels.empty()) throw Error(path, "the texture has no levels");
     if (!(unit_length > 0.0f)) throw Error(path, "the unit length must be positive");
     initialize_openvdb();
-    // (A packed volume's floats back from its words.)
-    const VolumeLevel unpacked = volume.base().packed() ? unpacked_level(volume.base()) : VolumeLevel{};
-    const VolumeLevel& l = volume.base().packed() ? unpacked : volume.base();
+    VolumeLevel unpacked;  // (a packed volume's floats back from its words)
+    const VolumeLevel& l = float_level(volume.base(), unpacked);
     // Voxels of the unit length's size: a renderer reading the density as extinction per unit gets
     // the texture's opacity per voxel, at the tile's proportions when the unit length is the layer's.
     const auto xform = openvdb::math::Transform::createLinearTransform(double(unit_length));

@@ -313,13 +313,14 @@ double level_detail(const VolumeLevel& f, const VolumeLevel& c) {
 }  // namespace
 
 int smooth_levels(const Volume& v) {
+    if (v.levels.empty()) return 0;
+    VolumeLevel storage[2];  // (a packed volume's levels in floats, each unpacked once)
+    const VolumeLevel* below = &float_level(v.levels[0], storage[0]);
     int n = 0;
     for (size_t k = 1; k < v.levels.size(); ++k, ++n) {
-        const VolumeLevel &f = v.levels[k - 1], &c = v.levels[k];
-        const bool floats = !f.packed() && !c.packed();  // (else what the words hold)
-        if ((floats ? level_detail(f, c) : level_detail(unpacked_level(f), unpacked_level(c))) >=
-            kSmoothLevelDetail)
-            break;
+        const VolumeLevel* above = &float_level(v.levels[k], storage[k & 1]);
+        if (level_detail(*below, *above) >= kSmoothLevelDetail) break;
+        below = above;
     }
     return n;
 }
@@ -327,17 +328,7 @@ int smooth_levels(const Volume& v) {
 void build_mip_pyramid(Volume& v) {
     v.levels.resize(1);
     const bool was_packed = v.levels[0].packed();
-    if (was_packed) {  // level 0's floats back from its words (the normals are made again below)
-        VolumeLevel& l = v.levels[0];
-        fill_texels(l.rgba, l.voxel_count(), glm::vec4(0.0f));
-        for (size_t i = 0; i < l.rgba.size(); ++i) l.rgba[i] = texel_rgba(l.words[i]);
-        std::vector<uint64_t>().swap(l.words);
-        if (!l.emission9e5.empty()) {
-            l.emission.resize(l.voxel_count());
-            for (size_t i = 0; i < l.emission.size(); ++i) l.emission[i] = unpack_rgb9e5(l.emission9e5[i]);
-            std::vector<uint32_t>().swap(l.emission9e5);
-        }
-    }
+    if (was_packed) v.levels[0] = unpacked_level(v.levels[0]);  // (its normals are made again below)
     if (!v.levels[0].emission.empty() && v.levels[0].emission.size() != v.levels[0].voxel_count())
         throw Error("texture", "emission size does not match the texture");
     v.levels[0].layer_length = 1.0f;
@@ -372,18 +363,24 @@ void pack_volume(Volume& v) {
     bool changed = false;
     for (VolumeLevel& l : v.levels) {
         if (l.packed()) continue;
-        fill_texels(l.words, l.voxel_count(), uint64_t(0));
-        for (size_t i = 0; i < l.words.size(); ++i) l.words[i] = pack_texel(l.rgba[i], l.normals[i]);
+        pack_level(l, l.words, l.emission9e5);
         std::vector<glm::vec4>().swap(l.rgba);
         std::vector<glm::vec3>().swap(l.normals);
-        if (!l.emission.empty()) {
-            fill_texels(l.emission9e5, l.voxel_count(), uint32_t(0));
-            for (size_t i = 0; i < l.emission.size(); ++i) l.emission9e5[i] = pack_rgb9e5(l.emission[i]);
-            std::vector<glm::vec3>().swap(l.emission);
-        }
+        std::vector<glm::vec3>().swap(l.emission);
         changed = true;
     }
     if (changed) v.revision = next_volume_revision();
+}
+
+void pack_level(const VolumeLevel& l, std::vector<uint64_t>& words, std::vector<uint32_t>& emission9e5) {
+    fill_texels(words, l.voxel_count(), uint64_t(0));
+    for (size_t i = 0; i < words.size(); ++i)
+        words[i] = pack_texel(l.rgba[i], i < l.normals.size() ? l.normals[i] : glm::vec3(0.0f));
+    emission9e5.clear();
+    if (l.emission.empty()) return;
+    fill_texels(emission9e5, l.voxel_count(), uint32_t(0));
+    for (size_t i = 0; i < emission9e5.size() && i < l.emission.size(); ++i)
+        emission9e5[i] = pack_rgb9e5(l.emission[i]);
 }
 
 VolumeLevel unpacked_level(const VolumeLevel& l) {
@@ -398,6 +395,12 @@ VolumeLevel unpacked_level(const VolumeLevel& l) {
     for (size_t i = 0; i < l.voxel_count(); ++i)
         u.rgba[i] = texel_rgba(l.words[i]), u.normals[i] = texel_normal(l.words[i]);
     return u;
+}
+
+const VolumeLevel& float_level(const VolumeLevel& l, VolumeLevel& storage) {
+    if (!l.packed()) return l;
+    storage = unpacked_level(l);
+    return storage;
 }
 
 size_t volume_bytes(const Volume& v) {

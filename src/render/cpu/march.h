@@ -107,9 +107,7 @@ struct LevelFetch {
     glm::vec4 word(const CpuLevel& l, glm::vec3& n) const {
         if (layered) return n = layer_normal(l, lc), layer_rgba(l, lc);
         if (!live_cell(l, cell.i000)) return n = glm::vec3(0.0f), glm::vec4(0.0f);  // no alpha at all
-        const Bytes8 b = trilinear_bytes8(l, cell);
-        n = texel8_normal(b);
-        return texel8_rgba(b);
+        return texel8_rgba(trilinear_bytes8(l, cell), n);
     }
 };
 

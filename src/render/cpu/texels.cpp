@@ -55,10 +55,7 @@ void compute_occupancy(CpuLevel& l) {
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) {
                 uint64_t sum = 0;  // the column's 16-bit alphas
-                for (int z = 0; z < l.nz; ++z) {
-                    const uint64_t t = w[l.index(x, y, z)];
-                    sum += (t >> 24 & 0xffu) | (t >> 56) << 8;
-                }
+                for (int z = 0; z < l.nz; ++z) sum += texel_alpha16(w[l.index(x, y, z)]);
                 if (sum < least) least = sum, best = l.index(x, y, 0);
             }
         const size_t layer = size_t(l.nx) * size_t(l.ny);
@@ -150,25 +147,16 @@ void take_words(CpuLevel& l) {
         l.texel8 = v.words, l.emission = v.emission9e5;
         return;
     }
-    fill_texels(l.own_texel8, l.voxel_count(), uint64_t(0));
-    for (size_t i = 0; i < l.own_texel8.size(); ++i) l.own_texel8[i] = pack_texel(v.rgba[i], v.normals[i]);
-    l.texel8 = l.own_texel8;
-    if (!v.emission.empty()) {
-        fill_texels(l.own_emission, l.voxel_count(), uint32_t(0));
-        for (size_t i = 0; i < l.own_emission.size(); ++i) l.own_emission[i] = pack_rgb9e5(v.emission[i]);
-        l.emission = l.own_emission;
-    }
+    pack_level(v, l.own_texel8, l.own_emission);
+    l.texel8 = l.own_texel8, l.emission = l.own_emission;
 }
 
 // alpha8 (the words' 16-bit alpha rounded to 8 bits), the dense cells and the live cells of one level
 // (after its occupancy).
 void compute_8bit_copies(CpuLevel& l) {
     fill_texels(l.alpha8, l.voxel_count() + kBrickPadding, uint8_t(0));  // padded for 32-bit gathers
-    for (size_t i = 0; i < l.voxel_count(); ++i) {
-        const uint64_t t = l.texel8[i];
-        const uint32_t a16 = uint32_t(t >> 24 & 0xffu) | uint32_t(t >> 56) << 8;
-        l.alpha8[i] = uint8_t((a16 * 255u + 32767u) / 65535u);
-    }
+    for (size_t i = 0; i < l.voxel_count(); ++i)
+        l.alpha8[i] = uint8_t((texel_alpha16(l.texel8[i]) * 255u + 32767u) / 65535u);
     compute_dense_cells(l);
     compute_live_cells(l);
 }

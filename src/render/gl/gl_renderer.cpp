@@ -414,7 +414,7 @@ class GlRenderer final : public Renderer {
     }
 
     // The texture's levels as three mip-mapped 3D textures (the pyramid halves each axis down to 1, as
-    // GL's mip chain does), from the packed words the CPU renderer samples (texel_word), so that both
+    // GL's mip chain does), from the packed words the CPU renderer samples (pack_level), so that both
     // backends read the same texels: straight colour (8 bits) and alpha (16) in 16 bits, normals in 8
     // (signed; their length is the coherence the shading reads), emission as RGB9_E5 (4 bytes). u and v
     // repeat, w clamps, as trilinear_cell; each level is read on its own (no filtering between levels: the
@@ -443,17 +443,20 @@ class GlRenderer final : public Renderer {
         texture_bytes_ = 0;
         std::vector<uint16_t> rgba;
         std::vector<int8_t> normals;
-        std::vector<uint32_t> emission;
+        std::vector<uint64_t> own_words;  // (an unpacked volume's level packed, as the CPU caches do)
+        std::vector<uint32_t> own_emission;
         for (GLint k = 0; k < levels; ++k) {
             const VolumeLevel& l = v.levels[size_t(k)];
             const size_t n = l.voxel_count();
+            if (!l.packed()) pack_level(l, own_words, own_emission);
+            const uint64_t* words = l.packed() ? l.words.data() : own_words.data();
             rgba.resize(4 * n), normals.resize(4 * n);
             for (size_t i = 0; i < n; ++i) {
-                const uint64_t w = texel_word(l, i);
+                const uint64_t w = words[i];
                 auto byte = [&](int b) { return uint16_t(w >> (8 * b) & 0xffu); };
                 for (int c3 = 0; c3 < 3; ++c3)
                     rgba[4 * i + size_t(c3)] = uint16_t(257 * byte(c3));  // c / 255
-                rgba[4 * i + 3] = uint16_t(byte(3) | byte(7) << 8);
+                rgba[4 * i + 3] = uint16_t(texel_alpha16(w));
                 for (int c3 = 0; c3 < 3; ++c3) normals[4 * i + size_t(c3)] = int8_t(int(byte(4 + c3)) - 128);
                 normals[4 * i + 3] = 0;
             }
@@ -462,16 +465,12 @@ class GlRenderer final : public Renderer {
             glTextureSubImage3D(normal_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGBA, GL_BYTE, normals.data());
             texture_bytes_ += 12 * n;
             if (glow) {
-                // (The packed volume's RGB9_E5 words as they are: GL's own layout.)
-                const uint32_t* words = l.emission9e5.data();
-                if (l.emission9e5.empty()) {
-                    emission.assign(n, 0u);
-                    for (size_t i = 0; i < n && i < l.emission.size(); ++i)
-                        emission[i] = pack_rgb9e5(l.emission[i]);
-                    words = emission.data();
-                }
+                // (RGB9_E5 words as they are: GL's own layout; a level without emission glows nowhere.)
+                const std::vector<uint32_t>& src = l.packed() ? l.emission9e5 : own_emission;
+                const uint32_t* em = src.data();
+                if (src.size() < n) own_emission.assign(n, 0u), em = own_emission.data();
                 glTextureSubImage3D(emission_tex_, k, 0, 0, 0, l.nx, l.ny, l.nz, GL_RGB,
-                                    GL_UNSIGNED_INT_5_9_9_9_REV, words);
+                                    GL_UNSIGNED_INT_5_9_9_9_REV, em);
                 texture_bytes_ += 4 * n;
             }
         }
