@@ -247,3 +247,87 @@ TEST(Traversal, CycleIsCountedAndEveryNodeStillEmittedOnce) {
     EXPECT_EQ(r.cycles, 1u);
     EXPECT_EQ(r.cycle_nodes, (std::vector<uint32_t>{0, 1, 2}));
 }
+
+namespace {
+
+// Views of the slab over make_plane(2, cells) (y in [0, h]): from around and above and below it,
+// close to it, from inside it, perspective and orthographic.
+std::vector<Camera> slab_views(float h, unsigned seed, int count) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    std::vector<Camera> cams;
+    for (int i = 0; i < count; ++i) {
+        glm::vec3 eye;
+        switch (i % 4) {
+            case 0:
+                eye = (1.5f + 2.5f * u(rng)) * random_unit(rng);
+                break;  // around it
+            case 1:
+                eye = glm::vec3(2.0f * u(rng) - 1.0f, h * (1.1f + u(rng)), 2.0f * u(rng) - 1.0f);
+                break;
+            case 2:
+                eye = glm::vec3(1.8f * u(rng) - 0.9f, h * (0.1f + 0.8f * u(rng)), 1.8f * u(rng) - 0.9f);
+                break;
+            default:
+                eye = glm::vec3(3.0f * u(rng) - 1.5f, -0.2f - u(rng), 3.0f * u(rng) - 1.5f);
+                break;
+        }
+        const glm::vec3 target = glm::vec3(0.8f * u(rng) - 0.4f, 0.5f * h, 0.8f * u(rng) - 0.4f);
+        const glm::vec3 up = std::abs(glm::dot(glm::normalize(target - eye), glm::vec3(0, 1, 0))) > 0.95f
+                                 ? glm::vec3(1, 0, 0)
+                                 : glm::vec3(0, 1, 0);
+        if (i % 5 == 4 && i % 4 != 2)
+            cams.push_back(Camera::orthographic(eye, target, up, 0.5f + 2.5f * u(rng), 96, 80));
+        else
+            cams.push_back(Camera::look_at(eye, target, up, 40.0f + 40.0f * u(rng), 96, 80));
+    }
+    return cams;
+}
+
+}  // namespace
+
+TEST(Sxmpvo, AConvexShellIsOrderedWithoutTheABufferAndStaysExact) {
+    // The slab over a flat patch (Table 1's plane) is convex: a ray leaves it once, so the A-buffer
+    // would add nothing; SXMPVO skips it and its order must still pass the oracle from every side.
+    const float h = 0.3f;
+    const Shell slab = shell_of(make_plane(2.0f, 4), h);
+    EXPECT_TRUE(shell_is_convex(slab));
+    VisibilitySorter sorter;
+    size_t covered = 0, centroid_exact = 0;
+    for (const Camera& cam : slab_views(h, 17u, 40)) {
+        const VisibilityOrder& o = sorter.sort(slab, cam, SortMethod::Sxmpvo);
+        EXPECT_TRUE(o.stats.convex);
+        EXPECT_EQ(o.stats.abuffer_fragments, 0u);
+        const OrderCheck c = check_order(slab, cam, o.back_to_front);
+        EXPECT_EQ(c.violating_pixels, 0u) << "eye " << cam.eye.x << "," << cam.eye.y << "," << cam.eye.z;
+        covered += c.covered_pixels;
+        centroid_exact += check_order(slab, cam, sorter.sort(slab, cam, SortMethod::Centroid).back_to_front)
+                              .violating_pixels == 0;
+    }
+    EXPECT_GT(covered, 40u * 96u * 80u / 4u);
+    EXPECT_LT(centroid_exact, 40u);  // the oracle can fail here: depth order is wrong in some view
+
+    // Not convex, so the A-buffer runs: a shell with an inner surface (the sphere's), a bump in the
+    // patch, two patches apart (each convex, not their union), and a bent patch.
+    EXPECT_FALSE(shell_is_convex(shell_of(make_uv_sphere(1.0f, 16, 8), 0.08f)));
+    TriangleMesh bumped = make_plane(2.0f, 4);
+    for (glm::vec3& p : bumped.positions)
+        if (glm::length(glm::vec2(p.x, p.z)) < 1e-3f) p.y += 0.02f;
+    const Shell bump = shell_of(bumped, h);
+    EXPECT_FALSE(shell_is_convex(bump));
+    const Camera cam = Camera::look_at({1.5f, 0.9f, 1.9f}, {0, 0.05f, 0}, {0, 1, 0}, 45.0f, 96, 80);
+    const VisibilityOrder& o = sorter.sort(bump, cam, SortMethod::Sxmpvo);
+    EXPECT_FALSE(o.stats.convex);
+    EXPECT_GT(o.stats.abuffer_fragments, 0u);
+    EXPECT_EQ(check_order(bump, cam, o.back_to_front).violating_pixels, 0u);
+    TriangleMesh two = make_plane(1.0f, 2), other = make_plane(1.0f, 2);
+    const uint32_t base = uint32_t(two.positions.size());
+    for (glm::vec3 p : other.positions) two.positions.push_back(p + glm::vec3(3.0f, 0.0f, 0.0f));
+    for (glm::vec3 n : other.normals) two.normals.push_back(n);
+    for (glm::vec2 t : other.uvs) two.uvs.push_back(t);
+    for (uint32_t i : other.indices) two.indices.push_back(base + i);
+    EXPECT_FALSE(shell_is_convex(shell_of(two, h)));
+    TriangleMesh bent = make_plane(2.0f, 4);
+    for (glm::vec3& p : bent.positions) p.y += 0.2f * p.x * p.x;
+    EXPECT_FALSE(shell_is_convex(shell_of(bent, 0.1f)));
+}

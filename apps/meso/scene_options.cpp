@@ -330,6 +330,11 @@ std::string strf(const char* format, ...) {
 }
 
 std::string sort_summary(const SortStats& st, SortMethod m) {
+    if (st.convex)
+        return strf(
+            "sort %s: %.1f ms (mpvo %.1f, traverse %.1f); %zu mpvo edges, a convex shell (no a-buffer), "
+            "%zu cycles",
+            to_string(m), st.ms_total, st.ms_mpvo, st.ms_traverse, st.mpvo_edges, st.cycles);
     return strf(
         "sort %s: %.1f ms (mpvo %.1f, a-buffer %.1f, traverse %.1f); %zu mpvo edges, %zu a-buffer edges "
         "from %zu fragments, %zu cycles",

@@ -29,10 +29,13 @@ int run_sort(const SceneDescription& description, bool check, const std::string&
     j["tets"] = sc.shell.tet_count();
     j["order"] = vo.back_to_front;
     j["order_direction"] = "back_to_front";
-    j["stats"] = {
-        {"mpvo_edges", vo.stats.mpvo_edges},       {"abuffer_fragments", vo.stats.abuffer_fragments},
-        {"abuffer_edges", vo.stats.abuffer_edges}, {"cycles", vo.stats.cycles},
-        {"cycle_tets", vo.stats.cycle_tets},       {"ms", vo.stats.ms_total}};
+    j["stats"] = {{"mpvo_edges", vo.stats.mpvo_edges},
+                  {"abuffer_fragments", vo.stats.abuffer_fragments},
+                  {"abuffer_edges", vo.stats.abuffer_edges},
+                  {"cycles", vo.stats.cycles},
+                  {"cycle_tets", vo.stats.cycle_tets},
+                  {"convex", vo.stats.convex},
+                  {"ms", vo.stats.ms_total}};
     if (check) {
         auto t0 = Clock::now();
         OrderCheck oc = check_order(sc.shell, sc.camera, vo.back_to_front);

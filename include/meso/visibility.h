@@ -22,6 +22,7 @@ struct SortStats {
     size_t abuffer_fragments = 0;      // boundary-face fragments at the pixel centres
     size_t abuffer_edges = 0;          // distinct exit->entry relations found along pixel rays
     size_t cycles = 0;                 // edges ignored because they closed a cycle
+    bool convex = false;               // SXMPVO on a convex shell: no A-buffer needed (none drawn)
     std::vector<uint32_t> cycle_tets;  // tets on the reported cycles (at most kMaxCycleTets)
     double ms_mpvo = 0, ms_abuffer = 0, ms_traverse = 0, ms_total = 0;
 };
@@ -44,6 +45,11 @@ class VisibilitySorter {
     struct Impl;
     std::unique_ptr<Impl> impl_;
 };
+
+// Whether the shell's boundary faces bound one convex body: a closed surface (each edge in two faces),
+// connected, bending inward at every edge (to within the rounding of the coordinates). A closed,
+// connected, locally convex surface bounds a convex body, so a ray meets the shell in one stretch.
+bool shell_is_convex(const Shell& shell);
 
 // Depth-first traversal of a "behind" graph in CSR form (an edge u -> v: v is behind u), emitting each
 // node after everything behind it (back to front). `roots` are tried first, in order; every node not

@@ -98,6 +98,84 @@ TraversalResult traverse_back_to_front(size_t n, std::span<const uint32_t> offse
     return r;
 }
 
+namespace {
+
+// A boundary edge's two faces (indices into shell.boundary) and, for each, its corner off the edge.
+struct BoundaryHinge {
+    uint32_t face[2];
+    uint32_t far[2];  // shell vertex of face[k] not on the edge
+};
+
+// The corners of boundary face bf, as the A-buffer draws it.
+std::array<uint32_t, 3> face_corners(const Shell& s, const BoundaryFace& bf) {
+    const auto& t = s.tets[bf.tet];
+    return {t[size_t((bf.face + 1) % 4)], t[size_t((bf.face + 2) % 4)], t[size_t((bf.face + 3) % 4)]};
+}
+
+// The hinges of a closed, connected boundary (every edge in exactly two faces, one component);
+// false for any other.
+bool boundary_hinges(const Shell& s, std::vector<BoundaryHinge>& hinges) {
+    hinges.clear();
+    const size_t F = s.boundary.size();
+    if (F == 0) return false;
+    struct Side {
+        uint64_t key;
+        uint32_t face, far;
+        bool operator<(const Side& o) const { return key != o.key ? key < o.key : face < o.face; }
+    };
+    std::vector<Side> sides;
+    sides.reserve(3 * F);
+    for (size_t i = 0; i < F; ++i) {
+        const std::array<uint32_t, 3> c = face_corners(s, s.boundary[i]);
+        for (int e = 0; e < 3; ++e) {
+            const uint32_t a = c[size_t(e)], b = c[size_t((e + 1) % 3)];
+            sides.push_back(
+                {(uint64_t(std::min(a, b)) << 32) | std::max(a, b), uint32_t(i), c[size_t((e + 2) % 3)]});
+        }
+    }
+    std::sort(sides.begin(), sides.end());
+    std::vector<uint32_t> parent(F);
+    for (size_t i = 0; i < F; ++i) parent[i] = uint32_t(i);
+    auto root = [&](uint32_t x) {
+        while (parent[x] != x) x = parent[x] = parent[parent[x]];
+        return x;
+    };
+    size_t components = F;
+    for (size_t i = 0; i < sides.size();) {
+        size_t j = i;
+        while (j < sides.size() && sides[j].key == sides[i].key) ++j;
+        if (j - i != 2) return false;  // an open or non-manifold edge
+        hinges.push_back({{sides[i].face, sides[i + 1].face}, {sides[i].far, sides[i + 1].far}});
+        const uint32_t ra = root(sides[i].face), rb = root(sides[i + 1].face);
+        if (ra != rb) parent[ra] = rb, --components;
+        i = j;
+    }
+    return components == 1;
+}
+
+// Whether every hinge bends inward: each face's far corner on or behind the other face's plane, to
+// within the rounding of the coordinates.
+bool hinges_convex(const Shell& s, const std::vector<BoundaryHinge>& hinges) {
+    for (const BoundaryHinge& h : hinges)
+        for (int k = 0; k < 2; ++k) {
+            const BoundaryFace& bf = s.boundary[h.face[k]];
+            const Plane& pl = s.planes[bf.tet][bf.face];
+            const glm::vec3 x = s.vertices[h.far[1 - k]];
+            const glm::vec3 a = s.vertex(bf.tet, (bf.face + 1) % 4);
+            const float scale =
+                std::max({std::abs(x.x), std::abs(x.y), std::abs(x.z), std::abs(pl.d)}) + glm::length(x - a);
+            if (!(glm::dot(pl.n, x) - pl.d <= 4e-6f * scale)) return false;
+        }
+    return true;
+}
+
+}  // namespace
+
+bool shell_is_convex(const Shell& s) {
+    std::vector<BoundaryHinge> hinges;
+    return boundary_hinges(s, hinges) && hinges_convex(s, hinges);
+}
+
 struct VisibilitySorter::Impl {
     VisibilityOrder result;
     std::vector<uint8_t> mpvo_mask;  // bit f: the neighbour across face f is behind this tet
@@ -139,6 +217,21 @@ struct VisibilitySorter::Impl {
     std::vector<std::vector<uint64_t>> tile_edges;
     std::vector<size_t> tile_fragments;
     std::vector<uint64_t> edges;
+    // shell_is_convex, kept for the shell's topology (its hinges) and geometry (the answer).
+    std::vector<BoundaryHinge> hinges;
+    bool closed = false, convex = false;
+    uint64_t hinges_of = 0, convex_of = 0;
+    bool is_convex(const Shell& s) {
+        if (s.revision == 0 || s.revision != hinges_of) {
+            closed = boundary_hinges(s, hinges);
+            hinges_of = s.revision, convex_of = 0;
+        }
+        if (s.geometry_revision == 0 || s.geometry_revision != convex_of) {
+            convex = closed && hinges_convex(s, hinges);
+            convex_of = s.geometry_revision;
+        }
+        return convex;
+    }
 
     // eye: the eye (w = 1) or, for an orthographic view, the direction -f towards the viewer (w = 0: the
     // eye at infinity), in homogeneous coordinates.
@@ -212,7 +305,8 @@ struct VisibilitySorter::Impl {
                 float e0, e1, e2, num = fs.num;
                 if (ortho) {
                     const glm::vec3 o = sc.origin[local];
-                    e0 = fs.k0 - glm::dot(o, fs.c0), e1 = fs.k1 - glm::dot(o, fs.c1), e2 = fs.k2 - glm::dot(o, fs.c2);
+                    e0 = fs.k0 - glm::dot(o, fs.c0), e1 = fs.k1 - glm::dot(o, fs.c1),
+                    e2 = fs.k2 - glm::dot(o, fs.c2);
                     num -= glm::dot(fs.n, o);
                 } else {
                     e0 = glm::dot(d, fs.c0), e1 = glm::dot(d, fs.c1), e2 = glm::dot(d, fs.c2);
@@ -332,10 +426,14 @@ const VisibilityOrder& VisibilitySorter::sort(const Shell& s, const Camera& cam,
     auto t1 = clock::now();
     st.ms_mpvo = ms(t0, t1);
     const bool sx = method == SortMethod::Sxmpvo;
-    if (sx) m.compute_abuffer(s, cam);
+    // A convex shell's rays leave it once and never re-enter: its A-buffer would find no exit->entry
+    // relation, so SXMPVO is MPVO's order there, without it.
+    st.convex = sx && m.is_convex(s);
+    const bool abuffer = sx && !st.convex;
+    if (abuffer) m.compute_abuffer(s, cam);
     auto t2 = clock::now();
     st.ms_abuffer = ms(t1, t2);
-    m.build_graph(s, sx);
+    m.build_graph(s, abuffer);
     m.roots.clear();
     for (size_t t = 0; t < T; ++t)
         if (m.indegree[t] == 0) m.roots.push_back(uint32_t(t));
