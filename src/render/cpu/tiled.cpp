@@ -150,9 +150,51 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
     const int tw = tr.x1 - tr.x0 + 1;
     sc.ortho = cam.is_orthographic();
     sc.light_pass = false;  // (render_shadow_view sets it after)
-    for (int y = tr.y0; y <= tr.y1; ++y)
-        for (int x = tr.x0; x <= tr.x1; ++x) {
-            const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
+    for (int y = tr.y0; y <= tr.y1; ++y) {
+        const size_t row = size_t(y - tr.y0) * size_t(tw);
+        int x = tr.x0;
+#if defined(MESO_SIMD8)
+        // 8 pixels of the row at once: Camera::ray_dir and ray_origin's operations, in their order.
+        const float W = float(cam.width), H = float(cam.height);
+        const float half_h = 0.5f * cam.ortho_height, yk = sc.ortho ? half_h : cam.k;
+        const float yv = (1.0f - 2.0f * (float(y) + 0.5f) / H) * yk;
+        const __m256 ramp = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
+        for (; x + 7 <= tr.x1; x += 8) {
+            const size_t i = row + size_t(x - tr.x0);
+            const __m256 xv = _mm256_mul_ps(
+                _mm256_mul_ps(_mm256_sub_ps(_mm256_div_ps(_mm256_mul_ps(set8(2.0f),
+                                                                        _mm256_add_ps(set8(float(x)), ramp)),
+                                                          set8(W)),
+                                            set8(1.0f)),
+                              set8(cam.aspect)),
+                set8(yk));
+            auto along = [&](float f, float r, float u) {  // f + x r + y u, or (orthographic) x r + y u
+                const __m256 xr = _mm256_mul_ps(xv, set8(r));
+                return _mm256_add_ps(sc.ortho ? xr : _mm256_add_ps(set8(f), xr), set8(yv * u));
+            };
+            __m256 dx = along(cam.f.x, cam.r.x, cam.u.x), dy = along(cam.f.y, cam.r.y, cam.u.y),
+                   dz = along(cam.f.z, cam.r.z, cam.u.z);
+            if (sc.ortho) {
+                _mm256_storeu_ps(&sc.off_x[i], dx), _mm256_storeu_ps(&sc.off_y[i], dy),
+                    _mm256_storeu_ps(&sc.off_z[i], dz);
+                dx = set8(cam.f.x), dy = set8(cam.f.y), dz = set8(cam.f.z);
+            } else {
+                const __m256 inv = _mm256_div_ps(
+                    set8(1.0f),
+                    _mm256_sqrt_ps(_mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                                                 _mm256_mul_ps(dz, dz))));
+                dx = _mm256_mul_ps(dx, inv), dy = _mm256_mul_ps(dy, inv), dz = _mm256_mul_ps(dz, inv);
+            }
+            _mm256_storeu_ps(&sc.dir_x[i], dx), _mm256_storeu_ps(&sc.dir_y[i], dy),
+                _mm256_storeu_ps(&sc.dir_z[i], dz);
+            _mm256_storeu_ps(&sc.depth_per_t[i],
+                             _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, set8(cam.f.x)),
+                                                         _mm256_mul_ps(dy, set8(cam.f.y))),
+                                           _mm256_mul_ps(dz, set8(cam.f.z))));
+        }
+#endif
+        for (; x <= tr.x1; ++x) {
+            const size_t i = row + size_t(x - tr.x0);
             const glm::vec3 d = cam.ray_dir(x, y);
             sc.dir_x[i] = d.x, sc.dir_y[i] = d.y, sc.dir_z[i] = d.z;
             if (sc.ortho) {
@@ -160,12 +202,69 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
                 sc.off_x[i] = off.x, sc.off_y[i] = off.y, sc.off_z[i] = off.z;
             }
             sc.depth_per_t[i] = glm::dot(d, cam.f);
-            sc.colour[i] = glm::vec3(0.0f);
-            sc.alpha[i] = 0.0f;
-            sc.t_limit[i] = INFINITY;
-            sc.base_hit[i] = 0;
         }
+    }
+    const size_t n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1);
+    std::fill_n(sc.colour.begin(), n, glm::vec3(0.0f));
+    std::fill_n(sc.alpha.begin(), n, 0.0f);
+    std::fill_n(sc.t_limit.begin(), n, INFINITY);
+    std::fill_n(sc.base_hit.begin(), n, uint8_t(0));
 }
+
+#if defined(MESO_SIMD8)
+namespace {
+
+// raster_base's Moller-Trumbore for 8 pixels of a row (i0 the first), its operations and tests lane by
+// lane: the lanes whose ray meets triangle b before their limit take it as their nearest surface.
+void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, TileScratch& sc) {
+    using V = __m256;
+    auto load = [&](const std::array<float, kTilePixels>& a) { return _mm256_loadu_ps(&a[i0]); };
+    const V dx = load(sc.dir_x), dy = load(sc.dir_y), dz = load(sc.dir_z);
+    auto dot3 = [](V ax, V ay, V az, V bx, V by, V bz) {
+        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ax, bx), _mm256_mul_ps(ay, by)),
+                             _mm256_mul_ps(az, bz));
+    };
+    const V e1x = set8(bs.e1.x), e1y = set8(bs.e1.y), e1z = set8(bs.e1.z);
+    const V e2x = set8(bs.e2.x), e2y = set8(bs.e2.y), e2z = set8(bs.e2.z);
+    // p = d x e2
+    const V px = _mm256_sub_ps(_mm256_mul_ps(dy, e2z), _mm256_mul_ps(dz, e2y)),
+            py = _mm256_sub_ps(_mm256_mul_ps(dz, e2x), _mm256_mul_ps(dx, e2z)),
+            pz = _mm256_sub_ps(_mm256_mul_ps(dx, e2y), _mm256_mul_ps(dy, e2x));
+    const V det = dot3(e1x, e1y, e1z, px, py, pz);
+    V keep = _mm256_cmp_ps(det, _mm256_setzero_ps(), _CMP_NEQ_UQ);
+    const V inv = _mm256_div_ps(set8(1.0f), det);
+    V ox = set8(bs.v0_to_eye.x), oy = set8(bs.v0_to_eye.y), oz = set8(bs.v0_to_eye.z);
+    if (sc.ortho)
+        ox = _mm256_add_ps(ox, load(sc.off_x)), oy = _mm256_add_ps(oy, load(sc.off_y)),
+        oz = _mm256_add_ps(oz, load(sc.off_z));
+    const V u = _mm256_mul_ps(dot3(ox, oy, oz, px, py, pz), inv);
+    keep = _mm256_and_ps(keep, _mm256_and_ps(_mm256_cmp_ps(u, _mm256_setzero_ps(), _CMP_NLT_UQ),
+                                             _mm256_cmp_ps(u, set8(1.0f), _CMP_NGT_UQ)));
+    // q = (v0 to origin) x e1
+    const V qx = _mm256_sub_ps(_mm256_mul_ps(oy, e1z), _mm256_mul_ps(oz, e1y)),
+            qy = _mm256_sub_ps(_mm256_mul_ps(oz, e1x), _mm256_mul_ps(ox, e1z)),
+            qz = _mm256_sub_ps(_mm256_mul_ps(ox, e1y), _mm256_mul_ps(oy, e1x));
+    const V v = _mm256_mul_ps(dot3(dx, dy, dz, qx, qy, qz), inv);
+    keep = _mm256_and_ps(keep, _mm256_and_ps(_mm256_cmp_ps(v, _mm256_setzero_ps(), _CMP_NLT_UQ),
+                                             _mm256_cmp_ps(_mm256_add_ps(u, v), set8(1.0f), _CMP_NGT_UQ)));
+    const V t = _mm256_mul_ps(dot3(e2x, e2y, e2z, qx, qy, qz), inv);
+    keep = _mm256_and_ps(keep, _mm256_and_ps(_mm256_cmp_ps(t, _mm256_setzero_ps(), _CMP_GT_OQ),
+                                             _mm256_cmp_ps(t, load(sc.t_limit), _CMP_NGE_UQ)));
+    const unsigned hit = bits_of(keep);
+    if (!hit) return;
+    _mm256_storeu_ps(&sc.t_limit[i0], _mm256_blendv_ps(load(sc.t_limit), t, keep));
+    alignas(32) float us[8], vs[8];
+    _mm256_store_ps(us, u), _mm256_store_ps(vs, v);
+    for (unsigned rest = hit; rest; rest &= rest - 1) {
+        const int k = __builtin_ctz(rest);
+        sc.base_hit[i0 + size_t(k)] = 1;
+        sc.surface[i0 + size_t(k)] = b;
+        sc.bary[i0 + size_t(k)] = glm::vec2(us[k], vs[k]);
+    }
+}
+
+}  // namespace
+#endif
 
 void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const {
     const int tw = tr.x1 - tr.x0 + 1;
@@ -197,7 +296,12 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
         for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) {
             int x0 = std::max(r.x0, tr.x0), x1 = std::min(r.x1, tr.x1);
             if (!row_span(base_[b].hull, y, x0, x1)) continue;
-            for (int x = x0; x <= x1; ++x) base_pixel(b, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
+            const size_t row = size_t(y - tr.y0) * size_t(tw) - size_t(tr.x0);
+            int x = x0;
+#if defined(MESO_SIMD8)
+            for (; x + 7 <= x1; x += 8) base_pixels8(base_[b], b, row + size_t(x), sc);
+#endif
+            for (; x <= x1; ++x) base_pixel(b, row + size_t(x));
         }
     }
     // The normal of each pixel's nearest hit, once (a closed base is hit twice or more a pixel).
@@ -215,22 +319,25 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
     }
 }
 
-glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {
+glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch& sc, size_t i) const {
     const RenderSettings& s = in.settings;
     const uint32_t b = sc.surface[i];
     const int32_t o = surface_object_[b];
-    const glm::vec3 d = sc.dir(i), pos = in.camera.eye + sc.off(i) + sc.t_limit[i] * d;
     const SurfaceTexture* tex = o < 0 ? s.base_texture.get() : in.objects[size_t(o)].texture.get();
-    glm::vec3 albedo = o < 0 ? s.base_colour : in.objects[size_t(o)].colour;
-    if (tex) {
-        glm::vec2 uv(0.0f);
-        if (!surface_uv_.empty()) {
-            const auto& c = surface_uv_[b];
-            uv = (1.0f - sc.bary[i].x - sc.bary[i].y) * c[0] + sc.bary[i].x * c[1] + sc.bary[i].y * c[2];
-        }
-        albedo = tex->lookup(uv, pos);
+    if (!tex) return o < 0 ? s.base_colour : in.objects[size_t(o)].colour;
+    glm::vec2 uv(0.0f);
+    if (!surface_uv_.empty()) {
+        const auto& c = surface_uv_[b];
+        uv = (1.0f - sc.bary[i].x - sc.bary[i].y) * c[0] + sc.bary[i].x * c[1] + sc.bary[i].y * c[2];
     }
+    return tex->lookup(uv, in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i));
+}
+
+glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {
+    const RenderSettings& s = in.settings;
+    const glm::vec3 albedo = surface_albedo(in, sc, i);
     if (s.unlit) return albedo;
+    const glm::vec3 d = sc.dir(i), pos = in.camera.eye + sc.off(i) + sc.t_limit[i] * d;
     const glm::vec3 n = sc.base_normal[i];
     shading::LightTerms t;
     if (shadows_.any) {
@@ -243,6 +350,56 @@ glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch&
         t = shading::blinn_phong(shade_params_, pos, n, -d);
     }
     return albedo * t.diffuse + t.specular;
+}
+
+void TiledRenderer::base_colours8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const {
+    sc.base_shaded = false;
+#if defined(MESO_SIMD8)
+    // surface_colour of 8 hits at once: shade8 with the base's unit normal as the texture normal in the
+    // identity frame is blinn_phong's Lambert and highlight (a normal of length 1 spreads nothing).
+    if (in.settings.unlit || sc.light_pass) return;
+    const size_t n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1);
+    Lanes3 albedo, nrm, origin, dir, gw, out;
+    alignas(32) float t[8], one[8];
+    __m256 given[MESO_MAX_LIGHTS];
+    alignas(32) float vis[MESO_MAX_LIGHTS][8];
+    std::fill_n(one, 8, 1.0f);
+    for (int k = 0; k < 8; ++k) gw.set(k, glm::vec3(0.0f, 0.0f, 1.0f));
+    size_t idx[8];
+    int k = 0;
+    auto flush = [&] {
+        for (int j = k; j < 8; ++j) {  // (unused lanes: a copy of the first)
+            albedo.set(j, albedo.get(0)), nrm.set(j, nrm.get(0)), origin.set(j, origin.get(0));
+            dir.set(j, dir.get(0)), t[j] = t[0];
+            for (int li = 0; li < shade_params_.light_count; ++li) vis[li][j] = vis[li][0];
+        }
+        for (int li = 0; li < shade_params_.light_count; ++li) given[li] = _mm256_load_ps(vis[li]);
+        shade8(shade_params_, glm::vec3(1, 0, 0), glm::vec3(0, 1, 0), gw, albedo, one, nrm, t, origin, dir,
+               out, shadows_, true, shadows_.any ? given : nullptr);
+        for (int j = 0; j < k; ++j) sc.base_colour[idx[j]] = out.get(j);
+        k = 0;
+    };
+    for (size_t i = 0; i < n; ++i) {
+        if (!sc.base_hit[i]) continue;
+        const glm::vec3 d = sc.dir(i), o = in.camera.eye + sc.off(i), nb = sc.base_normal[i];
+        albedo.set(k, surface_albedo(in, sc, i)), nrm.set(k, nb), origin.set(k, o), dir.set(k, d);
+        t[k] = sc.t_limit[i];
+        if (shadows_.any) {
+            const glm::vec3 pos = o + t[k] * d;
+            for (int li = 0; li < shade_params_.light_count; ++li)
+                vis[li][k] = !shadows_.map[li] ? 1.0f
+                             : (ortho_lights_ >> li) & 1u
+                                 ? sc.base_vis[size_t(li)][i]
+                                 : shadows_.visibility_of(shade_params_, li, pos, nb, true);
+        }
+        idx[k++] = i;
+        if (k == 8) flush();
+    }
+    if (k) flush();
+    sc.base_shaded = true;
+#else
+    (void)in, (void)tr, (void)sc;
+#endif
 }
 
 void TiledRenderer::base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const {
@@ -290,7 +447,7 @@ void TiledRenderer::finish_tile(const FrameInput& in, const PixelRect& tr, const
             const size_t i = size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0);
             shading::Accum acc{sc.colour[i], sc.alpha[i]};
             if (acc.alpha > 0.0f) ++counters.covered;
-            if (sc.base_hit[i]) acc.add(surface_colour(in, sc, i), 1.0f);
+            if (sc.base_hit[i]) acc.add(sc.base_shaded ? sc.base_colour[i] : surface_colour(in, sc, i), 1.0f);
             if (s.shell_layers) {
                 const size_t o = size_t(y) * size_t(out.width) + size_t(x);
                 out.shell_layer[o] = glm::vec4(sc.colour[i], sc.alpha[i]);
@@ -377,6 +534,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         raster_base(tile, tr, sc);  // the base surface first: its depth clips the shell (visual masking)
         march_tile(in, tile, tr, sc, counters);
         base_visibility8(in, tr, sc);
+        base_colours8(in, tr, sc);
         finish_tile(in, tr, sc, counters, out);
         segments += counters.segments;
         samples += counters.samples;

@@ -253,6 +253,9 @@ struct TileScratch {
     // The lights' visibility at each pixel's base or object hit, for the lights whose maps the 8-lane
     // look-ups read (TiledRenderer::ortho_lights_; base_visibility8 fills them before finish_tile).
     std::array<std::array<float, kTilePixels>, MESO_MAX_LIGHTS> base_vis;
+    // Each base hit's lit colour (base_colours8), where base_shaded.
+    std::array<glm::vec3, kTilePixels> base_colour;
+    bool base_shaded = false;
 };
 
 struct TileCounters {
@@ -436,6 +439,10 @@ class TiledRenderer : public Renderer {
     // The lights' visibility at the tile's base and object hits, 8 at a time, into sc.base_vis.
     void base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
     glm::vec3 surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const;
+    glm::vec3 surface_albedo(const FrameInput& in, const TileScratch& sc, size_t i) const;
+    // surface_colour of every base hit of the tile, 8 at a time, into base_colour (SIMD builds; else
+    // finish_tile shades them one by one).
+    void base_colours8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
     // The tile's pixels: the shell's colour over the lit base, over the background.
     void finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc, TileCounters& counters,
                      Framebuffer& out) const;
