@@ -304,11 +304,26 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
             for (; x <= x1; ++x) base_pixel(b, row + size_t(x));
         }
     }
+    // The tile's far depth: infinite where a pixel has no base; else its deepest limit (4 maxima in
+    // flight, not one chain of 1024).
+    const size_t n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1);
+    uint8_t all = 1;
+    for (size_t i = 0; i < n; ++i) all &= sc.base_hit[i];
+    sc.far_depth = INFINITY;
+    if (all) {
+        float m[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+        size_t i = 0;
+        for (; i + 4 <= n; i += 4)
+            for (size_t j = 0; j < 4; ++j) m[j] = std::max(m[j], sc.limit_depth(i + j));
+        for (; i < n; ++i) m[0] = std::max(m[0], sc.limit_depth(i));
+        sc.far_depth = std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+    }
+}
+
+void TiledRenderer::base_normals(const PixelRect& tr, TileScratch& sc) const {
     // The normal of each pixel's nearest hit, once (a closed base is hit twice or more a pixel).
-    sc.far_depth = 0.0f;
-    for (size_t i = 0, n = size_t(tw) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i) {
-        sc.far_depth = std::max(sc.far_depth, sc.base_hit[i] ? sc.limit_depth(i) : INFINITY);
-        if (!sc.base_hit[i] || sc.light_pass) continue;
+    for (size_t i = 0, n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1); i < n; ++i) {
+        if (!sc.base_hit[i]) continue;
         const BaseSetup& bs = base_[sc.surface[i]];
         const glm::vec3 d = sc.dir(i);
         const float u = sc.bary[i].x, v = sc.bary[i].y;
@@ -533,6 +548,7 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         start_tile(cam, tr, sc);
         raster_base(tile, tr, sc);  // the base surface first: its depth clips the shell (visual masking)
         march_tile(in, tile, tr, sc, counters);
+        base_normals(tr, sc);  // (of the hits the march left visible: opaque matter hides the rest)
         base_visibility8(in, tr, sc);
         base_colours8(in, tr, sc);
         finish_tile(in, tr, sc, counters, out);

@@ -433,11 +433,13 @@ class TiledRenderer : public Renderer {
     void prepare_frame(const FrameInput& in);
     // A tile's rays, cleared accumulators and limits.
     void start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const;
-    // The base surface's depth and normal per pixel (the limit that clips the shell), and far_depth.
+    // The base surface's depth per pixel (the limit that clips the shell), and far_depth.
     void raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const;
-    // The lit colour of pixel i's opaque surface (the base or an object).
+    // The base normal of each pixel whose ray still ends at the base (after the march).
+    void base_normals(const PixelRect& tr, TileScratch& sc) const;
     // The lights' visibility at the tile's base and object hits, 8 at a time, into sc.base_vis.
     void base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
+    // The lit colour of pixel i's opaque surface (the base or an object), and its albedo.
     glm::vec3 surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const;
     glm::vec3 surface_albedo(const FrameInput& in, const TileScratch& sc, size_t i) const;
     // surface_colour of every base hit of the tile, 8 at a time, into base_colour (SIMD builds; else
