@@ -211,34 +211,8 @@ struct PacketComposite {
     // gradients of u and v, and the smooth gradient of w, shading::smooth_grad_w's operations), when a
     // lane first needs one. (One lane at a time, the frames were 7% of the fur sphere's frame.)
     void frames() {
-        const glm::vec3 g_u(ts.A[0].x, ts.A[1].x, ts.A[2].x), g_v(ts.A[0].y, ts.A[1].y, ts.A[2].y);
-        const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
-        gu = g_u, gv = g_v;
-        const Lanes3 &o = pk.rays.origin, &d = pk.rays.dir;
-        const V tm = _mm256_load_ps(tmids);
-        const V q[3] = {
-            _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.x), _mm256_load_ps(o.x)), set8(ts.x0.x)),
-            _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.y), _mm256_load_ps(o.y)), set8(ts.x0.y)),
-            _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.z), _mm256_load_ps(o.z)), set8(ts.x0.z))};
-        V l[3];  // B (pos - x0), B column-major as glm's
-        for (int r = 0; r < 3; ++r)
-            l[r] = _mm256_fmadd_ps(
-                set8(ts.B[2][r]), q[2],
-                _mm256_fmadd_ps(set8(ts.B[1][r]), q[1], _mm256_mul_ps(set8(ts.B[0][r]), q[0])));
-        const V l0 = _mm256_sub_ps(_mm256_sub_ps(_mm256_sub_ps(set8(1.0f), l[0]), l[1]), l[2]);
-        V nv[3];
-        for (int c = 0; c < 3; ++c)
-            nv[c] = _mm256_fmadd_ps(l[2], set8(ts.vn[3][c]),
-                                    _mm256_fmadd_ps(l[1], set8(ts.vn[2][c]),
-                                                    _mm256_fmadd_ps(l[0], set8(ts.vn[1][c]),
-                                                                    _mm256_mul_ps(l0, set8(ts.vn[0][c])))));
-        const V len = _mm256_sqrt_ps(
-            _mm256_fmadd_ps(nv[2], nv[2], _mm256_fmadd_ps(nv[1], nv[1], _mm256_mul_ps(nv[0], nv[0]))));
-        const V some = _mm256_cmp_ps(len, _mm256_setzero_ps(), _CMP_GT_OQ);
-        const V k = _mm256_div_ps(set8(ts.grad_w), _mm256_blendv_ps(set8(1.0f), len, some));
-        _mm256_store_ps(gw.x, _mm256_blendv_ps(set8(gw_tet.x), _mm256_mul_ps(k, nv[0]), some));
-        _mm256_store_ps(gw.y, _mm256_blendv_ps(set8(gw_tet.y), _mm256_mul_ps(k, nv[1]), some));
-        _mm256_store_ps(gw.z, _mm256_blendv_ps(set8(gw_tet.z), _mm256_mul_ps(k, nv[2]), some));
+        gu = glm::vec3(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv = glm::vec3(ts.A[0].y, ts.A[1].y, ts.A[2].y);
+        smooth_grad_w8(ts, pk.rays, _mm256_load_ps(tmids), gw);
         framed = 0xffu;
     }
 

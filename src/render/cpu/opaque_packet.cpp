@@ -131,8 +131,8 @@ struct OpaqueSearch {
     }
 };
 
-// Shading at the hits (depths t_hit of the lanes `found`): colour and normal of the cell there (one lane
-// at a time), the lanes' frames, Blinn-Phong in 8 lanes (none of it in a light pass, which keeps the
+// Shading at the hits (depths t_hit of the lanes `found`): colour and normal of the cell there and the
+// lanes' frames (8 lanes at once), Blinn-Phong in 8 lanes (none of it in a light pass, which keeps the
 // depth alone); the pixels become opaque at that depth.
 void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const shading::LightShadows& shadows,
                 const TetSetup& ts, const Packet& pk, unsigned found, V t_hit, size_t i0, TileScratch& sc) {
@@ -147,16 +147,48 @@ void shade_hits(const FrameInput& in, const shading::ShadeParams& sp, const shad
     Lanes3 colour{}, nrm{}, gw{}, shaded;
     glm::vec3 gu(0.0f), gv(0.0f);
     const Lanes3& dir = pk.rays.dir;
-    for (unsigned rest = sc.light_pass ? 0u : found; rest; rest &= rest - 1) {  // (colour 0 in a light pass)
-        const int k = __builtin_ctz(rest);
-        glm::vec3 nt;
-        colour.set(k, surface_texel(*pk.L0, *pk.L1, pk.pl.blend, pk.pl.frac[k],
-                                    glm::vec3(qx[k], qy[k], qz[k]), lit ? &nt : nullptr));
-        if (lit) nrm.set(k, nt);
+    const CpuLevel &L0 = *pk.L0, &L1 = *pk.L1;
+    const bool blend = pk.pl.blend;
+    if (sc.light_pass) {
+        // (colour 0 in a light pass, which keeps the depth alone)
+    } else if (level_fits_lanes(L0) && level_fits_lanes(L1)) {
+        // surface_texel in 8 lanes: where either level's brick holds anything, both levels' words,
+        // mixed by frac; the lanes' frames at their segments' middles, as shading_frame.
+        Cells8 c0, c1;
+        Bricks8 b0, b1;
+        cells8(L0, qx, qy, qz, c0), bricks8(L0, c0, b0);
+        unsigned empty = b0.empty;
+        if (blend) cells8(L1, qx, qy, qz, c1), bricks8(L1, c1, b1), empty &= b1.empty;
+        const unsigned read = found & ~empty;
+        Texels8 t0{}, t1{};
+        if (read) texels8(L0, c0, read, t0, false);
+        if (read && blend) texels8(L1, c1, read, t1, false);
+        const V on = mask_of(read), f = _mm256_load_ps(pk.pl.frac), g = _mm256_sub_ps(set8(1.0f), f);
+        auto mixed = [&](V a, V b) {  // glm::mix(a, b, frac): a (1 - frac) + b frac
+            return _mm256_and_ps(on, blend ? _mm256_add_ps(_mm256_mul_ps(a, g), _mm256_mul_ps(b, f)) : a);
+        };
+        float* cd[3] = {colour.x, colour.y, colour.z};
+        float* nd[3] = {nrm.x, nrm.y, nrm.z};
+        for (int c = 0; c < 3; ++c) {
+            _mm256_store_ps(cd[c], read ? mixed(t0.rgb[c], t1.rgb[c]) : _mm256_setzero_ps());
+            if (lit) _mm256_store_ps(nd[c], read ? mixed(t0.n[c], t1.n[c]) : _mm256_setzero_ps());
+        }
         if (lit) {
-            const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tm_[k] * dir.get(k));
-            gu = fr.gu, gv = fr.gv;
-            gw.set(k, fr.gw);
+            gu = glm::vec3(ts.A[0].x, ts.A[1].x, ts.A[2].x), gv = glm::vec3(ts.A[0].y, ts.A[1].y, ts.A[2].y);
+            smooth_grad_w8(ts, pk.rays, pk.t_mid, gw);
+        }
+    } else {
+        for (unsigned rest = found; rest; rest &= rest - 1) {  // lane by lane
+            const int k = __builtin_ctz(rest);
+            glm::vec3 nt;
+            colour.set(k, surface_texel(L0, L1, blend, pk.pl.frac[k], glm::vec3(qx[k], qy[k], qz[k]),
+                                        lit ? &nt : nullptr));
+            if (lit) nrm.set(k, nt);
+            if (lit) {
+                const ShadingFrame fr = shading_frame(ts, pk.rays.origin.get(k) + tm_[k] * dir.get(k));
+                gu = fr.gu, gv = fr.gv;
+                gw.set(k, fr.gw);
+            }
         }
     }
     if (lit) shade8(sp, gu, gv, gw, colour, one, nrm, th, pk.rays.origin, dir, shaded, shadows, true);

@@ -264,6 +264,37 @@ inline Packet start_packet(const FrameInput& in, const VolumeCache& cache, const
     return pk;
 }
 
+// Each lane's smooth gradient of w at depth tm along its ray through tet ts (shading_frame's
+// smooth_grad_w, shading::smooth_grad_w's operations in 8 lanes): what a packet's shading frames take
+// for w, with the tet's gradients of u and v.
+inline void smooth_grad_w8(const TetSetup& ts, const PacketRays& rays, V8 tm, Lanes3& gw) {
+    const glm::vec3 gw_tet(ts.A[0].z, ts.A[1].z, ts.A[2].z);
+    const Lanes3 &o = rays.origin, &d = rays.dir;
+    const V8 q[3] = {
+        _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.x), _mm256_load_ps(o.x)), set8(ts.x0.x)),
+        _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.y), _mm256_load_ps(o.y)), set8(ts.x0.y)),
+        _mm256_sub_ps(_mm256_fmadd_ps(tm, _mm256_load_ps(d.z), _mm256_load_ps(o.z)), set8(ts.x0.z))};
+    V8 l[3];  // B (pos - x0), B column-major as glm's
+    for (int r = 0; r < 3; ++r)
+        l[r] =
+            _mm256_fmadd_ps(set8(ts.B[2][r]), q[2],
+                            _mm256_fmadd_ps(set8(ts.B[1][r]), q[1], _mm256_mul_ps(set8(ts.B[0][r]), q[0])));
+    const V8 l0 = _mm256_sub_ps(_mm256_sub_ps(_mm256_sub_ps(set8(1.0f), l[0]), l[1]), l[2]);
+    V8 nv[3];
+    for (int c = 0; c < 3; ++c)
+        nv[c] = _mm256_fmadd_ps(
+            l[2], set8(ts.vn[3][c]),
+            _mm256_fmadd_ps(l[1], set8(ts.vn[2][c]),
+                            _mm256_fmadd_ps(l[0], set8(ts.vn[1][c]), _mm256_mul_ps(l0, set8(ts.vn[0][c])))));
+    const V8 len = _mm256_sqrt_ps(
+        _mm256_fmadd_ps(nv[2], nv[2], _mm256_fmadd_ps(nv[1], nv[1], _mm256_mul_ps(nv[0], nv[0]))));
+    const V8 some = _mm256_cmp_ps(len, _mm256_setzero_ps(), _CMP_GT_OQ);
+    const V8 k = _mm256_div_ps(set8(ts.grad_w), _mm256_blendv_ps(set8(1.0f), len, some));
+    _mm256_store_ps(gw.x, _mm256_blendv_ps(set8(gw_tet.x), _mm256_mul_ps(k, nv[0]), some));
+    _mm256_store_ps(gw.y, _mm256_blendv_ps(set8(gw_tet.y), _mm256_mul_ps(k, nv[1]), some));
+    _mm256_store_ps(gw.z, _mm256_blendv_ps(set8(gw_tet.z), _mm256_mul_ps(k, nv[2]), some));
+}
+
 // As march_segment's box test, for the union of the active lanes' segments (their ends, widened by
 // what the rounding of `steps` steps may move a sample): false when it holds only empty bricks, or
 // (`dense`, opaque mode's search) no dense cell.

@@ -127,12 +127,14 @@ inline void transpose8(__m256 r[8]) {
 
 // One level's texel8 sample of 8 points in the lanes `lanes` (zero elsewhere): each lane's cell by
 // trilinear_bytes8, as the one-pixel march reads it, then the bytes transposed into lanes and scaled as
-// texel8_rgba and texel8_normal: colour, alpha, normal.
+// texel8_rgba and texel8_normal: colour, alpha, normal. `live_only`: cells with no alpha at any corner
+// read as zero (a march's samples); else every lane's words are read (a surface's colour).
 struct Texels8 {
     __m256 rgb[3], a, n[3];
 };
-inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8& out) {
-    {  // lanes whose cell has no alpha at any corner read nothing (live_cells), as the one-pixel march
+inline void texels8(const CpuLevel& l, const Cells8& c, unsigned lanes, Texels8& out, bool live_only = true) {
+    if (live_only) {  // lanes whose cell has no alpha at any corner read nothing (live_cells), as the
+                      // one-pixel march
         const __m256i i = _mm256_load_si256(reinterpret_cast<const __m256i*>(c.i000));
         const __m256i words = _mm256_mask_i32gather_epi32(
             _mm256_setzero_si256(), reinterpret_cast<const int*>(l.live_cells.data()),
