@@ -71,6 +71,24 @@ class CpuRenderer final : public cpu::TiledRenderer {
             return !(any_exact && mask[i]) && (s.opaque || sc.alpha[i] <= s.termination) &&
                    !cpu::surely_behind(sc.limit_depth(i), z_near);
         };
+        // wanted() of the n <= 8 pixels from i0, as bits.
+        auto wanted8 = [&](size_t i0, int n, float z_near) {
+            unsigned lanes = 0;
+#if defined(MESO_SIMD8)
+            if (n == 8 && !any_exact) {  // (the same tests in 8 lanes)
+                const __m256 limit =
+                    _mm256_mul_ps(_mm256_loadu_ps(&sc.t_limit[i0]), _mm256_loadu_ps(&sc.depth_per_t[i0]));
+                __m256 on = _mm256_cmp_ps(limit, _mm256_set1_ps(z_near), _CMP_NLT_UQ);  // !surely_behind
+                if (!s.opaque)
+                    on = _mm256_and_ps(on, _mm256_cmp_ps(_mm256_loadu_ps(&sc.alpha[i0]),
+                                                         _mm256_set1_ps(s.termination), _CMP_LE_OQ));
+                return unsigned(_mm256_movemask_ps(on));
+            }
+#endif
+            for (int l = 0; l < n; ++l)
+                if (wanted(i0 + size_t(l), z_near)) lanes |= 1u << l;
+            return lanes;
+        };
         // Opaque tets whose texture box holds no dense cell on the levels they are seen at find nothing.
         const bool skip_clear = s.opaque && !(s.min_samples_per_voxel > 0.0f);
         for_each_tet_row(
@@ -83,9 +101,7 @@ class CpuRenderer final : public cpu::TiledRenderer {
                         if (wanted(i0, z_near)) ++counters.tests, one_pixel(t, i0);
                         continue;
                     }
-                    unsigned lanes = 0;
-                    for (int l = 0; l < 8 && x + l <= x1; ++l)
-                        if (wanted(i0 + size_t(l), z_near)) lanes |= 1u << l;
+                    const unsigned lanes = wanted8(i0, std::min(8, x1 - x + 1), z_near);
                     if (!lanes) continue;
                     if (!s.opaque && __builtin_popcount(lanes) <= kFewLanes) {  // cheaper one by one
                         for (unsigned rest = lanes; rest; rest &= rest - 1)
