@@ -307,13 +307,25 @@ inline bool packet_may_hold(const Packet& pk, const TetSetup& ts, int steps, boo
         _mm256_store_ps(q[e][1], _mm256_fmadd_ps(ends[e], pk.rays.ay, pk.rays.oy));
         _mm256_store_ps(q[e][2], _mm256_fmadd_ps(ends[e], pk.rays.az, pk.rays.oz));
     }
-    glm::vec3 lo(INFINITY), hi(-INFINITY), reach(0.0f);
-    for (unsigned rest = pk.active; rest; rest &= rest - 1) {
-        const int k = __builtin_ctz(rest);
-        for (int e = 0; e < 2; ++e) {
-            const glm::vec3 v(q[e][0][k], q[e][1][k], q[e][2][k]);
-            lo = glm::min(lo, v), hi = glm::max(hi, v), reach = glm::max(reach, glm::abs(v));
-        }
+    // The box of the active lanes' ends, in 8 lanes (others take the first active lane's ends), then
+    // across the lanes.
+    const __m256i first = _mm256_set1_epi32(__builtin_ctz(pk.active));
+    const V8 on = mask_of(pk.active), abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    glm::vec3 lo, hi, reach;
+    for (int c = 0; c < 3; ++c) {
+        V8 a = _mm256_load_ps(q[0][c]), b = _mm256_load_ps(q[1][c]);
+        a = _mm256_blendv_ps(_mm256_permutevar8x32_ps(a, first), a, on);
+        b = _mm256_blendv_ps(_mm256_permutevar8x32_ps(b, first), b, on);
+        V8 mn = _mm256_min_ps(a, b), mx = _mm256_max_ps(a, b),
+           r = _mm256_max_ps(_mm256_and_ps(a, abs_mask), _mm256_and_ps(b, abs_mask));
+        auto across = [](V8 v, bool low) {  // min or max of the 8 lanes
+            auto op = [&](V8 x, V8 y) { return low ? _mm256_min_ps(x, y) : _mm256_max_ps(x, y); };
+            v = op(v, _mm256_permute2f128_ps(v, v, 1));
+            v = op(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+            v = op(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(2, 3, 0, 1)));
+            return _mm256_cvtss_f32(v);
+        };
+        lo[c] = across(mn, true), hi[c] = across(mx, false), reach[c] = across(r, false);
     }
     const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f);
     return dense ? levels_maybe_dense(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad)
