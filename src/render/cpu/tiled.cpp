@@ -216,9 +216,12 @@ namespace {
 
 // raster_base's Moller-Trumbore for 8 pixels of a row (i0 the first), its operations and tests lane by
 // lane: the lanes whose ray meets triangle b before their limit take it as their nearest surface.
-void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, TileScratch& sc) {
+void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, int count, TileScratch& sc) {
     using V = __m256;
-    auto load = [&](const std::array<float, kTilePixels>& a) { return _mm256_loadu_ps(&a[i0]); };
+    // The first `count` lanes only (a row's last few pixels; the others neither read nor written).
+    const __m256i lanes =
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(count), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    auto load = [&](const std::array<float, kTilePixels>& a) { return _mm256_maskload_ps(&a[i0], lanes); };
     const V dx = load(sc.dir_x), dy = load(sc.dir_y), dz = load(sc.dir_z);
     auto dot3 = [](V ax, V ay, V az, V bx, V by, V bz) {
         return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ax, bx), _mm256_mul_ps(ay, by)),
@@ -231,7 +234,7 @@ void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, TileScratch& sc) {
             py = _mm256_sub_ps(_mm256_mul_ps(dz, e2x), _mm256_mul_ps(dx, e2z)),
             pz = _mm256_sub_ps(_mm256_mul_ps(dx, e2y), _mm256_mul_ps(dy, e2x));
     const V det = dot3(e1x, e1y, e1z, px, py, pz);
-    V keep = _mm256_cmp_ps(det, _mm256_setzero_ps(), _CMP_NEQ_UQ);
+    V keep = _mm256_and_ps(_mm256_castsi256_ps(lanes), _mm256_cmp_ps(det, _mm256_setzero_ps(), _CMP_NEQ_UQ));
     const V inv = _mm256_div_ps(set8(1.0f), det);
     V ox = set8(bs.v0_to_eye.x), oy = set8(bs.v0_to_eye.y), oz = set8(bs.v0_to_eye.z);
     if (sc.ortho)
@@ -252,7 +255,7 @@ void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, TileScratch& sc) {
                                              _mm256_cmp_ps(t, load(sc.t_limit), _CMP_NGE_UQ)));
     const unsigned hit = bits_of(keep);
     if (!hit) return;
-    _mm256_storeu_ps(&sc.t_limit[i0], _mm256_blendv_ps(load(sc.t_limit), t, keep));
+    _mm256_maskstore_ps(&sc.t_limit[i0], _mm256_castps_si256(keep), t);
     alignas(32) float us[8], vs[8];
     _mm256_store_ps(us, u), _mm256_store_ps(vs, v);
     for (unsigned rest = hit; rest; rest &= rest - 1) {
@@ -269,7 +272,7 @@ void base_pixels8(const BaseSetup& bs, uint32_t b, size_t i0, TileScratch& sc) {
 void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const {
     const int tw = tr.x1 - tr.x0 + 1;
     // Moller-Trumbore against each binned triangle; the nearest hit is the pixel's limit.
-    auto base_pixel = [&](uint32_t b, size_t i) {
+    [[maybe_unused]] auto base_pixel = [&](uint32_t b, size_t i) {
         const BaseSetup& bs = base_[b];
         const glm::vec3 d = sc.dir(i);
         const glm::vec3 p = glm::cross(d, bs.e2);
@@ -299,9 +302,10 @@ void TiledRenderer::raster_base(size_t tile, const PixelRect& tr, TileScratch& s
             const size_t row = size_t(y - tr.y0) * size_t(tw) - size_t(tr.x0);
             int x = x0;
 #if defined(MESO_SIMD8)
-            for (; x + 7 <= x1; x += 8) base_pixels8(base_[b], b, row + size_t(x), sc);
-#endif
+            for (; x <= x1; x += 8) base_pixels8(base_[b], b, row + size_t(x), std::min(8, x1 - x + 1), sc);
+#else
             for (; x <= x1; ++x) base_pixel(b, row + size_t(x));
+#endif
         }
     }
     // The tile's far depth: infinite where a pixel has no base; else its deepest limit (4 maxima in
