@@ -77,6 +77,35 @@ inline bool row_span(const ScreenHull& ts, int y, int& x0, int& x1) {
     if (!ts.projected) return x0 <= x1;
     constexpr float m = 1.0f / 64.0f;
     float lo = INFINITY, hi = -INFINITY;
+#if defined(MESO_SIMD8)
+    {  // the 6 edges in 8 lanes (the last two repeat edge 0-1), the same operations and tests
+        const __m256i ia = _mm256_setr_epi32(0, 0, 0, 1, 1, 2, 0, 0),
+                      ib = _mm256_setr_epi32(1, 2, 3, 2, 3, 3, 1, 1);
+        const __m256 sx = _mm256_castps128_ps256(_mm_loadu_ps(ts.sx.data())),
+                     sy = _mm256_castps128_ps256(_mm_loadu_ps(ts.sy.data()));
+        const __m256 xa = _mm256_permutevar8x32_ps(sx, ia), xb = _mm256_permutevar8x32_ps(sx, ib),
+                     ya0 = _mm256_permutevar8x32_ps(sy, ia), yb0 = _mm256_permutevar8x32_ps(sy, ib);
+        const __m256 zero = _mm256_setzero_ps();
+        __m256 vlo = _mm256_set1_ps(INFINITY), vhi = _mm256_set1_ps(-INFINITY);
+        for (const float line : {float(y) - m, float(y) + m}) {
+            const __m256 l = _mm256_set1_ps(line);
+            const __m256 ya = _mm256_sub_ps(ya0, l), yb = _mm256_sub_ps(yb0, l);
+            const __m256 skip = _mm256_or_ps(
+                _mm256_or_ps(
+                    _mm256_and_ps(_mm256_cmp_ps(ya, zero, _CMP_GT_OQ), _mm256_cmp_ps(yb, zero, _CMP_GT_OQ)),
+                    _mm256_and_ps(_mm256_cmp_ps(ya, zero, _CMP_LT_OQ), _mm256_cmp_ps(yb, zero, _CMP_LT_OQ))),
+                _mm256_cmp_ps(ya, yb, _CMP_EQ_OQ));
+            const __m256 x = _mm256_add_ps(
+                xa, _mm256_mul_ps(_mm256_sub_ps(xb, xa), _mm256_div_ps(ya, _mm256_sub_ps(ya, yb))));
+            // std::min(lo, x) and std::max(hi, x): x where it is below lo (above hi)
+            vlo = _mm256_blendv_ps(vlo, x, _mm256_andnot_ps(skip, _mm256_cmp_ps(x, vlo, _CMP_LT_OQ)));
+            vhi = _mm256_blendv_ps(vhi, x, _mm256_andnot_ps(skip, _mm256_cmp_ps(vhi, x, _CMP_LT_OQ)));
+        }
+        alignas(32) float los[8], his[8];
+        _mm256_store_ps(los, vlo), _mm256_store_ps(his, vhi);
+        for (int k = 0; k < 8; ++k) lo = std::min(lo, los[k]), hi = std::max(hi, his[k]);
+    }
+#else
     for (const float line : {float(y) - m, float(y) + m}) {
         for (int a = 0; a < 4; ++a)
             for (int b = a + 1; b < 4; ++b) {
@@ -86,6 +115,7 @@ inline bool row_span(const ScreenHull& ts, int y, int& x0, int& x1) {
                 lo = std::min(lo, x), hi = std::max(hi, x);
             }
     }
+#endif
     for (int a = 0; a < 4; ++a)
         if (std::abs(ts.sy[size_t(a)] - float(y)) <= m)
             lo = std::min(lo, ts.sx[size_t(a)]), hi = std::max(hi, ts.sx[size_t(a)]);
