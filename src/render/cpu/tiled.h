@@ -101,9 +101,14 @@ inline bool row_span(const ScreenHull& ts, int y, int& x0, int& x1) {
             vlo = _mm256_blendv_ps(vlo, x, _mm256_andnot_ps(skip, _mm256_cmp_ps(x, vlo, _CMP_LT_OQ)));
             vhi = _mm256_blendv_ps(vhi, x, _mm256_andnot_ps(skip, _mm256_cmp_ps(vhi, x, _CMP_LT_OQ)));
         }
-        alignas(32) float los[8], his[8];
-        _mm256_store_ps(los, vlo), _mm256_store_ps(his, vhi);
-        for (int k = 0; k < 8; ++k) lo = std::min(lo, los[k]), hi = std::max(hi, his[k]);
+        // across the lanes (no NaN: a NaN crossing never passes the blends' compares)
+        vlo = _mm256_min_ps(vlo, _mm256_permute2f128_ps(vlo, vlo, 1));
+        vlo = _mm256_min_ps(vlo, _mm256_shuffle_ps(vlo, vlo, _MM_SHUFFLE(1, 0, 3, 2)));
+        vlo = _mm256_min_ps(vlo, _mm256_shuffle_ps(vlo, vlo, _MM_SHUFFLE(2, 3, 0, 1)));
+        vhi = _mm256_max_ps(vhi, _mm256_permute2f128_ps(vhi, vhi, 1));
+        vhi = _mm256_max_ps(vhi, _mm256_shuffle_ps(vhi, vhi, _MM_SHUFFLE(1, 0, 3, 2)));
+        vhi = _mm256_max_ps(vhi, _mm256_shuffle_ps(vhi, vhi, _MM_SHUFFLE(2, 3, 0, 1)));
+        lo = _mm256_cvtss_f32(vlo), hi = _mm256_cvtss_f32(vhi);
     }
 #else
     for (const float line : {float(y) - m, float(y) + m}) {
