@@ -118,6 +118,80 @@ TEST(Integration, OpaqueModeMatchesTheSortedPipelineOnAnOpaqueMedium) {
     EXPECT_GT(hit, 2000u);
 }
 
+TEST(Render, TheBaseIsLitWhereADoubleRayCastMeetsItFirst) {
+    // The base surface's raster (8 pixels of a row at a time, a row's last few in masked lanes) and
+    // its shading (8 hits at a time) against a ray cast in double precision: a coarse sphere under an
+    // empty shell, lit by one directional light with no ambient and no highlight, seen at odd image
+    // sizes (rows of every length), in perspective and orthographic views. Each pixel's colour must be
+    // the base colour times Lambert's cosine of the nearest triangle's interpolated normal (facing
+    // the ray), or the background where no triangle is met; pixels within 1e-3 (barycentric) of an
+    // edge, or with two hits at nearly one depth, are left out.
+    ShellOptions o;
+    o.thickness = 0.1f;
+    const Shell s = build_shell(make_uv_sphere(1.0f, 11, 7), o);
+    TextureContext ctx;
+    ctx.thickness = o.thickness;
+    const Volume empty = make_texture("uniform:color=1,1,1:size=8:sigma=0", ctx);
+    RenderSettings st;
+    st.unit_length = 0.1f;
+    st.ambient = glm::vec3(0.0f);
+    st.specular = 0.0f;
+    st.base_colour = glm::vec3(0.9f, 0.6f, 0.3f);
+    st.background = glm::vec4(0, 0, 0, 1);
+    const glm::dvec3 to_light = glm::normalize(glm::dvec3(0.8, 0.5, -0.3));
+    st.lights = {make_light(Light::Type::Directional, glm::vec3(to_light), glm::vec3(1.0f))};
+    const std::vector<Camera> cams = {
+        Camera::look_at({0.4f, 0.9f, 3.1f}, {0, 0, 0}, {0, 1, 0}, 45.0f, 97, 83),
+        Camera::look_at({-2.2f, -1.1f, 1.7f}, {0.1f, 0, 0}, {0, 1, 0}, 60.0f, 61, 101),
+        Camera::orthographic({2.5f, 1.5f, -2.0f}, {0, 0, 0}, {0, 1, 0}, 2.6f, 75, 67)};
+    size_t checked = 0, covered = 0;
+    for (const Camera& cam : cams) {
+        const Framebuffer fb = render(s, empty, cam, st);
+        for (int y = 0; y < cam.height; ++y)
+            for (int x = 0; x < cam.width; ++x) {
+                const glm::dvec3 e(cam.ray_origin(x, y)), d(cam.ray_dir(x, y));
+                double best = INFINITY, second = INFINITY, margin = INFINITY;
+                glm::dvec3 n(0.0);
+                for (const auto& tri : s.base_triangles) {
+                    const glm::dvec3 p0(s.vertices[tri[0]]), p1(s.vertices[tri[1]]), p2(s.vertices[tri[2]]);
+                    const glm::dvec3 e1 = p1 - p0, e2 = p2 - p0, pv = glm::cross(d, e2);
+                    const double det = glm::dot(e1, pv);
+                    if (std::abs(det) < 1e-12) continue;
+                    const glm::dvec3 q0 = e - p0, qv = glm::cross(q0, e1);
+                    const double u = glm::dot(q0, pv) / det, v = glm::dot(d, qv) / det,
+                                 t = glm::dot(e2, qv) / det;
+                    if (!(t > 0.0)) continue;
+                    const double m = std::min({u, v, 1.0 - u - v});
+                    if (m < -1e-3) continue;
+                    margin = std::min(margin, std::abs(m));
+                    if (m < 0.0) continue;
+                    if (t < best) {
+                        second = best, best = t;
+                        n = (1.0 - u - v) * glm::dvec3(s.normals[tri[0]]) +
+                            u * glm::dvec3(s.normals[tri[1]]) + v * glm::dvec3(s.normals[tri[2]]);
+                    } else {
+                        second = std::min(second, t);
+                    }
+                }
+                if (margin < 1e-3 || second - best < 1e-4 * best) continue;
+                ++checked;
+                const glm::vec4 c = fb.at(x, y);
+                if (best == INFINITY) {
+                    EXPECT_EQ(c.x + c.y + c.z, 0.0f) << x << "," << y;
+                    continue;
+                }
+                ++covered;
+                n = glm::normalize(n);
+                if (glm::dot(n, d) > 0.0) n = -n;  // two-sided
+                const double lambert = std::max(glm::dot(n, to_light), 0.0);
+                EXPECT_NEAR(c.x, 0.9 * lambert, 2e-3) << x << "," << y;
+                EXPECT_NEAR(c.z, 0.3 * lambert, 2e-3) << x << "," << y;
+            }
+    }
+    EXPECT_GT(covered, size_t(4000));
+    EXPECT_GT(checked, covered + size_t(4000));
+}
+
 TEST(Shading, BaseSurfaceFollowsLambertsCosine) {
     Slab slab(0.0);  // an empty shell: only the base surface shows
     Camera cam = Camera::look_at({0.3f, 3, 0.2f}, {0, 0, 0}, {0, 1, 0}, 20.0f, 32, 32);
