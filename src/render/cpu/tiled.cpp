@@ -154,12 +154,15 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
         const size_t row = size_t(y - tr.y0) * size_t(tw);
         int x = tr.x0;
 #if defined(MESO_SIMD8)
-        // 8 pixels of the row at once: Camera::ray_dir and ray_origin's operations, in their order.
+        // 8 pixels of the row at once: Camera::ray_dir's operations, in their order (perspective views
+        // only: an orthographic view, a light pass's, keeps Camera::ray_origin's own rounding, with
+        // which the light passes' tests were made; docs/design-notes.md, "The tile's own work in 8
+        // lanes").
         const float W = float(cam.width), H = float(cam.height);
         const float half_h = 0.5f * cam.ortho_height, yk = sc.ortho ? half_h : cam.k;
         const float yv = (1.0f - 2.0f * (float(y) + 0.5f) / H) * yk;
         const __m256 ramp = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
-        for (; x + 7 <= tr.x1; x += 8) {
+        for (; !sc.ortho && x + 7 <= tr.x1; x += 8) {
             const size_t i = row + size_t(x - tr.x0);
             const __m256 xv = _mm256_mul_ps(
                 _mm256_mul_ps(_mm256_sub_ps(_mm256_div_ps(_mm256_mul_ps(set8(2.0f),
