@@ -258,7 +258,7 @@ TEST(Render, ATexelsLayersFollowItsNodesLinearly) {
     // cpu::resample_layers (8 layers at a time in AVX2, the rest one by one) against tau(t) read off
     // the nodes by a binary search: random increasing nodes (some steps of zero length, a flat tail),
     // layer counts that leave every remainder of 8, and the range rule (from the first node to where
-    // tau comes within 0.01 of its last value).
+    // tau comes within 0.01 of its last value; for a ray fainter than that, 99% of it).
     std::mt19937 rng(7);
     std::uniform_real_distribution<float> u(0.0f, 1.0f);
     for (int L : {2, 5, 8, 9, 15, 16, 17, 24, 33})
@@ -275,6 +275,10 @@ TEST(Render, ATexelsLayersFollowItsNodesLinearly) {
             const cpu::LayerRange r = cpu::resample_layers(nodes.data(), count, L, layer.data());
             size_t last = count - 1;
             while (last > 0 && nodes[last - 1].y >= nodes[count - 1].y - 0.01f) --last;
+            if (last == 0) {  // a faint ray: to where it reaches 99% of its last value
+                last = count - 1;
+                while (last > 0 && nodes[last - 1].y >= 0.99f * nodes[count - 1].y) --last;
+            }
             EXPECT_EQ(r.start, nodes[0].x);
             const float t1 = std::max(nodes[last].x, r.start * (1.0f + 1e-6f) + 1e-12f);
             EXPECT_NEAR(r.spacing, (t1 - r.start) / float(L - 1), 1e-6f);

@@ -154,15 +154,13 @@ void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScrat
         const size_t row = size_t(y - tr.y0) * size_t(tw);
         int x = tr.x0;
 #if defined(MESO_SIMD8)
-        // 8 pixels of the row at once: Camera::ray_dir's operations, in their order (perspective views
-        // only: an orthographic view, a light pass's, keeps Camera::ray_origin's own rounding, with
-        // which the light passes' tests were made; docs/design-notes.md, "The tile's own work in 8
-        // lanes").
+        // 8 pixels of the row at once: Camera::ray_dir and ray_origin's operations, in their order (an
+        // orthographic offset as x r + y u, rounded otherwise than ray_origin(x, y) - eye).
         const float W = float(cam.width), H = float(cam.height);
         const float half_h = 0.5f * cam.ortho_height, yk = sc.ortho ? half_h : cam.k;
         const float yv = (1.0f - 2.0f * (float(y) + 0.5f) / H) * yk;
         const __m256 ramp = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
-        for (; !sc.ortho && x + 7 <= tr.x1; x += 8) {
+        for (; x + 7 <= tr.x1; x += 8) {
             const size_t i = row + size_t(x - tr.x0);
             const __m256 xv = _mm256_mul_ps(
                 _mm256_mul_ps(_mm256_sub_ps(_mm256_div_ps(_mm256_mul_ps(set8(2.0f),
@@ -580,6 +578,13 @@ LayerRange resample_layers(const glm::vec2* nodes, size_t count, int L, float* l
     const float tau_end = nodes[count - 1].y;
     size_t last = count - 1;
     while (last > 0 && nodes[last - 1].y >= tau_end - 0.01f) --last;
+    if (last == 0) {
+        // A faint ray (all of it within 0.01 of its end): the layers would collapse onto the first node,
+        // a range below a float's step at its depth, where two maps of one ray read apart; they span
+        // instead to where it reaches 99% of its optical depth.
+        last = count - 1;
+        while (last > 0 && nodes[last - 1].y >= 0.99f * tau_end) --last;
+    }
     const float t0 = nodes[0].x, t1 = std::max(nodes[last].x, t0 * (1.0f + 1e-6f) + 1e-12f);
     const float spacing = (t1 - t0) / float(L - 1);
     // Layer l at t = t0 + l spacing lies between nodes m - 1 and m, m the first past node 0 at or after

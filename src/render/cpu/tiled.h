@@ -251,7 +251,8 @@ struct OpticalDepth {
 
 // A transmittance texel's layers from its nodes (t, tau) [0, count), count > 0, increasing in t (as
 // OpticalDepth::nodes makes them): L layers spaced evenly from the first node to where tau comes within
-// 0.01 of its last value (a long faint tail past it would only spread them), tau linear between nodes
+// 0.01 of its last value (a long faint tail past it would only spread them; a ray fainter than that
+// throughout, to where it reaches 99% of its last value), tau linear between nodes
 // and the last value past them; the last layer that value. Returns the layers' start and spacing.
 struct LayerRange {
     float start, spacing;
