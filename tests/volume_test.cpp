@@ -498,7 +498,7 @@ TEST(VolumeMip, SmoothLevelsCountTheLevelsThatLoseNoDetail) {
     const Volume uniform = make_texture("uniform:sigma=20:size=16", ctx);
     EXPECT_EQ(smooth_levels(uniform), uniform.level_count() - 1);
     EXPECT_EQ(uniform.finer_levels, 1.0f + float(uniform.level_count() - 1));
-    Volume fur = make_texture("fur:res=32:depth=16", ctx);
+    const Volume fur = make_texture("fur:res=32:depth=16", ctx);
     EXPECT_EQ(smooth_levels(fur), 0);
     EXPECT_EQ(fur.finer_levels, 1.0f);
     Volume packed = uniform;

@@ -681,11 +681,12 @@ Scene build_scene(const SceneDescription& d, const Progress& progress) {
                              texture_context(d, sc.shell_options.thickness));
     const VolumeLevel& l0 = sc.volume.base();
     const std::string name = d.texture.substr(0, d.texture.find(':'));
+    const bool from_file = is_texture_file(name);
     glm::vec4 lo(INFINITY), hi(-INFINITY);  // (a file's texture: what its floats hold, for the note)
-    if (is_texture_file(name))
+    if (from_file)
         for (const glm::vec4& t : l0.rgba) lo = glm::min(lo, t), hi = glm::max(hi, t);
     pack_volume(sc.volume);  // the words the renderers read, not the floats (a few MB, or hundreds)
-    if (is_texture_file(name)) {
+    if (from_file) {
         // A texture from a file: its size, memory and what it holds, for the user to check.
         const size_t bytes = volume_bytes(sc.volume);
         sc.notes.push_back(

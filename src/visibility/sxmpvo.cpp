@@ -161,7 +161,7 @@ bool hinges_convex(const Shell& s, const std::vector<BoundaryHinge>& hinges) {
             const BoundaryFace& bf = s.boundary[h.face[k]];
             const Plane& pl = s.planes[bf.tet][bf.face];
             const glm::vec3 x = s.vertices[h.far[1 - k]];
-            const glm::vec3 a = s.vertex(bf.tet, (bf.face + 1) % 4);
+            const glm::vec3 a = s.vertices[face_corners(s, bf)[0]];
             const float scale =
                 std::max({std::abs(x.x), std::abs(x.y), std::abs(x.z), std::abs(pl.d)}) + glm::length(x - a);
             if (!(glm::dot(pl.n, x) - pl.d <= 4e-6f * scale)) return false;
@@ -267,8 +267,9 @@ struct VisibilitySorter::Impl {
         faces.resize(F);
         bin_items(bins, cam, F, nullptr, [&](size_t i, PixelRect& rect) {
             const BoundaryFace& bf = s.boundary[i];
+            const std::array<uint32_t, 3> corners = face_corners(s, bf);
             glm::vec3 p[3];
-            for (int c = 0; c < 3; ++c) p[c] = s.vertex(bf.tet, (bf.face + 1 + c) % 4);
+            for (int c = 0; c < 3; ++c) p[c] = s.vertices[corners[size_t(c)]];
             glm::vec3 a = p[0] - e, b = p[1] - e, c = p[2] - e;
             const Plane& pl = s.planes[bf.tet][bf.face];
             FaceSetup& fs = faces[i];

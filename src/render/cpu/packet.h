@@ -316,16 +316,8 @@ inline bool packet_may_hold(const Packet& pk, const TetSetup& ts, int steps, boo
         V8 a = _mm256_load_ps(q[0][c]), b = _mm256_load_ps(q[1][c]);
         a = _mm256_blendv_ps(_mm256_permutevar8x32_ps(a, first), a, on);
         b = _mm256_blendv_ps(_mm256_permutevar8x32_ps(b, first), b, on);
-        V8 mn = _mm256_min_ps(a, b), mx = _mm256_max_ps(a, b),
-           r = _mm256_max_ps(_mm256_and_ps(a, abs_mask), _mm256_and_ps(b, abs_mask));
-        auto across = [](V8 v, bool low) {  // min or max of the 8 lanes
-            auto op = [&](V8 x, V8 y) { return low ? _mm256_min_ps(x, y) : _mm256_max_ps(x, y); };
-            v = op(v, _mm256_permute2f128_ps(v, v, 1));
-            v = op(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
-            v = op(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(2, 3, 0, 1)));
-            return _mm256_cvtss_f32(v);
-        };
-        lo[c] = across(mn, true), hi[c] = across(mx, false), reach[c] = across(r, false);
+        lo[c] = min_across8(_mm256_min_ps(a, b)), hi[c] = max_across8(_mm256_max_ps(a, b));
+        reach[c] = max_across8(_mm256_max_ps(_mm256_and_ps(a, abs_mask), _mm256_and_ps(b, abs_mask)));
     }
     const glm::vec3 pad = (reach + 1.0f) * (float(steps + 8) * 4.8e-7f);
     return dense ? levels_maybe_dense(*pk.L0, *pk.L1, pk.pl.blend, lo - pad, hi + pad)

@@ -362,9 +362,7 @@ glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch&
     shading::LightTerms t;
     if (shadows_.any) {
         float vis[MESO_MAX_LIGHTS];
-        for (int li = 0; li < shade_params_.light_count; ++li)
-            vis[li] = (ortho_lights_ >> li) & 1u ? sc.base_vis[size_t(li)][i]
-                                                 : shadows_.visibility_of(shade_params_, li, pos, n, true);
+        shadows_.visibility(shade_params_, pos, n, true, vis);
         t = shading::blinn_phong_shadowed(shade_params_, pos, n, -d, vis);
     } else {
         t = shading::blinn_phong(shade_params_, pos, n, -d);
@@ -376,82 +374,35 @@ void TiledRenderer::base_colours8(const FrameInput& in, const PixelRect& tr, Til
     sc.base_shaded = false;
 #if defined(MESO_SIMD8)
     // surface_colour of 8 hits at once: shade8 with the base's unit normal as the texture normal in the
-    // identity frame is blinn_phong's Lambert and highlight (a normal of length 1 spreads nothing).
+    // identity frame is blinn_phong's Lambert and highlight (a normal of length 1 spreads nothing), and
+    // its surface look-ups are surface_colour's (8 lanes where a map is one orthographic view, else
+    // visibility_of lane by lane).
     if (in.settings.unlit || sc.light_pass) return;
     const size_t n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1);
     Lanes3 albedo, nrm, origin, dir, gw, out;
     alignas(32) float t[8], one[8];
-    __m256 given[MESO_MAX_LIGHTS];
-    alignas(32) float vis[MESO_MAX_LIGHTS][8];
     std::fill_n(one, 8, 1.0f);
     for (int k = 0; k < 8; ++k) gw.set(k, glm::vec3(0.0f, 0.0f, 1.0f));
     size_t idx[8];
     int k = 0;
     auto flush = [&] {
-        for (int j = k; j < 8; ++j) {  // (unused lanes: a copy of the first)
-            albedo.set(j, albedo.get(0)), nrm.set(j, nrm.get(0)), origin.set(j, origin.get(0));
-            dir.set(j, dir.get(0)), t[j] = t[0];
-            for (int li = 0; li < shade_params_.light_count; ++li) vis[li][j] = vis[li][0];
-        }
-        for (int li = 0; li < shade_params_.light_count; ++li) given[li] = _mm256_load_ps(vis[li]);
+        for (int j = k; j < 8; ++j)  // (unused lanes: a copy of the first)
+            albedo.set(j, albedo.get(0)), nrm.set(j, nrm.get(0)), origin.set(j, origin.get(0)),
+                dir.set(j, dir.get(0)), t[j] = t[0];
         shade8(shade_params_, glm::vec3(1, 0, 0), glm::vec3(0, 1, 0), gw, albedo, one, nrm, t, origin, dir,
-               out, shadows_, true, shadows_.any ? given : nullptr);
+               out, shadows_, true);
         for (int j = 0; j < k; ++j) sc.base_colour[idx[j]] = out.get(j);
         k = 0;
     };
     for (size_t i = 0; i < n; ++i) {
         if (!sc.base_hit[i]) continue;
-        const glm::vec3 d = sc.dir(i), o = in.camera.eye + sc.off(i), nb = sc.base_normal[i];
-        albedo.set(k, surface_albedo(in, sc, i)), nrm.set(k, nb), origin.set(k, o), dir.set(k, d);
-        t[k] = sc.t_limit[i];
-        if (shadows_.any) {
-            const glm::vec3 pos = o + t[k] * d;
-            for (int li = 0; li < shade_params_.light_count; ++li)
-                vis[li][k] = !shadows_.map[li] ? 1.0f
-                             : (ortho_lights_ >> li) & 1u
-                                 ? sc.base_vis[size_t(li)][i]
-                                 : shadows_.visibility_of(shade_params_, li, pos, nb, true);
-        }
+        albedo.set(k, surface_albedo(in, sc, i)), nrm.set(k, sc.base_normal[i]);
+        origin.set(k, in.camera.eye + sc.off(i)), dir.set(k, sc.dir(i)), t[k] = sc.t_limit[i];
         idx[k++] = i;
         if (k == 8) flush();
     }
     if (k) flush();
     sc.base_shaded = true;
-#else
-    (void)in, (void)tr, (void)sc;
-#endif
-}
-
-void TiledRenderer::base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const {
-#if defined(MESO_SIMD8)
-    if (!ortho_lights_ || in.settings.unlit) return;
-    const size_t n = size_t(tr.x1 - tr.x0 + 1) * size_t(tr.y1 - tr.y0 + 1);
-    alignas(32) float p[3][8], nm[3][8], v[8];
-    size_t idx[8];
-    int k = 0;
-    auto flush = [&] {
-        for (int j = k; j < 8; ++j)  // (unused lanes: a copy of the first)
-            for (int c = 0; c < 3; ++c) p[c][j] = p[c][0], nm[c][j] = nm[c][0];
-        for (unsigned rest = ortho_lights_; rest; rest &= rest - 1) {
-            const int li = __builtin_ctz(rest);
-            __m256 out;
-            surface_visibility8(*shadows_.map[li], shade_params_.lights[li].vector, _mm256_load_ps(p[0]),
-                                _mm256_load_ps(p[1]), _mm256_load_ps(p[2]), _mm256_load_ps(nm[0]),
-                                _mm256_load_ps(nm[1]), _mm256_load_ps(nm[2]), out);
-            _mm256_store_ps(v, out);
-            for (int j = 0; j < k; ++j) sc.base_vis[size_t(li)][idx[j]] = v[j];
-        }
-        k = 0;
-    };
-    for (size_t i = 0; i < n; ++i) {
-        if (!sc.base_hit[i]) continue;
-        // surface_colour's point and normal
-        const glm::vec3 pos = in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i), nb = sc.base_normal[i];
-        for (int c = 0; c < 3; ++c) p[c][k] = pos[c], nm[c][k] = nb[c];
-        idx[k++] = i;
-        if (k == 8) flush();
-    }
-    if (k) flush();
 #else
     (void)in, (void)tr, (void)sc;
 #endif
@@ -554,7 +505,6 @@ RenderStats TiledRenderer::render(const FrameInput& in, Framebuffer& out) {
         raster_base(tile, tr, sc);  // the base surface first: its depth clips the shell (visual masking)
         march_tile(in, tile, tr, sc, counters);
         base_normals(tr, sc);  // (of the hits the march left visible: opaque matter hides the rest)
-        base_visibility8(in, tr, sc);
         base_colours8(in, tr, sc);
         finish_tile(in, tr, sc, counters, out);
         segments += counters.segments;

@@ -70,6 +70,20 @@ inline bool surely_behind(float limit_depth, float z_near) {
 // or a light pass leaves it out).
 TetSetup tet_setup(const Shell& shell, const Camera& camera, uint32_t t, glm::vec3 res, bool frame = true);
 
+#if defined(MESO_SIMD8)
+// The least and the greatest of 8 lanes (no NaN among them).
+inline float min_across8(__m256 v) {
+    v = _mm256_min_ps(v, _mm256_permute2f128_ps(v, v, 1));
+    v = _mm256_min_ps(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+    return _mm256_cvtss_f32(_mm256_min_ps(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(2, 3, 0, 1))));
+}
+inline float max_across8(__m256 v) {
+    v = _mm256_max_ps(v, _mm256_permute2f128_ps(v, v, 1));
+    v = _mm256_max_ps(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+    return _mm256_cvtss_f32(_mm256_max_ps(v, _mm256_shuffle_ps(v, v, _MM_SHUFFLE(2, 3, 0, 1))));
+}
+#endif
+
 // The pixels [x0, x1] of row y whose centres the tet's projection may cover (a convex hull of its 4
 // corners): its crossings with the lines y -+ 1/64 and the corners between them, widened by 1/64 pixel
 // (the exact test happens per pixel). False when none; unchanged where the tet is not `projected`.
@@ -102,13 +116,7 @@ inline bool row_span(const ScreenHull& ts, int y, int& x0, int& x1) {
             vhi = _mm256_blendv_ps(vhi, x, _mm256_andnot_ps(skip, _mm256_cmp_ps(vhi, x, _CMP_LT_OQ)));
         }
         // across the lanes (no NaN: a NaN crossing never passes the blends' compares)
-        vlo = _mm256_min_ps(vlo, _mm256_permute2f128_ps(vlo, vlo, 1));
-        vlo = _mm256_min_ps(vlo, _mm256_shuffle_ps(vlo, vlo, _MM_SHUFFLE(1, 0, 3, 2)));
-        vlo = _mm256_min_ps(vlo, _mm256_shuffle_ps(vlo, vlo, _MM_SHUFFLE(2, 3, 0, 1)));
-        vhi = _mm256_max_ps(vhi, _mm256_permute2f128_ps(vhi, vhi, 1));
-        vhi = _mm256_max_ps(vhi, _mm256_shuffle_ps(vhi, vhi, _MM_SHUFFLE(1, 0, 3, 2)));
-        vhi = _mm256_max_ps(vhi, _mm256_shuffle_ps(vhi, vhi, _MM_SHUFFLE(2, 3, 0, 1)));
-        lo = _mm256_cvtss_f32(vlo), hi = _mm256_cvtss_f32(vhi);
+        lo = min_across8(vlo), hi = max_across8(vhi);
     }
 #else
     for (const float line : {float(y) - m, float(y) + m}) {
@@ -286,9 +294,6 @@ struct TileScratch {
     std::vector<float> capture_stage;  // a packet's samples' optical depths, 8 lanes a sample
     // A light pass wants each pixel's depth and opacity only: opaque hits and the base go unshaded.
     bool light_pass = false;
-    // The lights' visibility at each pixel's base or object hit, for the lights whose maps the 8-lane
-    // look-ups read (TiledRenderer::ortho_lights_; base_visibility8 fills them before finish_tile).
-    std::array<std::array<float, kTilePixels>, MESO_MAX_LIGHTS> base_vis;
     // Each base hit's lit colour (base_colours8), where base_shaded.
     std::array<glm::vec3, kTilePixels> base_colour;
     bool base_shaded = false;
@@ -473,13 +478,11 @@ class TiledRenderer : public Renderer {
     void raster_base(size_t tile, const PixelRect& tr, TileScratch& sc) const;
     // The base normal of each pixel whose ray still ends at the base (after the march).
     void base_normals(const PixelRect& tr, TileScratch& sc) const;
-    // The lights' visibility at the tile's base and object hits, 8 at a time, into sc.base_vis.
-    void base_visibility8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
     // The lit colour of pixel i's opaque surface (the base or an object), and its albedo.
     glm::vec3 surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const;
     glm::vec3 surface_albedo(const FrameInput& in, const TileScratch& sc, size_t i) const;
-    // surface_colour of every base hit of the tile, 8 at a time, into base_colour (SIMD builds; else
-    // finish_tile shades them one by one).
+    // surface_colour of every base hit of the tile, its shadow look-ups included, 8 at a time, into
+    // base_colour (SIMD builds; else finish_tile shades them one by one).
     void base_colours8(const FrameInput& in, const PixelRect& tr, TileScratch& sc) const;
     // The tile's pixels: the shell's colour over the lit base, over the background.
     void finish_tile(const FrameInput& in, const PixelRect& tr, const TileScratch& sc, TileCounters& counters,
