@@ -263,7 +263,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                                "--base-texture", "--time",
                                "--distance",     "--supersample",
                                "--motion",       "--frames",
-                               "--json",         "--images"})},
+                               "--levels",       "--json",
+                               "--images"})},
     };
     CommandResult top = run_meso("--help");
     EXPECT_EQ(top.code, 0);
@@ -331,13 +332,15 @@ TEST(Cli, FilterCheckPrintsEachFiltersErrorAndRefusesBadValues) {
     const std::string json = dir / "check.json", images = dir / "images";
     CommandResult r = run_meso(
         "filter-check --mesh sphere:segments=12 --texture fur:res=16:depth=8 --width 48 "
-        "--supersample 2 --distance 0.5 --motion turn --frames 3 --json " +
+        "--supersample 2 --distance 0.5 --motion turn --frames 3 --levels 2 --json " +
         json + " --images " + images);
     ASSERT_EQ(r.code, 0) << r.out;
-    for (const char* row : {"\npaper ", "\nmatched ", "\nlevel 0 ", "\nreference ", "flicker"})
+    for (const char* row :
+         {"\npaper ", "\nmatched ", "\nlevel 0 ", "\nlevel 1 ", "\nlevel 2 ", "\nreference ", "flicker"})
         EXPECT_NE(r.out.find(row), std::string::npos) << row << " in\n" << r.out;
     EXPECT_NE(meso::test::slurp(json).find("\"low_frequency_db\""), std::string::npos);
-    for (const char* png : {"paper.png", "matched.png", "level-0.png", "reference.png"})
+    EXPECT_EQ(r.out.find("\nlevel 3 "), std::string::npos) << r.out;
+    for (const char* png : {"paper.png", "matched.png", "level-0.png", "level-2.png", "reference.png"})
         EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(images) / png)) << png;
     // Bad values: one line naming the option, before any work, nothing written.
     for (const auto& [args, named] :
@@ -345,6 +348,7 @@ TEST(Cli, FilterCheckPrintsEachFiltersErrorAndRefusesBadValues) {
                                                           {"--motion spin", "--motion"},
                                                           {"--motion turn --frames 1", "--frames"},
                                                           {"--supersample 0", "--supersample"},
+                                                          {"--levels -1", "--levels"},
                                                           {"--json " + (dir / "out.txt"), dir / "out.txt"},
                                                           {"--images /proc/no/such", "/proc/no/such"}}) {
         CommandResult bad = run_meso("filter-check --mesh sphere:segments=12 " + args);

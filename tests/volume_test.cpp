@@ -169,6 +169,32 @@ TEST(MipFilter, MatchedNormalsAreAsLongAsTheNormalsTheyStandForAgree) {
     EXPECT_TRUE(pn == glm::vec3(0.0f) || std::abs(glm::length(pn) - 1.0f) < 1e-5f);
 }
 
+TEST(MipFilter, MatchedNormalsAreThoseOfWhatTheRaysFromTheTopSee) {
+    // A semi-transparent slab (w < 1/2, thinning upwards: its normals point up) under an opaque roof
+    // over the columns x < 2. Level 2's voxel (0, 0, 0) covers the slab under the roof and in the open:
+    // its normal is the open slab's, up, whatever lies under the roof, where no ray from the top reaches.
+    // (Summed gradients, the rule before, turned and shortened it by the blob.)
+    auto scene = [](bool hidden_blob) {
+        Volume v = make_volume(8, 8, 8, "roof");
+        VolumeLevel& l = v.levels[0];
+        for (int z = 0; z < 8; ++z)
+            for (int y = 0; y < 8; ++y)
+                for (int x = 0; x < 8; ++x) {
+                    float a = z < 4 ? 0.5f - 0.1f * float(z) : 0.0f;
+                    if (z >= 6 && x < 2) a = 1.0f;                                       // the roof
+                    if (hidden_blob && x == 0 && (z == 1 || z == 2) && y < 3) a = 1.0f;  // under it
+                    l.rgba[l.index(x, y, z)] = glm::vec4(0.7f, 0.7f, 0.7f, a);
+                }
+        build_mip_pyramid(v);
+        return v.levels[2].normals[v.levels[2].index(0, 0, 0)];
+    };
+    const glm::vec3 plain = scene(false), blob = scene(true);
+    EXPECT_GT(plain.z, 0.9f);
+    EXPECT_NEAR(blob.x, plain.x, 1e-6f);
+    EXPECT_NEAR(blob.y, plain.y, 1e-6f);
+    EXPECT_NEAR(blob.z, plain.z, 1e-6f);
+}
+
 TEST(MipFilter, ClearBlackVoxelsNextToMatterTakeItsColour) {
     // Trilinear sampling mixes straight colours: a clear neighbour left black would darken a surface.
     Volume v = make_volume(4, 4, 4, "bleed");

@@ -85,7 +85,7 @@ struct RenderFlags {
     int turntable = 0;   // frames around the target; 0: one image
     std::string frames;  // "A:B[:STEP]": frames of the scene's animation
     float fps = 24.0f;
-    std::string video;  // an mp4 of the sequence, by ffmpeg
+    std::string video;    // an mp4 of the sequence, by ffmpeg
     bool passes = false;  // depth, normal, opacity and shell-alone channels in the EXR
     bool verbose = false;
 };
@@ -109,6 +109,7 @@ struct FilterCheckFlags {
     int supersample = 8;    // the reference's rays per pixel side
     std::string motion = "none";
     int frames = 12;
+    int levels = 0;  // > 0: also levels 1..levels of the matched filter, forced
     std::string json;
     std::string images;  // a folder: each variant's first frame and the reference's, as PNG
     // The eye and target are the check's own (7, 5, 8) and the origin, not the user's: a scene far

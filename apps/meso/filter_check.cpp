@@ -41,6 +41,7 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     if (f.motion != "none" && f.motion != "turn" && f.motion != "recede")
         throw Error("--motion", "expected none, turn or recede, got '" + f.motion + "'");
     if (f.frames < 2 || f.frames > 1000) throw Error("--frames", "must be in [2, 1000]");
+    if (f.levels < 0 || f.levels > 32) throw Error("--levels", "must be in [0, 32]");
     if (!f.json.empty()) check_output(f.json, {".json"});
     if (!f.images.empty()) {  // before any work
         std::error_code ec;
@@ -84,9 +85,12 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     // Every render gets the maps the test frame gets, so that only the filter differs.
     base.shadows.resolution = shadow_map_resolution(base.shadows, std::max(camera0.width, camera0.height));
     // Printed in this order; rendered matched filter first, so that the pyramid is rebuilt once.
-    const std::vector<Variant> variants = {{"paper", MipFilter::Paper, -1},
-                                           {"matched", MipFilter::Matched, -1},
-                                           {"level 0", MipFilter::Matched, 0}};
+    // (With --levels K, levels 1..K of the matched filter forced after them: which level is biased.)
+    std::vector<Variant> variants = {{"paper", MipFilter::Paper, -1},
+                                     {"matched", MipFilter::Matched, -1},
+                                     {"level 0", MipFilter::Matched, 0}};
+    for (int k = 1; k <= std::min(f.levels, sc.volume.level_count() - 1); ++k)
+        variants.push_back({"level " + std::to_string(k), MipFilter::Matched, k});
     const int S = f.supersample;
     VisibilitySorter sorter;
     auto renderer = make_cpu_renderer();
@@ -112,7 +116,10 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     reference.mip_level = 0, reference.spp = S * S, reference.min_samples_per_voxel = 2.0f;
     const Run ref = render_run(reference, MipFilter::Matched);
     std::vector<Run> runs(variants.size());
-    for (const size_t v : {size_t(1), size_t(2), size_t(0)}) {
+    std::vector<size_t> order = {1, 2};  // (the matched filter's levels together, the paper's last)
+    for (size_t v = 3; v < variants.size(); ++v) order.push_back(v);
+    order.push_back(0);
+    for (const size_t v : order) {
         RenderSettings s = base;
         s.mip_level = variants[v].mip_level;
         runs[v] = render_run(s, variants[v].filter);

@@ -336,6 +336,9 @@ int main(int argc, char** argv) {
                      "none, turn (0.5 degrees a frame about the up axis) or recede (to twice the distance)")
         ->capture_default_str();
     filter_check->add_option("--frames", filter_flags.frames, "Frames of --motion")->capture_default_str();
+    filter_check->add_option("--levels", filter_flags.levels,
+                             "Also levels 1..K of the matched filter, each forced on the whole image (which "
+                             "level strays from the truth, and how)");
     filter_check->add_option("--json", filter_flags.json, "Also write the table as JSON");
     filter_check->add_option("--images", filter_flags.images,
                              "Also write each filter's image and the reference's (PNG) to this folder");

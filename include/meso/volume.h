@@ -88,7 +88,7 @@ void build_mip_pyramid(Volume& volume);
 // of the opacity of the level below (docs/design-notes.md, "Mip filtering": a smooth texture has nothing
 // at those scales to alias, so the matched filter reads that much finer); of a packed volume, from what
 // its words hold.
-constexpr double kSmoothLevelDetail = 0.45;
+constexpr double kSmoothLevelDetail = 0.5;
 int smooth_levels(const Volume& volume);
 // Normals of one level from the gradient of alpha (central differences, in texture coordinates), with
 // one spare zero texel past the last (so that a fetch may read a normal as 16 bytes).

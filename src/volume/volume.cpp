@@ -214,7 +214,9 @@ struct LayerSums {
     glm::dvec3 emitted{0.0};                // of T e
     double alpha = 0;                       // of a: the mean where no ray reaches
     glm::dvec3 premul{0.0}, straight{0.0};  // of a c, c
-    glm::dvec3 gradient{0.0};               // of the gradients
+    glm::dvec3 seen_normal{0.0};            // of T(top) a n, n the unit normal -g / |g|
+    double seen_weight = 0;                 // of T(top) a where there is a normal
+    glm::dvec3 gradient{0.0};               // of the gradients (where no ray from the top sees any)
     double lengths = 0;                     // of their lengths
     double oriented = 0, unoriented = 0;    // of a where there is a gradient, and where there is none
 };
@@ -246,6 +248,7 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
                     for (int Z = nz - 1; Z >= 0; --Z) {
                         LayerSums& m = sums[size_t(Z)];
                         m.above += T;
+                        const double T_top = T;  // of this column, at the voxel's top
                         for (int sz = (Z + 1) * fz - 1; sz >= Z * fz; --sz) {
                             const size_t i = s.index(sx, sy, sz);
                             const glm::vec4 c = s.rgba[i];
@@ -253,14 +256,18 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
                             if (glow) m.emitted += T * glm::dvec3(s.emission[i]);
                             m.seen += T * a * glm::dvec3(c);
                             m.premul += a * glm::dvec3(c), m.straight += glm::dvec3(c), m.alpha += a;
-                            // The normal: the sum of the gradients over the sum of their lengths (the
-                            // direction of the filtered alpha's gradient, the length their coherence).
+                            // The normal: the mean of the unit normals the rays from the top see
+                            // in this voxel, each weighted by its opacity and by the share of rays
+                            // that reach the voxel's top in its column (the direction what they see
+                            // faces, the length their coherence).
                             const glm::vec3 g = grads[i];
-                            if (g != glm::vec3(0.0f))
-                                m.gradient += glm::dvec3(g), m.lengths += double(glm::length(g)),
-                                    m.oriented += a;
-                            else
+                            if (g != glm::vec3(0.0f)) {
+                                const double len = double(glm::length(g)), w = T_top * a;
+                                m.seen_normal -= (w / len) * glm::dvec3(g), m.seen_weight += w;
+                                m.gradient += glm::dvec3(g), m.lengths += len, m.oriented += a;
+                            } else {
                                 m.unoriented += a;
+                            }
                             T *= 1.0 - a;
                         }
                         m.below += T;
@@ -282,7 +289,11 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
                     d.rgba[k] = glm::vec4(c, float(1.0 - std::pow(1.0 - std::min(a, 1.0), double(fz))));
                 }
                 // None where most of the matter has no orientation.
-                if (m.oriented > m.unoriented && m.lengths > 0.0)
+                // (Where no ray from the top sees a normal, the sum of the gradients over the sum of
+                // their lengths: the direction of the filtered alpha's gradient.)
+                if (m.oriented > m.unoriented && m.seen_weight > 1e-9 * columns)
+                    d.normals[k] = glm::vec3(m.seen_normal / m.seen_weight);
+                else if (m.oriented > m.unoriented && m.lengths > 0.0)
                     d.normals[k] = glm::vec3(-m.gradient / m.lengths);
                 if (glow && m.above > 0.0) d.emission[k] = glm::vec3(m.emitted / m.above);
             }
