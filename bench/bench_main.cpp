@@ -60,6 +60,11 @@ void render_fur(benchmark::State& state, const TriangleMesh& mesh) {
     st.lights = {Light{}};
     auto renderer = make_cpu_renderer();
     Framebuffer fb;
+    // One frame first, untimed: the renderer's caches of the texture and its per-tet arrays are made
+    // on first use (some 600 ms at a million tets, most of it the kernel zeroing fresh pages), which a
+    // frame of a running viewer or animation does not pay, and which a single timed iteration (all a
+    // million tets get) would count as the frame's.
+    renderer->render({s, v, cam, order, st}, fb);
     uint64_t segments = 0, samples = 0;
     for (auto _ : state) {
         const RenderStats r = renderer->render({s, v, cam, order, st}, fb);
