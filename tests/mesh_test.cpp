@@ -243,6 +243,14 @@ TEST(MeshLoading, BrokenFilesGiveAnErrorNamingTheFile) {
             EXPECT_FALSE(e.problem().empty());
         }
     }
+    // A file assimp reads whole but as incomplete (a Collada scene of lights): it says so, not
+    // "unreadable".
+    try {
+        load_mesh(base + "/Collada/lights.dae");
+        ADD_FAILURE() << "lights.dae loaded";
+    } catch (const Error& e) {
+        EXPECT_NE(e.problem().find("no scene of meshes"), std::string::npos) << e.problem();
+    }
 }
 
 TEST(MeshLoading, SavedObjRoundTrips) {

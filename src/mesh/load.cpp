@@ -119,6 +119,12 @@ TriangleMesh import_with_assimp(const std::string& path, char* up_axis = nullptr
     const aiScene* scene = importer.ReadFile(path, assimp_walk::import_flags());
     if (!scene || (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE)) {
         std::string why = importer.GetErrorString();
+        // (A file read whole whose scene places no mesh, a library of lights, cameras, materials or
+        // animation, comes back flagged incomplete, with no error.)
+        if (why.empty() && scene)
+            why =
+                "holds no scene of meshes to draw (assimp reads it as incomplete: lights, cameras, "
+                "materials or animation only)";
         if (why.empty()) why = "unreadable or unsupported mesh file";
         throw Error(path, why);
     }
