@@ -127,6 +127,19 @@ TEST(Cli, RenderTakesASceneFileAndOptionsOverrideIt) {
     EXPECT_NE(r.out.find("40x20, 3 samples"), std::string::npos) << r.out;
     std::ofstream(dir / "bad.json") << R"({"camera": {"eye": [1, 2]}})";
     expect_clean_failure("render " + (dir / "bad.json"), {"bad.json", "/camera/eye"}, dir / "b.png");
+    // A background of three numbers is opaque, in the file and as the option (and four keep theirs).
+    std::ofstream(dir / "red.json") << R"({"mesh": "sphere:segments=8", "texture": "fur:res=8:depth=4",
+        "width": 16, "height": 16, "background": [1, 0, 0]})";
+    for (const std::string& extra :
+         {std::string(), std::string(" --background 0,0,1"), std::string(" --background 0,1,0,0")}) {
+        CommandResult rb = run_meso("render " + (dir / "red.json") + extra + " -o " + (dir / "bg.exr"));
+        ASSERT_EQ(rb.code, 0) << extra << "\n" << rb.out;
+        const glm::vec4 corner = meso::read_image(dir / "bg.exr").at(0, 0);
+        const glm::vec4 want = extra.empty()                              ? glm::vec4(1, 0, 0, 1)
+                               : extra.find("0,0,1") != std::string::npos ? glm::vec4(0, 0, 1, 1)
+                                                                          : glm::vec4(0, 0, 0, 0);
+        for (int c = 0; c < 4; ++c) EXPECT_NEAR(corner[c], want[c], 1e-3f) << extra << " channel " << c;
+    }
 }
 
 TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
@@ -406,6 +419,7 @@ TEST(Cli, ErrorsNameTheOptionOrTheSceneFileKeyThatCarriedTheValue) {
     expect_clean_failure("render --light dir:0,0,0", {"meso: --light: direction must not be zero"}, out);
     expect_clean_failure("render --uv cubic", {"meso: --uv: unknown mode 'cubic'"}, out);
     expect_clean_failure("render --background 0,0,0,2", {"meso: --background: alpha"}, out);
+    expect_clean_failure("render --background 1,1", {"meso: --background: expected R,G,B or R,G,B,A"}, out);
     expect_clean_failure("render --reference --samples-per-voxel 0", {"meso: --samples-per-voxel:"}, out);
     // The same values from a scene file name the file and the key; an option given over it, the option.
     const std::string scene = dir / "s.json";

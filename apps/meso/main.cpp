@@ -114,7 +114,9 @@ void add_look_options(CLI::App* render, SceneFlags& o) {
         ->capture_default_str();
     render->add_flag("--opaque", o.opaque, "Opaque texture: z-buffer over the samples, no sort");
     render->add_flag("--unlit", o.unlit, "Emission-absorption only: colour = albedo, no lighting");
-    render->add_option("--background", o.background, "Background R,G,B,A (A = 0: transparent)")
+    render
+        ->add_option("--background", o.background,
+                     "Background R,G,B (opaque) or R,G,B,A (A = 0: transparent)")
         ->capture_default_str();
     render->add_option("--base-color", o.base_color, "Colour of the opaque base surface R,G,B")
         ->capture_default_str();

@@ -166,8 +166,12 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--no-base")) r.draw_base = false;
     if (f.has("--no-packets")) r.packets = false;
     if (f.has("--background")) {
-        const auto b = parse_numbers(f.background, 4, "--background");
-        r.background = glm::vec4(float(b[0]), float(b[1]), float(b[2]), float(b[3]));
+        // R,G,B (opaque) or R,G,B,A.
+        const size_t n = size_t(std::count(f.background.begin(), f.background.end(), ',')) + 1;
+        if (n != 3 && n != 4)
+            throw Error("--background", "expected R,G,B or R,G,B,A, got '" + f.background + "'");
+        const auto b = parse_numbers(f.background, n, "--background");
+        r.background = glm::vec4(float(b[0]), float(b[1]), float(b[2]), n == 4 ? float(b[3]) : 1.0f);
     }
     if (f.has("--base-color")) r.base_colour = vec3_flag(f.base_color, "--base-color");
     if (f.has("--light")) {

@@ -219,8 +219,10 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("opaque")) r.opaque = rd.boolean(j["opaque"], "/opaque");
     if (j.contains("unlit")) r.unlit = rd.boolean(j["unlit"], "/unlit");
     if (j.contains("background")) {
-        const auto b = rd.numbers(j["background"], 4, "/background");
-        r.background = glm::vec4(b[0], b[1], b[2], b[3]);
+        // [r, g, b] (opaque) or [r, g, b, a]
+        const json& bj = j["background"];
+        const auto b = rd.numbers(bj, bj.is_array() && bj.size() == 3 ? 3 : 4, "/background");
+        r.background = glm::vec4(b[0], b[1], b[2], b.size() == 4 ? b[3] : 1.0f);
     }
     if (j.contains("base_color")) r.base_colour = rd.vec3(j["base_color"], "/base_color");
     if (j.contains("draw_base")) r.draw_base = rd.boolean(j["draw_base"], "/draw_base");
