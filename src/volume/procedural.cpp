@@ -9,6 +9,7 @@
 
 #include <algorithm>
 
+#include "core/parallel.h"
 #include "meso/error.h"
 #include "meso/mesh.h"
 
@@ -72,7 +73,8 @@ glm::vec3 centre(int x, int y, int z) {
 }
 
 // Over every voxel of a box around a shape (wrapped in x, y), calls f(voxel, position relative to the
-// shape's centre with x, y wrapped to the nearest copy).
+// shape's centre with x, y wrapped to the nearest copy). Each voxel of the box once, its layers in
+// parallel: f may write its own voxel (and what belongs to it alone), nothing shared.
 template <typename F>
 void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
     int x0 = int(std::floor(c.x - half.x)), x1 = int(std::ceil(c.x + half.x));
@@ -80,7 +82,9 @@ void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
     int z0 = std::max(0, int(std::floor(c.z - half.z))),
         z1 = std::min(l.nz - 1, int(std::ceil(c.z + half.z)));
     x1 = std::min(x1, x0 + l.nx - 1), y1 = std::min(y1, y0 + l.ny - 1);
-    for (int z = z0; z <= z1; ++z)
+    if (z1 < z0) return;
+    parallel_for(size_t(z1 - z0 + 1), [&](size_t layer) {
+        const int z = z0 + int(layer);
         for (int y = y0; y <= y1; ++y)
             for (int x = x0; x <= x1; ++x) {
                 int wx = ((x % l.nx) + l.nx) % l.nx, wy = ((y % l.ny) + l.ny) % l.ny;
@@ -88,6 +92,7 @@ void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
                 q.x = wrapped(q.x, float(l.nx)), q.y = wrapped(q.y, float(l.ny));
                 f(l.rgba[l.index(wx, wy, z)], q);
             }
+    });
 }
 
 // Composites a solid of the given coverage and colour over a texel (the solid is opaque).
@@ -195,13 +200,15 @@ Volume clouds(const Params& p, const TextureContext&) {
     Volume v = make_volume(s.res, s.res, s.depth, p.spec());
     VolumeLevel& l = v.levels[0];
     std::vector<float> n(l.voxel_count());
-    for (int z = 0; z < l.nz; ++z)
+    parallel_for(size_t(l.nz), [&](size_t layer) {  // (each voxel its own: the same at any thread count)
+        const int z = int(layer);
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x)
                 n[l.index(x, y, z)] =
                     noise.fbm(float(scale) * (float(x) + 0.5f) / float(l.nx),
                               float(scale) * (float(y) + 0.5f) / float(l.ny),
                               float(zcells) * (float(z) + 0.5f) / float(l.nz) + phase, octaves);
+    });
     // The threshold is the noise's (1 - coverage) quantile in the middle of the layer, so that
     // `coverage` is the cloudy fraction there, whatever the noise's distribution.
     const int zmid = std::clamp(int(0.5f * (bottom + top) * float(l.nz)), 0, l.nz - 1);

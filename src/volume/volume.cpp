@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstring>
 
+#include "core/parallel.h"
 #include "core/texel_array.h"
 #include "meso/error.h"
 #include "meso/volume.h"
@@ -96,7 +97,8 @@ std::vector<glm::vec3> alpha_gradients(const VolumeLevel& l) {
                          (alpha(x, yp, z) - alpha(x, ym, z)) * float(l.ny) / float(2 * r),
                          zp > zm ? (alpha(x, y, zp) - alpha(x, y, zm)) * float(l.nz) / float(zp - zm) : 0.0f);
     };
-    for (int z = 0; z < l.nz; ++z)
+    parallel_for(size_t(l.nz), [&](size_t layer) {  // (each voxel its own: the same at any thread count)
+        const int z = int(layer);
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) {
                 glm::vec3 g = gradient(x, y, z, 1);
@@ -109,6 +111,7 @@ std::vector<glm::vec3> alpha_gradients(const VolumeLevel& l) {
                 // Flat alpha (uniform media, empty space) has no surface orientation.
                 if (glm::length(g) > flat) out[l.index(x, y, z)] = g;
             }
+    });
     return out;
 }
 
@@ -186,7 +189,8 @@ VolumeLevel reduce(const VolumeLevel& s) {
 // opacity, did not have: filtered fur came out brighter than fur seen from near).
 void bleed_colour(VolumeLevel& l) {
     const std::vector<glm::vec4> src = l.rgba;
-    for (int z = 0; z < l.nz; ++z)
+    parallel_for(size_t(l.nz), [&](size_t layer) {  // (reads src, writes each voxel once)
+        const int z = int(layer);
         for (int y = 0; y < l.ny; ++y)
             for (int x = 0; x < l.nx; ++x) {
                 glm::vec4& t = l.rgba[l.index(x, y, z)];
@@ -205,6 +209,7 @@ void bleed_colour(VolumeLevel& l) {
                 }
                 if (weight > 0.0f) t = glm::vec4(sum / weight, 0.0f);
             }
+    });
 }
 
 // What a column of a matched level gathers for each of its layers from the level-0 columns it covers.
@@ -238,8 +243,10 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
     if (glow) d.emission.assign(d.voxel_count(), glm::vec3(0.0f));
     const int fx = s.nx / nx, fy = s.ny / ny, fz = s.nz / nz;
     const double columns = double(fx) * double(fy), n = columns * double(fz);
-    std::vector<LayerSums> sums;
-    for (int y = 0; y < ny; ++y)
+    // Rows in parallel: each writes its own voxels (the same at any thread count).
+    parallel_for(size_t(ny), [&](size_t row) {
+        const int y = int(row);
+        std::vector<LayerSums> sums;
         for (int x = 0; x < nx; ++x) {
             sums.assign(size_t(nz), LayerSums{});
             for (int sy = y * fy; sy < (y + 1) * fy; ++sy)
@@ -298,6 +305,7 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
                 if (glow && m.above > 0.0) d.emission[k] = glm::vec3(m.emitted / m.above);
             }
         }
+    });
     return d;
 }
 
@@ -307,8 +315,12 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
 // matter, a uniform medium); 0.6 for fur's strands of a voxel or two.
 double level_detail(const VolumeLevel& f, const VolumeLevel& c) {
     const float ratio = c.layer_length / f.layer_length;
-    double lost = 0.0, held = 0.0;
-    for (int z = 0; z < f.nz; ++z)
+    // Each layer's sums in parallel, then added in layer order (the same at any thread count).
+    std::vector<double> lost_in(size_t(f.nz), 0.0), held_in(size_t(f.nz), 0.0);
+    parallel_for(size_t(f.nz), [&](size_t layer) {
+        const int z = int(layer);
+        double& lost = lost_in[layer];
+        double& held = held_in[layer];
         for (int y = 0; y < f.ny; ++y)
             for (int x = 0; x < f.nx; ++x) {
                 const glm::vec3 uvw((float(x) + 0.5f) / float(f.nx), (float(y) + 0.5f) / float(f.ny),
@@ -318,6 +330,9 @@ double level_detail(const VolumeLevel& f, const VolumeLevel& c) {
                 const double d = at - double(sample_rgba(c, uvw).w);
                 lost += d * d, held += at * at;
             }
+    });
+    double lost = 0.0, held = 0.0;
+    for (size_t z = 0; z < lost_in.size(); ++z) lost += lost_in[z], held += held_in[z];
     return held > 0.0 ? std::sqrt(lost / held) : 0.0;
 }
 
