@@ -22,27 +22,34 @@ PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed, bool wrap_z)
     for (float& x : v_) x = rng.uniform();
 }
 
-float PeriodicNoise::lattice(int x, int y, int z) const {
-    x %= px_, y %= py_;
-    if (x < 0) x += px_;
-    if (y < 0) y += py_;
-    if (wrap_z_)
-        z = ((z % (pz_ + 1)) + pz_ + 1) % (pz_ + 1);
-    else
-        z = std::clamp(z, 0, pz_);
-    return v_[(size_t(z) * size_t(py_) + size_t(y)) * size_t(px_) + size_t(x)];
-}
-
 float PeriodicNoise::at(float x, float y, float z) const {
     const float fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
     auto fade = [](float t) { return t * t * t * (t * (t * 6.0f - 15.0f) + 10.0f); };
     const float tx = fade(x - fx), ty = fade(y - fy), tz = fade(z - fz);
     const int ix = int(fx), iy = int(fy), iz = int(fz);
+    // The cell's lattice coordinates wrapped once each (u and v every period, w every pz + 1 where it
+    // wraps, else clamped), not for each of its 8 corners: a noise value is 32 integer divisions fewer.
+    auto wrap = [](int i, int n) {
+        i %= n;
+        return i < 0 ? i + n : i;
+    };
+    auto next = [](int i, int n) { return i + 1 == n ? 0 : i + 1; };
+    const int x0 = wrap(ix, px_), x1 = next(x0, px_), y0 = wrap(iy, py_), y1 = next(y0, py_);
+    int z0, z1;
+    if (wrap_z_) {
+        z0 = wrap(iz, pz_ + 1), z1 = next(z0, pz_ + 1);
+    } else {
+        z0 = std::clamp(iz, 0, pz_), z1 = std::clamp(iz + 1, 0, pz_);
+    }
+    auto lattice = [&](int lx, int ly, int lz) {
+        return v_[(size_t(lz) * size_t(py_) + size_t(ly)) * size_t(px_) + size_t(lx)];
+    };
     auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
     float c[2];
     for (int k = 0; k < 2; ++k) {
-        float a = lerp(lattice(ix, iy, iz + k), lattice(ix + 1, iy, iz + k), tx);
-        float b = lerp(lattice(ix, iy + 1, iz + k), lattice(ix + 1, iy + 1, iz + k), tx);
+        const int lz = k ? z1 : z0;
+        float a = lerp(lattice(x0, y0, lz), lattice(x1, y0, lz), tx);
+        float b = lerp(lattice(x0, y1, lz), lattice(x1, y1, lz), tx);
         c[k] = lerp(a, b, ty);
     }
     return lerp(c[0], c[1], tz);

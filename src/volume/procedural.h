@@ -39,7 +39,6 @@ class PeriodicNoise {
     int px_, py_, pz_;
     bool wrap_z_;
     std::vector<float> v_;
-    float lattice(int x, int y, int z) const;
 };
 
 // Antialiased coverage of a voxel by a solid whose signed distance (in voxels) is sdf.
