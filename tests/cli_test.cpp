@@ -130,14 +130,14 @@ TEST(Cli, RenderTakesASceneFileAndOptionsOverrideIt) {
     // A background of three numbers is opaque, in the file and as the option (and four keep theirs).
     std::ofstream(dir / "red.json") << R"({"mesh": "sphere:segments=8", "texture": "fur:res=8:depth=4",
         "width": 16, "height": 16, "background": [1, 0, 0]})";
-    for (const std::string& extra :
-         {std::string(), std::string(" --background 0,0,1"), std::string(" --background 0,1,0,0")}) {
+    const std::vector<std::pair<std::string, glm::vec4>> backgrounds = {
+        {"", glm::vec4(1, 0, 0, 1)},  // the file's
+        {" --background 0,0,1", glm::vec4(0, 0, 1, 1)},
+        {" --background 0,1,0,0", glm::vec4(0, 0, 0, 0)}};  // (transparent: premultiplied to 0)
+    for (const auto& [extra, want] : backgrounds) {
         CommandResult rb = run_meso("render " + (dir / "red.json") + extra + " -o " + (dir / "bg.exr"));
         ASSERT_EQ(rb.code, 0) << extra << "\n" << rb.out;
         const glm::vec4 corner = meso::read_image(dir / "bg.exr").at(0, 0);
-        const glm::vec4 want = extra.empty()                              ? glm::vec4(1, 0, 0, 1)
-                               : extra.find("0,0,1") != std::string::npos ? glm::vec4(0, 0, 1, 1)
-                                                                          : glm::vec4(0, 0, 0, 0);
         for (int c = 0; c < 4; ++c) EXPECT_NEAR(corner[c], want[c], 1e-3f) << extra << " channel " << c;
     }
 }

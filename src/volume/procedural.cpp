@@ -15,6 +15,14 @@
 
 namespace meso::procedural {
 
+namespace {
+// i modulo n in [0, n) (n > 0), for negative i too: a lattice or voxel coordinate wrapped onto its tile.
+int wrap_index(int i, int n) {
+    i %= n;
+    return i < 0 ? i + n : i;
+}
+}  // namespace
+
 PeriodicNoise::PeriodicNoise(int px, int py, int pz, uint64_t seed, bool wrap_z)
     : px_(std::max(1, px)), py_(std::max(1, py)), pz_(std::max(1, pz)), wrap_z_(wrap_z) {
     Rng rng(seed);
@@ -28,16 +36,12 @@ float PeriodicNoise::at(float x, float y, float z) const {
     const float tx = fade(x - fx), ty = fade(y - fy), tz = fade(z - fz);
     const int ix = int(fx), iy = int(fy), iz = int(fz);
     // The cell's lattice coordinates wrapped once each (u and v every period, w every pz + 1 where it
-    // wraps, else clamped), not for each of its 8 corners: a noise value is 32 integer divisions fewer.
-    auto wrap = [](int i, int n) {
-        i %= n;
-        return i < 0 ? i + n : i;
-    };
+    // wraps, else clamped), not for each of its 8 corners: 3 integer divisions a value instead of 32.
     auto next = [](int i, int n) { return i + 1 == n ? 0 : i + 1; };
-    const int x0 = wrap(ix, px_), x1 = next(x0, px_), y0 = wrap(iy, py_), y1 = next(y0, py_);
+    const int x0 = wrap_index(ix, px_), x1 = next(x0, px_), y0 = wrap_index(iy, py_), y1 = next(y0, py_);
     int z0, z1;
     if (wrap_z_) {
-        z0 = wrap(iz, pz_ + 1), z1 = next(z0, pz_ + 1);
+        z0 = wrap_index(iz, pz_ + 1), z1 = next(z0, pz_ + 1);
     } else {
         z0 = std::clamp(iz, 0, pz_), z1 = std::clamp(iz + 1, 0, pz_);
     }
@@ -92,13 +96,15 @@ void around(VolumeLevel& l, glm::vec3 c, glm::vec3 half, F f) {
     if (z1 < z0) return;
     parallel_for(size_t(z1 - z0 + 1), [&](size_t layer) {
         const int z = z0 + int(layer);
-        for (int y = y0; y <= y1; ++y)
+        for (int y = y0; y <= y1; ++y) {
+            const int wy = wrap_index(y, l.ny);
             for (int x = x0; x <= x1; ++x) {
-                int wx = ((x % l.nx) + l.nx) % l.nx, wy = ((y % l.ny) + l.ny) % l.ny;
+                const int wx = wrap_index(x, l.nx);
                 glm::vec3 q = centre(wx, wy, z) - c;
                 q.x = wrapped(q.x, float(l.nx)), q.y = wrapped(q.y, float(l.ny));
                 f(l.rgba[l.index(wx, wy, z)], q);
             }
+        }
     });
 }
 
@@ -177,7 +183,7 @@ Volume fur(const Params& p, const TextureContext& ctx) {
                     float dx = float(x) + 0.5f - cx, dy = float(y) + 0.5f - cy;
                     float cover = std::clamp(r - std::sqrt(dx * dx + dy * dy) + 0.5f, 0.0f, 1.0f);
                     if (cover <= 0.0f) continue;
-                    int wx = ((x % res) + res) % res, wy = ((y % res) + res) % res;
+                    const int wx = wrap_index(x, res), wy = wrap_index(y, res);
                     glm::vec4& t = l.rgba[l.index(wx, wy, z)];
                     float a = opacity * cover;
                     if (a > t.w) t = glm::vec4(colour, a);

@@ -295,13 +295,12 @@ VolumeLevel reduce_matched(const VolumeLevel& s, const std::vector<glm::vec3>& g
                     const glm::vec3 c = glm::vec3(a > 0.0 ? m.premul / m.alpha : m.straight / n);
                     d.rgba[k] = glm::vec4(c, float(1.0 - std::pow(1.0 - std::min(a, 1.0), double(fz))));
                 }
-                // None where most of the matter has no orientation.
-                // (Where no ray from the top sees a normal, the sum of the gradients over the sum of
-                // their lengths: the direction of the filtered alpha's gradient.)
-                if (m.oriented > m.unoriented && m.seen_weight > 1e-9 * columns)
-                    d.normals[k] = glm::vec3(m.seen_normal / m.seen_weight);
-                else if (m.oriented > m.unoriented && m.lengths > 0.0)
-                    d.normals[k] = glm::vec3(-m.gradient / m.lengths);
+                // None where most of the matter has no orientation. Where no ray from the top sees a
+                // normal, the sum of the gradients over the sum of their lengths: the direction of the
+                // filtered alpha's gradient.
+                if (m.oriented > m.unoriented)
+                    d.normals[k] = m.seen_weight > 1e-9 * columns ? glm::vec3(m.seen_normal / m.seen_weight)
+                                                                  : glm::vec3(-m.gradient / m.lengths);
                 if (glow && m.above > 0.0) d.emission[k] = glm::vec3(m.emitted / m.above);
             }
         }
