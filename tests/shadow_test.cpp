@@ -574,6 +574,93 @@ TEST(Surfaces, TheBaseTakesAnImageByItsUvAndTheEarthByDirection) {
     EXPECT_LT(blue, 180);  // ... and continents along the equator
 }
 
+TEST(Surfaces, AnImagesPyramidKeepsItsMeanAtEveryLevel) {
+    // Box-filtered levels, fractional at odd sides: every level's mean is level 0's, each side is
+    // halved (at least 1) down to 1x1, and an even side's texel is the mean of its 2x2.
+    SurfaceTexture t;
+    t.width = 37, t.height = 13;
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    for (int i = 0; i < t.width * t.height; ++i) t.texels.push_back({u(rng), u(rng), u(rng)});
+    t.build_mips();
+    auto mean = [](const std::vector<glm::vec3>& v) {
+        glm::dvec3 m(0.0);
+        for (const glm::vec3& c : v) m += glm::dvec3(c);
+        return m / double(v.size());
+    };
+    const glm::dvec3 m0 = mean(t.texels);
+    int w = t.width, h = t.height;
+    ASSERT_EQ(t.level_count(), 6);  // 37x13, 18x6, 9x3, 4x1, 2x1, 1x1
+    for (const SurfaceTexture::Level& l : t.mips) {
+        w = std::max(1, w / 2), h = std::max(1, h / 2);
+        EXPECT_EQ(l.width, w);
+        EXPECT_EQ(l.height, h);
+        const glm::dvec3 m = mean(l.texels);
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(m[c], m0[c], 1e-5);
+    }
+    SurfaceTexture e;
+    e.width = 4, e.height = 2;
+    for (int i = 0; i < 8; ++i) e.texels.push_back(glm::vec3(float(i)));
+    e.build_mips();
+    EXPECT_NEAR(e.mips[0].texels[0].x, (0.0f + 1.0f + 4.0f + 5.0f) / 4.0f, 1e-6f);
+    EXPECT_NEAR(e.mips[0].texels[1].x, (2.0f + 3.0f + 6.0f + 7.0f) / 4.0f, 1e-6f);
+    // A look-up between two levels blends them; beyond the last, the last.
+    EXPECT_NEAR(e.lookup({0.3f, 0.6f}, {}, 2.0f).x, 3.5f, 1e-5f);
+    EXPECT_NEAR(e.lookup({0.3f, 0.6f}, {}, 9.0f).x, 3.5f, 1e-5f);
+}
+
+TEST(Surfaces, AMinifiedImageIsReadAtThePixelsFootprint) {
+    // A checkerboard of single texels, 768 x 768, on the 2 x 2 plane seen from above: some 9.6 texels a
+    // pixel. Read at the footprint, every pixel sees its mean, half the lit white (the closed form; the
+    // pyramid's levels 1 and coarser are 1/2 exactly); read at level 0 (--mip-level 0), the pixel
+    // centres alias it into a pattern far from 1/2. Perspective, from low over the plane, the far rows
+    // too are grey: the footprint grows with the distance and the slant.
+    test::TempDir dir;
+    Framebuffer img;
+    img.resize(768, 768);
+    for (int y = 0; y < 768; ++y)
+        for (int x = 0; x < 768; ++x) img.at(x, y) = glm::vec4(glm::vec3(float((x + y) % 2)), 1.0f);
+    write_image(img, dir / "checker.exr");
+    SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
+    d.base_texture = dir / "checker.exr";
+    const Framebuffer fb = render(d);
+    d.render.mip_level = 0;
+    const Framebuffer aliased = render(d);
+    d.render.mip_level = -1;
+    d.base_texture.clear();
+    d.render.base_colour = glm::vec3(1.0f);
+    const Framebuffer white = render(d);
+    double err = 0.0, err0 = 0.0;
+    int n = 0;
+    middle_pixels(fb, 0.9f, [&](int x, int y) {
+        const float half = 0.5f * white.at(x, y).x;
+        EXPECT_NEAR(fb.at(x, y).x, half, 1e-3f) << x << "," << y;
+        err += std::abs(fb.at(x, y).x - half), err0 += std::abs(aliased.at(x, y).x - half), ++n;
+    });
+    ASSERT_GT(n, 4000);
+    EXPECT_GT(err0 / n, 50.0 * err / n);
+    EXPECT_GT(err0 / n, 0.05);
+    // From low over the plane: the texture under the middle of the image, near and far, reads grey.
+    d.base_texture = dir / "checker.exr";
+    d.view.orthographic = false;
+    d.view.eye = glm::vec3(0.0f, 0.6f, 1.6f);
+    d.view.target = glm::vec3(0.0f, 0.0f, -0.3f);
+    d.view.up = glm::vec3(0.0f, 1.0f, 0.0f);
+    d.view.width = d.view.height = 64;
+    const Framebuffer low = render(d);
+    d.base_texture.clear();
+    const Framebuffer low_white = render(d);
+    int seen = 0;
+    for (int y = 0; y < 64; ++y)
+        for (int x = 24; x < 40; ++x) {
+            const float w = low_white.at(x, y).x;
+            if (!(low_white.at(x, y).w > 0.0f) || w < 0.1f) continue;  // (the background)
+            EXPECT_NEAR(low.at(x, y).x / w, 0.5f, 0.03f) << x << "," << y;
+            ++seen;
+        }
+    EXPECT_GT(seen, 300);
+}
+
 TEST(View, APixelRectHoldsEveryPixelATetNearTheEyesPlaneCovers) {
     // Tets around a perspective eye (a point light's cube face sees them so), many reaching behind its
     // plane: every pixel whose ray meets the tet (by the ray test on its planes, independent of the

@@ -33,14 +33,30 @@ Light parse_light(const std::string& text);
 
 // A colour image on an opaque surface (linear RGB, row by row from the top, wrapping, read
 // bilinearly): mapped by the surface's uv, or by direction from a centre (Spherical: longitude along u
-// from +x towards -z, latitude along v from the north pole +y), as the procedural Earth is.
+// from +x towards -z, latitude along v from the north pole +y), as the procedural Earth is. Its mip
+// pyramid (build_mips) lets a renderer read it at the pixel's footprint, as a GPU reads a mipmapped
+// texture: trilinearly, between the two levels about the footprint's log2 size in texels.
 struct SurfaceTexture {
     int width = 0, height = 0;
     std::vector<glm::vec3> texels;
     enum class Mapping { Uv, Spherical } mapping = Mapping::Uv;
     glm::vec3 centre{0.0f};
     glm::vec2 uv_scale{1.0f};  // Uv: the uv read is the surface's times this
-    glm::vec3 lookup(glm::vec2 uv, glm::vec3 position) const;
+    // Levels 1, 2, ...: each side halved (at least 1) down to 1x1, a texel the mean of what it covers
+    // of the level before (a box filter, fractional at odd sides). Empty: level 0 is read everywhere.
+    struct Level {
+        int width = 0, height = 0;
+        std::vector<glm::vec3> texels;
+    };
+    std::vector<Level> mips;
+    void build_mips();  // makes `mips` from width, height and texels
+    int level_count() const { return 1 + int(mips.size()); }
+    // Texture coordinates (texels of level 0, x along the row, y down the image, centres at +0.5) of a
+    // point with surface uv at `position`.
+    glm::vec2 texel_coords(glm::vec2 uv, glm::vec3 position) const;
+    // The colour there, read at level of detail `lod` (log2 of the footprint in level-0 texels; <= 0:
+    // level 0; between levels, the two blended).
+    glm::vec3 lookup(glm::vec2 uv, glm::vec3 position, float lod = 0.0f) const;
 };
 
 // An opaque triangle mesh drawn with the shell (DESIGN section 8): no texture volume, the same

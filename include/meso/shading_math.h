@@ -34,6 +34,7 @@ using vec3 = glm::vec3;
 using vec4 = glm::vec4;
 using mat3 = glm::mat3;
 using glm::dot;
+using std::abs;
 using std::floor;
 using std::sqrt;
 inline float max(float a, float b) {  // GLSL's max and min (std's differ on NaN order)
@@ -166,6 +167,33 @@ MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, flo
     float l = footprint > 0.0f ? finer_lod(MESO_LOG2(footprint) + lod_bias, finer) : 0.0f;
     l = clamp(l, 0.0f, float(last));
     return one_level ? floor(l + 0.5f) : l;
+}
+
+// A surface texture's level of detail (SurfaceTexture::lookup's lod) from how far its texel
+// coordinates move between a pixel and its neighbours along x and along y (dx, dy, in level-0 texels,
+// unwrapped across the texture's seams): the pixel's footprint is the parallelogram they span, and the
+// level is log2 of its side were it square, less one, since a trilinear read at level l weighs texels
+// by a tent 2 2^l wide (two levels' texels) where the pixel's supersampled truth is a box of that one
+// side. Not OpenGL's rho (the longer of the two, log2 of its length): at the limb of a sphere or on a
+// plane seen at a grazing angle the footprint is long and thin, and the longer side blurs it across as
+// much as along (docs/design-notes.md, "Surface textures read at the pixel's footprint", has both
+// measured). A forced mip level (>= 0) is read as it is.
+// How far the spherical mapping's texel coordinates (SurfaceTexture::texel_coords: u = atan2(-z, x) /
+// 2 pi, v = acos(y / |q|) / pi, times the image's size) move for a small move dq of the point at q
+// from the centre: their derivatives (u's by atan2's, v's as atan2(sqrt(x^2 + z^2), y)), finite on
+// the poles' axis too (where u turns fastest: a huge move, the coarsest level).
+MESO_FN vec2 spherical_texel_move(vec3 q, vec3 dq, float width, float height) {
+    const float rho2 = max(q.x * q.x + q.z * q.z, 1e-20f), rho = sqrt(rho2);
+    const float du = (q.z * dq.x - q.x * dq.z) / rho2;
+    const float dv = (q.y * (q.x * dq.x + q.z * dq.z) / rho - rho * dq.y) / max(rho2 + q.y * q.y, 1e-20f);
+    return vec2(du * (0.5f / 3.14159265f) * width, dv * (1.0f / 3.14159265f) * height);
+}
+
+#define MESO_SURFACE_LOD_OFFSET (-1.0f)
+MESO_FN float surface_lod(vec2 dx, vec2 dy, float lod_bias, int mip_level) {
+    if (mip_level >= 0) return float(mip_level);
+    const float area = abs(dx.x * dy.y - dx.y * dy.x);
+    return area > 0.0f ? 0.5f * MESO_LOG2(area) + MESO_SURFACE_LOD_OFFSET + lod_bias : 0.0f;
 }
 
 // Opacity of a sample of length ds from a texel alpha a_t that holds for a path of length L:

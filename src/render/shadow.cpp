@@ -134,32 +134,104 @@ float ShadowMap::visibility(glm::vec3 p, glm::vec3 normal, glm::vec3 to_light, b
     return tau > 0.0f ? open * shading::fast_exp2(-1.44269504f * tau / open) : open;
 }
 
-glm::vec3 SurfaceTexture::lookup(glm::vec2 uv, glm::vec3 position) const {
-    if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return glm::vec3(0.0f);
-    float x, y;
-    bool wrap_y = true;
+glm::vec2 SurfaceTexture::texel_coords(glm::vec2 uv, glm::vec3 position) const {
     if (mapping == Mapping::Spherical) {
         const glm::vec3 q = position - centre;
         const float l = glm::length(q);
         const glm::vec3 d = l > 0.0f ? q / l : glm::vec3(0.0f, 1.0f, 0.0f);
         const float u = std::atan2(-d.z, d.x) * (0.5f / 3.14159265f);
-        x = (u - std::floor(u)) * float(width) - 0.5f;
-        y = std::acos(std::clamp(d.y, -1.0f, 1.0f)) * (1.0f / 3.14159265f) * float(height) - 0.5f;
-        wrap_y = false;
-    } else {
-        const glm::vec2 q = uv * uv_scale;
-        x = (q.x - std::floor(q.x)) * float(width) - 0.5f;
-        y = (1.0f - (q.y - std::floor(q.y))) * float(height) - 0.5f;  // v up, rows down
+        return {(u - std::floor(u)) * float(width),
+                std::acos(std::clamp(d.y, -1.0f, 1.0f)) * (1.0f / 3.14159265f) * float(height)};
     }
-    const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
-    const float fx = x - float(x0), fy = y - float(y0);
-    auto at = [&](int i, int j) {
-        i = ((i % width) + width) % width;
-        j = wrap_y ? ((j % height) + height) % height : std::clamp(j, 0, height - 1);
-        return texels[size_t(j) * size_t(width) + size_t(i)];
+    const glm::vec2 q = uv * uv_scale;
+    return {(q.x - std::floor(q.x)) * float(width),
+            (1.0f - (q.y - std::floor(q.y))) * float(height)};  // v up
+}
+
+namespace {
+
+// Bilinear read of one level at level-0 texel coordinates c (x wraps; y wraps or clamps).
+glm::vec3 bilinear(const glm::vec3* texels, int width, int height, glm::vec2 c, bool wrap_y) {
+    const float x = c.x - 0.5f, y = c.y - 0.5f;
+    const float fx0 = std::floor(x), fy0 = std::floor(y);
+    const float fx = x - fx0, fy = y - fy0;
+    int i0 = int(fx0) % width, j0 = int(fy0), j1 = j0 + 1;
+    if (i0 < 0) i0 += width;
+    const int i1 = i0 + 1 == width ? 0 : i0 + 1;
+    if (wrap_y) {
+        j0 %= height;
+        if (j0 < 0) j0 += height;
+        j1 = j0 + 1 == height ? 0 : j0 + 1;
+    } else {
+        j0 = std::clamp(j0, 0, height - 1), j1 = std::clamp(j1, 0, height - 1);
+    }
+    const glm::vec3* r0 = texels + size_t(j0) * size_t(width);
+    const glm::vec3* r1 = texels + size_t(j1) * size_t(width);
+    return (1.0f - fy) * ((1.0f - fx) * r0[i0] + fx * r0[i1]) + fy * ((1.0f - fx) * r1[i0] + fx * r1[i1]);
+}
+
+// One side's box filter from n texels to m (m = max(1, n / 2)): output i covers [i n / m, (i + 1) n / m)
+// of the input; each input texel's weight is the length of it that lies there, over n / m.
+struct BoxTap {
+    int first, count;
+    float w[4];
+};
+std::vector<BoxTap> box_taps(int n, int m) {
+    std::vector<BoxTap> taps = std::vector<BoxTap>(size_t(m));
+    const double scale = double(n) / double(m);
+    for (int i = 0; i < m; ++i) {
+        const double a = i * scale, b = (i + 1) * scale;
+        BoxTap& t = taps[size_t(i)];
+        t.first = int(std::floor(a)), t.count = 0;
+        for (int k = t.first; k < n && double(k) < b && t.count < 4; ++k)
+            t.w[t.count++] = float((std::min(b, double(k + 1)) - std::max(a, double(k))) / scale);
+    }
+    return taps;
+}
+
+}  // namespace
+
+void SurfaceTexture::build_mips() {
+    mips.clear();
+    if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return;
+    int w = width, h = height;
+    const std::vector<glm::vec3>* src = &texels;
+    while (w > 1 || h > 1) {
+        const int mw = std::max(1, w / 2), mh = std::max(1, h / 2);
+        const std::vector<BoxTap> tx = box_taps(w, mw), ty = box_taps(h, mh);
+        Level l{mw, mh, std::vector<glm::vec3>(size_t(mw) * size_t(mh))};
+        for (int j = 0; j < mh; ++j)
+            for (int i = 0; i < mw; ++i) {
+                glm::vec3 sum(0.0f);
+                for (int b = 0; b < ty[size_t(j)].count; ++b)
+                    for (int a = 0; a < tx[size_t(i)].count; ++a)
+                        sum += ty[size_t(j)].w[b] * tx[size_t(i)].w[a] *
+                               (*src)[size_t(ty[size_t(j)].first + b) * size_t(w) +
+                                      size_t(tx[size_t(i)].first + a)];
+                l.texels[size_t(j) * size_t(mw) + size_t(i)] = sum;
+            }
+        mips.push_back(std::move(l));
+        src = &mips.back().texels;
+        w = mw, h = mh;
+    }
+}
+
+glm::vec3 SurfaceTexture::lookup(glm::vec2 uv, glm::vec3 position, float lod) const {
+    if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return glm::vec3(0.0f);
+    const glm::vec2 c = texel_coords(uv, position);
+    const bool wrap_y = mapping != Mapping::Spherical;
+    const float l = lod > 0.0f ? std::min(lod, float(mips.size())) : 0.0f;  // (NaN: level 0)
+    const int k = int(l);
+    const float frac = l - float(k);
+    auto level = [&](int j) {
+        if (j == 0) return bilinear(texels.data(), width, height, c, wrap_y);
+        const Level& m = mips[size_t(j) - 1];
+        return bilinear(m.texels.data(), m.width, m.height,
+                        c * glm::vec2(float(m.width) / float(width), float(m.height) / float(height)),
+                        wrap_y);
     };
-    return (1.0f - fy) * ((1.0f - fx) * at(x0, y0) + fx * at(x0 + 1, y0)) +
-           fy * ((1.0f - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
+    const glm::vec3 a = level(k);
+    return frac > 0.0f ? a + frac * (level(k + 1) - a) : a;
 }
 
 double Renderer::render_shadow_view(const FrameInput&, bool, ShadowView&) {

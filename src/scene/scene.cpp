@@ -324,6 +324,7 @@ SurfaceTexture image_texture(const std::string& path) {
         const glm::vec4 p = img.pixels[i];
         t.texels[i] = p.w > 0.0f ? glm::vec3(p) / p.w : glm::vec3(0.0f);  // straight colour
     }
+    t.build_mips();
     return t;
 }
 
@@ -428,6 +429,7 @@ SurfaceTexture make_earth_texture(int width, uint64_t seed) {
             t.texels[row * size_t(t.width) + size_t(x)] = c;
         }
     });
+    t.build_mips();
     return t;
 }
 

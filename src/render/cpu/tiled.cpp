@@ -4,6 +4,7 @@
 #include <chrono>
 
 #include <glm/matrix.hpp>
+#include <glm/vector_relational.hpp>
 
 #include "core/parallel.h"
 #include "meso/error.h"
@@ -149,6 +150,7 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
 void TiledRenderer::start_tile(const Camera& cam, const PixelRect& tr, TileScratch& sc) const {
     const int tw = tr.x1 - tr.x0 + 1;
     sc.ortho = cam.is_orthographic();
+    sc.rect = tr;
     sc.light_pass = false;  // (render_shadow_view sets it after)
     for (int y = tr.y0; y <= tr.y1; ++y) {
         const size_t row = size_t(y - tr.y0) * size_t(tw);
@@ -345,12 +347,43 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
     const int32_t o = surface_object_[b];
     const SurfaceTexture* tex = o < 0 ? s.base_texture.get() : in.objects[size_t(o)].texture.get();
     if (!tex) return o < 0 ? s.base_colour : in.objects[size_t(o)].colour;
+    const bool uv_mapped = !surface_uv_.empty() && tex->mapping == SurfaceTexture::Mapping::Uv;
     glm::vec2 uv(0.0f);
-    if (!surface_uv_.empty()) {
+    if (uv_mapped) {
         const auto& c = surface_uv_[b];
         uv = (1.0f - sc.bary[i].x - sc.bary[i].y) * c[0] + sc.bary[i].x * c[1] + sc.bary[i].y * c[2];
     }
-    return tex->lookup(uv, in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i));
+    const glm::vec3 p = in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i);
+    if (tex->mips.empty() || s.mip_level == 0) return tex->lookup(uv, p, 0.0f);
+    // The footprint: where the rays of the next pixel along x and along y meet the triangle's plane,
+    // and how far the texture coordinates move there (OpenGL's derivatives, taken exactly).
+    const BaseSetup& bs = base_[b];
+    const Camera& cam = in.camera;
+    const int tw = sc.rect.x1 - sc.rect.x0 + 1;
+    const int px = sc.rect.x0 + int(i % size_t(tw)), py = sc.rect.y0 + int(i / size_t(tw));
+    const glm::vec3 nf = glm::cross(bs.e1, bs.e2);
+    // (A neighbour's ray that misses the plane, grazing it: the coarsest level.)
+    bool grazing = false;
+    auto moved = [&](int x, int y) {
+        const glm::vec3 o1 = cam.ray_origin(x, y), d1 = cam.ray_dir(x, y);
+        const float t1 = glm::dot(nf, p - o1) / glm::dot(nf, d1);
+        const glm::vec3 r = o1 + t1 * d1 - p;
+        if (!(t1 > 0.0f) || !std::isfinite(glm::dot(r, r))) return grazing = true, glm::vec2(0.0f);
+        if (uv_mapped) {  // r = a e1 + b e2 on the triangle, so uv moves by a (uv1 - uv0) + b (uv2 - uv0)
+            const float g11 = glm::dot(bs.e1, bs.e1), g12 = glm::dot(bs.e1, bs.e2),
+                        g22 = glm::dot(bs.e2, bs.e2);
+            const float r1 = glm::dot(bs.e1, r), r2 = glm::dot(bs.e2, r), det = g11 * g22 - g12 * g12;
+            const float a = (r1 * g22 - r2 * g12) / det, bb = (r2 * g11 - r1 * g12) / det;
+            const auto& c = surface_uv_[b];
+            const glm::vec2 d = (a * (c[1] - c[0]) + bb * (c[2] - c[0])) * tex->uv_scale *
+                                glm::vec2(float(tex->width), -float(tex->height));
+            return std::isfinite(d.x) && std::isfinite(d.y) ? d : (grazing = true, glm::vec2(0.0f));
+        }
+        return shading::spherical_texel_move(p - tex->centre, r, float(tex->width), float(tex->height));
+    };
+    const glm::vec2 dx = moved(px + 1, py), dy = moved(px, py + 1);
+    return tex->lookup(
+        uv, p, grazing ? float(tex->mips.size()) : shading::surface_lod(dx, dy, s.lod_bias, s.mip_level));
 }
 
 glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {

@@ -275,6 +275,7 @@ struct TileScratch {
     // not read, in a perspective view).
     bool ortho = false;
     std::array<float, kTilePixels> off_x, off_y, off_z;
+    PixelRect rect{};  // the tile's pixels (pixel i is (x0 + i % width, y0 + i / width))
     glm::vec3 off(size_t i) const {
         return ortho ? glm::vec3(off_x[i], off_y[i], off_z[i]) : glm::vec3(0.0f);
     }

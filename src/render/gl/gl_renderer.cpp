@@ -608,11 +608,19 @@ class GlRenderer final : public Renderer {
         glCreateTextures(GL_TEXTURE_2D, 1, &t.name);
         const bool ok =
             st.width > 0 && st.height > 0 && st.texels.size() == size_t(st.width) * size_t(st.height);
-        glTextureStorage2D(t.name, 1, GL_RGB32F, ok ? st.width : 1, ok ? st.height : 1);
+        // Its own pyramid, level for level the CPU renderer's (not glGenerateMipmap's, whose odd sides
+        // are the driver's choice).
+        const int levels = ok ? st.level_count() : 1;
+        glTextureStorage2D(t.name, levels, GL_RGB32F, ok ? st.width : 1, ok ? st.height : 1);
         const glm::vec3 black(0.0f);
         glTextureSubImage2D(t.name, 0, 0, 0, ok ? st.width : 1, ok ? st.height : 1, GL_RGB, GL_FLOAT,
                             ok ? static_cast<const void*>(st.texels.data()) : &black);
-        glTextureParameteri(t.name, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+        for (int k = 1; k < levels; ++k) {
+            const SurfaceTexture::Level& l = st.mips[size_t(k) - 1];
+            glTextureSubImage2D(t.name, k, 0, 0, l.width, l.height, GL_RGB, GL_FLOAT, l.texels.data());
+        }
+        glTextureParameteri(t.name, GL_TEXTURE_MAX_LEVEL, levels - 1);
+        glTextureParameteri(t.name, GL_TEXTURE_MIN_FILTER, levels > 1 ? GL_LINEAR_MIPMAP_LINEAR : GL_LINEAR);
         glTextureParameteri(t.name, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
         glTextureParameteri(t.name, GL_TEXTURE_WRAP_S, GL_REPEAT);
         glTextureParameteri(t.name, GL_TEXTURE_WRAP_T,

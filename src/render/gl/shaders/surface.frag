@@ -11,22 +11,41 @@ uniform sampler2D u_texture;
 uniform vec3 u_centre;
 uniform vec2 u_uv_scale;
 
-vec3 albedo_at(vec3 pos) {
-    if (u_texture_mode == 1) {
-        const vec2 q = v_uv * u_uv_scale;
-        return textureLod(u_texture, vec2(q.x, 1.0 - q.y), 0.0).rgb;  // v up, rows down
-    }
+// The texture's level-0 texel coordinates at a point (SurfaceTexture::texel_coords), by direction from
+// u_centre (mode 2) or by uv (mode 1).
+vec2 texel_coords(vec3 pos, vec2 uv, vec2 size) {
     if (u_texture_mode == 2) {
         const vec3 q = pos - u_centre;
         const float l = length(q);
         const vec3 d = l > 0.0 ? q / l : vec3(0.0, 1.0, 0.0);
         const float u = atan(-d.z, d.x) * (0.5 / 3.14159265);
-        return textureLod(u_texture, vec2(u - floor(u), acos(clamp(d.y, -1.0, 1.0)) / 3.14159265), 0.0).rgb;
+        return vec2((u - floor(u)) * size.x, acos(clamp(d.y, -1.0, 1.0)) / 3.14159265 * size.y);
     }
-    return u_albedo;
+    const vec2 q = uv * u_uv_scale;
+    return vec2((q.x - floor(q.x)) * size.x, (1.0 - (q.y - floor(q.y))) * size.y);  // v up, rows down
+}
+
+// SurfaceTexture::lookup at the pixel's footprint (TiledRenderer::surface_albedo): the texel
+// coordinates' move to the neighbouring pixels, from the surface point's and uv's derivatives (dpx, dpy,
+// duvx, duvy, taken before any fragment of the quad is discarded).
+vec3 albedo_at(vec3 pos, vec3 dpx, vec3 dpy, vec2 duvx, vec2 duvy) {
+    if (u_texture_mode == 0) return u_albedo;
+    const vec2 size = vec2(textureSize(u_texture, 0));
+    const vec2 c = texel_coords(pos, v_uv, size);
+    vec2 dx, dy;
+    if (u_texture_mode == 1) {
+        dx = duvx * u_uv_scale * vec2(size.x, -size.y), dy = duvy * u_uv_scale * vec2(size.x, -size.y);
+    } else {
+        dx = spherical_texel_move(pos - u_centre, dpx, size.x, size.y);
+        dy = spherical_texel_move(pos - u_centre, dpy, size.x, size.y);
+    }
+    const float lod = surface_lod(dx, dy, frame.res_bias.w, frame.size_samples.w);
+    return textureLod(u_texture, c / size, lod).rgb;
 }
 
 void main() {
+    const vec3 dpx = dFdx(v_position), dpy = dFdy(v_position);
+    const vec2 duvx = dFdx(v_uv), duvy = dFdy(v_uv);
     const ivec2 px = pixel_of(gl_FragCoord);
     const vec3 d = ray_dir_of(px), o = ray_origin_of(px);
     const float t = dot(v_position - o, d);
@@ -36,7 +55,7 @@ void main() {
     if (dot(nb, d) > 0.0) nb = -nb;  // two-sided
     const float l2 = dot(nb, nb);
     const vec3 n = l2 > 0.0 ? nb / sqrt(l2) : -d;
-    const vec3 albedo = albedo_at(pos);
+    const vec3 albedo = albedo_at(pos, dpx, dpy, duvx, duvy);
     o_colour = vec4(shade_lit(albedo, 1.0, n, pos, d, true), 1.0);
     o_limit = t;
     gl_FragDepth = depth_of_t(t);
