@@ -35,6 +35,33 @@ TEST(SharedShading, EachLevelIsCorrectedWithItsOwnUnitLengthBeforeTheBlend) {
     }
 }
 
+TEST(SharedShading, FootprintsWeighTheirLongSideAndTheirArea) {
+    using shading::surface_lod;
+    using shading::voxel_footprint_scale;
+    // A square footprint of side a reads a, turned any way.
+    EXPECT_NEAR(voxel_footprint_scale({3.0f, 0.0f}, {0.0f, 3.0f}), 3.0f, 1e-5f);
+    EXPECT_NEAR(voxel_footprint_scale({0.6f * 3.0f, 0.8f * 3.0f}, {-0.8f * 3.0f, 0.6f * 3.0f}), 3.0f, 1e-5f);
+    // Four times as long as wide: the mean of the long side 4a and the area's side 2a, sqrt(8) a.
+    EXPECT_NEAR(voxel_footprint_scale({4.0f, 0.0f}, {0.0f, 1.0f}), std::sqrt(8.0f), 1e-5f);
+    // Edge-on (parallel moves, no area): one level finer than the long side, not level 0.
+    EXPECT_NEAR(voxel_footprint_scale({2.0f, 0.0f}, {1.0f, 0.0f}), 1.0f, 1e-5f);
+    // A surface texture's level: log2 of the area's side, less one; forced levels as they are.
+    EXPECT_NEAR(surface_lod({8.0f, 0.0f}, {0.0f, 8.0f}, 0.0f, -1), 2.0f, 1e-5f);
+    EXPECT_NEAR(surface_lod({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, -1), 2.5f, 1e-5f);
+    EXPECT_EQ(surface_lod({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, 0), 0.0f);
+    EXPECT_EQ(surface_lod({0.0f, 0.0f}, {0.0f, 0.0f}, 0.0f, -1), 0.0f);
+    // The Earth's mapping: moving along the equator by one 2 pi / W of arc is one texel of u; along
+    // the meridian by pi / H, one texel of v.
+    const glm::vec2 du = shading::spherical_texel_move({1.0f, 0.0f, 0.0f},
+                                                       {0.0f, 0.0f, -6.2831853f / 2048.0f}, 2048.0f, 1024.0f);
+    EXPECT_NEAR(du.x, 1.0f, 1e-4f);
+    EXPECT_NEAR(du.y, 0.0f, 1e-6f);
+    const glm::vec2 dv = shading::spherical_texel_move(
+        {2.0f, 0.0f, 0.0f}, {0.0f, -2.0f * 3.14159265f / 1024.0f, 0.0f}, 2048.0f, 1024.0f);
+    EXPECT_NEAR(dv.x, 0.0f, 1e-6f);
+    EXPECT_NEAR(dv.y, 1.0f, 1e-4f);
+}
+
 TEST(SharedShading, CompositingAndEmissionFollowTheBlendEquation) {
     glm::vec4 acc(0.0f);
     acc = shading::composite(acc, glm::vec3(0.25f), 0.5f);

@@ -150,6 +150,21 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
     return vec2(t_in, t_out);
 }
 
+// A tet's voxels (u, v) per object unit across the screen (segment_lod's lod_scale), from fr and fu,
+// the level-0 voxel coordinates' (u, v) move along the camera's right and up: the geometric mean of
+// the longer of the two and the side of a square of their parallelogram's area, at most one level
+// finer than the longer alone. The longer alone (the paper's reading, and meso's until 2026-12-22)
+// blurs a footprint that is long one way (the texture squeezed at a sphere's poles, a shell seen
+// obliquely) as much across; the area alone, which surface textures use (surface_lod), read the
+// volumes too sharply: the mean met issue 12's bound on 38 of 42 scene/distance pairs against 35 and
+// 38, with the least low-frequency error of the three (docs/design-notes.md, "The footprint of a
+// tet's voxels").
+MESO_FN float voxel_footprint_scale(vec2 fr, vec2 fu) {
+    const float longer = max(sqrt(dot(fr, fr)), sqrt(dot(fu, fu)));
+    const float side = sqrt(abs(fr.x * fu.y - fr.y * fu.x));
+    return sqrt(longer * max(side, 0.25f * longer));
+}
+
 // Level of detail of a segment: log2 of the level-0 voxels one pixel spans there (pixel_size: the
 // object length a pixel spans at the segment, t times the angle a pixel subtends in a perspective view,
 // the image height over its pixels in an orthographic one; lod_scale: level-0 voxels (u, v) per object

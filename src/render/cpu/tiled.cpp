@@ -26,9 +26,10 @@ TetSetup tet_setup(const Shell& shell, const Camera& cam, uint32_t t, glm::vec3 
     ts.A = m.A;
     ts.eye_tex = m.A * eye + m.b;
     // Footprint across the surface only (u and v): along w the N samples of the ray already
-    // integrate, and counting w would blur u and v wherever the shell is seen obliquely.
+    // integrate, and counting w would blur u and v wherever the shell is seen obliquely. fr and fu are
+    // how far one object unit along the camera's right and up moves the level-0 voxel coordinates.
     const glm::vec3 fr = res * (m.A * cam.r), fu = res * (m.A * cam.u);
-    ts.lod_scale = std::max(std::hypot(fr.x, fr.y), std::hypot(fu.x, fu.y));
+    ts.lod_scale = shading::voxel_footprint_scale(glm::vec2(fr), glm::vec2(fu));
     ts.x0 = p[0];
     if (frame) {
         const glm::mat3 E(p[1] - p[0], p[2] - p[0], p[3] - p[0]);

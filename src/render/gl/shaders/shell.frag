@@ -74,7 +74,7 @@ void main() {
     // Level of detail (render/cpu/tiled.cpp tet_setup, march.h segment_lod).
     const vec3 res = frame.res_bias.xyz;
     const vec3 fr = res * (A * frame.r_k.xyz), fu = res * (A * frame.u_unit.xyz);
-    const float lod_scale = max(length(fr.xy), length(fu.xy));
+    const float lod_scale = voxel_footprint_scale(fr.xy, fu.xy);
     const float t_mid = 0.5 * (t_in + t_out);
     const float pixel_size = is_ortho() ? frame.eye_ortho.w / float(frame.size_samples.y)
                                         : t_mid * (2.0 * frame.r_k.w / float(frame.size_samples.y));
