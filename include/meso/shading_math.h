@@ -211,6 +211,17 @@ MESO_FN float surface_lod(vec2 dx, vec2 dy, float lod_bias, int mip_level) {
     return area > 0.0f ? 0.5f * MESO_LOG2(area) + MESO_SURFACE_LOD_OFFSET + lod_bias : 0.0f;
 }
 
+// The weight of level k + 1 in a sample whose level of detail lies `frac` past level k (in [0, 1)):
+// none up to 1/256, where the segment reads level k alone (half the texel reads), then rising from 0
+// to 1, so that the image is continuous in the level of detail. (A weight that jumped from 0 to 1/256
+// at the threshold let two renderers whose levels of detail differ by a rounding, the CPU renderer's
+// 8 lanes and its one-pixel march, differ by 1/256 of two levels' difference.)
+#define MESO_MIN_LEVEL_WEIGHT (1.0f / 256.0f)
+MESO_FN float level_weight(float frac) {
+    return frac > MESO_MIN_LEVEL_WEIGHT ? (frac - MESO_MIN_LEVEL_WEIGHT) / (1.0f - MESO_MIN_LEVEL_WEIGHT)
+                                        : 0.0f;
+}
+
 // Opacity of a sample of length ds from a texel alpha a_t that holds for a path of length L:
 // a = 1 - (1 - a_t)^(ds / L), exponent = ds / L (DESIGN section 6).
 MESO_FN float corrected_opacity(float a_t, float exponent) {

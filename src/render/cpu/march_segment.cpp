@@ -63,8 +63,8 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
     const RenderSettings& s = sg.in.settings;
     const float lod = segment_lod(sg.in, sg.ts, 0.5f * (sg.t_in + sg.t_out));
     const int k0 = int(lod), last = sg.in.volume.level_count() - 1;
-    sg.frac = lod - float(k0);
-    sg.blend = sg.frac > 1.0f / 256.0f && k0 < last;
+    sg.frac = shading::level_weight(lod - float(k0));
+    sg.blend = sg.frac > 0.0f && k0 < last;
     sg.L0 = &cache.levels[size_t(k0)];
     sg.L1 = &cache.levels[size_t(sg.blend ? k0 + 1 : k0)];
     const CpuLevel &L0 = *sg.L0, &L1 = *sg.L1;

@@ -233,8 +233,8 @@ inline PacketLevels packet_levels(const FrameInput& in, const TetSetup& ts, V8 t
             rejected |= 1u << k, active &= ~(1u << k);
             continue;
         }
-        const float frac = lods[k] - float(pl.k0);
-        const bool b = frac > 1.0f / 256.0f && pl.k0 < last;
+        const float frac = shading::level_weight(lods[k] - float(pl.k0));
+        const bool b = frac > 0.0f && pl.k0 < last;
         pl.frac[k] = b ? frac : 0.0f;  // a lane that does not blend mixes in nothing of the next level
         pl.blend = pl.blend || b;
     }

@@ -82,8 +82,8 @@ void main() {
     const float lod = segment_lod(pixel_size, lod_scale, frame.res_bias.w, frame.lod.x, frame.size_samples.w,
                                   last, frame.lod.w > 0.0);
     g_k0 = int(lod);
-    g_frac = lod - float(g_k0);
-    g_blend = g_frac > 1.0 / 256.0 && g_k0 < last;
+    g_frac = level_weight(lod - float(g_k0));
+    g_blend = g_frac > 0.0 && g_k0 < last;
     g_k1 = g_blend ? g_k0 + 1 : g_k0;
     const vec3 ad = A * d, origin_tex = A * o + b;
     int N = frame.size_samples.z;
