@@ -4,10 +4,12 @@
 // README's test command sets it: its set-up installs Mesa's llvmpipe) that is a failure instead.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <memory>
 #include <string>
 
+#include "checker.h"
 #include "meso/error.h"
 #include "meso/image.h"
 #include "meso/render.h"
@@ -263,4 +265,35 @@ TEST(GlRender, ItsPassesAreTheCpuRenderers) {
     }
     EXPECT_GT(both, 2000u);
     EXPECT_GE(double(same_depth), 0.97 * double(both));  // (a crossing between two samples may differ)
+}
+
+TEST(GlRender, AMinifiedImageIsReadAtThePixelsFootprint) {
+    // Surfaces.AMinifiedImageIsReadAtThePixelsFootprint through OpenGL: a checkerboard of single
+    // texels, 768 x 768, on a 2 x 2 plane seen from above at some 9.6 texels a pixel, reads its mean
+    // (half the lit white; the pyramid's coarser levels are 1/2 exactly) where the footprint comes from
+    // the fragments' derivatives; forced to level 0 it aliases.
+    GL_OR_SKIP(gl);
+    test::TempDir dir;
+    test::write_texel_checker(dir / "checker.exr", 768);
+    SceneDescription d = test::plane_from_above("uniform:sigma=0", 0.1f);
+    d.render.shadows.mode = ShadowMode::None;
+    const test::CheckerRenders c =
+        test::checker_renders(d, dir / "checker.exr", [&](const SceneDescription& s) {
+            Scene sc = build_scene(s);
+            VisibilitySorter sorter;
+            Framebuffer fb;
+            render_frame(sc, sorter, *gl, fb);
+            return fb;
+        });
+    const Framebuffer &fb = c.filtered, &aliased = c.aliased, &white = c.white;
+    double err = 0.0, err0 = 0.0;
+    int n = 0;
+    for (int y = 12; y < 84; ++y)
+        for (int x = 12; x < 84; ++x) {  // the plane's middle, |x|, |z| < 0.9
+            const float half = 0.5f * white.at(x, y).x;
+            EXPECT_NEAR(fb.at(x, y).x, half, 2e-3f) << x << "," << y;
+            err += std::abs(fb.at(x, y).x - half), err0 += std::abs(aliased.at(x, y).x - half), ++n;
+        }
+    EXPECT_GT(err0 / n, 20.0 * err / n);
+    EXPECT_GT(err0 / n, 0.05);
 }

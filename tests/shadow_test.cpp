@@ -11,6 +11,7 @@
 #include <memory>
 #include <random>
 
+#include "checker.h"
 #include "meso/error.h"
 #include "meso/image.h"
 #include "meso/scene.h"
@@ -45,22 +46,10 @@ SceneDescription fur_sphere(int segments, int side, glm::vec3 eye) {
 // light at `theta` degrees from the vertical in the x-y plane, no specular.
 SceneDescription slab_scene(const std::string& texture, float thickness, float theta, ShadowMode mode,
                             glm::vec3 light_colour = glm::vec3(1.0f)) {
-    SceneDescription d;
-    d.mesh = "plane:size=2:cells=8";
-    d.texture = texture;
-    d.thickness = thickness;
-    d.tiling = glm::vec2(1.0f);
-    d.view.width = d.view.height = 96;
-    d.view.eye = glm::vec3(0.0f, 5.0f, 0.0f);
-    d.view.target = glm::vec3(0.0f);
-    d.view.up = glm::vec3(0.0f, 0.0f, -1.0f);
-    d.view.orthographic = true;
-    d.view.ortho_height = 2.4f;
+    SceneDescription d = test::plane_from_above(texture, thickness);
     RenderSettings& r = d.render;
-    r.specular = 0.0f;
     r.ambient = glm::vec3(0.2f);
     r.base_colour = glm::vec3(0.5f);
-    r.background = glm::vec4(0.0f, 0.0f, 0.0f, 1.0f);
     const float t = glm::radians(theta);
     r.lights = {make_light(Light::Type::Directional, {std::sin(t), std::cos(t), 0.0f}, light_colour)};
     r.shadows.mode = mode;
@@ -616,20 +605,11 @@ TEST(Surfaces, AMinifiedImageIsReadAtThePixelsFootprint) {
     // centres alias it into a pattern far from 1/2. Perspective, from low over the plane, the far rows
     // too are grey: the footprint grows with the distance and the slant.
     test::TempDir dir;
-    Framebuffer img;
-    img.resize(768, 768);
-    for (int y = 0; y < 768; ++y)
-        for (int x = 0; x < 768; ++x) img.at(x, y) = glm::vec4(glm::vec3(float((x + y) % 2)), 1.0f);
-    write_image(img, dir / "checker.exr");
+    test::write_texel_checker(dir / "checker.exr", 768);
     SceneDescription d = slab_scene("uniform:sigma=0", 0.1f, 0.0f, ShadowMode::None);
-    d.base_texture = dir / "checker.exr";
-    const Framebuffer fb = render(d);
-    d.render.mip_level = 0;
-    const Framebuffer aliased = render(d);
-    d.render.mip_level = -1;
-    d.base_texture.clear();
-    d.render.base_colour = glm::vec3(1.0f);
-    const Framebuffer white = render(d);
+    const test::CheckerRenders c =
+        test::checker_renders(d, dir / "checker.exr", [](const SceneDescription& s) { return render(s); });
+    const Framebuffer &fb = c.filtered, &aliased = c.aliased, &white = c.white;
     double err = 0.0, err0 = 0.0;
     int n = 0;
     middle_pixels(fb, 0.9f, [&](int x, int y) {
@@ -642,6 +622,7 @@ TEST(Surfaces, AMinifiedImageIsReadAtThePixelsFootprint) {
     EXPECT_GT(err0 / n, 0.05);
     // From low over the plane: the texture under the middle of the image, near and far, reads grey.
     d.base_texture = dir / "checker.exr";
+    d.render.base_colour = glm::vec3(1.0f);  // (low_white's, below)
     d.view.orthographic = false;
     d.view.eye = glm::vec3(0.0f, 0.6f, 1.6f);
     d.view.target = glm::vec3(0.0f, 0.0f, -0.3f);
