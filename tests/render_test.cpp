@@ -11,6 +11,7 @@
 #include <memory>
 
 #include "meso/camera.h"
+#include "meso/image.h"
 #include "meso/mesh.h"
 #include "meso/render.h"
 #include "meso/shell.h"
@@ -410,6 +411,36 @@ TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
 }
 
 }  // namespace
+
+TEST(Render, ALodBiasShiftsTheLevelsTheFootprintChooses) {
+    // The level of detail plus lod_bias, clamped to the pyramid: a bias past its depth gives every
+    // segment the coarsest level, as forcing that level does, and one far below zero level 0, as forcing
+    // level 0 does; a bias of one level in between is neither.
+    FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f * 6, 0.9f * 6, 4.5f * 6});
+    VisibilitySorter sorter;
+    const auto order = sorter.sort(scene.shell, scene.camera, SortMethod::Sxmpvo).back_to_front;
+    auto draw = [&](float bias, int level) {
+        RenderSettings st = scene.settings;
+        st.lod_bias = bias, st.mip_level = level;
+        Framebuffer fb;
+        make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, order, st}, fb);
+        return fb;
+    };
+    const int last = scene.volume.level_count() - 1;
+    ASSERT_GE(last, 3);
+    const Framebuffer coarse = draw(16.0f, -1), fine = draw(-16.0f, -1), one = draw(1.0f, -1);
+    const Framebuffer forced_last = draw(0.0f, last), forced_0 = draw(0.0f, 0), by_footprint = draw(0.0f, -1);
+    EXPECT_GT(compare_images(coarse, forced_last).psnr, 90.0);
+    EXPECT_GT(compare_images(fine, forced_0).psnr, 90.0);
+    EXPECT_LT(compare_images(one, by_footprint).psnr, 60.0);
+    EXPECT_LT(compare_images(one, forced_last).psnr, 60.0);
+    EXPECT_LT(compare_images(by_footprint, forced_0).psnr, 60.0);  // (minified: the footprint reads coarser)
+    RenderSettings bad = scene.settings;
+    bad.lod_bias = std::nanf("");
+    Framebuffer fb;
+    EXPECT_THROW(make_cpu_renderer()->render({scene.shell, scene.volume, scene.camera, order, bad}, fb),
+                 Error);
+}
 
 TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
     // The 8-lane march against the one-pixel march (itself checked against Beer-Lambert and the

@@ -42,7 +42,7 @@ TEST(SceneFile, SetsEveryOptionItNames) {
         dir, R"J({"name": "Plane (trees)", "mesh": "plane:cells=4", "texture": "trees", "thickness": 0.4,
         "tiling": [2, 3], "width": 320, "height": 200, "camera": {"eye": [1, 2, 3], "target": [0, 0.5, 0], "fov": 30},
         "lights": [{"type": "dir", "direction": [0, 1, 0], "color": [1, 0.9, 0.8]}, {"type": "point", "position": [1, 1, 1]}],
-        "samples": 15, "opaque": true, "background": [0, 0, 0, 0], "draw_base": false,
+        "samples": 15, "opaque": true, "background": [0, 0, 0, 0], "draw_base": false, "lod_bias": -0.5,
         "paper": {"triangles": 384, "samples": 15, "fps": 16, "texture": "128x128x32"}})J");
     EXPECT_EQ(p.mesh, "plane:cells=4");
     EXPECT_EQ(p.texture, "trees");
@@ -63,6 +63,7 @@ TEST(SceneFile, SetsEveryOptionItNames) {
     EXPECT_EQ(p.render.samples, 15);
     EXPECT_TRUE(p.render.opaque);
     EXPECT_FALSE(p.render.draw_base);
+    EXPECT_FLOAT_EQ(p.render.lod_bias, -0.5f);
     EXPECT_EQ(p.render.background, glm::vec4(0.0f));
     EXPECT_EQ(p.name, "Plane (trees)");
     EXPECT_DOUBLE_EQ(p.paper.fps, 16.0);
@@ -87,6 +88,8 @@ TEST(SceneFile, BadValuesNameTheirJsonPath) {
     EXPECT_NE(error_of(dir, R"J({"camera": {"fov": 40, "zoom": 2}})J").find("/camera/zoom: unknown key"),
               std::string::npos);
     EXPECT_NE(error_of(dir, R"J({"opaque": "yes"})J").find("/opaque: expected true or false"),
+              std::string::npos);
+    EXPECT_NE(error_of(dir, R"J({"lod_bias": "sharp"})J").find("/lod_bias: expected a number"),
               std::string::npos);
     EXPECT_NE(error_of(dir, "[1, 2]").find("/: expected an object"), std::string::npos);
     // Syntax errors give the line and column.

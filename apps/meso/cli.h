@@ -33,6 +33,7 @@ struct SceneFlags {
     std::string background, base_color;
     std::vector<std::string> lights;
     int mip_level = -1;
+    float lod_bias = 0.0f;
     std::string filter;
     std::string shadows, base_texture;
     int shadow_res = 0;

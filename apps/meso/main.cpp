@@ -121,6 +121,11 @@ void add_look_options(CLI::App* render, SceneFlags& o) {
     render->add_option("--base-color", o.base_color, "Colour of the opaque base surface R,G,B")
         ->capture_default_str();
     render->add_flag("--no-base", o.no_base, "Do not draw the base surface");
+    render
+        ->add_option("--lod-bias", o.lod_bias,
+                     "Added to every level of detail, the volume's and the surface textures': levels coarser "
+                     "(> 0: smoother) or finer (< 0: sharper, more sparkle), in [-16, 16]")
+        ->capture_default_str();
     render->add_flag("--no-packets", o.no_packets,
                      "March one pixel at a time instead of 8 in SIMD lanes (the same image within rounding)");
     render->add_option("--light", o.lights,

@@ -70,6 +70,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"background", "--background"},
     {"base_color", "--base-color"},
     {"mip_level", "--mip-level"},
+    {"lod_bias", "--lod-bias"},
     {"filter", "--filter"},
     {"lights", "--light"},
     {"shadows", "--shadows"},
@@ -180,6 +181,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
             r.lights.push_back(from_flag("--light", [&] { return parse_light(l); }));
     }
     if (f.has("--mip-level")) r.mip_level = std::max(-1, f.mip_level);
+    if (f.has("--lod-bias")) r.lod_bias = f.lod_bias;
     if (f.has("--filter")) d.filter = from_flag("--filter", [&] { return parse_mip_filter(f.filter); });
     if (f.has("--shadows"))
         r.shadows.mode = from_flag("--shadows", [&] { return parse_shadow_mode(f.shadows); });

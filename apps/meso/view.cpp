@@ -343,6 +343,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         ImGui::Checkbox("unlit", &settings.unlit);
         ImGui::SliderInt("mip level", &settings.mip_level, -1, std::max(sc.volume.level_count() - 1, 0),
                          settings.mip_level < 0 ? "by footprint" : "%d");
+        ImGui::SliderFloat("lod bias", &settings.lod_bias, -2.0f, 2.0f, "%.2f levels");
         const char* modes[] = {"auto", "none", "depth", "transmittance"};
         ImGui::Combo("shadows", &shadows, modes, 4);
         if (animated) {

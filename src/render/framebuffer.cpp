@@ -15,6 +15,8 @@ void check_frame_input(const FrameInput& in) {
     if (!(s.unit_length > 0.0f) || !std::isfinite(s.unit_length))
         throw Error("unit_length", "must be positive");
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
+    if (!(s.lod_bias >= -16.0f && s.lod_bias <= 16.0f))
+        throw Error("lod_bias", "must be in [-16, 16] levels");
     for (const OpaqueObject& o : in.objects) {
         if (o.indices.size() % 3 != 0 || (!o.normals.empty() && o.normals.size() != o.positions.size()) ||
             (!o.uvs.empty() && o.uvs.size() != o.positions.size()))

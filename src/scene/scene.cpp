@@ -283,6 +283,8 @@ void check_settings(const RenderSettings& s) {
         throw Error("mip_level",
                     "must be -1 (chosen per segment) or a level, got " + std::to_string(s.mip_level));
     if (s.samples < 1 || s.samples > 4096) throw Error("samples", "must be in [1, 4096]");
+    if (!(s.lod_bias >= -16.0f && s.lod_bias <= 16.0f))
+        throw Error("lod_bias", "must be in [-16, 16] levels");
     if (!(s.min_samples_per_voxel >= 0.0f && s.min_samples_per_voxel <= 64.0f))
         throw Error("min_samples_per_voxel", "must be in [0, 64]");
     shading::shade_params(s);  // the lights the shaders hold (at most MESO_MAX_LIGHTS)

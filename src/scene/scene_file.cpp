@@ -119,22 +119,40 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         throw Error(path, std::string("invalid JSON: ") + e.what());
     }
     Reader rd{path};
-    rd.keys(j, "", {"name",        "mesh",
-                    "uv",          "texture",
-                    "thickness",   "fit_thickness",
-                    "unit_length", "tiling",
-                    "width",       "height",
-                    "camera",      "lights",
-                    "samples",     "sort",
-                    "opaque",      "unlit",
-                    "background",  "base_color",
-                    "draw_base",   "mip_level",
-                    "paper",       "min_samples_per_voxel",
-                    "tile_size",   "spp",
-                    "up_axis",     "shadows",
-                    "objects",     "base_texture",
-                    "animation",   "time",
-                    "ambient",     "filter"});
+    rd.keys(j, "",
+            {"name",
+             "mesh",
+             "uv",
+             "texture",
+             "thickness",
+             "fit_thickness",
+             "unit_length",
+             "tiling",
+             "width",
+             "height",
+             "camera",
+             "lights",
+             "samples",
+             "sort",
+             "opaque",
+             "unlit",
+             "background",
+             "base_color",
+             "draw_base",
+             "mip_level",
+             "lod_bias",
+             "paper",
+             "min_samples_per_voxel",
+             "tile_size",
+             "spp",
+             "up_axis",
+             "shadows",
+             "objects",
+             "base_texture",
+             "animation",
+             "time",
+             "ambient",
+             "filter"});
     RenderSettings& r = d.render;
     if (j.contains("name")) d.name = rd.string(j["name"], "/name");
     if (j.contains("mesh")) {
@@ -230,6 +248,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         const std::string filter = rd.string(j["filter"], "/filter");
         d.filter = rd.parsed("/filter", [&] { return parse_mip_filter(filter); });
     }
+    if (j.contains("lod_bias")) r.lod_bias = float(rd.number(j["lod_bias"], "/lod_bias"));
     if (j.contains("mip_level")) r.mip_level = std::max(-1, rd.integer(j["mip_level"], "/mip_level"));
     if (j.contains("shadows")) {
         const json& sh = j["shadows"];
