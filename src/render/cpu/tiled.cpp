@@ -383,8 +383,9 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
         return shading::spherical_texel_move(p - tex->centre, r, float(tex->width), float(tex->height));
     };
     const glm::vec2 dx = moved(px + 1, py), dy = moved(px, py + 1);
-    return tex->lookup(
-        uv, p, grazing ? float(tex->mips.size()) : shading::surface_lod(dx, dy, s.lod_bias, s.mip_level));
+    return tex->lookup(uv, p,
+                       grazing && s.mip_level < 0 ? float(tex->mips.size())
+                                                  : shading::surface_lod(dx, dy, s.lod_bias, s.mip_level));
 }
 
 glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {
