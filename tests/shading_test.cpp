@@ -36,7 +36,7 @@ TEST(SharedShading, EachLevelIsCorrectedWithItsOwnUnitLengthBeforeTheBlend) {
 }
 
 TEST(SharedShading, FootprintsWeighTheirLongSideAndTheirArea) {
-    using shading::surface_lod;
+    using shading::surface_taps;
     using shading::voxel_footprint_scale;
     // A square footprint of side a reads a, turned any way.
     EXPECT_NEAR(voxel_footprint_scale({3.0f, 0.0f}, {0.0f, 3.0f}), 3.0f, 1e-5f);
@@ -45,11 +45,18 @@ TEST(SharedShading, FootprintsWeighTheirLongSideAndTheirArea) {
     EXPECT_NEAR(voxel_footprint_scale({4.0f, 0.0f}, {0.0f, 1.0f}), std::sqrt(8.0f), 1e-5f);
     // Edge-on (parallel moves, no area): one level finer than the long side, not level 0.
     EXPECT_NEAR(voxel_footprint_scale({2.0f, 0.0f}, {1.0f, 0.0f}), 1.0f, 1e-5f);
-    // A surface texture's level: log2 of the area's side, less one; forced levels as they are.
-    EXPECT_NEAR(surface_lod({8.0f, 0.0f}, {0.0f, 8.0f}, 0.0f, -1), 2.0f, 1e-5f);
-    EXPECT_NEAR(surface_lod({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, -1), 2.5f, 1e-5f);
-    EXPECT_EQ(surface_lod({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, 0), 0.0f);
-    EXPECT_EQ(surface_lod({0.0f, 0.0f}, {0.0f, 0.0f}, 0.0f, -1), 0.0f);
+    // A surface texture's taps: a square footprint of side 8 texels is one tap at log2 8 - 1; one 32
+    // long and 2 across, 4 taps along it (at most), each a square of 32 / 4 (log2 8 - 1, plus the
+    // bias); 6 by 2, 3 taps each 2 across; forced levels one tap as they are; no move, level 0.
+    EXPECT_EQ(surface_taps({8.0f, 0.0f}, {0.0f, 8.0f}, 0.0f, -1), glm::vec4(0.0f, 8.0f, 1.0f, 2.0f));
+    const glm::vec4 t = surface_taps({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, -1);
+    EXPECT_EQ(glm::vec3(t), glm::vec3(32.0f, 0.0f, 4.0f));
+    EXPECT_NEAR(t.w, 2.5f, 1e-5f);
+    const glm::vec4 t3 = surface_taps({0.0f, 2.0f}, {6.0f, 0.0f}, 0.0f, -1);
+    EXPECT_EQ(glm::vec3(t3), glm::vec3(6.0f, 0.0f, 3.0f));
+    EXPECT_NEAR(t3.w, 0.0f, 1e-5f);
+    EXPECT_EQ(surface_taps({32.0f, 0.0f}, {0.0f, 2.0f}, 0.5f, 2), glm::vec4(0.0f, 0.0f, 1.0f, 2.0f));
+    EXPECT_EQ(surface_taps({0.0f, 0.0f}, {0.0f, 0.0f}, 0.0f, -1), glm::vec4(0.0f, 0.0f, 1.0f, 0.0f));
     // The Earth's mapping: moving along the equator by one 2 pi / W of arc is one texel of u; along
     // the meridian by pi / H, one texel of v.
     const glm::vec2 du = shading::spherical_texel_move({1.0f, 0.0f, 0.0f},

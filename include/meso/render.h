@@ -57,6 +57,8 @@ struct SurfaceTexture {
     // The colour there, read at level of detail `lod` (log2 of the footprint in level-0 texels; <= 0:
     // level 0; between levels, the two blended).
     glm::vec3 lookup(glm::vec2 uv, glm::vec3 position, float lod = 0.0f) const;
+    // The same at level-0 texel coordinates c (texel_coords').
+    glm::vec3 sample(glm::vec2 c, float lod) const;
 };
 
 // An opaque triangle mesh drawn with the shell (DESIGN section 8): no texture volume, the same

@@ -35,6 +35,7 @@ using vec4 = glm::vec4;
 using mat3 = glm::mat3;
 using glm::dot;
 using std::abs;
+using std::ceil;
 using std::floor;
 using std::sqrt;
 inline float max(float a, float b) {  // GLSL's max and min (std's differ on NaN order)
@@ -155,7 +156,7 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
 // the longer of the two and the side of a square of their parallelogram's area, at most one level
 // finer than the longer alone. The longer alone (the paper's reading, and meso's until 2026-12-22)
 // blurs a footprint that is long one way (the texture squeezed at a sphere's poles, a shell seen
-// obliquely) as much across; the area alone, which surface textures use (surface_lod), read the
+// obliquely) as much across; the area alone, which surface textures use (surface_taps), read the
 // volumes too sharply: the mean met issue 12's bound on 38 of 42 scene/distance pairs against 35 and
 // 38, with the least low-frequency error of the three (docs/design-notes.md, "The footprint of a
 // tet's voxels").
@@ -184,15 +185,6 @@ MESO_FN float segment_lod(float pixel_size, float lod_scale, float lod_bias, flo
     return one_level ? floor(l + 0.5f) : l;
 }
 
-// A surface texture's level of detail (SurfaceTexture::lookup's lod) from how far its texel
-// coordinates move between a pixel and its neighbours along x and along y (dx, dy, in level-0 texels,
-// unwrapped across the texture's seams): the pixel's footprint is the parallelogram they span, and the
-// level is log2 of its side were it square, less one, since a trilinear read at level l weighs texels
-// by a tent 2 2^l wide (two levels' texels) where the pixel's supersampled truth is a box of that one
-// side. Not OpenGL's rho (the longer of the two, log2 of its length): at the limb of a sphere or on a
-// plane seen at a grazing angle the footprint is long and thin, and the longer side blurs it across as
-// much as along (docs/design-notes.md, "Surface textures read at the pixel's footprint", has both
-// measured). A forced mip level (>= 0) is read as it is.
 // How far the spherical mapping's texel coordinates (SurfaceTexture::texel_coords: u = atan2(-z, x) /
 // 2 pi, v = acos(y / |q|) / pi, times the image's size) move for a small move dq of the point at q
 // from the centre: their derivatives (u's by atan2's, v's as atan2(sqrt(x^2 + z^2), y)), finite on
@@ -204,11 +196,28 @@ MESO_FN vec2 spherical_texel_move(vec3 q, vec3 dq, float width, float height) {
     return vec2(du * (0.5f / 3.14159265f) * width, dv * (1.0f / 3.14159265f) * height);
 }
 
+// A surface texture's read of a pixel's footprint, from how far its texel coordinates move between
+// the pixel and its neighbours along x and along y (dx, dy, in level-0 texels, unwrapped across the
+// texture's seams): the parallelogram they span is read as up to MESO_SURFACE_TAPS trilinear taps
+// spread evenly along its longer side (anisotropic filtering, as a GPU's, but the same taps in both
+// renderers), each at the level of a square as wide as the parallelogram across, or as long as its
+// longer side over the taps where that is more: log2 of that side, less one, since a trilinear read
+// at level l weighs texels by a tent 2 2^l wide where the pixel's supersampled truth is a box of that
+// side (docs/design-notes.md, "Surface textures read at the pixel's footprint", has the choices
+// measured). Returns the longer move (x, y: the taps lie at (k + 1/2) / n - 1/2 of it from the
+// centre), the tap count n (z) and the level (w); a forced mip level (>= 0) is one tap at that level.
+#define MESO_SURFACE_TAPS 4
 #define MESO_SURFACE_LOD_OFFSET (-1.0f)
-MESO_FN float surface_lod(vec2 dx, vec2 dy, float lod_bias, int mip_level) {
-    if (mip_level >= 0) return float(mip_level);
-    const float area = abs(dx.x * dy.y - dx.y * dy.x);
-    return area > 0.0f ? 0.5f * MESO_LOG2(area) + MESO_SURFACE_LOD_OFFSET + lod_bias : 0.0f;
+MESO_FN vec4 surface_taps(vec2 dx, vec2 dy, float lod_bias, int mip_level) {
+    if (mip_level >= 0) return vec4(0.0f, 0.0f, 1.0f, float(mip_level));
+    const float lx = sqrt(dot(dx, dx)), ly = sqrt(dot(dy, dy));
+    const vec2 major = lx > ly ? dx : dy;
+    const float longer = max(lx, ly), area = abs(dx.x * dy.y - dx.y * dy.x);
+    const float across = longer > 0.0f ? area / longer : 0.0f;
+    const float n = clamp(ceil(longer / max(across, 1e-6f)), 1.0f, float(MESO_SURFACE_TAPS));
+    const float side = max(across, longer / n);
+    return vec4(major.x, major.y, n,
+                side > 0.0f ? MESO_LOG2(side) + MESO_SURFACE_LOD_OFFSET + lod_bias : 0.0f);
 }
 
 // The weight of level k + 1 in a sample whose level of detail lies `frac` past level k (in [0, 1)):

@@ -217,8 +217,11 @@ void SurfaceTexture::build_mips() {
 }
 
 glm::vec3 SurfaceTexture::lookup(glm::vec2 uv, glm::vec3 position, float lod) const {
+    return sample(texel_coords(uv, position), lod);
+}
+
+glm::vec3 SurfaceTexture::sample(glm::vec2 c, float lod) const {
     if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return glm::vec3(0.0f);
-    const glm::vec2 c = texel_coords(uv, position);
     const bool wrap_y = mapping != Mapping::Spherical;
     const float l = lod > 0.0f ? std::min(lod, float(mips.size())) : 0.0f;  // (NaN: level 0)
     const int k = int(l);

@@ -383,9 +383,14 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
         return shading::spherical_texel_move(p - tex->centre, r, float(tex->width), float(tex->height));
     };
     const glm::vec2 dx = moved(px + 1, py), dy = moved(px, py + 1);
-    return tex->lookup(uv, p,
-                       grazing && s.mip_level < 0 ? float(tex->mips.size())
-                                                  : shading::surface_lod(dx, dy, s.lod_bias, s.mip_level));
+    if (grazing && s.mip_level < 0) return tex->lookup(uv, p, float(tex->mips.size()));
+    // The footprint's taps along its longer side (shading::surface_taps; surface.frag's the same).
+    const glm::vec4 taps = shading::surface_taps(dx, dy, s.lod_bias, s.mip_level);
+    const glm::vec2 c = tex->texel_coords(uv, p), major(taps.x, taps.y);
+    const int n = int(taps.z);
+    glm::vec3 sum(0.0f);
+    for (int k = 0; k < n; ++k) sum += tex->sample(c + ((float(k) + 0.5f) / float(n) - 0.5f) * major, taps.w);
+    return sum / float(n);
 }
 
 glm::vec3 TiledRenderer::surface_colour(const FrameInput& in, const TileScratch& sc, size_t i) const {

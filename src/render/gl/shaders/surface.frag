@@ -25,7 +25,7 @@ vec2 texel_coords(vec3 pos, vec2 uv, vec2 size) {
     return vec2((q.x - floor(q.x)) * size.x, (1.0 - (q.y - floor(q.y))) * size.y);  // v up, rows down
 }
 
-// SurfaceTexture::lookup at the pixel's footprint (TiledRenderer::surface_albedo): the texel
+// SurfaceTexture::lookup at the pixel's footprint, its taps (TiledRenderer::surface_albedo): the texel
 // coordinates' move to the neighbouring pixels, from the surface point's and uv's derivatives (dpx, dpy,
 // duvx, duvy, taken before any fragment of the quad is discarded).
 vec3 albedo_at(vec3 pos, vec3 dpx, vec3 dpy, vec2 duvx, vec2 duvy) {
@@ -39,8 +39,12 @@ vec3 albedo_at(vec3 pos, vec3 dpx, vec3 dpy, vec2 duvx, vec2 duvy) {
         dx = spherical_texel_move(pos - u_centre, dpx, size.x, size.y);
         dy = spherical_texel_move(pos - u_centre, dpy, size.x, size.y);
     }
-    const float lod = surface_lod(dx, dy, frame.res_bias.w, frame.size_samples.w);
-    return textureLod(u_texture, c / size, lod).rgb;
+    const vec4 taps = surface_taps(dx, dy, frame.res_bias.w, frame.size_samples.w);
+    const int n = int(taps.z);
+    vec3 sum = vec3(0.0);
+    for (int k = 0; k < n; ++k)
+        sum += textureLod(u_texture, (c + ((float(k) + 0.5) / float(n) - 0.5) * taps.xy) / size, taps.w).rgb;
+    return sum / float(n);
 }
 
 void main() {
