@@ -156,10 +156,10 @@ MESO_FN vec2 tet_segment(MESO_ARRAY4(vec3, n), MESO_ARRAY4(float, num), vec3 d, 
 // the longer of the two and the side of a square of their parallelogram's area, at most one level
 // finer than the longer alone. The longer alone (the paper's reading, and meso's until 2026-12-22)
 // blurs a footprint that is long one way (the texture squeezed at a sphere's poles, a shell seen
-// obliquely) as much across; the area alone, which surface textures use (surface_taps), read the
-// volumes too sharply: the mean met issue 12's bound on 38 of 42 scene/distance pairs against 35 and
-// 38, with the least low-frequency error of the three (docs/design-notes.md, "The footprint of a
-// tet's voxels").
+// obliquely) as much across; the area alone (what surface textures read, through their taps:
+// surface_taps) read the volumes too sharply: the mean met issue 12's bound on 38 of 42
+// scene/distance pairs against 35 and 38, with the least low-frequency error of the three
+// (docs/design-notes.md, "The footprint of a tet's voxels").
 MESO_FN float voxel_footprint_scale(vec2 fr, vec2 fu) {
     const float longer = max(sqrt(dot(fr, fr)), sqrt(dot(fu, fu)));
     const float side = sqrt(abs(fr.x * fu.y - fr.y * fu.x));

@@ -177,7 +177,7 @@ struct BoxTap {
     float w[4];
 };
 std::vector<BoxTap> box_taps(int n, int m) {
-    std::vector<BoxTap> taps = std::vector<BoxTap>(size_t(m));
+    std::vector<BoxTap> taps(static_cast<size_t>(m));
     const double scale = double(n) / double(m);
     for (int i = 0; i < m; ++i) {
         const double a = i * scale, b = (i + 1) * scale;

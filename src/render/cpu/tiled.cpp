@@ -355,7 +355,8 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
         uv = (1.0f - sc.bary[i].x - sc.bary[i].y) * c[0] + sc.bary[i].x * c[1] + sc.bary[i].y * c[2];
     }
     const glm::vec3 p = in.camera.eye + sc.off(i) + sc.t_limit[i] * sc.dir(i);
-    if (tex->mips.empty() || s.mip_level == 0) return tex->lookup(uv, p, 0.0f);
+    // A forced level (or no pyramid) needs no footprint.
+    if (tex->mips.empty() || s.mip_level >= 0) return tex->lookup(uv, p, float(std::max(s.mip_level, 0)));
     // The footprint: where the rays of the next pixel along x and along y meet the triangle's plane,
     // and how far the texture coordinates move there (OpenGL's derivatives, taken exactly).
     const BaseSetup& bs = base_[b];
@@ -363,6 +364,10 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
     const int tw = sc.rect.x1 - sc.rect.x0 + 1;
     const int px = sc.rect.x0 + int(i % size_t(tw)), py = sc.rect.y0 + int(i / size_t(tw));
     const glm::vec3 nf = glm::cross(bs.e1, bs.e2);
+    // r = a e1 + b e2 on the triangle (its Gram matrix g, once a pixel), so uv moves by a (uv1 - uv0) +
+    // b (uv2 - uv0).
+    const float g11 = glm::dot(bs.e1, bs.e1), g12 = glm::dot(bs.e1, bs.e2), g22 = glm::dot(bs.e2, bs.e2),
+                det = g11 * g22 - g12 * g12;
     // (A neighbour's ray that misses the plane, grazing it: the coarsest level.)
     bool grazing = false;
     auto moved = [&](int x, int y) {
@@ -370,10 +375,8 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
         const float t1 = glm::dot(nf, p - o1) / glm::dot(nf, d1);
         const glm::vec3 r = o1 + t1 * d1 - p;
         if (!(t1 > 0.0f) || !std::isfinite(glm::dot(r, r))) return grazing = true, glm::vec2(0.0f);
-        if (uv_mapped) {  // r = a e1 + b e2 on the triangle, so uv moves by a (uv1 - uv0) + b (uv2 - uv0)
-            const float g11 = glm::dot(bs.e1, bs.e1), g12 = glm::dot(bs.e1, bs.e2),
-                        g22 = glm::dot(bs.e2, bs.e2);
-            const float r1 = glm::dot(bs.e1, r), r2 = glm::dot(bs.e2, r), det = g11 * g22 - g12 * g12;
+        if (uv_mapped) {
+            const float r1 = glm::dot(bs.e1, r), r2 = glm::dot(bs.e2, r);
             const float a = (r1 * g22 - r2 * g12) / det, bb = (r2 * g11 - r1 * g12) / det;
             const auto& c = surface_uv_[b];
             const glm::vec2 d = (a * (c[1] - c[0]) + bb * (c[2] - c[0])) * tex->uv_scale *
@@ -383,7 +386,7 @@ glm::vec3 TiledRenderer::surface_albedo(const FrameInput& in, const TileScratch&
         return shading::spherical_texel_move(p - tex->centre, r, float(tex->width), float(tex->height));
     };
     const glm::vec2 dx = moved(px + 1, py), dy = moved(px, py + 1);
-    if (grazing && s.mip_level < 0) return tex->lookup(uv, p, float(tex->mips.size()));
+    if (grazing) return tex->lookup(uv, p, float(tex->mips.size()));
     // The footprint's taps along its longer side (shading::surface_taps; surface.frag's the same).
     const glm::vec4 taps = shading::surface_taps(dx, dy, s.lod_bias, s.mip_level);
     const glm::vec2 c = tex->texel_coords(uv, p), major(taps.x, taps.y);
