@@ -64,7 +64,8 @@ OrderCheck check_order(const Shell& s, const Camera& cam, std::span<const uint32
         const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
         for_each_binned_pixel(bins, tile, tr, [&](uint32_t t, int x, int y, size_t i) {
             double t_in, t_out;
-            exact_tet_segment(s.planes[t], glm::dvec3(cam.ray_origin(x, y)), glm::dvec3(cam.ray_dir(x, y)), t_in, t_out);
+            exact_tet_segment(s.planes[t], glm::dvec3(cam.ray_origin(x, y)), glm::dvec3(cam.ray_dir(x, y)),
+                              t_in, t_out);
             // Segments of no length (a ray along an edge) draw nothing and have no order.
             if (t_out - t_in > 1e-6 * std::max(1.0, t_out))
                 L.hits[i].push_back({t_in, t_out, position[t], t});

@@ -16,16 +16,16 @@ namespace meso::gl {
 constexpr int kMaxLevels = 32;
 
 struct GlFrame {
-    glm::vec4 eye_ortho;             // eye; w: orthographic image height (0: perspective)
-    glm::vec4 f_aspect;              // forward; w: W / H
-    glm::vec4 r_k;                   // right; w: tan(fov / 2)
-    glm::vec4 u_unit;                // up; w: L0
-    glm::vec4 res_bias;              // level 0's size; w: lod bias
-    glm::vec4 background;            // straight colour and alpha
-    glm::vec4 base_term;             // base albedo; w: early termination
-    glm::ivec4 size_samples;         // width, height, N, forced mip level
-    glm::ivec4 flags;                // last level, glow, unused, tets drawn
-    glm::vec4 lod;                   // finer levels, min samples per voxel, depth scale, one level (1: no blend)
+    glm::vec4 eye_ortho;      // eye; w: orthographic image height (0: perspective)
+    glm::vec4 f_aspect;       // forward; w: W / H
+    glm::vec4 r_k;            // right; w: tan(fov / 2)
+    glm::vec4 u_unit;         // up; w: L0
+    glm::vec4 res_bias;       // level 0's size; w: lod bias
+    glm::vec4 background;     // straight colour and alpha
+    glm::vec4 base_term;      // base albedo; w: early termination
+    glm::ivec4 size_samples;  // width, height, N, forced mip level
+    glm::ivec4 flags;         // last level, glow, unused, tets drawn
+    glm::vec4 lod;            // finer levels, min samples per voxel, depth scale, one level (1: no blend)
     float layer_length[kMaxLevels];  // the shader's vec4 layer_length[8]: four a vec4, as std140 packs them
 };
 static_assert(offsetof(GlFrame, layer_length) == 160 && sizeof(GlFrame) == 160 + 4 * kMaxLevels);
