@@ -442,6 +442,85 @@ TEST(Render, ALodBiasShiftsTheLevelsTheFootprintChooses) {
                  Error);
 }
 
+TEST(Render, ARunOfFogIsTheClosedFormOfItsProfile) {
+    // A fog of extinction sigma exp(-w / f) over a plane (its bricks all layered), unlit, at level 0,
+    // seen at four angles: a pixel's opacity is 1 - exp(-L sigma f (1 - exp(-1 / f))), L its path
+    // through the slab. The runs of fog (RenderSettings::fog_runs) meet that closed form within 1e-3 at
+    // 4 samples a segment, in packets and one pixel at a time; the same march sample by sample misses it
+    // (the midpoint rule on an exponential: 5e-3 to 1e-2 here, the runs 1.5e-4), which the test also
+    // asserts, so that the runs are what passes. Lit by a directional light (the fog's light then the
+    // same along a run), the runs agree with the reference renderer's dense march (3e-5; sampled: 0.02).
+    const float h = 0.25f;
+    ShellOptions o;
+    o.thickness = h;
+    const Shell shell = build_shell(make_plane(2.0f, 4), o);
+    TextureContext ctx;
+    ctx.thickness = h;
+    const double sigma = 8.0, f = 0.3;
+    const Volume fog = make_texture("fog:res=8:depth=32:sigma=8:falloff=0.3:color=1,1,1", ctx);
+    const double per_length = sigma * f * (1.0 - std::exp(-1.0 / f));
+    for (const Camera& cam : slab_views()) {
+        RenderSettings st = unlit_settings(h / 32.0f, 4);
+        st.mip_level = 0;
+        const Framebuffer runs = render(shell, fog, cam, st);
+        st.packets = false;
+        const Framebuffer one_pixel = render(shell, fog, cam, st);
+        st.packets = true, st.fog_runs = false;
+        const Framebuffer sampled = render(shell, fog, cam, st);
+        double worst_runs = 0.0, worst_one = 0.0, worst_sampled = 0.0;
+        size_t seen = 0;
+        for (int y = 0; y < cam.height; ++y)
+            for (int x = 0; x < cam.width; ++x) {
+                double length;
+                if (!slab_path(cam, x, y, h, length)) continue;
+                const double expect = 1.0 - std::exp(-per_length * length);
+                worst_runs = std::max(worst_runs, std::abs(double(runs.at(x, y).x) - expect));
+                worst_one = std::max(worst_one, std::abs(double(one_pixel.at(x, y).x) - expect));
+                worst_sampled = std::max(worst_sampled, std::abs(double(sampled.at(x, y).x) - expect));
+                ++seen;
+            }
+        EXPECT_GT(seen, 1000u);
+        EXPECT_LT(worst_runs, 1e-3);
+        EXPECT_LT(worst_one, 1e-3);
+        EXPECT_GT(worst_sampled, 3.0 * worst_runs);
+    }
+    RenderSettings lit;
+    lit.samples = 4, lit.mip_level = 0, lit.unit_length = h / 32.0f;
+    lit.background = glm::vec4(0, 0, 0, 1), lit.base_colour = glm::vec3(0.2f, 0.3f, 0.1f);
+    lit.lights = {
+        make_light(Light::Type::Directional, glm::normalize(glm::vec3(0.3f, 1.0f, 0.2f)), glm::vec3(0.9f))};
+    // (The same fog with its normals cleared: lit as an isotropic medium, the same light all along.)
+    Volume ground = make_volume(8, 8, 32, "fog without normals");
+    for (int z = 0; z < 32; ++z) {
+        const double w = (double(z) + 0.5) / 32.0;
+        const float a = float(-std::expm1(-sigma * std::exp(-w / f) * double(h) / 32.0));
+        for (int y = 0; y < 8; ++y)
+            for (int x = 0; x < 8; ++x) ground.levels[0].rgba[ground.levels[0].index(x, y, z)] = {1, 1, 1, a};
+    }
+    build_mip_pyramid(ground);
+    for (VolumeLevel& l : ground.levels) std::fill(l.normals.begin(), l.normals.end(), glm::vec3(0.0f));
+    pack_volume(ground);
+    const Camera cam = slab_views()[2];
+    const Framebuffer runs = render(shell, ground, cam, lit);
+    lit.fog_runs = false;
+    Framebuffer dense;
+    make_reference_renderer()->render({shell, ground, cam, {}, lit}, dense);
+    lit.fog_runs = true, lit.samples = 4;
+    const Framebuffer sampled_lit = [&] {
+        RenderSettings t = lit;
+        t.fog_runs = false;
+        return render(shell, ground, cam, t);
+    }();
+    float worst = 0.0f, worst_sampled = 0.0f;
+    for (size_t i = 0; i < dense.pixels.size(); ++i) {
+        worst = std::max(worst, glm::length(glm::vec3(runs.pixels[i] - dense.pixels[i])));
+        worst_sampled =
+            std::max(worst_sampled, glm::length(glm::vec3(sampled_lit.pixels[i] - dense.pixels[i])));
+    }
+    EXPECT_LT(worst, 1e-3f);
+    EXPECT_GT(worst_sampled, 3.0f * worst);
+}
+
 TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
     // The 8-lane march against the one-pixel march (itself checked against Beer-Lambert and the
     // reference): fur and clouds (mixed bricks, levels blended at this distance), trees in fog (layered

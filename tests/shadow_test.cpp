@@ -852,6 +852,21 @@ TEST(Shadows, KnotsPastTheTexelRuleHoldOnlyWhereTheirMiddleSampleAgrees) {
     render_frame(sc, s, sorter, *r, blind);
     EXPECT_LT(compare_images(every, blind).psnr, 55.0) << "the middle sample's test decides nothing here";
 #endif
+    // The ground fog's runs (RenderSettings::fog_runs: the packets composite a run of fog samples as one,
+    // lit by each light's visibility at the run's samples, from the knots, weighed by what each adds to
+    // the run's opacity) against the same knots read sample by sample: 60 dB or more (Table 1's plane
+    // at 512x512: 74.4 dB; weighed by extinction alone 69.6, the plain mean 56.8). A dense medium's
+    // weights: Scene.MoreRaysPerPixelConvergeToASixteenRayReference (by extinction alone its 16 rays
+    // fell from 65 to 37 dB against the reference).
+    s.shadows.medium_tolerance = ShadowSettings{}.medium_tolerance;
+    s.fog_runs = false;
+    Framebuffer sampled;
+    render_frame(sc, s, sorter, *r, sampled);
+    const ImageDifference runs = compare_images(sampled, knots);
+    EXPECT_GT(runs.psnr, 60.0);
+#if defined(MESO_SIMD8)  // (the packets' runs; a build without AVX2 reads every sample under maps)
+    EXPECT_GT(runs.max_error, 0.0) << "no run was lit by the maps";
+#endif
 }
 
 TEST(Shadows, MapsKeptFromFrameToFrameAreTheMapsOfThatFrame) {

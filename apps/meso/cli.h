@@ -29,7 +29,7 @@ struct SceneFlags {
     std::string sort;
     int samples = 0, spp = 1;
     float min_samples_per_voxel = 0.0f;
-    bool opaque = false, unlit = false, no_base = false, no_packets = false;
+    bool opaque = false, unlit = false, no_base = false, no_packets = false, no_fog_runs = false;
     std::string background, base_color;
     std::vector<std::string> lights;
     int mip_level = -1;

@@ -128,6 +128,10 @@ void add_look_options(CLI::App* render, SceneFlags& o) {
         ->capture_default_str();
     render->add_flag("--no-packets", o.no_packets,
                      "March one pixel at a time instead of 8 in SIMD lanes (the same image within rounding)");
+    render->add_flag(
+        "--no-fog-runs", o.no_fog_runs,
+        "Sample a fog (layered medium) one sample at a time instead of each run of its samples in "
+        "closed form (the CPU renderer; within the sampling's error)");
     render->add_option("--light", o.lights,
                        "Light dir:X,Y,Z[:R,G,B] (towards the light) or point:X,Y,Z[:R,G,B]; repeatable "
                        "(default: a key light over the viewer's shoulder)");

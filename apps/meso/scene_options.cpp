@@ -166,6 +166,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--unlit")) r.unlit = true;
     if (f.has("--no-base")) r.draw_base = false;
     if (f.has("--no-packets")) r.packets = false;
+    if (f.has("--no-fog-runs")) r.fog_runs = false;
     if (f.has("--background")) {
         // R,G,B (opaque) or R,G,B,A.
         const size_t n = size_t(std::count(f.background.begin(), f.background.end(), ',')) + 1;

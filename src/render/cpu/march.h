@@ -71,6 +71,20 @@ inline bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blen
     return box_maybe_dense(L0, lo, hi) || (blend && box_maybe_dense(L1, lo, hi));
 }
 
+// Whether a segment's samples in layered bricks may go as runs of fog: one level read (no blend), its
+// table of one colour, and a light that is then the same everywhere along the run (a table without
+// normals, no shadow map and every light directional: shading::k_unoriented) or none (unlit); not in
+// a light pass, whose map wants each sample's optical depth.
+inline bool fog_runs(const RenderSettings& s, const CpuLevel& L0, bool blend, bool lit, bool not_light_pass,
+                     bool unoriented_light) {
+    return s.fog_runs && !blend && not_light_pass && L0.layer_one_colour && !L0.layer_g.empty() &&
+           (!lit || (unoriented_light && L0.layer_no_normals)) && !s.opaque;
+}
+// The layer table's coordinate (cell_z's, before its clamp) of texture coordinate w.
+inline float layer_z(const CpuLevel& l, float w) {
+    return w * float(l.nz) - 0.5f;
+}
+
 // Colour and (when `normal` is given) texture normal at point q of texture space: each level's cell,
 // mixed by frac where the segment blends; zero where both levels' bricks are empty. What opaque mode
 // shades its hit with.

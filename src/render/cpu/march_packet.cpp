@@ -335,6 +335,55 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     }
     const bool depths = stage && !lit && !blend;  // PacketComposite::add_depth
     if (depths) comp.begin_depths(termination_depth_);
+    // Runs of fog: a lane's samples in a row in layered bricks composite as one, their optical depth in
+    // closed form (fog_runs, docs/design-notes.md "Fog between the samples").
+    // Under shadow maps read at knots (directional lights only, every map in 8 lanes), a run's light
+    // is the ambient plus each light times its visibility at the run's samples, averaged.
+    bool directional = true;
+    for (int li = 0; li < shade_params_.light_count; ++li)
+        directional = directional && shade_params_.lights[li].type < 0.5f;
+    const bool knot_lit = lit && shadows_.any && comp.stride > 1 && directional;
+    const bool runs = fog_runs(s, L0, blend, lit, !stage, unoriented_light_ || knot_lit);
+    unsigned open = 0;               // lanes in a run
+    V run_t0 = _mm256_setzero_ps();  // where each lane's run began
+    // The fog's straight colour, lit (shade8's light for samples without orientation) or not.
+    const glm::vec3 fog_albedo = runs ? glm::vec3(L0.layer_rgba[0]) : glm::vec3(0.0f);
+    const glm::vec3 fog_colour = fog_albedo * (lit && !knot_lit ? k_unoriented_ : glm::vec3(1.0f));
+    V vis_sum[MESO_MAX_LIGHTS], vis_count = _mm256_setzero_ps();  // (knot_lit) over each lane's run
+    V run_T = set8(1.0f);  // (knot_lit) each lane's run's transmittance so far
+    const float inv_unit = 1.0f / (s.unit_length * L0.layer_length);
+    if (knot_lit)
+        for (int li = 0; li < shade_params_.light_count; ++li) vis_sum[li] = _mm256_setzero_ps();
+    auto end_runs = [&](unsigned ending, V t_end) {
+        auto z_at = [&](V t) {
+            return _mm256_sub_ps(
+                _mm256_mul_ps(_mm256_fmadd_ps(t, pk.rays.az, pk.rays.oz), set8(float(L0.nz))), set8(0.5f));
+        };
+        const V e = fog_run_log2(L0, z_at(run_t0), z_at(t_end), _mm256_sub_ps(t_end, run_t0), inv_unit);
+        const V on = mask_of(ending), one = set8(1.0f);
+        const V a = _mm256_and_ps(on, _mm256_sub_ps(one, shading::fast_exp2_8(e)));
+        const V w = _mm256_mul_ps(_mm256_sub_ps(one, comp.A), a);
+        if (knot_lit) {  // shade_unoriented8's light, each map's visibility the run's mean
+            const shading::ShadeParams& sp = shade_params_;
+            V d[3] = {set8(sp.ambient.x), set8(sp.ambient.y), set8(sp.ambient.z)};
+            const V some = _mm256_cmp_ps(vis_count, _mm256_setzero_ps(), _CMP_GT_OQ);
+            const V inv = _mm256_and_ps(some, _mm256_div_ps(one, _mm256_blendv_ps(one, vis_count, some)));
+            for (int li = 0; li < sp.light_count; ++li) {
+                const V v = shadows_.map[li] ? _mm256_mul_ps(vis_sum[li], inv) : one;
+                const glm::vec3 lc = sp.lights[li].colour;
+                for (int c = 0; c < 3; ++c) d[c] = _mm256_add_ps(d[c], _mm256_mul_ps(set8(lc[c]), v));
+                vis_sum[li] = _mm256_andnot_ps(on, vis_sum[li]);
+            }
+            vis_count = _mm256_andnot_ps(on, vis_count);
+            for (int c = 0; c < 3; ++c)
+                comp.C[c] = _mm256_fmadd_ps(w, _mm256_mul_ps(set8(fog_albedo[c]), d[c]), comp.C[c]);
+        } else {
+            for (int c = 0; c < 3; ++c) comp.C[c] = _mm256_fmadd_ps(w, set8(fog_colour[c]), comp.C[c]);
+        }
+        comp.A = _mm256_add_ps(comp.A, w);
+        done |= ending & bits_of(_mm256_cmp_ps(comp.A, set8(s.termination), _CMP_GT_OQ));
+        open &= ~ending;
+    };
     for (int n = 0; n < n_max; ++n) {
         const unsigned live = active & ~done & bits_of(_mm256_cmp_ps(set8(float(n)), n_lane, _CMP_LT_OQ));
         if (!live) break;
@@ -342,7 +391,36 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
         Cells8 c0, c1;
         Bricks8 b0, b1;
-        const unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1);
+        unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1, !runs);
+        if (runs) {
+            const unsigned fog = live & b0.layered;
+            const V edge = _mm256_fnmadd_ps(set8(0.5f), ds, t_sample);  // where this sample's stretch begins
+            if (const unsigned ending = open & live & ~fog) end_runs(ending, edge);
+            const unsigned starting = fog & ~open;
+            run_t0 = _mm256_blendv_ps(run_t0, edge, mask_of(starting));
+            open |= starting;
+            if (knot_lit && fog) {
+                // Each light's visibility at this sample (from the knots), weighed by what the sample adds
+                // to the run's opacity: the transmittance of the run before it less that after it.
+                const V* vis = comp.visibilities(n);
+                const V z = _mm256_add_ps(
+                    _mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(c0.iz))),
+                    _mm256_load_ps(c0.tz));
+                const V on = mask_of(fog);
+                run_T = _mm256_blendv_ps(run_T, set8(1.0f), mask_of(starting));
+                const V after = _mm256_mul_ps(
+                    run_T, shading::fast_exp2_8(_mm256_min_ps(
+                               _mm256_mul_ps(layer_g8(L0, z), _mm256_mul_ps(ds, set8(inv_unit))),
+                               _mm256_setzero_ps())));
+                const V weight = _mm256_and_ps(on, _mm256_sub_ps(run_T, after));
+                run_T = _mm256_blendv_ps(run_T, after, on);
+                for (int li = 0; li < shade_params_.light_count; ++li)
+                    if (shadows_.map[li]) vis_sum[li] = _mm256_fmadd_ps(weight, vis[li], vis_sum[li]);
+                vis_count = _mm256_add_ps(vis_count, weight);
+            }
+            fetch &= ~fog;
+            if (fetch & ~b0.layered) cell_offsets8(L0, c0);  // (only lanes in mixed bricks read words)
+        }
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         V d = _mm256_setzero_ps();  // a light pass's: each lane's sample's optical depth, 0: none
         if (contrib && depths) {
@@ -363,6 +441,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);
     }
+    if (open) end_runs(open, pk.rays.t_out);  // (a lane's samples end at its exit)
     if (depths) comp.end_depths();
     if (stage) {
         alignas(32) float last[8], tf[8], dl[8];

@@ -194,11 +194,14 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
     static constexpr int kSize = 8;
     alignas(32) float a[kSize], tb[kSize];
     Lanes3 premul;
-    int m = 0;  // samples in the batch
+    int m = 0;             // samples in the batch
+    unsigned layered = 0;  // with runs of fog: the samples in layered bricks, left unread
 
-    // Reads samples n0 .. n0 + m - 1 (advancing sg.p and t_sample); false when all are empty.
-    bool read(Segment& sg, int n0, float& t_sample, TileCounters& counters) {
+    // Reads samples n0 .. n0 + m - 1 (advancing sg.p and t_sample); false when all are empty (or, with
+    // `runs`, in layered bricks: those are marked in `layered` and not read).
+    bool read(Segment& sg, int n0, float& t_sample, TileCounters& counters, bool runs) {
         m = std::min(kSize, sg.N - n0);
+        layered = 0;
 #if defined(MESO_SIMD8)
         // The batch's samples as the packets read 8 pixels' (fetch8), the 8 lanes along the ray.
         if (level_fits_lanes(*sg.L0) && level_fits_lanes(*sg.L1)) {
@@ -212,7 +215,8 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
             Cells8 c0, c1;
             Bricks8 b0, b1;
             const unsigned lanes = (1u << m) - 1u;
-            const unsigned fetch = lanes & level_cells8(*sg.L0, *sg.L1, sg.blend, ps, c0, c1, b0, b1);
+            unsigned fetch = lanes & level_cells8(*sg.L0, *sg.L1, sg.blend, ps, c0, c1, b0, b1);
+            if (runs) layered = fetch & b0.layered, fetch &= ~layered;
             if (!fetch) return false;  // (the texels are not read then)
             return fetch8(*sg.L0, *sg.L1, sg.blend, set8(sg.blend ? sg.frac : 0.0f), sg.lit, c0, c1, b0, b1,
                           fetch, *this) != 0;
@@ -229,6 +233,10 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
             tb[j] = t_sample;
             const uint8_t b0 = brick_at(L0, sg.p), b1 = sg.blend ? brick_at(L1, sg.p) : kBrickEmpty;
             if (b0 == kBrickEmpty && b1 == kBrickEmpty) continue;
+            if (runs && b0 == kBrickLayered) {
+                layered |= 1u << j;
+                continue;
+            }
             LevelFetch f0(L0, b0, sg.p), f1;
             if (sg.blend) f1 = LevelFetch(L1, b1, sg.p);
             if (!read_sample(L0, L1, sg.blend, f0, f1, sg.frac, sg.lit, j, at0, at1, col0, col1, nrm))
@@ -255,6 +263,23 @@ struct Batch : PacketTexels {  // the texels of the batch's samples, then:
     }
 };
 
+// A run of fog's exponent and transmittance for one pixel: the packets' 8-lane arithmetic in lane 0
+// where there are lanes (so that both come out the same), else its scalar form.
+float fog_run_log2(const CpuLevel& l, float za, float zb, float dt, float inv_unit) {
+#if defined(MESO_SIMD8)
+    return _mm256_cvtss_f32(fog_run_log2(l, set8(za), set8(zb), set8(dt), inv_unit));
+#else
+    return std::min(layer_log2_integral(l, za, zb, dt) * inv_unit, 0.0f);
+#endif
+}
+float fog_run_exp2(float e) {
+#if defined(MESO_SIMD8)
+    return _mm256_cvtss_f32(shading::fast_exp2_8(set8(e)));
+#else
+    return std::exp2(e);
+#endif
+}
+
 // Semi-transparent without glow: fetch a batch of samples, correct their opacities together (the
 // latency of one sample's log2 and exp2 otherwise dominates), shade them in 8 lanes, then composite them
 // in order. A batch may fetch up to 7 samples past an early termination. `k_unoriented`: shade8's light
@@ -267,11 +292,34 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
     Batch b;
     [[maybe_unused]] Lanes3 lit_colour, gw, dir, origin;
     [[maybe_unused]] bool have_lanes = false;
+    // Runs of fog (as the packets: fog_runs): the samples in layered bricks in a row composite as one.
+    const CpuLevel& L0 = *sg.L0;
+    const bool runs = fog_runs(s, L0, sg.blend, sg.lit, !sc.capture, unoriented_light);
+    const glm::vec3 fog_colour =
+        runs ? glm::vec3(L0.layer_rgba[0]) * (sg.lit ? k_unoriented : glm::vec3(1.0f)) : glm::vec3(0.0f);
+    bool open = false;
+    float run_t0 = 0.0f;
+    auto end_run = [&](float t_end) {  // true when the pixel is then past the termination
+        const float e = fog_run_log2(L0, layer_z(L0, sg.origin_tex.z + run_t0 * sg.ad.z),
+                                     layer_z(L0, sg.origin_tex.z + t_end * sg.ad.z), t_end - run_t0,
+                                     1.0f / (s.unit_length * L0.layer_length));
+        const float a = 1.0f - fog_run_exp2(e);
+        acc.add(fog_colour * a, a);
+        open = false;
+        return acc.alpha > s.termination;
+    };
+    auto finish = [&] { sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha; };
     for (int n0 = 0; n0 < sg.N; n0 += Batch::kSize) {
-        if (!b.read(sg, n0, t_sample, counters)) continue;
-        b.correct(sg);
+        const bool any = b.read(sg, n0, t_sample, counters, runs);
+        if (!any && !b.layered) {
+            if (open && end_run(b.tb[0] - 0.5f * sg.ds)) return finish();
+            continue;
+        }
+        if (any) b.correct(sg);
 #if defined(MESO_SIMD8)
-        if (sg.lit && !b.nrm.any_nonzero() && unoriented_light) {
+        if (!any) {
+            // (only fog in this batch: nothing to shade)
+        } else if (sg.lit && !b.nrm.any_nonzero() && unoriented_light) {
             // No sample has an orientation and every light is directional: shade8's light is the same
             // factor for all (ambient plus each light whole, no specular).
             for (int j = 0; j < Batch::kSize; ++j) {
@@ -293,6 +341,12 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         if (sg.lit) sg.need_frame();
 #endif
         for (int j = 0; j < b.m; ++j) {
+            if ((b.layered >> j) & 1u) {
+                if (!open) open = true, run_t0 = b.tb[j] - 0.5f * sg.ds;
+                continue;
+            }
+            if (open && end_run(b.tb[j] - 0.5f * sg.ds)) return finish();
+            if (!any) continue;
             if (b.at0[j] <= 0.0f && b.at1[j] <= 0.0f) continue;
             if (b.a[j] <= 0.0f) continue;
 #if defined(MESO_SIMD8)
@@ -304,13 +358,11 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 #endif
             acc.add(colour, b.a[j]);
             if (sc.capture) sc.capture[i].add(b.tb[j], sg.ds, OpticalDepth::depth_of(b.a[j]));
-            if (acc.alpha > s.termination) {
-                sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
-                return;
-            }
+            if (acc.alpha > s.termination) return finish();
         }
     }
-    sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha;
+    if (open) end_run(sg.t_out);  // (the last sample's stretch ends at the exit)
+    finish();
 }
 
 }  // namespace

@@ -12,9 +12,11 @@ namespace {
 
 // The cells and bricks of 8 points on the levels a packet samples (L1 only when it blends: otherwise
 // every lane counts as empty there); returns the lanes not empty on both.
+// (`offsets` false: L0's cells without cell_offsets8, which a caller that reads no words of L0 skips.)
 inline unsigned level_cells8(const CpuLevel& L0, const CpuLevel& L1, bool blend, const float (*ps)[8],
-                             Cells8& c0, Cells8& c1, Bricks8& b0, Bricks8& b1) {
-    cells8(L0, ps[0], ps[1], ps[2], c0);
+                             Cells8& c0, Cells8& c1, Bricks8& b0, Bricks8& b1, bool offsets = true) {
+    corners8(L0, ps[0], ps[1], ps[2], c0);
+    if (offsets) cell_offsets8(L0, c0);
     bricks8(L0, c0, b0);
     if (blend) {
         cells8(L1, ps[0], ps[1], ps[2], c1);
@@ -86,6 +88,52 @@ inline void level_sample8(const CpuLevel& l, const Cells8& c, const Bricks8& b, 
         _mm256_store_ps(cd[j], _mm256_and_ps(keep, t.rgb[j]));
         if (lit) n_out[j] = t.n[j];
     }
+}
+
+// layer_g_at, layer_cum_at and layer_log2_integral in 8 lanes, the same operations lane by lane (the
+// one-pixel march calls these too, so that a run of fog comes out the same either way).
+inline V8 layer_g8(const CpuLevel& l, V8 z) {
+    const V8 top = set8(float(l.nz - 1)), zero = _mm256_setzero_ps();
+    const V8 fz = _mm256_floor_ps(_mm256_min_ps(_mm256_max_ps(z, zero), top));
+    const __m256i k = _mm256_min_epi32(_mm256_cvttps_epi32(fz), _mm256_set1_epi32(std::max(l.nz - 2, 0))),
+                  k1 = _mm256_min_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(1)),
+                                        _mm256_set1_epi32(l.nz - 1));
+    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), k, 4),
+             g1 = _mm256_i32gather_ps(l.layer_g.data(), k1, 4);
+    const V8 mid = _mm256_add_ps(g0, _mm256_mul_ps(_mm256_sub_ps(z, fz), _mm256_sub_ps(g1, g0)));
+    const V8 below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
+    return _mm256_blendv_ps(_mm256_blendv_ps(mid, set8(l.layer_g[size_t(l.nz - 1)]), above),
+                            set8(l.layer_g[0]), below);
+}
+inline V8 layer_cum8(const CpuLevel& l, V8 z) {
+    const V8 top = set8(float(l.nz - 1)), zero = _mm256_setzero_ps();
+    const V8 fz = _mm256_floor_ps(_mm256_min_ps(_mm256_max_ps(z, zero), top)), sz = _mm256_sub_ps(z, fz);
+    const __m256i k = _mm256_min_epi32(_mm256_cvttps_epi32(fz), _mm256_set1_epi32(std::max(l.nz - 2, 0))),
+                  k1 = _mm256_min_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(1)),
+                                        _mm256_set1_epi32(l.nz - 1));
+    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), k, 4),
+             g1 = _mm256_i32gather_ps(l.layer_g.data(), k1, 4),
+             c0 = _mm256_i32gather_ps(l.layer_cum.data(), k, 4);
+    const V8 mid = _mm256_add_ps(
+        c0, _mm256_mul_ps(
+                sz, _mm256_add_ps(g0, _mm256_mul_ps(_mm256_mul_ps(set8(0.5f), sz), _mm256_sub_ps(g1, g0)))));
+    const float g_top = l.layer_g[size_t(l.nz - 1)];
+    const V8 lo = _mm256_mul_ps(set8(l.layer_g[0]), z),
+             hi = _mm256_add_ps(set8(l.layer_cum[size_t(l.nz - 1)]),
+                                _mm256_mul_ps(set8(g_top), _mm256_sub_ps(z, top)));
+    const V8 below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
+    return _mm256_blendv_ps(_mm256_blendv_ps(mid, hi, above), lo, below);
+}
+// A run's transmittance exponent (log2, at most 0): the integral of g over the run, za to zb in the
+// table's coordinate over a length dt of ray, over the level's unit length.
+inline V8 fog_run_log2(const CpuLevel& l, V8 za, V8 zb, V8 dt, float inv_unit) {
+    const V8 dz = _mm256_sub_ps(zb, za);
+    const V8 flat = _mm256_cmp_ps(_mm256_andnot_ps(set8(-0.0f), dz), set8(kFogFlatDz), _CMP_LT_OQ);
+    const V8 at_mid = _mm256_mul_ps(layer_g8(l, _mm256_mul_ps(set8(0.5f), _mm256_add_ps(za, zb))), dt);
+    const V8 spread =
+        _mm256_mul_ps(_mm256_div_ps(_mm256_sub_ps(layer_cum8(l, zb), layer_cum8(l, za)), dz), dt);
+    return _mm256_min_ps(_mm256_mul_ps(_mm256_blendv_ps(spread, at_mid, flat), set8(inv_unit)),
+                         _mm256_setzero_ps());
 }
 
 // The lanes `fetch`: both levels' samples as read_sample makes them. Returns the lanes with a sample of

@@ -68,7 +68,8 @@ struct Cells8 {
 inline bool level_fits_lanes(const CpuLevel& l) {
     return l.voxel_count() < size_t(1) << 31;
 }
-inline void cells8(const CpuLevel& l, const float* px, const float* py, const float* pz, Cells8& c) {
+// The corners, weights and layers alone (what bricks8 and layer8 read)...
+inline void corners8(const CpuLevel& l, const float* px, const float* py, const float* pz, Cells8& c) {
     __m256 tx, ty;
     const __m256i ix = wrapped_corner8(px, l.nx, &tx), iy = wrapped_corner8(py, l.ny, &ty);
     const __m256 z = clamped_z8(pz, l.nz), fz = _mm256_floor_ps(z);
@@ -76,6 +77,16 @@ inline void cells8(const CpuLevel& l, const float* px, const float* py, const fl
     _mm256_store_ps(c.tx, tx), _mm256_store_ps(c.ty, ty), _mm256_store_ps(c.tz, _mm256_sub_ps(z, fz));
     auto store = [](int32_t* to, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(to), v); };
     store(c.ix, ix), store(c.iy, iy), store(c.iz, iz);
+    const __m256i dz1 =
+        _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_add_epi32(iz, one), _mm256_set1_epi32(l.nz - 1)), one);
+    store(c.iz1, _mm256_add_epi32(iz, dz1));
+}
+// ...then the corners' index into the level and the offsets to their upper neighbours (what the texel
+// words are read by).
+inline void cell_offsets8(const CpuLevel& l, Cells8& c) {
+    auto load = [](const int32_t* from) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(from)); };
+    auto store = [](int32_t* to, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(to), v); };
+    const __m256i ix = load(c.ix), iy = load(c.iy), iz = load(c.iz), one = _mm256_set1_epi32(1);
     const __m256i nx = _mm256_set1_epi32(l.nx), ny = _mm256_set1_epi32(l.ny);
     store(c.i000,
           _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, ny), iy), nx), ix));
@@ -84,11 +95,13 @@ inline void cells8(const CpuLevel& l, const float* px, const float* py, const fl
         _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(ix, _mm256_sub_epi32(nx, one)), nx));
     const __m256i dy1 =
         _mm256_sub_epi32(one, _mm256_and_si256(_mm256_cmpeq_epi32(iy, _mm256_sub_epi32(ny, one)), ny));
-    const __m256i dz1 =
-        _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_add_epi32(iz, one), _mm256_set1_epi32(l.nz - 1)), one);
-    store(c.iz1, _mm256_add_epi32(iz, dz1));
+    const __m256i dz1 = _mm256_sub_epi32(load(c.iz1), iz);
     store(c.dx1, dx1), store(c.dy, _mm256_mullo_epi32(dy1, nx));
     store(c.dz, _mm256_mullo_epi32(dz1, _mm256_mullo_epi32(nx, ny)));
+}
+inline void cells8(const CpuLevel& l, const float* px, const float* py, const float* pz, Cells8& c) {
+    corners8(l, px, py, pz, c);
+    cell_offsets8(l, c);
 }
 
 // The bricks the 8 cells' lower corners lie in (brick_at's arithmetic, from the cells).

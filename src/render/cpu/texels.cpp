@@ -41,7 +41,7 @@ void compute_occupancy(CpuLevel& l) {
     const std::span<const uint64_t> w = l.texel8;
     // The layer table: the column with the least alpha, the level's background medium if it has one,
     // as its words hold it. Layered bricks need the 16-byte reads of the table (SSE) and no emission.
-    l.layer_rgba.clear(), l.layer_normals.clear();
+    l.layer_rgba.clear(), l.layer_normals.clear(), l.layer_g.clear(), l.layer_cum.clear();
     l.layer_one_colour = l.layer_no_normals = false;
     std::vector<uint64_t> table;
 #if defined(__SSE2__)
@@ -71,6 +71,17 @@ void compute_occupancy(CpuLevel& l) {
         for (int z = 0; z < l.nz; ++z) {
             l.layer_one_colour = l.layer_one_colour && (table[size_t(z)] & kColour) == (table[0] & kColour);
             l.layer_no_normals = l.layer_no_normals && (table[size_t(z)] & kNormal) == kNoNormal;
+        }
+        // (None where a layer is opaque: its samples' opacity is 1 at any step, which no finite g gives,
+        // and an infinite one would swamp the sums of the others.)
+        bool clear = true;
+        for (int z = 0; z < l.nz; ++z) clear = clear && l.layer_rgba[size_t(z)].w < 1.0f;
+        if (clear) {
+            for (int z = 0; z < l.nz; ++z) l.layer_g.push_back(std::log2(1.0f - l.layer_rgba[size_t(z)].w));
+            l.layer_cum.push_back(0.0f);
+            for (int z = 1; z < l.nz; ++z)
+                l.layer_cum.push_back(l.layer_cum.back() +
+                                      0.5f * (l.layer_g[size_t(z - 1)] + l.layer_g[size_t(z)]));
         }
     }
     for (int bz = 0; bz < l.bz; ++bz)
@@ -203,10 +214,10 @@ size_t bytes_of(const std::vector<T>& v) {
 size_t volume_cache_bytes(const VolumeCache& cache) {
     size_t n = 0;
     for (const CpuLevel& l : cache.levels)
-        n += bytes_of(l.occupied) + bytes_of(l.occupied_sum) + bytes_of(l.layer_rgba) +
-             bytes_of(l.layer_normals) + bytes_of(l.alpha8) + bytes_of(l.dense_cells) +
-             bytes_of(l.dense_sum) + bytes_of(l.own_texel8) + bytes_of(l.own_emission) +
-             bytes_of(l.live_cells);
+        n += bytes_of(l.occupied) + bytes_of(l.occupied_sum) + bytes_of(l.layer_rgba) + bytes_of(l.layer_g) +
+             bytes_of(l.layer_cum) + bytes_of(l.layer_normals) + bytes_of(l.alpha8) +
+             bytes_of(l.dense_cells) + bytes_of(l.dense_sum) + bytes_of(l.own_texel8) +
+             bytes_of(l.own_emission) + bytes_of(l.live_cells);
     return n;
 }
 

@@ -54,6 +54,11 @@ struct CpuLevel {
     // The table's colour is the same in every layer / its normals are all zero (a fog of one colour):
     // a layered sample's colour is then that colour, its normal zero, whatever its layer.
     bool layer_one_colour = false, layer_no_normals = false;
+    // For runs of fog (docs/design-notes.md, "Fog between the samples"): each layer's log2 of
+    // transmittance a unit length, g = log2(1 - alpha), and its integral from layer 0's centre by the
+    // trapezoid rule, cum[k] = sum of (g[j] + g[j + 1]) / 2 for j < k, so that g is linear between the
+    // layers' centres and G(z) exact for it. Empty where no brick is layered or a layer is opaque.
+    std::vector<float> layer_g, layer_cum;
     // Alpha in 8 bits, one byte a voxel (build_volume_cache fills it): what opaque mode searches for its
     // surface in, 1/16 of the RGBA's memory, so that a large texture's search stays in the caches.
     // (kBrickPadding bytes longer than the level, for 32-bit gathers.)
@@ -240,6 +245,34 @@ inline glm::vec3 layer_normal(const CpuLevel& l, const LayerCell& c) {
 #else
     return layer_lerp(l.layer_normals[size_t(c.iz)], l.layer_normals[size_t(c.iz1)], c.tz);
 #endif
+}
+
+// Runs of fog (a layered brick's samples in a row, of one colour and no orientation): their optical
+// depth in closed form instead of sample by sample. z is cell_z's table coordinate before its clamp
+// (beyond the end layers the table reads as those layers, so g stays theirs and G grows linearly).
+inline float layer_g_at(const CpuLevel& l, float z) {
+    const float top = float(l.nz - 1);
+    if (!(z > 0.0f)) return l.layer_g[0];
+    if (!(z < top)) return l.layer_g[size_t(l.nz - 1)];
+    const float fz = std::floor(z);
+    const size_t k = size_t(fz);
+    return l.layer_g[k] + (z - fz) * (l.layer_g[k + 1] - l.layer_g[k]);
+}
+inline float layer_cum_at(const CpuLevel& l, float z) {
+    const float top = float(l.nz - 1);
+    if (!(z > 0.0f)) return l.layer_g[0] * z;
+    if (!(z < top)) return l.layer_cum[size_t(l.nz - 1)] + l.layer_g[size_t(l.nz - 1)] * (z - top);
+    const float fz = std::floor(z), s = z - fz;
+    const size_t k = size_t(fz);
+    return l.layer_cum[k] + s * (l.layer_g[k] + 0.5f * s * (l.layer_g[k + 1] - l.layer_g[k]));
+}
+// The integral of g along a stretch of ray dt long over which z goes linearly from za to zb: G's
+// difference over z's, or (z nearly constant, where that difference would cancel) g at the middle.
+constexpr float kFogFlatDz = 0.25f;
+inline float layer_log2_integral(const CpuLevel& l, float za, float zb, float dt) {
+    const float dz = zb - za;
+    if (std::abs(dz) < kFogFlatDz) return layer_g_at(l, 0.5f * (za + zb)) * dt;
+    return (layer_cum_at(l, zb) - layer_cum_at(l, za)) / dz * dt;
 }
 
 // The bit of dense_cells for the cell whose lower corner is voxel i.
