@@ -103,9 +103,10 @@ struct RenderSettings {
     // transparent, no glow, AVX2); false: one pixel at a time. The same image within float rounding.
     bool packets = true;
     // The CPU renderer composites a run of samples in layered bricks (a fog of one colour, unlit or
-    // under directional lights without shadow maps) as one, its optical depth in closed form over the
-    // run (docs/design-notes.md, "Fog between the samples"); false: sample by sample, as the OpenGL
-    // renderer does. Within the N-sample march's own error of each other.
+    // under directional lights: without shadow maps, or with maps the packets read at knots) as one,
+    // its optical depth in closed form over the run (docs/design-notes.md, "Fog between the samples");
+    // false: sample by sample, as the OpenGL renderer does. Within the N-sample march's own error of
+    // each other.
     bool fog_runs = true;
     // Also fill Framebuffer::shell_layer and ::opacity (the compositing passes, render_passes); the
     // renderers that cannot leave them empty.

@@ -338,7 +338,8 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     // Runs of fog: a lane's samples in a row in layered bricks composite as one, their optical depth in
     // closed form (fog_runs, docs/design-notes.md "Fog between the samples").
     // Under shadow maps read at knots (directional lights only, every map in 8 lanes), a run's light
-    // is the ambient plus each light times its visibility at the run's samples, averaged.
+    // is the ambient plus each light times its visibility at the run's samples, each weighed by what
+    // it adds to the run's opacity.
     bool directional = true;
     for (int li = 0; li < shade_params_.light_count; ++li)
         directional = directional && shade_params_.lights[li].type < 0.5f;
@@ -363,7 +364,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         const V on = mask_of(ending), one = set8(1.0f);
         const V a = _mm256_and_ps(on, _mm256_sub_ps(one, shading::fast_exp2_8(e)));
         const V w = _mm256_mul_ps(_mm256_sub_ps(one, comp.A), a);
-        if (knot_lit) {  // shade_unoriented8's light, each map's visibility the run's mean
+        if (knot_lit) {  // shade_unoriented8's light, each map's visibility the run's weighted mean
             const shading::ShadeParams& sp = shade_params_;
             V d[3] = {set8(sp.ambient.x), set8(sp.ambient.y), set8(sp.ambient.z)};
             const V some = _mm256_cmp_ps(vis_count, _mm256_setzero_ps(), _CMP_GT_OQ);
