@@ -75,10 +75,12 @@ inline bool levels_maybe_dense(const CpuLevel& L0, const CpuLevel& L1, bool blen
 // table of one colour, and a light that is then the same everywhere along the run (a table without
 // normals, no shadow map and every light directional: shading::k_unoriented) or none (unlit); not in
 // a light pass, whose map wants each sample's optical depth.
+// `run_light`: the caller knows a run's light (the same everywhere: unoriented_light_; or its
+// samples' visibility from the knots, in the packets).
 inline bool fog_runs(const RenderSettings& s, const CpuLevel& L0, bool blend, bool lit, bool not_light_pass,
-                     bool unoriented_light) {
+                     bool run_light) {
     return s.fog_runs && !blend && not_light_pass && L0.layer_one_colour && !L0.layer_g.empty() &&
-           (!lit || (unoriented_light && L0.layer_no_normals)) && !s.opaque;
+           (!lit || (run_light && L0.layer_no_normals));
 }
 // The layer table's coordinate (cell_z's, before its clamp) of texture coordinate w.
 inline float layer_z(const CpuLevel& l, float w) {

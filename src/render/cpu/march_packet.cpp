@@ -340,10 +340,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     // Under shadow maps read at knots (directional lights only, every map in 8 lanes), a run's light
     // is the ambient plus each light times its visibility at the run's samples, each weighed by what
     // it adds to the run's opacity.
-    bool directional = true;
-    for (int li = 0; li < shade_params_.light_count; ++li)
-        directional = directional && shade_params_.lights[li].type < 0.5f;
-    const bool knot_lit = lit && shadows_.any && comp.stride > 1 && directional;
+    const bool knot_lit = lit && shadows_.any && comp.stride > 1 && directional_lights_;
     const bool runs = fog_runs(s, L0, blend, lit, !stage, unoriented_light_ || knot_lit);
     unsigned open = 0;               // lanes in a run
     V run_t0 = _mm256_setzero_ps();  // where each lane's run began
@@ -420,7 +417,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
                 vis_count = _mm256_add_ps(vis_count, weight);
             }
             fetch &= ~fog;
-            if (fetch & ~b0.layered) cell_offsets8(L0, c0);  // (only lanes in mixed bricks read words)
+            if (fetch) cell_offsets8(L0, c0);  // (only lanes in mixed bricks are left to read words)
         }
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         V d = _mm256_setzero_ps();  // a light pass's: each lane's sample's optical depth, 0: none

@@ -297,12 +297,13 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
     const bool runs = fog_runs(s, L0, sg.blend, sg.lit, !sc.capture, unoriented_light);
     const glm::vec3 fog_colour =
         runs ? glm::vec3(L0.layer_rgba[0]) * (sg.lit ? k_unoriented : glm::vec3(1.0f)) : glm::vec3(0.0f);
+    const float inv_unit = 1.0f / (s.unit_length * L0.layer_length);
     bool open = false;
     float run_t0 = 0.0f;
     auto end_run = [&](float t_end) {  // true when the pixel is then past the termination
-        const float e = fog_run_log2(L0, layer_z(L0, sg.origin_tex.z + run_t0 * sg.ad.z),
-                                     layer_z(L0, sg.origin_tex.z + t_end * sg.ad.z), t_end - run_t0,
-                                     1.0f / (s.unit_length * L0.layer_length));
+        const float e =
+            fog_run_log2(L0, layer_z(L0, sg.origin_tex.z + run_t0 * sg.ad.z),
+                         layer_z(L0, sg.origin_tex.z + t_end * sg.ad.z), t_end - run_t0, inv_unit);
         const float a = 1.0f - fog_run_exp2(e);
         acc.add(fog_colour * a, a);
         open = false;

@@ -92,37 +92,43 @@ inline void level_sample8(const CpuLevel& l, const Cells8& c, const Bricks8& b, 
 
 // layer_g_at, layer_cum_at and layer_log2_integral in 8 lanes, the same operations lane by lane (the
 // one-pixel march calls these too, so that a run of fog comes out the same either way).
-inline V8 layer_g8(const CpuLevel& l, V8 z) {
+// Where z lies in the table (z clamped to its layers' centres: the layer below, k, the one above, k1,
+// and z's fraction s between them; fz = k as a float), and whether it lies below or above them all.
+struct LayerAt8 {
+    V8 fz, s, below, above;
+    __m256i k, k1;
+};
+inline LayerAt8 layer_at8(const CpuLevel& l, V8 z) {
     const V8 top = set8(float(l.nz - 1)), zero = _mm256_setzero_ps();
-    const V8 fz = _mm256_floor_ps(_mm256_min_ps(_mm256_max_ps(z, zero), top));
-    const __m256i k = _mm256_min_epi32(_mm256_cvttps_epi32(fz), _mm256_set1_epi32(std::max(l.nz - 2, 0))),
-                  k1 = _mm256_min_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(1)),
-                                        _mm256_set1_epi32(l.nz - 1));
-    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), k, 4),
-             g1 = _mm256_i32gather_ps(l.layer_g.data(), k1, 4);
-    const V8 mid = _mm256_add_ps(g0, _mm256_mul_ps(_mm256_sub_ps(z, fz), _mm256_sub_ps(g1, g0)));
-    const V8 below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
-    return _mm256_blendv_ps(_mm256_blendv_ps(mid, set8(l.layer_g[size_t(l.nz - 1)]), above),
-                            set8(l.layer_g[0]), below);
+    LayerAt8 r;
+    r.fz = _mm256_floor_ps(_mm256_min_ps(_mm256_max_ps(z, zero), top));
+    r.s = _mm256_sub_ps(z, r.fz);
+    r.k = _mm256_min_epi32(_mm256_cvttps_epi32(r.fz), _mm256_set1_epi32(std::max(l.nz - 2, 0)));
+    r.k1 = _mm256_min_epi32(_mm256_add_epi32(r.k, _mm256_set1_epi32(1)), _mm256_set1_epi32(l.nz - 1));
+    r.below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), r.above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
+    return r;
+}
+inline V8 layer_g8(const CpuLevel& l, V8 z) {
+    const LayerAt8 at = layer_at8(l, z);
+    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), at.k, 4),
+             g1 = _mm256_i32gather_ps(l.layer_g.data(), at.k1, 4);
+    const V8 mid = _mm256_add_ps(g0, _mm256_mul_ps(at.s, _mm256_sub_ps(g1, g0)));
+    return _mm256_blendv_ps(_mm256_blendv_ps(mid, set8(l.layer_g[size_t(l.nz - 1)]), at.above),
+                            set8(l.layer_g[0]), at.below);
 }
 inline V8 layer_cum8(const CpuLevel& l, V8 z) {
-    const V8 top = set8(float(l.nz - 1)), zero = _mm256_setzero_ps();
-    const V8 fz = _mm256_floor_ps(_mm256_min_ps(_mm256_max_ps(z, zero), top)), sz = _mm256_sub_ps(z, fz);
-    const __m256i k = _mm256_min_epi32(_mm256_cvttps_epi32(fz), _mm256_set1_epi32(std::max(l.nz - 2, 0))),
-                  k1 = _mm256_min_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(1)),
-                                        _mm256_set1_epi32(l.nz - 1));
-    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), k, 4),
-             g1 = _mm256_i32gather_ps(l.layer_g.data(), k1, 4),
-             c0 = _mm256_i32gather_ps(l.layer_cum.data(), k, 4);
-    const V8 mid = _mm256_add_ps(
-        c0, _mm256_mul_ps(
-                sz, _mm256_add_ps(g0, _mm256_mul_ps(_mm256_mul_ps(set8(0.5f), sz), _mm256_sub_ps(g1, g0)))));
-    const float g_top = l.layer_g[size_t(l.nz - 1)];
+    const LayerAt8 at = layer_at8(l, z);
+    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), at.k, 4),
+             g1 = _mm256_i32gather_ps(l.layer_g.data(), at.k1, 4),
+             c0 = _mm256_i32gather_ps(l.layer_cum.data(), at.k, 4);
+    const V8 mid =
+        _mm256_add_ps(c0, _mm256_mul_ps(at.s, _mm256_add_ps(g0, _mm256_mul_ps(_mm256_mul_ps(set8(0.5f), at.s),
+                                                                              _mm256_sub_ps(g1, g0)))));
     const V8 lo = _mm256_mul_ps(set8(l.layer_g[0]), z),
-             hi = _mm256_add_ps(set8(l.layer_cum[size_t(l.nz - 1)]),
-                                _mm256_mul_ps(set8(g_top), _mm256_sub_ps(z, top)));
-    const V8 below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
-    return _mm256_blendv_ps(_mm256_blendv_ps(mid, hi, above), lo, below);
+             hi = _mm256_add_ps(
+                 set8(l.layer_cum[size_t(l.nz - 1)]),
+                 _mm256_mul_ps(set8(l.layer_g[size_t(l.nz - 1)]), _mm256_sub_ps(z, set8(float(l.nz - 1)))));
+    return _mm256_blendv_ps(_mm256_blendv_ps(mid, hi, at.above), lo, at.below);
 }
 // A run's transmittance exponent (log2, at most 0): the integral of g over the run, za to zb in the
 // table's coordinate over a length dt of ray, over the level's unit length.

@@ -94,11 +94,12 @@ void TiledRenderer::prepare_frame(const FrameInput& in) {
         }
     }
     termination_depth_ = -std::log1p(-std::min(s.termination, 0.999999f));
-    k_unoriented_ = s.ambient, unoriented_light_ = !shadows_.any;
+    k_unoriented_ = s.ambient, directional_lights_ = true;
     for (const Light& l : s.lights) {
-        unoriented_light_ = unoriented_light_ && l.type == Light::Type::Directional;
+        directional_lights_ = directional_lights_ && l.type == Light::Type::Directional;
         k_unoriented_ += l.colour;
     }
+    unoriented_light_ = !shadows_.any && directional_lights_;
     bin_items(tet_bins_, cam, T, tet_sequence(in), [&](size_t t, PixelRect& rect) {
         tets_[t] = tet_setup(shell, cam, uint32_t(t), res, !s.unlit);
         glm::vec3 p[4];

@@ -439,6 +439,7 @@ class TiledRenderer : public Renderer {
     // Set per frame.
     glm::vec3 k_unoriented_{0.0f};
     bool unoriented_light_ = false;
+    bool directional_lights_ = false;  // every light directional (with maps or not). Set per frame.
     // The lights with a shadow map (bits), and those among them whose map is one orthographic view (a
     // directional light's), which the 8-lane look-ups read (none without AVX2); with each one's map
     // texels per object unit. Set per frame.
