@@ -108,19 +108,44 @@ inline LayerAt8 layer_at8(const CpuLevel& l, V8 z) {
     r.below = _mm256_cmp_ps(z, zero, _CMP_NGT_UQ), r.above = _mm256_cmp_ps(z, top, _CMP_NLT_UQ);
     return r;
 }
+// Entry i of each lane from table t of n floats (i in [0, n)): a gather, or with AVX-512 where the table
+// fits two 512-bit registers (n <= 32, as the layer tables of most textures), a permute of them, some
+// cycles where a gather waits tens (the runs of fog read five a run's end).
+struct SmallTable8 {
+    const float* t;
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+    __m512 lo, hi;
+    bool in_registers;
+    SmallTable8(const float* t_, int n) : t(t_), in_registers(n <= 32) {
+        if (!in_registers) return;
+        auto first = [](int k) { return __mmask16(k >= 16 ? 0xffffu : k <= 0 ? 0u : (1u << k) - 1u); };
+        lo = _mm512_maskz_loadu_ps(first(n), t), hi = _mm512_maskz_loadu_ps(first(n - 16), t + 16);
+    }
+    V8 operator()(__m256i i) const {
+        if (in_registers)
+            return _mm512_castps512_ps256(_mm512_permutex2var_ps(lo, _mm512_castsi256_si512(i), hi));
+        return _mm256_i32gather_ps(t, i, 4);
+    }
+#else
+    SmallTable8(const float* t_, int) : t(t_) {}
+    V8 operator()(__m256i i) const {
+        return _mm256_i32gather_ps(t, i, 4);
+    }
+#endif
+};
+
 inline V8 layer_g8(const CpuLevel& l, V8 z) {
     const LayerAt8 at = layer_at8(l, z);
-    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), at.k, 4),
-             g1 = _mm256_i32gather_ps(l.layer_g.data(), at.k1, 4);
+    const SmallTable8 g(l.layer_g.data(), l.nz);
+    const V8 g0 = g(at.k), g1 = g(at.k1);
     const V8 mid = _mm256_add_ps(g0, _mm256_mul_ps(at.s, _mm256_sub_ps(g1, g0)));
     return _mm256_blendv_ps(_mm256_blendv_ps(mid, set8(l.layer_g[size_t(l.nz - 1)]), at.above),
                             set8(l.layer_g[0]), at.below);
 }
 inline V8 layer_cum8(const CpuLevel& l, V8 z) {
     const LayerAt8 at = layer_at8(l, z);
-    const V8 g0 = _mm256_i32gather_ps(l.layer_g.data(), at.k, 4),
-             g1 = _mm256_i32gather_ps(l.layer_g.data(), at.k1, 4),
-             c0 = _mm256_i32gather_ps(l.layer_cum.data(), at.k, 4);
+    const SmallTable8 g(l.layer_g.data(), l.nz), cum(l.layer_cum.data(), l.nz);
+    const V8 g0 = g(at.k), g1 = g(at.k1), c0 = cum(at.k);
     const V8 mid =
         _mm256_add_ps(c0, _mm256_mul_ps(at.s, _mm256_add_ps(g0, _mm256_mul_ps(_mm256_mul_ps(set8(0.5f), at.s),
                                                                               _mm256_sub_ps(g1, g0)))));
