@@ -172,6 +172,16 @@ struct PacketComposite {
         opaque_lanes |= contrib & bits_of(full);
         return opaque_lanes | bits_of(_mm256_cmp_ps(tau_sum, tau_stop, _CMP_GT_OQ));
     }
+    // The lanes `fog` of a light pass's sample in layered bricks (at the table's coordinate z): their
+    // optical depth e0 (-ln 2) g(z) from the layer table's g = log2(1 - alpha) (as the runs of fog read
+    // it), the texels unread, into d.
+    unsigned add_fog_depth(unsigned fog, const CpuLevel& l, V z, V& d) {
+        const V df =
+            _mm256_and_ps(mask_of(fog), _mm256_mul_ps(_mm256_mul_ps(e0, set8(-0.69314718f)), layer_g8(l, z)));
+        d = _mm256_add_ps(d, df);
+        tau_sum = _mm256_add_ps(tau_sum, df);
+        return opaque_lanes | bits_of(_mm256_cmp_ps(tau_sum, tau_stop, _CMP_GT_OQ));
+    }
     void end_depths() {
         const V a =
             _mm256_sub_ps(set8(1.0f), shading::fast_exp2_8(_mm256_mul_ps(set8(-1.44269504f), tau_sum)));
@@ -335,6 +345,9 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     }
     const bool depths = stage && !lit && !blend;  // PacketComposite::add_depth
     if (depths) comp.begin_depths(termination_depth_);
+    // A light pass's samples in layered bricks: their optical depth from the layer table's g
+    // (PacketComposite::add_fog_depth), where it has one (no opaque layer).
+    const bool fog_depths = depths && s.fog_runs && !L0.layer_g.empty();
     // Runs of fog: a lane's samples in a row in layered bricks composite as one, their optical depth in
     // closed form (fog_runs, docs/design-notes.md "Fog between the samples").
     // Under shadow maps read at knots (directional lights only, every map in 8 lanes), a run's light
@@ -389,7 +402,13 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         _mm256_store_ps(ps[0], px), _mm256_store_ps(ps[1], py), _mm256_store_ps(ps[2], pz);
         Cells8 c0, c1;
         Bricks8 b0, b1;
-        unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1, !runs);
+        unsigned fetch = live & level_cells8(L0, L1, blend, ps, c0, c1, b0, b1, !runs && !fog_depths);
+        unsigned fog_d = 0;  // (fog_depths) lanes in layered bricks
+        if (fog_depths) {
+            fog_d = fetch & b0.layered;
+            fetch &= ~fog_d;
+            if (fetch) cell_offsets8(L0, c0);
+        }
         if (runs) {
             const unsigned fog = live & b0.layered;
             const V edge = _mm256_fnmadd_ps(set8(0.5f), ds, t_sample);  // where this sample's stretch begins
@@ -421,8 +440,14 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         }
         const unsigned contrib = fetch ? fetch8(L0, L1, blend, comp.frac, lit, c0, c1, b0, b1, fetch, tx) : 0;
         V d = _mm256_setzero_ps();  // a light pass's: each lane's sample's optical depth, 0: none
-        if (contrib && depths) {
-            done |= live & comp.add_depth(contrib, tx, d);
+        if (depths && (contrib | fog_d)) {
+            if (contrib) done |= live & comp.add_depth(contrib, tx, d);
+            if (fog_d) {
+                const V z = _mm256_add_ps(
+                    _mm256_cvtepi32_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(c0.iz))),
+                    _mm256_load_ps(c0.tz));
+                done |= live & comp.add_fog_depth(fog_d, L0, z, d);
+            }
         } else if (contrib) {
             done |= live & comp.add(contrib, tx, t_sample, n);
             if (stage) {  // -ln(1 - a) in 8 lanes (OpticalDepth::depth_of), kStop where opaque
@@ -434,7 +459,7 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
         }
         if (stage) {
             _mm256_storeu_ps(stage + size_t(n) * 8, d);
-            last_n = _mm256_blendv_ps(last_n, set8(float(n)), mask_of(contrib));
+            last_n = _mm256_blendv_ps(last_n, set8(float(n)), mask_of(contrib | fog_d));
         }
         px = _mm256_add_ps(px, sx), py = _mm256_add_ps(py, sy), pz = _mm256_add_ps(pz, sz);
         t_sample = _mm256_add_ps(t_sample, ds);

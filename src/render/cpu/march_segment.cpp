@@ -295,6 +295,9 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
     // Runs of fog (as the packets: fog_runs): the samples in layered bricks in a row composite as one.
     const CpuLevel& L0 = *sg.L0;
     const bool runs = fog_runs(s, L0, sg.blend, sg.lit, !sc.capture, unoriented_light);
+    // A light pass's samples in layered bricks: their optical depth from the layer table's g, as the
+    // packets' (PacketComposite::add_fog_depth).
+    const bool fog_depths = sc.capture && !sg.lit && !sg.blend && s.fog_runs && !L0.layer_g.empty();
     const glm::vec3 fog_colour =
         runs ? glm::vec3(L0.layer_rgba[0]) * (sg.lit ? k_unoriented : glm::vec3(1.0f)) : glm::vec3(0.0f);
     const float inv_unit = 1.0f / (s.unit_length * L0.layer_length);
@@ -311,7 +314,7 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
     };
     auto finish = [&] { sc.colour[i] = acc.colour, sc.alpha[i] = acc.alpha; };
     for (int n0 = 0; n0 < sg.N; n0 += Batch::kSize) {
-        const bool any = b.read(sg, n0, t_sample, counters, runs);
+        const bool any = b.read(sg, n0, t_sample, counters, runs || fog_depths);
         if (!any && !b.layered) {
             if (open && end_run(b.tb[0] - 0.5f * sg.ds)) return finish();
             continue;
@@ -342,6 +345,16 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
         if (sg.lit) sg.need_frame();
 #endif
         for (int j = 0; j < b.m; ++j) {
+            if (((b.layered >> j) & 1u) && fog_depths) {
+                const float z = std::clamp(layer_z(L0, sg.origin_tex.z + b.tb[j] * sg.ad.z), 0.0f,
+                                           float(L0.nz - 1));
+                const float g = sg.e0 * layer_g_at(L0, z), a = 1.0f - std::exp2(g);
+                if (a <= 0.0f) continue;
+                acc.add(glm::vec3(0.0f), a);  // (a light pass keeps only the depths)
+                sc.capture[i].add(b.tb[j], sg.ds, -0.69314718f * g);
+                if (acc.alpha > s.termination) return finish();
+                continue;
+            }
             if ((b.layered >> j) & 1u) {
                 if (!open) open = true, run_t0 = b.tb[j] - 0.5f * sg.ds;
                 continue;
