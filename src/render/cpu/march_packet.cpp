@@ -84,6 +84,7 @@ struct PacketComposite {
         Knots() {}  // (the stack uncleared)
         int a = -1, b = -1;
         V va, vb;
+        V slope;          // (vb - va) / (b - a), 0 where a = b: a sample's visibility va + (n - a) slope
         int pending = 0;  // right halves after [a, b]: their ends (the last first) and visibility there
         int ends[8];
         V vends[8];
@@ -100,7 +101,7 @@ struct PacketComposite {
         return v;
     }
     // Moves knots[li] on to the interval that holds sample n (past its b).
-    void next_interval(int li, int n) {
+    [[gnu::noinline]] void next_interval(int li, int n) {
         Knots& k = knots[li];
         int a, b;
         V va, vb;
@@ -134,17 +135,18 @@ struct PacketComposite {
             }
         }
         k.a = a, k.b = b, k.va = va, k.vb = vb;
+        k.slope =
+            b == a ? _mm256_setzero_ps() : _mm256_mul_ps(_mm256_sub_ps(vb, va), set8(1.0f / float(b - a)));
     }
     // Each light's visibility at sample n (into vis_now); null where the samples read the maps themselves.
-    const V* visibilities(int n) {
+    // (Inline: a sample's call is a multiply-add a light; moving on to the next interval is not.)
+    [[gnu::always_inline]] const V* visibilities(int n) {
         if (stride <= 1) return nullptr;
         for (int li = 0; li < sp.light_count; ++li) {
             if (!shadows.map[li]) continue;
             Knots& k = knots[li];
             if (n < k.a || n > k.b) next_interval(li, n);
-            vis_now[li] = k.b == k.a ? k.va
-                                     : _mm256_fmadd_ps(set8(float(n - k.a) / float(k.b - k.a)),
-                                                       _mm256_sub_ps(k.vb, k.va), k.va);
+            vis_now[li] = _mm256_fmadd_ps(set8(float(n - k.a)), k.slope, k.va);
         }
         return vis_now;
     }
