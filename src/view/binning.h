@@ -28,18 +28,26 @@ struct TileBins {
     }
 };
 
+// Calls f(item, y, xa, xb) for every row y of the tile with rectangle tr that a binned item's rectangle
+// crosses, with the pixels xa..xb (inclusive) it covers there, items in their binned order.
+template <typename F>
+void for_each_binned_row(const TileBins& b, size_t tile, const PixelRect& tr, F f) {
+    for (uint32_t k = b.offsets[tile]; k < b.offsets[tile + 1]; ++k) {
+        const uint32_t item = b.items[k];
+        const PixelRect& r = b.rects[item];
+        const int xa = std::max(r.x0, tr.x0), xb = std::min(r.x1, tr.x1);
+        if (xa > xb) continue;
+        for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y) f(item, y, xa, xb);
+    }
+}
 // Calls f(item, x, y, i) for every pixel (x, y) of the tile with rectangle tr that lies inside a binned
 // item's rectangle, items in their binned order; i is the pixel's row-major index within the tile.
 template <typename F>
 void for_each_binned_pixel(const TileBins& b, size_t tile, const PixelRect& tr, F f) {
     const int tw = tr.x1 - tr.x0 + 1;
-    for (uint32_t k = b.offsets[tile]; k < b.offsets[tile + 1]; ++k) {
-        const uint32_t item = b.items[k];
-        const PixelRect& r = b.rects[item];
-        for (int y = std::max(r.y0, tr.y0); y <= std::min(r.y1, tr.y1); ++y)
-            for (int x = std::max(r.x0, tr.x0); x <= std::min(r.x1, tr.x1); ++x)
-                f(item, x, y, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
-    }
+    for_each_binned_row(b, tile, tr, [&](uint32_t item, int y, int xa, int xb) {
+        for (int x = xa; x <= xb; ++x) f(item, x, y, size_t(y - tr.y0) * size_t(tw) + size_t(x - tr.x0));
+    });
 }
 
 // rect_of(i, rect) -> bool fills the item's rectangle; `sequence` lists the items in the order they

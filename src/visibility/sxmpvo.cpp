@@ -2,6 +2,9 @@
 // tets found along the pixel rays by an A-buffer of the boundary faces, then a depth-first traversal.
 #include <tbb/enumerable_thread_specific.h>
 #include <glm/geometric.hpp>
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <array>
@@ -212,6 +215,10 @@ struct VisibilitySorter::Impl {
         std::vector<Fragment> fragments, sorted;
         std::vector<uint32_t> start, cursor;
         std::array<glm::vec3, kTileSize * kTileSize> dir, origin;  // origin: less the eye
+#if defined(__AVX2__) && defined(__FMA__)
+        // The same, a component an array (8 floats of padding: a row's last group reads past its end).
+        alignas(32) std::array<float, kTileSize * kTileSize + 8> d[3], o[3];
+#endif
     };
     tbb::enumerable_thread_specific<Scratch> scratch;
     std::vector<std::vector<uint64_t>> tile_edges;
@@ -300,6 +307,59 @@ struct VisibilitySorter::Impl {
                     sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
                     sc.origin[size_t(y * tw + x)] = cam.ray_origin(tr.x0 + x, tr.y0 + y) - e;
                 }
+#if defined(__AVX2__) && defined(__FMA__)
+            // 8 pixels of a face's row at once: the same edge, plane and depth tests as one at a time below.
+            for (size_t q = 0; q < size_t(tw * th); ++q)
+                for (int c = 0; c < 3; ++c) sc.d[c][q] = sc.dir[q][c], sc.o[c][q] = sc.origin[q][c];
+            for (int c = 0; c < 3; ++c)
+                for (size_t q = size_t(tw * th); q < size_t(tw * th) + 8; ++q) sc.d[c][q] = sc.o[c][q] = 0.0f;
+            for_each_binned_row(bins, tile, tr, [&](uint32_t face, int y, int xa, int xb) {
+                const FaceSetup& fs = faces[face];
+                using V = __m256;
+                auto set = [](float v) { return _mm256_set1_ps(v); };
+                auto dot = [&](const V* a, glm::vec3 b) {
+                    return _mm256_fmadd_ps(a[2], set(b.z),
+                                           _mm256_fmadd_ps(a[1], set(b.y), _mm256_mul_ps(a[0], set(b.x))));
+                };
+                const V zero = _mm256_setzero_ps();
+                const size_t row = size_t(y - tr.y0) * size_t(tw);
+                for (int x = xa; x <= xb; x += 8) {
+                    const size_t i = row + size_t(x - tr.x0);
+                    const V d[3] = {_mm256_loadu_ps(&sc.d[0][i]), _mm256_loadu_ps(&sc.d[1][i]),
+                                    _mm256_loadu_ps(&sc.d[2][i])};
+                    V e0, e1, e2, num = set(fs.num);
+                    if (ortho) {
+                        const V o[3] = {_mm256_loadu_ps(&sc.o[0][i]), _mm256_loadu_ps(&sc.o[1][i]),
+                                        _mm256_loadu_ps(&sc.o[2][i])};
+                        e0 = _mm256_sub_ps(set(fs.k0), dot(o, fs.c0)),
+                        e1 = _mm256_sub_ps(set(fs.k1), dot(o, fs.c1)),
+                        e2 = _mm256_sub_ps(set(fs.k2), dot(o, fs.c2));
+                        num = _mm256_sub_ps(num, dot(o, fs.n));
+                    } else {
+                        e0 = dot(d, fs.c0), e1 = dot(d, fs.c1), e2 = dot(d, fs.c2);
+                    }
+                    auto all3 = [&](int op) {
+                        return _mm256_and_ps(
+                            _mm256_and_ps(_mm256_cmp_ps(e0, zero, op), _mm256_cmp_ps(e1, zero, op)),
+                            _mm256_cmp_ps(e2, zero, op));
+                    };
+                    const V inside =
+                        _mm256_andnot_ps(all3(_CMP_EQ_OQ), _mm256_or_ps(all3(_CMP_GE_OQ), all3(_CMP_LE_OQ)));
+                    const V den = dot(d, fs.n), t = _mm256_div_ps(num, den);
+                    const V keep = _mm256_and_ps(_mm256_and_ps(inside, _mm256_cmp_ps(den, zero, _CMP_NEQ_OQ)),
+                                                 _mm256_cmp_ps(t, zero, _CMP_GT_OQ));
+                    unsigned bits =
+                        unsigned(_mm256_movemask_ps(keep)) & ((1u << std::min(8, xb - x + 1)) - 1u);
+                    if (!bits) continue;
+                    alignas(32) float tt[8], dd[8];
+                    _mm256_store_ps(tt, t), _mm256_store_ps(dd, den);
+                    for (; bits; bits &= bits - 1) {
+                        const int j = std::countr_zero(bits);
+                        frags.push_back({uint32_t(i + size_t(j)), tt[j], fs.tet, dd[j] > 0.0f ? 1u : 0u});
+                    }
+                }
+            });
+#else
             for_each_binned_pixel(bins, tile, tr, [&](uint32_t face, int, int, size_t local) {
                 const FaceSetup& fs = faces[face];
                 const glm::vec3 d = sc.dir[local];
@@ -320,6 +380,7 @@ struct VisibilitySorter::Impl {
                 if (!(t > 0.0f)) return;  // clipped at the eye (its plane)
                 frags.push_back({uint32_t(local), t, fs.tet, den > 0.0f ? 1u : 0u});
             });
+#endif
             tile_fragments[tile] = frags.size();
             // Counting sort by pixel, then each pixel's short list by depth (insertion sort).
             const size_t P = size_t(tw * th);

@@ -122,9 +122,10 @@ struct SmallTable8 {
         lo = _mm512_maskz_loadu_ps(first(n), t), hi = _mm512_maskz_loadu_ps(first(n - 16), t + 16);
     }
     V8 operator()(__m256i i) const {
-        if (in_registers)
-            return _mm512_castps512_ps256(_mm512_permutex2var_ps(lo, _mm512_castsi256_si512(i), hi));
-        return _mm256_i32gather_ps(t, i, 4);
+        if (!in_registers) return _mm256_i32gather_ps(t, i, 4);
+        const __m512 p = _mm512_permutex2var_ps(lo, _mm512_castsi256_si512(i), hi);
+        // Its low 8 lanes (not _mm512_castps512_ps256, whose undefined upper operand GCC 12 warns of).
+        return __builtin_shufflevector(p, p, 0, 1, 2, 3, 4, 5, 6, 7);
     }
 #else
     SmallTable8(const float* t_, int) : t(t_) {}
