@@ -163,6 +163,16 @@ TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
     EXPECT_NE(r.code, 0);
     EXPECT_LT(r.code, 128);
     EXPECT_NE(r.out.find("meso: --min-samples-per-voxel: must be in [0, 64]"), std::string::npos) << r.out;
+    // With a ceiling, "at most": 15-.
+    r = run_meso("bench --scenes " + plane + " --width 48 --height 48 --repeat 1 --no-reference " +
+                 "--max-samples-per-voxel 0.5 --json " + (dir / "c.json"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find(" 15- "), std::string::npos) << r.out;
+    EXPECT_NE(meso::test::slurp(dir / "c.json").find("\"max_samples_per_voxel\": 0.5"), std::string::npos);
+    r = run_meso("bench --scenes " + plane + " --no-reference --max-samples-per-voxel 100");
+    EXPECT_NE(r.code, 0);
+    EXPECT_LT(r.code, 128);
+    EXPECT_NE(r.out.find("meso: --max-samples-per-voxel: must be in [0, 64]"), std::string::npos) << r.out;
 }
 
 TEST(Cli, GalleryRendersEverySceneAndAContactSheet) {
@@ -235,6 +245,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"render", with({"--sort",
                          "--samples",
                          "--min-samples-per-voxel",
+                         "--max-samples-per-voxel",
                          "--opaque",
                          "--unlit",
                          "--background",
@@ -274,32 +285,60 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",
          {"-h", "--help", "--help-all", "--backend", "--scenes", "--width", "--height", "--repeat", "--json",
-          "--no-reference", "--threads", "--min-samples-per-voxel", "--shadows", "--filter"}},
+          "--no-reference", "--threads", "--min-samples-per-voxel", "--max-samples-per-voxel", "--shadows",
+          "--filter"}},
         {"gallery",
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
         {"help", {"-h", "--help", "--help-all", "subcommand"}},
         {"texture",
          {"-h", "--help", "--help-all", "--texture", "-o", "--output", "--thickness", "--unit-length"}},
-        {"view", with({"--sort",         "--samples",    "--min-samples-per-voxel",
-                       "--opaque",       "--unlit",      "--background",
-                       "--base-color",   "--no-base",    "--no-packets",
-                       "--no-fog-runs",  "--lod-bias",   "--light",
-                       "--shadows",      "--shadow-res", "--object",
-                       "--base-texture", "--time",       "--backend",
-                       "--screenshot",   "--frames",     "--spin",
+        {"view", with({"--sort",
+                       "--samples",
+                       "--min-samples-per-voxel",
+                       "--max-samples-per-voxel",
+                       "--opaque",
+                       "--unlit",
+                       "--background",
+                       "--base-color",
+                       "--no-base",
+                       "--no-packets",
+                       "--no-fog-runs",
+                       "--lod-bias",
+                       "--light",
+                       "--shadows",
+                       "--shadow-res",
+                       "--object",
+                       "--base-texture",
+                       "--time",
+                       "--backend",
+                       "--screenshot",
+                       "--frames",
+                       "--spin",
                        "--window"})},
-        {"filter-check", with({"--samples",      "--min-samples-per-voxel",
-                               "--opaque",       "--unlit",
-                               "--background",   "--base-color",
-                               "--no-base",      "--no-packets",
-                               "--no-fog-runs",  "--lod-bias",
-                               "--light",        "--shadows",
-                               "--shadow-res",   "--object",
-                               "--base-texture", "--time",
-                               "--distance",     "--supersample",
-                               "--motion",       "--frames",
-                               "--levels",       "--json",
+        {"filter-check", with({"--samples",
+                               "--min-samples-per-voxel",
+                               "--max-samples-per-voxel",
+                               "--opaque",
+                               "--unlit",
+                               "--background",
+                               "--base-color",
+                               "--no-base",
+                               "--no-packets",
+                               "--no-fog-runs",
+                               "--lod-bias",
+                               "--light",
+                               "--shadows",
+                               "--shadow-res",
+                               "--object",
+                               "--base-texture",
+                               "--time",
+                               "--distance",
+                               "--supersample",
+                               "--motion",
+                               "--frames",
+                               "--levels",
+                               "--json",
                                "--images"})},
     };
     CommandResult top = run_meso("--help");
@@ -357,6 +396,9 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --mesh sphere:bogus=1", {"bogus", "radius, segments, rings"}, out);
     expect_clean_failure("render --frobnicate", {"frobnicate"}, out);
     expect_clean_failure("render --samples 0", {"--samples"}, out);
+    expect_clean_failure("render --max-samples-per-voxel -1", {"--max-samples-per-voxel", "[0, 64]"}, out);
+    expect_clean_failure("render --min-samples-per-voxel 2 --max-samples-per-voxel 1",
+                         {"--max-samples-per-voxel", "below the floor"}, out);
     expect_clean_failure("render --light spot:1,2,3", {"--light", "spot"}, out);
     expect_clean_failure("render --eye 1,2", {"--eye"}, out);
     expect_clean_failure("render --sort bubble", {"--sort", "sxmpvo"}, out);

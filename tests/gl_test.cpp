@@ -133,6 +133,27 @@ TEST(GlRender, MatchesTheCpuRendererOnAnAnimatedFrame) {
     EXPECT_GE(gl_against_cpu(*gl, "anim-clouds-earth", 128, 1.3f), 40.0);
 }
 
+TEST(GlRender, TakesTheSampleDensitysCeilingAsTheCpuRendererDoes) {
+    // A ceiling of half a sample a voxel on Figure 1's fur: far fewer samples on its short segments, an
+    // image that moves (against the CPU renderer without it); the GL renderer's stays with the CPU's.
+    GL_OR_SKIP(gl);
+    SceneDescription d;
+    read_scene_file(std::string(MESO_SCENES_DIR) + "/fig1-fur.json", d);
+    d.view.width = d.view.height = 128;
+    d.render.shadows.mode = ShadowMode::None;
+    Scene sc = build_scene(d);
+    VisibilitySorter sorter;
+    Framebuffer cpu_plain, cpu, gpu;
+    render_frame(sc, sorter, *make_cpu_renderer(), cpu_plain);
+    sc.settings.max_samples_per_voxel = 0.5f;
+    render_frame(sc, sorter, *make_cpu_renderer(), cpu);
+    render_frame(sc, sorter, *gl, gpu);
+    const double moved = compare_images(cpu_plain, cpu).psnr, matched = compare_images(cpu, gpu).psnr;
+    std::printf("ceiling 0.5: CPU against CPU without it %.1f dB, GL against CPU %.1f dB\n", moved, matched);
+    EXPECT_GE(matched, 40.0);
+    EXPECT_GT(matched, moved + 5.0);
+}
+
 TEST(GlRender, RefusesWhatTheCpuRendererRefuses) {
     GL_OR_SKIP(gl);
     test::Slab slab(2.0);

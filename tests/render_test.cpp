@@ -528,12 +528,13 @@ TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
     struct Case {
         const char* texture;
         bool point_light, unlit;
-        float floor;
+        float floor, ceiling = 0.0f;
     };
     for (const Case& c :
          {Case{"fur:res=32:depth=16", false, false, 0.0f}, Case{"clouds:res=32:depth=16", true, false, 0.0f},
           Case{"trees:res=32:depth=16:count=3:fog=30", false, false, 0.0f},
-          Case{"trees:res=32:depth=16:count=3:fog=30", true, true, 1.0f}}) {
+          Case{"trees:res=32:depth=16:count=3:fog=30", true, true, 1.0f},
+          Case{"fur:res=32:depth=16", false, false, 0.0f, 1.5f}}) {
         FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 4.5f});
         TextureContext ctx;
         ctx.thickness = 0.12f;
@@ -542,6 +543,7 @@ TEST(Render, PacketsOfEightPixelsGiveThePerPixelImage) {
             scene.settings.lights.push_back(Light{Light::Type::Point, {2, 2, 2}, {3, 3, 3}, std::nullopt});
         scene.settings.unlit = c.unlit;
         scene.settings.min_samples_per_voxel = c.floor;
+        scene.settings.max_samples_per_voxel = c.ceiling;
         VisibilitySorter sorter;
         const auto order = sorter.sort(scene.shell, scene.camera, SortMethod::Sxmpvo).back_to_front;
         Framebuffer lanes, single;
@@ -924,6 +926,42 @@ TEST(Reference, ADensityFloorBringsLargeTetsToTheReference) {
                 double(b.samples) / double(a.samples));
     EXPECT_GT(b.samples, a.samples);
     EXPECT_GT(p_floor, p_fixed + 3.0);
+}
+
+TEST(Integration, ACeilingOnTheSampleDensityKeepsBeerLambert) {
+    // The opacity correction makes a uniform medium's transmittance independent of the step: a segment
+    // that takes ceil(max x its voxels) samples instead of N (down to one) still gives exp(-sigma L),
+    // through the packets and one pixel at a time.
+    Slab slab(2.0);
+    for (const Camera& cam : slab_views())
+        for (bool packets : {true, false}) {
+            RenderSettings st = unlit_settings(slab.h / 8, 24);
+            st.packets = packets;
+            st.max_samples_per_voxel = 0.25f;
+            EXPECT_GT(expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma),
+                      1000u);
+        }
+}
+
+TEST(Reference, ACeilingOnTheSampleDensitySpendsNOnLongSegments) {
+    // The fur sphere: most of its segments are short (a voxel or two), where the paper's fixed N
+    // oversamples, while the long ones want more than N. N = 20 with at most 2 samples a voxel takes
+    // fewer samples than N = 10 and comes nearer the reference, well nearer: its samples go where the
+    // segments are long.
+    FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+    const Framebuffer ref = scene.reference();
+    Framebuffer plain10, plain20, capped20;
+    const RenderStats s10 = scene.render(10, SortMethod::Sxmpvo, &plain10);
+    const RenderStats s20 = scene.render(20, SortMethod::Sxmpvo, &plain20);
+    scene.settings.max_samples_per_voxel = 2.0f;
+    const RenderStats c20 = scene.render(20, SortMethod::Sxmpvo, &capped20);
+    const double p10 = psnr(plain10, ref), p20 = psnr(plain20, ref), pc = psnr(capped20, ref);
+    std::printf("psnr N=10 %.1f (%.2f M samples), N=20 %.1f (%.2f M), N=20 at most 2 a voxel %.1f (%.2f M)\n",
+                p10, double(s10.samples) * 1e-6, p20, double(s20.samples) * 1e-6, pc,
+                double(c20.samples) * 1e-6);
+    EXPECT_LT(c20.samples, s10.samples);
+    EXPECT_GT(pc, p10 + 3.0);
+    EXPECT_LT(pc, p20 + 0.5);  // (a ceiling only takes samples away)
 }
 
 TEST(Reference, AWrongVisibilityOrderShowsAgainstTheReference) {

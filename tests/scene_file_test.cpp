@@ -43,6 +43,7 @@ TEST(SceneFile, SetsEveryOptionItNames) {
         "tiling": [2, 3], "width": 320, "height": 200, "camera": {"eye": [1, 2, 3], "target": [0, 0.5, 0], "fov": 30},
         "lights": [{"type": "dir", "direction": [0, 1, 0], "color": [1, 0.9, 0.8]}, {"type": "point", "position": [1, 1, 1]}],
         "samples": 15, "opaque": true, "background": [0, 0, 0, 0], "draw_base": false, "lod_bias": -0.5,
+        "min_samples_per_voxel": 0.5, "max_samples_per_voxel": 3,
         "paper": {"triangles": 384, "samples": 15, "fps": 16, "texture": "128x128x32"}})J");
     EXPECT_EQ(p.mesh, "plane:cells=4");
     EXPECT_EQ(p.texture, "trees");
@@ -64,6 +65,8 @@ TEST(SceneFile, SetsEveryOptionItNames) {
     EXPECT_TRUE(p.render.opaque);
     EXPECT_FALSE(p.render.draw_base);
     EXPECT_FLOAT_EQ(p.render.lod_bias, -0.5f);
+    EXPECT_FLOAT_EQ(p.render.min_samples_per_voxel, 0.5f);
+    EXPECT_FLOAT_EQ(p.render.max_samples_per_voxel, 3.0f);
     EXPECT_EQ(p.render.background, glm::vec4(0.0f));
     EXPECT_EQ(p.name, "Plane (trees)");
     EXPECT_DOUBLE_EQ(p.paper.fps, 16.0);

@@ -29,6 +29,7 @@ int run_bench(const BenchFlags& bo) {
     if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json")
         throw Error(bo.json, "expected a .json file");
     if (bo.min_samples_per_voxel > 64.0f) throw Error("--min-samples-per-voxel", "must be in [0, 64]");
+    if (bo.max_samples_per_voxel > 64.0f) throw Error("--max-samples-per-voxel", "must be in [0, 64]");
     ShadowMode shadow_mode;
     try {
         shadow_mode = parse_shadow_mode(bo.shadows);
@@ -57,6 +58,7 @@ int run_bench(const BenchFlags& bo) {
         read_scene_file(files[f], d);
         d.view.width = bo.width, d.view.height = bo.height;
         if (bo.min_samples_per_voxel >= 0.0f) d.render.min_samples_per_voxel = bo.min_samples_per_voxel;
+        if (bo.max_samples_per_voxel >= 0.0f) d.render.max_samples_per_voxel = bo.max_samples_per_voxel;
         if (filter) d.filter = *filter;
         const std::string name = d.name.empty() ? std::filesystem::path(files[f]).stem().string() : d.name;
         const bool tty = ::isatty(::fileno(stderr));
@@ -109,9 +111,11 @@ int run_bench(const BenchFlags& bo) {
         const std::string order_errors =
             std::to_string(oc.violating_pixels) +
             (oc.overlap_pixels ? " (+" + std::to_string(oc.overlap_pixels) + " ov)" : std::string());
-        // "15+": at least N per segment, more where a floor on the density asks for them.
-        const std::string n_text =
-            std::to_string(settings.samples) + (settings.min_samples_per_voxel > 0.0f ? "+" : "");
+        // "15+": at least N per segment, more where a floor on the density asks for them; "15-": at most,
+        // fewer where a ceiling does ("15+-": both).
+        const std::string n_text = std::to_string(settings.samples) +
+                                   (settings.min_samples_per_voxel > 0.0f ? "+" : "") +
+                                   (settings.max_samples_per_voxel > 0.0f ? "-" : "");
         const PaperFigures& paper = d.paper;
         // A scene without the paper's figures (not of Table 1), or run without the reference: "-".
         auto figure = [](double v, const char* format) { return std::isfinite(v) ? strf(format, v) : "-"; };
@@ -133,6 +137,7 @@ int run_bench(const BenchFlags& bo) {
                         {"texture", tex},
                         {"samples", settings.samples},
                         {"min_samples_per_voxel", settings.min_samples_per_voxel},
+                        {"max_samples_per_voxel", settings.max_samples_per_voxel},
                         {"samples_taken", samples_taken},
                         {"shell_ms", sh},
                         {"sort_ms", so_},

@@ -112,6 +112,11 @@ void add_look_options(CLI::App* render, SceneFlags& o) {
                      "At least this many samples per voxel crossed, where a tet spans more voxels than N "
                      "covers (0: N everywhere, as in the paper)")
         ->capture_default_str();
+    render
+        ->add_option("--max-samples-per-voxel", o.max_samples_per_voxel,
+                     "At most this many samples per voxel crossed, where a tet spans fewer voxels than N "
+                     "needs (0: N everywhere, as in the paper); semi-transparent textures")
+        ->capture_default_str();
     render->add_flag("--opaque", o.opaque, "Opaque texture: z-buffer over the samples, no sort");
     render->add_flag("--unlit", o.unlit, "Emission-absorption only: colour = albedo, no lighting");
     render
@@ -282,6 +287,8 @@ int main(int argc, char** argv) {
     bench->add_option("--threads", threads, "Worker threads (default: all cores)");
     bench->add_option("--min-samples-per-voxel", bench_flags.min_samples_per_voxel,
                       "Override every scene's floor on the sample density (0: the paper's fixed N)");
+    bench->add_option("--max-samples-per-voxel", bench_flags.max_samples_per_voxel,
+                      "Override every scene's ceiling on the sample density (0: the paper's fixed N)");
     bench
         ->add_option("--shadows", bench_flags.shadows,
                      "Also time each frame with shadow maps of this mode (auto, depth, transmittance): the "

@@ -225,11 +225,20 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
                     ? strf(", texture %.1f MB (%.1f B/voxel)", double(rs.texture_bytes) / 1048576.0,
                            double(rs.texture_bytes) / double(rs.texture_voxels))
                     : "";
+            // The density's floor and ceiling where set (a segment's N is then clamped by them).
+            const RenderSettings& st = sc.settings;
+            const std::string density =
+                (st.min_samples_per_voxel > 0.0f
+                     ? strf(" (at least %g a voxel)", double(st.min_samples_per_voxel))
+                     : std::string()) +
+                (st.max_samples_per_voxel > 0.0f && !st.opaque
+                     ? strf(" (at most %g a voxel)", double(st.max_samples_per_voxel))
+                     : std::string());
             std::printf(
-                "meso: render %s%s: %.1f ms, %dx%d%s, %d samples/segment, %.2f M segments, %.1f M samples "
+                "meso: render %s%s: %.1f ms, %dx%d%s, %d samples/segment%s, %.2f M segments, %.1f M samples "
                 "(%.0f M samples/s)%s%s -> %s\n",
-                renderer->name(), which.c_str(), rs.ms, fb.width, fb.height, rays.c_str(),
-                sc.settings.samples, double(rs.segments) * 1e-6, double(rs.samples) * 1e-6,
+                renderer->name(), which.c_str(), rs.ms, fb.width, fb.height, rays.c_str(), st.samples,
+                density.c_str(), double(rs.segments) * 1e-6, double(rs.samples) * 1e-6,
                 double(rs.samples) / (rs.ms * 1e3), shadows.c_str(), texture.c_str(),
                 pattern || !sequence ? path.c_str() : "(video)");
         }

@@ -312,6 +312,11 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             }
         }
         ImGui::SliderInt("samples", &settings.samples, 1, 64);
+        // The density's ceiling (0: N on every segment), never below the scene's floor.
+        if (ImGui::SliderFloat("at most a voxel", &settings.max_samples_per_voxel, 0.0f, 8.0f, "%.2f") &&
+            settings.max_samples_per_voxel > 0.0f)
+            settings.max_samples_per_voxel =
+                std::max(settings.max_samples_per_voxel, settings.min_samples_per_voxel);
         if (!settings.lights.empty()) {  // (the first light; untouched, it stays as the scene has it)
             light_moved |= ImGui::SliderFloat("light azimuth", &light_az, -180.0f, 180.0f);
             light_moved |= ImGui::SliderFloat("light elevation", &light_el, -89.0f, 89.0f);

@@ -79,6 +79,12 @@ struct RenderSettings {
     // along the segment (0: none, N everywhere). A tet that spans many voxels gets more than N samples,
     // so that thin matter inside large tets is not stepped over.
     float min_samples_per_voxel = 0.0f;
+    // Beyond the paper: a ceiling on the same density (0: none). A segment shorter than N / max voxels
+    // takes ceil(max x its voxels) samples, at least one, instead of N: the paper's fixed N spends most
+    // of its samples on the many short segments of a thin shell (the default fur sphere's median
+    // segment crosses 2-4 voxels). Semi-transparent marches and their light passes; opaque mode's
+    // surface search keeps N. With both, a segment takes N clamped to [min, max] x its voxels.
+    float max_samples_per_voxel = 0.0f;
     bool opaque = false;        // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
     bool unlit = false;         // emission-absorption only: colour = albedo
     std::vector<Light> lights;  // empty: no direct light (callers add a default key light)

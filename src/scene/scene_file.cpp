@@ -143,6 +143,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
              "lod_bias",
              "paper",
              "min_samples_per_voxel",
+             "max_samples_per_voxel",
              "tile_size",
              "spp",
              "up_axis",
@@ -230,6 +231,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
     if (j.contains("spp")) r.spp = rd.integer(j["spp"], "/spp");
     if (j.contains("min_samples_per_voxel"))
         r.min_samples_per_voxel = float(rd.number(j["min_samples_per_voxel"], "/min_samples_per_voxel"));
+    if (j.contains("max_samples_per_voxel"))
+        r.max_samples_per_voxel = float(rd.number(j["max_samples_per_voxel"], "/max_samples_per_voxel"));
     if (j.contains("sort")) {
         const std::string sort = rd.string(j["sort"], "/sort");
         d.sort = rd.parsed("/sort", [&] { return parse_sort_method(sort); });

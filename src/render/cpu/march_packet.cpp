@@ -9,19 +9,28 @@ namespace {
 
 using V = __m256;
 
-// Each lane's sample count (N, or more under a density floor: as march_segment), and the largest.
+// Each lane's sample count (N, or more under a density floor, or fewer under a ceiling: as
+// march_segment), and the largest.
 V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
     V n_lane = set8(float(s.samples));
-    if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed
+    if (s.min_samples_per_voxel > 0.0f || s.max_samples_per_voxel > 0.0f) {  // voxels of the finer level
         const CpuLevel& L0 = *pk.L0;
         const V vx = _mm256_mul_ps(pk.rays.ax, set8(float(L0.nx))),
                 vy = _mm256_mul_ps(pk.rays.ay, set8(float(L0.ny))),
                 vz = _mm256_mul_ps(pk.rays.az, set8(float(L0.nz)));
         const V voxels = _mm256_mul_ps(
             len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
-        const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)),
-                                     set8(4096.0f));
-        n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(mask_of(pk.active), want));
+        const V on = mask_of(pk.active);
+        if (s.min_samples_per_voxel > 0.0f) {
+            const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)),
+                                         set8(4096.0f));
+            n_lane = _mm256_max_ps(n_lane, _mm256_and_ps(on, want));
+        }
+        if (s.max_samples_per_voxel > 0.0f) {  // (at least one; idle lanes keep N)
+            const V most = _mm256_max_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.max_samples_per_voxel), voxels)),
+                                         set8(1.0f));
+            n_lane = _mm256_blendv_ps(n_lane, _mm256_min_ps(n_lane, most), on);
+        }
     }
     alignas(32) float ns[8];
     _mm256_store_ps(ns, n_lane);

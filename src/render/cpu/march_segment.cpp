@@ -68,10 +68,13 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
     sg.L0 = &cache.levels[size_t(k0)];
     sg.L1 = &cache.levels[size_t(sg.blend ? k0 + 1 : k0)];
     const CpuLevel &L0 = *sg.L0, &L1 = *sg.L1;
-    if (s.min_samples_per_voxel > 0.0f) {  // voxels of the finer level crossed, times the density
+    const bool ceiling = s.max_samples_per_voxel > 0.0f && !s.opaque;  // (opaque mode's search keeps N)
+    if (s.min_samples_per_voxel > 0.0f || ceiling) {  // voxels of the finer level crossed, times the density
         const float voxels =
             (sg.t_out - sg.t_in) * glm::length(glm::vec3(float(L0.nx), float(L0.ny), float(L0.nz)) * sg.ad);
-        N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
+        if (s.min_samples_per_voxel > 0.0f)
+            N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
+        if (ceiling) N = std::min(N, std::max(int(std::ceil(s.max_samples_per_voxel * voxels)), 1));
     }
     sg.N = N;
     sg.ds = (sg.t_out - sg.t_in) / float(N);
@@ -346,8 +349,8 @@ void composite_batched(Segment& sg, size_t i, TileScratch& sc, TileCounters& cou
 #endif
         for (int j = 0; j < b.m; ++j) {
             if (((b.layered >> j) & 1u) && fog_depths) {
-                const float z = std::clamp(layer_z(L0, sg.origin_tex.z + b.tb[j] * sg.ad.z), 0.0f,
-                                           float(L0.nz - 1));
+                const float z =
+                    std::clamp(layer_z(L0, sg.origin_tex.z + b.tb[j] * sg.ad.z), 0.0f, float(L0.nz - 1));
                 const float g = sg.e0 * layer_g_at(L0, z), a = 1.0f - std::exp2(g);
                 if (a <= 0.0f) continue;
                 acc.add(glm::vec3(0.0f), a);  // (a light pass keeps only the depths)

@@ -26,9 +26,10 @@ struct GlFrame {
     glm::ivec4 size_samples;  // width, height, N, forced mip level
     glm::ivec4 flags;         // last level, glow, unused, tets drawn
     glm::vec4 lod;            // finer levels, min samples per voxel, depth scale, one level (1: no blend)
+    glm::vec4 density;        // max samples per voxel (0: none); unused x 3
     float layer_length[kMaxLevels];  // the shader's vec4 layer_length[8]: four a vec4, as std140 packs them
 };
-static_assert(offsetof(GlFrame, layer_length) == 160 && sizeof(GlFrame) == 160 + 4 * kMaxLevels);
+static_assert(offsetof(GlFrame, layer_length) == 176 && sizeof(GlFrame) == 176 + 4 * kMaxLevels);
 
 // Per tet, in four arrays (each under GL's smallest guaranteed block size for a million tets): the
 // outward planes (n, d) x 4; the texture map's columns of A with b in w, then the columns of the
@@ -68,6 +69,7 @@ constexpr LayoutMember kFrameMembers[] = {
     {"frame.size_samples", offsetof(GlFrame, size_samples)},
     {"frame.flags", offsetof(GlFrame, flags)},
     {"frame.lod", offsetof(GlFrame, lod)},
+    {"frame.density", offsetof(GlFrame, density)},
     {"frame.layer_length[0]", offsetof(GlFrame, layer_length)},
 };
 constexpr LayoutMember kShadowMembers[] = {

@@ -648,6 +648,7 @@ class GlRenderer final : public Renderer {
         for (const glm::vec3& p : in.shell.vertices) far = std::max(far, glm::length(p - c.eye));
         f.lod = glm::vec4(in.volume.finer_levels, s.min_samples_per_voxel, std::max(far, 1e-6f),
                           s.blend_levels ? 0.0f : 1.0f);
+        f.density = glm::vec4(s.opaque ? 0.0f : s.max_samples_per_voxel, 0.0f, 0.0f, 0.0f);
         for (size_t k = 0; k < layer_length_.size() && k < size_t(kMaxLevels); ++k)
             f.layer_length[k] = layer_length_[k];
         frame_buf_.upload(&f, sizeof f);

@@ -12,7 +12,8 @@ struct GlFrame {
     vec4 base_term;       // the base's albedo; w: early termination's opacity
     ivec4 size_samples;   // width, height, N samples, forced mip level (-1: by footprint)
     ivec4 flags;          // last level, glow, unused, tets drawn
-    vec4 lod;             // finer levels, min samples per voxel, depth scale, unused
+    vec4 lod;             // finer levels, min samples per voxel, depth scale, one level (1: no blend)
+    vec4 density;         // max samples per voxel (0: none); unused x 3
     vec4 layer_length[8];  // L_k / L0 per level, four a vec4
 };
 

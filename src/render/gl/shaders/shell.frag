@@ -1,7 +1,7 @@
 // One pixel's segment through one tet, as the CPU renderer's march (render/cpu/march_segment.cpp):
 // the segment from the tet's planes clipped at the opaque surfaces, its level of detail and two-level
-// blend, N samples (or more: the density floor) with opacity correction, the segment's smooth shading
-// frame, Blinn-Phong, front-to-back compositing (the framebuffer's blend composites the segments), glow;
+// blend, N samples (or more: the density floor; fewer: its ceiling) with opacity correction, the
+// segment's smooth shading frame, Blinn-Phong, front-to-back compositing (the framebuffer's blend composites the segments), glow;
 // in opaque mode the first alpha of 1/2, bisected, shaded, its depth written. Compiled for each mode
 // (MESO_OPAQUE, MESO_GLOW, MESO_LIT, MESO_SHADOWS: render/gl/gl_renderer.cpp).
 flat in uint v_tet;
@@ -87,10 +87,11 @@ void main() {
     g_k1 = g_blend ? g_k0 + 1 : g_k0;
     const vec3 ad = A * d, origin_tex = A * o + b;
     int N = frame.size_samples.z;
-    if (frame.lod.y > 0.0) {  // the density floor: voxels of the finer level crossed
+    if (frame.lod.y > 0.0 || frame.density.x > 0.0) {  // the density's floor and ceiling: voxels crossed
         const vec3 dims = vec3(textureSize(u_rgba, g_k0));
         const float voxels = (t_out - t_in) * length(dims * ad);
-        N = max(N, int(min(ceil(frame.lod.y * voxels), 4096.0)));
+        if (frame.lod.y > 0.0) N = max(N, int(min(ceil(frame.lod.y * voxels), 4096.0)));
+        if (frame.density.x > 0.0) N = min(N, max(int(ceil(frame.density.x * voxels)), 1));
     }
     const float ds = (t_out - t_in) / float(N);
     const vec3 step = ds * ad;
