@@ -214,10 +214,12 @@ struct VisibilitySorter::Impl {
     struct Scratch {
         std::vector<Fragment> fragments, sorted;
         std::vector<uint32_t> start, cursor;
-        std::array<glm::vec3, kTileSize * kTileSize> dir, origin;  // origin: less the eye
 #if defined(__AVX2__) && defined(__FMA__)
-        // The same, a component an array (8 floats of padding: a row's last group reads past its end).
+        // The tile's ray directions and origins less the eye, a component an array (8 floats of
+        // padding: a row's last group of 8 reads past its end).
         alignas(32) std::array<float, kTileSize * kTileSize + 8> d[3], o[3];
+#else
+        std::array<glm::vec3, kTileSize * kTileSize> dir, origin;  // origin: less the eye
 #endif
     };
     tbb::enumerable_thread_specific<Scratch> scratch;
@@ -302,17 +304,17 @@ struct VisibilitySorter::Impl {
             out.clear();
             const PixelRect tr = bins.tile_rect(int(tile), cam.width, cam.height);
             const int tw = tr.x1 - tr.x0 + 1, th = tr.y1 - tr.y0 + 1;
+#if defined(__AVX2__) && defined(__FMA__)
             for (int y = 0; y < th; ++y)
                 for (int x = 0; x < tw; ++x) {
-                    sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
-                    sc.origin[size_t(y * tw + x)] = cam.ray_origin(tr.x0 + x, tr.y0 + y) - e;
+                    const size_t q = size_t(y * tw + x);
+                    const glm::vec3 d = cam.ray_dir(tr.x0 + x, tr.y0 + y),
+                                    o = cam.ray_origin(tr.x0 + x, tr.y0 + y) - e;
+                    for (int c = 0; c < 3; ++c) sc.d[c][q] = d[c], sc.o[c][q] = o[c];
                 }
-#if defined(__AVX2__) && defined(__FMA__)
-            // 8 pixels of a face's row at once: the same edge, plane and depth tests as one at a time below.
-            for (size_t q = 0; q < size_t(tw * th); ++q)
-                for (int c = 0; c < 3; ++c) sc.d[c][q] = sc.dir[q][c], sc.o[c][q] = sc.origin[q][c];
             for (int c = 0; c < 3; ++c)
                 for (size_t q = size_t(tw * th); q < size_t(tw * th) + 8; ++q) sc.d[c][q] = sc.o[c][q] = 0.0f;
+            // 8 pixels of a face's row at once: the same edge, plane and depth tests as one at a time below.
             for_each_binned_row(bins, tile, tr, [&](uint32_t face, int y, int xa, int xb) {
                 const FaceSetup& fs = faces[face];
                 using V = __m256;
@@ -360,6 +362,11 @@ struct VisibilitySorter::Impl {
                 }
             });
 #else
+            for (int y = 0; y < th; ++y)
+                for (int x = 0; x < tw; ++x) {
+                    sc.dir[size_t(y * tw + x)] = cam.ray_dir(tr.x0 + x, tr.y0 + y);
+                    sc.origin[size_t(y * tw + x)] = cam.ray_origin(tr.x0 + x, tr.y0 + y) - e;
+                }
             for_each_binned_pixel(bins, tile, tr, [&](uint32_t face, int, int, size_t local) {
                 const FaceSetup& fs = faces[face];
                 const glm::vec3 d = sc.dir[local];
