@@ -315,7 +315,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                        "--screenshot",
                        "--frames",
                        "--spin",
-                       "--window"})},
+                       "--window",
+                       "--move-scale"})},
         {"filter-check", with({"--samples",
                                "--min-samples-per-voxel",
                                "--max-samples-per-voxel",
@@ -772,6 +773,7 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
     CommandResult r = run_meso("render " + scene + " -o " + (dir / "ref.png"));
     ASSERT_EQ(r.code, 0) << r.out;
     const meso::Framebuffer ref = meso::read_image(dir / "ref.png");
+    std::string last_out;  // the viewer's last output
     auto view = [&](const std::string& args, const std::string& shot) {
     // (xvfb-run wraps the command: MESO_EXE runs inside it.) Under the sanitizers the viewer's exit
     // is not leak-checked: the X and GL libraries it loads leave 2 x 56 bytes from a library they
@@ -792,6 +794,7 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         const int status = p ? pclose(p) : -1;
         EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << cmd << "\n" << out;
         EXPECT_NE(out.find("meso: view:"), std::string::npos) << out;
+        last_out = out;
         return meso::read_image(dir / shot);
     };
     for (const std::string backend : {"cpu", "gl"}) {
@@ -802,10 +805,14 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         for (const glm::vec4& p : shot.pixels) mean += p.x;
         EXPECT_GT(mean / double(shot.pixels.size()), 0.02) << backend;
         EXPECT_GE(meso::compare_images(shot, ref).psnr, 40.0) << backend;
-        // A scripted orbit changes the image.
+        EXPECT_NE(last_out.find("64x64)"), std::string::npos) << last_out;  // still: the whole size
+        // A scripted orbit changes the image; while it turns the frames are drawn at 1/4 of the size,
+        // the screenshot at the whole size.
         const meso::Framebuffer spun =
-            view("--backend " + backend + " --frames 3 --spin 15", backend + "-spun.png");
+            view("--backend " + backend + " --frames 3 --spin 15 --move-scale 4", backend + "-spun.png");
         EXPECT_LT(meso::compare_images(spun, ref).psnr, 35.0) << backend;
+        EXPECT_EQ(spun.width, 64) << backend;
+        EXPECT_NE(last_out.find("16x16)"), std::string::npos) << last_out;
     }
     // The whole window, panel and all.
     const meso::Framebuffer window = view("--backend cpu --frames 2 --window", "window.png");

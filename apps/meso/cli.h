@@ -124,6 +124,7 @@ struct ViewFlags {
     int frames = 0;                // > 0: render this many frames, write the screenshot, exit
     float spin = 0.0f;             // degrees a frame about the up axis (a scripted orbit)
     bool window = false;           // the screenshot of --frames is the whole window, panel and all
+    int move_scale = 2;            // the image's size divided by this while the view moves (1: never)
 };
 struct CompareFlags {
     std::string a, b, diff;

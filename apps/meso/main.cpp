@@ -336,6 +336,10 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     view->add_flag("--window", view_flags.window,
                    "With --frames: the screenshot is the whole window, panel and all (not the render)");
+    view->add_option("--move-scale", view_flags.move_scale,
+                     "While the view moves (a drag, the wheel, a slider held, --spin) draw at 1/K of the "
+                     "window's size, then the whole size once it stops (1: always the whole size)")
+        ->capture_default_str();
 
     FilterCheckFlags filter_flags;
     CLI::App* filter_check = app.add_subcommand(

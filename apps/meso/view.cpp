@@ -84,6 +84,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     if (flags.frames < 0 || flags.frames > 1000000) throw Error("--frames", "must be in [0, 1000000]");
     if (!flags.screenshot.empty()) check_output(flags.screenshot, {".png", ".exr", ".jpg", ".jpeg"});
     if (!(std::abs(flags.spin) <= 360.0f)) throw Error("--spin", "must be in [-360, 360] degrees a frame");
+    if (flags.move_scale < 1 || flags.move_scale > 8) throw Error("--move-scale", "must be in [1, 8]");
     glfwSetErrorCallback(on_glfw_error);
     if (!glfwInit())
         throw Error("view", "no window can be opened (" + g_glfw_error +
@@ -174,7 +175,39 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     double last_x = 0.0, last_y = 0.0;
     std::map<int, bool> keys_down;
     Framebuffer window_shot;  // with --window: the last frame's window
+    // While the view moves the frame is drawn at 1/move_scale of the window's size (shown stretched),
+    // so that looking around stays interactive; once it stops, at the whole size.
+    int move_scale = flags.move_scale;
+    bool panel_held = false;       // a widget of the panel held (a slider dragged) in the frame before
+    int frame_w = 0, frame_h = 0;  // the window size the last frame was drawn for (fb may be smaller)
+    // The frame at w x h: pose, settings from the panel, render.
+    auto draw = [&](int w, int h) {
+        try {
+            t.pose = animated ? pose_scene(sc, time) : 0.0;
+            sc.camera = orbit.camera(std::max(w, 16), std::max(h, 16));
+            if (light_moved && !settings.lights.empty()) {
+                const float az = glm::radians(light_az), el = glm::radians(light_el);
+                const glm::vec3 dir(std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az));
+                settings.lights[0] =
+                    make_light(directional ? Light::Type::Directional : Light::Type::Point,
+                               directional ? dir : orbit.target + 3.0f * glm::length(orbit.offset) * dir,
+                               settings.lights[0].colour);
+            }
+            settings.shadows.mode = ShadowMode(shadows);
+            sc.description.sort = SortMethod(sort);
+            const FrameResult r = render_frame(sc, settings, sorter, *renderer, fb, &shadow_cache);
+            t.sort = r.sort_ms, t.shadows = r.shadow_ms, t.render = r.stats.ms;
+            if (r.order && r.order->stats.cycles)
+                status = strf("%zu visibility cycles", r.order->stats.cycles);
+        } catch (const Error& e) {
+            status = e.what();
+        }
+    };
     auto save = [&](const std::string& path) {
+        // (a frame drawn smaller while the view moved is drawn again at the whole size first)
+        if (!(flags.window && window_shot.width > 0) && frame_w > 0 &&
+            (fb.width != std::max(frame_w, 16) || fb.height != std::max(frame_h, 16)))
+            draw(frame_w, frame_h);
         const Framebuffer& image = flags.window && window_shot.width > 0 ? window_shot : fb;
         write_image(image, path);
         std::printf("meso: view: %dx%d%s -> %s\n", image.width, image.height,
@@ -200,16 +233,17 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         glfwGetCursorPos(window, &mx, &my);
         int win_w, win_h;
         glfwGetFramebufferSize(window, &win_w, &win_h);
+        bool moving = panel_held || flags.spin != 0.0f;
         if (!io.WantCaptureMouse) {
             const float dx = float(mx - last_x), dy = float(my - last_y);
             const bool shift = glfwGetKey(window, GLFW_KEY_LEFT_SHIFT) == GLFW_PRESS;
             if (glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS && !shift)
-                orbit.turn(0.4f * dx, 0.4f * dy);
+                orbit.turn(0.4f * dx, 0.4f * dy), moving = true;
             else if (glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_RIGHT) == GLFW_PRESS ||
                      glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_MIDDLE) == GLFW_PRESS ||
                      (shift && glfwGetMouseButton(window, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS))
-                orbit.pan(dx, dy, float(std::max(win_h, 1)));
-            if (io.MouseWheel != 0.0f) orbit.zoom(io.MouseWheel);
+                orbit.pan(dx, dy, float(std::max(win_h, 1))), moving = true;
+            if (io.MouseWheel != 0.0f) orbit.zoom(io.MouseWheel), moving = true;
         }
         last_x = mx, last_y = my;
         // Keys, on the press (Dear ImGui 1.86's key enum has no letters: GLFW's, edge-detected).
@@ -227,28 +261,11 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         }
         orbit.turn(flags.spin, 0.0f);
 
-        // The frame: pose, settings from the panel, render.
+        // The frame.
         if (animated && playing) time = std::fmod(time + 1.0f / 24.0f, duration);
-        try {
-            t.pose = animated ? pose_scene(sc, time) : 0.0;
-            sc.camera = orbit.camera(std::max(win_w, 16), std::max(win_h, 16));
-            if (light_moved && !settings.lights.empty()) {
-                const float az = glm::radians(light_az), el = glm::radians(light_el);
-                const glm::vec3 dir(std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az));
-                settings.lights[0] =
-                    make_light(directional ? Light::Type::Directional : Light::Type::Point,
-                               directional ? dir : orbit.target + 3.0f * glm::length(orbit.offset) * dir,
-                               settings.lights[0].colour);
-            }
-            settings.shadows.mode = ShadowMode(shadows);
-            sc.description.sort = SortMethod(sort);
-            const FrameResult r = render_frame(sc, settings, sorter, *renderer, fb, &shadow_cache);
-            t.sort = r.sort_ms, t.shadows = r.shadow_ms, t.render = r.stats.ms;
-            if (r.order && r.order->stats.cycles)
-                status = strf("%zu visibility cycles", r.order->stats.cycles);
-        } catch (const Error& e) {
-            status = e.what();
-        }
+        const int k = moving ? std::max(move_scale, 1) : 1;
+        frame_w = win_w, frame_h = win_h;
+        draw(win_w / k, win_h / k);
 
         // Show it: the image as a texture behind the panel.
         glBindFramebuffer(GL_FRAMEBUFFER, 0);
@@ -312,6 +329,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             }
         }
         ImGui::SliderInt("samples", &settings.samples, 1, 64);
+        ImGui::SliderInt("size moving", &move_scale, 1, 8, "1/%d");
         // The density's ceiling (0: N on every segment), never below the scene's floor.
         if (ImGui::SliderFloat("at most a voxel", &settings.max_samples_per_voxel, 0.0f, 8.0f, "%.2f") &&
             settings.max_samples_per_voxel > 0.0f)
@@ -357,6 +375,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             ImGui::SliderFloat("time", &time, 0.0f, duration, "%.2f s");
         }
         ImGui::TextDisabled("drag: orbit  shift/right drag: pan  wheel: zoom  R: reset  S: screenshot");
+        panel_held = ImGui::IsAnyItemActive();
         ImGui::End();
         ImGui::Render();
         ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
@@ -379,9 +398,10 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         glfwSwapBuffers(window);
         t.frame = ms_since(t_frame);
         if (flags.frames > 0 && ++frame >= flags.frames) {
+            const int last_w = fb.width, last_h = fb.height;  // (the screenshot may draw it again)
             if (!flags.screenshot.empty()) save(flags.screenshot);
-            std::printf("meso: view: %d frames (%s), last %.1f ms (render %.1f ms)\n", frame,
-                        renderer->name(), t.frame, t.render);
+            std::printf("meso: view: %d frames (%s), last %.1f ms (render %.1f ms, %dx%d)\n", frame,
+                        renderer->name(), t.frame, t.render, last_w, last_h);
             break;
         }
     }
