@@ -178,7 +178,12 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     // While the view moves the frame is drawn at 1/move_scale of the window's size (shown stretched),
     // so that looking around stays interactive; once it stops, at the whole size.
     int move_scale = flags.move_scale;
-    bool panel_held = false;       // a widget of the panel held (a slider dragged) in the frame before
+    bool panel_held = false;  // a widget of the panel held (a slider dragged) in the frame before
+    // Frames since the last input (a key or button down, the wheel, typing, a resize, playing, --spin):
+    // the scene is drawn again until a few frames after it (the panel applies a change after the frame
+    // it is made in), then not until the next, and the loop waits for events instead of spinning.
+    int quiet = 0;
+    constexpr int kQuietFrames = 3;
     int frame_w = 0, frame_h = 0;  // the window size the last frame was drawn for (fb may be smaller)
     // The frame at w x h: pose, settings from the panel, render.
     auto draw = [&](int w, int h) {
@@ -261,11 +266,19 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         }
         orbit.turn(flags.spin, 0.0f);
 
-        // The frame.
+        // The frame (only while something may have changed: see `quiet`).
         if (animated && playing) time = std::fmod(time + 1.0f / 24.0f, duration);
-        const int k = moving ? std::max(move_scale, 1) : 1;
-        frame_w = win_w, frame_h = win_h;
-        draw(win_w / k, win_h / k);
+        bool input = moving || (animated && playing) || io.MouseWheel != 0.0f ||
+                     !io.InputQueueCharacters.empty() || win_w != frame_w || win_h != frame_h;
+        for (bool b : io.MouseDown) input = input || b;
+        for (bool b : io.KeysDown) input = input || b;
+        quiet = input ? 0 : quiet + 1;
+        const bool redraw = quiet <= kQuietFrames || flags.frames > 0;
+        if (redraw) {
+            const int k = moving ? std::max(move_scale, 1) : 1;
+            frame_w = win_w, frame_h = win_h;
+            draw(win_w / k, win_h / k);
+        }
 
         // Show it: the image as a texture behind the panel.
         glBindFramebuffer(GL_FRAMEBUFFER, 0);
@@ -274,7 +287,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         glDisable(GL_BLEND);
         glClearColor(0.12f, 0.12f, 0.13f, 1.0f);
         glClear(GL_COLOR_BUFFER_BIT);
-        if (fb.width > 0) {
+        if (fb.width > 0 && redraw) {
             bytes.resize(size_t(fb.width) * size_t(fb.height) * 4);
             for (size_t i = 0; i < fb.pixels.size(); ++i) {
                 const glm::vec4 p = fb.pixels[i];
@@ -305,7 +318,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
         ImGui::SetNextWindowBgAlpha(0.8f);
         ImGui::Begin("meso", nullptr, ImGuiWindowFlags_AlwaysAutoResize);
-        recent.push_back(t.frame);
+        if (redraw) recent.push_back(t.frame);  // (the frames drawn: an idle window's fps stays the last)
         if (recent.size() > 30) recent.pop_front();
         double sum = 0.0;
         for (double v : recent) sum += v;
@@ -375,7 +388,8 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             ImGui::SliderFloat("time", &time, 0.0f, duration, "%.2f s");
         }
         ImGui::TextDisabled("drag: orbit  shift/right drag: pan  wheel: zoom  R: reset  S: screenshot");
-        panel_held = ImGui::IsAnyItemActive();
+        panel_held =
+            ImGui::IsAnyItemActive() && io.MouseDown[0];  // (a slider dragged, not a text field focused)
         ImGui::End();
         ImGui::Render();
         ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
@@ -397,6 +411,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         }
         glfwSwapBuffers(window);
         t.frame = ms_since(t_frame);
+        if (!redraw && flags.frames == 0) glfwWaitEventsTimeout(0.1);  // (idle: no frame to draw)
         if (flags.frames > 0 && ++frame >= flags.frames) {
             const int last_w = fb.width, last_h = fb.height;  // (the screenshot may draw it again)
             if (!flags.screenshot.empty()) save(flags.screenshot);
