@@ -246,6 +246,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                          "--samples",
                          "--min-samples-per-voxel",
                          "--max-samples-per-voxel",
+                         "--fewer-samples-below",
                          "--opaque",
                          "--unlit",
                          "--background",
@@ -285,8 +286,8 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"compare", {"-h", "--help", "--help-all", "A", "B", "--diff", "--diff-scale"}},
         {"bench",
          {"-h", "--help", "--help-all", "--backend", "--scenes", "--width", "--height", "--repeat", "--json",
-          "--no-reference", "--threads", "--min-samples-per-voxel", "--max-samples-per-voxel", "--shadows",
-          "--filter"}},
+          "--no-reference", "--threads", "--min-samples-per-voxel", "--max-samples-per-voxel",
+          "--fewer-samples-below", "--shadows", "--filter"}},
         {"gallery",
          {"-h", "--help", "--help-all", "-o", "--output", "--width", "--height", "--columns", "--scenes",
           "--meshes", "--textures"}},
@@ -297,6 +298,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
                        "--samples",
                        "--min-samples-per-voxel",
                        "--max-samples-per-voxel",
+                       "--fewer-samples-below",
                        "--opaque",
                        "--unlit",
                        "--background",
@@ -320,6 +322,7 @@ TEST(Cli, HelpDescribesEveryOptionOfEverySubcommand) {
         {"filter-check", with({"--samples",
                                "--min-samples-per-voxel",
                                "--max-samples-per-voxel",
+                               "--fewer-samples-below",
                                "--opaque",
                                "--unlit",
                                "--background",
@@ -398,6 +401,7 @@ TEST(Cli, BadInputFailsCleanlyWithoutWritingOutput) {
     expect_clean_failure("render --frobnicate", {"frobnicate"}, out);
     expect_clean_failure("render --samples 0", {"--samples"}, out);
     expect_clean_failure("render --max-samples-per-voxel -1", {"--max-samples-per-voxel", "[0, 64]"}, out);
+    expect_clean_failure("render --fewer-samples-below 2", {"--fewer-samples-below", "[0, 1]"}, out);
     expect_clean_failure("render --min-samples-per-voxel 2 --max-samples-per-voxel 1",
                          {"--max-samples-per-voxel", "below the floor"}, out);
     expect_clean_failure("render --light spot:1,2,3", {"--light", "spot"}, out);

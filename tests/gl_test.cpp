@@ -176,6 +176,10 @@ TEST(GlShadows, LightPassesMakeTheCpuRenderersMaps) {
             read_scene_file(std::string(MESO_SCENES_DIR) + "/" + name + ".json", d);
             d.view.width = d.view.height = 96;
             d.render.shadows.mode = mode;
+            // (The OpenGL renderer takes N samples everywhere, as its blending shows a fragment nothing of
+            // the pixel's transmittance; the layers hold optical depth, whose error the CPU renderer's
+            // fewer samples at low transmittance do not weigh by it as the visibility exp(-tau) does.)
+            d.render.fewer_samples_below = 0.0f;
             const Scene sc = build_scene(d);
             if (sc.settings.opaque && mode == ShadowMode::Transmittance) continue;
             VisibilitySorter sorter;

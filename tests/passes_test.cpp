@@ -77,6 +77,10 @@ TEST(RenderPasses, TheShellAloneIsTheRenderWithoutTheBase) {
     auto renderer = make_cpu_renderer();
     SceneDescription d = slab_scene(6.0);
     d.texture = "fur:res=32:depth=16";
+    // (Fewer samples at low transmittance: a pixel that goes through a packet in one render and one by
+    // one in the other, as the base's clipping moves, may round its T across a step of the sample
+    // count, which moves it by more than the float rounding this test asks for.)
+    d.render.fewer_samples_below = 0.0f;
     const Scene sc = build_scene(d);
     Framebuffer fb, bare;
     RenderPasses p;

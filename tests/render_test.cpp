@@ -928,19 +928,23 @@ TEST(Reference, ADensityFloorBringsLargeTetsToTheReference) {
     EXPECT_GT(p_floor, p_fixed + 3.0);
 }
 
-TEST(Integration, ACeilingOnTheSampleDensityKeepsBeerLambert) {
+TEST(Integration, SampleCountRulesKeepBeerLambert) {
     // The opacity correction makes a uniform medium's transmittance independent of the step: a segment
-    // that takes ceil(max x its voxels) samples instead of N (down to one) still gives exp(-sigma L),
-    // through the packets and one pixel at a time.
+    // that takes ceil(max x its voxels) samples instead of N (down to one), or ceil(N T / T0) where the
+    // pixel's transmittance T is below fewer_samples_below = T0 (1 here: every segment after a ray's
+    // first), still gives exp(-sigma L), through the packets and one pixel at a time.
     Slab slab(2.0);
     for (const Camera& cam : slab_views())
-        for (bool packets : {true, false}) {
-            RenderSettings st = unlit_settings(slab.h / 8, 24);
-            st.packets = packets;
-            st.max_samples_per_voxel = 0.25f;
-            EXPECT_GT(expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma),
-                      1000u);
-        }
+        for (bool packets : {true, false})
+            for (bool ceiling : {true, false}) {
+                RenderSettings st = unlit_settings(slab.h / 8, 24);
+                st.packets = packets;
+                st.max_samples_per_voxel = ceiling ? 0.25f : 0.0f;
+                st.fewer_samples_below = ceiling ? 0.0f : 1.0f;
+                EXPECT_GT(
+                    expect_beer_lambert(render(slab.shell, slab.volume, cam, st), cam, slab.h, slab.sigma),
+                    1000u);
+            }
 }
 
 TEST(Reference, ACeilingOnTheSampleDensitySpendsNOnLongSegments) {
@@ -962,6 +966,47 @@ TEST(Reference, ACeilingOnTheSampleDensitySpendsNOnLongSegments) {
     EXPECT_LT(c20.samples, s10.samples);
     EXPECT_GT(pc, p10 + 3.0);
     EXPECT_LT(pc, p20 + 0.5);  // (a ceiling only takes samples away)
+}
+
+TEST(Reference, FewerSamplesWhereLittleIsLeftToSeeCostLittleOfTheImage) {
+    // What a segment adds is weighed by the pixel's transmittance T as it enters, and so is its sampling
+    // error: the fur sphere's segments entered at T < 1/4 taking ceil(N T / (1/4)) samples save a tenth
+    // of the samples or more (14% here, 23% on the default 512x512 sphere) and stay within 0.3 dB of
+    // the reference's distance with N everywhere, where N = 8 everywhere, a fifth fewer, loses 3 dB.
+    FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+    const Framebuffer ref = scene.reference();
+    scene.settings.fewer_samples_below = 0.0f;
+    Framebuffer all10, all8, fewer10;
+    const RenderStats a10 = scene.render(10, SortMethod::Sxmpvo, &all10);
+    const RenderStats a8 = scene.render(8, SortMethod::Sxmpvo, &all8);
+    scene.settings.fewer_samples_below = 0.25f;
+    const RenderStats f10 = scene.render(10, SortMethod::Sxmpvo, &fewer10);
+    const double p10 = psnr(all10, ref), p8 = psnr(all8, ref), pf = psnr(fewer10, ref);
+    std::printf("psnr N=10 %.2f (%.3f M samples), N=8 %.2f (%.3f M), N=10 fewer below T 1/4 %.2f (%.3f M)\n",
+                p10, double(a10.samples) * 1e-6, p8, double(a8.samples) * 1e-6, pf,
+                double(f10.samples) * 1e-6);
+    EXPECT_LT(double(f10.samples), 0.9 * double(a10.samples));
+    EXPECT_GT(pf, p10 - 0.3);
+    EXPECT_GT(pf, p8);
+}
+
+TEST(Reference, TakesItsOwnSampleCountsWhateverTheRenderSettingsSay) {
+    // The exact reference samples by the voxels crossed: the settings' floor, ceiling and fewer samples
+    // at low transmittance, which are the CPU renderer's, leave its image as it is, to the bit.
+    FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
+    scene.settings.fewer_samples_below = 0.0f;
+    const Framebuffer plain = scene.reference();
+    scene.settings.max_samples_per_voxel = 1.0f;
+    scene.settings.fewer_samples_below = 1.0f;
+    const Framebuffer ruled = scene.reference();
+    ASSERT_EQ(plain.pixels.size(), ruled.pixels.size());
+    size_t differ = 0, covered = 0;
+    for (size_t i = 0; i < plain.pixels.size(); ++i) {
+        differ += plain.pixels[i] != ruled.pixels[i] ? 1 : 0;
+        covered += plain.pixels[i].w > 0.0f ? 1 : 0;
+    }
+    EXPECT_EQ(differ, 0u);
+    EXPECT_GT(covered, 1000u);
 }
 
 TEST(Reference, AWrongVisibilityOrderShowsAgainstTheReference) {

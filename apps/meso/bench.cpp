@@ -30,6 +30,7 @@ int run_bench(const BenchFlags& bo) {
         throw Error(bo.json, "expected a .json file");
     if (bo.min_samples_per_voxel > 64.0f) throw Error("--min-samples-per-voxel", "must be in [0, 64]");
     if (bo.max_samples_per_voxel > 64.0f) throw Error("--max-samples-per-voxel", "must be in [0, 64]");
+    if (bo.fewer_samples_below > 1.0f) throw Error("--fewer-samples-below", "must be in [0, 1]");
     ShadowMode shadow_mode;
     try {
         shadow_mode = parse_shadow_mode(bo.shadows);
@@ -59,6 +60,7 @@ int run_bench(const BenchFlags& bo) {
         d.view.width = bo.width, d.view.height = bo.height;
         if (bo.min_samples_per_voxel >= 0.0f) d.render.min_samples_per_voxel = bo.min_samples_per_voxel;
         if (bo.max_samples_per_voxel >= 0.0f) d.render.max_samples_per_voxel = bo.max_samples_per_voxel;
+        if (bo.fewer_samples_below >= 0.0f) d.render.fewer_samples_below = bo.fewer_samples_below;
         if (filter) d.filter = *filter;
         const std::string name = d.name.empty() ? std::filesystem::path(files[f]).stem().string() : d.name;
         const bool tty = ::isatty(::fileno(stderr));
@@ -138,6 +140,7 @@ int run_bench(const BenchFlags& bo) {
                         {"samples", settings.samples},
                         {"min_samples_per_voxel", settings.min_samples_per_voxel},
                         {"max_samples_per_voxel", settings.max_samples_per_voxel},
+                        {"fewer_samples_below", settings.fewer_samples_below},
                         {"samples_taken", samples_taken},
                         {"shell_ms", sh},
                         {"sort_ms", so_},

@@ -28,7 +28,7 @@ struct SceneFlags {
     bool fit_thickness = false;
     std::string sort;
     int samples = 0, spp = 1;
-    float min_samples_per_voxel = 0.0f, max_samples_per_voxel = 0.0f;
+    float min_samples_per_voxel = 0.0f, max_samples_per_voxel = 0.0f, fewer_samples_below = 0.0f;
     bool opaque = false, unlit = false, no_base = false, no_packets = false, no_fog_runs = false;
     std::string background, base_color;
     std::vector<std::string> lights;
@@ -98,6 +98,7 @@ struct BenchFlags {
     bool reference = true;
     float min_samples_per_voxel = -1.0f;  // < 0: each scene's own (the paper's fixed N by default)
     float max_samples_per_voxel = -1.0f;  // the same
+    float fewer_samples_below = -1.0f;    // the same
     std::string shadows = "none";         // the main table without; a mode: its cost per frame beside it
     std::string filter;                   // every scene's mip filter; "": each scene's own
 };

@@ -117,6 +117,12 @@ void add_look_options(CLI::App* render, SceneFlags& o) {
                      "At most this many samples per voxel crossed, where a tet spans fewer voxels than N "
                      "needs (0: N everywhere, as in the paper); semi-transparent textures")
         ->capture_default_str();
+    render
+        ->add_option("--fewer-samples-below", o.fewer_samples_below,
+                     "Where the pixel's transmittance T is below this, a segment takes T / this of its "
+                     "samples, at least one (0: N everywhere, as in the paper); semi-transparent textures, "
+                     "CPU renderer")
+        ->capture_default_str();
     render->add_flag("--opaque", o.opaque, "Opaque texture: z-buffer over the samples, no sort");
     render->add_flag("--unlit", o.unlit, "Emission-absorption only: colour = albedo, no lighting");
     render
@@ -289,6 +295,9 @@ int main(int argc, char** argv) {
                       "Override every scene's floor on the sample density (0: the paper's fixed N)");
     bench->add_option("--max-samples-per-voxel", bench_flags.max_samples_per_voxel,
                       "Override every scene's ceiling on the sample density (0: the paper's fixed N)");
+    bench->add_option("--fewer-samples-below", bench_flags.fewer_samples_below,
+                      "Override every scene's transmittance below which segments take fewer samples (0: the "
+                      "paper's fixed N)");
     bench
         ->add_option("--shadows", bench_flags.shadows,
                      "Also time each frame with shadow maps of this mode (auto, depth, transmittance): the "

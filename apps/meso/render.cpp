@@ -233,6 +233,9 @@ int run_render(const SceneDescription& description, const RenderFlags& flags) {
                      : std::string()) +
                 (st.max_samples_per_voxel > 0.0f && !st.opaque
                      ? strf(" (at most %g a voxel)", double(st.max_samples_per_voxel))
+                     : std::string()) +
+                (st.fewer_samples_below > 0.0f && !st.opaque && std::string(renderer->name()) == "cpu"
+                     ? strf(" (fewer where T < %g)", double(st.fewer_samples_below))
                      : std::string());
             std::printf(
                 "meso: render %s%s: %.1f ms, %dx%d%s, %d samples/segment%s, %.2f M segments, %.1f M samples "

@@ -68,6 +68,7 @@ const std::pair<const char*, const char*> kKeyFlags[] = {
     {"spp", "--spp"},
     {"min_samples_per_voxel", "--min-samples-per-voxel"},
     {"max_samples_per_voxel", "--max-samples-per-voxel"},
+    {"fewer_samples_below", "--fewer-samples-below"},
     {"background", "--background"},
     {"base_color", "--base-color"},
     {"mip_level", "--mip-level"},
@@ -95,6 +96,7 @@ SceneFlags default_scene_flags() {
     f.spp = d.render.spp;
     f.samples = d.render.samples, f.min_samples_per_voxel = d.render.min_samples_per_voxel;
     f.max_samples_per_voxel = d.render.max_samples_per_voxel;
+    f.fewer_samples_below = d.render.fewer_samples_below;
     const glm::vec4 bg = d.render.background;
     f.background = numbers_text({bg.x, bg.y, bg.z, bg.w});
     const glm::vec3 base = d.render.base_colour;
@@ -165,6 +167,7 @@ SceneDescription describe_scene(const SceneFlags& f, Origins& origins) {
     if (f.has("--spp")) r.spp = f.spp;
     if (f.has("--min-samples-per-voxel")) r.min_samples_per_voxel = f.min_samples_per_voxel;
     if (f.has("--max-samples-per-voxel")) r.max_samples_per_voxel = f.max_samples_per_voxel;
+    if (f.has("--fewer-samples-below")) r.fewer_samples_below = f.fewer_samples_below;
     if (f.has("--opaque")) r.opaque = true;
     if (f.has("--unlit")) r.unlit = true;
     if (f.has("--no-base")) r.draw_base = false;

@@ -85,6 +85,14 @@ struct RenderSettings {
     // segment crosses 2-4 voxels). Semi-transparent marches and their light passes; opaque mode's
     // surface search keeps N. With both, a segment takes N clamped to [min, max] x its voxels.
     float max_samples_per_voxel = 0.0f;
+    // Beyond the paper: fewer samples where little of the pixel is left to see (Danskin and Hanrahan's
+    // sampling by accumulated opacity). A segment entered where the pixel's transmittance T is below
+    // this takes ceil(n T / fewer_samples_below) of the n samples the rules above give it (at least
+    // one): what it adds is weighed by T, and so is its sampling error. 0: n everywhere. The CPU
+    // renderer's semi-transparent marches and their light passes; opaque mode keeps its N, and the
+    // OpenGL renderer, whose blending does not show a fragment the pixel's transmittance, samples as
+    // with 0.
+    float fewer_samples_below = 0.25f;
     bool opaque = false;        // z-buffer over samples, first a_t >= 0.5 is the hit; no sort needed
     bool unlit = false;         // emission-absorption only: colour = albedo
     std::vector<Light> lights;  // empty: no direct light (callers add a default key light)

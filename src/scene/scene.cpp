@@ -290,9 +290,11 @@ void check_settings(const RenderSettings& s) {
     if (!(s.max_samples_per_voxel >= 0.0f && s.max_samples_per_voxel <= 64.0f))
         throw Error("max_samples_per_voxel", "must be in [0, 64] (0: no ceiling)");
     if (s.max_samples_per_voxel > 0.0f && s.min_samples_per_voxel > s.max_samples_per_voxel)
-        throw Error("max_samples_per_voxel", strf("%g is below the floor, min_samples_per_voxel = %g",
-                                                  double(s.max_samples_per_voxel),
-                                                  double(s.min_samples_per_voxel)));
+        throw Error("max_samples_per_voxel",
+                    strf("%g is below the floor, min_samples_per_voxel = %g", double(s.max_samples_per_voxel),
+                         double(s.min_samples_per_voxel)));
+    if (!(s.fewer_samples_below >= 0.0f && s.fewer_samples_below <= 1.0f))
+        throw Error("fewer_samples_below", "must be a transmittance in [0, 1] (0: N samples everywhere)");
     shading::shade_params(s);  // the lights the shaders hold (at most MESO_MAX_LIGHTS)
     if (!(s.background.w >= 0.0f && s.background.w <= 1.0f))
         throw Error("background", "alpha must be in [0, 1]");
@@ -774,8 +776,9 @@ std::string shadow_key(const Scene& sc, const RenderSettings& s, const Renderer&
              int(s.unlit), int(s.shadows.mode), double(s.shadows.threshold), double(s.shadows.bias),
              double(s.shadows.slope_bias), s.shadows.layers * 100000 + s.shadows.resolution);
     // The light pass marches as the frame does.
-    k += strf("%d %.9g %.9g %d %.9g %.9g|", s.samples, double(s.min_samples_per_voxel),
-              double(s.max_samples_per_voxel), s.mip_level, double(s.lod_bias), double(s.termination));
+    k += strf("%d %.9g %.9g %.9g %d %.9g %.9g|", s.samples, double(s.min_samples_per_voxel),
+              double(s.max_samples_per_voxel), double(s.fewer_samples_below), s.mip_level, double(s.lod_bias),
+              double(s.termination));
     for (size_t l = 0; l < s.lights.size(); ++l) {
         const Light& L = s.lights[l];
         k += strf("%d %.9g %.9g %.9g %d;", int(L.type), double(L.vector.x), double(L.vector.y),

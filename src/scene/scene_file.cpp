@@ -144,6 +144,7 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
              "paper",
              "min_samples_per_voxel",
              "max_samples_per_voxel",
+             "fewer_samples_below",
              "tile_size",
              "spp",
              "up_axis",
@@ -233,6 +234,8 @@ void read_scene_file(const std::string& path, SceneDescription& d) {
         r.min_samples_per_voxel = float(rd.number(j["min_samples_per_voxel"], "/min_samples_per_voxel"));
     if (j.contains("max_samples_per_voxel"))
         r.max_samples_per_voxel = float(rd.number(j["max_samples_per_voxel"], "/max_samples_per_voxel"));
+    if (j.contains("fewer_samples_below"))
+        r.fewer_samples_below = float(rd.number(j["fewer_samples_below"], "/fewer_samples_below"));
     if (j.contains("sort")) {
         const std::string sort = rd.string(j["sort"], "/sort");
         d.sort = rd.parsed("/sort", [&] { return parse_sort_method(sort); });

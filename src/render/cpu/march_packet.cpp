@@ -9,10 +9,11 @@ namespace {
 
 using V = __m256;
 
-// Each lane's sample count (N, or more under a density floor, or fewer under a ceiling: as
-// march_segment), and the largest.
-V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
+// Each lane's sample count (N, or more under a density floor, or fewer under a ceiling or where the
+// lane's transmittance T is low: as march_segment), and the largest.
+V lane_samples(const RenderSettings& s, const Packet& pk, V len, V T, int& n_max) {
     V n_lane = set8(float(s.samples));
+    const V on = mask_of(pk.active);
     if (s.min_samples_per_voxel > 0.0f || s.max_samples_per_voxel > 0.0f) {  // voxels of the finer level
         const CpuLevel& L0 = *pk.L0;
         const V vx = _mm256_mul_ps(pk.rays.ax, set8(float(L0.nx))),
@@ -20,7 +21,6 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
                 vz = _mm256_mul_ps(pk.rays.az, set8(float(L0.nz)));
         const V voxels = _mm256_mul_ps(
             len, _mm256_sqrt_ps(_mm256_fmadd_ps(vz, vz, _mm256_fmadd_ps(vy, vy, _mm256_mul_ps(vx, vx)))));
-        const V on = mask_of(pk.active);
         if (s.min_samples_per_voxel > 0.0f) {
             const V want = _mm256_min_ps(_mm256_ceil_ps(_mm256_mul_ps(set8(s.min_samples_per_voxel), voxels)),
                                          set8(4096.0f));
@@ -31,6 +31,13 @@ V lane_samples(const RenderSettings& s, const Packet& pk, V len, int& n_max) {
                                          set8(1.0f));
             n_lane = _mm256_blendv_ps(n_lane, _mm256_min_ps(n_lane, most), on);
         }
+    }
+    if (s.fewer_samples_below > 0.0f) {  // ceil(n T / fewer_samples_below), at least one, where T is below it
+        const V few = _mm256_max_ps(
+            _mm256_ceil_ps(_mm256_mul_ps(_mm256_mul_ps(n_lane, T), set8(1.0f / s.fewer_samples_below))),
+            set8(1.0f));
+        const V low = _mm256_and_ps(on, _mm256_cmp_ps(T, set8(s.fewer_samples_below), _CMP_LT_OQ));
+        n_lane = _mm256_blendv_ps(n_lane, _mm256_min_ps(n_lane, few), low);
     }
     alignas(32) float ns[8];
     _mm256_store_ps(ns, n_lane);
@@ -288,8 +295,10 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     counters.segments += uint64_t(__builtin_popcount(active));
     // Sample count, step and first sample per lane.
     const V len = _mm256_sub_ps(pk.rays.t_out, pk.rays.t_in);
+    alignas(32) float alpha_in[8];  // each lane's opacity so far (idle lanes 0)
+    for (int k = 0; k < 8; ++k) alpha_in[k] = (active >> k) & 1u ? sc.alpha[i0 + size_t(k)] : 0.0f;
     int n_max;
-    const V n_lane = lane_samples(s, pk, len, n_max);
+    const V n_lane = lane_samples(s, pk, len, _mm256_sub_ps(set8(1.0f), _mm256_load_ps(alpha_in)), n_max);
     const V ds = _mm256_div_ps(len, n_lane);
     const V sx = _mm256_mul_ps(ds, pk.rays.ax), sy = _mm256_mul_ps(ds, pk.rays.ay),
             sz = _mm256_mul_ps(ds, pk.rays.az);
@@ -335,15 +344,11 @@ unsigned TiledRenderer::march_packet(const FrameInput& in, uint32_t t, size_t i0
     }
     {  // the accumulators, lane by lane
         Lanes3 colour;
-        alignas(32) float alpha[8];
-        for (int k = 0; k < 8; ++k) {
-            const bool on = (active >> k) & 1u;
-            colour.set(k, on ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
-            alpha[k] = on ? sc.alpha[i0 + size_t(k)] : 0.0f;
-        }
+        for (int k = 0; k < 8; ++k)
+            colour.set(k, (active >> k) & 1u ? sc.colour[i0 + size_t(k)] : glm::vec3(0.0f));
         comp.C[0] = _mm256_load_ps(colour.x), comp.C[1] = _mm256_load_ps(colour.y),
         comp.C[2] = _mm256_load_ps(colour.z);
-        comp.A = _mm256_load_ps(alpha);
+        comp.A = _mm256_load_ps(alpha_in);
     }
     unsigned done = 0;
     alignas(32) float ps[3][8];

@@ -59,7 +59,9 @@ struct Segment {
 
 // The levels, sample count and step of pixel i's segment [t_in, t_out] through the tet; false when
 // the box the segment may sample holds nothing (every sample exactly zero; in opaque mode no surface).
-bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
+// `rules`: the settings' floor, ceiling and fewer samples at the pixel's transmittance T (not the exact
+// reference's own counts).
+bool start_segment(Segment& sg, const VolumeCache& cache, int N, bool rules, float T) {
     const RenderSettings& s = sg.in.settings;
     const float lod = segment_lod(sg.in, sg.ts, 0.5f * (sg.t_in + sg.t_out));
     const int k0 = int(lod), last = sg.in.volume.level_count() - 1;
@@ -68,14 +70,17 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N) {
     sg.L0 = &cache.levels[size_t(k0)];
     sg.L1 = &cache.levels[size_t(sg.blend ? k0 + 1 : k0)];
     const CpuLevel &L0 = *sg.L0, &L1 = *sg.L1;
-    const bool ceiling = s.max_samples_per_voxel > 0.0f && !s.opaque;  // (opaque mode's search keeps N)
-    if (s.min_samples_per_voxel > 0.0f || ceiling) {  // voxels of the finer level crossed, times the density
+    const bool ceiling = rules && s.max_samples_per_voxel > 0.0f && !s.opaque;  // (opaque mode keeps N)
+    if ((rules && s.min_samples_per_voxel > 0.0f) ||
+        ceiling) {  // voxels of the finer level crossed, times the density
         const float voxels =
             (sg.t_out - sg.t_in) * glm::length(glm::vec3(float(L0.nx), float(L0.ny), float(L0.nz)) * sg.ad);
         if (s.min_samples_per_voxel > 0.0f)
             N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
         if (ceiling) N = std::min(N, std::max(int(std::ceil(s.max_samples_per_voxel * voxels)), 1));
     }
+    if (rules && !s.opaque && T < s.fewer_samples_below)  // (march_packet's operations, lane by lane)
+        N = std::min(N, std::max(int(std::ceil(float(N) * T * (1.0f / s.fewer_samples_below))), 1));
     sg.N = N;
     sg.ds = (sg.t_out - sg.t_in) / float(N);
     sg.step = sg.ds * sg.ad;
@@ -397,7 +402,7 @@ void TiledRenderer::march_segment(const FrameInput& in, uint32_t t, size_t i, fl
                ts.A * d, sc.ortho ? ts.eye_tex + ts.A * off : ts.eye_tex,
                t_in,     t_out};
     ++counters.segments;
-    if (!start_segment(sg, *cache_, N)) {
+    if (!start_segment(sg, *cache_, N, !own_sample_counts_, 1.0f - sc.alpha[i])) {
         counters.samples += uint64_t(sg.N);
         return;
     }

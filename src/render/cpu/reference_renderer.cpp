@@ -14,7 +14,9 @@ namespace {
 
 class ReferenceRenderer final : public cpu::TiledRenderer {
   public:
-    explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {}
+    explicit ReferenceRenderer(float samples_per_voxel) : samples_per_voxel_(samples_per_voxel) {
+        own_sample_counts_ = true;
+    }
     const char* name() const override { return "reference"; }
     bool needs_order(const RenderSettings&) const override { return false; }  // exact per pixel
 

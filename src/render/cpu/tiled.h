@@ -467,6 +467,9 @@ class TiledRenderer : public Renderer {
         bool operator==(const MemoKey&) const = default;
     } memo_key_;
     TileBins tet_bins_;
+    // The exact reference takes its own sample counts (segment_samples): the settings' floor, ceiling
+    // and fewer samples at low transmittance do not apply to it.
+    bool own_sample_counts_ = false;
 
   private:
     // Checks the input, and builds the caches of a texture drawn for the first time (their time).
