@@ -348,8 +348,10 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
             settings.max_samples_per_voxel > 0.0f)
             settings.max_samples_per_voxel =
                 std::max(settings.max_samples_per_voxel, settings.min_samples_per_voxel);
-        // Fewer samples where little of the pixel is left to see (the CPU renderer's; 0: N everywhere).
-        ImGui::SliderFloat("fewer below T", &settings.fewer_samples_below, 0.0f, 1.0f, "%.2f");
+        // Fewer samples where little of the pixel is left to see (0: N everywhere; the CPU renderer's,
+        // which the OpenGL renderer's blending cannot do).
+        if (backend == "cpu")
+            ImGui::SliderFloat("fewer below T", &settings.fewer_samples_below, 0.0f, 1.0f, "%.2f");
         if (!settings.lights.empty()) {  // (the first light; untouched, it stays as the scene has it)
             light_moved |= ImGui::SliderFloat("light azimuth", &light_az, -180.0f, 180.0f);
             light_moved |= ImGui::SliderFloat("light elevation", &light_el, -89.0f, 89.0f);
