@@ -173,6 +173,19 @@ TEST(Cli, BenchPrintsTheTableOfEveryPaperScene) {
     EXPECT_NE(r.code, 0);
     EXPECT_LT(r.code, 128);
     EXPECT_NE(r.out.find("meso: --max-samples-per-voxel: must be in [0, 64]"), std::string::npos) << r.out;
+    // Fewer samples at low transmittance, overridden: in the JSON; out of range or NaN, refused (a
+    // negative override is not taken for "each scene's own").
+    r = run_meso("bench --scenes " + plane + " --width 48 --height 48 --repeat 1 --no-reference " +
+                 "--fewer-samples-below 0 --json " + (dir / "t.json"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(meso::test::slurp(dir / "t.json").find("\"fewer_samples_below\": 0"), std::string::npos);
+    for (const char* bad : {"--fewer-samples-below 2", "--fewer-samples-below nan",
+                            "--fewer-samples-below -1", "--min-samples-per-voxel -2"}) {
+        r = run_meso("bench --scenes " + plane + " --no-reference " + bad);
+        EXPECT_NE(r.code, 0) << bad;
+        EXPECT_LT(r.code, 128) << bad;
+        EXPECT_NE(r.out.find("must be in [0, "), std::string::npos) << bad << ": " << r.out;
+    }
 }
 
 TEST(Cli, GalleryRendersEverySceneAndAContactSheet) {

@@ -28,9 +28,6 @@ int run_bench(const BenchFlags& bo) {
     if (bo.repeat < 1 || bo.repeat > 1000) throw Error("--repeat", "must be in [1, 1000]");
     if (!bo.json.empty() && std::filesystem::path(bo.json).extension() != ".json")
         throw Error(bo.json, "expected a .json file");
-    if (bo.min_samples_per_voxel > 64.0f) throw Error("--min-samples-per-voxel", "must be in [0, 64]");
-    if (bo.max_samples_per_voxel > 64.0f) throw Error("--max-samples-per-voxel", "must be in [0, 64]");
-    if (bo.fewer_samples_below > 1.0f) throw Error("--fewer-samples-below", "must be in [0, 1]");
     ShadowMode shadow_mode;
     try {
         shadow_mode = parse_shadow_mode(bo.shadows);

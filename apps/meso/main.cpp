@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <memory>
+#include <tuple>
 
 #include "cli.h"
 #include "common/huge_pages.h"
@@ -470,7 +471,17 @@ int main(int argc, char** argv) {
             return run_texture(texture_spec, texture_output, texture_thickness, texture_unit_length);
         if (meshes->parsed()) return run_meshes(generator_name, formats);
         if (compare->parsed()) return run_compare(compare_flags);
-        if (bench->parsed()) return run_bench(bench_flags);
+        if (bench->parsed()) {
+            // The density overrides given (their -1 default is each scene's own): in range, not NaN.
+            const std::tuple<const char*, float, float> overrides[] = {
+                {"--min-samples-per-voxel", bench_flags.min_samples_per_voxel, 64.0f},
+                {"--max-samples-per-voxel", bench_flags.max_samples_per_voxel, 64.0f},
+                {"--fewer-samples-below", bench_flags.fewer_samples_below, 1.0f}};
+            for (const auto& [name, v, top] : overrides)
+                if (bench->count(name) > 0 && !(v >= 0.0f && v <= top))
+                    throw Error(name, strf("must be in [0, %g]", double(top)));
+            return run_bench(bench_flags);
+        }
         if (gallery->parsed()) return run_gallery(gallery_flags);
     } catch (const Error& e) {
         std::fprintf(stderr, "meso: %s\n", origins.rename(e).what());
