@@ -815,7 +815,7 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         return meso::read_image(dir / shot);
     };
     for (const std::string backend : {"cpu", "gl"}) {
-        const meso::Framebuffer shot = view("--backend " + backend + " --frames 3", backend + ".png");
+        const meso::Framebuffer shot = view("--backend " + backend + " --frames 9", backend + ".png");
         ASSERT_EQ(shot.width, 64) << backend;
         // Not blank, and the headless render's image.
         double mean = 0.0;
@@ -823,6 +823,9 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         EXPECT_GT(mean / double(shot.pixels.size()), 0.02) << backend;
         EXPECT_GE(meso::compare_images(shot, ref).psnr, 40.0) << backend;
         EXPECT_NE(last_out.find("64x64)"), std::string::npos) << last_out;  // still: the whole size
+        // Still, the scene is drawn in the first frames (until a few after the last change: the window's
+        // first size), then not again: an idle window draws nothing.
+        EXPECT_NE(last_out.find("9 frames, 4 drawn"), std::string::npos) << last_out;
         // A scripted orbit changes the image; while it turns the frames are drawn at 1/4 of the size,
         // the screenshot at the whole size.
         const meso::Framebuffer spun =
@@ -830,6 +833,7 @@ TEST(Cli, ViewerUnderXvfbShowsWhatRenderDrawsWithEitherBackend) {
         EXPECT_LT(meso::compare_images(spun, ref).psnr, 35.0) << backend;
         EXPECT_EQ(spun.width, 64) << backend;
         EXPECT_NE(last_out.find("16x16)"), std::string::npos) << last_out;
+        EXPECT_NE(last_out.find("3 frames, 3 drawn"), std::string::npos) << last_out;  // (every one)
     }
     // The whole window, panel and all.
     const meso::Framebuffer window = view("--backend cpu --frames 2 --window", "window.png");

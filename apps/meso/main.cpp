@@ -339,8 +339,9 @@ int main(int argc, char** argv) {
     view->add_option("--screenshot", view_flags.screenshot,
                      "Where S (and the end of --frames) writes the image (PNG, JPEG or EXR)");
     view->add_option("--frames", view_flags.frames,
-                     "Render this many frames, write --screenshot, exit (for scripts and tests; 0: until "
-                     "closed)")
+                     "Run this many frames, write --screenshot, exit (for scripts and tests; 0: until "
+                     "closed); the scene is drawn in those where it may have changed, as in a window: every "
+                     "one while it moves, the first 4 while it stands still")
         ->capture_default_str();
     view->add_option("--spin", view_flags.spin, "Turn the view this many degrees a frame about the up axis")
         ->capture_default_str();

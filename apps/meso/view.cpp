@@ -172,6 +172,8 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
     Timings t;
     std::deque<double> recent;  // frame times for the fps
     int frame = 0, shots = 0;
+    int drawn = 0;          // frames whose scene was drawn (--frames counts every one, drawn or idle)
+    double drawn_ms = 0.0;  // the last drawn frame's time
     double last_x = 0.0, last_y = 0.0;
     std::map<int, bool> keys_down;
     Framebuffer window_shot;  // with --window: the last frame's window
@@ -273,7 +275,7 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         for (bool b : io.MouseDown) input = input || b;
         for (bool b : io.KeysDown) input = input || b;
         quiet = input ? 0 : quiet + 1;
-        const bool redraw = quiet <= kQuietFrames || flags.frames > 0;
+        const bool redraw = quiet <= kQuietFrames;  // (scripted frames too: --frames shows the idle rule)
         if (redraw) {
             const int k = moving ? std::max(move_scale, 1) : 1;
             frame_w = win_w, frame_h = win_h;
@@ -415,12 +417,13 @@ int run_view(const SceneDescription& start, const ViewFlags& flags) {
         }
         glfwSwapBuffers(window);
         t.frame = ms_since(t_frame);
+        if (redraw) ++drawn, drawn_ms = t.frame;
         if (!redraw && flags.frames == 0) glfwWaitEventsTimeout(0.1);  // (idle: no frame to draw)
         if (flags.frames > 0 && ++frame >= flags.frames) {
             const int last_w = fb.width, last_h = fb.height;  // (the screenshot may draw it again)
             if (!flags.screenshot.empty()) save(flags.screenshot);
-            std::printf("meso: view: %d frames (%s), last %.1f ms (render %.1f ms, %dx%d)\n", frame,
-                        renderer->name(), t.frame, t.render, last_w, last_h);
+            std::printf("meso: view: %d frames, %d drawn (%s), last drawn %.1f ms (render %.1f ms, %dx%d)\n",
+                        frame, drawn, renderer->name(), drawn_ms, t.render, last_w, last_h);
             break;
         }
     }
