@@ -71,12 +71,11 @@ bool start_segment(Segment& sg, const VolumeCache& cache, int N, bool rules, flo
     sg.L1 = &cache.levels[size_t(sg.blend ? k0 + 1 : k0)];
     const CpuLevel &L0 = *sg.L0, &L1 = *sg.L1;
     const bool ceiling = rules && s.max_samples_per_voxel > 0.0f && !s.opaque;  // (opaque mode keeps N)
-    if ((rules && s.min_samples_per_voxel > 0.0f) ||
-        ceiling) {  // voxels of the finer level crossed, times the density
+    const bool raised = rules && s.min_samples_per_voxel > 0.0f;                // (a floor)
+    if (raised || ceiling) {  // voxels of the finer level crossed, times the density
         const float voxels =
             (sg.t_out - sg.t_in) * glm::length(glm::vec3(float(L0.nx), float(L0.ny), float(L0.nz)) * sg.ad);
-        if (s.min_samples_per_voxel > 0.0f)
-            N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
+        if (raised) N = std::max(N, int(std::min(std::ceil(s.min_samples_per_voxel * voxels), 4096.0f)));
         if (ceiling) N = std::min(N, std::max(int(std::ceil(s.max_samples_per_voxel * voxels)), 1));
     }
     if (rules && !s.opaque && T < s.fewer_samples_below)  // (march_packet's operations, lane by lane)
