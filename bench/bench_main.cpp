@@ -46,7 +46,8 @@ ShellOptions fur_options() {
 
 // Frames of fur on `mesh` at 512x512, N = 10, no shadows, as `meso render` draws its default scene:
 // ms/frame, samples/s and segments/s (the render should be linear in the segments it marches).
-void render_fur(benchmark::State& state, const TriangleMesh& mesh) {
+// `fewer_samples_below`: the settings' (the default, 0.25) unless given (0: the paper's N everywhere).
+void render_fur(benchmark::State& state, const TriangleMesh& mesh, float fewer_samples_below = -1.0f) {
     const ShellOptions o = fur_options();
     const Shell s = build_shell(mesh, o);
     TextureContext ctx;
@@ -58,6 +59,7 @@ void render_fur(benchmark::State& state, const TriangleMesh& mesh) {
     RenderSettings st;
     st.unit_length = o.thickness / float(v.base().nz);
     st.lights = {Light{}};
+    if (fewer_samples_below >= 0.0f) st.fewer_samples_below = fewer_samples_below;
     auto renderer = make_cpu_renderer();
     Framebuffer fb;
     // One frame first, untimed: the renderer's caches of the texture and its per-tet arrays are made
@@ -94,6 +96,11 @@ void BM_Sort(benchmark::State& state, SortMethod method) {
 
 void BM_RenderDefaultScene(benchmark::State& state) {
     render_fur(state, make_uv_sphere(1.0f, 96, 48));  // the scene `meso render` draws with no arguments
+}
+// The same with N samples on every segment, as the paper takes them (no fewer where the pixel's
+// transmittance is low): the baseline of the default's ratio, in the same run.
+void BM_RenderDefaultScenePaperN(benchmark::State& state) {
+    render_fur(state, make_uv_sphere(1.0f, 96, 48), 0.0f);
 }
 
 void BM_ScaleBuildShell(benchmark::State& state) {
@@ -255,6 +262,7 @@ BENCHMARK_CAPTURE(BM_Sort, centroid, SortMethod::Centroid)
     ->Arg(100000)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RenderDefaultScene)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_RenderDefaultScenePaperN)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
     meso::app::reexec_with_huge_pages(argv);
