@@ -46,8 +46,9 @@ ShellOptions fur_options() {
 
 // Frames of fur on `mesh` at 512x512, N = 10, no shadows, as `meso render` draws its default scene:
 // ms/frame, samples/s and segments/s (the render should be linear in the segments it marches).
-// `fewer_samples_below`: the settings' (the default, 0.25) unless given (0: the paper's N everywhere).
-void render_fur(benchmark::State& state, const TriangleMesh& mesh, float fewer_samples_below = -1.0f) {
+// `fewer_samples_below`: 0 for the paper's N everywhere.
+void render_fur(benchmark::State& state, const TriangleMesh& mesh,
+                float fewer_samples_below = RenderSettings{}.fewer_samples_below) {
     const ShellOptions o = fur_options();
     const Shell s = build_shell(mesh, o);
     TextureContext ctx;
@@ -59,7 +60,7 @@ void render_fur(benchmark::State& state, const TriangleMesh& mesh, float fewer_s
     RenderSettings st;
     st.unit_length = o.thickness / float(v.base().nz);
     st.lights = {Light{}};
-    if (fewer_samples_below >= 0.0f) st.fewer_samples_below = fewer_samples_below;
+    st.fewer_samples_below = fewer_samples_below;
     auto renderer = make_cpu_renderer();
     Framebuffer fb;
     // One frame first, untimed: the renderer's caches of the texture and its per-tet arrays are made

@@ -382,6 +382,17 @@ struct FurScene {
         make_reference_renderer(8.0f)->render({shell, volume, camera, {}, settings}, fb);
         return fb;
     }
+    // A frame of N samples a segment with the settings as they stand: its PSNR against `ref`, and the
+    // samples it took.
+    struct Trial {
+        double psnr;
+        uint64_t samples;
+    };
+    Trial trial(int samples, const Framebuffer& ref) {
+        Framebuffer fb;
+        const RenderStats s = render(samples, SortMethod::Sxmpvo, &fb);
+        return {psnr(fb, ref), s.samples};
+    }
 };
 
 TEST(Render, StatsStateTheTexturesMemoryPerVoxel) {
@@ -954,18 +965,15 @@ TEST(Reference, ACeilingOnTheSampleDensitySpendsNOnLongSegments) {
     // segments are long.
     FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
     const Framebuffer ref = scene.reference();
-    Framebuffer plain10, plain20, capped20;
-    const RenderStats s10 = scene.render(10, SortMethod::Sxmpvo, &plain10);
-    const RenderStats s20 = scene.render(20, SortMethod::Sxmpvo, &plain20);
+    const FurScene::Trial plain10 = scene.trial(10, ref), plain20 = scene.trial(20, ref);
     scene.settings.max_samples_per_voxel = 2.0f;
-    const RenderStats c20 = scene.render(20, SortMethod::Sxmpvo, &capped20);
-    const double p10 = psnr(plain10, ref), p20 = psnr(plain20, ref), pc = psnr(capped20, ref);
+    const FurScene::Trial capped20 = scene.trial(20, ref);
     std::printf("psnr N=10 %.1f (%.2f M samples), N=20 %.1f (%.2f M), N=20 at most 2 a voxel %.1f (%.2f M)\n",
-                p10, double(s10.samples) * 1e-6, p20, double(s20.samples) * 1e-6, pc,
-                double(c20.samples) * 1e-6);
-    EXPECT_LT(c20.samples, s10.samples);
-    EXPECT_GT(pc, p10 + 3.0);
-    EXPECT_LT(pc, p20 + 0.5);  // (a ceiling only takes samples away)
+                plain10.psnr, double(plain10.samples) * 1e-6, plain20.psnr, double(plain20.samples) * 1e-6,
+                capped20.psnr, double(capped20.samples) * 1e-6);
+    EXPECT_LT(capped20.samples, plain10.samples);
+    EXPECT_GT(capped20.psnr, plain10.psnr + 3.0);
+    EXPECT_LT(capped20.psnr, plain20.psnr + 0.5);  // (a ceiling only takes samples away)
 }
 
 TEST(Reference, FewerSamplesWhereLittleIsLeftToSeeCostLittleOfTheImage) {
@@ -976,18 +984,15 @@ TEST(Reference, FewerSamplesWhereLittleIsLeftToSeeCostLittleOfTheImage) {
     FurScene scene(make_uv_sphere(1.0f, 24, 12), {0.6f, 0.9f, 2.8f});
     const Framebuffer ref = scene.reference();
     scene.settings.fewer_samples_below = 0.0f;
-    Framebuffer all10, all8, fewer10;
-    const RenderStats a10 = scene.render(10, SortMethod::Sxmpvo, &all10);
-    const RenderStats a8 = scene.render(8, SortMethod::Sxmpvo, &all8);
+    const FurScene::Trial all10 = scene.trial(10, ref), all8 = scene.trial(8, ref);
     scene.settings.fewer_samples_below = 0.25f;
-    const RenderStats f10 = scene.render(10, SortMethod::Sxmpvo, &fewer10);
-    const double p10 = psnr(all10, ref), p8 = psnr(all8, ref), pf = psnr(fewer10, ref);
+    const FurScene::Trial fewer10 = scene.trial(10, ref);
     std::printf("psnr N=10 %.2f (%.3f M samples), N=8 %.2f (%.3f M), N=10 fewer below T 1/4 %.2f (%.3f M)\n",
-                p10, double(a10.samples) * 1e-6, p8, double(a8.samples) * 1e-6, pf,
-                double(f10.samples) * 1e-6);
-    EXPECT_LT(double(f10.samples), 0.9 * double(a10.samples));
-    EXPECT_GT(pf, p10 - 0.3);
-    EXPECT_GT(pf, p8);
+                all10.psnr, double(all10.samples) * 1e-6, all8.psnr, double(all8.samples) * 1e-6,
+                fewer10.psnr, double(fewer10.samples) * 1e-6);
+    EXPECT_LT(double(fewer10.samples), 0.9 * double(all10.samples));
+    EXPECT_GT(fewer10.psnr, all10.psnr - 0.3);
+    EXPECT_GT(fewer10.psnr, all8.psnr);
 }
 
 TEST(Reference, TakesItsOwnSampleCountsWhateverTheRenderSettingsSay) {

@@ -114,8 +114,8 @@ int run_filter_check(const SceneDescription& described, const FilterCheckFlags& 
     };
     RenderSettings reference = base;
     reference.mip_level = 0, reference.spp = S * S, reference.min_samples_per_voxel = 2.0f;
-    reference.max_samples_per_voxel = 0.0f;  // (the truth takes every sample N and the floor ask,
-    reference.fewer_samples_below = 0.0f;    // wherever the pixel stands)
+    // (The truth takes every sample N and the floor ask, wherever the pixel stands.)
+    reference.max_samples_per_voxel = 0.0f, reference.fewer_samples_below = 0.0f;
     const Run ref = render_run(reference, MipFilter::Matched);
     std::vector<Run> runs(variants.size());
     std::vector<size_t> order = {1, 2};  // (the matched filter's levels together, the paper's last)
